@@ -1,0 +1,164 @@
+//! Raw FFI bindings to the part of Embree 3.13 that Trompe's renderer uses:
+//! devices, scenes, triangle geometry, and single-ray intersect/occluded
+//! queries. The safe wrapper lives in `trompe_cluster::render::embree`.
+//!
+//! Layouts follow `embree3/rtcore_*.h` as built by Debian
+//! (`RTC_MAX_INSTANCE_LEVEL_COUNT == 1`, `RTC_MIN_WIDTH == 0`); the tests
+//! below pin sizes and alignments against those headers.
+#![allow(non_camel_case_types, non_snake_case)]
+
+use std::os::raw::{c_char, c_int, c_uint, c_void};
+
+pub type RTCDevice = *mut c_void;
+pub type RTCScene = *mut c_void;
+pub type RTCGeometry = *mut c_void;
+
+pub const RTC_INVALID_GEOMETRY_ID: c_uint = u32::MAX;
+
+pub const RTC_GEOMETRY_TYPE_TRIANGLE: c_int = 0;
+pub const RTC_BUFFER_TYPE_INDEX: c_int = 0;
+pub const RTC_BUFFER_TYPE_VERTEX: c_int = 1;
+pub const RTC_FORMAT_UINT3: c_int = 0x5003;
+pub const RTC_FORMAT_FLOAT3: c_int = 0x9003;
+pub const RTC_BUILD_QUALITY_LOW: c_int = 0;
+pub const RTC_BUILD_QUALITY_MEDIUM: c_int = 1;
+pub const RTC_BUILD_QUALITY_HIGH: c_int = 2;
+pub const RTC_SCENE_FLAG_NONE: c_int = 0;
+pub const RTC_SCENE_FLAG_COMPACT: c_int = 1 << 1;
+pub const RTC_SCENE_FLAG_ROBUST: c_int = 1 << 2;
+pub const RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT: c_int = 0;
+pub const RTC_INTERSECT_CONTEXT_FLAG_COHERENT: c_int = 1;
+
+pub const RTC_ERROR_NONE: c_int = 0;
+pub const RTC_ERROR_UNKNOWN: c_int = 1;
+pub const RTC_ERROR_INVALID_ARGUMENT: c_int = 2;
+pub const RTC_ERROR_INVALID_OPERATION: c_int = 3;
+pub const RTC_ERROR_OUT_OF_MEMORY: c_int = 4;
+pub const RTC_ERROR_UNSUPPORTED_CPU: c_int = 5;
+pub const RTC_ERROR_CANCELLED: c_int = 6;
+
+#[repr(C, align(16))]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RTCRay {
+    pub org_x: f32,
+    pub org_y: f32,
+    pub org_z: f32,
+    pub tnear: f32,
+    pub dir_x: f32,
+    pub dir_y: f32,
+    pub dir_z: f32,
+    pub time: f32,
+    pub tfar: f32,
+    pub mask: c_uint,
+    pub id: c_uint,
+    pub flags: c_uint,
+}
+
+#[repr(C, align(16))]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RTCHit {
+    pub Ng_x: f32,
+    pub Ng_y: f32,
+    pub Ng_z: f32,
+    pub u: f32,
+    pub v: f32,
+    pub primID: c_uint,
+    pub geomID: c_uint,
+    pub instID: [c_uint; 1],
+}
+
+#[repr(C, align(16))]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RTCRayHit {
+    pub ray: RTCRay,
+    pub hit: RTCHit,
+}
+
+pub type RTCFilterFunctionN = Option<unsafe extern "C" fn(args: *const c_void)>;
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct RTCIntersectContext {
+    pub flags: c_int,
+    pub filter: RTCFilterFunctionN,
+    pub instID: [c_uint; 1],
+}
+
+impl RTCIntersectContext {
+    /// The header's inline `rtcInitIntersectContext`.
+    pub fn new(flags: c_int) -> Self {
+        RTCIntersectContext { flags, filter: None, instID: [RTC_INVALID_GEOMETRY_ID] }
+    }
+}
+
+#[repr(C, align(16))]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RTCBounds {
+    pub lower_x: f32,
+    pub lower_y: f32,
+    pub lower_z: f32,
+    pub align0: f32,
+    pub upper_x: f32,
+    pub upper_y: f32,
+    pub upper_z: f32,
+    pub align1: f32,
+}
+
+pub type RTCErrorFunction =
+    Option<unsafe extern "C" fn(user_ptr: *mut c_void, code: c_int, message: *const c_char)>;
+
+extern "C" {
+    pub fn rtcNewDevice(config: *const c_char) -> RTCDevice;
+    pub fn rtcReleaseDevice(device: RTCDevice);
+    pub fn rtcGetDeviceError(device: RTCDevice) -> c_int;
+    pub fn rtcSetDeviceErrorFunction(device: RTCDevice, f: RTCErrorFunction, user_ptr: *mut c_void);
+
+    pub fn rtcNewScene(device: RTCDevice) -> RTCScene;
+    pub fn rtcReleaseScene(scene: RTCScene);
+    pub fn rtcAttachGeometry(scene: RTCScene, geometry: RTCGeometry) -> c_uint;
+    pub fn rtcCommitScene(scene: RTCScene);
+    pub fn rtcSetSceneBuildQuality(scene: RTCScene, quality: c_int);
+    pub fn rtcSetSceneFlags(scene: RTCScene, flags: c_int);
+    pub fn rtcGetSceneBounds(scene: RTCScene, bounds: *mut RTCBounds);
+    pub fn rtcIntersect1(scene: RTCScene, context: *mut RTCIntersectContext, rayhit: *mut RTCRayHit);
+    pub fn rtcOccluded1(scene: RTCScene, context: *mut RTCIntersectContext, ray: *mut RTCRay);
+
+    pub fn rtcNewGeometry(device: RTCDevice, kind: c_int) -> RTCGeometry;
+    pub fn rtcReleaseGeometry(geometry: RTCGeometry);
+    pub fn rtcCommitGeometry(geometry: RTCGeometry);
+    pub fn rtcSetGeometryBuildQuality(geometry: RTCGeometry, quality: c_int);
+    pub fn rtcSetNewGeometryBuffer(
+        geometry: RTCGeometry,
+        kind: c_int,
+        slot: c_uint,
+        format: c_int,
+        byte_stride: usize,
+        item_count: usize,
+    ) -> *mut c_void;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{align_of, size_of};
+
+    #[test]
+    fn layouts_match_the_headers() {
+        assert_eq!(size_of::<RTCRay>(), 48);
+        assert_eq!(size_of::<RTCHit>(), 32);
+        assert_eq!(size_of::<RTCRayHit>(), 80);
+        assert_eq!(align_of::<RTCRayHit>(), 16);
+        assert_eq!(size_of::<RTCIntersectContext>(), 24);
+        assert_eq!(size_of::<RTCBounds>(), 32);
+    }
+
+    #[test]
+    fn a_device_opens_and_closes() {
+        unsafe {
+            let device = rtcNewDevice(std::ptr::null());
+            assert!(!device.is_null());
+            assert_eq!(rtcGetDeviceError(device), RTC_ERROR_NONE);
+            rtcReleaseDevice(device);
+        }
+    }
+}

@@ -1,0 +1,237 @@
+//! The pinhole camera shared by the director (projection of key points), the
+//! renderer (primary rays) and the reference render. Its pixel convention is
+//! the one `Viewpoint` documents in `proto/trompe.proto`, which is also what
+//! three.js rasterizes, so a reference pixel and a browser pixel look along
+//! the same ray.
+
+use crate::geometry::Aabb;
+use glam::DVec3;
+use std::fmt;
+use std::str::FromStr;
+use trompe_proto::v1 as pb;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    pub eye: DVec3,
+    pub forward: DVec3,
+    pub up: DVec3,
+    pub right: DVec3,
+    pub fov_y_deg: f64,
+    pub width: u32,
+    pub height: u32,
+}
+
+/// Why a camera could not be made.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CameraError {
+    #[error("camera \"{0}\" must be five numbers x,y,z,yaw,pitch (metres, degrees)")]
+    Syntax(String),
+    #[error("camera field {field} is {value}, which is not a finite number")]
+    NotFinite { field: &'static str, value: f64 },
+    #[error("field of view {0} degrees is outside (1, 170)")]
+    FieldOfView(f64),
+    #[error("viewport {0}x{1} is outside 1x1 .. 8192x8192")]
+    Viewport(u32, u32),
+    #[error("camera forward {0:?} and up {1:?} are not two independent directions")]
+    Degenerate(DVec3, DVec3),
+}
+
+impl Camera {
+    /// A camera from a position, a direction and an approximate up vector
+    /// (re-orthogonalized).
+    pub fn look(eye: DVec3, forward: DVec3, up_hint: DVec3, fov_y_deg: f64, width: u32, height: u32) -> Result<Self, CameraError> {
+        for (field, v) in [("position", eye), ("forward", forward), ("up", up_hint)] {
+            for c in v.to_array() {
+                if !c.is_finite() {
+                    return Err(CameraError::NotFinite { field, value: c });
+                }
+            }
+        }
+        if !(fov_y_deg > 1.0 && fov_y_deg < 170.0) {
+            return Err(CameraError::FieldOfView(fov_y_deg));
+        }
+        if width == 0 || height == 0 || width > 8192 || height > 8192 {
+            return Err(CameraError::Viewport(width, height));
+        }
+        let f = forward.normalize_or_zero();
+        let r = f.cross(up_hint.normalize_or_zero());
+        if f == DVec3::ZERO || r.length() < 1e-6 {
+            return Err(CameraError::Degenerate(forward, up_hint));
+        }
+        let r = r.normalize();
+        Ok(Camera { eye, forward: f, up: r.cross(f), right: r, fov_y_deg, width, height })
+    }
+
+    /// A camera from the command-line form `x,y,z,yaw,pitch`: yaw in degrees
+    /// counter-clockwise from +x (east), pitch in degrees up from level.
+    pub fn from_pose(pose: &Pose, fov_y_deg: f64, width: u32, height: u32) -> Result<Self, CameraError> {
+        let (y, p) = (pose.yaw_deg.to_radians(), pose.pitch_deg.to_radians());
+        let forward = DVec3::new(p.cos() * y.cos(), p.cos() * y.sin(), p.sin());
+        Camera::look(pose.eye, forward, DVec3::Z, fov_y_deg, width, height)
+    }
+
+    pub fn from_viewpoint(v: &pb::Viewpoint) -> Result<Self, CameraError> {
+        let vec = |v: &Option<pb::Vec3>| v.as_ref().map_or(DVec3::ZERO, |v| DVec3::new(v.x, v.y, v.z));
+        Camera::look(vec(&v.position), vec(&v.forward), vec(&v.up), v.fov_y_deg, v.width, v.height)
+    }
+
+    pub fn to_viewpoint(&self, seq: u64) -> pb::Viewpoint {
+        pb::Viewpoint {
+            seq,
+            position: Some(vec3(self.eye)),
+            forward: Some(vec3(self.forward)),
+            up: Some(vec3(self.up)),
+            fov_y_deg: self.fov_y_deg,
+            width: self.width,
+            height: self.height,
+            client_time_ms: 0.0,
+            velocity: Some(vec3(DVec3::ZERO)),
+        }
+    }
+
+    /// Focal length in pixels: `k` of the paper's eq. 3.
+    pub fn focal_px(&self) -> f64 {
+        0.5 * self.height as f64 / (0.5 * self.fov_y_deg.to_radians()).tan()
+    }
+
+    /// Depth of a point along the view direction.
+    pub fn depth(&self, p: DVec3) -> f64 {
+        (p - self.eye).dot(self.forward)
+    }
+
+    /// Screen position in pixels (x right, y down) of a point at least
+    /// `min_depth` in front of the eye.
+    pub fn project(&self, p: DVec3, min_depth: f64) -> Option<(f64, f64)> {
+        let d = p - self.eye;
+        let z = d.dot(self.forward);
+        if z < min_depth {
+            return None;
+        }
+        let k = self.focal_px() / z;
+        Some((0.5 * self.width as f64 + d.dot(self.right) * k, 0.5 * self.height as f64 - d.dot(self.up) * k))
+    }
+
+    /// Whether any part of `b` may be inside the view frustum widened by
+    /// `margin` in tangent space: false only when all eight corners lie
+    /// outside one of its planes.
+    pub fn may_see(&self, b: &Aabb, margin: f64) -> bool {
+        let ty = (0.5 * self.fov_y_deg.to_radians()).tan() * margin;
+        let tx = ty * self.width as f64 / self.height as f64;
+        // Inward normals of the side planes, and the near plane.
+        let planes = [
+            self.forward * tx + self.right,
+            self.forward * tx - self.right,
+            self.forward * ty + self.up,
+            self.forward * ty - self.up,
+            self.forward,
+        ];
+        let corners = b.corners();
+        planes.iter().all(|n| corners.iter().any(|c| (*c - self.eye).dot(*n) > 0.0))
+    }
+
+    /// Unnormalized direction of the ray through screen position (x, y).
+    pub fn ray_dir(&self, x: f64, y: f64) -> DVec3 {
+        let k = 1.0 / self.focal_px();
+        self.forward + self.right * ((x - 0.5 * self.width as f64) * k) - self.up * ((y - 0.5 * self.height as f64) * k)
+    }
+}
+
+pub fn vec3(v: DVec3) -> pb::Vec3 {
+    pb::Vec3 { x: v.x, y: v.y, z: v.z }
+}
+
+/// A camera pose as typed on a command line or in a page URL:
+/// `x,y,z,yaw,pitch`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    pub eye: DVec3,
+    pub yaw_deg: f64,
+    pub pitch_deg: f64,
+}
+
+impl FromStr for Pose {
+    type Err = CameraError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let parts: Vec<f64> = s
+            .split(',')
+            .map(|p| p.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| CameraError::Syntax(s.to_string()))?;
+        let [x, y, z, yaw, pitch] = parts[..] else { return Err(CameraError::Syntax(s.to_string())) };
+        for (field, value) in [("x", x), ("y", y), ("z", z), ("yaw", yaw), ("pitch", pitch)] {
+            if !value.is_finite() {
+                return Err(CameraError::NotFinite { field, value });
+            }
+        }
+        Ok(Pose { eye: DVec3::new(x, y, z), yaw_deg: yaw, pitch_deg: pitch })
+    }
+}
+
+impl fmt::Display for Pose {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{},{},{},{},{}", self.eye.x, self.eye.y, self.eye.z, self.yaw_deg, self.pitch_deg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cam() -> Camera {
+        Camera::from_pose(&"10,20,5,30,-10".parse().unwrap(), 60.0, 640, 480).unwrap()
+    }
+
+    #[test]
+    fn the_ray_through_a_pixel_projects_back_to_it() {
+        let c = cam();
+        for (x, y) in [(0.5, 0.5), (320.0, 240.0), (639.5, 13.25), (100.0, 479.5)] {
+            let p = c.eye + c.ray_dir(x, y) * 37.0;
+            let (px, py) = c.project(p, 1e-9).unwrap();
+            assert!((px - x).abs() < 1e-9 && (py - y).abs() < 1e-9, "{x},{y} -> {px},{py}");
+        }
+    }
+
+    #[test]
+    fn the_frame_is_orthonormal_and_right_handed() {
+        let c = cam();
+        assert!(c.forward.dot(c.up).abs() < 1e-12 && c.forward.dot(c.right).abs() < 1e-12);
+        assert!((c.right.cross(c.up) - (-c.forward)).length() < 1e-12);
+        assert!(c.up.z > 0.0);
+    }
+
+    #[test]
+    fn points_behind_the_eye_do_not_project() {
+        let c = cam();
+        assert!(c.project(c.eye - c.forward, 0.01).is_none());
+    }
+
+    #[test]
+    fn the_frustum_test_keeps_what_is_in_view_and_drops_what_is_not() {
+        let c = Camera::from_pose(&"0,0,0,0,0".parse().unwrap(), 60.0, 400, 300).unwrap();
+        let at = |x: f64, y: f64, z: f64| Aabb::new(DVec3::new(x - 1.0, y - 1.0, z - 1.0), DVec3::new(x + 1.0, y + 1.0, z + 1.0));
+        assert!(c.may_see(&at(50.0, 0.0, 0.0), 1.0));
+        assert!(c.may_see(&at(0.0, 0.0, 0.0), 1.0), "a box around the eye");
+        assert!(!c.may_see(&at(-50.0, 0.0, 0.0), 1.0), "behind");
+        assert!(!c.may_see(&at(50.0, 60.0, 0.0), 1.0), "left of the frustum");
+        assert!(!c.may_see(&at(50.0, 0.0, 40.0), 1.0), "above the frustum");
+        assert!(c.may_see(&at(50.0, 0.0, 29.5), 1.0), "just inside the top edge");
+    }
+
+    #[test]
+    fn bad_poses_say_what_is_wrong() {
+        assert!(matches!("1,2,3".parse::<Pose>(), Err(CameraError::Syntax(_))));
+        assert!(matches!("1,2,x,4,5".parse::<Pose>(), Err(CameraError::Syntax(_))));
+        assert_eq!("1,2,inf,4,5".parse::<Pose>(), Err(CameraError::NotFinite { field: "z", value: f64::INFINITY }));
+        let straight_up: Pose = "0,0,0,0,90".parse().unwrap();
+        assert!(matches!(Camera::from_pose(&straight_up, 60.0, 10, 10), Err(CameraError::Degenerate(..))));
+        let p: Pose = "0,0,0,0,0".parse().unwrap();
+        assert_eq!(Camera::from_pose(&p, 0.0, 10, 10), Err(CameraError::FieldOfView(0.0)));
+        assert_eq!(Camera::from_pose(&p, 60.0, 0, 10), Err(CameraError::Viewport(0, 10)));
+    }
+
+    #[test]
+    fn a_pose_round_trips_through_its_text_form() {
+        let p: Pose = "-12.5,300,41.25,-135,7.5".parse().unwrap();
+        assert_eq!(p.to_string().parse::<Pose>().unwrap(), p);
+    }
+}

@@ -1,0 +1,409 @@
+//! Impostor geometry: where an object's image lies in space, how many texels
+//! it needs, and how wrong it has become for a later camera.
+//!
+//! An impostor is a planar quad through the object's bounding-box centre,
+//! facing the eye that rendered it (sec. 3). Objects the eye is inside or
+//! next to (the ground under one's feet) get a plane facing along the view
+//! direction instead, covering the view frustum with a margin, since a plane
+//! through the centre would have parts of the object behind the eye.
+//!
+//! The update test (sec. 3.3) reprojects key points: for each point X of the
+//! object, the impostor shows it where the render eye's ray through X meets
+//! the plane; the screen distance between the two projections under the
+//! current camera is the parallax error in pixels (eq. 3 is its special case
+//! for sideways motion).
+
+use crate::camera::Camera;
+use crate::geometry::Aabb;
+use glam::DVec3;
+
+/// How much larger than the view frustum an impostor is made, in tangent
+/// space, so that small turns do not uncover its edge.
+pub const FRUSTUM_MARGIN: f64 = 1.15;
+
+/// An object is "near" when some corner lies closer to the eye's plane than
+/// this fraction of the centre's distance: then a centre-facing plane would
+/// magnify that corner without bound.
+const NEAR_FRACTION: f64 = 0.3;
+
+/// Limits on an impostor's texture.
+#[derive(Clone, Copy, Debug)]
+pub struct Resolution {
+    /// Texels per screen pixel of footprint along each axis.
+    pub scale: f64,
+    pub max_side: u32,
+    pub max_texels: u32,
+}
+
+impl Default for Resolution {
+    fn default() -> Self {
+        Resolution { scale: 1.0, max_side: 2048, max_texels: 2048 * 1536 }
+    }
+}
+
+/// A rectangle in a plane's (u, v) coordinates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Rect {
+    lo: [f64; 2],
+    hi: [f64; 2],
+}
+
+impl Rect {
+    fn around(points: impl IntoIterator<Item = [f64; 2]>) -> Rect {
+        let mut r = Rect { lo: [f64::INFINITY; 2], hi: [f64::NEG_INFINITY; 2] };
+        for p in points {
+            for k in 0..2 {
+                r.lo[k] = r.lo[k].min(p[k]);
+                r.hi[k] = r.hi[k].max(p[k]);
+            }
+        }
+        r
+    }
+
+    fn intersect(self, o: Rect) -> Rect {
+        Rect { lo: [self.lo[0].max(o.lo[0]), self.lo[1].max(o.lo[1])], hi: [self.hi[0].min(o.hi[0]), self.hi[1].min(o.hi[1])] }
+    }
+
+    fn is_empty(&self) -> bool {
+        !(self.lo[0] < self.hi[0] && self.lo[1] < self.hi[1])
+    }
+
+    fn inside(&self, o: &Rect, tol: [f64; 2]) -> bool {
+        (0..2).all(|k| self.lo[k] >= o.lo[k] - tol[k] && self.hi[k] <= o.hi[k] + tol[k])
+    }
+}
+
+/// The plane an impostor lies in, seen from the eye that rendered it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Plane {
+    eye: DVec3,
+    /// Unit normal, pointing away from the eye.
+    n: DVec3,
+    /// Distance from the eye.
+    dist: f64,
+    u: DVec3,
+    v: DVec3,
+}
+
+impl Plane {
+    fn facing(eye: DVec3, n: DVec3, dist: f64, fallback_right: DVec3) -> Plane {
+        let mut u = n.cross(DVec3::Z);
+        u = if u.length_squared() < 1e-12 { fallback_right } else { u.normalize() };
+        Plane { eye, n, dist, u, v: u.cross(n) }
+    }
+
+    fn origin(&self) -> DVec3 {
+        self.eye + self.n * self.dist
+    }
+
+    /// Where the ray from `from` along `dir` meets the plane, in (u, v).
+    fn hit(&self, from: DVec3, dir: DVec3) -> Option<[f64; 2]> {
+        let denom = dir.dot(self.n);
+        if denom <= 1e-9 {
+            return None;
+        }
+        let t = (self.origin() - from).dot(self.n) / denom;
+        if t <= 0.0 {
+            return None;
+        }
+        let p = from + dir * t - self.origin();
+        Some([p.dot(self.u), p.dot(self.v)])
+    }
+
+    fn point(&self, uv: [f64; 2]) -> DVec3 {
+        self.origin() + self.u * uv[0] + self.v * uv[1]
+    }
+
+    /// The bounds of the object's projection from the render eye, if every
+    /// corner is far enough in front for that to be meaningful.
+    fn object_rect(&self, bounds: &Aabb) -> Option<Rect> {
+        let corners = bounds.corners();
+        if corners.iter().any(|c| (*c - self.eye).dot(self.n) < NEAR_FRACTION * self.dist) {
+            return None;
+        }
+        corners.iter().map(|c| self.hit(self.eye, *c - self.eye)).collect::<Option<Vec<_>>>().map(Rect::around)
+    }
+
+    /// Where `cam`'s view frustum, widened by `margin`, cuts the plane.
+    fn frustum_rect(&self, cam: &Camera, margin: f64) -> Option<Rect> {
+        let ty = (0.5 * cam.fov_y_deg.to_radians()).tan() * margin;
+        let tx = ty * cam.width as f64 / cam.height as f64;
+        [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+            .iter()
+            .map(|(sx, sy)| self.hit(cam.eye, cam.forward + cam.right * (sx * tx) + cam.up * (sy * ty)))
+            .collect::<Option<Vec<_>>>()
+            .map(Rect::around)
+    }
+}
+
+/// Where an impostor's image lies and how many texels it has.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImpostorPlane {
+    plane: Plane,
+    rect: Rect,
+    /// Top-left, top-right, bottom-right, bottom-left (the wire order).
+    pub corners: [DVec3; 4],
+    pub width: u32,
+    pub height: u32,
+}
+
+impl ImpostorPlane {
+    /// The impostor of an object with `bounds` as `cam` should see it, or
+    /// `None` when no part of it can be in view.
+    pub fn plan(bounds: &Aabb, cam: &Camera, res: &Resolution) -> Option<ImpostorPlane> {
+        if !cam.may_see(bounds, FRUSTUM_MARGIN) {
+            return None;
+        }
+        let to_center = bounds.center() - cam.eye;
+        let far = Plane::facing(cam.eye, to_center.normalize_or_zero(), to_center.length(), cam.right);
+        let (plane, object_rect) = match far.object_rect(bounds).filter(|_| !bounds.contains(cam.eye)) {
+            Some(r) => (far, Some(r)),
+            None => (Plane::facing(cam.eye, cam.forward, cam.depth(bounds.center()).max(2.0), cam.right), None),
+        };
+        let frustum = plane.frustum_rect(cam, FRUSTUM_MARGIN);
+        let rect = match (object_rect, frustum) {
+            (Some(o), Some(f)) => o.intersect(f),
+            (Some(r), None) | (None, Some(r)) => r,
+            (None, None) => return None,
+        };
+        if rect.is_empty() {
+            return None;
+        }
+        let corners = [[rect.lo[0], rect.hi[1]], [rect.hi[0], rect.hi[1]], [rect.hi[0], rect.lo[1]], [rect.lo[0], rect.lo[1]]]
+            .map(|uv| plane.point(uv));
+        let (w_px, h_px) = footprint(&corners, cam).unwrap_or_else(|| {
+            let k = cam.focal_px() / plane.dist;
+            ((rect.hi[0] - rect.lo[0]) * k, (rect.hi[1] - rect.lo[1]) * k)
+        });
+        let (width, height) = texture_size(w_px * res.scale, h_px * res.scale, res);
+        Some(ImpostorPlane { plane, rect, corners, width, height })
+    }
+
+    /// The render eye.
+    pub fn eye(&self) -> DVec3 {
+        self.plane.eye
+    }
+
+    /// The point at texture coordinate (s, t), t down.
+    pub fn point(&self, s: f64, t: f64) -> DVec3 {
+        let [tl, tr, _, bl] = self.corners;
+        tl + (tr - tl) * s + (bl - tl) * t
+    }
+
+    /// How stale this impostor is for `cam`.
+    pub fn staleness(&self, bounds: &Aabb, cam: &Camera) -> Staleness {
+        let texel = [
+            (self.rect.hi[0] - self.rect.lo[0]) / self.width as f64,
+            (self.rect.hi[1] - self.rect.lo[1]) / self.height as f64,
+        ];
+        // Coverage: the part of the object the camera can now see must lie
+        // inside the quad.
+        let needed = match (self.plane.object_rect(bounds), self.plane.frustum_rect(cam, 1.0)) {
+            (Some(o), Some(f)) => Some(o.intersect(f)),
+            (Some(r), None) | (None, Some(r)) => Some(r),
+            (None, None) => None,
+        };
+        let covered = needed.is_some_and(|n| n.is_empty() || n.inside(&self.rect, texel));
+        let parallax_px = self.parallax_px(bounds, cam);
+        let magnification = footprint(&self.corners, cam)
+            .map_or(f64::INFINITY, |(w, h)| (w / self.width as f64).max(h / self.height as f64));
+        Staleness { parallax_px, covered, magnification }
+    }
+
+    /// The largest key-point error in pixels. Key points are the box edges,
+    /// clipped to what lies in front of both the render eye's plane and the
+    /// current camera; for distant objects those are the eight corners.
+    pub fn parallax_px(&self, bounds: &Aabb, cam: &Camera) -> f64 {
+        let p = &self.plane;
+        let before_plane = |x: DVec3| (x - p.eye).dot(p.n) - 0.05 * p.dist;
+        let before_camera = |x: DVec3| cam.depth(x) - 0.05;
+        let corners = bounds.corners();
+        let mut worst: f64 = 0.0;
+        for (a, b) in Aabb::EDGES {
+            let Some((a, b)) = clip(corners[a], corners[b], &[&before_plane, &before_camera]) else { continue };
+            for x in [a, b] {
+                let along = (x - p.eye).dot(p.n);
+                let y = p.eye + (x - p.eye) * (p.dist / along);
+                match (cam.project(x, 1e-6), cam.project(y, 1e-6)) {
+                    (Some(px), Some(py)) => worst = worst.max(((px.0 - py.0).powi(2) + (px.1 - py.1).powi(2)).sqrt()),
+                    _ => return f64::INFINITY,
+                }
+            }
+        }
+        worst
+    }
+}
+
+/// Clips segment ab to where every affine function in `fs` is
+/// non-negative: an interval of the segment, or nothing.
+fn clip(a: DVec3, b: DVec3, fs: &[&dyn Fn(DVec3) -> f64]) -> Option<(DVec3, DVec3)> {
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for f in fs {
+        let (fa, fb) = (f(a), f(b));
+        match (fa >= 0.0, fb >= 0.0) {
+            (true, true) => {}
+            (false, false) => return None,
+            (true, false) => t1 = t1.min(fa / (fa - fb)),
+            (false, true) => t0 = t0.max(fa / (fa - fb)),
+        }
+    }
+    (t0 <= t1).then(|| (a.lerp(b, t0), a.lerp(b, t1)))
+}
+
+/// Why an impostor may need a new image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Staleness {
+    pub parallax_px: f64,
+    /// Whether the quad still covers what the camera can see of the object.
+    pub covered: bool,
+    /// Screen pixels per texel, at the worst axis.
+    pub magnification: f64,
+}
+
+impl Staleness {
+    pub const MAX_MAGNIFICATION: f64 = 1.6;
+
+    /// The error that the threshold is compared with: parallax, or infinity
+    /// when the image no longer covers the view or is magnified too much.
+    pub fn error_px(&self) -> f64 {
+        if !self.covered || self.magnification > Self::MAX_MAGNIFICATION {
+            f64::INFINITY
+        } else {
+            self.parallax_px
+        }
+    }
+}
+
+/// The on-screen width and height (longest opposite edges) of a quad.
+fn footprint(corners: &[DVec3; 4], cam: &Camera) -> Option<(f64, f64)> {
+    let p: Vec<(f64, f64)> = corners.iter().map(|c| cam.project(*c, 1e-3)).collect::<Option<_>>()?;
+    let d = |a: (f64, f64), b: (f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
+    Some((d(p[0], p[1]).max(d(p[3], p[2])), d(p[0], p[3]).max(d(p[1], p[2]))))
+}
+
+fn texture_size(w: f64, h: f64, res: &Resolution) -> (u32, u32) {
+    let max = res.max_side as f64;
+    let (mut w, mut h) = (w.ceil().clamp(1.0, max), h.ceil().clamp(1.0, max));
+    let texels = w * h;
+    if texels > res.max_texels as f64 {
+        let s = (res.max_texels as f64 / texels).sqrt();
+        w = (w * s).floor().max(1.0);
+        h = (h * s).floor().max(1.0);
+    }
+    (w as u32, h as u32)
+}
+
+/// Screen area in pixels of the quad, clipped to the viewport (an estimate
+/// from the projected corners' bounding box).
+pub fn screen_area(plane: &ImpostorPlane, cam: &Camera) -> f64 {
+    let pts: Vec<(f64, f64)> = plane.corners.iter().filter_map(|c| cam.project(*c, 1e-3)).collect();
+    if pts.len() < 4 {
+        return cam.width as f64 * cam.height as f64;
+    }
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for (x, y) in pts {
+        x0 = x0.min(x);
+        y0 = y0.min(y);
+        x1 = x1.max(x);
+        y1 = y1.max(y);
+    }
+    let w = (x1.min(cam.width as f64) - x0.max(0.0)).max(0.0);
+    let h = (y1.min(cam.height as f64) - y0.max(0.0)).max(0.0);
+    w * h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Pose;
+
+    fn cam(pose: &str) -> Camera {
+        Camera::from_pose(&pose.parse::<Pose>().unwrap(), 60.0, 1024, 768).unwrap()
+    }
+
+    fn unit_box_at(c: DVec3, half: DVec3) -> Aabb {
+        Aabb::new(c - half, c + half)
+    }
+
+    #[test]
+    fn a_fresh_impostor_has_no_error() {
+        let b = unit_box_at(DVec3::new(100.0, 5.0, 3.0), DVec3::new(4.0, 3.0, 6.0));
+        let c = cam("0,0,2,0,0");
+        let p = ImpostorPlane::plan(&b, &c, &Resolution::default()).unwrap();
+        let s = p.staleness(&b, &c);
+        assert!(s.parallax_px < 1e-9, "{s:?}");
+        assert!(s.covered);
+        assert!((s.magnification - 1.0).abs() < 0.05, "{s:?}");
+        // The quad faces the eye and passes through the centre.
+        let n = (b.center() - c.eye).normalize();
+        assert!((b.center() - p.corners[0]).dot(n).abs() < 1e-9);
+        assert!(((p.corners[1] - p.corners[0]).normalize().dot(n)).abs() < 1e-9);
+        assert!(((p.corners[3] - p.corners[0]).normalize().dot(n)).abs() < 1e-9);
+    }
+
+    /// Eq. 3 solved for the error: a sideways move of f metres shows a bar of
+    /// depth d behind a plane at distance z with error k f d / (z (z - d)).
+    #[test]
+    fn sideways_motion_matches_equation_3() {
+        let (z, d, f) = (100.0, 5.0, 2.0);
+        // A thin box from depth z - d to z + d: the plane through its centre
+        // sits at z, and its nearest corner is d in front of the plane.
+        let b = Aabb::new(DVec3::new(z - d, -0.001, -0.001), DVec3::new(z + d, 0.001, 0.001));
+        let c0 = cam("0,0,0,0,0");
+        let p = ImpostorPlane::plan(&b, &c0, &Resolution::default()).unwrap();
+        let c1 = cam(&format!("0,{f},0,0,0"));
+        let k = c0.focal_px();
+        let expected = k * f * d / (z * (z - d));
+        let got = p.parallax_px(&b, &c1);
+        assert!((got - expected).abs() / expected < 0.01, "got {got}, eq. 3 says {expected}");
+    }
+
+    #[test]
+    fn the_ground_under_the_eye_gets_a_view_aligned_plane() {
+        let tile = Aabb::new(DVec3::new(-80.0, -80.0, -3.0), DVec3::new(80.0, 80.0, 4.0));
+        let c = cam("0,0,1.7,30,-5");
+        let p = ImpostorPlane::plan(&tile, &c, &Resolution::default()).unwrap();
+        let n = (p.corners[1] - p.corners[0]).cross(p.corners[3] - p.corners[0]).normalize();
+        assert!(n.dot(c.forward).abs() > 0.999999);
+        // It covers the frustum with the margin: about 1.15 x the viewport.
+        assert!(p.width >= 1024 && p.width <= 1200 && p.height >= 768 && p.height <= 900, "{}x{}", p.width, p.height);
+        let s = p.staleness(&tile, &c);
+        assert!(s.covered && s.parallax_px < 1e-6, "{s:?}");
+        // Turning a little stays covered; turning a lot does not.
+        assert!(p.staleness(&tile, &cam("0,0,1.7,33,-5")).covered);
+        assert!(!p.staleness(&tile, &cam("0,0,1.7,60,-5")).covered);
+        // Turning in place has no parallax.
+        assert!(p.parallax_px(&tile, &cam("0,0,1.7,33,-4")) < 1e-6);
+        // Walking forward does.
+        assert!(p.parallax_px(&tile, &cam("2,1,1.7,30,-5")) > 1.0);
+    }
+
+    #[test]
+    fn objects_behind_the_camera_have_no_impostor() {
+        let b = unit_box_at(DVec3::new(-100.0, 0.0, 0.0), DVec3::splat(2.0));
+        assert!(ImpostorPlane::plan(&b, &cam("0,0,0,0,0"), &Resolution::default()).is_none());
+    }
+
+    #[test]
+    fn resolution_follows_the_footprint_and_respects_limits() {
+        let b = unit_box_at(DVec3::new(50.0, 0.0, 0.0), DVec3::new(1.0, 5.0, 5.0));
+        let c = cam("0,0,0,0,0");
+        let near = ImpostorPlane::plan(&b, &c, &Resolution::default()).unwrap();
+        let b2 = unit_box_at(DVec3::new(200.0, 0.0, 0.0), DVec3::new(1.0, 5.0, 5.0));
+        let far = ImpostorPlane::plan(&b2, &c, &Resolution::default()).unwrap();
+        let ratio = near.width as f64 / far.width as f64;
+        assert!((ratio - 4.0).abs() < 0.3, "{} vs {}", near.width, far.width);
+        let tiny = Resolution { max_side: 16, max_texels: 100, ..Resolution::default() };
+        let p = ImpostorPlane::plan(&b, &c, &tiny).unwrap();
+        assert!(p.width <= 16 && p.height <= 16 && p.width * p.height <= 100);
+    }
+
+    #[test]
+    fn moving_closer_magnifies_until_the_impostor_is_due() {
+        let b = unit_box_at(DVec3::new(400.0, 0.0, 0.0), DVec3::new(0.01, 5.0, 5.0));
+        let p = ImpostorPlane::plan(&b, &cam("0,0,0,0,0"), &Resolution::default()).unwrap();
+        let s = p.staleness(&b, &cam("200,0,0,0,0"));
+        assert!(s.parallax_px < 1.0 && s.magnification > 1.9, "{s:?}");
+        assert!(s.error_px().is_infinite());
+    }
+}

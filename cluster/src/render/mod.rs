@@ -1,0 +1,266 @@
+//! The renderer: turns an object and an impostor plane into antialiased,
+//! premultiplied RGBA texels, and a camera into a full reference frame, with
+//! the same rays, sampling and lighting in both, so a frame test measures
+//! only the impostor approximation.
+//!
+//! Primary rays of an impostor see only its own object (a BVH built the
+//! first time the object is rendered); shadow rays see the whole scene.
+
+pub mod embree;
+mod shade;
+
+use crate::camera::Camera;
+use crate::impostor::ImpostorPlane;
+use crate::scene::Scene;
+use embree::{Bvh, BuildQuality, Device, EmbreeError};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::path::Path;
+use std::sync::{Arc, OnceLock};
+
+/// Render quality shared by impostors and reference frames.
+#[derive(Clone, Copy, Debug)]
+pub struct Quality {
+    /// Stratified samples per pixel are `strata * strata`.
+    pub strata: u32,
+}
+
+impl Default for Quality {
+    fn default() -> Self {
+        Quality { strata: 2 }
+    }
+}
+
+/// An RGBA8 image, rows top to bottom.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    pub rgba: Vec<u8>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ImageError {
+    #[error("could not write {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("could not encode {path} as PNG: {source}")]
+    Png { path: String, source: png::EncodingError },
+}
+
+impl Image {
+    pub fn write_png(&self, path: &Path) -> Result<(), ImageError> {
+        let name = path.display().to_string();
+        let file = std::fs::File::create(path).map_err(|source| ImageError::Io { path: name.clone(), source })?;
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
+        enc.set_color(png::ColorType::Rgba);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().map_err(|source| ImageError::Png { path: name.clone(), source })?;
+        w.write_image_data(&self.rgba).map_err(|source| ImageError::Png { path: name, source })
+    }
+
+    /// Covered texels (alpha > 0).
+    pub fn covered(&self) -> usize {
+        self.rgba.chunks_exact(4).filter(|p| p[3] > 0).count()
+    }
+}
+
+/// The Embree renderer for one scene.
+pub struct Renderer {
+    scene: Arc<Scene>,
+    device: Device,
+    /// Every object, for shadow rays and reference frames; geometry index is
+    /// the object id.
+    world: Bvh,
+    objects: Vec<OnceLock<Bvh>>,
+    quality: Quality,
+}
+
+impl Renderer {
+    pub fn new(scene: Arc<Scene>, quality: Quality) -> Result<Self, EmbreeError> {
+        let device = Device::new()?;
+        let world = device.build(scene.objects.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
+        let objects = scene.objects.iter().map(|_| OnceLock::new()).collect();
+        Ok(Renderer { scene, device, world, objects, quality })
+    }
+
+    pub fn scene(&self) -> &Arc<Scene> {
+        &self.scene
+    }
+
+    pub fn quality(&self) -> Quality {
+        self.quality
+    }
+
+    /// Object BVHs built so far (the rest are never built unless needed).
+    pub fn built_objects(&self) -> usize {
+        self.objects.iter().filter(|o| o.get().is_some()).count()
+    }
+
+    fn object_bvh(&self, id: u32) -> Result<&Bvh, EmbreeError> {
+        let cell = &self.objects[id as usize];
+        if let Some(b) = cell.get() {
+            return Ok(b);
+        }
+        let bvh = self.device.build([&self.scene.objects[id as usize].mesh], BuildQuality::High)?;
+        Ok(cell.get_or_init(|| bvh))
+    }
+
+    /// The impostor image of object `id` on `plane`: premultiplied RGBA,
+    /// transparent where the object is not.
+    pub fn render_impostor(&self, id: u32, plane: &ImpostorPlane) -> Result<Image, EmbreeError> {
+        let bvh = self.object_bvh(id)?;
+        let (w, h) = (plane.width, plane.height);
+        let eye = plane.eye();
+        let n = self.quality.strata;
+        let inv = 1.0 / (n * n) as f32;
+        let mut rgba = vec![0u8; (w * h * 4) as usize];
+        for j in 0..h {
+            for i in 0..w {
+                let mut acc = [0f32; 4];
+                for (sx, sy) in stratified(n, seed(id, i, j)) {
+                    let p = plane.point((i as f64 + sx) / w as f64, (j as f64 + sy) / h as f64);
+                    let dir = p - eye;
+                    if let Some(c) = self.trace(bvh, eye, dir, id) {
+                        acc[0] += c[0];
+                        acc[1] += c[1];
+                        acc[2] += c[2];
+                        acc[3] += 1.0;
+                    }
+                }
+                let px = &mut rgba[((j * w + i) * 4) as usize..][..4];
+                for k in 0..4 {
+                    px[k] = to_u8(acc[k] * inv);
+                }
+            }
+        }
+        Ok(Image { width: w, height: h, rgba })
+    }
+
+    /// A full frame of the whole scene from `cam`: the ground truth a
+    /// composite of impostors is compared with.
+    pub fn render_frame(&self, cam: &Camera) -> Image {
+        let (w, h) = (cam.width, cam.height);
+        let n = self.quality.strata;
+        let inv = 1.0 / (n * n) as f32;
+        let sky = self.scene.sky;
+        let mut rgba = vec![0u8; (w * h * 4) as usize];
+        rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
+            for i in 0..w {
+                let mut acc = [0f32; 3];
+                for (sx, sy) in stratified(n, seed(u32::MAX, i, j as u32)) {
+                    let dir = cam.ray_dir(i as f64 + sx, j as f64 + sy);
+                    let c = self.trace(&self.world, cam.eye, dir, u32::MAX).unwrap_or_else(|| sky.color(dir.normalize()));
+                    for k in 0..3 {
+                        acc[k] += c[k];
+                    }
+                }
+                let px = &mut row[(i * 4) as usize..][..4];
+                for k in 0..3 {
+                    px[k] = to_u8(acc[k] * inv);
+                }
+                px[3] = 255;
+            }
+        });
+        Image { width: w, height: h, rgba }
+    }
+
+    /// Display-encoded colour of the first surface along the ray, if any.
+    /// `object` is the object whose BVH `bvh` is, or `u32::MAX` for the world.
+    fn trace(&self, bvh: &Bvh, eye: DVec3, dir: DVec3, object: u32) -> Option<[f32; 3]> {
+        let d = dir.normalize();
+        let hit = bvh.intersect(eye.as_vec3(), d.as_vec3(), 0.0, f32::INFINITY)?;
+        let id = if object == u32::MAX { hit.geom } else { object };
+        let mesh = &self.scene.objects[id as usize].mesh;
+        Some(shade::shade(&self.scene, &self.world, eye, d, &hit, mesh))
+    }
+}
+
+fn to_u8(v: f32) -> u8 {
+    (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
+}
+
+/// A per-pixel seed, so images are the same on every run.
+fn seed(object: u32, i: u32, j: u32) -> u64 {
+    let mut z = ((object as u64) << 40) ^ ((j as u64) << 20) ^ i as u64;
+    // SplitMix64 finalizer.
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// n x n jittered stratified sample positions in the unit square.
+fn stratified(n: u32, mut state: u64) -> impl Iterator<Item = (f64, f64)> {
+    let mut next = move || {
+        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let inv = 1.0 / n as f64;
+    (0..n * n).map(move |k| (((k % n) as f64 + next()) * inv, ((k / n) as f64 + next()) * inv))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Pose;
+    use crate::impostor::Resolution;
+    use crate::scene::synthetic;
+
+    fn small_scene() -> Arc<Scene> {
+        Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 6, ..Default::default() }))
+    }
+
+    #[test]
+    fn stratified_samples_fill_each_stratum_once() {
+        let s: Vec<_> = stratified(3, 42).collect();
+        assert_eq!(s.len(), 9);
+        for (k, (x, y)) in s.iter().enumerate() {
+            assert_eq!(((x * 3.0) as u32, (y * 3.0) as u32), (k as u32 % 3, k as u32 / 3));
+        }
+    }
+
+    #[test]
+    fn an_impostor_is_transparent_around_its_object_and_opaque_inside() {
+        let scene = small_scene();
+        let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        let b = scene.objects.iter().find(|o| o.layer == 1).unwrap();
+        let c = b.bounds.center();
+        let cam = Camera::look(c + DVec3::new(-80.0, -60.0, 30.0), c - (c + DVec3::new(-80.0, -60.0, 30.0)), DVec3::Z, 60.0, 320, 240).unwrap();
+        let plane = ImpostorPlane::plan(&b.bounds, &cam, &Resolution::default()).unwrap();
+        let img = r.render_impostor(b.id, &plane).unwrap();
+        assert_eq!(img.rgba.len(), (img.width * img.height * 4) as usize);
+        let alpha = |i: u32, j: u32| img.rgba[((j * img.width + i) * 4 + 3) as usize];
+        assert_eq!(alpha(0, 0), 0, "the corner of a box's impostor is background");
+        assert_eq!(alpha(img.width / 2, img.height / 2), 255);
+        // Premultiplied: no channel exceeds alpha.
+        for p in img.rgba.chunks_exact(4) {
+            assert!(p[0] <= p[3] && p[1] <= p[3] && p[2] <= p[3], "{p:?}");
+        }
+        // Antialiased edges: some texels are partly covered.
+        assert!(img.rgba.chunks_exact(4).any(|p| p[3] > 0 && p[3] < 255));
+        assert_eq!(r.built_objects(), 1, "only the rendered object's BVH is built");
+    }
+
+    #[test]
+    fn a_reference_frame_shows_sky_above_and_ground_below() {
+        let scene = small_scene();
+        let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        let pose: Pose = format!("0,0,{},0,0", scene.terrain.sample(0.0, 0.0) + 20.0).parse().unwrap();
+        let cam = Camera::from_pose(&pose, 60.0, 64, 48).unwrap();
+        let img = r.render_frame(&cam);
+        let px = |i: u32, j: u32| &img.rgba[((j * 64 + i) * 4) as usize..][..3];
+        let sky = scene.sky.color(cam.ray_dir(32.5, 0.5).normalize()).map(to_u8_f);
+        let top = px(32, 0);
+        for k in 0..3 {
+            assert!((top[k] as i32 - sky[k] as i32).abs() <= 2, "top {top:?} vs sky {sky:?}");
+        }
+        assert!(px(32, 47) != top, "the bottom row is ground");
+        assert!(img.rgba.chunks_exact(4).all(|p| p[3] == 255));
+    }
+
+    fn to_u8_f(v: f32) -> u8 {
+        to_u8(v)
+    }
+}

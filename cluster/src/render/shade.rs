@@ -1,0 +1,78 @@
+//! Surface shading: albedo by material, sunlight with a shadow ray, and an
+//! ambient sky term; the result is display-encoded (sRGB curve), the space
+//! in which samples are averaged and impostors composited.
+
+use super::embree::{Bvh, Hit};
+use crate::geometry::{Material, Mesh};
+use crate::scene::Scene;
+use glam::{DVec3, Vec3};
+use noise::{NoiseFn, Perlin};
+use std::sync::OnceLock;
+
+/// Irradiance from the sun on a surface facing it, relative to the sky's.
+const SUN: f32 = 2.6;
+const SKY: f32 = 0.9;
+
+fn srgb_encode(l: f32) -> f32 {
+    let l = l.clamp(0.0, 1.0);
+    if l <= 0.003_130_8 {
+        12.92 * l
+    } else {
+        1.055 * l.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+fn srgb_decode(v: f32) -> f32 {
+    if v <= 0.040_45 {
+        v / 12.92
+    } else {
+        ((v + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+fn perlin() -> &'static Perlin {
+    static P: OnceLock<Perlin> = OnceLock::new();
+    P.get_or_init(|| Perlin::new(7))
+}
+
+/// Linear albedo of a material at point `p` with unit normal `n`.
+fn albedo(material: Material, p: DVec3, n: Vec3) -> Vec3 {
+    match material {
+        Material::Terrain => {
+            let grass = Vec3::new(0.10, 0.20, 0.05);
+            let dry = Vec3::new(0.22, 0.23, 0.09);
+            let rock = Vec3::new(0.26, 0.24, 0.21);
+            let patch = (0.5 + 0.5 * perlin().get([p.x / 45.0, p.y / 45.0])) as f32;
+            let base = grass.lerp(dry, (patch * 1.4 - 0.3).clamp(0.0, 1.0));
+            let steep = ((0.93 - n.z) / 0.12).clamp(0.0, 1.0);
+            base.lerp(rock, steep)
+        }
+        Material::Brick => Vec3::new(0.36, 0.12, 0.07),
+        Material::Roof => Vec3::new(0.16, 0.16, 0.18),
+    }
+}
+
+/// Display-encoded colour of `hit` seen along unit direction `d` from `eye`.
+pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, hit: &Hit, mesh: &Mesh) -> [f32; 3] {
+    let p = eye + d * hit.t as f64;
+    let mut n = hit.ng.normalize_or_zero();
+    if n.dot(d.as_vec3()) > 0.0 {
+        n = -n;
+    }
+    let material = mesh.materials[hit.prim as usize];
+    let a = albedo(material, p, n);
+    let sun = scene.sun.as_vec3();
+    let cos = n.dot(sun);
+    // No shadow ray where the sun is down or behind the surface.
+    let direct = if scene.sun.z > 0.0 && cos > 0.0 {
+        let origin = (p + n.as_dvec3() * 0.02).as_vec3();
+        if world.occluded(origin, sun, 0.0, f32::INFINITY) { 0.0 } else { SUN * cos }
+    } else {
+        0.0
+    };
+    let sky = scene.sky.color(DVec3::Z);
+    let sky = Vec3::new(srgb_decode(sky[0]), srgb_decode(sky[1]), srgb_decode(sky[2]));
+    let ambient = sky * (SKY * (0.55 + 0.45 * n.z));
+    let lin = a * (Vec3::splat(direct) + ambient);
+    [srgb_encode(lin.x), srgb_encode(lin.y), srgb_encode(lin.z)]
+}

@@ -1,0 +1,169 @@
+//! The scene: everything the director can make an impostor of. A scene is a
+//! heightfield terrain cut into square tiles plus objects standing on those
+//! tiles, a sun and a sky. Positions are metres relative to `origin`.
+
+pub mod synthetic;
+
+use crate::camera::vec3;
+use crate::geometry::{Aabb, Mesh};
+use glam::DVec3;
+use trompe_proto::v1 as pb;
+
+/// One node the director can make an impostor of.
+#[derive(Clone, Debug)]
+pub struct SceneObject {
+    pub id: u32,
+    pub name: String,
+    pub bounds: Aabb,
+    /// Index of the terrain tile this object is, or stands on.
+    pub tile: u32,
+    /// 0 for a terrain tile, 1 for an object standing on a tile.
+    pub layer: u32,
+    pub mesh: Mesh,
+}
+
+impl SceneObject {
+    pub fn draw_order(&self) -> pb::DrawOrder {
+        pb::DrawOrder { tile: self.tile, layer: self.layer, anchor: Some(vec3(self.bounds.center())) }
+    }
+}
+
+/// The heightfield, sampled on a regular grid.
+#[derive(Clone, Debug)]
+pub struct HeightField {
+    pub min_x: f64,
+    pub min_y: f64,
+    pub spacing: f64,
+    pub nx: usize,
+    pub ny: usize,
+    pub heights: Vec<f32>,
+}
+
+impl HeightField {
+    pub fn at(&self, i: usize, j: usize) -> f32 {
+        self.heights[j * self.nx + i]
+    }
+
+    /// Bilinear height at (x, y), clamped to the grid.
+    pub fn sample(&self, x: f64, y: f64) -> f64 {
+        let fx = ((x - self.min_x) / self.spacing).clamp(0.0, (self.nx - 1) as f64);
+        let fy = ((y - self.min_y) / self.spacing).clamp(0.0, (self.ny - 1) as f64);
+        let (i, j) = ((fx as usize).min(self.nx - 2), (fy as usize).min(self.ny - 2));
+        let (tx, ty) = (fx - i as f64, fy - j as f64);
+        let h = |i, j| self.at(i, j) as f64;
+        (h(i, j) * (1.0 - tx) + h(i + 1, j) * tx) * (1.0 - ty) + (h(i, j + 1) * (1.0 - tx) + h(i + 1, j + 1) * tx) * ty
+    }
+
+    /// Every `step`-th sample, for the client's walking height.
+    pub fn coarse(&self, step: usize) -> pb::HeightGrid {
+        let (nx, ny) = ((self.nx - 1) / step + 1, (self.ny - 1) / step + 1);
+        let mut heights = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                heights.push(self.at(i * step, j * step));
+            }
+        }
+        pb::HeightGrid {
+            min_x: self.min_x,
+            min_y: self.min_y,
+            spacing: self.spacing * step as f64,
+            nx: nx as u32,
+            ny: ny as u32,
+            heights,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct TileGrid {
+    pub min_x: f64,
+    pub min_y: f64,
+    pub tile_size: f64,
+    pub nx: u32,
+    pub ny: u32,
+}
+
+impl TileGrid {
+    /// The tile containing (x, y), if any.
+    pub fn tile_at(&self, x: f64, y: f64) -> Option<u32> {
+        let tx = ((x - self.min_x) / self.tile_size).floor();
+        let ty = ((y - self.min_y) / self.tile_size).floor();
+        if tx < 0.0 || ty < 0.0 || tx >= self.nx as f64 || ty >= self.ny as f64 {
+            return None;
+        }
+        Some(ty as u32 * self.nx + tx as u32)
+    }
+}
+
+/// The sky model of `Sky` in `proto/trompe.proto`: display-encoded colours
+/// blended by the elevation of the view direction.
+#[derive(Clone, Copy, Debug)]
+pub struct Sky {
+    pub zenith: [f32; 3],
+    pub horizon: [f32; 3],
+    pub exponent: f64,
+}
+
+impl Sky {
+    /// Display-encoded sky colour along unit direction `d`.
+    pub fn color(&self, d: DVec3) -> [f32; 3] {
+        let t = d.z.max(0.0).powf(self.exponent) as f32;
+        [0, 1, 2].map(|c| self.horizon[c] * (1.0 - t) + self.zenith[c] * t)
+    }
+
+    fn to_proto(self) -> pb::Sky {
+        let color = |c: [f32; 3]| pb::Color { r: c[0], g: c[1], b: c[2] };
+        pb::Sky { zenith: Some(color(self.zenith)), horizon: Some(color(self.horizon)), exponent: self.exponent }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub id: String,
+    pub name: String,
+    /// Absolute position of the scene origin in its projected system.
+    pub origin: DVec3,
+    pub bounds: Aabb,
+    pub terrain: HeightField,
+    pub tiles: TileGrid,
+    /// Objects indexed by id.
+    pub objects: Vec<SceneObject>,
+    /// Unit vector towards the sun.
+    pub sun: DVec3,
+    pub sky: Sky,
+    /// Where a new client starts.
+    pub start: crate::camera::Pose,
+}
+
+impl Scene {
+    pub fn object(&self, id: u32) -> Option<&SceneObject> {
+        self.objects.get(id as usize)
+    }
+
+    pub fn triangle_count(&self) -> usize {
+        self.objects.iter().map(|o| o.mesh.triangles.len()).sum()
+    }
+
+    pub fn info(&self, start: &crate::camera::Camera, error_threshold_px: f64) -> pb::SceneInfo {
+        pb::SceneInfo {
+            scene_id: self.id.clone(),
+            name: self.name.clone(),
+            origin: Some(vec3(self.origin)),
+            bounds_min: Some(vec3(self.bounds.min)),
+            bounds_max: Some(vec3(self.bounds.max)),
+            tiles: Some(pb::TileGrid {
+                min_x: self.tiles.min_x,
+                min_y: self.tiles.min_y,
+                tile_size: self.tiles.tile_size,
+                nx: self.tiles.nx,
+                ny: self.tiles.ny,
+            }),
+            sky: Some(self.sky.to_proto()),
+            sun_direction: Some(vec3(self.sun)),
+            ground: Some(self.terrain.coarse(4)),
+            initial_viewpoint: Some(start.to_viewpoint(0)),
+            object_count: self.objects.len() as u32,
+            error_threshold_px,
+        }
+    }
+}

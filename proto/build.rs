@@ -1,0 +1,6 @@
+//! Generates the Rust bindings from `trompe.proto` (needs `protoc`:
+//! Debian's `protobuf-compiler`, or set `PROTOC`).
+fn main() -> std::io::Result<()> {
+    println!("cargo:rerun-if-changed=trompe.proto");
+    prost_build::Config::new().compile_protos(&["trompe.proto"], &["."])
+}
