@@ -1,0 +1,218 @@
+// Writes proto/golden/vectors.json: a fixed set of ClientMessage and
+// ServerMessage values, each as binary (hex) and canonical protobuf JSON.
+// Both the TypeScript and the Rust bindings decode and re-encode these bytes
+// in their tests. Run with `npm run golden`; commit the output.
+import { writeFileSync } from "node:fs";
+import { dirname, join } from "node:path";
+import { fileURLToPath } from "node:url";
+import { deflateSync } from "node:zlib";
+import { create, fromBinary, toBinary, toJson, type MessageInitShape } from "@bufbuild/protobuf";
+import {
+  ClientMessageSchema,
+  Codec,
+  Protocol,
+  ServerMessageSchema,
+} from "../../web/src/gen/trompe_pb";
+
+type ClientInit = MessageInitShape<typeof ClientMessageSchema>;
+type ServerInit = MessageInitShape<typeof ServerMessageSchema>;
+
+const U64_MAX = 18446744073709551615n;
+const ABOVE_2_53 = 9007199254740993n; // 2^53 + 1: not representable as a double
+
+// A 2x2 premultiplied RGBA impostor: opaque red, half-covered green, clear, white.
+const texels = new Uint8Array([255, 0, 0, 255, 0, 128, 0, 128, 0, 0, 0, 0, 255, 255, 255, 255]);
+
+const client: Array<[string, ClientInit]> = [
+  [
+    "hello",
+    {
+      body: {
+        case: "hello",
+        value: {
+          protocolVersion: Protocol.VERSION,
+          token: "9f2c41d07e3b4a5f8c6d1e2f3a4b5c6d",
+          clientName: "trompe-web · Trompe-l'œil 眼 🎨",
+        },
+      },
+    },
+  ],
+  ["hello_empty", { body: { case: "hello", value: {} } }],
+  [
+    "hello_unsupported_version",
+    { body: { case: "hello", value: { protocolVersion: 999, token: "t", clientName: "probe" } } },
+  ],
+  [
+    "viewpoint",
+    {
+      body: {
+        case: "viewpoint",
+        value: {
+          seq: ABOVE_2_53,
+          position: { x: -312.625, y: 87.03125, z: 41.7 },
+          forward: { x: 0.6123724356957945, y: -0.6123724356957946, z: -0.5 },
+          up: { x: 0.35355339059327373, y: -0.3535533905932738, z: 0.8660254037844386 },
+          fovYDeg: 60,
+          width: 640,
+          height: 480,
+          clientTimeMs: 1734189123456.789,
+          velocity: { x: -1.5, y: 0.25, z: 0 },
+        },
+      },
+    },
+  ],
+  [
+    "viewpoint_still",
+    {
+      body: {
+        case: "viewpoint",
+        value: {
+          seq: U64_MAX,
+          position: { x: 0, y: -1280, z: 1e-7 },
+          forward: { x: 1, y: 0, z: 0 },
+          up: { x: 0, y: 0, z: 1 },
+          fovYDeg: 45.5,
+          width: 1,
+          height: 4096,
+          clientTimeMs: 0.001,
+          velocity: {},
+        },
+      },
+    },
+  ],
+];
+
+const server: Array<[string, ServerInit]> = [
+  [
+    "scene_info",
+    {
+      body: {
+        case: "sceneInfo",
+        value: {
+          sceneId: "campus-seed-1",
+          name: "Synthetic campus — Zürich-Nord ⛰",
+          origin: { x: 500000.25, y: 4649776.75, z: -12.5 },
+          boundsMin: { x: -1280, y: -1280, z: -61.25 },
+          boundsMax: { x: 1280, y: 1280, z: 88.5 },
+          tiles: { minX: -1280, minY: -1280, tileSize: 160, nx: 16, ny: 16 },
+          sky: {
+            zenith: { r: 0.25, g: 0.5, b: 0.875 },
+            horizon: { r: 0.1, g: 0.7, b: 0.9 },
+            exponent: 0.4,
+          },
+          sunDirection: { x: -0.3, y: 0.4, z: 0.8660254037844386 },
+          ground: {
+            minX: -1280,
+            minY: -1280,
+            spacing: 1280,
+            nx: 3,
+            ny: 2,
+            heights: [-12.5, 0, 3.25, 60.125, -0.1, 1.1],
+          },
+          initialViewpoint: {
+            seq: 0n,
+            position: { x: 0, y: -600, z: 120 },
+            forward: { x: 0, y: 0.9396926207859084, z: -0.3420201433256687 },
+            up: { x: 0, y: 0.3420201433256687, z: 0.9396926207859084 },
+            fovYDeg: 60,
+            width: 1024,
+            height: 768,
+          },
+          objectCount: 1234,
+          errorThresholdPx: 0.75,
+        },
+      },
+    },
+  ],
+  [
+    "impostor_zlib",
+    {
+      body: {
+        case: "impostor",
+        value: {
+          objectId: 4242,
+          generation: ABOVE_2_53,
+          corners: [
+            { x: -10.5, y: 20, z: 15.75 },
+            { x: 10.5, y: 20, z: 15.75 },
+            { x: 10.5, y: 20, z: -0.25 },
+            { x: -10.5, y: 20, z: -0.25 },
+          ],
+          width: 2,
+          height: 2,
+          codec: Codec.ZLIB_RGBA,
+          payload: deflateSync(texels, { level: 9 }),
+          order: { tile: 137, layer: 1, anchor: { x: 0, y: 20, z: -0.25 } },
+          viewpointSeq: 17n,
+          renderMs: 3.125,
+        },
+      },
+    },
+  ],
+  [
+    "impostor_raw",
+    {
+      body: {
+        case: "impostor",
+        value: {
+          objectId: 0,
+          generation: 1n,
+          corners: [
+            { x: -1280, y: -1120, z: 0 },
+            { x: -1120, y: -1120, z: 0 },
+            { x: -1120, y: -1280, z: 0 },
+            { x: -1280, y: -1280, z: 0 },
+          ],
+          width: 1,
+          height: 1,
+          codec: Codec.RAW_RGBA,
+          payload: new Uint8Array([12, 34, 56, 255]),
+          order: { tile: 0, layer: 0, anchor: { x: -1200, y: -1200, z: -3.5 } },
+          viewpointSeq: U64_MAX,
+          renderMs: 0.0625,
+        },
+      },
+    },
+  ],
+  ["retire", { body: { case: "retire", value: { objectIds: [7, 0, 4294967295, 12] } } }],
+  [
+    "stats",
+    {
+      body: {
+        case: "stats",
+        value: {
+          viewpointSeq: ABOVE_2_53,
+          jobsPending: 3,
+          objectsVisible: 211,
+          impostorsValid: 198,
+          impostorsSent: 123456789012n,
+          bytesSent: U64_MAX,
+          jobsSuperseded: 42n,
+          objectsCulled: 1n,
+        },
+      },
+    },
+  ],
+  ["stats_empty", { body: { case: "stats", value: {} } }],
+];
+
+const hex = (b: Uint8Array) => Buffer.from(b).toString("hex");
+
+const vectors = [
+  ...client.map(([name, init]) => {
+    const bytes = toBinary(ClientMessageSchema, create(ClientMessageSchema, init));
+    // JSON of the decoded message, so float fields read as their float32 values.
+    const json = toJson(ClientMessageSchema, fromBinary(ClientMessageSchema, bytes));
+    return { name, type: ClientMessageSchema.typeName, hex: hex(bytes), json };
+  }),
+  ...server.map(([name, init]) => {
+    const bytes = toBinary(ServerMessageSchema, create(ServerMessageSchema, init));
+    // JSON of the decoded message, so float fields read as their float32 values.
+    const json = toJson(ServerMessageSchema, fromBinary(ServerMessageSchema, bytes));
+    return { name, type: ServerMessageSchema.typeName, hex: hex(bytes), json };
+  }),
+];
+
+const out = join(dirname(fileURLToPath(import.meta.url)), "vectors.json");
+writeFileSync(out, JSON.stringify(vectors, null, 2) + "\n");
+console.log(`wrote ${vectors.length} vectors to ${out}`);

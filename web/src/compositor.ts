@@ -1,0 +1,243 @@
+// The compositor: draws one frame from the impostor cache with three.js.
+// Sky first (the SceneInfo.Sky formula per pixel), then one premultiplied-
+// alpha textured quad per impostor, back to front (order.ts), no depth test.
+// Colours are display-encoded end to end: no colour-space conversion.
+import * as THREE from "three";
+import type { ImpostorEntry } from "./impostor-cache";
+import { backToFront, type TileGridLike } from "./order";
+import { cross, normalize, type Pose } from "./pose";
+
+export interface SkyLike {
+  zenith?: { r: number; g: number; b: number };
+  horizon?: { r: number; g: number; b: number };
+  exponent: number;
+}
+
+export const NEAR = 0.05;
+export const FAR = 100000;
+
+const SKY_VERTEX = /* glsl */ `
+in vec3 position;
+void main() {
+  gl_Position = vec4(position.xy, 0.0, 1.0);
+}`;
+
+// Pixel centre -> NDC -> view direction, exactly as the Viewpoint defines it;
+// then t = max(d.z, 0) ^ exponent, sky = horizon (1 - t) + zenith t.
+const SKY_FRAGMENT = /* glsl */ `
+precision highp float;
+uniform vec2 uViewport;
+uniform vec3 uForward;
+uniform vec3 uRight;
+uniform vec3 uUp;
+uniform float uTanHalfY;
+uniform float uAspect;
+uniform vec3 uZenith;
+uniform vec3 uHorizon;
+uniform float uExponent;
+out vec4 fragColor;
+void main() {
+  vec2 ndc = gl_FragCoord.xy / uViewport * 2.0 - 1.0;
+  vec3 d = normalize(uForward + (ndc.x * uTanHalfY * uAspect) * uRight + (ndc.y * uTanHalfY) * uUp);
+  float t = d.z > 0.0 ? pow(d.z, uExponent) : 0.0;
+  fragColor = vec4(uHorizon * (1.0 - t) + uZenith * t, 1.0);
+}`;
+
+const QUAD_VERTEX = /* glsl */ `
+in vec3 position;
+in vec2 uv;
+uniform mat4 modelViewMatrix;
+uniform mat4 projectionMatrix;
+out vec2 vUv;
+void main() {
+  vUv = uv;
+  gl_Position = projectionMatrix * modelViewMatrix * vec4(position, 1.0);
+}`;
+
+// The texel as is: it is already premultiplied and display-encoded.
+const QUAD_FRAGMENT = /* glsl */ `
+precision highp float;
+uniform sampler2D map;
+in vec2 vUv;
+out vec4 fragColor;
+void main() {
+  fragColor = texture(map, vUv);
+}`;
+
+export interface FrameResult {
+  /** Impostors drawn (inside the view frustum). */
+  drawn: number;
+}
+
+export class Compositor {
+  readonly canvas: HTMLCanvasElement;
+  private readonly renderer: THREE.WebGLRenderer;
+  private readonly camera = new THREE.PerspectiveCamera(60, 1, NEAR, FAR);
+  private readonly scene = new THREE.Scene();
+  private readonly impostors = new THREE.Group();
+  private readonly sky: THREE.Mesh;
+  private readonly skyMaterial: THREE.RawShaderMaterial;
+  private readonly frustum = new THREE.Frustum();
+  private readonly viewProjection = new THREE.Matrix4();
+  private grid: TileGridLike | undefined;
+  private width = 1;
+  private height = 1;
+
+  constructor(container: HTMLElement) {
+    this.renderer = new THREE.WebGLRenderer({
+      antialias: false,
+      alpha: false,
+      premultipliedAlpha: true,
+      preserveDrawingBuffer: false,
+      powerPreference: "high-performance",
+    });
+    this.renderer.setPixelRatio(1);
+    this.renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
+    this.renderer.toneMapping = THREE.NoToneMapping;
+    this.renderer.setClearColor(0x000000, 1);
+    this.renderer.sortObjects = true;
+    this.canvas = this.renderer.domElement;
+    this.canvas.style.display = "block";
+    container.appendChild(this.canvas);
+
+    this.camera.up.set(0, 0, 1);
+    this.camera.matrixAutoUpdate = false;
+
+    this.skyMaterial = new THREE.RawShaderMaterial({
+      glslVersion: THREE.GLSL3,
+      vertexShader: SKY_VERTEX,
+      fragmentShader: SKY_FRAGMENT,
+      uniforms: {
+        uViewport: { value: new THREE.Vector2(1, 1) },
+        uForward: { value: new THREE.Vector3(1, 0, 0) },
+        uRight: { value: new THREE.Vector3(0, -1, 0) },
+        uUp: { value: new THREE.Vector3(0, 0, 1) },
+        uTanHalfY: { value: Math.tan((30 * Math.PI) / 180) },
+        uAspect: { value: 1 },
+        uZenith: { value: new THREE.Vector3(0, 0, 0) },
+        uHorizon: { value: new THREE.Vector3(0, 0, 0) },
+        uExponent: { value: 1 },
+      },
+      depthTest: false,
+      depthWrite: false,
+      blending: THREE.NoBlending,
+    });
+    this.sky = new THREE.Mesh(new THREE.PlaneGeometry(2, 2), this.skyMaterial);
+    this.sky.frustumCulled = false;
+    this.sky.renderOrder = -1;
+    this.sky.visible = false;
+    this.sky.name = "sky";
+    this.scene.add(this.sky);
+    this.scene.add(this.impostors);
+  }
+
+  /** A material for one impostor quad: premultiplied alpha, (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha. */
+  makeImpostorMaterial = (texture: THREE.Texture): THREE.Material =>
+    new THREE.RawShaderMaterial({
+      glslVersion: THREE.GLSL3,
+      vertexShader: QUAD_VERTEX,
+      fragmentShader: QUAD_FRAGMENT,
+      uniforms: { map: { value: texture } },
+      transparent: true,
+      depthTest: false,
+      depthWrite: false,
+      side: THREE.DoubleSide,
+      premultipliedAlpha: false,
+      blending: THREE.CustomBlending,
+      blendEquation: THREE.AddEquation,
+      blendSrc: THREE.OneFactor,
+      blendDst: THREE.OneMinusSrcAlphaFactor,
+      blendEquationAlpha: THREE.AddEquation,
+      blendSrcAlpha: THREE.OneFactor,
+      blendDstAlpha: THREE.OneMinusSrcAlphaFactor,
+    });
+
+  setSky(sky: SkyLike | undefined): void {
+    const u = this.skyMaterial.uniforms;
+    if (!sky) {
+      this.sky.visible = false;
+      return;
+    }
+    const z = sky.zenith ?? { r: 0, g: 0, b: 0 };
+    const h = sky.horizon ?? { r: 0, g: 0, b: 0 };
+    (u.uZenith.value as THREE.Vector3).set(z.r, z.g, z.b);
+    (u.uHorizon.value as THREE.Vector3).set(h.r, h.g, h.b);
+    u.uExponent.value = sky.exponent;
+    this.sky.visible = true;
+  }
+
+  setGrid(grid: TileGridLike | undefined): void {
+    this.grid = grid;
+  }
+
+  setSize(width: number, height: number): void {
+    this.width = Math.max(1, Math.floor(width));
+    this.height = Math.max(1, Math.floor(height));
+    this.renderer.setSize(this.width, this.height, true);
+  }
+
+  get size(): { width: number; height: number } {
+    return { width: this.width, height: this.height };
+  }
+
+  /** Places the camera exactly at the pose: looks along forward, with the given up. */
+  private placeCamera(pose: Pose): void {
+    const c = this.camera;
+    c.fov = pose.fovYDeg;
+    c.aspect = this.width / this.height;
+    c.near = NEAR;
+    c.far = FAR;
+    c.updateProjectionMatrix();
+    const f = normalize(pose.forward);
+    const right = normalize(cross(f, pose.up));
+    const up = cross(right, f);
+    const basis = new THREE.Matrix4().makeBasis(
+      new THREE.Vector3(right.x, right.y, right.z),
+      new THREE.Vector3(up.x, up.y, up.z),
+      new THREE.Vector3(-f.x, -f.y, -f.z),
+    );
+    c.matrix.copy(basis).setPosition(pose.position.x, pose.position.y, pose.position.z);
+    c.matrixWorld.copy(c.matrix);
+    c.matrixWorldInverse.copy(c.matrixWorld).invert();
+    c.matrix.decompose(c.position, c.quaternion, c.scale);
+
+    const u = this.skyMaterial.uniforms;
+    (u.uViewport.value as THREE.Vector2).set(this.width, this.height);
+    (u.uForward.value as THREE.Vector3).set(f.x, f.y, f.z);
+    (u.uRight.value as THREE.Vector3).set(right.x, right.y, right.z);
+    (u.uUp.value as THREE.Vector3).set(up.x, up.y, up.z);
+    u.uTanHalfY.value = Math.tan((pose.fovYDeg * Math.PI) / 360);
+    u.uAspect.value = this.width / this.height;
+  }
+
+  /** Draws one frame: sky, then every impostor in the frustum, back to front. */
+  render(pose: Pose, entries: Iterable<ImpostorEntry>): FrameResult {
+    this.placeCamera(pose);
+    this.viewProjection.multiplyMatrices(this.camera.projectionMatrix, this.camera.matrixWorldInverse);
+    this.frustum.setFromProjectionMatrix(this.viewProjection);
+    const inView: ImpostorEntry[] = [];
+    for (const e of entries) {
+      if (e.quad.parent !== this.impostors) this.impostors.add(e.quad);
+      const visible = this.frustum.intersectsBox(e.bounds);
+      e.quad.visible = visible;
+      if (visible) inView.push(e);
+    }
+    const sorted = backToFront(inView, (e) => e.order, (e) => e.objectId, pose.position, pose.forward, this.grid);
+    sorted.forEach((e, i) => (e.quad.renderOrder = i));
+    this.renderer.render(this.scene, this.camera);
+    return { drawn: sorted.length };
+  }
+
+  /** The drawing buffer as RGBA8, rows top to bottom; call right after render, in the same task. */
+  readPixels(): { width: number; height: number; data: Uint8Array } {
+    const gl = this.renderer.getContext();
+    const w = gl.drawingBufferWidth;
+    const h = gl.drawingBufferHeight;
+    const raw = new Uint8Array(w * h * 4);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, raw);
+    const out = new Uint8Array(raw.length);
+    const row = w * 4;
+    for (let y = 0; y < h; y++) out.set(raw.subarray((h - 1 - y) * row, (h - y) * row), y * row);
+    return { width: w, height: h, data: out };
+  }
+}

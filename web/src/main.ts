@@ -1,0 +1,347 @@
+// Entry point of the web client: reads ?token, &camera and &fov from the page
+// URL, starts the network worker, and wires controls -> worker (viewpoints),
+// worker -> impostor cache (updates, retires, stats), cache -> compositor,
+// rendering every animation frame without waiting on the network. Exposes
+// test hooks on window.trompe.
+import { toJson } from "@bufbuild/protobuf";
+import * as THREE from "three";
+import { SceneInfoSchema, type SceneInfo, type Stats } from "./gen/trompe_pb";
+import { Compositor } from "./compositor";
+import { Controls } from "./controls";
+import { Hud, showNotice } from "./hud";
+import { ImpostorCache } from "./impostor-cache";
+import type { FromWorker, PoseMessage, ToWorker } from "./net-messages";
+import { parseCameraString, poseFromYawPitch, v3, type Pose } from "./pose";
+
+const DEFAULT_FOV_DEG = 60;
+const HUD_INTERVAL_MS = 250;
+const RATE_WINDOW = 4; // HUD intervals averaged for per-second rates
+
+export interface Capture {
+  width: number;
+  height: number;
+  /** Base64 RGBA8, rows top to bottom. */
+  data: string;
+}
+
+export interface TrompeHooks {
+  readonly settled: boolean;
+  readonly stats: ReturnType<typeof statsSnapshot>;
+  readonly scene: unknown;
+  setCamera(camera: string): void;
+  capture(): Promise<Capture>;
+}
+
+declare global {
+  interface Window {
+    trompe: TrompeHooks;
+  }
+}
+
+interface ClientCounters {
+  impostorsReceived: number;
+  impostorsDropped: number;
+  retired: number;
+  bytesReceived: number;
+  framesDrawn: number;
+  drawn: number;
+  cached: number;
+  viewpointsSent: number;
+  lastSeqSent: number;
+  decodeErrors: number;
+  lastError: string;
+  connection: string;
+  closeCode: number | null;
+  closeReason: string;
+}
+
+function statsSnapshot(stats: Stats | undefined, client: ClientCounters) {
+  return {
+    server: stats
+      ? {
+          viewpointSeq: Number(stats.viewpointSeq),
+          jobsPending: stats.jobsPending,
+          objectsVisible: stats.objectsVisible,
+          impostorsValid: stats.impostorsValid,
+          impostorsSent: Number(stats.impostorsSent),
+          bytesSent: Number(stats.bytesSent),
+          jobsSuperseded: Number(stats.jobsSuperseded),
+          objectsCulled: Number(stats.objectsCulled),
+        }
+      : null,
+    client: { ...client },
+  };
+}
+
+function toBase64(bytes: Uint8Array): string {
+  let s = "";
+  const chunk = 0x8000;
+  for (let i = 0; i < bytes.length; i += chunk) {
+    s += String.fromCharCode(...bytes.subarray(i, i + chunk));
+  }
+  return btoa(s);
+}
+
+/** Pose fields that make a new Viewpoint; velocity counts to the centimetre per second. */
+function poseKey(p: PoseMessage): string {
+  const v = (a: { x: number; y: number; z: number }) => `${a.x},${a.y},${a.z}`;
+  const r = (x: number) => Math.round(x * 100) / 100;
+  return [
+    v(p.position),
+    v(p.forward),
+    v(p.up),
+    p.fovYDeg,
+    p.width,
+    p.height,
+    `${r(p.velocity.x)},${r(p.velocity.y)},${r(p.velocity.z)}`,
+  ].join("|");
+}
+
+function start(): void {
+  const params = new URLSearchParams(location.search);
+  const token = params.get("token");
+  const cameraParam = params.get("camera");
+  const fovParam = params.get("fov");
+
+  const client: ClientCounters = {
+    impostorsReceived: 0,
+    impostorsDropped: 0,
+    retired: 0,
+    bytesReceived: 0,
+    framesDrawn: 0,
+    drawn: 0,
+    cached: 0,
+    viewpointsSent: 0,
+    lastSeqSent: 0,
+    decodeErrors: 0,
+    lastError: "",
+    connection: "not connected",
+    closeCode: null,
+    closeReason: "",
+  };
+
+  if (!token) {
+    showNotice(
+      document.body,
+      "A token is needed",
+      "Open the address that `trompe serve` prints when it starts: it looks like " +
+        "http://127.0.0.1:<port>/?token=<token>. The token is in that line of the server's output.",
+    );
+    window.trompe = {
+      settled: false,
+      stats: statsSnapshot(undefined, client),
+      scene: null,
+      setCamera() {},
+      capture: () => Promise.reject(new Error("no token: the client is not running")),
+    };
+    return;
+  }
+
+  THREE.ColorManagement.enabled = false;
+  const compositor = new Compositor(document.body);
+  compositor.setSize(window.innerWidth, window.innerHeight);
+  const cache = new ImpostorCache(compositor.makeImpostorMaterial);
+  const hud = new Hud(document.body);
+  const controls = new Controls(compositor.canvas);
+
+  let fovDeg = DEFAULT_FOV_DEG;
+  let errorText = "";
+  if (fovParam !== null) {
+    const f = Number(fovParam);
+    if (Number.isFinite(f) && f > 0 && f < 180) fovDeg = f;
+    else errorText = `ignored fov "${fovParam}"`;
+  }
+  let havePose = false;
+  if (cameraParam !== null) {
+    try {
+      controls.setPose(poseFromYawPitch(parseCameraString(cameraParam), fovDeg));
+      havePose = true;
+    } catch (e) {
+      errorText = e instanceof Error ? e.message : String(e);
+    }
+  }
+
+  let scene: SceneInfo | undefined;
+  let lastStats: Stats | undefined;
+  let lastSent: { seq: number; version: number } | undefined;
+  let poseVersion = 0;
+  let lastPoseKey = "";
+  let workerBacklog = 0;
+  /** framesDrawn when the last texture arrived; settled needs a frame after it. */
+  let lastTextureFrame = 0;
+
+  const worker = new Worker(new URL("./net.worker.ts", import.meta.url), { type: "module" });
+  const toWorker = (m: ToWorker) => worker.postMessage(m);
+
+  /** Posts the current pose to the worker when it differs from the last one posted. */
+  const syncPose = (pose: Pose, now: number): void => {
+    if (!havePose) return;
+    const { width, height } = compositor.size;
+    const msg: PoseMessage = {
+      position: pose.position,
+      forward: pose.forward,
+      up: pose.up,
+      fovYDeg: pose.fovYDeg,
+      width,
+      height,
+      velocity: controls.velocity(),
+      clientTimeMs: performance.timeOrigin + now,
+    };
+    const key = poseKey(msg);
+    if (key === lastPoseKey) return;
+    lastPoseKey = key;
+    poseVersion++;
+    toWorker({ type: "pose", version: poseVersion, pose: msg });
+  };
+
+  const onScene = (s: SceneInfo): void => {
+    scene = s;
+    compositor.setSky(s.sky);
+    compositor.setGrid(s.tiles);
+    controls.setGround(s.ground);
+    if (!havePose) {
+      const iv = s.initialViewpoint;
+      const fov = fovParam !== null ? fovDeg : iv && iv.fovYDeg > 0 ? iv.fovYDeg : DEFAULT_FOV_DEG;
+      if (iv?.position && iv.forward && iv.up && Math.hypot(iv.up.x, iv.up.y, iv.up.z) > 0) {
+        controls.setPose({ position: iv.position, forward: iv.forward, up: iv.up, fovYDeg: fov });
+      } else {
+        const p = iv?.position ?? v3(0, 0, 100);
+        controls.setPose(poseFromYawPitch({ position: p, yawDeg: 90, pitchDeg: -20 }, fov));
+      }
+      havePose = true;
+    }
+  };
+
+  worker.onmessage = (ev: MessageEvent<FromWorker>) => {
+    const m = ev.data;
+    if ("backlog" in m) workerBacklog = m.backlog;
+    switch (m.type) {
+      case "status":
+        if (m.state === "closed") {
+          client.closeCode = m.code ?? null;
+          client.closeReason = m.reason ?? "";
+          client.connection = `closed ${m.code}${m.reason ? `: ${m.reason}` : ""}`;
+        } else if (m.state === "error") {
+          if (client.closeCode === null) client.connection = "connection error";
+        } else {
+          client.connection = m.state;
+        }
+        break;
+      case "frame":
+        client.bytesReceived += m.bytes;
+        break;
+      case "scene":
+        onScene(m.scene);
+        break;
+      case "impostor": {
+        client.impostorsReceived++;
+        const r = cache.put(m.update, m.pixels);
+        if (r === "dropped") client.impostorsDropped++;
+        else lastTextureFrame = client.framesDrawn;
+        break;
+      }
+      case "retire":
+        client.retired += cache.retire(m.objectIds);
+        break;
+      case "stats":
+        lastStats = m.stats;
+        break;
+      case "sent":
+        lastSent = { seq: m.seq, version: m.version };
+        client.viewpointsSent++;
+        client.lastSeqSent = m.seq;
+        break;
+      case "error":
+        client.decodeErrors++;
+        client.lastError = m.message;
+        break;
+    }
+  };
+
+  const wsUrl = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`;
+  toWorker({ type: "connect", url: wsUrl, token, clientName: `trompe-web (${navigator.userAgent})` });
+
+  const drawFrame = (): void => {
+    const pose = controls.pose();
+    const r = compositor.render(pose, cache.entries());
+    client.framesDrawn++;
+    client.drawn = r.drawn;
+    client.cached = cache.size;
+  };
+
+  const isSettled = (): boolean =>
+    lastSent !== undefined &&
+    lastStats !== undefined &&
+    Number(lastStats.viewpointSeq) === lastSent.seq &&
+    lastStats.jobsPending === 0 &&
+    workerBacklog === 0 &&
+    lastSent.version === poseVersion &&
+    client.framesDrawn > lastTextureFrame;
+
+  // HUD rates: counters sampled every HUD_INTERVAL_MS, averaged over RATE_WINDOW samples.
+  const samples: Array<{ t: number; frames: number; received: number; bytes: number }> = [];
+  let lastHud = 0;
+  const updateHud = (now: number): void => {
+    samples.push({ t: now, frames: client.framesDrawn, received: client.impostorsReceived, bytes: client.bytesReceived });
+    while (samples.length > RATE_WINDOW + 1) samples.shift();
+    const a = samples[0];
+    const b = samples[samples.length - 1];
+    const dt = (b.t - a.t) / 1000;
+    const rate = (x: number) => (dt > 0 ? x / dt : 0);
+    hud.update({
+      fps: rate(b.frames - a.frames),
+      drawn: client.drawn,
+      cached: cache.size,
+      receivedPerSec: rate(b.received - a.received),
+      bytesPerSec: rate(b.bytes - a.bytes),
+      jobsPending: lastStats?.jobsPending,
+      settled: isSettled(),
+      connection: client.connection,
+      mode: controls.enabled ? controls.mode : "fixed camera",
+      error: errorText || client.lastError || undefined,
+    });
+  };
+
+  let lastFrameAt = performance.now();
+  const frame = (now: number): void => {
+    requestAnimationFrame(frame);
+    if (compositor.size.width !== window.innerWidth || compositor.size.height !== window.innerHeight) {
+      compositor.setSize(window.innerWidth, window.innerHeight);
+    }
+    const dt = Math.min(0.25, Math.max(0, (now - lastFrameAt) / 1000));
+    lastFrameAt = now;
+    if (havePose) syncPose(controls.update(dt, now), now);
+    drawFrame();
+    if (now - lastHud >= HUD_INTERVAL_MS) {
+      lastHud = now;
+      updateHud(now);
+    }
+  };
+  requestAnimationFrame(frame);
+
+  window.trompe = {
+    get settled() {
+      return isSettled();
+    },
+    get stats() {
+      return statsSnapshot(lastStats, client);
+    },
+    get scene() {
+      return scene ? toJson(SceneInfoSchema, scene) : null;
+    },
+    setCamera(camera: string) {
+      const c = parseCameraString(camera);
+      controls.enabled = false;
+      controls.setPose(poseFromYawPitch(c, fovDeg));
+      havePose = true;
+      syncPose(controls.pose(), performance.now());
+    },
+    async capture(): Promise<Capture> {
+      drawFrame();
+      const px = compositor.readPixels();
+      return { width: px.width, height: px.height, data: toBase64(px.data) };
+    },
+  };
+}
+
+start();

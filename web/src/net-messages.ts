@@ -1,0 +1,42 @@
+// The messages between the main thread and the network worker
+// (net.worker.ts): camera poses go in, decoded server messages, connection
+// status and send receipts come out. Types only.
+import type { ImpostorUpdate, SceneInfo, Stats } from "./gen/trompe_pb";
+import type { V3 } from "./pose";
+
+/** Everything a Viewpoint carries except its sequence number. */
+export interface PoseMessage {
+  position: V3;
+  forward: V3;
+  up: V3;
+  fovYDeg: number;
+  width: number;
+  height: number;
+  velocity: V3;
+  clientTimeMs: number;
+}
+
+export type ToWorker =
+  | { type: "connect"; url: string; token: string; clientName: string }
+  /** `version` increases whenever the main thread's pose changes. */
+  | { type: "pose"; version: number; pose: PoseMessage };
+
+/** Decoded texels travel separately (transferred); the update's payload is emptied. */
+export interface ImpostorMessage {
+  type: "impostor";
+  update: ImpostorUpdate;
+  pixels: ArrayBuffer;
+  backlog: number;
+}
+
+export type FromWorker =
+  | { type: "status"; state: "connecting" | "open" | "closed" | "error"; code?: number; reason?: string }
+  /** A frame arrived from the server; `backlog` frames are received but not yet delivered. */
+  | { type: "frame"; bytes: number; backlog: number }
+  | { type: "scene"; scene: SceneInfo; backlog: number }
+  | ImpostorMessage
+  | { type: "retire"; objectIds: number[]; backlog: number }
+  | { type: "stats"; stats: Stats; backlog: number }
+  /** A Viewpoint with this seq went out for pose `version`. */
+  | { type: "sent"; seq: number; version: number }
+  | { type: "error"; message: string; backlog: number };

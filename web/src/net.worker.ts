@@ -1,0 +1,158 @@
+// The network worker: owns the WebSocket to the gateway (/ws), sends Hello
+// and throttled Viewpoints, decodes ServerMessages and impostor payloads off
+// the main thread, and posts them to main.ts in arrival order.
+import { create, fromBinary, toBinary } from "@bufbuild/protobuf";
+import {
+  ClientMessageSchema,
+  Protocol,
+  ServerMessageSchema,
+  type ClientMessage,
+  type ServerMessage,
+} from "./gen/trompe_pb";
+import { decodePayload } from "./decode";
+import type { FromWorker, PoseMessage, ToWorker } from "./net-messages";
+
+/** At most this many Viewpoints per second (~20/s). */
+const MIN_SEND_INTERVAL_MS = 50;
+
+const scope = self as unknown as DedicatedWorkerGlobalScope;
+
+let socket: WebSocket | undefined;
+let latest: { version: number; pose: PoseMessage } | undefined;
+let sentVersion = -1;
+let lastSendAt = -Infinity;
+let sendTimer: ReturnType<typeof setTimeout> | undefined;
+let seq = 0n;
+
+// Frames are decoded concurrently but delivered strictly in arrival order,
+// so a Stats is never seen before the impostors the server sent ahead of it.
+let backlog = 0;
+let delivery: Promise<void> = Promise.resolve();
+
+function post(msg: FromWorker, transfer: Transferable[] = []): void {
+  scope.postMessage(msg, transfer);
+}
+
+function send(msg: ClientMessage): void {
+  socket?.send(toBinary(ClientMessageSchema, msg));
+}
+
+function connect(url: string, token: string, clientName: string): void {
+  post({ type: "status", state: "connecting" });
+  const ws = new WebSocket(url);
+  ws.binaryType = "arraybuffer";
+  socket = ws;
+  ws.onopen = () => {
+    send(
+      create(ClientMessageSchema, {
+        body: { case: "hello", value: { protocolVersion: Protocol.VERSION, token, clientName } },
+      }),
+    );
+    post({ type: "status", state: "open" });
+    maybeSendViewpoint();
+  };
+  ws.onmessage = (ev: MessageEvent) => {
+    if (!(ev.data instanceof ArrayBuffer)) return;
+    backlog++;
+    post({ type: "frame", bytes: ev.data.byteLength, backlog });
+    const handled = handleFrame(new Uint8Array(ev.data));
+    delivery = delivery.then(async () => {
+      let out: { msg: FromWorker; transfer: Transferable[] } | undefined;
+      try {
+        out = await handled;
+      } catch (e) {
+        backlog--;
+        post({ type: "error", message: e instanceof Error ? e.message : String(e), backlog });
+        return;
+      }
+      backlog--;
+      if (out) {
+        (out.msg as { backlog: number }).backlog = backlog;
+        post(out.msg, out.transfer);
+      } else {
+        post({ type: "frame", bytes: 0, backlog });
+      }
+    });
+  };
+  ws.onerror = () => post({ type: "status", state: "error" });
+  ws.onclose = (ev: CloseEvent) => {
+    socket = undefined;
+    if (sendTimer !== undefined) clearTimeout(sendTimer);
+    post({ type: "status", state: "closed", code: ev.code, reason: ev.reason });
+  };
+}
+
+/** Decodes one frame into the message for the main thread (undefined: nothing to post). */
+async function handleFrame(
+  frame: Uint8Array,
+): Promise<{ msg: FromWorker; transfer: Transferable[] } | undefined> {
+  const msg: ServerMessage = fromBinary(ServerMessageSchema, frame);
+  const body = msg.body;
+  switch (body.case) {
+    case "sceneInfo":
+      return { msg: { type: "scene", scene: body.value, backlog: 0 }, transfer: [] };
+    case "impostor": {
+      const u = body.value;
+      const pixels = await decodePayload(u.codec, u.payload, u.width, u.height);
+      u.payload = new Uint8Array(0);
+      return { msg: { type: "impostor", update: u, pixels, backlog: 0 }, transfer: [pixels] };
+    }
+    case "retire":
+      return { msg: { type: "retire", objectIds: [...body.value.objectIds], backlog: 0 }, transfer: [] };
+    case "stats":
+      return { msg: { type: "stats", stats: body.value, backlog: 0 }, transfer: [] };
+    default:
+      return undefined;
+  }
+}
+
+/** Sends the latest pose if it changed, no sooner than MIN_SEND_INTERVAL_MS after the last. */
+function maybeSendViewpoint(): void {
+  if (!latest || latest.version === sentVersion || !socket || socket.readyState !== WebSocket.OPEN) return;
+  const wait = lastSendAt + MIN_SEND_INTERVAL_MS - performance.now();
+  if (wait > 0) {
+    if (sendTimer === undefined) {
+      sendTimer = setTimeout(() => {
+        sendTimer = undefined;
+        maybeSendViewpoint();
+      }, wait);
+    }
+    return;
+  }
+  const { version, pose } = latest;
+  seq += 1n;
+  send(
+    create(ClientMessageSchema, {
+      body: {
+        case: "viewpoint",
+        value: {
+          seq,
+          position: pose.position,
+          forward: pose.forward,
+          up: pose.up,
+          fovYDeg: pose.fovYDeg,
+          width: pose.width,
+          height: pose.height,
+          clientTimeMs: pose.clientTimeMs,
+          velocity: pose.velocity,
+        },
+      },
+    }),
+  );
+  sentVersion = version;
+  lastSendAt = performance.now();
+  post({ type: "sent", seq: Number(seq), version });
+}
+
+scope.onmessage = (ev: MessageEvent<ToWorker>) => {
+  const m = ev.data;
+  switch (m.type) {
+    case "connect":
+      if (!socket) connect(m.url, m.token, m.clientName);
+      break;
+    case "pose":
+      latest = { version: m.version, pose: m.pose };
+      maybeSendViewpoint();
+      break;
+  }
+};

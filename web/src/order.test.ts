@@ -1,0 +1,143 @@
+// Tests for the back-to-front order (order.ts): the quadtree traversal is a
+// permutation of the tiles, and no tile is drawn before a tile it hides.
+import { describe, expect, it } from "vitest";
+import { backToFront, tileOrder, tileRanks, type TileGridLike } from "./order";
+
+/** A small deterministic PRNG (mulberry32) so failures reproduce. */
+function rng(seed: number): () => number {
+  let a = seed >>> 0;
+  return () => {
+    a = (a + 0x6d2b79f5) >>> 0;
+    let t = a;
+    t = Math.imul(t ^ (t >>> 15), t | 1);
+    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
+    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
+  };
+}
+
+const grids: TileGridLike[] = [
+  { minX: -1280, minY: -1280, tileSize: 160, nx: 16, ny: 16 },
+  { minX: 0, minY: 0, tileSize: 1, nx: 7, ny: 5 },
+  { minX: -3, minY: 2, tileSize: 2.5, nx: 1, ny: 9 },
+  { minX: 10, minY: -4, tileSize: 3, nx: 6, ny: 1 },
+  { minX: 0, minY: 0, tileSize: 10, nx: 1, ny: 1 },
+  { minX: -50, minY: -30, tileSize: 10, nx: 13, ny: 6 },
+];
+
+/** Every tile that the segment from the eye to p passes through, in xy. */
+function tilesOnSegment(g: TileGridLike, ex: number, ey: number, px: number, py: number): Set<number> {
+  const seen = new Set<number>();
+  const len = Math.hypot(px - ex, py - ey) / g.tileSize;
+  const steps = Math.max(2, Math.ceil(len * 200));
+  for (let s = 0; s <= steps; s++) {
+    const t = s / steps;
+    const tx = Math.floor((ex + (px - ex) * t - g.minX) / g.tileSize);
+    const ty = Math.floor((ey + (py - ey) * t - g.minY) / g.tileSize);
+    if (tx >= 0 && tx < g.nx && ty >= 0 && ty < g.ny) seen.add(ty * g.nx + tx);
+  }
+  return seen;
+}
+
+describe("tileOrder", () => {
+  it("visits every tile exactly once", () => {
+    const r = rng(1);
+    for (const g of grids) {
+      for (let k = 0; k < 20; k++) {
+        const eye = {
+          x: g.minX + (r() * 3 - 1) * g.nx * g.tileSize,
+          y: g.minY + (r() * 3 - 1) * g.ny * g.tileSize,
+        };
+        const order = Array.from(tileOrder(eye, g)).sort((a, b) => a - b);
+        expect(order).toEqual(Array.from({ length: g.nx * g.ny }, (_, i) => i));
+      }
+    }
+  });
+
+  it("draws every tile before any tile on its line of sight from the eye", () => {
+    const r = rng(2);
+    let checked = 0;
+    for (const g of grids) {
+      const w = g.nx * g.tileSize;
+      const h = g.ny * g.tileSize;
+      for (let k = 0; k < 40; k++) {
+        // Eyes inside the grid, just outside, and far away on every side.
+        const spread = k < 20 ? 1 : 4;
+        const eye = {
+          x: g.minX + w / 2 + (r() - 0.5) * w * spread,
+          y: g.minY + h / 2 + (r() - 0.5) * h * spread,
+        };
+        const rank = tileRanks(eye, g);
+        for (let b = 0; b < g.nx * g.ny; b++) {
+          const bx = b % g.nx;
+          const by = Math.floor(b / g.nx);
+          for (let s = 0; s < 6; s++) {
+            const px = g.minX + (bx + 0.01 + 0.98 * r()) * g.tileSize;
+            const py = g.minY + (by + 0.01 + 0.98 * r()) * g.tileSize;
+            for (const a of tilesOnSegment(g, eye.x, eye.y, px, py)) {
+              if (a === b) continue;
+              // a lies between the eye and b: b must be drawn first.
+              if (!(rank[a] > rank[b])) {
+                throw new Error(
+                  `grid ${g.nx}x${g.ny} eye (${eye.x}, ${eye.y}): tile ${a} hides ${b} but ranks ${rank[a]} <= ${rank[b]}`,
+                );
+              }
+              checked++;
+            }
+          }
+        }
+      }
+    }
+    expect(checked).toBeGreaterThan(10000);
+  });
+
+  it("puts the eye's own tile last and the farthest corner tile first", () => {
+    const g: TileGridLike = { minX: 0, minY: 0, tileSize: 1, nx: 8, ny: 8 };
+    const order = tileOrder({ x: 6.5, y: 1.5 }, g);
+    expect(order[order.length - 1]).toBe(1 * 8 + 6);
+    expect(order[0]).toBe(7 * 8 + 0);
+  });
+
+  it("handles an empty grid", () => {
+    expect(tileOrder({ x: 0, y: 0 }, { minX: 0, minY: 0, tileSize: 1, nx: 0, ny: 3 }).length).toBe(0);
+  });
+});
+
+describe("backToFront", () => {
+  const g: TileGridLike = { minX: 0, minY: 0, tileSize: 10, nx: 4, ny: 1 };
+  const eye = { x: 45, y: 5, z: 2 };
+  const forward = { x: -1, y: 0, z: 0 };
+  interface Item {
+    id: number;
+    tile: number;
+    layer: number;
+    ax: number;
+  }
+  const items: Item[] = [
+    { id: 1, tile: 3, layer: 0, ax: 35 },
+    { id: 2, tile: 0, layer: 1, ax: 2 },
+    { id: 3, tile: 0, layer: 0, ax: 5 },
+    { id: 4, tile: 0, layer: 1, ax: 8 },
+    { id: 5, tile: 99, layer: 1, ax: 30 },
+    { id: 6, tile: 2, layer: 0, ax: 25 },
+    { id: 7, tile: 99, layer: 1, ax: 10 },
+    { id: 8, tile: 1, layer: 1, ax: 15 },
+  ];
+  const sorted = backToFront(
+    items,
+    (i) => ({ tile: i.tile, layer: i.layer, anchor: { x: i.ax, y: 5, z: 0 } }),
+    (i) => i.id,
+    eye,
+    forward,
+    g,
+  ).map((i) => i.id);
+
+  it("orders tiles far to near, layer 0 before layer 1, farthest object first", () => {
+    // Tile 0 is farthest: its ground (3), then objects at x=2 (farther) and x=8.
+    expect(sorted.slice(0, 3)).toEqual([3, 2, 4]);
+    expect(sorted.slice(3, 6)).toEqual([8, 6, 1]);
+  });
+
+  it("puts objects outside the grid after all tiles, farthest first", () => {
+    expect(sorted.slice(6)).toEqual([7, 5]);
+  });
+});

@@ -1,0 +1,98 @@
+// Back-to-front draw order for impostors (painter's algorithm, no Z-buffer).
+// Terrain tiles come from a quadtree BSP traversal of the tile grid, far side
+// of every split first; objects on a tile follow it, farthest along the view
+// direction first. Pure functions: the compositor calls them every frame.
+
+export interface TileGridLike {
+  minX: number;
+  minY: number;
+  tileSize: number;
+  nx: number;
+  ny: number;
+}
+
+export interface DrawOrderLike {
+  tile: number;
+  layer: number;
+  anchor?: { x: number; y: number; z: number };
+}
+
+interface XY {
+  x: number;
+  y: number;
+}
+
+/**
+ * Tile indices (ty * nx + tx) back to front as seen from `eye` (only x and y
+ * matter). The index rectangle [x0,x1) x [y0,y1) is split at its middle tile
+ * on each axis that is more than one tile wide; the children on the far side
+ * of each split line from the eye are visited first, the eye's own last.
+ */
+export function tileOrder(eye: XY, grid: TileGridLike): Uint32Array {
+  const { nx, ny } = grid;
+  const out = new Uint32Array(Math.max(0, nx * ny));
+  if (nx <= 0 || ny <= 0 || !(grid.tileSize > 0)) return out;
+  const ex = (eye.x - grid.minX) / grid.tileSize;
+  const ey = (eye.y - grid.minY) / grid.tileSize;
+  let k = 0;
+  const halves = (a0: number, a1: number, e: number): Array<[number, number]> => {
+    if (a1 - a0 <= 1) return [[a0, a1]];
+    const m = a0 + Math.floor((a1 - a0) / 2);
+    return e >= m
+      ? [
+          [a0, m],
+          [m, a1],
+        ]
+      : [
+          [m, a1],
+          [a0, m],
+        ];
+  };
+  const visit = (x0: number, x1: number, y0: number, y1: number): void => {
+    if (x1 - x0 === 1 && y1 - y0 === 1) {
+      out[k++] = y0 * nx + x0;
+      return;
+    }
+    const xs = halves(x0, x1, ex);
+    const ys = halves(y0, y1, ey);
+    // (far x, far y), (near x, far y), (far x, near y), (near x, near y).
+    for (const [ya, yb] of ys) for (const [xa, xb] of xs) visit(xa, xb, ya, yb);
+  };
+  visit(0, nx, 0, ny);
+  return out;
+}
+
+/** rank[tile] = the tile's position in tileOrder. */
+export function tileRanks(eye: XY, grid: TileGridLike): Uint32Array {
+  const order = tileOrder(eye, grid);
+  const rank = new Uint32Array(order.length);
+  for (let i = 0; i < order.length; i++) rank[order[i]] = i;
+  return rank;
+}
+
+/**
+ * Sorts items back to front: by tile rank (tiles outside the grid after all
+ * tiles), then layer (0 = the tile itself first), then distance of the anchor
+ * along the view direction, farthest first; ties by `tieBreak` ascending.
+ */
+export function backToFront<T>(
+  items: readonly T[],
+  orderOf: (item: T) => DrawOrderLike | undefined,
+  tieBreak: (item: T) => number,
+  eye: { x: number; y: number; z: number },
+  forward: { x: number; y: number; z: number },
+  grid: TileGridLike | undefined,
+): T[] {
+  const nTiles = grid ? Math.max(0, grid.nx * grid.ny) : 0;
+  const rank = grid ? tileRanks(eye, grid) : new Uint32Array(0);
+  const keyed = items.map((item) => {
+    const o = orderOf(item);
+    const tile = o?.tile ?? -1;
+    const inGrid = Number.isInteger(tile) && tile >= 0 && tile < nTiles;
+    const a = o?.anchor;
+    const dist = a ? (a.x - eye.x) * forward.x + (a.y - eye.y) * forward.y + (a.z - eye.z) * forward.z : 0;
+    return { item, r: inGrid ? rank[tile] : nTiles, layer: o?.layer ?? 0, dist, tie: tieBreak(item) };
+  });
+  keyed.sort((p, q) => p.r - q.r || p.layer - q.layer || q.dist - p.dist || p.tie - q.tie);
+  return keyed.map((k) => k.item);
+}
