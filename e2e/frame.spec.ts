@@ -1,0 +1,134 @@
+// Frame tests: the browser's composite of impostors, once settled, against
+// `trompe render` of the same camera (RMS over RGB, 0..255), first from a
+// fixed starting camera, then after a real move with setCamera.
+import type { Browser, Page, TestInfo } from "@playwright/test";
+import { mkdtempSync } from "node:fs";
+import { tmpdir } from "node:os";
+import path from "node:path";
+import { diffImage, readPng, rmsRgb, writePng, type Rgba } from "./images";
+import { expect, renderReference, test, type Server } from "./server";
+
+const WIDTH = 640;
+const HEIGHT = 480;
+const FOV_DEG = 60;
+const SETTLE_TIMEOUT_MS = 120_000;
+
+/**
+ * Upper bounds on the RMS difference (RGB, 0..255) between a settled
+ * composite and the reference render. Measured on SwiftShader (bit-exact run
+ * to run): camera A 0.00, camera B 0.00 (see the test log for the value of
+ * each run); the bound leaves room for resampling of impostor texels,
+ * which is the main residual error of fresh impostors.
+ */
+const MAX_RMS_START = 6;
+const MAX_RMS_MOVED = 6;
+
+/** South-west of the campus, 70 m up, looking north-east and a little down at the buildings. */
+const CAMERA_A = { x: -220, y: -300, z: 70, yaw: 55, pitch: -12 };
+
+/** Camera A walked 40 m along its heading and turned 30 degrees to the left. */
+const CAMERA_B = (() => {
+  const y = (CAMERA_A.yaw * Math.PI) / 180;
+  return {
+    x: CAMERA_A.x + 40 * Math.cos(y),
+    y: CAMERA_A.y + 40 * Math.sin(y),
+    z: CAMERA_A.z,
+    yaw: CAMERA_A.yaw + 30,
+    pitch: CAMERA_A.pitch,
+  };
+})();
+
+const cameraString = (c: typeof CAMERA_A) =>
+  [c.x, c.y, c.z, c.yaw, c.pitch].map((v) => Number(v.toFixed(4))).join(",");
+
+interface Hooks {
+  settled: boolean;
+  stats: { client: { impostorsReceived: number; connection: string }; server: unknown };
+  setCamera(c: string): void;
+  capture(): Promise<{ width: number; height: number; data: string }>;
+}
+declare global {
+  interface Window {
+    trompe: Hooks;
+  }
+}
+
+async function waitSettled(page: Page, minReceived = 0): Promise<void> {
+  try {
+    await page.waitForFunction(
+      (min) => window.trompe?.settled === true && window.trompe.stats.client.impostorsReceived > min,
+      minReceived,
+      { timeout: SETTLE_TIMEOUT_MS, polling: 250 },
+    );
+  } catch (e) {
+    const stats = await page.evaluate(() => window.trompe?.stats).catch(() => undefined);
+    throw new Error(`not settled within ${SETTLE_TIMEOUT_MS} ms; stats ${JSON.stringify(stats)}\n${e}`);
+  }
+}
+
+async function capture(page: Page): Promise<Rgba> {
+  const c = await page.evaluate(() => window.trompe.capture());
+  return { width: c.width, height: c.height, data: new Uint8Array(Buffer.from(c.data, "base64")) };
+}
+
+/** Compares a capture with the reference for `camera`, saving actual, reference and diff PNGs. */
+async function compareWithReference(testInfo: TestInfo, actual: Rgba, camera: string, bound: number): Promise<void> {
+  const files = {
+    actual: testInfo.outputPath("actual.png"),
+    reference: testInfo.outputPath("reference.png"),
+    diff: testInfo.outputPath("diff.png"),
+  };
+  writePng(files.actual, actual);
+  const refPath = path.join(mkdtempSync(path.join(tmpdir(), "trompe-ref-")), "ref.png");
+  await renderReference(camera, refPath, { width: WIDTH, height: HEIGHT, fovDeg: FOV_DEG });
+  const reference = readPng(refPath);
+  writePng(files.reference, reference);
+  const rms = rmsRgb(actual, reference);
+  writePng(files.diff, diffImage(actual, reference, 4));
+  for (const [name, p] of Object.entries(files)) await testInfo.attach(name, { path: p, contentType: "image/png" });
+  console.log(`${testInfo.title}: camera ${camera}: RMS ${rms.toFixed(3)} (bound ${bound})`);
+  testInfo.annotations.push({ type: "rms", description: rms.toFixed(3) });
+  expect(rms, `RMS over RGB vs reference; images in ${path.dirname(files.actual)}`).toBeLessThan(bound);
+}
+
+test.describe.configure({ mode: "serial" });
+
+let page: Page;
+const pageErrors: string[] = [];
+
+async function openPage(browser: Browser, server: Server): Promise<void> {
+  const context = await browser.newContext({ viewport: { width: WIDTH, height: HEIGHT }, deviceScaleFactor: 1 });
+  page = await context.newPage();
+  page.on("pageerror", (e) => pageErrors.push(`pageerror: ${e.message}`));
+  page.on("console", (m) => {
+    if (m.type() === "error" || m.type() === "warning") pageErrors.push(`console ${m.type()}: ${m.text()}`);
+  });
+  await page.goto(`${server.url}&camera=${cameraString(CAMERA_A)}&fov=${FOV_DEG}`);
+}
+
+test.afterAll(async () => {
+  await page?.context().close();
+});
+
+test.afterEach(async ({}, testInfo) => {
+  if (pageErrors.length) await testInfo.attach("page-errors", { body: pageErrors.join("\n") });
+});
+
+test("a settled composite from the starting camera matches the reference", async ({ browser, server }, testInfo) => {
+  await openPage(browser, server);
+  await waitSettled(page);
+  const shot = await capture(page);
+  expect([shot.width, shot.height]).toEqual([WIDTH, HEIGHT]);
+  await page.screenshot({ path: testInfo.outputPath("page.png") });
+  await compareWithReference(testInfo, shot, cameraString(CAMERA_A), MAX_RMS_START);
+});
+
+test("after a move, the new composite matches that camera's reference", async ({ server }, testInfo) => {
+  void server;
+  const before = await page.evaluate(() => window.trompe.stats.client.impostorsReceived);
+  await page.evaluate((c) => window.trompe.setCamera(c), cameraString(CAMERA_B));
+  await waitSettled(page, before);
+  const shot = await capture(page);
+  await page.screenshot({ path: testInfo.outputPath("page.png") });
+  await compareWithReference(testInfo, shot, cameraString(CAMERA_B), MAX_RMS_MOVED);
+});
