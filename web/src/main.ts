@@ -259,7 +259,7 @@ function start(): void {
   };
 
   const wsUrl = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`;
-  toWorker({ type: "connect", url: wsUrl, token, clientName: `trompe-web (${navigator.userAgent})` });
+  toWorker({ type: "connect", url: wsUrl, token, clientName: "trompe-web" });
 
   const drawFrame = (): void => {
     const pose = controls.pose();
