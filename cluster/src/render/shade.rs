@@ -10,8 +10,8 @@ use noise::{NoiseFn, Perlin};
 use std::sync::OnceLock;
 
 /// Irradiance from the sun on a surface facing it, relative to the sky's.
-const SUN: f32 = 2.6;
-const SKY: f32 = 0.9;
+const SUN: f32 = 2.2;
+const SKY: f32 = 1.5;
 
 fn srgb_encode(l: f32) -> f32 {
     let l = l.clamp(0.0, 1.0);
@@ -47,7 +47,7 @@ fn albedo(material: Material, p: DVec3, n: Vec3) -> Vec3 {
             let steep = ((0.93 - n.z) / 0.12).clamp(0.0, 1.0);
             base.lerp(rock, steep)
         }
-        Material::Brick => Vec3::new(0.36, 0.12, 0.07),
+        Material::Brick => Vec3::new(0.24, 0.075, 0.045),
         Material::Roof => Vec3::new(0.16, 0.16, 0.18),
     }
 }
@@ -70,7 +70,8 @@ pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, hit: &Hit, mesh: 
     } else {
         0.0
     };
-    let sky = scene.sky.color(DVec3::Z);
+    // The sky's average over the upper hemisphere, roughly: halfway up.
+    let sky = scene.sky.color(DVec3::new(0.0, 0.5f64.sqrt(), 0.5f64.sqrt()));
     let sky = Vec3::new(srgb_decode(sky[0]), srgb_decode(sky[1]), srgb_decode(sky[2]));
     let ambient = sky * (SKY * (0.55 + 0.45 * n.z));
     let lin = a * (Vec3::splat(direct) + ambient);

@@ -1,0 +1,14 @@
+//! The gateway: the process a browser talks to. It serves the built web
+//! client and a WebSocket on one port, admits clients that present the
+//! token, runs one director [`session::Session`] per connection, submits
+//! its render jobs to the cluster's queue, and compresses finished
+//! impostors on their way out.
+//!
+//! The socket loop in [`server`] only moves bytes; admission ([`auth`]),
+//! sessions and compression ([`codec`]) are plain types tested alone.
+
+pub mod auth;
+pub mod codec;
+pub mod hub;
+pub mod server;
+pub mod session;

@@ -1,0 +1,207 @@
+//! `trompe`: the one command a user runs.
+//!
+//!   trompe serve                      the campus at http://127.0.0.1:8080/?token=...
+//!   trompe render --camera ... --out  a full-frame reference render
+//!   trompe bench throughput           impostor render throughput
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+use trompe_cluster::camera::{Camera, Pose};
+use trompe_cluster::director::Settings;
+use trompe_cluster::queue::{InProcessQueue, JobQueue};
+use trompe_cluster::render::{Quality, Renderer};
+use trompe_cluster::scene::{synthetic, Scene};
+use trompe_cluster::worker::WorkerPool;
+use trompe_gateway::auth::Token;
+use trompe_gateway::hub::ResultHub;
+use trompe_gateway::{codec, server};
+use trompe_proto::v1::Codec;
+
+#[derive(Parser)]
+#[command(name = "trompe", version, about = "Trompe: a parallel impostor renderer for the web")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Serve the campus to browsers: web client and WebSocket on one port.
+    Serve(ServeArgs),
+    /// Render one full reference frame of the scene from a camera.
+    Render(RenderArgs),
+    /// Measure the cluster.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Args, Clone)]
+struct SceneArgs {
+    /// Seed of the synthetic campus.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Samples per pixel are strata x strata (stratified, jittered).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=8))]
+    strata: u32,
+}
+
+impl SceneArgs {
+    fn load(&self) -> Result<Arc<Renderer>> {
+        let t0 = Instant::now();
+        let scene = Arc::new(synthetic::generate(&synthetic::Params { seed: self.seed, ..Default::default() }));
+        let renderer = Renderer::new(scene.clone(), Quality { strata: self.strata }).context("starting the Embree renderer")?;
+        tracing::info!(
+            "scene {} ready: {} objects, {} triangles, in {:.2} s",
+            scene.id,
+            scene.objects.len(),
+            scene.triangle_count(),
+            t0.elapsed().as_secs_f64()
+        );
+        Ok(Arc::new(renderer))
+    }
+}
+
+#[derive(Args)]
+struct ServeArgs {
+    #[arg(long, default_value = "127.0.0.1")]
+    host: String,
+    /// Port to listen on; 0 picks a free one.
+    #[arg(long, default_value_t = 8080)]
+    port: u16,
+    /// The built web client (npm run build:web).
+    #[arg(long, default_value = "web/dist")]
+    web_dir: PathBuf,
+    /// Render worker threads (default: one per core).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Access token (default: a random one, printed in the URL).
+    #[arg(long, env = "TROMPE_TOKEN")]
+    token: Option<String>,
+    /// Re-render an impostor when its key-point error passes this many pixels.
+    #[arg(long, default_value_t = 1.0)]
+    threshold: f64,
+    #[command(flatten)]
+    scene: SceneArgs,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// Camera as x,y,z,yaw,pitch (metres; degrees, yaw counter-clockwise from east).
+    #[arg(long, allow_hyphen_values = true)]
+    camera: Pose,
+    /// Vertical field of view in degrees.
+    #[arg(long, default_value_t = 60.0)]
+    fov: f64,
+    #[arg(long, default_value_t = 1024)]
+    width: u32,
+    #[arg(long, default_value_t = 768)]
+    height: u32,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    scene: SceneArgs,
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
+    Throughput {
+        /// Largest worker count to measure.
+        #[arg(long, default_value_t = 2)]
+        workers: usize,
+        #[arg(long, default_value_t = 1024)]
+        width: u32,
+        #[arg(long, default_value_t = 768)]
+        height: u32,
+        #[command(flatten)]
+        scene: SceneArgs,
+    },
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    match Cli::parse().command {
+        Command::Serve(a) => serve(a),
+        Command::Render(a) => render(a),
+        Command::Bench(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
+    }
+}
+
+fn serve(a: ServeArgs) -> Result<()> {
+    anyhow::ensure!(a.threshold > 0.0 && a.threshold.is_finite(), "--threshold must be a positive number of pixels, not {}", a.threshold);
+    let renderer = a.scene.load()?;
+    let scene: Arc<Scene> = renderer.scene().clone();
+    let queue: Arc<dyn JobQueue> = Arc::new(InProcessQueue::new());
+    let hub = Arc::new(ResultHub::default());
+    let workers = a.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    let _pool = WorkerPool::start(workers, queue.clone(), renderer, hub.clone());
+    let token = a.token.map(Token::new).unwrap_or_else(Token::random);
+    let settings = Settings { threshold_px: a.threshold, ..Settings::default() };
+    let shared = Arc::new(server::Shared::new(scene.clone(), queue, hub, token.clone(), settings));
+    let rt = tokio::runtime::Runtime::new()?;
+    rt.block_on(async move {
+        let listener = server::bind(&a.host, a.port).await?;
+        let addr = listener.local_addr()?;
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "Trompe is serving \"{}\" with {workers} render workers.", scene.name)?;
+        writeln!(out, "Open http://{addr}/?token={}", token.as_str())?;
+        out.flush()?;
+        drop(out);
+        server::serve(listener, a.web_dir, shared).await?;
+        Ok(())
+    })
+}
+
+fn render(a: RenderArgs) -> Result<()> {
+    let cam = Camera::from_pose(&a.camera, a.fov, a.width, a.height).context("--camera")?;
+    let renderer = a.scene.load()?;
+    let t0 = Instant::now();
+    let img = renderer.render_frame(&cam);
+    tracing::info!("rendered {}x{} in {:.2} s", a.width, a.height, t0.elapsed().as_secs_f64());
+    // Write to a temporary name first, so a failure leaves no partial file.
+    let tmp = a.out.with_extension("png.partial");
+    img.write_png(&tmp)?;
+    std::fs::rename(&tmp, &a.out).with_context(|| format!("moving the image to {}", a.out.display()))?;
+    println!("{}", a.out.display());
+    Ok(())
+}
+
+fn bench_throughput(max_workers: usize, width: u32, height: u32, scene: SceneArgs) -> Result<()> {
+    let renderer = scene.load()?;
+    let poses = trompe_bench::default_poses(&renderer);
+    let jobs = trompe_bench::jobs_from(&renderer, &poses, width, height);
+    // Warm up: build every object BVH once, so both runs pay the same.
+    trompe_bench::throughput(&renderer, &jobs, max_workers, &|_| {});
+    let bytes = AtomicU64::new(0);
+    println!("workers  jobs  seconds  jobs/s   Mpix/s  efficiency  zlib bytes/impostor  raw bytes/impostor");
+    let mut base = None;
+    for w in 1..=max_workers {
+        bytes.store(0, Ordering::Relaxed);
+        let t = trompe_bench::throughput(&renderer, &jobs, w, &|img| {
+            bytes.fetch_add(codec::encode(&img.rgba, Codec::ZlibRgba).len() as u64, Ordering::Relaxed);
+        });
+        // Compression is timed with rendering here; measure it apart as well.
+        let base_rate = *base.get_or_insert(t.mpix_per_s);
+        println!(
+            "{:>7} {:>5} {:>8.2} {:>7.1} {:>8.3} {:>10.0}% {:>20.0} {:>19.0}",
+            w,
+            t.jobs,
+            t.seconds,
+            t.jobs_per_s,
+            t.mpix_per_s,
+            100.0 * t.mpix_per_s / (base_rate * w as f64),
+            bytes.load(Ordering::Relaxed) as f64 / t.jobs as f64,
+            4.0 * t.texels as f64 / t.jobs as f64,
+        );
+    }
+    Ok(())
+}

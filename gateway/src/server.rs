@@ -1,0 +1,205 @@
+//! The network edge: one port serving the built web client over HTTP and
+//! the protocol over a WebSocket at `/ws` (tokio-tungstenite over a hyper
+//! upgrade). Each connection is admitted, gets the SceneInfo, and then
+//! shuttles viewpoints to its session and finished impostors back.
+
+use crate::auth::{admit, Refusal, Token};
+use crate::codec;
+use crate::hub::ResultHub;
+use crate::session::Session;
+use axum::extract::{Request, State};
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::Router;
+use futures_util::{SinkExt, StreamExt};
+use hyper_util::rt::TokioIo;
+use prost::Message as _;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::net::TcpListener;
+use tokio_tungstenite::tungstenite::handshake::derive_accept_key;
+use tokio_tungstenite::tungstenite::protocol::frame::{coding::CloseCode as WsCloseCode, CloseFrame};
+use tokio_tungstenite::tungstenite::protocol::Role;
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::WebSocketStream;
+use tower_http::services::ServeDir;
+use trompe_cluster::camera::Camera;
+use trompe_cluster::director::Settings;
+use trompe_cluster::queue::JobQueue;
+use trompe_cluster::scene::Scene;
+use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, CloseCode, ServerMessage};
+
+/// How long a new connection may take to say Hello.
+const HELLO_TIMEOUT: Duration = Duration::from_secs(10);
+/// Largest client message accepted (viewpoints are ~150 bytes).
+const MAX_CLIENT_MESSAGE: usize = 64 * 1024;
+
+/// What every connection shares.
+pub struct Shared {
+    pub scene: Arc<Scene>,
+    pub queue: Arc<dyn JobQueue>,
+    pub hub: Arc<ResultHub>,
+    pub token: Token,
+    pub settings: Settings,
+    pub codec: pb::Codec,
+    next_session: AtomicU64,
+}
+
+impl Shared {
+    pub fn new(scene: Arc<Scene>, queue: Arc<dyn JobQueue>, hub: Arc<ResultHub>, token: Token, settings: Settings) -> Self {
+        Shared { scene, queue, hub, token, settings, codec: pb::Codec::ZlibRgba, next_session: AtomicU64::new(1) }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error("the web client is not built: {0} has no index.html (run `npm run build:web`, or pass --web-dir)")]
+    NoWebClient(PathBuf),
+    #[error("could not listen on {addr}: {source}")]
+    Bind { addr: String, source: std::io::Error },
+}
+
+pub async fn bind(host: &str, port: u16) -> Result<TcpListener, ServeError> {
+    let addr = format!("{host}:{port}");
+    TcpListener::bind(&addr).await.map_err(|source| ServeError::Bind { addr, source })
+}
+
+/// Serves until the process ends.
+pub async fn serve(listener: TcpListener, web_dir: PathBuf, shared: Arc<Shared>) -> Result<(), ServeError> {
+    if !web_dir.join("index.html").is_file() {
+        return Err(ServeError::NoWebClient(web_dir));
+    }
+    let app = Router::new()
+        .route("/ws", get(upgrade))
+        .fallback_service(ServeDir::new(web_dir))
+        .with_state(shared);
+    axum::serve(listener, app.into_make_service_with_connect_info::<SocketAddr>())
+        .await
+        .map_err(|source| ServeError::Bind { addr: "the listening socket".into(), source })
+}
+
+/// The WebSocket handshake (RFC 6455 section 4.2.2) on a hyper upgrade.
+async fn upgrade(State(shared): State<Arc<Shared>>, mut req: Request) -> Response {
+    let headers = req.headers();
+    let is_ws = headers.get(header::UPGRADE).and_then(|v| v.to_str().ok()).is_some_and(|v| v.eq_ignore_ascii_case("websocket"));
+    let Some(key) = headers.get(header::SEC_WEBSOCKET_KEY).filter(|_| is_ws) else {
+        return (StatusCode::BAD_REQUEST, "this endpoint speaks WebSocket only").into_response();
+    };
+    let accept = derive_accept_key(key.as_bytes());
+    let on_upgrade = hyper::upgrade::on(&mut req);
+    tokio::spawn(async move {
+        match on_upgrade.await {
+            Ok(upgraded) => {
+                let ws = WebSocketStream::from_raw_socket(TokioIo::new(upgraded), Role::Server, None).await;
+                connection(ws, shared).await;
+            }
+            Err(e) => tracing::warn!("websocket upgrade failed: {e}"),
+        }
+    });
+    Response::builder()
+        .status(StatusCode::SWITCHING_PROTOCOLS)
+        .header(header::UPGRADE, "websocket")
+        .header(header::CONNECTION, "Upgrade")
+        .header(header::SEC_WEBSOCKET_ACCEPT, accept)
+        .body(axum::body::Body::empty())
+        .unwrap()
+}
+
+fn close(r: &Refusal) -> Message {
+    Message::Close(Some(CloseFrame { code: WsCloseCode::from(r.code as i32 as u16), reason: r.reason.clone().into() }))
+}
+
+fn server_message(body: server_message::Body) -> Message {
+    Message::Binary(ServerMessage { body: Some(body) }.encode_to_vec().into())
+}
+
+fn decode(msg: Option<Result<Message, tokio_tungstenite::tungstenite::Error>>) -> Result<Option<ClientMessage>, String> {
+    match msg {
+        None | Some(Ok(Message::Close(_))) => Ok(None),
+        Some(Err(e)) => Err(format!("connection error: {e}")),
+        Some(Ok(Message::Binary(b))) if b.len() > MAX_CLIENT_MESSAGE => Err(format!("message of {} bytes is over the {MAX_CLIENT_MESSAGE}-byte limit", b.len())),
+        Some(Ok(Message::Binary(b))) => ClientMessage::decode(b.as_ref()).map(Some).map_err(|e| format!("not a ClientMessage: {e}")),
+        Some(Ok(Message::Text(_))) => Err("expected a binary protobuf ClientMessage, got text".into()),
+        Some(Ok(_)) => Ok(Some(ClientMessage { body: None })),
+    }
+}
+
+async fn connection<S>(ws: WebSocketStream<S>, shared: Arc<Shared>)
+where
+    S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin,
+{
+    let (mut tx, mut rx) = ws.split();
+    let first = match tokio::time::timeout(HELLO_TIMEOUT, rx.next()).await {
+        Ok(m) => decode(m).and_then(|m| m.ok_or_else(|| "connection closed".to_string())),
+        Err(_) => Err(format!("no Hello within {} s", HELLO_TIMEOUT.as_secs())),
+    };
+    let hello = match admit(first, &shared.token) {
+        Ok(h) => h,
+        Err(refusal) => {
+            tracing::info!(code = refusal.code as i32, "refused a connection: {}", refusal.reason);
+            let _ = tx.send(close(&refusal)).await;
+            return;
+        }
+    };
+    let id = shared.next_session.fetch_add(1, Ordering::Relaxed);
+    tracing::info!(session = id, client = hello.client_name, "session opened");
+    let start = Camera::from_pose(&shared.scene.start, 60.0, 1024, 768).expect("the scene's start pose is valid");
+    let info = shared.scene.info(&start, shared.settings.threshold_px);
+    if tx.send(server_message(server_message::Body::SceneInfo(info))).await.is_err() {
+        return;
+    }
+    let (results_tx, mut results) = tokio::sync::mpsc::unbounded_channel();
+    shared.hub.register(id, results_tx);
+    let mut session = Session::new(id, shared.scene.clone(), shared.settings);
+    let outcome: Result<(), Refusal> = loop {
+        tokio::select! {
+            msg = rx.next() => match decode(msg) {
+                Ok(None) => break Ok(()),
+                Ok(Some(ClientMessage { body: Some(client_message::Body::Viewpoint(vp)) })) => {
+                    match session.viewpoint(&vp) {
+                        Ok(jobs) => {
+                            for job in jobs {
+                                shared.queue.submit(job);
+                            }
+                        }
+                        // A bad viewpoint is reported and skipped; the
+                        // session keeps what it has.
+                        Err(e) => tracing::warn!(session = id, "{e}"),
+                    }
+                    if tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_err() {
+                        break Ok(());
+                    }
+                }
+                Ok(Some(_)) => {}
+                Err(e) => break Err(Refusal::new(CloseCode::BadMessage, e)),
+            },
+            Some(result) = results.recv() => {
+                let Some(ready) = session.finished(result) else { continue };
+                let codec = shared.codec;
+                let (ready, payload) = tokio::task::spawn_blocking(move || {
+                    let p = codec::encode(&ready.image.rgba, codec);
+                    (ready, p)
+                })
+                .await
+                .expect("compression does not panic");
+                let update = session.update(&ready, codec, payload);
+                if tx.send(server_message(server_message::Body::Impostor(update))).await.is_err()
+                    || tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_err()
+                {
+                    break Ok(());
+                }
+            }
+        }
+    };
+    if let Err(refusal) = &outcome {
+        tracing::warn!(session = id, "closing: {}", refusal.reason);
+        let _ = tx.send(close(refusal)).await;
+    }
+    shared.hub.remove(id);
+    let dropped = shared.queue.cancel_session(id);
+    tracing::info!(session = id, dropped, "session closed");
+}

@@ -1,0 +1,211 @@
+//! One client's session: viewpoints in, render jobs out, finished
+//! impostors turned into wire updates, and the counters its Stats report.
+//! Synchronous and free of sockets; the server drives it.
+
+use std::sync::Arc;
+use trompe_cluster::camera::{vec3, Camera, CameraError};
+use trompe_cluster::director::{decide, ImpostorCache, Settings};
+use trompe_cluster::queue::{Job, JobKey};
+use trompe_cluster::render::Image;
+use trompe_cluster::scene::Scene;
+use trompe_cluster::worker::JobResult;
+use trompe_proto::v1 as pb;
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SessionError {
+    #[error("viewpoint {seq} rejected: {source}")]
+    BadViewpoint { seq: u64, source: CameraError },
+}
+
+/// A finished impostor ready to compress and send.
+pub struct Ready {
+    pub object: u32,
+    pub generation: u64,
+    pub corners: [glam::DVec3; 4],
+    pub image: Image,
+    pub viewpoint_seq: u64,
+    pub render_ms: f64,
+}
+
+pub struct Session {
+    pub id: u64,
+    scene: Arc<Scene>,
+    settings: Settings,
+    cache: ImpostorCache,
+    last_seq: u64,
+    visible: usize,
+    valid: usize,
+    culled_total: u64,
+    superseded: u64,
+    sent: u64,
+    bytes: u64,
+}
+
+impl Session {
+    pub fn new(id: u64, scene: Arc<Scene>, settings: Settings) -> Self {
+        Session {
+            id,
+            scene,
+            settings,
+            cache: ImpostorCache::default(),
+            last_seq: 0,
+            visible: 0,
+            valid: 0,
+            culled_total: 0,
+            superseded: 0,
+            sent: 0,
+            bytes: 0,
+        }
+    }
+
+    /// The jobs a new viewpoint needs. Viewpoints older than one already
+    /// seen are ignored (they arrived out of order).
+    pub fn viewpoint(&mut self, vp: &pb::Viewpoint) -> Result<Vec<Job>, SessionError> {
+        if vp.seq <= self.last_seq && self.last_seq != 0 {
+            return Ok(Vec::new());
+        }
+        let cam = Camera::from_viewpoint(vp).map_err(|source| SessionError::BadViewpoint { seq: vp.seq, source })?;
+        self.last_seq = vp.seq;
+        let d = decide(&self.scene, &cam, &self.cache, &self.settings);
+        self.visible = d.visible;
+        self.valid = d.valid;
+        self.culled_total += d.culled as u64;
+        Ok(d
+            .requests
+            .into_iter()
+            .map(|r| Job {
+                key: JobKey { session: self.id, object: r.object },
+                generation: self.cache.request(r.object, r.plane),
+                plane: r.plane,
+                priority: r.priority,
+                viewpoint_seq: vp.seq,
+            })
+            .collect())
+    }
+
+    /// A finished job: ready to send if it is the newest request for its
+    /// object; superseded ones and failures give `None`.
+    pub fn finished(&mut self, r: JobResult) -> Option<Ready> {
+        let object = r.key.object;
+        match r.image {
+            Ok(image) if self.cache.deliver(object, r.generation) => Some(Ready {
+                object,
+                generation: r.generation,
+                corners: r.plane.corners,
+                image,
+                viewpoint_seq: r.viewpoint_seq,
+                render_ms: r.render_ms,
+            }),
+            Ok(_) => {
+                self.superseded += 1;
+                None
+            }
+            Err(e) => {
+                tracing::error!(session = self.id, object, "render failed: {e}");
+                self.cache.abandon(object, r.generation);
+                None
+            }
+        }
+    }
+
+    /// The wire update for a ready impostor, with its compressed payload.
+    pub fn update(&mut self, ready: &Ready, codec: pb::Codec, payload: Vec<u8>) -> pb::ImpostorUpdate {
+        self.sent += 1;
+        self.bytes += payload.len() as u64;
+        pb::ImpostorUpdate {
+            object_id: ready.object,
+            generation: ready.generation,
+            corners: ready.corners.iter().map(|c| vec3(*c)).collect(),
+            width: ready.image.width,
+            height: ready.image.height,
+            codec: codec as i32,
+            payload,
+            order: self.scene.object(ready.object).map(|o| o.draw_order()),
+            viewpoint_seq: ready.viewpoint_seq,
+            render_ms: ready.render_ms,
+        }
+    }
+
+    pub fn stats(&self) -> pb::Stats {
+        pb::Stats {
+            viewpoint_seq: self.last_seq,
+            jobs_pending: self.cache.pending() as u32,
+            objects_visible: self.visible as u32,
+            impostors_valid: self.valid as u32,
+            impostors_sent: self.sent,
+            bytes_sent: self.bytes,
+            jobs_superseded: self.superseded,
+            objects_culled: self.culled_total,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trompe_cluster::scene::synthetic;
+
+    fn session() -> Session {
+        let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 4, ..Default::default() }));
+        Session::new(7, scene, Settings::default())
+    }
+
+    fn vp(seq: u64, x: f64) -> pb::Viewpoint {
+        let cam = Camera::from_pose(&format!("{x},-200,40,90,-10").parse().unwrap(), 60.0, 320, 240).unwrap();
+        cam.to_viewpoint(seq)
+    }
+
+    fn result(job: &Job) -> JobResult {
+        JobResult {
+            key: job.key,
+            generation: job.generation,
+            plane: job.plane,
+            viewpoint_seq: job.viewpoint_seq,
+            image: Ok(Image { width: job.plane.width, height: job.plane.height, rgba: vec![0; (job.plane.width * job.plane.height * 4) as usize] }),
+            render_ms: 1.0,
+        }
+    }
+
+    #[test]
+    fn jobs_carry_the_session_and_settle_when_all_arrive() {
+        let mut s = session();
+        let jobs = s.viewpoint(&vp(1, 0.0)).unwrap();
+        assert!(!jobs.is_empty());
+        assert!(jobs.iter().all(|j| j.key.session == 7 && j.viewpoint_seq == 1));
+        assert_eq!(s.stats().jobs_pending as usize, jobs.len());
+        for j in &jobs {
+            let ready = s.finished(result(j)).expect("newest request is sent");
+            let u = s.update(&ready, pb::Codec::RawRgba, vec![1, 2, 3]);
+            assert_eq!(u.corners.len(), 4);
+            assert!(u.order.is_some());
+        }
+        let st = s.stats();
+        assert_eq!((st.viewpoint_seq, st.jobs_pending), (1, 0));
+        assert_eq!(st.impostors_sent as usize, jobs.len());
+        assert_eq!(st.bytes_sent as usize, 3 * jobs.len());
+    }
+
+    #[test]
+    fn superseded_results_are_not_sent() {
+        let mut s = session();
+        let first = s.viewpoint(&vp(1, 0.0)).unwrap();
+        let second = s.viewpoint(&vp(2, 60.0)).unwrap();
+        let again: Vec<u32> = second.iter().map(|j| j.key.object).collect();
+        let stale = first.iter().find(|j| again.contains(&j.key.object)).expect("a big move renews something");
+        assert!(s.finished(result(stale)).is_none());
+        assert_eq!(s.stats().jobs_superseded, 1);
+    }
+
+    #[test]
+    fn old_and_bad_viewpoints_are_handled_without_losing_state() {
+        let mut s = session();
+        let jobs = s.viewpoint(&vp(5, 0.0)).unwrap();
+        assert!(s.viewpoint(&vp(4, 50.0)).unwrap().is_empty(), "an older viewpoint is ignored");
+        let mut bad = vp(6, 0.0);
+        bad.fov_y_deg = f64::NAN;
+        let e = s.viewpoint(&bad).unwrap_err();
+        assert!(e.to_string().contains("viewpoint 6"), "{e}");
+        assert_eq!(s.stats().viewpoint_seq, 5);
+        assert_eq!(s.stats().jobs_pending as usize, jobs.len(), "pending work survives a bad message");
+    }
+}
