@@ -13,12 +13,9 @@ use std::sync::Arc;
 use std::time::Instant;
 use trompe_cluster::camera::{Camera, Pose};
 use trompe_cluster::director::Settings;
-use trompe_cluster::queue::{InProcessQueue, JobQueue};
 use trompe_cluster::render::{Quality, Renderer};
 use trompe_cluster::scene::{synthetic, Scene};
-use trompe_cluster::worker::WorkerPool;
 use trompe_gateway::auth::Token;
-use trompe_gateway::hub::ResultHub;
 use trompe_gateway::{codec, server};
 use trompe_proto::v1::Codec;
 
@@ -140,13 +137,10 @@ fn serve(a: ServeArgs) -> Result<()> {
     anyhow::ensure!(a.threshold > 0.0 && a.threshold.is_finite(), "--threshold must be a positive number of pixels, not {}", a.threshold);
     let renderer = a.scene.load()?;
     let scene: Arc<Scene> = renderer.scene().clone();
-    let queue: Arc<dyn JobQueue> = Arc::new(InProcessQueue::new());
-    let hub = Arc::new(ResultHub::default());
     let workers = a.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
-    let _pool = WorkerPool::start(workers, queue.clone(), renderer, hub.clone());
     let token = a.token.map(Token::new).unwrap_or_else(Token::random);
     let settings = Settings { threshold_px: a.threshold, ..Settings::default() };
-    let shared = Arc::new(server::Shared::new(scene.clone(), queue, hub, token.clone(), settings));
+    let (shared, _pool) = server::embedded(renderer, workers, token.clone(), settings);
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         let listener = server::bind(&a.host, a.port).await?;

@@ -29,7 +29,9 @@ use tokio_tungstenite::WebSocketStream;
 use tower_http::services::ServeDir;
 use trompe_cluster::camera::Camera;
 use trompe_cluster::director::Settings;
-use trompe_cluster::queue::JobQueue;
+use trompe_cluster::queue::{InProcessQueue, JobQueue};
+use trompe_cluster::render::Renderer;
+use trompe_cluster::worker::WorkerPool;
 use trompe_cluster::scene::Scene;
 use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, CloseCode, ServerMessage};
 
@@ -53,6 +55,15 @@ impl Shared {
     pub fn new(scene: Arc<Scene>, queue: Arc<dyn JobQueue>, hub: Arc<ResultHub>, token: Token, settings: Settings) -> Self {
         Shared { scene, queue, hub, token, settings, codec: pb::Codec::ZlibRgba, next_session: AtomicU64::new(1) }
     }
+}
+
+/// The embedded one-process cluster: an in-process queue and `workers`
+/// render threads behind it. Keep the pool alive as long as the server.
+pub fn embedded(renderer: Arc<Renderer>, workers: usize, token: Token, settings: Settings) -> (Arc<Shared>, WorkerPool) {
+    let queue: Arc<dyn JobQueue> = Arc::new(InProcessQueue::new());
+    let hub = Arc::new(ResultHub::default());
+    let pool = WorkerPool::start(workers, queue.clone(), renderer.clone(), hub.clone());
+    (Arc::new(Shared::new(renderer.scene().clone(), queue, hub, token, settings)), pool)
 }
 
 #[derive(Debug, thiserror::Error)]

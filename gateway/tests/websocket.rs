@@ -1,0 +1,162 @@
+//! The real server on a loopback port, driven by a real WebSocket client:
+//! admission, the SceneInfo, impostors for a viewpoint until the session
+//! settles, and the static web client on the same port.
+
+use futures_util::{SinkExt, StreamExt};
+use prost::Message as _;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio_tungstenite::tungstenite::Message;
+use trompe_cluster::camera::Camera;
+use trompe_cluster::director::Settings;
+use trompe_cluster::render::{Quality, Renderer};
+use trompe_cluster::scene::synthetic;
+use trompe_gateway::auth::Token;
+use trompe_gateway::{codec, server};
+use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, ServerMessage, PROTOCOL_VERSION};
+
+struct Running {
+    port: u16,
+    _pool: trompe_cluster::worker::WorkerPool,
+    _dir: TempDir,
+    scene: Arc<trompe_cluster::scene::Scene>,
+}
+
+struct TempDir(std::path::PathBuf);
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+async fn start() -> Running {
+    let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 4, ..Default::default() }));
+    let renderer = Arc::new(Renderer::new(scene.clone(), Quality { strata: 1 }).unwrap());
+    let (shared, pool) = server::embedded(renderer, 2, Token::new("sesame"), Settings::default());
+    let dir = std::env::temp_dir().join(format!("trompe-web-{}-{}", std::process::id(), rand_suffix()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("index.html"), "<!doctype html><title>Trompe</title>").unwrap();
+    let listener = server::bind("127.0.0.1", 0).await.unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let web = dir.clone();
+    tokio::spawn(async move { server::serve(listener, web, shared).await.unwrap() });
+    Running { port, _pool: pool, _dir: TempDir(dir), scene }
+}
+
+fn rand_suffix() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64
+}
+
+fn client(body: client_message::Body) -> Message {
+    Message::Binary(ClientMessage { body: Some(body) }.encode_to_vec().into())
+}
+
+fn hello(token: &str, version: u32) -> Message {
+    client(client_message::Body::Hello(pb::Hello { protocol_version: version, token: token.into(), client_name: "test".into() }))
+}
+
+type Ws = tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+async fn connect(port: u16) -> Ws {
+    tokio_tungstenite::connect_async(format!("ws://127.0.0.1:{port}/ws")).await.unwrap().0
+}
+
+/// Everything the server sends until it closes: (binary messages, close code, reason).
+async fn until_close(ws: &mut Ws) -> (usize, u16, String) {
+    let mut binary = 0;
+    loop {
+        match tokio::time::timeout(Duration::from_secs(15), ws.next()).await.expect("the server answers") {
+            Some(Ok(Message::Binary(_))) => binary += 1,
+            Some(Ok(Message::Close(Some(f)))) => return (binary, f.code.into(), f.reason.to_string()),
+            Some(Ok(Message::Close(None))) | None => return (binary, 0, String::new()),
+            Some(Ok(_)) => {}
+            Some(Err(e)) => panic!("{e}"),
+        }
+    }
+}
+
+async fn next_server_message(ws: &mut Ws) -> server_message::Body {
+    loop {
+        match tokio::time::timeout(Duration::from_secs(60), ws.next()).await.expect("a message in time") {
+            Some(Ok(Message::Binary(b))) => return ServerMessage::decode(b.as_ref()).unwrap().body.unwrap(),
+            Some(Ok(Message::Close(f))) => panic!("closed: {f:?}"),
+            Some(Ok(_)) => {}
+            other => panic!("{other:?}"),
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clients_without_the_token_get_no_bytes_and_a_reason() {
+    let r = start().await;
+    for first in [hello("wrong", PROTOCOL_VERSION), hello("", PROTOCOL_VERSION), client(client_message::Body::Viewpoint(pb::Viewpoint::default()))] {
+        let mut ws = connect(r.port).await;
+        ws.send(first).await.unwrap();
+        let (binary, code, reason) = until_close(&mut ws).await;
+        assert_eq!(binary, 0, "no scene or impostor bytes before admission");
+        assert_eq!(code, pb::CloseCode::Unauthorized as i32 as u16);
+        assert!(reason.contains("token"), "{reason}");
+    }
+    let mut ws = connect(r.port).await;
+    ws.send(hello("sesame", 999)).await.unwrap();
+    let (binary, code, reason) = until_close(&mut ws).await;
+    assert_eq!((binary, code), (0, pb::CloseCode::UnsupportedVersion as i32 as u16));
+    assert!(reason.contains("999") && reason.contains(&PROTOCOL_VERSION.to_string()), "{reason}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_viewpoint_brings_decodable_impostors_until_the_session_settles() {
+    let r = start().await;
+    let mut ws = connect(r.port).await;
+    ws.send(hello("sesame", PROTOCOL_VERSION)).await.unwrap();
+    let server_message::Body::SceneInfo(info) = next_server_message(&mut ws).await else { panic!("SceneInfo comes first") };
+    assert_eq!(info.object_count as usize, r.scene.objects.len());
+    assert_eq!(info.tiles.unwrap().nx, 4);
+
+    let cam = Camera::from_pose(&"0,-250,60,90,-12".parse().unwrap(), 60.0, 320, 240).unwrap();
+    ws.send(client(client_message::Body::Viewpoint(cam.to_viewpoint(1)))).await.unwrap();
+    let mut impostors = 0;
+    loop {
+        match next_server_message(&mut ws).await {
+            server_message::Body::Impostor(u) => {
+                impostors += 1;
+                assert_eq!(u.corners.len(), 4);
+                let codec = pb::Codec::try_from(u.codec).unwrap();
+                let rgba = codec::decode(&u.payload, codec, u.width, u.height).unwrap();
+                assert!(rgba.chunks_exact(4).any(|p| p[3] > 0), "impostor {} is not empty", u.object_id);
+                assert_eq!(u.viewpoint_seq, 1);
+            }
+            server_message::Body::Stats(s) if s.viewpoint_seq == 1 && s.jobs_pending == 0 && impostors > 0 => {
+                assert_eq!(s.impostors_sent, impostors);
+                break;
+            }
+            _ => {}
+        }
+    }
+    assert!(impostors >= 4, "only {impostors} impostors");
+
+    // The same viewpoint again needs nothing new.
+    ws.send(client(client_message::Body::Viewpoint(cam.to_viewpoint(2)))).await.unwrap();
+    match next_server_message(&mut ws).await {
+        server_message::Body::Stats(s) => assert_eq!((s.viewpoint_seq, s.jobs_pending), (2, 0)),
+        other => panic!("expected Stats, got {other:?}"),
+    }
+
+    // A malformed message closes with a reason naming the problem.
+    ws.send(Message::Binary(vec![0xff, 0xff, 0xff].into())).await.unwrap();
+    let (_, code, reason) = until_close(&mut ws).await;
+    assert_eq!(code, pb::CloseCode::BadMessage as i32 as u16);
+    assert!(reason.contains("ClientMessage"), "{reason}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_web_client_is_served_on_the_same_port() {
+    let r = start().await;
+    let mut s = tokio::net::TcpStream::connect(("127.0.0.1", r.port)).await.unwrap();
+    s.write_all(b"GET / HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n").await.unwrap();
+    let mut body = String::new();
+    s.read_to_string(&mut body).await.unwrap();
+    assert!(body.starts_with("HTTP/1.1 200"), "{body}");
+    assert!(body.contains("<title>Trompe</title>"));
+}
