@@ -21,6 +21,9 @@ use glam::DVec3;
 /// space, so that small turns do not uncover its edge.
 pub const FRUSTUM_MARGIN: f64 = 1.15;
 
+/// Texels added around every impostor's projected bounds.
+pub const EDGE_TEXELS: u32 = 2;
+
 /// An object is "near" when some corner lies closer to the eye's plane than
 /// this fraction of the centre's distance: then a centre-facing plane would
 /// magnify that corner without bound.
@@ -169,19 +172,33 @@ impl ImpostorPlane {
         if rect.is_empty() {
             return None;
         }
-        let corners = [[rect.lo[0], rect.hi[1]], [rect.hi[0], rect.hi[1]], [rect.hi[0], rect.lo[1]], [rect.lo[0], rect.lo[1]]]
-            .map(|uv| plane.point(uv));
-        let (w_px, h_px) = footprint(&corners, cam).unwrap_or_else(|| {
+        let quad = |r: &Rect| [[r.lo[0], r.hi[1]], [r.hi[0], r.hi[1]], [r.hi[0], r.lo[1]], [r.lo[0], r.lo[1]]].map(|uv| plane.point(uv));
+        let (w_px, h_px) = footprint(&quad(&rect), cam).unwrap_or_else(|| {
             let k = cam.focal_px() / plane.dist;
             ((rect.hi[0] - rect.lo[0]) * k, (rect.hi[1] - rect.lo[1]) * k)
         });
         let (width, height) = texture_size(w_px * res.scale, h_px * res.scale, res);
-        Some(ImpostorPlane { plane, rect, corners, width, height })
+        // A border of EDGE_TEXELS on every side: room for antialiased edges
+        // and terrain seams, and clean filtering at the quad's boundary.
+        let du = (rect.hi[0] - rect.lo[0]) / width as f64;
+        let dv = (rect.hi[1] - rect.lo[1]) / height as f64;
+        let e = EDGE_TEXELS as f64;
+        let rect = Rect { lo: [rect.lo[0] - e * du, rect.lo[1] - e * dv], hi: [rect.hi[0] + e * du, rect.hi[1] + e * dv] };
+        let (width, height) = (width + 2 * EDGE_TEXELS, height + 2 * EDGE_TEXELS);
+        Some(ImpostorPlane { plane, rect, corners: quad(&rect), width, height })
     }
 
     /// The render eye.
     pub fn eye(&self) -> DVec3 {
         self.plane.eye
+    }
+
+    /// The angle one texel subtends at the render eye, at the plane's centre
+    /// (radians): a length of `t * texel_angle()` at distance t is a texel.
+    pub fn texel_angle(&self) -> f64 {
+        let du = (self.rect.hi[0] - self.rect.lo[0]) / self.width as f64;
+        let dv = (self.rect.hi[1] - self.rect.lo[1]) / self.height as f64;
+        du.max(dv) / self.plane.dist
     }
 
     /// The point at texture coordinate (s, t), t down.
@@ -391,11 +408,12 @@ mod tests {
         let near = ImpostorPlane::plan(&b, &c, &Resolution::default()).unwrap();
         let b2 = unit_box_at(DVec3::new(200.0, 0.0, 0.0), DVec3::new(1.0, 5.0, 5.0));
         let far = ImpostorPlane::plan(&b2, &c, &Resolution::default()).unwrap();
-        let ratio = near.width as f64 / far.width as f64;
+        let e = 2 * EDGE_TEXELS;
+        let ratio = (near.width - e) as f64 / (far.width - e) as f64;
         assert!((ratio - 4.0).abs() < 0.3, "{} vs {}", near.width, far.width);
         let tiny = Resolution { max_side: 16, max_texels: 100, ..Resolution::default() };
         let p = ImpostorPlane::plan(&b, &c, &tiny).unwrap();
-        assert!(p.width <= 16 && p.height <= 16 && p.width * p.height <= 100);
+        assert!(p.width - e <= 16 && p.height - e <= 16 && (p.width - e) * (p.height - e) <= 100);
     }
 
     #[test]

@@ -5,6 +5,12 @@
 //!
 //! Primary rays of an impostor see only its own object (a BVH built the
 //! first time the object is rendered); shadow rays see the whole scene.
+//! A terrain tile's impostor also keeps terrain hits within
+//! [`SEAM_TEXELS`] texels outside the tile, so neighbouring tiles overlap
+//! instead of leaving a seam where both edges are partly transparent.
+//! Objects standing on the terrain are held out by it: where terrain lies
+//! in front of the object, its impostor is transparent, so the parts of a
+//! building below ground never paint over the ground drawn before it.
 
 pub mod embree;
 mod shade;
@@ -17,6 +23,21 @@ use glam::DVec3;
 use rayon::prelude::*;
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
+
+/// How far past its own edge a terrain tile's impostor reaches, in texels.
+pub const SEAM_TEXELS: f64 = 1.5;
+
+/// What primary rays may hit.
+#[derive(Clone, Copy)]
+enum Primary<'a> {
+    /// The whole scene (reference frames).
+    World,
+    /// One object, hidden where `holdout` lies in front of it.
+    Object { bvh: &'a Bvh, id: u32, holdout: Option<&'a Bvh> },
+    /// One terrain tile and a seam of `reach` metres per metre of distance
+    /// around its xy rectangle.
+    Tile { id: u32, lo: [f64; 2], hi: [f64; 2], reach: f64 },
+}
 
 /// Render quality shared by impostors and reference frames.
 #[derive(Clone, Copy, Debug)]
@@ -71,6 +92,11 @@ pub struct Renderer {
     /// Every object, for shadow rays and reference frames; geometry index is
     /// the object id.
     world: Bvh,
+    /// The terrain tiles alone: the holdout for objects standing on them,
+    /// and what tile impostors are traced against.
+    terrain: Bvh,
+    /// Object id of each geometry in `terrain`.
+    terrain_ids: Vec<u32>,
     objects: Vec<OnceLock<Bvh>>,
     quality: Quality,
 }
@@ -79,8 +105,11 @@ impl Renderer {
     pub fn new(scene: Arc<Scene>, quality: Quality) -> Result<Self, EmbreeError> {
         let device = Device::new()?;
         let world = device.build(scene.objects.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
+        let tiles: Vec<_> = scene.objects.iter().filter(|o| o.layer == 0).collect();
+        let terrain = device.build(tiles.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
+        let terrain_ids = tiles.iter().map(|o| o.id).collect();
         let objects = scene.objects.iter().map(|_| OnceLock::new()).collect();
-        Ok(Renderer { scene, device, world, objects, quality })
+        Ok(Renderer { scene, device, world, terrain, terrain_ids, objects, quality })
     }
 
     pub fn scene(&self) -> &Arc<Scene> {
@@ -108,7 +137,13 @@ impl Renderer {
     /// The impostor image of object `id` on `plane`: premultiplied RGBA,
     /// transparent where the object is not.
     pub fn render_impostor(&self, id: u32, plane: &ImpostorPlane) -> Result<Image, EmbreeError> {
-        let bvh = self.object_bvh(id)?;
+        let object = &self.scene.objects[id as usize];
+        let primary = if object.layer == 0 {
+            let b = object.bounds;
+            Primary::Tile { id, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: SEAM_TEXELS * plane.texel_angle() }
+        } else {
+            Primary::Object { bvh: self.object_bvh(id)?, id, holdout: Some(&self.terrain) }
+        };
         let (w, h) = (plane.width, plane.height);
         let eye = plane.eye();
         let n = self.quality.strata;
@@ -120,7 +155,7 @@ impl Renderer {
                 for (sx, sy) in stratified(n, seed(id, i, j)) {
                     let p = plane.point((i as f64 + sx) / w as f64, (j as f64 + sy) / h as f64);
                     let dir = p - eye;
-                    if let Some(c) = self.trace(bvh, eye, dir, id) {
+                    if let Some(c) = self.trace(primary, eye, dir) {
                         acc[0] += c[0];
                         acc[1] += c[1];
                         acc[2] += c[2];
@@ -149,7 +184,7 @@ impl Renderer {
                 let mut acc = [0f32; 3];
                 for (sx, sy) in stratified(n, seed(u32::MAX, i, j as u32)) {
                     let dir = cam.ray_dir(i as f64 + sx, j as f64 + sy);
-                    let c = self.trace(&self.world, cam.eye, dir, u32::MAX).unwrap_or_else(|| sky.color(dir.normalize()));
+                    let c = self.trace(Primary::World, cam.eye, dir).unwrap_or_else(|| sky.color(dir.normalize()));
                     for k in 0..3 {
                         acc[k] += c[k];
                     }
@@ -165,11 +200,34 @@ impl Renderer {
     }
 
     /// Display-encoded colour of the first surface along the ray, if any.
-    /// `object` is the object whose BVH `bvh` is, or `u32::MAX` for the world.
-    fn trace(&self, bvh: &Bvh, eye: DVec3, dir: DVec3, object: u32) -> Option<[f32; 3]> {
+    fn trace(&self, primary: Primary, eye: DVec3, dir: DVec3) -> Option<[f32; 3]> {
         let d = dir.normalize();
-        let hit = bvh.intersect(eye.as_vec3(), d.as_vec3(), 0.0, f32::INFINITY)?;
-        let id = if object == u32::MAX { hit.geom } else { object };
+        let (o, dv) = (eye.as_vec3(), d.as_vec3());
+        let (hit, id) = match primary {
+            Primary::World => {
+                let hit = self.world.intersect(o, dv, 0.0, f32::INFINITY)?;
+                (hit, hit.geom)
+            }
+            Primary::Object { bvh, id, holdout } => {
+                let hit = bvh.intersect(o, dv, 0.0, f32::INFINITY)?;
+                if holdout.is_some_and(|h| h.occluded(o, dv, 0.0, hit.t * 0.9999)) {
+                    return None;
+                }
+                (hit, id)
+            }
+            Primary::Tile { id, lo, hi, reach } => {
+                let hit = self.terrain.intersect(o, dv, 0.0, f32::INFINITY)?;
+                let owner = self.terrain_ids[hit.geom as usize];
+                if owner != id {
+                    let p = eye + d * hit.t as f64;
+                    let outside = (lo[0] - p.x).max(p.x - hi[0]).max(lo[1] - p.y).max(p.y - hi[1]);
+                    if outside > reach * hit.t as f64 {
+                        return None;
+                    }
+                }
+                (hit, owner)
+            }
+        };
         let mesh = &self.scene.objects[id as usize].mesh;
         Some(shade::shade(&self.scene, &self.world, eye, d, &hit, mesh))
     }
@@ -241,6 +299,25 @@ mod tests {
         // Antialiased edges: some texels are partly covered.
         assert!(img.rgba.chunks_exact(4).any(|p| p[3] > 0 && p[3] < 255));
         assert_eq!(r.built_objects(), 1, "only the rendered object's BVH is built");
+    }
+
+    #[test]
+    fn terrain_in_front_of_a_building_holds_it_out() {
+        let scene = small_scene();
+        let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        let b = scene.objects.iter().find(|o| o.layer == 1).unwrap();
+        // Look at the building's base from just above the ground: its
+        // underground part is behind terrain and must stay transparent.
+        let c = b.bounds.center();
+        let ground = scene.terrain.sample(c.x - 60.0, c.y);
+        let eye = DVec3::new(c.x - 60.0, c.y, ground + 0.5);
+        let target = DVec3::new(c.x, c.y, b.bounds.min.z);
+        let cam = Camera::look(eye, target - eye, DVec3::Z, 60.0, 200, 150).unwrap();
+        let plane = ImpostorPlane::plan(&b.bounds, &cam, &Resolution::default()).unwrap();
+        let img = r.render_impostor(b.id, &plane).unwrap();
+        let bottom = &img.rgba[((img.height - 1) * img.width * 4) as usize..];
+        assert!(bottom.chunks_exact(4).all(|p| p[3] == 0), "the below-ground base shows");
+        assert!(img.covered() > 0);
     }
 
     #[test]

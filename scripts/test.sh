@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Sets up what is missing and runs every test: Rust (unit and integration),
+# web unit tests, and the end-to-end frame tests in Chromium.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh --test
+echo "==> Rust tests"
+cargo test --release --locked --workspace
+echo "==> web unit tests"
+npm run test:web --silent
+echo "==> end-to-end tests"
+TROMPE_BIN="$PWD/target/release/trompe" npm run test:e2e --silent
+echo "==> all tests passed"
