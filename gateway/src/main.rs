@@ -79,11 +79,22 @@ struct ServeArgs {
     /// Access token (default: a random one, printed in the URL).
     #[arg(long, env = "TROMPE_TOKEN")]
     token: Option<String>,
+    /// Impostor compression on the wire.
+    #[arg(long, value_enum, default_value_t = WireCodec::Zlib)]
+    codec: WireCodec,
     /// Re-render an impostor when its key-point error passes this many pixels.
     #[arg(long, default_value_t = 1.0)]
     threshold: f64,
     #[command(flatten)]
     scene: SceneArgs,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum WireCodec {
+    /// zlib of premultiplied RGBA (lossless).
+    Zlib,
+    /// Uncompressed premultiplied RGBA.
+    Raw,
 }
 
 #[derive(Args)]
@@ -140,7 +151,11 @@ fn serve(a: ServeArgs) -> Result<()> {
     let workers = a.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     let token = a.token.map(Token::new).unwrap_or_else(Token::random);
     let settings = Settings { threshold_px: a.threshold, ..Settings::default() };
-    let (shared, _pool) = server::embedded(renderer, workers, token.clone(), settings);
+    let codec = match a.codec {
+        WireCodec::Zlib => Codec::ZlibRgba,
+        WireCodec::Raw => Codec::RawRgba,
+    };
+    let (shared, _pool) = server::embedded(renderer, workers, token.clone(), settings, codec);
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         let listener = server::bind(&a.host, a.port).await?;

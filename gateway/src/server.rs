@@ -59,11 +59,12 @@ impl Shared {
 
 /// The embedded one-process cluster: an in-process queue and `workers`
 /// render threads behind it. Keep the pool alive as long as the server.
-pub fn embedded(renderer: Arc<Renderer>, workers: usize, token: Token, settings: Settings) -> (Arc<Shared>, WorkerPool) {
+pub fn embedded(renderer: Arc<Renderer>, workers: usize, token: Token, settings: Settings, codec: pb::Codec) -> (Arc<Shared>, WorkerPool) {
     let queue: Arc<dyn JobQueue> = Arc::new(InProcessQueue::new());
     let hub = Arc::new(ResultHub::default());
     let pool = WorkerPool::start(workers, queue.clone(), renderer.clone(), hub.clone());
-    (Arc::new(Shared::new(renderer.scene().clone(), queue, hub, token, settings)), pool)
+    let shared = Shared { codec, ..Shared::new(renderer.scene().clone(), queue, hub, token, settings) };
+    (Arc::new(shared), pool)
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -11,7 +11,7 @@ use std::sync::OnceLock;
 
 /// Irradiance from the sun on a surface facing it, relative to the sky's.
 const SUN: f32 = 2.2;
-const SKY: f32 = 1.5;
+const SKY: f32 = 2.0;
 
 fn srgb_encode(l: f32) -> f32 {
     let l = l.clamp(0.0, 1.0);
@@ -70,9 +70,9 @@ pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, hit: &Hit, mesh: 
     } else {
         0.0
     };
-    // The sky's average over the upper hemisphere, roughly: halfway up.
-    let sky = scene.sky.color(DVec3::new(0.0, 0.5f64.sqrt(), 0.5f64.sqrt()));
-    let sky = Vec3::new(srgb_decode(sky[0]), srgb_decode(sky[1]), srgb_decode(sky[2]));
+    // Sky irradiance: between the horizon's colour and the zenith's.
+    let sky = [0, 1, 2].map(|c| srgb_decode(0.5 * (scene.sky.horizon[c] + scene.sky.zenith[c])));
+    let sky = Vec3::from_array(sky);
     let ambient = sky * (SKY * (0.55 + 0.45 * n.z));
     let lin = a * (Vec3::splat(direct) + ambient);
     [srgb_encode(lin.x), srgb_encode(lin.y), srgb_encode(lin.z)]
