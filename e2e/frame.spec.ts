@@ -15,13 +15,16 @@ const SETTLE_TIMEOUT_MS = 120_000;
 
 /**
  * Upper bounds on the RMS difference (RGB, 0..255) between a settled
- * composite and the reference render. Measured on SwiftShader (bit-exact run
- * to run): camera A 0.00, camera B 0.00 (see the test log for the value of
- * each run); the bound leaves room for resampling of impostor texels,
- * which is the main residual error of fresh impostors.
+ * composite and the reference render. Measured with Chromium 156 on
+ * SwiftShader (bit-exact run to run) against `trompe serve` defaults
+ * (seed 1, 2x2 strata, zlib, threshold 1 px): camera A 2.448, camera B 2.587,
+ * almost all of it at silhouette edges and on distant terrain (resampling of
+ * impostor texels). For scale, at camera A: tiles in the wrong quadtree order
+ * measure 8.5, straight-alpha blending on premultiplied texels 7.2, the
+ * whole order reversed 20.3. The bounds leave about 1 unit of headroom.
  */
-const MAX_RMS_START = 6;
-const MAX_RMS_MOVED = 6;
+const MAX_RMS_START = 3.5;
+const MAX_RMS_MOVED = 3.5;
 
 /** South-west of the campus, 70 m up, looking north-east and a little down at the buildings. */
 const CAMERA_A = { x: -220, y: -300, z: 70, yaw: 55, pitch: -12 };

@@ -37,7 +37,8 @@ export class Hud {
       color: "#e8e8e8",
       background: "rgba(0, 0, 0, 0.45)",
       borderRadius: "3px",
-      whiteSpace: "pre",
+      whiteSpace: "pre-wrap",
+      maxWidth: "calc(100vw - 24px)",
       pointerEvents: "none",
       userSelect: "none",
     } satisfies Partial<CSSStyleDeclaration>);
