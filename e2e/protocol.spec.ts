@@ -1,7 +1,6 @@
-// Protocol tests with a raw WebSocket client (ws): the gateway closes with
-// 4001 and sends nothing for a missing or wrong token or a Viewpoint before
-// Hello, closes with 4002 for an unsupported version, and answers a good
-// Hello with SceneInfo first.
+// Protocol tests with a raw WebSocket client against the gateway's /ws: a bad
+// or missing token, or a Viewpoint before Hello, closes with 4001 and nothing
+// sent; version 999 closes with 4002; a good Hello gets SceneInfo first.
 import { create, fromBinary, toBinary, type MessageInitShape } from "@bufbuild/protobuf";
 import WebSocket from "ws";
 import {

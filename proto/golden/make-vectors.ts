@@ -1,7 +1,6 @@
-// Writes proto/golden/vectors.json: a fixed set of ClientMessage and
-// ServerMessage values, each as binary (hex) and canonical protobuf JSON.
-// Both the TypeScript and the Rust bindings decode and re-encode these bytes
-// in their tests. Run with `npm run golden`; commit the output.
+// Writes proto/golden/vectors.json (`npm run golden`): fixed ClientMessage and
+// ServerMessage values as hex and canonical JSON, which the TypeScript and Rust
+// bindings both decode and re-encode in their tests. Commit the output.
 import { writeFileSync } from "node:fs";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";

@@ -1,7 +1,6 @@
-// The compositor: draws one frame from the impostor cache with three.js.
-// Sky first (the SceneInfo.Sky formula per pixel), then one premultiplied-
-// alpha textured quad per impostor, back to front (order.ts), no depth test.
-// Colours are display-encoded end to end: no colour-space conversion.
+// The compositor: draws a frame from the impostor cache with three.js: the sky
+// (SceneInfo.Sky per pixel), then one premultiplied-alpha quad per impostor,
+// back to front (order.ts), no depth test, no colour-space conversion.
 import * as THREE from "three";
 import type { ImpostorEntry } from "./impostor-cache";
 import { backToFront, type TileGridLike } from "./order";

@@ -1,4 +1,5 @@
-// Tests for impostor payload decoding (decode.ts) against Node's zlib.
+// Tests for impostor payload decoding (decode.ts), which the network worker
+// runs on every impostor, checked against Node's zlib.
 import { deflateSync } from "node:zlib";
 import { describe, expect, it } from "vitest";
 import { Codec } from "./gen/trompe_pb";

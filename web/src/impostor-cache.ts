@@ -1,7 +1,6 @@
-// The client's impostor store: object_id -> {generation, texture, quad, order}.
-// main.ts puts decoded updates and retires in; the compositor reads entries
-// to draw. A higher generation replaces, a lower or equal one is dropped, and
-// everything replaced or retired has its GPU resources disposed.
+// The client's impostor store, object_id -> {generation, texture, quad, order}:
+// main.ts puts decoded updates and retires in, the compositor draws its entries.
+// Higher generations replace, lower ones drop; replaced resources are disposed.
 import * as THREE from "three";
 import type { DrawOrderLike } from "./order";
 import type { V3 } from "./pose";

@@ -1,8 +1,6 @@
-// Entry point of the web client: reads ?token, &camera and &fov from the page
-// URL, starts the network worker, and wires controls -> worker (viewpoints),
-// worker -> impostor cache (updates, retires, stats), cache -> compositor,
-// rendering every animation frame without waiting on the network. Exposes
-// test hooks on window.trompe.
+// Entry point: reads ?token, &camera and &fov, then wires controls -> network
+// worker (viewpoints), worker -> impostor cache, cache -> compositor, drawing
+// every animation frame without waiting on the network; test hooks on window.trompe.
 import { toJson } from "@bufbuild/protobuf";
 import * as THREE from "three";
 import { SceneInfoSchema, type SceneInfo, type Stats } from "./gen/trompe_pb";

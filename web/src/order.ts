@@ -1,7 +1,6 @@
-// Back-to-front draw order for impostors (painter's algorithm, no Z-buffer).
-// Terrain tiles come from a quadtree BSP traversal of the tile grid, far side
-// of every split first; objects on a tile follow it, farthest along the view
-// direction first. Pure functions: the compositor calls them every frame.
+// Back-to-front draw order for the compositor (painter's algorithm): tiles by
+// quadtree BSP over the tile grid, far side of every split first; objects on a
+// tile follow it, farthest along the view first. Pure, called every frame.
 
 export interface TileGridLike {
   minX: number;
