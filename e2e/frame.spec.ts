@@ -17,13 +17,14 @@ const SETTLE_TIMEOUT_MS = 120_000;
  * Upper bounds on the RMS difference (RGB, 0..255) between a settled
  * composite and the reference render. Measured with Chromium 156 on
  * SwiftShader (bit-exact run to run) against `trompe serve` defaults
- * (seed 1, 2x2 strata, zlib, threshold 1 px): camera A 2.448, camera B 2.587,
- * almost all of it at silhouette edges and on distant terrain (resampling of
- * impostor texels). For scale, at camera A: tiles in the wrong quadtree order
- * measure 8.5, straight-alpha blending on premultiplied texels 7.2, the
- * whole order reversed 20.3. The bounds leave about 1 unit of headroom.
+ * (seed 1, 2x2 strata, zlib, threshold 1 px) on the synthetic campus:
+ * camera A 1.230 — every impostor fresh, texels on the screen's pixel grid,
+ * so what remains is where antialiased edges of two impostors meet (a
+ * building's foot on the ground, the horizon); camera B 2.548 — after the
+ * move, impostors still under the 1 px threshold are reused, so their
+ * texels are resampled and shifted by up to a pixel.
  */
-const MAX_RMS_START = 3.5;
+const MAX_RMS_START = 2.0;
 const MAX_RMS_MOVED = 3.5;
 
 /** South-west of the campus, 70 m up, looking north-east and a little down at the buildings. */

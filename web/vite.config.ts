@@ -27,5 +27,7 @@ export default defineConfig({
   test: {
     include: ["src/**/*.test.ts"],
     environment: "node",
+    // A watchdog, not a performance bound: CI machines have two busy cores.
+    testTimeout: 60_000,
   },
 });

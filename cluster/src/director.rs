@@ -107,7 +107,7 @@ pub struct Decision {
 /// Which impostors `cam` needs rendered, given what the session has.
 pub fn decide(scene: &Scene, cam: &Camera, cache: &ImpostorCache, settings: &Settings) -> Decision {
     let mut d = Decision::default();
-    for o in &scene.objects {
+    for o in scene.cut.iter().map(|id| &scene.objects[*id as usize]) {
         if !cam.may_see(&o.bounds, 1.0) {
             d.culled += 1;
             continue;
@@ -157,9 +157,9 @@ mod tests {
         let s = scene();
         let c = cam(&s, 0.0, -300.0, 90.0);
         let d = decide(&s, &c, &ImpostorCache::default(), &Settings::default());
-        assert_eq!(d.visible + d.culled, s.objects.len());
+        assert_eq!(d.visible + d.culled, s.cut.len());
         assert_eq!(d.requests.len(), d.visible);
-        assert!(d.culled > s.objects.len() / 3, "looking one way culls what is behind: {} culled", d.culled);
+        assert!(d.culled > s.cut.len() / 3, "looking one way culls what is behind: {} culled", d.culled);
         let mut ids: Vec<u32> = d.requests.iter().map(|r| r.object).collect();
         ids.sort();
         ids.dedup();
@@ -196,7 +196,7 @@ mod tests {
         for r in &d.requests {
             assert!(r.error_px > 1.0);
         }
-        for o in &s.objects {
+        for o in s.cut.iter().map(|id| &s.objects[*id as usize]) {
             if c1.may_see(&o.bounds, 1.0) && !d.requests.iter().any(|r| r.object == o.id) {
                 let e = cache.shown(o.id).unwrap().plane.staleness(&o.bounds, &c1).error_px();
                 assert!(e <= 1.0, "object {} kept with error {e}", o.id);

@@ -2,10 +2,12 @@
 //! it needs, and how wrong it has become for a later camera.
 //!
 //! An impostor is a planar quad through the object's bounding-box centre,
-//! facing the eye that rendered it (sec. 3). Objects the eye is inside or
-//! next to (the ground under one's feet) get a plane facing along the view
-//! direction instead, covering the view frustum with a margin, since a plane
-//! through the centre would have parts of the object behind the eye.
+//! facing the camera that rendered it (sec. 3): parallel to its image
+//! plane, so the texel grid is the screen's pixel grid, shifted by whole
+//! pixels. A fresh impostor then holds exactly the samples a full frame
+//! would take for those pixels, and compositing it resamples nothing.
+//! Objects the eye is inside or next to (the ground under one's feet) have
+//! corners behind the eye; their quad covers the view frustum with a margin.
 //!
 //! The update test (sec. 3.3) reprojects key points: for each point X of the
 //! object, the impostor shows it where the render eye's ray through X meets
@@ -25,22 +27,24 @@ pub const FRUSTUM_MARGIN: f64 = 1.15;
 pub const EDGE_TEXELS: u32 = 2;
 
 /// An object is "near" when some corner lies closer to the eye's plane than
-/// this fraction of the centre's distance: then a centre-facing plane would
-/// magnify that corner without bound.
+/// this fraction of the centre's distance: its projection then grows
+/// without bound, and the quad covers the widened frustum instead.
 const NEAR_FRACTION: f64 = 0.3;
 
-/// Limits on an impostor's texture.
+/// The nearest an impostor plane may lie to the eye, in metres.
+const MIN_PLANE_DEPTH: f64 = 1.0;
+
+/// Limits on an impostor's texture. Within them a texel is a screen pixel;
+/// beyond them a texel spans a whole number of pixels.
 #[derive(Clone, Copy, Debug)]
 pub struct Resolution {
-    /// Texels per screen pixel of footprint along each axis.
-    pub scale: f64,
     pub max_side: u32,
     pub max_texels: u32,
 }
 
 impl Default for Resolution {
     fn default() -> Self {
-        Resolution { scale: 1.0, max_side: 2048, max_texels: 2048 * 1536 }
+        Resolution { max_side: 2048, max_texels: 2048 * 1536 }
     }
 }
 
@@ -61,10 +65,6 @@ impl Rect {
             }
         }
         r
-    }
-
-    fn intersect(self, o: Rect) -> Rect {
-        Rect { lo: [self.lo[0].max(o.lo[0]), self.lo[1].max(o.lo[1])], hi: [self.hi[0].min(o.hi[0]), self.hi[1].min(o.hi[1])] }
     }
 
     fn is_empty(&self) -> bool {
@@ -89,12 +89,6 @@ struct Plane {
 }
 
 impl Plane {
-    fn facing(eye: DVec3, n: DVec3, dist: f64, fallback_right: DVec3) -> Plane {
-        let mut u = n.cross(DVec3::Z);
-        u = if u.length_squared() < 1e-12 { fallback_right } else { u.normalize() };
-        Plane { eye, n, dist, u, v: u.cross(n) }
-    }
-
     fn origin(&self) -> DVec3 {
         self.eye + self.n * self.dist
     }
@@ -115,6 +109,28 @@ impl Plane {
 
     fn point(&self, uv: [f64; 2]) -> DVec3 {
         self.origin() + self.u * uv[0] + self.v * uv[1]
+    }
+
+    fn corners(&self, r: &Rect) -> [DVec3; 4] {
+        [[r.lo[0], r.hi[1]], [r.hi[0], r.hi[1]], [r.hi[0], r.lo[1]], [r.lo[0], r.lo[1]]].map(|uv| self.point(uv))
+    }
+
+    fn rect_of(&self, points: &[DVec3]) -> Rect {
+        Rect::around(points.iter().map(|p| {
+            let d = *p - self.origin();
+            [d.dot(self.u), d.dot(self.v)]
+        }))
+    }
+
+    /// The part of `r` that `cam` (widened by `margin`) can see, as a
+    /// polygon on the plane and its bounding rectangle.
+    fn visible(&self, r: &Rect, cam: &Camera, margin: f64) -> Option<(Vec<DVec3>, Rect)> {
+        let poly = clip_to_frustum(&self.corners(r), cam, margin);
+        if poly.len() < 3 {
+            return None;
+        }
+        let rect = self.rect_of(&poly);
+        (!rect.is_empty()).then_some((poly, rect))
     }
 
     /// The bounds of the object's projection from the render eye, if every
@@ -139,10 +155,59 @@ impl Plane {
     }
 }
 
+/// Clips a convex polygon to `cam`'s view frustum widened by `margin` in
+/// tangent space (and to a near plane), Sutherland-Hodgman style.
+fn clip_to_frustum(poly: &[DVec3], cam: &Camera, margin: f64) -> Vec<DVec3> {
+    let ty = (0.5 * cam.fov_y_deg.to_radians()).tan() * margin;
+    let tx = ty * cam.width as f64 / cam.height as f64;
+    let planes = [
+        (cam.forward * tx + cam.right, 0.0),
+        (cam.forward * tx - cam.right, 0.0),
+        (cam.forward * ty + cam.up, 0.0),
+        (cam.forward * ty - cam.up, 0.0),
+        (cam.forward, 0.01),
+    ];
+    let mut out: Vec<DVec3> = poly.to_vec();
+    for (n, offset) in planes {
+        if out.is_empty() {
+            break;
+        }
+        let f = |p: DVec3| (p - cam.eye).dot(n) - offset;
+        let input = std::mem::take(&mut out);
+        for i in 0..input.len() {
+            let (a, b) = (input[i], input[(i + 1) % input.len()]);
+            let (fa, fb) = (f(a), f(b));
+            if fa >= 0.0 {
+                out.push(a);
+            }
+            if (fa >= 0.0) != (fb >= 0.0) {
+                out.push(a.lerp(b, fa / (fa - fb)));
+            }
+        }
+    }
+    out
+}
+
+/// On-screen width and height in pixels of the bounding box of points in
+/// front of `cam`.
+fn screen_extent(points: &[DVec3], cam: &Camera) -> Option<(f64, f64)> {
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for p in points {
+        let (x, y) = cam.project(*p, 1e-6)?;
+        (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+    }
+    (x1 >= x0).then_some((x1 - x0, y1 - y0))
+}
+
 /// Where an impostor's image lies and how many texels it has.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ImpostorPlane {
     plane: Plane,
+    /// The camera it was planned for: texel (i, j) covers that camera's
+    /// pixels from `pixel_origin + (i, j) * texel_px`.
+    camera: Camera,
+    pixel_origin: (i64, i64),
+    texel_px: u32,
     rect: Rect,
     /// Top-left, top-right, bottom-right, bottom-left (the wire order).
     pub corners: [DVec3; 4],
@@ -157,35 +222,48 @@ impl ImpostorPlane {
         if !cam.may_see(bounds, FRUSTUM_MARGIN) {
             return None;
         }
-        let to_center = bounds.center() - cam.eye;
-        let far = Plane::facing(cam.eye, to_center.normalize_or_zero(), to_center.length(), cam.right);
-        let (plane, object_rect) = match far.object_rect(bounds).filter(|_| !bounds.contains(cam.eye)) {
-            Some(r) => (far, Some(r)),
-            None => (Plane::facing(cam.eye, cam.forward, cam.depth(bounds.center()).max(2.0), cam.right), None),
+        let dist = cam.depth(bounds.center()).max(MIN_PLANE_DEPTH);
+        let plane = Plane { eye: cam.eye, n: cam.forward, dist, u: cam.right, v: cam.up };
+        // The part of the object's projection the widened frustum can see;
+        // for a near object, the widened frustum itself.
+        let rect = match plane.object_rect(bounds).filter(|_| !bounds.contains(cam.eye)) {
+            Some(o) => plane.visible(&o, cam, FRUSTUM_MARGIN)?.1,
+            None => plane.frustum_rect(cam, FRUSTUM_MARGIN)?,
         };
-        let frustum = plane.frustum_rect(cam, FRUSTUM_MARGIN);
-        let rect = match (object_rect, frustum) {
-            (Some(o), Some(f)) => o.intersect(f),
-            (Some(r), None) | (None, Some(r)) => r,
-            (None, None) => return None,
-        };
-        if rect.is_empty() {
-            return None;
+        // Snap to whole pixels, with EDGE_TEXELS to spare on every side for
+        // antialiased edges and terrain seams.
+        let k = cam.focal_px() / dist;
+        let (cx, cy) = (0.5 * cam.width as f64, 0.5 * cam.height as f64);
+        let e = EDGE_TEXELS as i64;
+        let x0 = (rect.lo[0] * k + cx).floor() as i64 - e;
+        let x1 = (rect.hi[0] * k + cx).ceil() as i64 + e;
+        let y0 = (cy - rect.hi[1] * k).floor() as i64 - e;
+        let y1 = (cy - rect.lo[1] * k).ceil() as i64 + e;
+        let (w_px, h_px) = ((x1 - x0) as f64, (y1 - y0) as f64);
+        let mut step = 1u32;
+        while w_px / step as f64 > res.max_side as f64 || h_px / step as f64 > res.max_side as f64 || (w_px / step as f64) * (h_px / step as f64) > res.max_texels as f64 {
+            step += 1;
         }
-        let quad = |r: &Rect| [[r.lo[0], r.hi[1]], [r.hi[0], r.hi[1]], [r.hi[0], r.lo[1]], [r.lo[0], r.lo[1]]].map(|uv| plane.point(uv));
-        let (w_px, h_px) = footprint(&quad(&rect), cam).unwrap_or_else(|| {
-            let k = cam.focal_px() / plane.dist;
-            ((rect.hi[0] - rect.lo[0]) * k, (rect.hi[1] - rect.lo[1]) * k)
-        });
-        let (width, height) = texture_size(w_px * res.scale, h_px * res.scale, res);
-        // A border of EDGE_TEXELS on every side: room for antialiased edges
-        // and terrain seams, and clean filtering at the quad's boundary.
-        let du = (rect.hi[0] - rect.lo[0]) / width as f64;
-        let dv = (rect.hi[1] - rect.lo[1]) / height as f64;
-        let e = EDGE_TEXELS as f64;
-        let rect = Rect { lo: [rect.lo[0] - e * du, rect.lo[1] - e * dv], hi: [rect.hi[0] + e * du, rect.hi[1] + e * dv] };
-        let (width, height) = (width + 2 * EDGE_TEXELS, height + 2 * EDGE_TEXELS);
-        Some(ImpostorPlane { plane, rect, corners: quad(&rect), width, height })
+        let width = (w_px / step as f64).ceil() as u32;
+        let height = (h_px / step as f64).ceil() as u32;
+        let (x1, y1) = (x0 + (width * step) as i64, y0 + (height * step) as i64);
+        let rect = Rect { lo: [(x0 as f64 - cx) / k, (cy - y1 as f64) / k], hi: [(x1 as f64 - cx) / k, (cy - y0 as f64) / k] };
+        Some(ImpostorPlane { plane, camera: *cam, pixel_origin: (x0, y0), texel_px: step, rect, corners: plane.corners(&rect), width, height })
+    }
+
+    /// The direction of the render camera's ray through texel (i, j) at
+    /// offset (sx, sy) in [0, 1)^2 within it, and the screen pixel the
+    /// sample belongs to (which seeds its jitter, as in a full frame).
+    pub fn sample(&self, i: u32, j: u32, sx: f64, sy: f64) -> DVec3 {
+        let step = self.texel_px as f64;
+        let x = self.pixel_origin.0 as f64 + (i as f64 + sx) * step;
+        let y = self.pixel_origin.1 as f64 + (j as f64 + sy) * step;
+        self.camera.ray_dir(x, y)
+    }
+
+    /// The screen pixel of the render camera that texel (i, j) starts at.
+    pub fn pixel(&self, i: u32, j: u32) -> (i64, i64) {
+        (self.pixel_origin.0 + (i * self.texel_px) as i64, self.pixel_origin.1 + (j * self.texel_px) as i64)
     }
 
     /// The render eye.
@@ -215,15 +293,20 @@ impl ImpostorPlane {
         ];
         // Coverage: the part of the object the camera can now see must lie
         // inside the quad.
-        let needed = match (self.plane.object_rect(bounds), self.plane.frustum_rect(cam, 1.0)) {
-            (Some(o), Some(f)) => Some(o.intersect(f)),
-            (Some(r), None) | (None, Some(r)) => Some(r),
-            (None, None) => None,
+        let covered = match self.plane.object_rect(bounds) {
+            Some(o) => self.plane.visible(&o, cam, 1.0).is_none_or(|(_, n)| n.inside(&self.rect, texel)),
+            None => self.plane.frustum_rect(cam, 1.0).is_some_and(|n| n.inside(&self.rect, texel)),
         };
-        let covered = needed.is_some_and(|n| n.is_empty() || n.inside(&self.rect, texel));
         let parallax_px = self.parallax_px(bounds, cam);
-        let magnification = footprint(&self.corners, cam)
-            .map_or(f64::INFINITY, |(w, h)| (w / self.width as f64).max(h / self.height as f64));
+        // Screen pixels per texel over the part of the quad now in view.
+        let magnification = match self.plane.visible(&self.rect, cam, 1.0) {
+            None => 0.0,
+            Some((poly, seen)) => screen_extent(&poly, cam).map_or(f64::INFINITY, |(w, h)| {
+                let tu = (seen.hi[0] - seen.lo[0]) / texel[0];
+                let tv = (seen.hi[1] - seen.lo[1]) / texel[1];
+                (w / tu.max(1e-9)).max(h / tv.max(1e-9))
+            }),
+        };
         Staleness { parallax_px, covered, magnification }
     }
 
@@ -291,25 +374,6 @@ impl Staleness {
     }
 }
 
-/// The on-screen width and height (longest opposite edges) of a quad.
-fn footprint(corners: &[DVec3; 4], cam: &Camera) -> Option<(f64, f64)> {
-    let p: Vec<(f64, f64)> = corners.iter().map(|c| cam.project(*c, 1e-3)).collect::<Option<_>>()?;
-    let d = |a: (f64, f64), b: (f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
-    Some((d(p[0], p[1]).max(d(p[3], p[2])), d(p[0], p[3]).max(d(p[1], p[2]))))
-}
-
-fn texture_size(w: f64, h: f64, res: &Resolution) -> (u32, u32) {
-    let max = res.max_side as f64;
-    let (mut w, mut h) = (w.ceil().clamp(1.0, max), h.ceil().clamp(1.0, max));
-    let texels = w * h;
-    if texels > res.max_texels as f64 {
-        let s = (res.max_texels as f64 / texels).sqrt();
-        w = (w * s).floor().max(1.0);
-        h = (h * s).floor().max(1.0);
-    }
-    (w as u32, h as u32)
-}
-
 /// Screen area in pixels of the quad, clipped to the viewport (an estimate
 /// from the projected corners' bounding box).
 pub fn screen_area(plane: &ImpostorPlane, cam: &Camera) -> f64 {
@@ -351,8 +415,8 @@ mod tests {
         assert!(s.parallax_px < 1e-9, "{s:?}");
         assert!(s.covered);
         assert!((s.magnification - 1.0).abs() < 0.05, "{s:?}");
-        // The quad faces the eye and passes through the centre.
-        let n = (b.center() - c.eye).normalize();
+        // The quad faces the camera and passes through the centre.
+        let n = c.forward;
         assert!((b.center() - p.corners[0]).dot(n).abs() < 1e-9);
         assert!(((p.corners[1] - p.corners[0]).normalize().dot(n)).abs() < 1e-9);
         assert!(((p.corners[3] - p.corners[0]).normalize().dot(n)).abs() < 1e-9);
@@ -411,9 +475,26 @@ mod tests {
         let e = 2 * EDGE_TEXELS;
         let ratio = (near.width - e) as f64 / (far.width - e) as f64;
         assert!((ratio - 4.0).abs() < 0.3, "{} vs {}", near.width, far.width);
-        let tiny = Resolution { max_side: 16, max_texels: 100, ..Resolution::default() };
+        let tiny = Resolution { max_side: 16, max_texels: 100 };
         let p = ImpostorPlane::plan(&b, &c, &tiny).unwrap();
-        assert!(p.width - e <= 16 && p.height - e <= 16 && (p.width - e) * (p.height - e) <= 100);
+        assert!(p.width <= 16 && p.height <= 16 && p.width * p.height <= 100, "{}x{}", p.width, p.height);
+        assert!(p.texel_px > 1);
+    }
+
+    #[test]
+    fn texels_are_the_render_cameras_pixels() {
+        let b = unit_box_at(DVec3::new(60.0, 7.0, -3.0), DVec3::new(2.0, 3.0, 4.0));
+        let c = cam("0,0,0,10,5");
+        let p = ImpostorPlane::plan(&b, &c, &Resolution::default()).unwrap();
+        for (i, j) in [(0, 0), (3, 7), (p.width - 1, p.height - 1)] {
+            let (x, y) = p.pixel(i, j);
+            let d = p.sample(i, j, 0.25, 0.75);
+            let r = c.ray_dir(x as f64 + 0.25, y as f64 + 0.75);
+            assert!((d - r).length() < 1e-12);
+            // And the plane point of that texel lies on that ray.
+            let q = p.point((i as f64 + 0.25) / p.width as f64, (j as f64 + 0.75) / p.height as f64) - c.eye;
+            assert!(q.normalize().dot(r.normalize()) > 1.0 - 1e-12);
+        }
     }
 
     #[test]

@@ -103,7 +103,7 @@ mod tests {
         let pool = WorkerPool::start(2, queue.clone(), renderer, Arc::new(Channel(Mutex::new(tx))));
         let cam = Camera::from_pose(&"0,-400,80,90,-20".parse().unwrap(), 60.0, 64, 48).unwrap();
         let mut expected = Vec::new();
-        for o in &scene.objects {
+        for o in scene.cut.iter().map(|id| &scene.objects[*id as usize]) {
             if let Some(plane) = crate::impostor::ImpostorPlane::plan(&o.bounds, &cam, &Resolution::default()) {
                 queue.submit(Job { key: JobKey { session: 1, object: o.id }, generation: 1, plane, priority: 1.0, viewpoint_seq: 3 });
                 expected.push(o.id);

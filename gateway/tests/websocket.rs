@@ -111,7 +111,7 @@ async fn a_viewpoint_brings_decodable_impostors_until_the_session_settles() {
     let mut ws = connect(r.port).await;
     ws.send(hello("sesame", PROTOCOL_VERSION)).await.unwrap();
     let server_message::Body::SceneInfo(info) = next_server_message(&mut ws).await else { panic!("SceneInfo comes first") };
-    assert_eq!(info.object_count as usize, r.scene.objects.len());
+    assert_eq!(info.object_count as usize, r.scene.cut.len());
     assert_eq!(info.tiles.unwrap().nx, 4);
 
     let cam = Camera::from_pose(&"0,-250,60,90,-12".parse().unwrap(), 60.0, 320, 240).unwrap();

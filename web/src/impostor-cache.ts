@@ -97,6 +97,7 @@ export class ImpostorCache {
         tile: o?.tile ?? 0,
         layer: o?.layer ?? 0,
         anchor: o?.anchor ? { x: o.anchor.x, y: o.anchor.y, z: o.anchor.z } : undefined,
+        tiles: o?.tiles ? Array.from(o.tiles) : undefined,
       },
       viewpointSeq: update.viewpointSeq ?? 0n,
     });

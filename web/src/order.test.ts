@@ -140,4 +140,23 @@ describe("backToFront", () => {
   it("puts objects outside the grid after all tiles, farthest first", () => {
     expect(sorted.slice(6)).toEqual([7, 5]);
   });
+
+  it("draws an object spanning several tiles after the last of them", () => {
+    // Eye at x=45 looking -x: tile order is 0, 1, 2, 3. An object on tiles 1
+    // and 2 follows tile 2's ground, not tile 1's.
+    const spanning = backToFront(
+      [
+        { id: 1, tile: 1, layer: 0, tiles: [] as number[] },
+        { id: 2, tile: 2, layer: 0, tiles: [] as number[] },
+        { id: 3, tile: 1, layer: 1, tiles: [1, 2] },
+        { id: 4, tile: 1, layer: 1, tiles: [] as number[] },
+      ],
+      (i) => ({ tile: i.tile, layer: i.layer, tiles: i.tiles, anchor: { x: 15, y: 5, z: 0 } }),
+      (i) => i.id,
+      eye,
+      forward,
+      g,
+    ).map((i) => i.id);
+    expect(spanning).toEqual([1, 4, 2, 3]);
+  });
 });

@@ -14,6 +14,8 @@ export interface DrawOrderLike {
   tile: number;
   layer: number;
   anchor?: { x: number; y: number; z: number };
+  /** All tiles an object stands on or overhangs: it follows the last of them. */
+  tiles?: readonly number[];
 }
 
 interface XY {
@@ -70,8 +72,8 @@ export function tileRanks(eye: XY, grid: TileGridLike): Uint32Array {
 }
 
 /**
- * Sorts items back to front: by tile rank (tiles outside the grid after all
- * tiles), then layer (0 = the tile itself first), then distance of the anchor
+ * Sorts items back to front: by tile rank (an object spanning several tiles
+ * takes the latest of them; tiles outside the grid after all tiles), then layer (0 = the tile itself first), then distance of the anchor
  * along the view direction, farthest first; ties by `tieBreak` ascending.
  */
 export function backToFront<T>(
@@ -86,11 +88,13 @@ export function backToFront<T>(
   const rank = grid ? tileRanks(eye, grid) : new Uint32Array(0);
   const keyed = items.map((item) => {
     const o = orderOf(item);
+    const inGrid = (t: number) => Number.isInteger(t) && t >= 0 && t < nTiles;
     const tile = o?.tile ?? -1;
-    const inGrid = Number.isInteger(tile) && tile >= 0 && tile < nTiles;
+    let r = inGrid(tile) ? rank[tile] : nTiles;
+    for (const t of o?.tiles ?? []) if (inGrid(t)) r = Math.max(r, rank[t]);
     const a = o?.anchor;
     const dist = a ? (a.x - eye.x) * forward.x + (a.y - eye.y) * forward.y + (a.z - eye.z) * forward.z : 0;
-    return { item, r: inGrid ? rank[tile] : nTiles, layer: o?.layer ?? 0, dist, tie: tieBreak(item) };
+    return { item, r, layer: o?.layer ?? 0, dist, tie: tieBreak(item) };
   });
   keyed.sort((p, q) => p.r - q.r || p.layer - q.layer || q.dist - p.dist || p.tie - q.tie);
   return keyed.map((k) => k.item);

@@ -32,8 +32,9 @@ pub const SEAM_TEXELS: f64 = 1.5;
 enum Primary<'a> {
     /// The whole scene (reference frames).
     World,
-    /// One object, hidden where `holdout` lies in front of it.
-    Object { bvh: &'a Bvh, id: u32, holdout: Option<&'a Bvh> },
+    /// One node's leaves (`ids[geom]` is the leaf hit), hidden where
+    /// `holdout` lies in front of them.
+    Object { bvh: &'a Bvh, ids: &'a [u32], holdout: Option<&'a Bvh> },
     /// One terrain tile and a seam of `reach` metres per metre of distance
     /// around its xy rectangle.
     Tile { id: u32, lo: [f64; 2], hi: [f64; 2], reach: f64 },
@@ -92,24 +93,30 @@ pub struct Renderer {
     /// Every object, for shadow rays and reference frames; geometry index is
     /// the object id.
     world: Bvh,
+    /// Node id of each geometry in `world` (the leaves with geometry).
+    world_ids: Vec<u32>,
     /// The terrain tiles alone: the holdout for objects standing on them,
     /// and what tile impostors are traced against.
     terrain: Bvh,
     /// Object id of each geometry in `terrain`.
     terrain_ids: Vec<u32>,
-    objects: Vec<OnceLock<Bvh>>,
+    /// Per node, once first needed: a BVH of its leaves and the node id of
+    /// each of its geometries.
+    objects: Vec<OnceLock<(Bvh, Vec<u32>)>>,
     quality: Quality,
 }
 
 impl Renderer {
     pub fn new(scene: Arc<Scene>, quality: Quality) -> Result<Self, EmbreeError> {
         let device = Device::new()?;
-        let world = device.build(scene.objects.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
-        let tiles: Vec<_> = scene.objects.iter().filter(|o| o.layer == 0).collect();
+        let leaves: Vec<_> = scene.objects.iter().filter(|o| o.children.is_empty() && !o.mesh.triangles.is_empty()).collect();
+        let world = device.build(leaves.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
+        let world_ids = leaves.iter().map(|o| o.id).collect();
+        let tiles: Vec<_> = scene.objects.iter().filter(|o| o.kind == crate::scene::NodeKind::Tile).collect();
         let terrain = device.build(tiles.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
         let terrain_ids = tiles.iter().map(|o| o.id).collect();
         let objects = scene.objects.iter().map(|_| OnceLock::new()).collect();
-        Ok(Renderer { scene, device, world, terrain, terrain_ids, objects, quality })
+        Ok(Renderer { scene, device, world, world_ids, terrain, terrain_ids, objects, quality })
     }
 
     pub fn scene(&self) -> &Arc<Scene> {
@@ -125,24 +132,26 @@ impl Renderer {
         self.objects.iter().filter(|o| o.get().is_some()).count()
     }
 
-    fn object_bvh(&self, id: u32) -> Result<&Bvh, EmbreeError> {
+    fn object_bvh(&self, id: u32) -> Result<&(Bvh, Vec<u32>), EmbreeError> {
         let cell = &self.objects[id as usize];
         if let Some(b) = cell.get() {
             return Ok(b);
         }
-        let bvh = self.device.build([&self.scene.objects[id as usize].mesh], BuildQuality::High)?;
-        Ok(cell.get_or_init(|| bvh))
+        let leaves: Vec<u32> = self.scene.leaves(id).into_iter().filter(|l| !self.scene.objects[*l as usize].mesh.triangles.is_empty()).collect();
+        let bvh = self.device.build(leaves.iter().map(|l| &self.scene.objects[*l as usize].mesh), BuildQuality::High)?;
+        Ok(cell.get_or_init(|| (bvh, leaves)))
     }
 
     /// The impostor image of object `id` on `plane`: premultiplied RGBA,
     /// transparent where the object is not.
     pub fn render_impostor(&self, id: u32, plane: &ImpostorPlane) -> Result<Image, EmbreeError> {
         let object = &self.scene.objects[id as usize];
-        let primary = if object.layer == 0 {
+        let primary = if object.kind == crate::scene::NodeKind::Tile {
             let b = object.bounds;
             Primary::Tile { id, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: SEAM_TEXELS * plane.texel_angle() }
         } else {
-            Primary::Object { bvh: self.object_bvh(id)?, id, holdout: Some(&self.terrain) }
+            let (bvh, ids) = self.object_bvh(id)?;
+            Primary::Object { bvh, ids, holdout: Some(&self.terrain) }
         };
         let (w, h) = (plane.width, plane.height);
         let eye = plane.eye();
@@ -152,10 +161,11 @@ impl Renderer {
         for j in 0..h {
             for i in 0..w {
                 let mut acc = [0f32; 4];
-                for (sx, sy) in stratified(n, seed(id, i, j)) {
-                    let p = plane.point((i as f64 + sx) / w as f64, (j as f64 + sy) / h as f64);
-                    let dir = p - eye;
-                    if let Some(c) = self.trace(primary, eye, dir) {
+                // Seeded by the screen pixel, so a fresh impostor's texel
+                // takes the very samples a full frame takes for that pixel.
+                let (px, py) = plane.pixel(i, j);
+                for (sx, sy) in stratified(n, seed(u32::MAX, px as u32, py as u32)) {
+                    if let Some(c) = self.trace(primary, eye, plane.sample(i, j, sx, sy)) {
                         acc[0] += c[0];
                         acc[1] += c[1];
                         acc[2] += c[2];
@@ -206,14 +216,14 @@ impl Renderer {
         let (hit, id) = match primary {
             Primary::World => {
                 let hit = self.world.intersect(o, dv, 0.0, f32::INFINITY)?;
-                (hit, hit.geom)
+                (hit, self.world_ids[hit.geom as usize])
             }
-            Primary::Object { bvh, id, holdout } => {
+            Primary::Object { bvh, ids, holdout } => {
                 let hit = bvh.intersect(o, dv, 0.0, f32::INFINITY)?;
                 if holdout.is_some_and(|h| h.occluded(o, dv, 0.0, hit.t * 0.9999)) {
                     return None;
                 }
-                (hit, id)
+                (hit, ids[hit.geom as usize])
             }
             Primary::Tile { id, lo, hi, reach } => {
                 let hit = self.terrain.intersect(o, dv, 0.0, f32::INFINITY)?;
@@ -283,7 +293,7 @@ mod tests {
     fn an_impostor_is_transparent_around_its_object_and_opaque_inside() {
         let scene = small_scene();
         let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
-        let b = scene.objects.iter().find(|o| o.layer == 1).unwrap();
+        let b = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Building).unwrap();
         let c = b.bounds.center();
         let cam = Camera::look(c + DVec3::new(-80.0, -60.0, 30.0), c - (c + DVec3::new(-80.0, -60.0, 30.0)), DVec3::Z, 60.0, 320, 240).unwrap();
         let plane = ImpostorPlane::plan(&b.bounds, &cam, &Resolution::default()).unwrap();
@@ -298,14 +308,14 @@ mod tests {
         }
         // Antialiased edges: some texels are partly covered.
         assert!(img.rgba.chunks_exact(4).any(|p| p[3] > 0 && p[3] < 255));
-        assert_eq!(r.built_objects(), 1, "only the rendered object's BVH is built");
+        assert_eq!(r.built_objects(), 1, "only the rendered node's BVH is built");
     }
 
     #[test]
     fn terrain_in_front_of_a_building_holds_it_out() {
         let scene = small_scene();
         let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
-        let b = scene.objects.iter().find(|o| o.layer == 1).unwrap();
+        let b = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Building).unwrap();
         // Look at the building's base from just above the ground: its
         // underground part is behind terrain and must stay transparent.
         let c = b.bounds.center();

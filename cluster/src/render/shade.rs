@@ -4,6 +4,7 @@
 
 use super::embree::{Bvh, Hit};
 use crate::geometry::{Material, Mesh};
+use crate::scene::source::GroundClass;
 use crate::scene::Scene;
 use glam::{DVec3, Vec3};
 use noise::{NoiseFn, Perlin};
@@ -36,16 +37,26 @@ fn perlin() -> &'static Perlin {
 }
 
 /// Linear albedo of a material at point `p` with unit normal `n`.
-fn albedo(material: Material, p: DVec3, n: Vec3) -> Vec3 {
+fn albedo(scene: &Scene, material: Material, p: DVec3, n: Vec3) -> Vec3 {
     match material {
         Material::Terrain => {
-            let grass = Vec3::new(0.10, 0.20, 0.05);
-            let dry = Vec3::new(0.22, 0.23, 0.09);
-            let rock = Vec3::new(0.26, 0.24, 0.21);
+            // A stationary texture model (slow patches of colour) times a
+            // per-class base (sec. 5.4).
             let patch = (0.5 + 0.5 * perlin().get([p.x / 45.0, p.y / 45.0])) as f32;
-            let base = grass.lerp(dry, (patch * 1.4 - 0.3).clamp(0.0, 1.0));
-            let steep = ((0.93 - n.z) / 0.12).clamp(0.0, 1.0);
-            base.lerp(rock, steep)
+            let fine = 1.0 + 0.08 * perlin().get([p.x / 3.1, p.y / 3.1]) as f32;
+            let base = match scene.ground.class_at(p.x, p.y) {
+                GroundClass::Grass | GroundClass::Footprint => {
+                    let grass = Vec3::new(0.10, 0.20, 0.05);
+                    let dry = Vec3::new(0.22, 0.23, 0.09);
+                    let rock = Vec3::new(0.26, 0.24, 0.21);
+                    let steep = ((0.93 - n.z) / 0.12).clamp(0.0, 1.0);
+                    grass.lerp(dry, (patch * 1.4 - 0.3).clamp(0.0, 1.0)).lerp(rock, steep)
+                }
+                GroundClass::Sidewalk => Vec3::new(0.30, 0.29, 0.27) * (0.92 + 0.08 * patch),
+                GroundClass::Road => Vec3::new(0.07, 0.07, 0.075) * (0.9 + 0.2 * patch),
+                GroundClass::Parking => Vec3::new(0.11, 0.11, 0.115) * (0.9 + 0.2 * patch),
+            };
+            base * fine
         }
         Material::Brick => Vec3::new(0.24, 0.075, 0.045),
         Material::Roof => Vec3::new(0.16, 0.16, 0.18),
@@ -60,7 +71,7 @@ pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, hit: &Hit, mesh: 
         n = -n;
     }
     let material = mesh.materials[hit.prim as usize];
-    let a = albedo(material, p, n);
+    let a = albedo(scene, material, p, n);
     let sun = scene.sun.as_vec3();
     let cos = n.dot(sun);
     // No shadow ray where the sun is down or behind the surface.

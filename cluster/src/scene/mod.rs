@@ -1,7 +1,12 @@
 //! The scene: everything the director can make an impostor of. A scene is a
-//! heightfield terrain cut into square tiles plus objects standing on those
-//! tiles, a sun and a sky. Positions are metres relative to `origin`.
+//! graph of nodes over a heightfield terrain cut into square tiles: tiles,
+//! buildings (whose children are their walls and roof), and so on; plus the
+//! classified ground, a sun and a sky. Positions are metres relative to
+//! `origin`. Scenes are built from a [`source::SceneSource`] by
+//! [`build::from_source`].
 
+pub mod build;
+pub mod ground;
 pub mod source;
 pub mod synthetic;
 
@@ -10,22 +15,45 @@ use crate::geometry::{Aabb, Mesh};
 use glam::DVec3;
 use trompe_proto::v1 as pb;
 
-/// One node the director can make an impostor of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NodeKind {
+    Tile,
+    Building,
+    Wall,
+    Roof,
+}
+
+/// A node of the scene graph: something the director can make an impostor
+/// of. Leaves carry geometry; a group's geometry is its descendants'.
 #[derive(Clone, Debug)]
 pub struct SceneObject {
     pub id: u32,
     pub name: String,
+    pub kind: NodeKind,
     pub bounds: Aabb,
     /// Index of the terrain tile this object is, or stands on.
     pub tile: u32,
+    /// Every tile it stands on or overhangs (empty for tiles).
+    pub tiles: Vec<u32>,
     /// 0 for a terrain tile, 1 for an object standing on a tile.
     pub layer: u32,
+    pub parent: Option<u32>,
+    pub children: Vec<u32>,
     pub mesh: Mesh,
 }
 
 impl SceneObject {
+    pub fn leaf(id: u32, name: String, kind: NodeKind, tile: u32, layer: u32, mesh: Mesh) -> Self {
+        let bounds = mesh.bounds();
+        SceneObject { id, name, kind, bounds, tile, tiles: Vec::new(), layer, parent: None, children: Vec::new(), mesh }
+    }
+
+    pub fn group(id: u32, name: String, kind: NodeKind, tile: u32, layer: u32) -> Self {
+        SceneObject { id, name, kind, bounds: Aabb::EMPTY, tile, tiles: Vec::new(), layer, parent: None, children: Vec::new(), mesh: Mesh::default() }
+    }
+
     pub fn draw_order(&self) -> pb::DrawOrder {
-        pb::DrawOrder { tile: self.tile, layer: self.layer, anchor: Some(vec3(self.bounds.center())) }
+        pb::DrawOrder { tile: self.tile, layer: self.layer, anchor: Some(vec3(self.bounds.center())), tiles: self.tiles.clone() }
     }
 }
 
@@ -127,8 +155,12 @@ pub struct Scene {
     pub bounds: Aabb,
     pub terrain: HeightField,
     pub tiles: TileGrid,
-    /// Objects indexed by id.
+    /// The scene graph's nodes, indexed by id.
     pub objects: Vec<SceneObject>,
+    /// The nodes that get impostors by default (a cut through the graph:
+    /// every leaf below it is covered exactly once).
+    pub cut: Vec<u32>,
+    pub ground: ground::GroundMap,
     /// Unit vector towards the sun.
     pub sun: DVec3,
     pub sky: Sky,
@@ -139,6 +171,21 @@ pub struct Scene {
 impl Scene {
     pub fn object(&self, id: u32) -> Option<&SceneObject> {
         self.objects.get(id as usize)
+    }
+
+    /// The leaves under `id` (itself if it is one).
+    pub fn leaves(&self, id: u32) -> Vec<u32> {
+        let mut out = Vec::new();
+        let mut stack = vec![id];
+        while let Some(n) = stack.pop() {
+            let o = &self.objects[n as usize];
+            if o.children.is_empty() {
+                out.push(n);
+            } else {
+                stack.extend(o.children.iter().rev());
+            }
+        }
+        out
     }
 
     pub fn triangle_count(&self) -> usize {
@@ -163,7 +210,7 @@ impl Scene {
             sun_direction: Some(vec3(self.sun)),
             ground: Some(self.terrain.coarse(4)),
             initial_viewpoint: Some(start.to_viewpoint(0)),
-            object_count: self.objects.len() as u32,
+            object_count: self.cut.len() as u32,
             error_threshold_px,
         }
     }

@@ -1,0 +1,396 @@
+//! The scene builder: turns a [`SceneSource`] (elevation and map features)
+//! into a renderable [`Scene`]: terrain tiles, a node per building with a
+//! child node per wall and one for the roof, and the classified ground the
+//! shader reads its albedo from.
+
+use super::ground::GroundMap;
+use super::source::{Building, RoofShape, SceneSource};
+use super::{HeightField, NodeKind, Scene, SceneObject, TileGrid};
+use crate::camera::Pose;
+use crate::geometry::{Aabb, Material, Mesh};
+use glam::{DVec2, DVec3, Vec3};
+
+#[derive(Clone, Debug)]
+pub struct BuildParams {
+    /// Height-grid cells along each side of a terrain tile.
+    pub cells_per_tile: usize,
+    /// How far building walls sink below the lowest ground they stand on,
+    /// so no gap shows on slopes.
+    pub foundation_depth: f64,
+    /// Unit vector towards the sun.
+    pub sun: DVec3,
+    pub start: Option<Pose>,
+}
+
+impl Default for BuildParams {
+    fn default() -> Self {
+        let (el, az) = (38f64.to_radians(), 215f64.to_radians());
+        BuildParams {
+            cells_per_tile: 32,
+            foundation_depth: 1.5,
+            sun: DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()),
+            start: None,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum BuildError {
+    #[error("elevation grid is {nx}x{ny}; it needs at least 2x2 samples")]
+    TooSmall { nx: usize, ny: usize },
+    #[error("elevation grid holds {got} heights, but {nx}x{ny} needs {want}")]
+    HeightCount { got: usize, want: usize, nx: usize, ny: usize },
+    #[error("elevation spacing {0} m is not a positive number")]
+    Spacing(f64),
+    #[error("elevation sample {index} is {value}, not a finite height")]
+    Height { index: usize, value: f32 },
+    #[error("building \"{name}\": {reason}")]
+    Building { name: String, reason: String },
+}
+
+/// Builds the scene. Buildings that lie outside the terrain are an error
+/// naming the building; the input is never modified.
+pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, BuildError> {
+    let e = &src.elevation;
+    if e.nx < 2 || e.ny < 2 {
+        return Err(BuildError::TooSmall { nx: e.nx, ny: e.ny });
+    }
+    if e.heights.len() != e.nx * e.ny {
+        return Err(BuildError::HeightCount { got: e.heights.len(), want: e.nx * e.ny, nx: e.nx, ny: e.ny });
+    }
+    if !(e.spacing > 0.0 && e.spacing.is_finite()) {
+        return Err(BuildError::Spacing(e.spacing));
+    }
+    if let Some((index, &value)) = e.heights.iter().enumerate().find(|(_, h)| !h.is_finite()) {
+        return Err(BuildError::Height { index, value });
+    }
+    let terrain = HeightField { min_x: e.min.x, min_y: e.min.y, spacing: e.spacing, nx: e.nx, ny: e.ny, heights: e.heights.clone() };
+    let c = params.cells_per_tile.max(1);
+    let (cells_x, cells_y) = (e.nx - 1, e.ny - 1);
+    let tiles = TileGrid {
+        min_x: e.min.x,
+        min_y: e.min.y,
+        tile_size: c as f64 * e.spacing,
+        nx: cells_x.div_ceil(c) as u32,
+        ny: cells_y.div_ceil(c) as u32,
+    };
+    let mut objects = Vec::new();
+    for ty in 0..tiles.ny as usize {
+        for tx in 0..tiles.nx as usize {
+            let (i0, j0) = (tx * c, ty * c);
+            let mesh = tile_mesh(&terrain, i0, j0, c.min(cells_x - i0), c.min(cells_y - j0));
+            let id = objects.len() as u32;
+            objects.push(SceneObject::leaf(id, format!("terrain tile {tx},{ty}"), NodeKind::Tile, (ty * tiles.nx as usize + tx) as u32, 0, mesh));
+        }
+    }
+    let mut cut: Vec<u32> = (0..objects.len() as u32).collect();
+    for b in &src.buildings {
+        let id = add_building(&mut objects, &terrain, &tiles, b, params.foundation_depth)?;
+        cut.push(id);
+    }
+    let mut bounds = Aabb::EMPTY;
+    for o in &objects {
+        bounds.grow(o.bounds.min);
+        bounds.grow(o.bounds.max);
+    }
+    let ground = GroundMap::new(src, &bounds);
+    let start = params.start.unwrap_or_else(|| {
+        let at = DVec2::new(0.5 * (bounds.min.x + bounds.max.x), 0.5 * (bounds.min.y + bounds.max.y));
+        Pose { eye: DVec3::new(at.x, at.y, terrain.sample(at.x, at.y) + 1.7), yaw_deg: 90.0, pitch_deg: 0.0 }
+    });
+    Ok(Scene {
+        id: format!("{}", src.name.to_lowercase().replace(' ', "-")),
+        name: src.name.clone(),
+        origin: src.origin,
+        bounds,
+        terrain,
+        tiles,
+        objects,
+        cut,
+        ground,
+        sun: params.sun,
+        sky: super::Sky { zenith: [0.27, 0.47, 0.82], horizon: [0.74, 0.82, 0.92], exponent: 0.45 },
+        start,
+    })
+}
+
+/// A terrain tile: the grid cells it covers, each quad split along the
+/// diagonal whose end points differ less in height (the flatter fold).
+fn tile_mesh(h: &HeightField, i0: usize, j0: usize, cells_x: usize, cells_y: usize) -> Mesh {
+    let mut m = Mesh::default();
+    let side = cells_x + 1;
+    for j in 0..=cells_y {
+        for i in 0..=cells_x {
+            let (gi, gj) = (i0 + i, j0 + j);
+            let x = h.min_x + gi as f64 * h.spacing;
+            let y = h.min_y + gj as f64 * h.spacing;
+            m.vertices.push(Vec3::new(x as f32, y as f32, h.at(gi, gj)));
+        }
+    }
+    for j in 0..cells_y {
+        for i in 0..cells_x {
+            let v = |di: usize, dj: usize| ((j + dj) * side + i + di) as u32;
+            let (a, b, c, d) = (v(0, 0), v(1, 0), v(1, 1), v(0, 1));
+            let z = |k: u32| m.vertices[k as usize].z;
+            if (z(a) - z(c)).abs() <= (z(b) - z(d)).abs() {
+                m.push_triangle([a, b, c], Material::Terrain);
+                m.push_triangle([a, c, d], Material::Terrain);
+            } else {
+                m.push_triangle([a, b, d], Material::Terrain);
+                m.push_triangle([b, c, d], Material::Terrain);
+            }
+        }
+    }
+    m
+}
+
+fn signed_area(p: &[DVec2]) -> f64 {
+    (0..p.len()).map(|i| p[i].perp_dot(p[(i + 1) % p.len()])).sum::<f64>() * 0.5
+}
+
+/// Adds a building group node and its wall and roof nodes; returns the
+/// group's id.
+fn add_building(objects: &mut Vec<SceneObject>, terrain: &HeightField, tiles: &TileGrid, b: &Building, foundation: f64) -> Result<u32, BuildError> {
+    let err = |reason: String| BuildError::Building { name: b.name.clone(), reason };
+    let mut fp: Vec<DVec2> = b.footprint.clone();
+    fp.dedup_by(|a, b| a.distance(*b) < 1e-3);
+    if fp.len() > 2 && fp[0].distance(fp[fp.len() - 1]) < 1e-3 {
+        fp.pop();
+    }
+    if fp.len() < 3 {
+        return Err(err(format!("footprint has {} distinct corners; it needs at least 3", fp.len())));
+    }
+    if fp.iter().any(|p| !p.is_finite()) {
+        return Err(err("footprint has a corner that is not a finite number".into()));
+    }
+    if !(b.height > 0.0 && b.height.is_finite()) {
+        return Err(err(format!("height {} m is not a positive number", b.height)));
+    }
+    let area = signed_area(&fp);
+    if area.abs() < 1.0 {
+        return Err(err(format!("footprint area {:.2} m² is too small", area.abs())));
+    }
+    if area < 0.0 {
+        fp.reverse();
+    }
+    // Ground under the footprint: corners and a grid over its box.
+    let (mut lo_xy, mut hi_xy) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+    for p in &fp {
+        lo_xy = lo_xy.min(*p);
+        hi_xy = hi_xy.max(*p);
+    }
+    let mut touched: Vec<u32> = Vec::new();
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for k in 0..=8 {
+        for l in 0..=8 {
+            let (x, y) = (lo_xy.x + (hi_xy.x - lo_xy.x) * k as f64 / 8.0, lo_xy.y + (hi_xy.y - lo_xy.y) * l as f64 / 8.0);
+            let Some(t) = tiles.tile_at(x, y) else {
+                return Err(err(format!("corner ({x:.1}, {y:.1}) lies outside the terrain")));
+            };
+            if !touched.contains(&t) {
+                touched.push(t);
+            }
+            let z = terrain.sample(x, y);
+            lo = lo.min(z);
+            hi = hi.max(z);
+        }
+    }
+    let centroid = fp.iter().copied().sum::<DVec2>() / fp.len() as f64;
+    let tile = tiles.tile_at(centroid.x, centroid.y).unwrap_or(touched[0]);
+    let (base, top) = (lo - foundation, lo + b.height.max(hi - lo + 2.0));
+    let group = objects.len() as u32;
+    objects.push(SceneObject::group(group, b.name.clone(), NodeKind::Building, tile, 1));
+    objects[group as usize].tiles = touched.clone();
+    let mut children = Vec::new();
+    for i in 0..fp.len() {
+        let (p, q) = (fp[i], fp[(i + 1) % fp.len()]);
+        let v = |p: DVec2, z: f64| Vec3::new(p.x as f32, p.y as f32, z as f32);
+        let mut m = Mesh::default();
+        m.push_quad([v(p, base), v(q, base), v(q, top), v(p, top)], Material::Brick);
+        let id = objects.len() as u32;
+        let mut wall = SceneObject::leaf(id, format!("{} wall {}", b.name, i + 1), NodeKind::Wall, tile, 1, m);
+        wall.parent = Some(group);
+        wall.tiles = touched.clone();
+        objects.push(wall);
+        children.push(id);
+    }
+    let roof = roof_mesh(&fp, top, b.roof).map_err(err)?;
+    let id = objects.len() as u32;
+    let mut r = SceneObject::leaf(id, format!("{} roof", b.name), NodeKind::Roof, tile, 1, roof);
+    r.parent = Some(group);
+    r.tiles = touched;
+    objects.push(r);
+    children.push(id);
+    let mut bounds = Aabb::EMPTY;
+    for c in &children {
+        let cb = objects[*c as usize].bounds;
+        bounds.grow(cb.min);
+        bounds.grow(cb.max);
+    }
+    let g = &mut objects[group as usize];
+    g.children = children;
+    g.bounds = bounds;
+    Ok(group)
+}
+
+/// A flat roof (the footprint triangulated by ear clipping) or, for
+/// footprints close to rectangles, a hipped one rising a sixth of the
+/// shorter side (at most 6 m).
+fn roof_mesh(fp: &[DVec2], top: f64, shape: RoofShape) -> Result<Mesh, String> {
+    let v = |p: DVec2, z: f64| Vec3::new(p.x as f32, p.y as f32, z as f32);
+    let mut m = Mesh::default();
+    if shape == RoofShape::Hipped && fp.len() == 4 {
+        let (a, b, c, d) = (fp[0], fp[1], fp[2], fp[3]);
+        let right = |u: DVec2, w: DVec2| u.normalize().dot(w.normalize()).abs() < 0.05;
+        if right(b - a, c - b) && right(c - b, d - c) {
+            // Ridge along the longer side.
+            let (a, b, c, d) = if a.distance(b) >= b.distance(c) { (a, b, c, d) } else { (b, c, d, a) };
+            let short = b.distance(c);
+            let inset = 0.5 * short;
+            let dir = (b - a).normalize();
+            let mid_ad = 0.5 * (a + d);
+            let mid_bc = 0.5 * (b + c);
+            let r0 = mid_ad + dir * inset;
+            let r1 = mid_bc - dir * inset;
+            let ridge = top + (short / 6.0).min(6.0);
+            let base = m.vertices.len() as u32;
+            m.vertices.extend([v(a, top), v(b, top), v(c, top), v(d, top), v(r0, ridge), v(r1, ridge)]);
+            let (ia, ib, ic, id, i0, i1) = (base, base + 1, base + 2, base + 3, base + 4, base + 5);
+            for t in [[ia, ib, i1], [ia, i1, i0], [ic, id, i0], [ic, i0, i1], [ib, ic, i1], [id, ia, i0]] {
+                m.push_triangle(t, Material::Roof);
+            }
+            return Ok(m);
+        }
+    }
+    let flat: Vec<f64> = fp.iter().flat_map(|p| [p.x, p.y]).collect();
+    let tris = earcutr::earcut(&flat, &[], 2).map_err(|e| format!("footprint cannot be triangulated: {e:?}"))?;
+    if tris.is_empty() {
+        return Err("footprint cannot be triangulated (self-intersecting?)".into());
+    }
+    let base = m.vertices.len() as u32;
+    m.vertices.extend(fp.iter().map(|p| v(*p, top)));
+    for t in tris.chunks_exact(3) {
+        m.push_triangle([base + t[0] as u32, base + t[1] as u32, base + t[2] as u32], Material::Roof);
+    }
+    Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::source::{Elevation, GroundArea, GroundClass};
+
+    fn flat_source(buildings: Vec<Building>) -> SceneSource {
+        SceneSource {
+            name: "Test".into(),
+            origin: DVec3::new(500_000.0, 4_400_000.0, 200.0),
+            epsg: 32616,
+            latitude_deg: 40.0,
+            longitude_deg: -88.0,
+            elevation: Elevation { min: DVec2::new(-100.0, -100.0), spacing: 5.0, nx: 41, ny: 41, heights: vec![1.0; 41 * 41] },
+            buildings,
+            trees: vec![],
+            ground: vec![GroundArea { class: GroundClass::Road, polygon: vec![DVec2::new(-10.0, -100.0), DVec2::new(10.0, -100.0), DVec2::new(10.0, 100.0), DVec2::new(-10.0, 100.0)] }],
+            ways: vec![],
+            orthophoto: None,
+        }
+    }
+
+    fn rect(name: &str, x0: f64, y0: f64, x1: f64, y1: f64, roof: RoofShape) -> Building {
+        Building {
+            name: name.into(),
+            footprint: vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x1, y1), DVec2::new(x0, y1)],
+            height: 12.0,
+            roof,
+        }
+    }
+
+    #[test]
+    fn a_building_becomes_a_group_of_walls_and_a_roof() {
+        let s = from_source(&flat_source(vec![rect("Hall", 20.0, 20.0, 50.0, 35.0, RoofShape::Hipped)]), &BuildParams { cells_per_tile: 16, ..Default::default() }).unwrap();
+        // 40 cells / 16 per tile: 3 x 3 tiles, the last ones partial.
+        assert_eq!((s.tiles.nx, s.tiles.ny), (3, 3));
+        let group = s.objects.iter().find(|o| o.kind == NodeKind::Building).unwrap();
+        assert_eq!(group.children.len(), 5);
+        assert!(group.mesh.triangles.is_empty());
+        let walls = group.children.iter().filter(|c| s.objects[**c as usize].kind == NodeKind::Wall).count();
+        assert_eq!(walls, 4);
+        for c in &group.children {
+            let child = &s.objects[*c as usize];
+            assert_eq!(child.parent, Some(group.id));
+            assert!(group.bounds.contains(child.bounds.min) && group.bounds.contains(child.bounds.max));
+        }
+        // The cut holds the tiles and the building, not its parts.
+        assert!(s.cut.contains(&group.id));
+        assert!(!s.cut.iter().any(|c| s.objects[*c as usize].parent.is_some()));
+        // Walls sink below the ground; the hipped roof rises above the eaves.
+        assert!(group.bounds.min.z < 1.0 && group.bounds.max.z > 13.0 + 2.0);
+        assert_eq!(s.origin, DVec3::new(500_000.0, 4_400_000.0, 200.0));
+    }
+
+    #[test]
+    fn partial_tiles_cover_the_whole_grid() {
+        let s = from_source(&flat_source(vec![]), &BuildParams { cells_per_tile: 16, ..Default::default() }).unwrap();
+        let cells: usize = s.objects.iter().filter(|o| o.kind == NodeKind::Tile).map(|o| o.mesh.triangles.len() / 2).sum();
+        assert_eq!(cells, 40 * 40);
+    }
+
+    #[test]
+    fn a_building_across_tiles_lists_every_tile_it_stands_on() {
+        let s = from_source(&flat_source(vec![rect("Long", -30.0, 10.0, 30.0, 30.0, RoofShape::Flat)]), &BuildParams { cells_per_tile: 16, ..Default::default() }).unwrap();
+        let g = s.objects.iter().find(|o| o.kind == NodeKind::Building).unwrap();
+        assert!(g.tiles.len() >= 2, "{:?}", g.tiles);
+        assert!(g.draw_order().tiles.len() >= 2);
+    }
+
+    #[test]
+    fn bad_buildings_are_named_in_the_error() {
+        let bad = |b: Building| from_source(&flat_source(vec![b]), &BuildParams::default()).unwrap_err().to_string();
+        let mut b = rect("Tiny", 0.0, 0.0, 0.5, 0.5, RoofShape::Flat);
+        assert!(bad(b.clone()).contains("\"Tiny\""));
+        b = rect("Outside", 500.0, 500.0, 520.0, 520.0, RoofShape::Flat);
+        assert!(bad(b).contains("outside the terrain"));
+        b = rect("Flat", 0.0, 0.0, 20.0, 20.0, RoofShape::Flat);
+        b.height = f64::NAN;
+        assert!(bad(b).contains("height"));
+        b = rect("Line", 0.0, 0.0, 20.0, 20.0, RoofShape::Flat);
+        b.footprint.truncate(2);
+        assert!(bad(b).contains("corners"));
+    }
+
+    #[test]
+    fn bad_elevation_is_refused_with_the_reason() {
+        let mut src = flat_source(vec![]);
+        src.elevation.heights[7] = f32::NAN;
+        let e = from_source(&src, &BuildParams::default()).unwrap_err();
+        assert!(matches!(e, BuildError::Height { index: 7, .. }), "{e}");
+        let mut src = flat_source(vec![]);
+        src.elevation.heights.pop();
+        assert!(matches!(from_source(&src, &BuildParams::default()), Err(BuildError::HeightCount { .. })));
+        let mut src = flat_source(vec![]);
+        src.elevation.spacing = 0.0;
+        assert_eq!(from_source(&src, &BuildParams::default()).unwrap_err(), BuildError::Spacing(0.0));
+    }
+
+    #[test]
+    fn an_l_shaped_footprint_gets_a_flat_roof_over_its_whole_area() {
+        let l = Building {
+            name: "L".into(),
+            footprint: [(0.0, 0.0), (30.0, 0.0), (30.0, 10.0), (10.0, 10.0), (10.0, 30.0), (0.0, 30.0)].iter().map(|(x, y)| DVec2::new(*x, *y)).collect(),
+            height: 9.0,
+            roof: RoofShape::Hipped,
+        };
+        let s = from_source(&flat_source(vec![l]), &BuildParams::default()).unwrap();
+        let roof = s.objects.iter().find(|o| o.kind == NodeKind::Roof).unwrap();
+        let area: f32 = roof
+            .mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| roof.mesh.vertices[i as usize]);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .sum();
+        assert!((area - 500.0).abs() < 0.1, "roof area {area}");
+    }
+}
