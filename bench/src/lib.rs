@@ -6,7 +6,7 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 use trompe_cluster::camera::{Camera, Pose};
-use trompe_cluster::director::{decide, ImpostorCache, Settings};
+use trompe_cluster::director::{decide, ImpostorCache, Settings, View};
 use trompe_cluster::impostor::ImpostorPlane;
 use trompe_cluster::render::{Image, Renderer};
 
@@ -16,7 +16,7 @@ pub fn jobs_from(renderer: &Renderer, poses: &[Pose], width: u32, height: u32) -
     let mut jobs = Vec::new();
     for pose in poses {
         let cam = Camera::from_pose(pose, 60.0, width, height).expect("bench poses are valid");
-        let d = decide(scene, &cam, &ImpostorCache::default(), &Settings::default());
+        let d = decide(scene, &View::still(cam), &ImpostorCache::default(), &Settings::default());
         jobs.extend(d.requests.into_iter().map(|r| (r.object, r.plane)));
     }
     jobs

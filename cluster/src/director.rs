@@ -1,26 +1,106 @@
 //! The director: for one session's viewpoint, which objects are in view,
-//! which of their impostors are still good, and which must be rendered
-//! again, in what order. [`decide`] is a pure function of the scene, the
-//! camera and the session's [`ImpostorCache`]; no clock, network or renderer.
+//! which of their impostors are still good, which must be rendered again and
+//! in what order, and which queued renders are no longer wanted.
+//! [`decide`] is a pure function of the scene, the [`View`] (camera,
+//! velocity, time) and the session's [`ImpostorCache`]; no clock, network or
+//! renderer.
+//!
+//! Priority (sec. 4.4.4) is screen area x error x importance / estimated
+//! render time, raised by the time an impostor has waited. Renders are
+//! planned from the camera predicted halfway through the impostor's expected
+//! lifetime (eq. 4: R = f H / V, f = z (z - d) Δs / (k d)), so a moving
+//! camera meets a fresh image rather than leaving one behind.
 
 use crate::camera::Camera;
 use crate::impostor::{screen_area, ImpostorPlane, Resolution};
 use crate::scene::Scene;
+use glam::DVec3;
 use std::collections::HashMap;
 
 /// Error assigned to an object that has no impostor yet, for priority.
 const MISSING_ERROR_PX: f64 = 1000.0;
+/// An impostor waiting this long has its priority doubled.
+const AGE_DOUBLING_S: f64 = 0.5;
 
 #[derive(Clone, Copy, Debug)]
 pub struct Settings {
     /// Re-render an impostor whose key-point error passes this, in pixels.
     pub threshold_px: f64,
     pub resolution: Resolution,
+    /// Plan renders from the predicted camera.
+    pub predict: bool,
+    /// Never predict further ahead than this.
+    pub max_prediction_s: f64,
 }
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { threshold_px: 1.0, resolution: Resolution::default() }
+        Settings { threshold_px: 1.0, resolution: Resolution::default(), predict: true, max_prediction_s: 1.0 }
+    }
+}
+
+/// The camera at one instant, as the director sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    pub camera: Camera,
+    /// Metres per second.
+    pub velocity: DVec3,
+    /// Seconds on the client's clock.
+    pub time_s: f64,
+}
+
+impl View {
+    pub fn still(camera: Camera) -> Self {
+        View { camera, velocity: DVec3::ZERO, time_s: 0.0 }
+    }
+}
+
+/// Eq. 3: how far the camera may move sideways before an impostor at
+/// distance `z` whose content reaches `d` in front of its plane shows `ds`
+/// pixels of parallax, with `k` pixels of focal length. Unbounded for flat
+/// content; zero when the content reaches the eye.
+pub fn allowed_motion(z: f64, d: f64, ds: f64, k: f64) -> f64 {
+    if d <= 0.0 {
+        f64::INFINITY
+    } else if z <= d {
+        0.0
+    } else {
+        z * (z - d) * ds / (k * d)
+    }
+}
+
+/// Eq. 4: frames of guaranteed reuse at `h` frames per second for a camera
+/// moving sideways at `v` metres per second.
+pub fn reuse_frames(f: f64, h: f64, v: f64) -> f64 {
+    f * h / v
+}
+
+/// Render time in milliseconds as `fixed + per_mtexel x Mtexels`, its rate
+/// fitted from measured jobs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CostModel {
+    pub fixed_ms: f64,
+    pub ms_per_mtexel: f64,
+}
+
+impl Default for CostModel {
+    fn default() -> Self {
+        // About 1 Mtexel/s per core with 4 samples per texel.
+        CostModel { fixed_ms: 0.2, ms_per_mtexel: 1000.0 }
+    }
+}
+
+impl CostModel {
+    pub fn estimate_ms(&self, texels: f64) -> f64 {
+        self.fixed_ms + self.ms_per_mtexel * texels * 1e-6
+    }
+
+    /// Folds in one measured job (exponential moving average of the rate).
+    pub fn observe(&mut self, texels: f64, ms: f64) {
+        if texels >= 1000.0 && ms.is_finite() && ms > 0.0 {
+            let rate = (ms - self.fixed_ms).max(0.0) / (texels * 1e-6);
+            self.ms_per_mtexel = 0.9 * self.ms_per_mtexel + 0.1 * rate;
+        }
     }
 }
 
@@ -28,6 +108,19 @@ impl Default for Settings {
 pub struct Cached {
     pub plane: ImpostorPlane,
     pub generation: u64,
+    /// When it was asked for, and how long eq. 4 said it would last.
+    pub requested_s: f64,
+    pub expected_lifetime_s: f64,
+}
+
+/// Achieved against expected lifetimes of impostors that were replaced.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Reuse {
+    pub replaced: u64,
+    pub achieved_s: f64,
+    /// Sum of eq. 4 lifetimes, over replacements whose bound was finite.
+    pub expected_s: f64,
+    pub bounded: u64,
 }
 
 /// What one session's client has, and what it has been promised.
@@ -37,15 +130,28 @@ pub struct ImpostorCache {
     shown: HashMap<u32, Cached>,
     /// Requested and not yet delivered: the newest request per object.
     pending: HashMap<u32, Cached>,
+    /// When each pending object first became due.
+    due_since: HashMap<u32, f64>,
     next_generation: u64,
+    pub cost: CostModel,
+    pub reuse: Reuse,
 }
 
 impl ImpostorCache {
     /// Records a request; returns its generation.
-    pub fn request(&mut self, object: u32, plane: ImpostorPlane) -> u64 {
+    pub fn request(&mut self, r: &Request, now_s: f64) -> u64 {
         self.next_generation += 1;
         let generation = self.next_generation;
-        self.pending.insert(object, Cached { plane, generation });
+        if let Some(old) = self.shown.get(&r.object) {
+            self.reuse.replaced += 1;
+            self.reuse.achieved_s += (now_s - old.requested_s).max(0.0);
+            if old.expected_lifetime_s.is_finite() {
+                self.reuse.expected_s += old.expected_lifetime_s;
+                self.reuse.bounded += 1;
+            }
+        }
+        self.due_since.entry(r.object).or_insert(now_s);
+        self.pending.insert(r.object, Cached { plane: r.plane, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s });
         generation
     }
 
@@ -55,6 +161,7 @@ impl ImpostorCache {
         match self.pending.get(&object) {
             Some(p) if p.generation == generation => {
                 let p = self.pending.remove(&object).unwrap();
+                self.due_since.remove(&object);
                 self.shown.insert(object, p);
                 true
             }
@@ -62,15 +169,18 @@ impl ImpostorCache {
         }
     }
 
-    /// Forgets a request that will not be delivered (a failed render).
-    pub fn abandon(&mut self, object: u32, generation: u64) {
-        if self.pending.get(&object).is_some_and(|p| p.generation == generation) {
-            self.pending.remove(&object);
-        }
+    /// Forgets a request that will not be delivered (cancelled or failed).
+    pub fn abandon(&mut self, object: u32) -> Option<u64> {
+        self.due_since.remove(&object);
+        self.pending.remove(&object).map(|p| p.generation)
     }
 
     pub fn pending(&self) -> usize {
         self.pending.len()
+    }
+
+    pub fn pending_generation(&self, object: u32) -> Option<u64> {
+        self.pending.get(&object).map(|p| p.generation)
     }
 
     pub fn shown(&self, object: u32) -> Option<&Cached> {
@@ -89,42 +199,110 @@ impl ImpostorCache {
 pub struct Request {
     pub object: u32,
     pub plane: ImpostorPlane,
-    /// Screen area times error (sec. 4.4.4, first form).
     pub priority: f64,
     pub error_px: f64,
+    /// Eq. 4 at the current speed, in seconds (infinite when still).
+    pub expected_lifetime_s: f64,
+    /// Planned from the predicted camera.
+    pub predicted: bool,
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Decision {
-    /// Highest priority first.
+    /// New renders, highest priority first.
     pub requests: Vec<Request>,
+    /// Renders already queued and still wanted, with their new priority.
+    pub reprioritized: Vec<(u32, f64)>,
+    /// Renders queued for objects that have left the view.
+    pub cancelled: Vec<u32>,
     pub visible: usize,
     pub culled: usize,
     /// Visible objects whose impostor (shown or on its way) is good enough.
     pub valid: usize,
 }
 
-/// Which impostors `cam` needs rendered, given what the session has.
-pub fn decide(scene: &Scene, cam: &Camera, cache: &ImpostorCache, settings: &Settings) -> Decision {
+/// Eq. 4's lifetime in seconds of an impostor of `bounds` on a plane at
+/// depth `z` when the camera moves at `velocity`: only motion across the
+/// line of sight makes parallax.
+fn expected_lifetime_s(cam: &Camera, bounds: &crate::geometry::Aabb, velocity: DVec3, threshold_px: f64) -> f64 {
+    let to = bounds.center() - cam.eye;
+    let z = to.length().max(1e-6);
+    let los = to / z;
+    let across = (velocity - los * velocity.dot(los)).length();
+    if across < 1e-3 {
+        return f64::INFINITY;
+    }
+    // Depth of the content in front of its plane: half the box's extent
+    // along the line of sight.
+    let s = bounds.size();
+    let d = 0.5 * (s.x * los.x.abs() + s.y * los.y.abs() + s.z * los.z.abs());
+    allowed_motion(z, d, threshold_px, cam.focal_px()) / across
+}
+
+/// Prediction: the impostor planned from where the camera will be halfway
+/// through its expected life, stepping back towards the present while that
+/// would show more than half the threshold right now (eq. 4's thin-bar
+/// model can be optimistic for wide objects; the key points decide).
+fn plan_ahead(bounds: &crate::geometry::Aabb, view: &View, lifetime: f64, settings: &Settings) -> Option<(ImpostorPlane, bool)> {
+    let cam = &view.camera;
+    if settings.predict && lifetime.is_finite() {
+        let mut dt = (0.5 * lifetime).min(settings.max_prediction_s);
+        for _ in 0..4 {
+            if dt < 1e-3 {
+                break;
+            }
+            let mut ahead = *cam;
+            ahead.eye += view.velocity * dt;
+            if let Some(p) = ImpostorPlane::plan(bounds, &ahead, &settings.resolution) {
+                if p.staleness(bounds, cam).error_px() <= 0.5 * settings.threshold_px {
+                    return Some((p, true));
+                }
+            }
+            dt *= 0.5;
+        }
+    }
+    ImpostorPlane::plan(bounds, cam, &settings.resolution).map(|p| (p, false))
+}
+
+/// Which impostors `view` needs rendered, given what the session has.
+pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Settings) -> Decision {
+    let cam = &view.camera;
     let mut d = Decision::default();
     for o in scene.cut.iter().map(|id| &scene.objects[*id as usize]) {
         if !cam.may_see(&o.bounds, 1.0) {
             d.culled += 1;
+            if cache.pending.contains_key(&o.id) {
+                d.cancelled.push(o.id);
+            }
             continue;
         }
+        let lifetime = expected_lifetime_s(cam, &o.bounds, view.velocity, settings.threshold_px);
+        let age = cache.due_since.get(&o.id).map_or(0.0, |t| (view.time_s - t).max(0.0));
+        let boost = 1.0 + age / AGE_DOUBLING_S;
         let error_px = cache.current(o.id).map_or(f64::INFINITY, |c| c.plane.staleness(&o.bounds, cam).error_px());
         if error_px <= settings.threshold_px {
             d.visible += 1;
             d.valid += 1;
+            // On its way and still good: re-rank it for this view by the
+            // error of what the client shows meanwhile.
+            if let Some(p) = cache.pending.get(&o.id) {
+                let shown = cache.shown.get(&o.id).map_or(f64::INFINITY, |c| c.plane.staleness(&o.bounds, cam).error_px());
+                let cost = cache.cost.estimate_ms((p.plane.width * p.plane.height) as f64);
+                d.reprioritized.push((o.id, screen_area(&p.plane, cam) * shown.min(MISSING_ERROR_PX) * boost / cost));
+            }
             continue;
         }
-        let Some(plane) = ImpostorPlane::plan(&o.bounds, cam, &settings.resolution) else {
+        let Some((plane, predicted)) = plan_ahead(&o.bounds, view, lifetime, settings) else {
             d.culled += 1;
+            if cache.pending.contains_key(&o.id) {
+                d.cancelled.push(o.id);
+            }
             continue;
         };
         d.visible += 1;
-        let priority = screen_area(&plane, cam) * error_px.min(MISSING_ERROR_PX);
-        d.requests.push(Request { object: o.id, plane, priority, error_px });
+        let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
+        let priority = screen_area(&plane, cam) * error_px.min(MISSING_ERROR_PX) * boost / cost;
+        d.requests.push(Request { object: o.id, plane, priority, error_px, expected_lifetime_s: lifetime, predicted });
     }
     d.requests.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.object.cmp(&b.object)));
     d
@@ -147,16 +325,20 @@ mod tests {
 
     fn apply(cache: &mut ImpostorCache, d: &Decision) {
         for r in &d.requests {
-            let g = cache.request(r.object, r.plane);
+            let g = cache.request(r, 0.0);
             assert!(cache.deliver(r.object, g));
         }
+    }
+
+    fn still(c: &Camera) -> View {
+        View::still(*c)
     }
 
     #[test]
     fn a_new_session_requests_every_visible_object_once() {
         let s = scene();
         let c = cam(&s, 0.0, -300.0, 90.0);
-        let d = decide(&s, &c, &ImpostorCache::default(), &Settings::default());
+        let d = decide(&s, &still(&c), &ImpostorCache::default(), &Settings::default());
         assert_eq!(d.visible + d.culled, s.cut.len());
         assert_eq!(d.requests.len(), d.visible);
         assert!(d.culled > s.cut.len() / 3, "looking one way culls what is behind: {} culled", d.culled);
@@ -174,9 +356,9 @@ mod tests {
         let s = scene();
         let c = cam(&s, 0.0, -300.0, 90.0);
         let mut cache = ImpostorCache::default();
-        let d = decide(&s, &c, &cache, &Settings::default());
+        let d = decide(&s, &still(&c), &cache, &Settings::default());
         apply(&mut cache, &d);
-        let again = decide(&s, &c, &cache, &Settings::default());
+        let again = decide(&s, &still(&c), &cache, &Settings::default());
         assert!(again.requests.is_empty(), "{:?}", again.requests.iter().map(|r| (r.object, r.error_px)).collect::<Vec<_>>());
         assert_eq!(again.valid, again.visible);
     }
@@ -186,10 +368,10 @@ mod tests {
         let s = scene();
         let mut cache = ImpostorCache::default();
         let c0 = cam(&s, 0.0, -300.0, 90.0);
-        let first = decide(&s, &c0, &cache, &Settings::default());
+        let first = decide(&s, &still(&c0), &cache, &Settings::default());
         apply(&mut cache, &first);
         let c1 = cam(&s, 0.5, -299.0, 90.0);
-        let d = decide(&s, &c1, &cache, &Settings::default());
+        let d = decide(&s, &still(&c1), &cache, &Settings::default());
         assert!(!d.requests.is_empty(), "nearby impostors go stale");
         assert!(d.requests.len() * 3 < first.requests.len(), "{} of {} re-rendered", d.requests.len(), first.requests.len());
         // What is renewed is over the threshold; what is kept is under it.
@@ -203,7 +385,7 @@ mod tests {
             }
         }
         // A looser threshold renews fewer.
-        let loose = decide(&s, &c1, &cache, &Settings { threshold_px: 8.0, ..Settings::default() });
+        let loose = decide(&s, &still(&c1), &cache, &Settings { threshold_px: 8.0, ..Settings::default() });
         assert!(loose.requests.len() < d.requests.len());
     }
 
@@ -212,19 +394,138 @@ mod tests {
         let s = scene();
         let mut cache = ImpostorCache::default();
         let c0 = cam(&s, 0.0, -300.0, 90.0);
-        let d0 = decide(&s, &c0, &cache, &Settings::default());
-        let r = &d0.requests[0];
-        let g1 = cache.request(r.object, r.plane);
+        let d0 = decide(&s, &still(&c0), &cache, &Settings::default());
+        // The ground under the eye: any step makes it stale.
+        let under = s.tiles.tile_at(c0.eye.x, c0.eye.y).unwrap();
+        let r = d0.requests.iter().find(|r| s.objects[r.object as usize].tile == under && s.objects[r.object as usize].layer == 0).unwrap();
+        let g1 = cache.request(r, 0.0);
         // Same camera again: the pending request is good enough.
-        assert!(!decide(&s, &c0, &cache, &Settings::default()).requests.iter().any(|q| q.object == r.object));
+        assert!(!decide(&s, &still(&c0), &cache, &Settings::default()).requests.iter().any(|q| q.object == r.object));
         // A big move asks again; the first render is then superseded.
         let c1 = cam(&s, 3.0, -295.0, 90.0);
-        let d1 = decide(&s, &c1, &cache, &Settings::default());
+        let d1 = decide(&s, &still(&c1), &cache, &Settings::default());
         let r1 = d1.requests.iter().find(|q| q.object == r.object).expect("the most important object is asked for again");
-        let g2 = cache.request(r1.object, r1.plane);
+        let g2 = cache.request(r1, 0.1);
         assert!(g2 > g1);
         assert!(!cache.deliver(r.object, g1));
         assert!(cache.deliver(r.object, g2));
         assert_eq!(cache.pending(), 0);
+    }
+
+    /// Tables 1 and 2 of the paper, digit for digit: 1024x768 at a 90
+    /// degree horizontal field of view (k = 512), 1 px, V = 20 km/h, 60 Hz.
+    #[test]
+    fn equations_3_and_4_reproduce_tables_1_and_2() {
+        let (k, ds, v, h) = (512.0, 1.0, 20.0 / 3.6, 60.0);
+        let zs = [1.0, 5.0, 25.0, 100.0];
+        let ds_ = [0.05, 0.25, 1.0, 5.0];
+        let table1 = [["0.04", "0.01", "-", "-"], ["0.97", "0.19", "0.04", "-"], ["24.37", "4.83", "1.17", "0.2"], ["390.4", "77.93", "19.34", "3.71"]];
+        let table2 = [[1, 1, 1, 1], [10, 2, 1, 1], [263, 52, 12, 2], [4216, 841, 208, 40]];
+        for (i, z) in zs.iter().enumerate() {
+            for (j, d) in ds_.iter().enumerate() {
+                let f = allowed_motion(*z, *d, ds, k);
+                let printed = if z <= d {
+                    "-".to_string()
+                } else {
+                    // The paper prints two decimals, dropping trailing zeros
+                    // and, for 390.4, the last digit.
+                    let t = format!("{f:.2}");
+                    let t = if f >= 100.0 { format!("{f:.1}") } else { t };
+                    t.trim_end_matches('0').trim_end_matches('.').to_string()
+                };
+                assert_eq!(printed, table1[i][j], "Table 1, z = {z}, d = {d}: f = {f}");
+                // Table 2 rounds R up to whole frames, and at least one.
+                let r = if z <= d { 1.0 } else { reuse_frames(f, h, v).floor().max(1.0) };
+                assert_eq!(r as i64, table2[i][j], "Table 2, z = {z}, d = {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn renders_for_objects_that_leave_the_view_are_cancelled() {
+        let s = scene();
+        let mut cache = ImpostorCache::default();
+        let north = cam(&s, 0.0, -300.0, 90.0);
+        let d = decide(&s, &still(&north), &cache, &Settings::default());
+        for r in &d.requests {
+            cache.request(r, 0.0);
+        }
+        let south = cam(&s, 0.0, -300.0, 270.0);
+        let d2 = decide(&s, &still(&south), &cache, &Settings::default());
+        assert!(!d2.cancelled.is_empty());
+        for id in &d2.cancelled {
+            assert!(!south.may_see(&s.objects[*id as usize].bounds, 1.0));
+            assert!(d.requests.iter().any(|r| r.object == *id), "only queued renders are cancelled");
+        }
+        // Still-wanted queued renders are re-ranked, not asked for again.
+        let again = decide(&s, &still(&north), &cache, &Settings::default());
+        assert!(again.requests.is_empty());
+        assert_eq!(again.reprioritized.len(), d.requests.len());
+    }
+
+    #[test]
+    fn priority_grows_with_area_error_and_waiting() {
+        let s = scene();
+        let c = cam(&s, 0.0, -300.0, 90.0);
+        let d = decide(&s, &still(&c), &ImpostorCache::default(), &Settings::default());
+        let (big, small) = (&d.requests[0], d.requests.last().unwrap());
+        assert!(screen_area(&big.plane, &c) >= screen_area(&small.plane, &c) || big.error_px > small.error_px);
+        // The same request waiting a second ranks higher.
+        let mut cache = ImpostorCache::default();
+        let r = d.requests.iter().find(|r| r.object == small.object).unwrap();
+        cache.request(r, 0.0);
+        cache.abandon(r.object);
+        cache.due_since.insert(r.object, 0.0);
+        let later = View { time_s: 1.0, ..still(&c) };
+        let d2 = decide(&s, &later, &cache, &Settings::default());
+        let r2 = d2.requests.iter().find(|q| q.object == small.object).unwrap();
+        assert!(r2.priority > 2.5 * small.priority, "{} vs {}", r2.priority, small.priority);
+    }
+
+    #[test]
+    fn the_cost_model_learns_the_measured_rate() {
+        let mut m = CostModel::default();
+        for _ in 0..100 {
+            m.observe(100_000.0, 0.2 + 50.0);
+        }
+        assert!((m.ms_per_mtexel - 500.0).abs() < 1.0, "{}", m.ms_per_mtexel);
+        assert!((m.estimate_ms(1e6) - 500.2).abs() < 1.0);
+    }
+
+    /// Walk sideways past the buildings at 1.5 m/s with viewpoints at 20 Hz,
+    /// every render arriving at once: prediction renders fewer impostors and
+    /// every displayed one stays within the threshold at each step.
+    #[test]
+    fn prediction_renders_less_on_a_steady_walk() {
+        let s = scene();
+        let run = |predict: bool| {
+            let settings = Settings { predict, ..Settings::default() };
+            let mut cache = ImpostorCache::default();
+            let velocity = DVec3::new(1.5, 0.0, 0.0);
+            let mut renders = 0;
+            for step in 0..100 {
+                let t = step as f64 * 0.05;
+                let c = cam(&s, -40.0 + velocity.x * t, -300.0, 90.0);
+                let view = View { camera: c, velocity, time_s: t };
+                let d = decide(&s, &view, &cache, &settings);
+                renders += d.requests.len();
+                for r in &d.requests {
+                    let g = cache.request(r, t);
+                    cache.deliver(r.object, g);
+                }
+                for id in &s.cut {
+                    let o = &s.objects[*id as usize];
+                    if let (true, Some(shown)) = (c.may_see(&o.bounds, 1.0), cache.shown(o.id)) {
+                        let e = shown.plane.staleness(&o.bounds, &c).error_px();
+                        assert!(e <= settings.threshold_px, "step {step}: object {} shows {e} px", o.id);
+                    }
+                }
+            }
+            (renders, cache.reuse)
+        };
+        let (with, reuse_with) = run(true);
+        let (without, _) = run(false);
+        assert!(with < without, "prediction {with} renders, without {without}");
+        assert!(reuse_with.replaced > 0 && reuse_with.achieved_s > 0.0);
     }
 }

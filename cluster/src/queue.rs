@@ -41,6 +41,10 @@ pub struct QueueStats {
 pub trait JobQueue: Send + Sync {
     /// Queues a job, replacing any queued job with the same key.
     fn submit(&self, job: Job);
+    /// Drops a queued job; false if it was not queued (taken or never there).
+    fn cancel(&self, key: &JobKey) -> bool;
+    /// Changes a queued job's priority; false if it is not queued.
+    fn reprioritize(&self, key: &JobKey, priority: f64) -> bool;
     /// Drops every queued job of a session; returns how many.
     fn cancel_session(&self, session: u64) -> usize;
     /// The highest-priority job, waiting up to `timeout` for one. `None` on
@@ -116,6 +120,25 @@ impl JobQueue for InProcessQueue {
         }
         drop(g);
         self.ready.notify_one();
+    }
+
+    fn cancel(&self, key: &JobKey) -> bool {
+        let mut g = self.inner.lock().unwrap();
+        let gone = g.live.remove(key).is_some();
+        g.stats.cancelled += gone as u64;
+        gone
+    }
+
+    fn reprioritize(&self, key: &JobKey, priority: f64) -> bool {
+        let mut g = self.inner.lock().unwrap();
+        let seq = g.next_seq;
+        let Some((s, job)) = g.live.get_mut(key) else { return false };
+        *s = seq;
+        job.priority = priority;
+        g.next_seq += 1;
+        g.heap.push(Entry { priority, seq, key: *key });
+        drop(g);
+        true
     }
 
     fn cancel_session(&self, session: u64) -> usize {
@@ -200,6 +223,23 @@ pub(crate) mod tests {
         assert_eq!((second.key.object, second.generation), (7, 2));
         assert!(q.pop(Duration::ZERO).is_none());
         assert_eq!(q.stats().superseded, 1);
+    }
+
+    #[test]
+    fn cancelled_and_reprioritized_jobs_change_what_comes_next() {
+        let q = InProcessQueue::new();
+        q.submit(job(1, 1, 1, 10.0));
+        q.submit(job(1, 2, 1, 20.0));
+        q.submit(job(1, 3, 1, 30.0));
+        assert!(q.cancel(&JobKey { session: 1, object: 3 }));
+        assert!(!q.cancel(&JobKey { session: 1, object: 3 }));
+        assert!(q.reprioritize(&JobKey { session: 1, object: 1 }, 99.0));
+        assert!(!q.reprioritize(&JobKey { session: 1, object: 42 }, 99.0));
+        let a = q.pop(Duration::ZERO).unwrap();
+        assert_eq!((a.key.object, a.priority), (1, 99.0));
+        assert_eq!(q.pop(Duration::ZERO).unwrap().key.object, 2);
+        assert!(q.pop(Duration::ZERO).is_none());
+        assert_eq!(q.stats().cancelled, 1);
     }
 
     #[test]

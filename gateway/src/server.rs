@@ -173,8 +173,14 @@ where
                 Ok(None) => break Ok(()),
                 Ok(Some(ClientMessage { body: Some(client_message::Body::Viewpoint(vp)) })) => {
                     match session.viewpoint(&vp) {
-                        Ok(jobs) => {
-                            for job in jobs {
+                        Ok(work) => {
+                            for key in &work.cancel {
+                                shared.queue.cancel(key);
+                            }
+                            for (key, priority) in &work.reprioritize {
+                                shared.queue.reprioritize(key, *priority);
+                            }
+                            for job in work.submit {
                                 shared.queue.submit(job);
                             }
                         }

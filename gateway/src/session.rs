@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 use trompe_cluster::camera::{vec3, Camera, CameraError};
-use trompe_cluster::director::{decide, ImpostorCache, Settings};
+use trompe_cluster::director::{decide, ImpostorCache, Settings, View};
 use trompe_cluster::queue::{Job, JobKey};
 use trompe_cluster::render::Image;
 use trompe_cluster::scene::Scene;
@@ -37,8 +37,21 @@ pub struct Session {
     valid: usize,
     culled_total: u64,
     superseded: u64,
+    cancelled: u64,
+    requested: u64,
+    predicted: u64,
     sent: u64,
     bytes: u64,
+}
+
+/// What one viewpoint asks of the job queue.
+#[derive(Debug, Default)]
+pub struct Work {
+    pub submit: Vec<Job>,
+    /// Queued jobs to re-rank.
+    pub reprioritize: Vec<(JobKey, f64)>,
+    /// Queued jobs no longer wanted.
+    pub cancel: Vec<JobKey>,
 }
 
 impl Session {
@@ -53,40 +66,59 @@ impl Session {
             valid: 0,
             culled_total: 0,
             superseded: 0,
+            cancelled: 0,
+            requested: 0,
+            predicted: 0,
             sent: 0,
             bytes: 0,
         }
     }
 
-    /// The jobs a new viewpoint needs. Viewpoints older than one already
+    /// The work a new viewpoint needs. Viewpoints older than one already
     /// seen are ignored (they arrived out of order).
-    pub fn viewpoint(&mut self, vp: &pb::Viewpoint) -> Result<Vec<Job>, SessionError> {
+    pub fn viewpoint(&mut self, vp: &pb::Viewpoint) -> Result<Work, SessionError> {
         if vp.seq <= self.last_seq && self.last_seq != 0 {
-            return Ok(Vec::new());
+            return Ok(Work::default());
         }
-        let cam = Camera::from_viewpoint(vp).map_err(|source| SessionError::BadViewpoint { seq: vp.seq, source })?;
+        let camera = Camera::from_viewpoint(vp).map_err(|source| SessionError::BadViewpoint { seq: vp.seq, source })?;
+        let velocity = vp.velocity.as_ref().map_or(glam::DVec3::ZERO, |v| glam::DVec3::new(v.x, v.y, v.z));
+        let velocity = if velocity.is_finite() { velocity } else { glam::DVec3::ZERO };
+        let view = View { camera, velocity, time_s: vp.client_time_ms * 1e-3 };
         self.last_seq = vp.seq;
-        let d = decide(&self.scene, &cam, &self.cache, &self.settings);
+        let d = decide(&self.scene, &view, &self.cache, &self.settings);
         self.visible = d.visible;
         self.valid = d.valid;
         self.culled_total += d.culled as u64;
-        Ok(d
-            .requests
-            .into_iter()
-            .map(|r| Job {
-                key: JobKey { session: self.id, object: r.object },
-                generation: self.cache.request(r.object, r.plane),
+        let key = |object| JobKey { session: self.id, object };
+        let mut work = Work::default();
+        for object in d.cancelled {
+            if self.cache.abandon(object).is_some() {
+                self.cancelled += 1;
+                work.cancel.push(key(object));
+            }
+        }
+        work.reprioritize = d.reprioritized.into_iter().map(|(o, p)| (key(o), p)).collect();
+        self.requested += d.requests.len() as u64;
+        self.predicted += d.requests.iter().filter(|r| r.predicted).count() as u64;
+        for r in d.requests {
+            work.submit.push(Job {
+                key: key(r.object),
+                generation: self.cache.request(&r, view.time_s),
                 plane: r.plane,
                 priority: r.priority,
                 viewpoint_seq: vp.seq,
-            })
-            .collect())
+            });
+        }
+        Ok(work)
     }
 
     /// A finished job: ready to send if it is the newest request for its
     /// object; superseded ones and failures give `None`.
     pub fn finished(&mut self, r: JobResult) -> Option<Ready> {
         let object = r.key.object;
+        if let Ok(img) = &r.image {
+            self.cache.cost.observe((img.width * img.height) as f64, r.render_ms);
+        }
         match r.image {
             Ok(image) if self.cache.deliver(object, r.generation) => Some(Ready {
                 object,
@@ -102,7 +134,9 @@ impl Session {
             }
             Err(e) => {
                 tracing::error!(session = self.id, object, "render failed: {e}");
-                self.cache.abandon(object, r.generation);
+                if self.cache.pending_generation(object) == Some(r.generation) {
+                    self.cache.abandon(object);
+                }
                 None
             }
         }
@@ -127,6 +161,7 @@ impl Session {
     }
 
     pub fn stats(&self) -> pb::Stats {
+        let reuse = self.cache.reuse;
         pb::Stats {
             viewpoint_seq: self.last_seq,
             jobs_pending: self.cache.pending() as u32,
@@ -136,6 +171,11 @@ impl Session {
             bytes_sent: self.bytes,
             jobs_superseded: self.superseded,
             objects_culled: self.culled_total,
+            jobs_cancelled: self.cancelled,
+            jobs_requested: self.requested,
+            mean_lifetime_s: if reuse.replaced > 0 { reuse.achieved_s / reuse.replaced as f64 } else { 0.0 },
+            mean_expected_lifetime_s: if reuse.bounded > 0 { reuse.expected_s / reuse.bounded as f64 } else { 0.0 },
+            jobs_predicted: self.predicted,
         }
     }
 }
@@ -169,7 +209,7 @@ mod tests {
     #[test]
     fn jobs_carry_the_session_and_settle_when_all_arrive() {
         let mut s = session();
-        let jobs = s.viewpoint(&vp(1, 0.0)).unwrap();
+        let jobs = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
         assert!(!jobs.is_empty());
         assert!(jobs.iter().all(|j| j.key.session == 7 && j.viewpoint_seq == 1));
         assert_eq!(s.stats().jobs_pending as usize, jobs.len());
@@ -188,8 +228,8 @@ mod tests {
     #[test]
     fn superseded_results_are_not_sent() {
         let mut s = session();
-        let first = s.viewpoint(&vp(1, 0.0)).unwrap();
-        let second = s.viewpoint(&vp(2, 60.0)).unwrap();
+        let first = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
+        let second = s.viewpoint(&vp(2, 60.0)).unwrap().submit;
         let again: Vec<u32> = second.iter().map(|j| j.key.object).collect();
         let stale = first.iter().find(|j| again.contains(&j.key.object)).expect("a big move renews something");
         assert!(s.finished(result(stale)).is_none());
@@ -199,8 +239,8 @@ mod tests {
     #[test]
     fn old_and_bad_viewpoints_are_handled_without_losing_state() {
         let mut s = session();
-        let jobs = s.viewpoint(&vp(5, 0.0)).unwrap();
-        assert!(s.viewpoint(&vp(4, 50.0)).unwrap().is_empty(), "an older viewpoint is ignored");
+        let jobs = s.viewpoint(&vp(5, 0.0)).unwrap().submit;
+        assert!(s.viewpoint(&vp(4, 50.0)).unwrap().submit.is_empty(), "an older viewpoint is ignored");
         let mut bad = vp(6, 0.0);
         bad.fov_y_deg = f64::NAN;
         let e = s.viewpoint(&bad).unwrap_err();
