@@ -61,6 +61,11 @@ pub enum Material {
     Terrain = 0,
     Brick = 1,
     Roof = 2,
+    /// Trunk and branches of a tree (sec. 6.5).
+    Bark = 3,
+    /// One half of a leaf quad: the renderer cuts the leaf outline out of
+    /// the quad, so leaf triangles come in pairs as [`Mesh::push_quad`] makes them.
+    Leaf = 4,
 }
 
 /// An indexed triangle mesh with one material per triangle.

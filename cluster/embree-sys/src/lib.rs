@@ -1,6 +1,7 @@
 //! Raw FFI bindings to the part of Embree 3.13 that Trompe's renderer uses:
-//! devices, scenes, triangle geometry, and single-ray intersect/occluded
-//! queries. The safe wrapper lives in `trompe_cluster::render::embree`.
+//! devices, scenes, triangle geometry, instances, filter functions and
+//! single-ray intersect/occluded queries. The safe wrapper lives in
+//! `trompe_cluster::render::embree`.
 //!
 //! Layouts follow `embree3/rtcore_*.h` as built by Debian
 //! (`RTC_MAX_INSTANCE_LEVEL_COUNT == 1`, `RTC_MIN_WIDTH == 0`); the tests
@@ -16,10 +17,14 @@ pub type RTCGeometry = *mut c_void;
 pub const RTC_INVALID_GEOMETRY_ID: c_uint = u32::MAX;
 
 pub const RTC_GEOMETRY_TYPE_TRIANGLE: c_int = 0;
+pub const RTC_GEOMETRY_TYPE_INSTANCE: c_int = 121;
 pub const RTC_BUFFER_TYPE_INDEX: c_int = 0;
 pub const RTC_BUFFER_TYPE_VERTEX: c_int = 1;
 pub const RTC_FORMAT_UINT3: c_int = 0x5003;
 pub const RTC_FORMAT_FLOAT3: c_int = 0x9003;
+/// Instance transforms: 12 floats, the columns of the 3x3 linear part, then the translation.
+pub const RTC_FORMAT_FLOAT3X4_COLUMN_MAJOR: c_int = 0x9234;
+pub const RTC_DEVICE_PROPERTY_FILTER_FUNCTION_SUPPORTED: c_int = 66;
 pub const RTC_BUILD_QUALITY_LOW: c_int = 0;
 pub const RTC_BUILD_QUALITY_MEDIUM: c_int = 1;
 pub const RTC_BUILD_QUALITY_HIGH: c_int = 2;
@@ -76,6 +81,42 @@ pub struct RTCRayHit {
 
 pub type RTCFilterFunctionN = Option<unsafe extern "C" fn(args: *const c_void)>;
 
+/// What a geometry's filter function receives (`rtcore_common.h`). `ray`
+/// and `hit` are SOA packets of width `N`; for single rays (`N == 1`) they
+/// have exactly the layout of [`RTCRay`] and [`RTCHit`]. Clearing
+/// `valid[i]` rejects the candidate hit of ray `i`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct RTCFilterFunctionNArguments {
+    pub valid: *mut c_int,
+    pub geometryUserPtr: *mut c_void,
+    pub context: *mut RTCIntersectContext,
+    pub ray: *mut c_void,
+    pub hit: *mut c_void,
+    pub N: c_uint,
+}
+
+/// `RTCHitN_*` accessors of `rtcore_ray.h`: member `field` (0 = Ng_x ..
+/// 7 = instID[0]) of ray `i` in a hit packet of width `n`.
+///
+/// # Safety
+/// `hit` must point at a hit packet of width `n` and `i < n`.
+pub unsafe fn rtc_hit_n_u32(hit: *mut c_void, n: c_uint, i: c_uint, field: c_uint) -> *mut c_uint {
+    (hit as *mut c_uint).add((field * n + i) as usize)
+}
+
+/// Field indices of an `RTCHitN` packet.
+pub const RTC_HITN_NG_X: c_uint = 0;
+pub const RTC_HITN_U: c_uint = 3;
+pub const RTC_HITN_V: c_uint = 4;
+pub const RTC_HITN_PRIM_ID: c_uint = 5;
+pub const RTC_HITN_GEOM_ID: c_uint = 6;
+pub const RTC_HITN_INST_ID: c_uint = 7;
+
+/// `(ptr, bytes, post)`: Embree is about to allocate (`bytes > 0`) or has
+/// freed (`bytes < 0`) memory; returning false makes an allocation fail.
+pub type RTCMemoryMonitorFunction = Option<unsafe extern "C" fn(user_ptr: *mut c_void, bytes: isize, post: bool) -> bool>;
+
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
 pub struct RTCIntersectContext {
@@ -112,6 +153,8 @@ extern "C" {
     pub fn rtcReleaseDevice(device: RTCDevice);
     pub fn rtcGetDeviceError(device: RTCDevice) -> c_int;
     pub fn rtcSetDeviceErrorFunction(device: RTCDevice, f: RTCErrorFunction, user_ptr: *mut c_void);
+    pub fn rtcSetDeviceMemoryMonitorFunction(device: RTCDevice, f: RTCMemoryMonitorFunction, user_ptr: *mut c_void);
+    pub fn rtcGetDeviceProperty(device: RTCDevice, prop: c_int) -> isize;
 
     pub fn rtcNewScene(device: RTCDevice) -> RTCScene;
     pub fn rtcReleaseScene(scene: RTCScene);
@@ -135,6 +178,11 @@ extern "C" {
         byte_stride: usize,
         item_count: usize,
     ) -> *mut c_void;
+    pub fn rtcSetGeometryUserData(geometry: RTCGeometry, ptr: *mut c_void);
+    pub fn rtcSetGeometryIntersectFilterFunction(geometry: RTCGeometry, filter: RTCFilterFunctionN);
+    pub fn rtcSetGeometryOccludedFilterFunction(geometry: RTCGeometry, filter: RTCFilterFunctionN);
+    pub fn rtcSetGeometryInstancedScene(geometry: RTCGeometry, scene: RTCScene);
+    pub fn rtcSetGeometryTransform(geometry: RTCGeometry, time_step: c_uint, format: c_int, xfm: *const c_void);
 }
 
 #[cfg(test)]
@@ -150,6 +198,28 @@ mod tests {
         assert_eq!(align_of::<RTCRayHit>(), 16);
         assert_eq!(size_of::<RTCIntersectContext>(), 24);
         assert_eq!(size_of::<RTCBounds>(), 32);
+        // Six members, pointers and an int padded to pointer size.
+        assert_eq!(size_of::<RTCFilterFunctionNArguments>(), 48);
+        assert_eq!(std::mem::offset_of!(RTCFilterFunctionNArguments, N), 40);
+        // A width-1 hit packet is an RTCHit: the accessors find its members.
+        let mut hit = RTCHit { u: 0.25, v: 0.5, primID: 7, geomID: 3, instID: [9], ..Default::default() };
+        let p = &mut hit as *mut RTCHit as *mut c_void;
+        unsafe {
+            assert_eq!(*(rtc_hit_n_u32(p, 1, 0, RTC_HITN_U) as *const f32), 0.25);
+            assert_eq!(*(rtc_hit_n_u32(p, 1, 0, RTC_HITN_V) as *const f32), 0.5);
+            assert_eq!(*rtc_hit_n_u32(p, 1, 0, RTC_HITN_PRIM_ID), 7);
+            assert_eq!(*rtc_hit_n_u32(p, 1, 0, RTC_HITN_GEOM_ID), 3);
+            assert_eq!(*rtc_hit_n_u32(p, 1, 0, RTC_HITN_INST_ID), 9);
+        }
+    }
+
+    #[test]
+    fn this_embree_runs_filter_functions() {
+        unsafe {
+            let device = rtcNewDevice(std::ptr::null());
+            assert_eq!(rtcGetDeviceProperty(device, RTC_DEVICE_PROPERTY_FILTER_FUNCTION_SUPPORTED), 1);
+            rtcReleaseDevice(device);
+        }
     }
 
     #[test]

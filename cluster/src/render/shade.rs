@@ -49,6 +49,9 @@ fn albedo(material: Material, p: DVec3, n: Vec3) -> Vec3 {
         }
         Material::Brick => Vec3::new(0.24, 0.075, 0.045),
         Material::Roof => Vec3::new(0.16, 0.16, 0.18),
+        // Typical values; a tree's own colours are `TreeModel::albedo`.
+        Material::Bark => Vec3::new(0.09, 0.065, 0.045),
+        Material::Leaf => Vec3::new(0.06, 0.13, 0.03),
     }
 }
 

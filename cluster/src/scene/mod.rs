@@ -4,6 +4,7 @@
 
 pub mod source;
 pub mod synthetic;
+pub mod trees;
 
 use crate::camera::vec3;
 use crate::geometry::{Aabb, Mesh};
