@@ -1,5 +1,9 @@
 //! A thin safe wrapper over Embree 3: a device, and committed triangle
 //! BVHs that answer closest-hit and any-hit queries from many threads.
+//! Scenes with leaves and instances come from [`SceneBuilder`].
+
+mod builder;
+pub use builder::{SceneBuilder, SceneError, SceneHit};
 
 use crate::geometry::Mesh;
 use glam::Vec3;
@@ -81,7 +85,7 @@ impl Device {
                 sys::rtcReleaseGeometry(g);
             }
             sys::rtcCommitScene(scene);
-            let bvh = Bvh { scene, _device: self.0.clone() };
+            let bvh = Bvh { scene, _device: self.0.clone(), extra: None };
             self.check("building a BVH")?;
             Ok(bvh)
         }
@@ -100,6 +104,8 @@ pub enum BuildQuality {
 pub struct Bvh {
     scene: sys::RTCScene,
     _device: Arc<DeviceHandle>,
+    /// What a [`SceneBuilder`] scene keeps alive and knows about itself.
+    extra: Option<Box<builder::Extra>>,
 }
 // A committed Embree scene may be queried from any number of threads.
 unsafe impl Send for Bvh {}
