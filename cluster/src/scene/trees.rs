@@ -224,9 +224,9 @@ fn habit(species: Species) -> Habit {
             tilt: [78.0, 100.0],
             radius: 0.05,
             taper: 0.85,
-            leaves: 4000,
+            leaves: 6000,
             cluster_to: 0.35,
-            leaf: [0.55, 0.16],
+            leaf: [0.5, 0.11],
             leaf_spread: 0.5,
             bark: [0.085, 0.055, 0.04],
             leaf_lo: [0.018, 0.045, 0.020],
@@ -824,18 +824,3 @@ mod tests {
     }
 }
 
-#[cfg(test)]
-mod report {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn print_counts() {
-        for s in SPECIES {
-            for seed in 0..3 {
-                let [lo, hi] = height_range(s);
-                let t = generate(s, seed, 0.5 * (lo + hi));
-                println!("{s:?} {seed}: nodes {} leaves {} bark tris {} leaf tris {} size {:?} r {:.2}", t.nodes.len(), t.leaves, t.bark_triangles(), t.leaf_triangles(), t.bounds.size(), t.nodes[0].sphere.radius);
-            }
-        }
-    }
-}
