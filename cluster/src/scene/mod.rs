@@ -9,6 +9,7 @@ pub mod build;
 pub mod ground;
 pub mod source;
 pub mod synthetic;
+pub mod trees;
 
 use crate::camera::vec3;
 use crate::geometry::{Aabb, Mesh};
