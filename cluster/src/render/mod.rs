@@ -18,7 +18,7 @@ mod shade;
 use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
 use crate::scene::Scene;
-use embree::{Bvh, BuildQuality, Device, EmbreeError};
+use embree::{Bvh, BuildQuality, Device, SceneBuilder, SceneError, SceneHit};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::path::Path;
@@ -103,20 +103,41 @@ pub struct Renderer {
     /// Per node, once first needed: a BVH of its leaves and the node id of
     /// each of its geometries.
     objects: Vec<OnceLock<(Bvh, Vec<u32>)>>,
+    /// One BVH per tree model, instanced by every tree that uses it.
+    prototypes: Vec<Arc<Bvh>>,
     quality: Quality,
 }
 
+/// A BVH of the given nodes' own geometry: meshes as they are, trees as
+/// instances of their prototype; geometry id k belongs to `ids[k]`.
+fn build_nodes(device: &Device, scene: &Scene, prototypes: &[Arc<Bvh>], ids: &[u32], quality: BuildQuality) -> Result<Bvh, SceneError> {
+    let mut b = SceneBuilder::new(device, quality);
+    for id in ids {
+        let o = &scene.objects[*id as usize];
+        match &o.instance {
+            Some(p) => b.add_instance(&prototypes[p.prototype], &p.transform)?,
+            None => b.add_mesh(&o.mesh)?,
+        };
+    }
+    Ok(b.build()?)
+}
+
 impl Renderer {
-    pub fn new(scene: Arc<Scene>, quality: Quality) -> Result<Self, EmbreeError> {
+    pub fn new(scene: Arc<Scene>, quality: Quality) -> Result<Self, SceneError> {
         let device = Device::new()?;
-        let leaves: Vec<_> = scene.objects.iter().filter(|o| o.children.is_empty() && !o.mesh.triangles.is_empty()).collect();
-        let world = device.build(leaves.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
-        let world_ids = leaves.iter().map(|o| o.id).collect();
+        let prototypes = scene
+            .trees
+            .models
+            .iter()
+            .map(|m| SceneBuilder::single(&device, &m.mesh, BuildQuality::High).map(Arc::new))
+            .collect::<Result<Vec<_>, _>>()?;
+        let world_ids: Vec<u32> = scene.objects.iter().filter(|o| o.children.is_empty() && scene.has_geometry(o.id)).map(|o| o.id).collect();
+        let world = build_nodes(&device, &scene, &prototypes, &world_ids, BuildQuality::Medium)?;
         let tiles: Vec<_> = scene.objects.iter().filter(|o| o.kind == crate::scene::NodeKind::Tile).collect();
         let terrain = device.build(tiles.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
         let terrain_ids = tiles.iter().map(|o| o.id).collect();
         let objects = scene.objects.iter().map(|_| OnceLock::new()).collect();
-        Ok(Renderer { scene, device, world, world_ids, terrain, terrain_ids, objects, quality })
+        Ok(Renderer { scene, device, world, world_ids, terrain, terrain_ids, objects, prototypes, quality })
     }
 
     pub fn scene(&self) -> &Arc<Scene> {
@@ -132,19 +153,19 @@ impl Renderer {
         self.objects.iter().filter(|o| o.get().is_some()).count()
     }
 
-    fn object_bvh(&self, id: u32) -> Result<&(Bvh, Vec<u32>), EmbreeError> {
+    fn object_bvh(&self, id: u32) -> Result<&(Bvh, Vec<u32>), SceneError> {
         let cell = &self.objects[id as usize];
         if let Some(b) = cell.get() {
             return Ok(b);
         }
-        let leaves: Vec<u32> = self.scene.leaves(id).into_iter().filter(|l| !self.scene.objects[*l as usize].mesh.triangles.is_empty()).collect();
-        let bvh = self.device.build(leaves.iter().map(|l| &self.scene.objects[*l as usize].mesh), BuildQuality::High)?;
+        let leaves: Vec<u32> = self.scene.leaves(id).into_iter().filter(|l| self.scene.has_geometry(*l)).collect();
+        let bvh = build_nodes(&self.device, &self.scene, &self.prototypes, &leaves, BuildQuality::High)?;
         Ok(cell.get_or_init(|| (bvh, leaves)))
     }
 
     /// The impostor image of object `id` on `plane`: premultiplied RGBA,
     /// transparent where the object is not.
-    pub fn render_impostor(&self, id: u32, plane: &ImpostorPlane) -> Result<Image, EmbreeError> {
+    pub fn render_impostor(&self, id: u32, plane: &ImpostorPlane) -> Result<Image, SceneError> {
         let object = &self.scene.objects[id as usize];
         let primary = if object.kind == crate::scene::NodeKind::Tile {
             let b = object.bounds;
@@ -213,20 +234,22 @@ impl Renderer {
     fn trace(&self, primary: Primary, eye: DVec3, dir: DVec3) -> Option<[f32; 3]> {
         let d = dir.normalize();
         let (o, dv) = (eye.as_vec3(), d.as_vec3());
+        // The top-level geometry a hit belongs to: its instance, if any.
+        let top = |h: &SceneHit| h.instance.unwrap_or(h.geom) as usize;
         let (hit, id) = match primary {
             Primary::World => {
-                let hit = self.world.intersect(o, dv, 0.0, f32::INFINITY)?;
-                (hit, self.world_ids[hit.geom as usize])
+                let hit = self.world.trace(o, dv, 0.0, f32::INFINITY)?;
+                (hit, self.world_ids[top(&hit)])
             }
             Primary::Object { bvh, ids, holdout } => {
-                let hit = bvh.intersect(o, dv, 0.0, f32::INFINITY)?;
+                let hit = bvh.trace(o, dv, 0.0, f32::INFINITY)?;
                 if holdout.is_some_and(|h| h.occluded(o, dv, 0.0, hit.t * 0.9999)) {
                     return None;
                 }
-                (hit, ids[hit.geom as usize])
+                (hit, ids[top(&hit)])
             }
             Primary::Tile { id, lo, hi, reach } => {
-                let hit = self.terrain.intersect(o, dv, 0.0, f32::INFINITY)?;
+                let hit = self.terrain.trace(o, dv, 0.0, f32::INFINITY)?;
                 let owner = self.terrain_ids[hit.geom as usize];
                 if owner != id {
                     let p = eye + d * hit.t as f64;
@@ -238,8 +261,15 @@ impl Renderer {
                 (hit, owner)
             }
         };
-        let mesh = &self.scene.objects[id as usize].mesh;
-        Some(shade::shade(&self.scene, &self.world, eye, d, &hit, mesh))
+        let node = &self.scene.objects[id as usize];
+        let surface = match &node.instance {
+            Some(p) => {
+                let m = &self.scene.trees.models[p.prototype];
+                shade::Surface { material: m.mesh.materials[hit.prim as usize], albedo: Some(m.albedo[hit.prim as usize]) }
+            }
+            None => shade::Surface { material: node.mesh.materials[hit.prim as usize], albedo: None },
+        };
+        Some(shade::shade(&self.scene, &self.world, eye, d, hit.t, hit.ng, surface))
     }
 }
 

@@ -2,8 +2,8 @@
 //! ambient sky term; the result is display-encoded (sRGB curve), the space
 //! in which samples are averaged and impostors composited.
 
-use super::embree::{Bvh, Hit};
-use crate::geometry::{Material, Mesh};
+use super::embree::Bvh;
+use crate::geometry::Material;
 use crate::scene::source::GroundClass;
 use crate::scene::Scene;
 use glam::{DVec3, Vec3};
@@ -66,15 +66,25 @@ fn albedo(scene: &Scene, material: Material, p: DVec3, n: Vec3) -> Vec3 {
     }
 }
 
-/// Display-encoded colour of `hit` seen along unit direction `d` from `eye`.
-pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, hit: &Hit, mesh: &Mesh) -> [f32; 3] {
-    let p = eye + d * hit.t as f64;
-    let mut n = hit.ng.normalize_or_zero();
+/// What was hit: its material, and an albedo where the geometry carries
+/// its own (tree models colour each leaf).
+#[derive(Clone, Copy, Debug)]
+pub struct Surface {
+    pub material: Material,
+    pub albedo: Option<Vec3>,
+}
+
+/// Display-encoded colour of the surface hit at distance `t` along unit
+/// direction `d` from `eye`, with geometric normal `ng` (any length, either
+/// side).
+pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, t: f32, ng: Vec3, surface: Surface) -> [f32; 3] {
+    let p = eye + d * t as f64;
+    let mut n = ng.normalize_or_zero();
     if n.dot(d.as_vec3()) > 0.0 {
         n = -n;
     }
-    let material = mesh.materials[hit.prim as usize];
-    let a = albedo(scene, material, p, n);
+    let material = surface.material;
+    let a = surface.albedo.unwrap_or_else(|| albedo(scene, material, p, n));
     let sun = scene.sun.as_vec3();
     let cos = n.dot(sun);
     // No shadow ray where the sun is down or behind the surface.

@@ -5,6 +5,7 @@
 
 use super::ground::GroundMap;
 use super::source::{Building, RoofShape, SceneSource};
+use super::trees::Prototypes;
 use super::{HeightField, NodeKind, Scene, SceneObject, TileGrid};
 use crate::camera::Pose;
 use crate::geometry::{Aabb, Material, Mesh};
@@ -12,6 +13,8 @@ use glam::{DVec2, DVec3, Vec3};
 
 #[derive(Clone, Debug)]
 pub struct BuildParams {
+    /// Prototype variants per tree species.
+    pub tree_variants: usize,
     /// Height-grid cells along each side of a terrain tile.
     pub cells_per_tile: usize,
     /// How far building walls sink below the lowest ground they stand on,
@@ -26,6 +29,7 @@ impl Default for BuildParams {
     fn default() -> Self {
         let (el, az) = (38f64.to_radians(), 215f64.to_radians());
         BuildParams {
+            tree_variants: 6,
             cells_per_tile: 32,
             foundation_depth: 1.5,
             sun: DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()),
@@ -88,6 +92,30 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         let id = add_building(&mut objects, &terrain, &tiles, b, params.foundation_depth)?;
         cut.push(id);
     }
+    let prototypes = Prototypes::generate(params.tree_variants.max(1));
+    for (k, t) in src.trees.iter().enumerate() {
+        let Some(tile) = tiles.tile_at(t.position.x, t.position.y) else { continue };
+        if !(t.height > 0.0 && t.height.is_finite()) {
+            continue;
+        }
+        let placement = prototypes.place(t, terrain.sample(t.position.x, t.position.y));
+        let b = placement.bounds(&prototypes.models[placement.prototype]);
+        let mut touched = Vec::new();
+        for (x, y) in [(b.min.x, b.min.y), (b.max.x, b.min.y), (b.min.x, b.max.y), (b.max.x, b.max.y)] {
+            if let Some(t) = tiles.tile_at(x, y) {
+                if !touched.contains(&t) {
+                    touched.push(t);
+                }
+            }
+        }
+        let id = objects.len() as u32;
+        let mut o = SceneObject::leaf(id, format!("tree {}", k + 1), NodeKind::Tree, tile, 1, Mesh::default());
+        o.bounds = b;
+        o.tiles = touched;
+        o.instance = Some(placement);
+        objects.push(o);
+        cut.push(id);
+    }
     let mut bounds = Aabb::EMPTY;
     for o in &objects {
         bounds.grow(o.bounds.min);
@@ -108,6 +136,7 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         objects,
         cut,
         ground,
+        trees: std::sync::Arc::new(prototypes),
         sun: params.sun,
         sky: super::Sky { zenith: [0.27, 0.47, 0.82], horizon: [0.74, 0.82, 0.92], exponent: 0.45 },
         start,

@@ -22,6 +22,7 @@ pub enum NodeKind {
     Building,
     Wall,
     Roof,
+    Tree,
 }
 
 /// A node of the scene graph: something the director can make an impostor
@@ -41,16 +42,18 @@ pub struct SceneObject {
     pub parent: Option<u32>,
     pub children: Vec<u32>,
     pub mesh: Mesh,
+    /// A placed tree prototype (instead of a mesh of its own).
+    pub instance: Option<trees::Placement>,
 }
 
 impl SceneObject {
     pub fn leaf(id: u32, name: String, kind: NodeKind, tile: u32, layer: u32, mesh: Mesh) -> Self {
         let bounds = mesh.bounds();
-        SceneObject { id, name, kind, bounds, tile, tiles: Vec::new(), layer, parent: None, children: Vec::new(), mesh }
+        SceneObject { id, name, kind, bounds, tile, tiles: Vec::new(), layer, parent: None, children: Vec::new(), mesh, instance: None }
     }
 
     pub fn group(id: u32, name: String, kind: NodeKind, tile: u32, layer: u32) -> Self {
-        SceneObject { id, name, kind, bounds: Aabb::EMPTY, tile, tiles: Vec::new(), layer, parent: None, children: Vec::new(), mesh: Mesh::default() }
+        SceneObject { id, name, kind, bounds: Aabb::EMPTY, tile, tiles: Vec::new(), layer, parent: None, children: Vec::new(), mesh: Mesh::default(), instance: None }
     }
 
     pub fn draw_order(&self) -> pb::DrawOrder {
@@ -162,6 +165,8 @@ pub struct Scene {
     /// every leaf below it is covered exactly once).
     pub cut: Vec<u32>,
     pub ground: ground::GroundMap,
+    /// The tree models every placed tree is an instance of.
+    pub trees: std::sync::Arc<trees::Prototypes>,
     /// Unit vector towards the sun.
     pub sun: DVec3,
     pub sky: Sky,
@@ -189,8 +194,15 @@ impl Scene {
         out
     }
 
+    /// Triangles stored: meshes, plus each tree model once.
     pub fn triangle_count(&self) -> usize {
-        self.objects.iter().map(|o| o.mesh.triangles.len()).sum()
+        self.objects.iter().map(|o| o.mesh.triangles.len()).sum::<usize>() + self.trees.triangles()
+    }
+
+    /// Whether a node has geometry of its own (a mesh or a placed tree).
+    pub fn has_geometry(&self, id: u32) -> bool {
+        let o = &self.objects[id as usize];
+        o.instance.is_some() || !o.mesh.triangles.is_empty()
     }
 
     pub fn info(&self, start: &crate::camera::Camera, error_threshold_px: f64) -> pb::SceneInfo {
