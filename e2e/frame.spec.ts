@@ -18,14 +18,18 @@ const SETTLE_TIMEOUT_MS = 120_000;
  * composite and the reference render. Measured with Chromium 156 on
  * SwiftShader (bit-exact run to run) against `trompe serve` defaults
  * (seed 1, 2x2 strata, zlib, threshold 1 px) on the synthetic campus:
- * camera A 1.230 — every impostor fresh, texels on the screen's pixel grid,
+ * camera A 2.393 — every impostor fresh, texels on the screen's pixel grid,
  * so what remains is where antialiased edges of two impostors meet (a
- * building's foot on the ground, the horizon); camera B 2.548 — after the
- * move, impostors still under the 1 px threshold are reused, so their
- * texels are resampled and shifted by up to a pixel.
+ * building's foot on the ground, the horizon) and, most of it, where the
+ * part-transparent canopies of trees overlap: impostors composite per
+ * object, the reference per sample (1.230 before the campus had trees);
+ * camera B 5.403 (2.548 before trees) — after the move, impostors still
+ * under the 1 px threshold are reused, so their texels are resampled and
+ * shifted by up to a pixel; on the fine leaf texture of distant woods that
+ * costs the most.
  */
-const MAX_RMS_START = 2.0;
-const MAX_RMS_MOVED = 3.5;
+const MAX_RMS_START = 3.0;
+const MAX_RMS_MOVED = 6.5;
 
 /** South-west of the campus, 70 m up, looking north-east and a little down at the buildings. */
 const CAMERA_A = { x: -220, y: -300, z: 70, yaw: 55, pitch: -12 };

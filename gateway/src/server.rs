@@ -6,7 +6,7 @@
 use crate::auth::{admit, Refusal, Token};
 use crate::codec;
 use crate::hub::ResultHub;
-use crate::session::Session;
+use crate::session::{Outcome, Session};
 use axum::extract::{Request, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -196,7 +196,19 @@ where
                 Err(e) => break Err(Refusal::new(CloseCode::BadMessage, e)),
             },
             Some(result) = results.recv() => {
-                let Some(ready) = session.finished(result) else { continue };
+                let ready = match session.finished(result) {
+                    None => continue,
+                    Some(Outcome::Impostor(ready)) => ready,
+                    Some(Outcome::Nothing(object)) => {
+                        let retire = server_message::Body::Retire(pb::ImpostorRetire { object_ids: vec![object] });
+                        if tx.send(server_message(retire)).await.is_err()
+                            || tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_err()
+                        {
+                            break Ok(());
+                        }
+                        continue;
+                    }
+                };
                 let codec = shared.codec;
                 let (ready, payload) = tokio::task::spawn_blocking(move || {
                     let p = codec::encode(&ready.image.rgba, codec);

@@ -17,6 +17,16 @@ pub enum SessionError {
     BadViewpoint { seq: u64, source: CameraError },
 }
 
+/// What a finished job turns into for the client.
+pub enum Outcome {
+    /// An image to compress and send.
+    Impostor(Ready),
+    /// Nothing of the object shows (all of it hidden behind terrain, or too
+    /// small to catch a sample): the client drops what it had, and no
+    /// empty texture crosses the network.
+    Nothing(u32),
+}
+
 /// A finished impostor ready to compress and send.
 pub struct Ready {
     pub object: u32,
@@ -38,6 +48,7 @@ pub struct Session {
     culled_total: u64,
     superseded: u64,
     cancelled: u64,
+    empty: u64,
     requested: u64,
     predicted: u64,
     sent: u64,
@@ -67,6 +78,7 @@ impl Session {
             culled_total: 0,
             superseded: 0,
             cancelled: 0,
+            empty: 0,
             requested: 0,
             predicted: 0,
             sent: 0,
@@ -114,20 +126,26 @@ impl Session {
 
     /// A finished job: ready to send if it is the newest request for its
     /// object; superseded ones and failures give `None`.
-    pub fn finished(&mut self, r: JobResult) -> Option<Ready> {
+    pub fn finished(&mut self, r: JobResult) -> Option<Outcome> {
         let object = r.key.object;
         if let Ok(img) = &r.image {
             self.cache.cost.observe((img.width * img.height) as f64, r.render_ms);
         }
         match r.image {
-            Ok(image) if self.cache.deliver(object, r.generation) => Some(Ready {
-                object,
-                generation: r.generation,
-                corners: r.plane.corners,
-                image,
-                viewpoint_seq: r.viewpoint_seq,
-                render_ms: r.render_ms,
-            }),
+            Ok(image) if self.cache.deliver(object, r.generation) => {
+                if image.covered() == 0 {
+                    self.empty += 1;
+                    return Some(Outcome::Nothing(object));
+                }
+                Some(Outcome::Impostor(Ready {
+                    object,
+                    generation: r.generation,
+                    corners: r.plane.corners,
+                    image,
+                    viewpoint_seq: r.viewpoint_seq,
+                    render_ms: r.render_ms,
+                }))
+            }
             Ok(_) => {
                 self.superseded += 1;
                 None
@@ -176,6 +194,7 @@ impl Session {
             mean_lifetime_s: if reuse.replaced > 0 { reuse.achieved_s / reuse.replaced as f64 } else { 0.0 },
             mean_expected_lifetime_s: if reuse.bounded > 0 { reuse.expected_s / reuse.bounded as f64 } else { 0.0 },
             jobs_predicted: self.predicted,
+            impostors_empty: self.empty,
         }
     }
 }
@@ -201,7 +220,7 @@ mod tests {
             generation: job.generation,
             plane: job.plane,
             viewpoint_seq: job.viewpoint_seq,
-            image: Ok(Image { width: job.plane.width, height: job.plane.height, rgba: vec![0; (job.plane.width * job.plane.height * 4) as usize] }),
+            image: Ok(Image { width: job.plane.width, height: job.plane.height, rgba: vec![255; (job.plane.width * job.plane.height * 4) as usize] }),
             render_ms: 1.0,
         }
     }
@@ -214,7 +233,7 @@ mod tests {
         assert!(jobs.iter().all(|j| j.key.session == 7 && j.viewpoint_seq == 1));
         assert_eq!(s.stats().jobs_pending as usize, jobs.len());
         for j in &jobs {
-            let ready = s.finished(result(j)).expect("newest request is sent");
+            let Some(Outcome::Impostor(ready)) = s.finished(result(j)) else { panic!("newest request is sent") };
             let u = s.update(&ready, pb::Codec::RawRgba, vec![1, 2, 3]);
             assert_eq!(u.corners.len(), 4);
             assert!(u.order.is_some());
@@ -247,5 +266,16 @@ mod tests {
         assert!(e.to_string().contains("viewpoint 6"), "{e}");
         assert_eq!(s.stats().viewpoint_seq, 5);
         assert_eq!(s.stats().jobs_pending as usize, jobs.len(), "pending work survives a bad message");
+    }
+
+    #[test]
+    fn an_empty_image_retires_instead_of_crossing_the_network() {
+        let mut s = session();
+        let jobs = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
+        let mut r = result(&jobs[0]);
+        r.image = Ok(Image { width: 2, height: 2, rgba: vec![0; 16] });
+        assert!(matches!(s.finished(r), Some(Outcome::Nothing(o)) if o == jobs[0].key.object));
+        assert_eq!(s.stats().impostors_empty, 1);
+        assert_eq!(s.stats().jobs_pending as usize, jobs.len() - 1);
     }
 }

@@ -129,6 +129,7 @@ async fn a_viewpoint_brings_decodable_impostors_until_the_session_settles() {
             }
             server_message::Body::Stats(s) if s.viewpoint_seq == 1 && s.jobs_pending == 0 && impostors > 0 => {
                 assert_eq!(s.impostors_sent, impostors);
+                assert_eq!(s.impostors_sent + s.impostors_empty, s.jobs_requested);
                 break;
             }
             _ => {}
