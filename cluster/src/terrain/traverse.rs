@@ -272,3 +272,278 @@ impl TerrainTree {
         Ok(mesh)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::fixtures::rough;
+    use super::super::Diagonals;
+    use super::*;
+    use crate::scene::synthetic;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use std::collections::{HashMap, HashSet};
+
+    fn collect(t: &TerrainTree, tile: u32, r: Refinement, cull: bool) -> (Vec<[u32; 3]>, Stats) {
+        let mut tris = Vec::new();
+        let stats = t.traverse(tile, r, cull, &mut |x| tris.push(x)).unwrap();
+        assert_eq!(stats.triangles, tris.len());
+        (tris, stats)
+    }
+
+    fn everything(t: &TerrainTree, r: Refinement) -> Vec<[u32; 3]> {
+        let n = t.tiles_per_side();
+        (0..n * n).flat_map(|tile| collect(t, tile, r, false).0).collect()
+    }
+
+    /// A camera anywhere in a box around the terrain, looking anywhere.
+    fn random_camera(t: &TerrainTree, rng: &mut ChaCha8Rng) -> Camera {
+        let extent = t.cells as f64 * t.spacing;
+        let (lo, hi) = t.heights.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &h| (a.min(h), b.max(h)));
+        let eye = DVec3::new(
+            t.min_x + rng.gen_range(-0.3..1.3) * extent,
+            t.min_y + rng.gen_range(-0.3..1.3) * extent,
+            rng.gen_range(lo as f64 - 5.0..hi as f64 + 0.5 * extent),
+        );
+        let forward = DVec3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..0.5));
+        let up = if forward.normalize().z.abs() > 0.95 { DVec3::X } else { DVec3::Z };
+        Camera::look(eye, forward, up, rng.gen_range(30.0..100.0), 640, 480).unwrap()
+    }
+
+    /// Every edge inside the grid is shared by exactly two triangles that
+    /// run along it in opposite directions, every edge on the grid's border
+    /// by one, and the triangles cover the grid once: no crack, no
+    /// T-junction, no overlap.
+    fn assert_watertight(t: &TerrainTree, tris: &[[u32; 3]], what: &str) {
+        let ij = |v: u32| t.ij(v as usize);
+        let mut edges: HashMap<(u32, u32), Vec<bool>> = HashMap::new();
+        let mut area2 = 0i64;
+        for tri in tris {
+            let p = tri.map(|v| ij(v)).map(|(i, j)| (i as i64, j as i64));
+            let cross = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[1].1 - p[0].1) * (p[2].0 - p[0].0);
+            assert!(cross > 0, "{what}: triangle {tri:?} is not counter-clockwise from above");
+            area2 += cross;
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                edges.entry((a.min(b), a.max(b))).or_default().push(a < b);
+            }
+        }
+        assert_eq!(area2, 2 * (t.cells * t.cells) as i64, "{what}: the triangles do not cover the grid once");
+        let n = t.cells;
+        for ((a, b), uses) in edges {
+            let ((ia, ja), (ib, jb)) = (ij(a), ij(b));
+            let border = (ia == ib && (ia == 0 || ia == n)) || (ja == jb && (ja == 0 || ja == n));
+            if border {
+                assert_eq!(uses.len(), 1, "{what}: border edge {:?}-{:?} used {} times", ij(a), ij(b), uses.len());
+            } else {
+                assert!(uses.len() == 2 && uses[0] != uses[1], "{what}: edge {:?}-{:?} is a crack or T-junction ({uses:?})", ij(a), ij(b));
+            }
+        }
+    }
+
+    #[test]
+    fn no_cracks_inside_or_between_tiles_from_random_viewpoints() {
+        let t = TerrainTree::new(&rough(129, 4.0, 7), 32, Diagonals::BestFit).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mut fewest, mut most) = (usize::MAX, 0);
+        for k in 0..48 {
+            let cam = random_camera(&t, &mut rng);
+            let threshold_px = [0.25, 1.0, 4.0, 16.0, rng.gen_range(0.1..40.0)][k % 5];
+            let tris = everything(&t, Refinement::Screen { camera: &cam, threshold_px });
+            assert_watertight(&t, &tris, &format!("eye {:?}, {threshold_px} px", cam.eye));
+            (fewest, most) = (fewest.min(tris.len()), most.max(tris.len()));
+        }
+        // The views really were adaptive: neither all coarse nor all fine.
+        assert!(fewest < 4000 && most > 6000 && most < 2 * 128 * 128, "{fewest}..{most} triangles");
+        for bound in [0.0, 0.5, 2.0, 8.0] {
+            assert_watertight(&t, &everything(&t, Refinement::Vertical { max_error_m: bound }), &format!("vertical {bound} m"));
+        }
+    }
+
+    #[test]
+    fn the_campus_terrain_has_no_cracks_between_its_256_tiles() {
+        let scene = synthetic::generate(&synthetic::Params::default());
+        let t = TerrainTree::for_scene(&scene).unwrap();
+        assert_eq!(t.tiles_per_side(), 16);
+        let high = Camera::from_pose(&"-900,-1100,400,50,-25".parse().unwrap(), 60.0, 1024, 768).unwrap();
+        let start = Camera::from_pose(&scene.start, 60.0, 1024, 768).unwrap();
+        for (cam, px) in [(&start, 1.0), (&start, 4.0), (&high, 0.5), (&high, 16.0)] {
+            assert_watertight(&t, &everything(&t, Refinement::Screen { camera: cam, threshold_px: px }), &format!("{:?} at {px} px", cam.eye));
+        }
+    }
+
+    /// Every ray from the eye meets the triangles in reverse output order:
+    /// if it hits A before B, A was emitted after B.
+    fn assert_back_to_front(t: &TerrainTree, tris: &[[u32; 3]], eye: DVec3, rng: &mut ChaCha8Rng, what: &str) -> usize {
+        let p = |v: u32| t.position(v).as_dvec3();
+        let corners: Vec<[DVec3; 3]> = tris.iter().map(|tri| tri.map(p)).collect();
+        let mut pairs = 0;
+        for _ in 0..400 {
+            // Aimed through a random point of a random triangle, so most rays
+            // hit something and the grazing ones pierce several folds.
+            let [a, b, c] = corners[rng.gen_range(0..corners.len())];
+            let (u, v) = (rng.gen_range(0.0..0.5), rng.gen_range(0.0..0.5));
+            let dir = (a + (b - a) * u + (c - a) * v - eye).normalize();
+            let mut hits: Vec<(f64, usize)> = Vec::new();
+            for (k, [a, b, c]) in corners.iter().enumerate() {
+                // Moller-Trumbore, in f64.
+                let (e1, e2) = (*b - *a, *c - *a);
+                let q = dir.cross(e2);
+                let det = e1.dot(q);
+                if det.abs() < 1e-12 {
+                    continue;
+                }
+                let s = eye - *a;
+                let u = s.dot(q) / det;
+                let r = s.cross(e1);
+                let v = dir.dot(r) / det;
+                let d = e2.dot(r) / det;
+                if u > 0.0 && v > 0.0 && u + v < 1.0 && d > 1e-9 {
+                    hits.push((d, k));
+                }
+            }
+            hits.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for x in 0..hits.len() {
+                for y in x + 1..hits.len() {
+                    let ((tn, near), (tf, far)) = (hits[x], hits[y]);
+                    if tf - tn > 1e-7 * (1.0 + tn) {
+                        pairs += 1;
+                        assert!(near > far, "{what}: the ray {dir:?} meets triangle #{near} at {tn} before #{far} at {tf}, but #{near} was drawn first");
+                    }
+                }
+            }
+        }
+        pairs
+    }
+
+    #[test]
+    fn painters_order_agrees_with_ray_cast_depth() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let one_tile = TerrainTree::new(&rough(65, 3.0, 11), 64, Diagonals::BestFit).unwrap();
+        let tiled = TerrainTree::new(&rough(129, 4.0, 4), 32, Diagonals::BestFit).unwrap();
+        let mut pairs = 0;
+        for k in 0..40 {
+            let (t, tile) = if k % 2 == 0 { (&one_tile, 0) } else { (&tiled, rng.gen_range(0..16)) };
+            let mut cam = random_camera(t, &mut rng);
+            if k % 4 < 3 {
+                // Mostly low eyes, in and just over the relief.
+                cam.eye.z = rng.gen_range(-15.0..30.0);
+            }
+            let threshold_px = [0.0, 0.5, 2.0, 8.0][k % 4];
+            let (tris, _) = collect(t, tile, Refinement::Screen { camera: &cam, threshold_px }, false);
+            pairs += assert_back_to_front(t, &tris, cam.eye, &mut rng, &format!("eye {:?}, tile {tile}, {threshold_px} px", cam.eye));
+        }
+        // Eyes inside a tile's footprint and low over it, above it, outside it.
+        for (eye, look) in [((96.0, 96.0, 2.0), (1.0, 0.3, -0.1)), ((96.0, 96.0, 300.0), (0.1, 0.2, -1.0)), ((-60.0, 90.0, 15.0), (1.0, 0.0, -0.2))] {
+            let t = &one_tile;
+            let eye = DVec3::new(t.min_x + eye.0, t.min_y + eye.1, eye.2);
+            let cam = Camera::look(eye, DVec3::new(look.0, look.1, look.2), DVec3::Z, 90.0, 800, 600).unwrap();
+            let (tris, _) = collect(t, 0, Refinement::Screen { camera: &cam, threshold_px: 1.0 }, false);
+            pairs += assert_back_to_front(t, &tris, eye, &mut rng, &format!("eye {eye:?}"));
+        }
+        assert!(pairs > 5000, "only {pairs} ordered pairs were tested");
+    }
+
+    #[test]
+    fn threshold_zero_gives_the_full_grid() {
+        let t = TerrainTree::new(&rough(129, 4.0, 7), 32, Diagonals::BestFit).unwrap();
+        let cam = Camera::from_pose(&"0,0,5000,0,-80".parse().unwrap(), 60.0, 640, 480).unwrap();
+        for r in [Refinement::Screen { camera: &cam, threshold_px: 0.0 }, Refinement::Vertical { max_error_m: 0.0 }] {
+            let tris = everything(&t, r);
+            assert_eq!(tris.len(), 2 * 128 * 128);
+            let mut cells = HashMap::new();
+            for tri in &tris {
+                let p = tri.map(|v| t.ij(v as usize));
+                let (i0, j0) = (p.iter().map(|q| q.0).min().unwrap(), p.iter().map(|q| q.1).min().unwrap());
+                assert!(p.iter().all(|q| q.0 <= i0 + 1 && q.1 <= j0 + 1), "{p:?} is not inside one cell");
+                cells.entry((i0, j0)).or_insert_with(Vec::new).push(p);
+            }
+            assert_eq!(cells.len(), 128 * 128);
+            for ((i0, j0), halves) in cells {
+                let want = quad_triangles(i0, j0, 1, t.quad_diagonal(i0, j0, 1));
+                let mut got = halves.clone();
+                got.sort();
+                let mut want = want.to_vec();
+                want.sort();
+                assert_eq!(got, want, "cell ({i0},{j0})");
+            }
+        }
+    }
+
+    #[test]
+    fn a_larger_threshold_keeps_a_subset_of_the_vertices() {
+        let scene = synthetic::generate(&synthetic::Params { tiles: 4, size: 640.0, ..Default::default() });
+        let t = TerrainTree::for_scene(&scene).unwrap();
+        let cam = Camera::from_pose(&"-300,-300,60,45,-10".parse().unwrap(), 60.0, 1024, 768).unwrap();
+        let mut last: Option<HashSet<u32>> = None;
+        let mut counts = Vec::new();
+        for px in [16.0, 4.0, 1.0, 0.0] {
+            let tris = everything(&t, Refinement::Screen { camera: &cam, threshold_px: px });
+            let verts: HashSet<u32> = tris.iter().flatten().copied().collect();
+            if let Some(coarser) = &last {
+                assert!(coarser.is_subset(&verts), "{px} px lost vertices of the coarser mesh");
+            }
+            counts.push(tris.len());
+            last = Some(verts);
+        }
+        assert!(counts.windows(2).all(|w| w[0] < w[1]), "triangles at 16, 4, 1, 0 px: {counts:?}");
+        assert_eq!(counts[3], 2 * 128 * 128);
+    }
+
+    #[test]
+    fn subtrees_off_screen_are_not_expanded() {
+        let t = TerrainTree::new(&rough(129, 4.0, 7), 32, Diagonals::BestFit).unwrap();
+        // Looking up into the sky from above the terrain: only the root is looked at.
+        let up = Camera::from_pose(&"0,0,200,30,60".parse().unwrap(), 60.0, 640, 480).unwrap();
+        for tile in 0..16 {
+            let (tris, s) = collect(&t, tile, Refinement::Screen { camera: &up, threshold_px: 1.0 }, true);
+            assert_eq!((tris.len(), s.visited, s.culled), (0, 1, 1), "tile {tile}");
+        }
+        // Low over one tile corner, looking out over a corner of the grid.
+        let cam = Camera::from_pose(&format!("{},{},25,225,-20", t.min_x + 140.0, t.min_y + 130.0).parse().unwrap(), 50.0, 640, 480).unwrap();
+        let r = Refinement::Screen { camera: &cam, threshold_px: 1.0 };
+        let (mut seen, mut all) = (0, 0);
+        for tile in 0..16 {
+            let (culled, sc) = collect(&t, tile, r, true);
+            let (full, sf) = collect(&t, tile, r, false);
+            assert!(sc.visited <= sf.visited);
+            let kept: HashSet<[u32; 3]> = culled.iter().copied().collect();
+            assert!(kept.is_subset(&full.iter().copied().collect()), "culling changed the refinement of tile {tile}");
+            for tri in &full {
+                let on_screen = tri.iter().any(|&v| {
+                    cam.project(t.position(v).as_dvec3(), 1e-3).is_some_and(|(x, y)| x > 0.0 && y > 0.0 && x < 640.0 && y < 480.0)
+                });
+                assert!(!on_screen || kept.contains(tri), "tile {tile}: triangle {tri:?} is on screen but was culled");
+            }
+            (seen, all) = (seen + sc.visited, all + sf.visited);
+        }
+        assert!(seen * 3 < all, "culling looked at {seen} of {all} nodes");
+    }
+
+    #[test]
+    fn a_tile_mesh_is_terrain_in_the_scene_frame() {
+        let scene = synthetic::generate(&synthetic::Params { tiles: 4, size: 640.0, ..Default::default() });
+        let t = TerrainTree::for_scene(&scene).unwrap();
+        let cam = Camera::from_pose(&"0,0,3000,0,-89".parse().unwrap(), 60.0, 640, 480).unwrap();
+        for tile in [0u32, 5, 15] {
+            let mesh = t.tile_mesh(tile, &cam, 0.0).unwrap();
+            assert_eq!(mesh.triangles.len(), 2 * 32 * 32);
+            assert!(mesh.materials.iter().all(|m| *m == Material::Terrain));
+            let key = |v: &glam::Vec3| v.to_array().map(f32::to_bits);
+            let ours: HashSet<_> = mesh.vertices.iter().map(key).collect();
+            let theirs: HashSet<_> = scene.objects[tile as usize].mesh.vertices.iter().map(key).collect();
+            assert_eq!(ours, theirs, "tile {tile}: vertices differ from the scene's tile mesh");
+            assert_eq!(mesh.vertices.len(), 33 * 33);
+        }
+        assert_eq!(t.tile_mesh(16, &cam, 1.0).unwrap_err(), TerrainError::NoSuchTile { tile: 16, count: 16 });
+    }
+
+    #[test]
+    fn the_order_key_puts_the_far_arc_first_and_the_eye_arc_last() {
+        // Eye due east of the centre: the western arcs first, the eastern last.
+        let east = 0.0;
+        assert_eq!(arc_key(3, 2, east), 0.0); // W edge, spanning 135°..225°
+        assert_eq!(arc_key(7, 2, east), f64::INFINITY); // E edge, spanning -45°..45°
+        assert!(arc_key(1, 1, east) > arc_key(2, 1, east)); // north side: nearer the east, later
+        assert!(arc_key(6, 1, east) > arc_key(5, 1, east)); // south side likewise
+    }
+}
