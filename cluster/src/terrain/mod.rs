@@ -178,8 +178,9 @@ pub(crate) mod fixtures {
     /// level of the tree has real error and both diagonals get chosen.
     pub fn rough(samples: usize, spacing: f64, seed: u64) -> HeightField {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let waves: Vec<(f64, f64, f64, f64)> =
-            (0..6).map(|_| (rng.gen_range(-0.2..0.2), rng.gen_range(-0.2..0.2), rng.gen_range(0.0..6.3), rng.gen_range(1.0..12.0))).collect();
+        let waves: Vec<(f64, f64, f64, f64)> = (0..6)
+            .map(|_| (rng.gen_range(-0.2..0.2), rng.gen_range(-0.2..0.2), rng.gen_range(0.0..6.3), rng.gen_range(1.0..12.0)))
+            .collect();
         let mut heights = Vec::with_capacity(samples * samples);
         for j in 0..samples {
             for i in 0..samples {

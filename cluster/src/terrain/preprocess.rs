@@ -320,7 +320,9 @@ mod tests {
         for size in [1usize, 2, 4] {
             for r in (4..40).step_by(size) {
                 // North-east and south-west of the apex: the SW-NE diagonal is radial.
-                for (i0, j0, radial) in [(c + r, c + r, 0u8), (c - r - size, c - r - size, 0), (c + r, c - r - size, 1), (c - r - size, c + r, 1)] {
+                for (i0, j0, radial) in
+                    [(c + r, c + r, 0u8), (c - r - size, c - r - size, 0), (c + r, c - r - size, 1), (c - r - size, c + r, 1)]
+                {
                     assert_eq!(t.quad_diagonal(i0, j0, size), radial, "quad ({i0},{j0}) size {size}");
                     checked += 1;
                 }

@@ -171,8 +171,8 @@ impl Walk<'_, '_> {
         let at = |k: usize| ring[k % 8];
         let mid_in: [bool; 4] = std::array::from_fn(|e| self.active(ring[2 * e].0, ring[2 * e].1));
         let mut pieces: Vec<Piece> = Vec::with_capacity(8);
-        for e in 0..4 {
-            if !mid_in[e] {
+        for (e, &present) in mid_in.iter().enumerate() {
+            if !present {
                 // The whole triangle from the centre to this edge.
                 let k = 2 * e + 8;
                 pieces.push(Piece { first_octant: ((k - 1) % 8) as u8, octants: 2, kind: PieceKind::Triangle([c, at(k - 1), at(k + 1)]) });
@@ -182,7 +182,11 @@ impl Walk<'_, '_> {
             let (k, before, after) = (2 * q + 1, mid_in[q], mid_in[(q + 1) % 4]);
             if before && after {
                 let corner = at(k);
-                pieces.push(Piece { first_octant: (2 * q) as u8, octants: 2, kind: PieceKind::Square(corner.0.min(c.0), corner.1.min(c.1), h) });
+                pieces.push(Piece {
+                    first_octant: (2 * q) as u8,
+                    octants: 2,
+                    kind: PieceKind::Square(corner.0.min(c.0), corner.1.min(c.1), h),
+                });
                 continue;
             }
             if before {
@@ -235,7 +239,13 @@ impl TerrainTree {
     /// indices counter-clockwise from above, to `emit`. With
     /// `cull_to_view`, a screen-space traversal leaves out nodes whose
     /// bounding box lies outside the camera's frustum.
-    pub fn traverse(&self, tile: u32, refinement: Refinement, cull_to_view: bool, emit: &mut dyn FnMut([u32; 3])) -> Result<Stats, TerrainError> {
+    pub fn traverse(
+        &self,
+        tile: u32,
+        refinement: Refinement,
+        cull_to_view: bool,
+        emit: &mut dyn FnMut([u32; 3]),
+    ) -> Result<Stats, TerrainError> {
         let side = self.tiles_per_side();
         if tile >= side * side {
             return Err(TerrainError::NoSuchTile { tile, count: side * side });
@@ -318,7 +328,7 @@ mod tests {
         let mut edges: HashMap<(u32, u32), Vec<bool>> = HashMap::new();
         let mut area2 = 0i64;
         for tri in tris {
-            let p = tri.map(|v| ij(v)).map(|(i, j)| (i as i64, j as i64));
+            let p = tri.map(ij).map(|(i, j)| (i as i64, j as i64));
             let cross = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[1].1 - p[0].1) * (p[2].0 - p[0].0);
             assert!(cross > 0, "{what}: triangle {tri:?} is not counter-clockwise from above");
             area2 += cross;
@@ -367,7 +377,11 @@ mod tests {
         let high = Camera::from_pose(&"-900,-1100,400,50,-25".parse().unwrap(), 60.0, 1024, 768).unwrap();
         let start = Camera::from_pose(&scene.start, 60.0, 1024, 768).unwrap();
         for (cam, px) in [(&start, 1.0), (&start, 4.0), (&high, 0.5), (&high, 16.0)] {
-            assert_watertight(&t, &everything(&t, Refinement::Screen { camera: cam, threshold_px: px }), &format!("{:?} at {px} px", cam.eye));
+            assert_watertight(
+                &t,
+                &everything(&t, Refinement::Screen { camera: cam, threshold_px: px }),
+                &format!("{:?} at {px} px", cam.eye),
+            );
         }
     }
 
@@ -407,7 +421,10 @@ mod tests {
                     let ((tn, near), (tf, far)) = (hits[x], hits[y]);
                     if tf - tn > 1e-7 * (1.0 + tn) {
                         pairs += 1;
-                        assert!(near > far, "{what}: the ray {dir:?} meets triangle #{near} at {tn} before #{far} at {tf}, but #{near} was drawn first");
+                        assert!(
+                            near > far,
+                            "{what}: the ray {dir:?} meets triangle #{near} at {tn} before #{far} at {tf}, but #{near} was drawn first"
+                        );
                     }
                 }
             }
@@ -433,7 +450,9 @@ mod tests {
             pairs += assert_back_to_front(t, &tris, cam.eye, &mut rng, &format!("eye {:?}, tile {tile}, {threshold_px} px", cam.eye));
         }
         // Eyes inside a tile's footprint and low over it, above it, outside it.
-        for (eye, look) in [((96.0, 96.0, 2.0), (1.0, 0.3, -0.1)), ((96.0, 96.0, 300.0), (0.1, 0.2, -1.0)), ((-60.0, 90.0, 15.0), (1.0, 0.0, -0.2))] {
+        for (eye, look) in
+            [((96.0, 96.0, 2.0), (1.0, 0.3, -0.1)), ((96.0, 96.0, 300.0), (0.1, 0.2, -1.0)), ((-60.0, 90.0, 15.0), (1.0, 0.0, -0.2))]
+        {
             let t = &one_tile;
             let eye = DVec3::new(t.min_x + eye.0, t.min_y + eye.1, eye.2);
             let cam = Camera::look(eye, DVec3::new(look.0, look.1, look.2), DVec3::Z, 90.0, 800, 600).unwrap();
@@ -499,7 +518,8 @@ mod tests {
             assert_eq!((tris.len(), s.visited, s.culled), (0, 1, 1), "tile {tile}");
         }
         // Low over one tile corner, looking out over a corner of the grid.
-        let cam = Camera::from_pose(&format!("{},{},25,225,-20", t.min_x + 140.0, t.min_y + 130.0).parse().unwrap(), 50.0, 640, 480).unwrap();
+        let cam =
+            Camera::from_pose(&format!("{},{},25,225,-20", t.min_x + 140.0, t.min_y + 130.0).parse().unwrap(), 50.0, 640, 480).unwrap();
         let r = Refinement::Screen { camera: &cam, threshold_px: 1.0 };
         let (mut seen, mut all) = (0, 0);
         for tile in 0..16 {
