@@ -98,5 +98,10 @@ for (const grid of counts.grids) {
 }
 const s = counts.screen;
 console.log(`\nFig. 6: campus from ${s.camera} (${s.width}x${s.height}, ${s.fov_y_deg} deg), screen-space error threshold`);
-console.log(`${pad('threshold', 9)} | ${pad('all tiles', 9)} | ${pad('in view (culled)', 16)}`);
-for (const r of s.rows) console.log(`${pad(`${r.threshold_px} px`, 9)} | ${pad(r.triangles, 9)} | ${pad(r.triangles_in_view, 16)}`);
+console.log(`preprocessing the 513x513 grid: ${s.preprocess_s.toFixed(2)} s`);
+const full = s.rows.find((r) => r.threshold_px === 0);
+console.log(`${pad('threshold', 9)} | ${pad('all tiles', 9)} | ${pad('in view (culled)', 16)} | ${pad('256 tile_mesh, ms', 17)} | time / time at 0 px`);
+for (const r of s.rows) {
+  const ratio = (r.tile_meshes_s / full.tile_meshes_s).toFixed(3);
+  console.log(`${pad(`${r.threshold_px} px`, 9)} | ${pad(r.triangles, 9)} | ${pad(r.triangles_in_view, 16)} | ${pad((1000 * r.tile_meshes_s).toFixed(1), 17)} | ${pad(ratio, 19)}`);
+}

@@ -6,6 +6,7 @@
 //!   cargo run --release -p trompe-bench --bin terrain_counts > counts.json
 
 use serde_json::{json, Value};
+use std::time::Instant;
 use trompe_cluster::camera::Camera;
 use trompe_cluster::scene::{synthetic, HeightField};
 use trompe_cluster::terrain::{cone_in_plane, Diagonals, Refinement, TerrainTree};
@@ -62,16 +63,26 @@ fn main() {
         grid_counts("cone in a plane (fig. 7)", &cone, tile_cells),
     ];
 
-    // Fig. 6: the campus from its start pose, all tiles, at 16, 4, 1, 0 px.
+    // Fig. 6: the campus from its start pose, all tiles, at 16, 4, 1, 0 px,
+    // and the time to make every tile's mesh (`tile_mesh`, culled to view).
+    let t0 = Instant::now();
     let tree = TerrainTree::for_scene(&scene).expect("the campus tiles fit the grid");
+    let preprocess_s = t0.elapsed().as_secs_f64();
     let cam = Camera::from_pose(&scene.start, 60.0, 1024, 768).expect("start pose");
+    let tiles = tree.tiles_per_side() * tree.tiles_per_side();
     let screen: Vec<Value> = THRESHOLDS_PX
         .iter()
         .map(|&px| {
             let r = Refinement::Screen { camera: &cam, threshold_px: px };
-            json!({ "threshold_px": px, "triangles": triangles(&tree, r, false).len(), "triangles_in_view": triangles(&tree, r, true).len() })
+            let t0 = Instant::now();
+            let meshes: usize = (0..tiles).map(|tile| tree.tile_mesh(tile, &cam, px).expect("tile exists").triangles.len()).sum();
+            let mesh_s = t0.elapsed().as_secs_f64();
+            json!({ "threshold_px": px, "triangles": triangles(&tree, r, false).len(), "triangles_in_view": meshes, "tile_meshes_s": mesh_s })
         })
         .collect();
-    let out = json!({ "grids": grids, "screen": { "camera": scene.start.to_string(), "width": 1024, "height": 768, "fov_y_deg": 60.0, "rows": screen } });
+    let out = json!({
+        "grids": grids,
+        "screen": { "camera": scene.start.to_string(), "width": 1024, "height": 768, "fov_y_deg": 60.0, "preprocess_s": preprocess_s, "rows": screen },
+    });
     println!("{out}");
 }

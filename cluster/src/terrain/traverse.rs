@@ -93,6 +93,8 @@ struct Walk<'a, 'e> {
     /// The eye in grid units (cells, from the grid origin), for ordering.
     eye_grid: Option<(f64, f64)>,
     cull: Option<&'a Camera>,
+    /// k of eq. 3, for the screen-space test.
+    focal_px: f64,
     stats: Stats,
     emit: &'e mut dyn FnMut([u32; 3]),
 }
@@ -118,7 +120,7 @@ impl Walk<'_, '_> {
                 let t = self.tree;
                 let p = DVec3::new(t.min_x + i as f64 * t.spacing, t.min_y + j as f64 * t.spacing, t.height(i, j) as f64);
                 let gap = (camera.eye - p).length() - t.radius[k] as f64;
-                gap <= 0.0 || camera.focal_px() * error / gap > threshold_px
+                gap <= 0.0 || self.focal_px * error / gap > threshold_px
             }
         }
     }
@@ -256,7 +258,9 @@ impl TerrainTree {
             }
             Refinement::Vertical { .. } => (None, None),
         };
-        let mut walk = Walk { tree: self, refinement, eye_grid, cull: camera.filter(|_| cull_to_view), stats: Stats::default(), emit };
+        let focal_px = camera.map_or(0.0, |c| c.focal_px());
+        let mut walk =
+            Walk { tree: self, refinement, eye_grid, cull: camera.filter(|_| cull_to_view), focal_px, stats: Stats::default(), emit };
         let (tx, ty) = ((tile % side) as usize, (tile / side) as usize);
         walk.square(tx * self.tile_cells, ty * self.tile_cells, self.tile_cells);
         Ok(walk.stats)
