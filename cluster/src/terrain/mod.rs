@@ -85,6 +85,8 @@ pub enum TerrainError {
     SceneTileSize { tile_size: f64, spacing: f64 },
     #[error("scene tile grid starts at ({tile_x}, {tile_y}) but its height map at ({map_x}, {map_y})")]
     SceneTileOrigin { tile_x: f64, tile_y: f64, map_x: f64, map_y: f64 },
+    #[error("terrain refinement {field} is {value}; it must be a finite number, 0 or more")]
+    Threshold { field: &'static str, value: f64 },
     #[error("tile {tile} does not exist: the terrain has {count} tiles")]
     NoSuchTile { tile: u32, count: u32 },
 }

@@ -252,6 +252,13 @@ impl TerrainTree {
         if tile >= side * side {
             return Err(TerrainError::NoSuchTile { tile, count: side * side });
         }
+        let (field, value) = match refinement {
+            Refinement::Screen { threshold_px, .. } => ("threshold_px", threshold_px),
+            Refinement::Vertical { max_error_m } => ("max_error_m", max_error_m),
+        };
+        if !(value >= 0.0 && value.is_finite()) {
+            return Err(TerrainError::Threshold { field, value });
+        }
         let (camera, eye_grid) = match refinement {
             Refinement::Screen { camera, .. } => {
                 (Some(camera), Some(((camera.eye.x - self.min_x) / self.spacing, (camera.eye.y - self.min_y) / self.spacing)))
@@ -559,6 +566,9 @@ mod tests {
             assert_eq!(mesh.vertices.len(), 33 * 33);
         }
         assert_eq!(t.tile_mesh(16, &cam, 1.0).unwrap_err(), TerrainError::NoSuchTile { tile: 16, count: 16 });
+        assert_eq!(t.tile_mesh(0, &cam, -1.0).unwrap_err(), TerrainError::Threshold { field: "threshold_px", value: -1.0 });
+        let e = t.traverse(0, Refinement::Vertical { max_error_m: f64::NAN }, false, &mut |_| {}).unwrap_err().to_string();
+        assert!(e.contains("max_error_m is NaN"), "{e}");
     }
 
     #[test]
