@@ -20,6 +20,7 @@
 pub mod camera;
 pub mod director;
 pub mod geometry;
+pub mod import;
 pub mod impostor;
 pub mod queue;
 pub mod render;

@@ -26,6 +26,13 @@ pub mod v1 {
     pub const PROTOCOL_VERSION: u32 = Protocol::Version as u32;
 }
 
+/// The scene file schema (`proto/scene.proto`): a `SceneSource` on disk.
+pub mod scene {
+    pub mod v1 {
+        include!(concat!(env!("OUT_DIR"), "/trompe.scene.v1.rs"));
+    }
+}
+
 #[cfg(test)]
 mod golden {
     use super::v1::{ClientMessage, ServerMessage};

@@ -2,6 +2,7 @@
 //! heightfield terrain cut into square tiles plus objects standing on those
 //! tiles, a sun and a sky. Positions are metres relative to `origin`.
 
+pub mod file;
 pub mod source;
 pub mod synthetic;
 
