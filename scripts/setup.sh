@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Installs what a fresh Debian machine lacks and builds Trompe.
 #   scripts/setup.sh          what serving needs (Embree, protoc, npm modules), then builds
-#   scripts/setup.sh --test   also what the tests need (Chromium)
+#   scripts/setup.sh --test   also what the tests need (Chromium; pyproj and the fixture tools in .venv)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(libembree-dev protobuf-compiler pkg-config)
-[ "${1:-}" = "--test" ] && packages+=(chromium)
+[ "${1:-}" = "--test" ] && packages+=(chromium python3-venv)
 
 missing=()
 for p in "${packages[@]}"; do
@@ -21,6 +21,18 @@ fi
 
 command -v cargo >/dev/null || { echo "error: Rust's cargo is not on PATH (install it from https://rustup.rs)" >&2; exit 1; }
 command -v npm >/dev/null || { echo "error: npm is not on PATH (Node.js 20 or newer is needed)" >&2; exit 1; }
+
+# Python oracles for the importer's tests (pyproj), in a virtual environment
+# so the system Python stays untouched; reinstalled when the list changes.
+if [ "${1:-}" = "--test" ]; then
+  req=cluster/tests/oracles/requirements.txt
+  if [ ! -f .venv/.installed ] || [ $req -nt .venv/.installed ]; then
+    echo "==> Python oracles (.venv: $(grep -v '^#' $req | tr '\n' ' '))"
+    python3 -m venv .venv
+    .venv/bin/pip install -q -r $req
+    touch .venv/.installed
+  fi
+fi
 
 # npm modules: reinstall when the lock file is newer than the install.
 if [ ! -f node_modules/.package-lock.json ] || [ package-lock.json -nt node_modules/.package-lock.json ]; then

@@ -163,7 +163,7 @@ fn orthophoto_is_cropped_to_the_elevation() {
 #[test]
 fn corrupt_inputs_fail_by_name_and_write_nothing() {
     let cases: &[(&str, Option<&str>, &[&str])] = &[
-        ("dem_truncated.tif", None, &["dem_truncated.tif"]),
+        ("dem_truncated.tif", None, &["dem_truncated.tif: truncated"]),
         ("dem_uint8.tif", None, &["dem_uint8.tif: unsupported sample format uint8"]),
         ("dem_plain.tif", None, &["dem_plain.tif: no ModelTiepoint and ModelPixelScale tags"]),
         ("no_such.tif", None, &["no_such.tif"]),

@@ -168,7 +168,10 @@ pub fn read(path: &Path, want: Want) -> Result<GeoRaster, ImportError> {
     };
 
     let spp = dec.find_tag_unsigned::<u16>(Tag::SamplesPerPixel).map_err(tiff_err)?.unwrap_or(1) as usize;
-    let img = dec.read_image().map_err(|e| bad(path, format!("cannot decode the pixels ({e})")))?;
+    let img = dec.read_image().map_err(|e| match e {
+        tiff::TiffError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => bad(path, "truncated: the pixel data ends early"),
+        e => bad(path, format!("cannot decode the pixels ({e})")),
+    })?;
     let samples = match want {
         Want::Elevation => {
             if spp != 1 {
