@@ -54,6 +54,12 @@ impl SceneSource {
         let mut tmp = tempfile::Builder::new().prefix(".trompe-scene-").suffix(".partial").tempfile_in(dir).map_err(io)?;
         tmp.write_all(&encode(self)).map_err(io)?;
         tmp.as_file().sync_all().map_err(io)?;
+        // The temporary is private (0600); the scene file is an ordinary one.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            tmp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644)).map_err(io)?;
+        }
         // Dropping `tmp` on any error above removes the temporary file.
         tmp.persist(path).map_err(|e| io(e.error))?;
         Ok(())
