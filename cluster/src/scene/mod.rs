@@ -6,6 +6,7 @@
 //! [`build::from_source`].
 
 pub mod build;
+pub mod file;
 pub mod ground;
 pub mod source;
 pub mod synthetic;
