@@ -1,7 +1,9 @@
-//! Benchmarks of the cluster. For now: impostor render throughput (jobs/s
-//! and finished Mpix/s) with N worker threads on a fixed set of real
-//! impostor jobs from a few campus viewpoints. Camera-path runs of time
-//! against error build on the same pieces.
+//! Benchmarks of the cluster: impostor render throughput (jobs/s and
+//! finished Mpix/s) with N worker threads on a fixed set of real impostor
+//! jobs from a few campus viewpoints, and camera-path runs of the director
+//! under a simulated clock ([`path`]).
+
+pub mod path;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;

@@ -6,7 +6,9 @@
 //! renderer.
 //!
 //! Priority (sec. 4.4.4) is screen area x error x importance / estimated
-//! render time, raised by the time an impostor has waited. Renders are
+//! render time, raised by the time an impostor has waited and lowered for
+//! impostors that eq. 4 says will not last half a second at the current
+//! speed. Renders are
 //! planned from the camera predicted halfway through the impostor's expected
 //! lifetime (eq. 4: R = f H / V, f = z (z - d) Δs / (k d)), so a moving
 //! camera meets a fresh image rather than leaving one behind.
@@ -19,8 +21,32 @@ use std::collections::HashMap;
 
 /// Error assigned to an object that has no impostor yet, for priority.
 const MISSING_ERROR_PX: f64 = 1000.0;
+/// Error assigned, for priority, to an impostor that no longer covers the
+/// view or is magnified too far: bad, but better than nothing shown, so
+/// objects with no impostor at all come first.
+const UNCOVERED_ERROR_PX: f64 = 32.0;
+
+/// The error that ranks a render: what the client shows now, with nothing
+/// shown worst of all.
+fn rank_error(e: Option<f64>) -> f64 {
+    match e {
+        None => MISSING_ERROR_PX,
+        Some(e) if e.is_infinite() => UNCOVERED_ERROR_PX,
+        Some(e) => e.min(MISSING_ERROR_PX),
+    }
+}
 /// An impostor waiting this long has its priority doubled.
 const AGE_DOUBLING_S: f64 = 0.5;
+/// Frames of expected reuse (eq. 4 at the display's 60 Hz) below which a
+/// render ranks proportionally lower: an image stale before it arrives
+/// should not starve ones that will last.
+const FULL_PRIORITY_REUSE_FRAMES: f64 = 30.0;
+
+/// The reuse factor of priority: 1 for impostors that will last, down to
+/// 1/20 for those eq. 4 says are stale within a frame.
+fn reuse_weight(lifetime_s: f64) -> f64 {
+    (lifetime_s * 60.0 / FULL_PRIORITY_REUSE_FRAMES).clamp(0.05, 1.0)
+}
 
 #[derive(Clone, Copy, Debug)]
 pub struct Settings {
@@ -155,17 +181,25 @@ impl ImpostorCache {
         generation
     }
 
-    /// Records a finished render. True when it is the newest request for
-    /// its object (so it goes to the client); false when superseded.
-    pub fn deliver(&mut self, object: u32, generation: u64) -> bool {
+    /// Records a finished render. [`Delivery::Newest`] when it is the
+    /// newest request for its object; [`Delivery::Interim`] when a newer one
+    /// is on its way but this is still newer than what the client shows (an
+    /// older image beats none, and a render superseded while in flight must
+    /// not leave the object blank forever); [`Delivery::Stale`] otherwise.
+    pub fn deliver(&mut self, object: u32, generation: u64, plane: ImpostorPlane) -> Delivery {
         match self.pending.get(&object) {
             Some(p) if p.generation == generation => {
                 let p = self.pending.remove(&object).unwrap();
                 self.due_since.remove(&object);
                 self.shown.insert(object, p);
-                true
+                Delivery::Newest
             }
-            _ => false,
+            _ if self.shown.get(&object).is_none_or(|s| s.generation < generation) => {
+                let requested_s = self.pending.get(&object).map_or(0.0, |p| p.requested_s);
+                self.shown.insert(object, Cached { plane, generation, requested_s, expected_lifetime_s: f64::INFINITY });
+                Delivery::Interim
+            }
+            _ => Delivery::Stale,
         }
     }
 
@@ -191,6 +225,21 @@ impl ImpostorCache {
     /// else the one shown.
     fn current(&self, object: u32) -> Option<&Cached> {
         self.pending.get(&object).or_else(|| self.shown.get(&object))
+    }
+}
+
+/// What a finished render is to the client.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Delivery {
+    Newest,
+    Interim,
+    Stale,
+}
+
+impl Delivery {
+    /// Whether the client should get it.
+    pub fn show(self) -> bool {
+        self != Delivery::Stale
     }
 }
 
@@ -278,17 +327,18 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         }
         let lifetime = expected_lifetime_s(cam, &o.bounds, view.velocity, settings.threshold_px);
         let age = cache.due_since.get(&o.id).map_or(0.0, |t| (view.time_s - t).max(0.0));
-        let boost = 1.0 + age / AGE_DOUBLING_S;
-        let error_px = cache.current(o.id).map_or(f64::INFINITY, |c| c.plane.staleness(&o.bounds, cam).error_px());
+        let boost = (1.0 + age / AGE_DOUBLING_S) * reuse_weight(lifetime);
+        let current = cache.current(o.id).map(|c| c.plane.staleness(&o.bounds, cam).error_px());
+        let error_px = current.unwrap_or(f64::INFINITY);
         if error_px <= settings.threshold_px {
             d.visible += 1;
             d.valid += 1;
             // On its way and still good: re-rank it for this view by the
             // error of what the client shows meanwhile.
             if let Some(p) = cache.pending.get(&o.id) {
-                let shown = cache.shown.get(&o.id).map_or(f64::INFINITY, |c| c.plane.staleness(&o.bounds, cam).error_px());
+                let shown = cache.shown.get(&o.id).map(|c| c.plane.staleness(&o.bounds, cam).error_px());
                 let cost = cache.cost.estimate_ms((p.plane.width * p.plane.height) as f64);
-                d.reprioritized.push((o.id, screen_area(&p.plane, cam) * shown.min(MISSING_ERROR_PX) * boost / cost));
+                d.reprioritized.push((o.id, screen_area(&p.plane, cam) * rank_error(shown) * boost / cost));
             }
             continue;
         }
@@ -301,7 +351,8 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         };
         d.visible += 1;
         let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
-        let priority = screen_area(&plane, cam) * error_px.min(MISSING_ERROR_PX) * boost / cost;
+        let shown = cache.shown.get(&o.id).map(|c| c.plane.staleness(&o.bounds, cam).error_px());
+        let priority = screen_area(&plane, cam) * rank_error(shown) * boost / cost;
         d.requests.push(Request { object: o.id, plane, priority, error_px, expected_lifetime_s: lifetime, predicted });
     }
     d.requests.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.object.cmp(&b.object)));
@@ -326,7 +377,7 @@ mod tests {
     fn apply(cache: &mut ImpostorCache, d: &Decision) {
         for r in &d.requests {
             let g = cache.request(r, 0.0);
-            assert!(cache.deliver(r.object, g));
+            assert_eq!(cache.deliver(r.object, g, r.plane), Delivery::Newest);
         }
     }
 
@@ -407,8 +458,10 @@ mod tests {
         let r1 = d1.requests.iter().find(|q| q.object == r.object).expect("the most important object is asked for again");
         let g2 = cache.request(r1, 0.1);
         assert!(g2 > g1);
-        assert!(!cache.deliver(r.object, g1));
-        assert!(cache.deliver(r.object, g2));
+        // The superseded render still shows until the newest arrives.
+        assert_eq!(cache.deliver(r.object, g1, r.plane), Delivery::Interim);
+        assert_eq!(cache.deliver(r.object, g2, r1.plane), Delivery::Newest);
+        assert_eq!(cache.deliver(r.object, g1, r.plane), Delivery::Stale, "late and older than what is shown");
         assert_eq!(cache.pending(), 0);
     }
 
@@ -511,7 +564,7 @@ mod tests {
                 renders += d.requests.len();
                 for r in &d.requests {
                     let g = cache.request(r, t);
-                    cache.deliver(r.object, g);
+                    cache.deliver(r.object, g, r.plane);
                 }
                 for id in &s.cut {
                     let o = &s.objects[*id as usize];

@@ -166,6 +166,26 @@ struct RenderArgs {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Replay the stored camera paths against the director under a simulated
+    /// clock, prediction on and off side by side.
+    Path {
+        /// walk, drive, fly, pan, or all.
+        #[arg(long, default_value = "all")]
+        path: String,
+        /// Simulated render workers.
+        #[arg(long, default_value_t = 2)]
+        workers: usize,
+        /// Milliseconds per million texels per worker.
+        #[arg(long, default_value_t = 700.0)]
+        ms_per_mtexel: f64,
+        #[arg(long, default_value_t = 1.0)]
+        threshold: f64,
+        /// Write the stored paths and a CSV of the results here.
+        #[arg(long, default_value = "target/bench")]
+        out_dir: PathBuf,
+        #[command(flatten)]
+        scene: SceneArgs,
+    },
     /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
     Throughput {
         /// Largest worker count to measure.
@@ -189,6 +209,9 @@ fn main() -> Result<()> {
         Command::Serve(a) => serve(a),
         Command::Render(a) => render(a),
         Command::Bench(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
+        Command::Bench(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, out_dir, scene }) => {
+            bench_path(&path, workers, ms_per_mtexel, threshold, &out_dir, scene)
+        }
         Command::Import(a) => import(a),
     }
 }
@@ -325,5 +348,37 @@ fn import(a: ImportArgs) -> Result<()> {
     if !im.warnings.is_empty() {
         println!("  {} warnings", im.warnings.len());
     }
+    Ok(())
+}
+
+fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, out_dir: &std::path::Path, scene: SceneArgs) -> Result<()> {
+    use trompe_bench::path::{run, CameraPath, Server};
+    let renderer = scene.load()?;
+    let scene = renderer.scene();
+    let paths: Vec<CameraPath> = CameraPath::standard(scene).into_iter().filter(|p| which == "all" || p.name == which).collect();
+    anyhow::ensure!(!paths.is_empty(), "--path {which}: no such path (walk, drive, fly, pan, all)");
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let server = Server { workers, ms_per_mtexel, latency_s: 0.03 };
+    let mut csv = String::from("path,predict,threshold_px,frames,renders,renders_per_frame,mpix_rendered,mean_error_px,stale_fraction,missing_fraction,cancelled,culled_per_frame,mean_lifetime_s,mean_expected_lifetime_s\n");
+    println!("{:<6} {:>7} {:>8} {:>9} {:>8} {:>10} {:>7} {:>8} {:>9} {:>10} {:>10}", "path", "predict", "renders", "/frame", "Mpix", "error px", "stale", "missing", "cancelled", "life s", "eq.4 s");
+    for p in &paths {
+        let file = out_dir.join(format!("{}.path.json", p.name));
+        std::fs::write(&file, serde_json::to_string_pretty(p)?).with_context(|| format!("writing {}", file.display()))?;
+        for predict in [false, true] {
+            let settings = Settings { threshold_px: threshold, predict, ..Settings::default() };
+            let s = run(scene, p, &settings, &server);
+            println!(
+                "{:<6} {:>7} {:>8} {:>9.2} {:>8.2} {:>10.3} {:>6.1}% {:>7.1}% {:>9} {:>10.2} {:>10.2}",
+                s.path, predict, s.renders, s.renders_per_frame, s.mpix_rendered, s.mean_error_px, 100.0 * s.stale_fraction, 100.0 * s.missing_fraction, s.cancelled, s.mean_lifetime_s, s.mean_expected_lifetime_s
+            );
+            csv += &format!(
+                "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.1},{:.4},{:.4}\n",
+                s.path, s.predict, s.threshold_px, s.frames, s.renders, s.renders_per_frame, s.mpix_rendered, s.mean_error_px, s.stale_fraction, s.missing_fraction, s.cancelled, s.culled_per_frame, s.mean_lifetime_s, s.mean_expected_lifetime_s
+            );
+        }
+    }
+    let out = out_dir.join("paths.csv");
+    std::fs::write(&out, csv).with_context(|| format!("writing {}", out.display()))?;
+    println!("wrote {}", out.display());
     Ok(())
 }

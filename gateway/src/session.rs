@@ -132,7 +132,7 @@ impl Session {
             self.cache.cost.observe((img.width * img.height) as f64, r.render_ms);
         }
         match r.image {
-            Ok(image) if self.cache.deliver(object, r.generation) => {
+            Ok(image) if self.cache.deliver(object, r.generation, r.plane).show() => {
                 if image.covered() == 0 {
                     self.empty += 1;
                     return Some(Outcome::Nothing(object));
@@ -245,12 +245,17 @@ mod tests {
     }
 
     #[test]
-    fn superseded_results_are_not_sent() {
+    fn a_superseded_result_shows_only_until_something_newer_has() {
         let mut s = session();
         let first = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
         let second = s.viewpoint(&vp(2, 60.0)).unwrap().submit;
         let again: Vec<u32> = second.iter().map(|j| j.key.object).collect();
         let stale = first.iter().find(|j| again.contains(&j.key.object)).expect("a big move renews something");
+        let newest = second.iter().find(|j| j.key.object == stale.key.object).unwrap();
+        // The client has nothing for it yet: the older image is better than none.
+        assert!(matches!(s.finished(result(stale)), Some(Outcome::Impostor(_))));
+        assert!(matches!(s.finished(result(newest)), Some(Outcome::Impostor(_))));
+        // Arriving after the newest, it is dropped.
         assert!(s.finished(result(stale)).is_none());
         assert_eq!(s.stats().jobs_superseded, 1);
     }
