@@ -1,6 +1,7 @@
 // The compositor: draws a frame from the impostor cache with three.js: the sky
 // (SceneInfo.Sky per pixel), then one premultiplied-alpha quad per impostor,
-// back to front (order.ts), no depth test, no colour-space conversion.
+// back to front (order.ts), no depth test, no colour-space conversion; an
+// object in a crossfade draws its outgoing image, then the new one, in its place.
 import * as THREE from "three";
 import type { ImpostorEntry } from "./impostor-cache";
 import { backToFront, type TileGridLike } from "./order";
@@ -53,19 +54,29 @@ void main() {
   gl_Position = projectionMatrix * modelViewMatrix * vec4(position, 1.0);
 }`;
 
-// The texel as is: it is already premultiplied and display-encoded.
+// The texel as is: it is already premultiplied and display-encoded. The
+// crossfade opacity scales all four channels, which is what fading a
+// premultiplied colour means (scaling only alpha would brighten it).
 const QUAD_FRAGMENT = /* glsl */ `
 precision highp float;
 uniform sampler2D map;
+uniform float uOpacity;
 in vec2 vUv;
 out vec4 fragColor;
 void main() {
-  fragColor = texture(map, vUv);
+  fragColor = texture(map, vUv) * uOpacity;
 }`;
 
 export interface FrameResult {
   /** Impostors drawn (inside the view frustum). */
   drawn: number;
+  /** Quads (current or outgoing images) left undrawn because they lie outside the view. */
+  skipped: number;
+}
+
+function setOpacity(quad: THREE.Mesh, w: number): void {
+  const m = quad.material as THREE.ShaderMaterial;
+  if (m.uniforms?.uOpacity) m.uniforms.uOpacity.value = w;
 }
 
 export class Compositor {
@@ -136,7 +147,7 @@ export class Compositor {
       glslVersion: THREE.GLSL3,
       vertexShader: QUAD_VERTEX,
       fragmentShader: QUAD_FRAGMENT,
-      uniforms: { map: { value: texture } },
+      uniforms: { map: { value: texture }, uOpacity: { value: 1 } },
       transparent: true,
       depthTest: false,
       depthWrite: false,
@@ -215,16 +226,28 @@ export class Compositor {
     this.viewProjection.multiplyMatrices(this.camera.projectionMatrix, this.camera.matrixWorldInverse);
     this.frustum.setFromProjectionMatrix(this.viewProjection);
     const inView: ImpostorEntry[] = [];
+    let skipped = 0;
+    const place = (quad: THREE.Mesh, bounds: THREE.Box3, weight: number): boolean => {
+      if (quad.parent !== this.impostors) this.impostors.add(quad);
+      const visible = weight > 0 && this.frustum.intersectsBox(bounds);
+      quad.visible = visible;
+      if (visible) setOpacity(quad, weight);
+      else if (weight > 0) skipped++;
+      return visible;
+    };
     for (const e of entries) {
-      if (e.quad.parent !== this.impostors) this.impostors.add(e.quad);
-      const visible = this.frustum.intersectsBox(e.bounds);
-      e.quad.visible = visible;
-      if (visible) inView.push(e);
+      const out = e.outgoing ? place(e.outgoing.layer.quad, e.outgoing.layer.bounds, e.outgoingWeight) : false;
+      const cur = place(e.quad, e.bounds, e.weight);
+      if (out || cur) inView.push(e);
     }
     const sorted = backToFront(inView, (e) => e.order, (e) => e.objectId, pose.position, pose.forward, this.grid);
-    sorted.forEach((e, i) => (e.quad.renderOrder = i));
+    // Two slots per object: the outgoing image first, the new one over it.
+    sorted.forEach((e, i) => {
+      if (e.outgoing) e.outgoing.layer.quad.renderOrder = 2 * i;
+      e.quad.renderOrder = 2 * i + 1;
+    });
     this.renderer.render(this.scene, this.camera);
-    return { drawn: sorted.length };
+    return { drawn: sorted.length, skipped };
   }
 
   /** The drawing buffer as RGBA8, rows top to bottom; call right after render, in the same task. */

@@ -1,14 +1,36 @@
 // The heads-up display: a small text overlay in the page corner with frame
-// rate, impostors drawn and received, bandwidth, the server's pending jobs,
-// whether the view has settled, and the connection state or close reason.
+// rate, impostors drawn, held and skipped outside the view, crossfades,
+// bandwidth, and the server's Stats (reuse, lifetimes against eq. 4, work
+// skipped or predicted), whether the view has settled, and the connection.
+
+/** The Stats fields the HUD shows (a subset of the generated Stats message). */
+export interface ServerStatsLike {
+  jobsPending: number;
+  objectsVisible: number;
+  impostorsValid: number;
+  jobsSuperseded: bigint;
+  objectsCulled: bigint;
+  jobsCancelled: bigint;
+  jobsRequested: bigint;
+  meanLifetimeS: number;
+  meanExpectedLifetimeS: number;
+  jobsPredicted: bigint;
+  impostorsEmpty: bigint;
+}
 
 export interface HudState {
   fps: number;
   drawn: number;
+  /** Quads outside the view this frame, not drawn. */
+  skipped: number;
   cached: number;
+  /** Crossfades running; fadeMs 0 means crossfading is off. */
+  fading: number;
+  fadeMs: number;
   receivedPerSec: number;
   bytesPerSec: number;
   jobsPending: number | undefined;
+  server?: ServerStatsLike;
   settled: boolean;
   connection: string;
   mode: string;
@@ -19,6 +41,39 @@ function formatBytes(n: number): string {
   if (n >= 1e6) return `${(n / 1e6).toFixed(1)} MB`;
   if (n >= 1e3) return `${(n / 1e3).toFixed(1)} kB`;
   return `${Math.round(n)} B`;
+}
+
+/** Seconds, short: "-" where the server has nothing to report yet (0 or not finite). */
+export function formatSeconds(s: number): string {
+  if (!Number.isFinite(s) || s <= 0) return "-";
+  if (s >= 100) return `${s.toFixed(0)} s`;
+  if (s >= 10) return `${s.toFixed(1)} s`;
+  return `${s.toFixed(2)} s`;
+}
+
+/** The HUD's lines, kept separate from the DOM so they can be checked. */
+export function hudLines(s: HudState): string[] {
+  const fade = s.fadeMs > 0 ? `fading ${s.fading}` : "fade off";
+  const lines = [
+    `${s.fps.toFixed(0)} fps  ${s.mode}`,
+    `impostors ${s.drawn} shown / ${s.cached} held, ${s.skipped} off view  ${fade}`,
+    `received ${s.receivedPerSec.toFixed(0)}/s  ${formatBytes(s.bytesPerSec)}/s`,
+    `jobs pending ${s.jobsPending ?? "-"}  settled ${s.settled ? "yes" : "no"}`,
+  ];
+  const v = s.server;
+  if (v) {
+    // Reuse: of the objects the last view needs, how many already had a valid
+    // impostor; achieved lifetime of replaced impostors against eq. 4's promise.
+    lines.push(
+      `reuse ${v.impostorsValid}/${v.objectsVisible} valid  life ${formatSeconds(v.meanLifetimeS)}` +
+        ` (eq.4 ${formatSeconds(v.meanExpectedLifetimeS)})`,
+      `skipped ${v.objectsCulled} culled  ${v.jobsCancelled} cancelled  ${v.jobsSuperseded} superseded  ${v.impostorsEmpty} empty`,
+      `renders ${v.jobsRequested} asked  ${v.jobsPredicted} predicted`,
+    );
+  }
+  lines.push(s.connection);
+  if (s.error) lines.push(s.error);
+  return lines;
 }
 
 export class Hud {
@@ -50,15 +105,7 @@ export class Hud {
   }
 
   update(s: HudState): void {
-    const lines = [
-      `${s.fps.toFixed(0)} fps  ${s.mode}`,
-      `impostors ${s.drawn} shown / ${s.cached} held`,
-      `received ${s.receivedPerSec.toFixed(0)}/s  ${formatBytes(s.bytesPerSec)}/s`,
-      `jobs pending ${s.jobsPending ?? "-"}  settled ${s.settled ? "yes" : "no"}`,
-      s.connection,
-    ];
-    if (s.error) lines.push(s.error);
-    const text = lines.join("\n");
+    const text = hudLines(s).join("\n");
     if (text !== this.last) {
       this.el.textContent = text;
       this.last = text;

@@ -1,8 +1,15 @@
 // Tests for the impostor store (impostor-cache.ts): generation rules,
-// retirement, texture layout and disposal of replaced GPU resources.
+// retirement, texture layout, disposal of replaced GPU resources, and the
+// crossfade from a replaced image to its replacement (weights and lifecycle).
 import * as THREE from "three";
 import { describe, expect, it, vi } from "vitest";
-import { ImpostorCache, makeQuadGeometry, type ImpostorUpdateLike } from "./impostor-cache";
+import {
+  DEFAULT_FADE_MS,
+  fadeWeights,
+  ImpostorCache,
+  makeQuadGeometry,
+  type ImpostorUpdateLike,
+} from "./impostor-cache";
 
 const corners = [
   { x: 0, y: 0, z: 2 },
@@ -19,7 +26,7 @@ const pixels = () => new Uint8Array(2 * 1 * 4).fill(7).buffer;
 
 describe("ImpostorCache", () => {
   it("replaces with a higher generation and drops lower or equal ones", () => {
-    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }));
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 0 });
     expect(cache.put(update(1, 5n), pixels())).toBe("added");
     const first = cache.get(1)!;
     const disposed = vi.fn();
@@ -32,6 +39,9 @@ describe("ImpostorCache", () => {
     expect(cache.get(1)!.generation).toBe(6n);
     expect(disposed).toHaveBeenCalledTimes(1);
     expect(cache.size).toBe(1);
+    // With fading off there is never an outgoing image.
+    expect(cache.get(1)!.outgoing).toBeUndefined();
+    expect(cache.fading).toBe(0);
   });
 
   it("retires and disposes", () => {
@@ -74,5 +84,106 @@ describe("ImpostorCache", () => {
     expect(Array.from(g.getAttribute("position").array)).toEqual([0, 0, 2, 1, 0, 2, 1, 0, 0, 0, 0, 0]);
     expect(Array.from(g.getIndex()!.array)).toEqual([0, 1, 2, 0, 2, 3]);
     expect(() => makeQuadGeometry(corners.slice(0, 3))).toThrow(/4 corners/);
+  });
+
+  it("fades: the new image over the old at full, then the old out under the new at full", () => {
+    expect(DEFAULT_FADE_MS).toBeGreaterThan(0);
+    expect(fadeWeights(0)).toEqual({ outgoing: 1, incoming: 0 });
+    expect(fadeWeights(0.25)).toEqual({ outgoing: 1, incoming: 0.5 });
+    expect(fadeWeights(0.5)).toEqual({ outgoing: 1, incoming: 1 });
+    expect(fadeWeights(0.75)).toEqual({ outgoing: 0.5, incoming: 1 });
+    expect(fadeWeights(1)).toEqual({ outgoing: 0, incoming: 1 });
+    expect(fadeWeights(-3)).toEqual({ outgoing: 1, incoming: 0 });
+    expect(fadeWeights(7)).toEqual({ outgoing: 0, incoming: 1 });
+    expect(fadeWeights(NaN)).toEqual({ outgoing: 0, incoming: 1 });
+    for (let s = 0; s <= 1; s += 1 / 64) {
+      const w = fadeWeights(s);
+      // One of the two is always at full opacity: where both images are
+      // opaque, no background shows through the stack at any moment.
+      expect(Math.max(w.outgoing, w.incoming)).toBe(1);
+      // Opaque over opaque: the displayed colour is exactly incoming * N +
+      // (1 - incoming) * O in the first half, N in the second.
+      const O = 0.2;
+      const N = 0.9;
+      const shown = w.incoming * N + (1 - w.incoming) * w.outgoing * O + (1 - w.incoming) * (1 - w.outgoing) * 0;
+      const mix = s <= 0.5 ? w.incoming * N + (1 - w.incoming) * O : N;
+      expect(shown).toBeCloseTo(mix, 12);
+    }
+  });
+
+  it("keeps the replaced image until the fade ends, then disposes it", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 100 });
+    cache.put(update(1, 1n), pixels(), 1000);
+    expect(cache.fading).toBe(0);
+    expect(cache.get(1)!.weight).toBe(1);
+    const first = cache.get(1)!;
+    const firstQuad = first.quad;
+    const disposed = vi.fn();
+    first.texture.addEventListener("dispose", disposed);
+
+    expect(cache.put(update(1, 2n), pixels(), 2000)).toBe("replaced");
+    const e = cache.get(1)!;
+    expect(e.generation).toBe(2n);
+    expect(e.outgoing?.layer.generation).toBe(1n);
+    expect(e.outgoing?.layer.quad).toBe(firstQuad);
+    expect(cache.fading).toBe(1);
+    expect([e.outgoingWeight, e.weight]).toEqual([1, 0]);
+
+    expect(cache.advance(2025)).toBe(1);
+    expect([e.outgoingWeight, e.weight]).toEqual([1, 0.5]);
+    expect(cache.advance(2075)).toBe(1);
+    expect([e.outgoingWeight, e.weight]).toEqual([0.5, 1]);
+    expect(disposed).not.toHaveBeenCalled();
+
+    expect(cache.advance(2100)).toBe(0);
+    expect(e.outgoing).toBeUndefined();
+    expect([e.outgoingWeight, e.weight]).toEqual([0, 1]);
+    expect(disposed).toHaveBeenCalledTimes(1);
+    expect(cache.fading).toBe(0);
+    // Nothing left to end: later frames change nothing.
+    expect(cache.advance(5000)).toBe(0);
+    expect(disposed).toHaveBeenCalledTimes(1);
+  });
+
+  it("a replacement mid-fade drops the oldest image and restarts from the one on top", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 100 });
+    cache.put(update(1, 1n), pixels(), 0);
+    const g1 = vi.fn();
+    cache.get(1)!.texture.addEventListener("dispose", g1);
+    cache.put(update(1, 2n), pixels(), 10);
+    const g2 = vi.fn();
+    cache.get(1)!.texture.addEventListener("dispose", g2);
+    cache.advance(40);
+    cache.put(update(1, 3n), pixels(), 50);
+    expect(g1).toHaveBeenCalledTimes(1);
+    expect(g2).not.toHaveBeenCalled();
+    const e = cache.get(1)!;
+    expect(e.outgoing?.layer.generation).toBe(2n);
+    expect(e.outgoing?.startMs).toBe(50);
+    expect(cache.advance(149)).toBe(1);
+    expect(cache.advance(150)).toBe(0);
+    expect(g2).toHaveBeenCalledTimes(1);
+  });
+
+  it("retire removes at once, the outgoing image too", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 100 });
+    cache.put(update(1, 1n), pixels(), 0);
+    const g1 = vi.fn();
+    cache.get(1)!.texture.addEventListener("dispose", g1);
+    cache.put(update(1, 2n), pixels(), 10);
+    const g2 = vi.fn();
+    cache.get(1)!.texture.addEventListener("dispose", g2);
+    expect(cache.retire([1])).toBe(1);
+    expect(g1).toHaveBeenCalledTimes(1);
+    expect(g2).toHaveBeenCalledTimes(1);
+    expect(cache.fading).toBe(0);
+    expect(cache.advance(20)).toBe(0);
+
+    cache.put(update(2, 1n), pixels(), 0);
+    cache.put(update(2, 2n), pixels(), 0);
+    expect(cache.fading).toBe(1);
+    cache.clear();
+    expect(cache.fading).toBe(0);
+    expect(cache.size).toBe(0);
   });
 });

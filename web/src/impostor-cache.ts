@@ -1,6 +1,7 @@
 // The client's impostor store, object_id -> {generation, texture, quad, order}:
 // main.ts puts decoded updates and retires in, the compositor draws its entries.
-// Higher generations replace, lower ones drop; replaced resources are disposed.
+// Higher generations replace (crossfading from the old image, paper 3.3), lower
+// ones drop; replaced resources are disposed once their fade ends.
 import * as THREE from "three";
 import type { DrawOrderLike } from "./order";
 import type { V3 } from "./pose";
@@ -16,15 +17,56 @@ export interface ImpostorUpdateLike {
   viewpointSeq?: bigint;
 }
 
-export interface ImpostorEntry {
-  readonly objectId: number;
+/** One drawable image of an object: its texture on its quad. */
+export interface ImpostorLayer {
   readonly generation: bigint;
   readonly texture: THREE.DataTexture;
   /** The textured quad, in scene coordinates. */
   readonly quad: THREE.Mesh;
   readonly bounds: THREE.Box3;
+}
+
+/** A replaced image still on screen while the new one fades in over it. */
+export interface FadingLayer {
+  readonly layer: ImpostorLayer;
+  /** performance.now() time the replacement arrived. */
+  readonly startMs: number;
+}
+
+export interface ImpostorEntry extends ImpostorLayer {
+  readonly objectId: number;
   readonly order: DrawOrderLike;
   readonly viewpointSeq: bigint;
+  /** The image this one replaced, drawn just before it until the fade ends. */
+  outgoing?: FadingLayer;
+  /** Opacity of this entry's own image (1 when no fade is running), set by advance(). */
+  weight: number;
+  /** Opacity of the outgoing image, set by advance(). */
+  outgoingWeight: number;
+}
+
+/** How long a replaced impostor takes to give way to its replacement (paper 3.3). */
+export const DEFAULT_FADE_MS = 150;
+
+/**
+ * Opacities of the outgoing and incoming images at fade progress s in [0, 1]:
+ * the new image ramps up over the old one at full opacity during the first
+ * half, then the old one ramps down under the new one at full opacity.
+ *
+ * Why this and not old (1 - s) under new s: with premultiplied OVER, two
+ * part-transparent layers let the background through where both are opaque
+ * (at s = 1/2 a quarter of the background shows in the middle of a solid
+ * wall, a visible flicker across the whole object). Here one of the two is
+ * always at full opacity, so wherever either image is opaque the stack stays
+ * opaque, and where both are opaque the result is exactly the premultiplied
+ * mix w N + (1 - w) O of the two. The old image at full opacity throughout
+ * would pop where only it has coverage (the parallax sliver at the edges)
+ * when it is removed; the second half fades that sliver out instead.
+ * Weights scale all four premultiplied channels.
+ */
+export function fadeWeights(s: number): { outgoing: number; incoming: number } {
+  const t = Number.isFinite(s) ? Math.min(1, Math.max(0, s)) : 1;
+  return { outgoing: Math.min(1, 2 * (1 - t)), incoming: Math.min(1, 2 * t) };
 }
 
 export type PutResult = "added" | "replaced" | "dropped";
@@ -60,13 +102,31 @@ export function makeQuadGeometry(corners: V3[]): THREE.BufferGeometry {
   return g;
 }
 
+export interface CacheOptions {
+  /** Crossfade length for a replaced impostor; 0 replaces at once. */
+  fadeMs?: number;
+}
+
 export class ImpostorCache {
   private readonly byId = new Map<number, ImpostorEntry>();
+  /** Entries with an outgoing layer, so advance() does not walk the whole cache. */
+  private readonly fadingIds = new Set<number>();
+  fadeMs: number;
 
-  constructor(private readonly makeMaterial: (texture: THREE.Texture) => THREE.Material) {}
+  constructor(
+    private readonly makeMaterial: (texture: THREE.Texture) => THREE.Material,
+    options: CacheOptions = {},
+  ) {
+    this.fadeMs = Math.max(0, options.fadeMs ?? DEFAULT_FADE_MS);
+  }
 
   get size(): number {
     return this.byId.size;
+  }
+
+  /** Objects whose crossfade is still running. */
+  get fading(): number {
+    return this.fadingIds.size;
   }
 
   get(objectId: number): ImpostorEntry | undefined {
@@ -77,7 +137,13 @@ export class ImpostorCache {
     return this.byId.values();
   }
 
-  put(update: ImpostorUpdateLike, pixels: ArrayBuffer): PutResult {
+  /**
+   * Adds or replaces an impostor. A replacement at time `nowMs` starts a
+   * crossfade from the image on screen; if that image was itself still fading
+   * in, the older one it was covering is dropped at once (a third image in
+   * flight is rare and would only stack more layers).
+   */
+  put(update: ImpostorUpdateLike, pixels: ArrayBuffer, nowMs = 0): PutResult {
     const old = this.byId.get(update.objectId);
     if (old && old.generation >= update.generation) return "dropped";
     const texture = makeImpostorTexture(pixels, update.width, update.height);
@@ -87,6 +153,19 @@ export class ImpostorCache {
     quad.matrixAutoUpdate = false;
     quad.name = `impostor ${update.objectId}`;
     const o = update.order;
+    let outgoing: FadingLayer | undefined;
+    if (old) {
+      if (old.outgoing) ImpostorCache.dispose(old.outgoing.layer);
+      if (this.fadeMs > 0) {
+        outgoing = {
+          layer: { generation: old.generation, texture: old.texture, quad: old.quad, bounds: old.bounds },
+          startMs: nowMs,
+        };
+      } else {
+        ImpostorCache.dispose(old);
+      }
+    }
+    const w = outgoing ? fadeWeights(0) : { outgoing: 0, incoming: 1 };
     this.byId.set(update.objectId, {
       objectId: update.objectId,
       generation: update.generation,
@@ -100,9 +179,41 @@ export class ImpostorCache {
         tiles: o?.tiles ? Array.from(o.tiles) : undefined,
       },
       viewpointSeq: update.viewpointSeq ?? 0n,
+      outgoing,
+      weight: w.incoming,
+      outgoingWeight: w.outgoing,
     });
-    if (old) ImpostorCache.dispose(old);
+    if (outgoing) this.fadingIds.add(update.objectId);
+    else this.fadingIds.delete(update.objectId);
     return old ? "replaced" : "added";
+  }
+
+  /**
+   * Sets every running fade's weights for time `nowMs` and ends (disposing the
+   * outgoing image of) those that are done. Call once per frame before drawing.
+   * Returns how many fades are still running.
+   */
+  advance(nowMs: number): number {
+    for (const id of this.fadingIds) {
+      const e = this.byId.get(id);
+      if (!e?.outgoing) {
+        this.fadingIds.delete(id);
+        continue;
+      }
+      const s = this.fadeMs > 0 ? (nowMs - e.outgoing.startMs) / this.fadeMs : 1;
+      if (s >= 1) {
+        ImpostorCache.dispose(e.outgoing.layer);
+        e.outgoing = undefined;
+        e.weight = 1;
+        e.outgoingWeight = 0;
+        this.fadingIds.delete(id);
+      } else {
+        const w = fadeWeights(s);
+        e.weight = w.incoming;
+        e.outgoingWeight = w.outgoing;
+      }
+    }
+    return this.fadingIds.size;
   }
 
   /** Removes the named objects; returns how many were present. */
@@ -112,6 +223,8 @@ export class ImpostorCache {
       const e = this.byId.get(id);
       if (!e) continue;
       this.byId.delete(id);
+      this.fadingIds.delete(id);
+      if (e.outgoing) ImpostorCache.dispose(e.outgoing.layer);
       ImpostorCache.dispose(e);
       n++;
     }
@@ -119,11 +232,15 @@ export class ImpostorCache {
   }
 
   clear(): void {
-    for (const e of this.byId.values()) ImpostorCache.dispose(e);
+    for (const e of this.byId.values()) {
+      if (e.outgoing) ImpostorCache.dispose(e.outgoing.layer);
+      ImpostorCache.dispose(e);
+    }
     this.byId.clear();
+    this.fadingIds.clear();
   }
 
-  private static dispose(e: ImpostorEntry): void {
+  private static dispose(e: ImpostorLayer): void {
     e.quad.removeFromParent();
     e.texture.dispose();
     e.quad.geometry.dispose();

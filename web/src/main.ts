@@ -1,13 +1,13 @@
-// Entry point: reads ?token, &camera and &fov, then wires controls -> network
-// worker (viewpoints), worker -> impostor cache, cache -> compositor, drawing
-// every animation frame without waiting on the network; test hooks on window.trompe.
+// Entry point: reads ?token, &camera, &fov and &fade, then wires controls ->
+// network worker (viewpoints), worker -> impostor cache, cache -> compositor,
+// drawing every animation frame without waiting on the network; test hooks on window.trompe.
 import { toJson } from "@bufbuild/protobuf";
 import * as THREE from "three";
 import { SceneInfoSchema, type SceneInfo, type Stats } from "./gen/trompe_pb";
 import { Compositor } from "./compositor";
 import { Controls } from "./controls";
 import { Hud, showNotice } from "./hud";
-import { ImpostorCache } from "./impostor-cache";
+import { DEFAULT_FADE_MS, ImpostorCache } from "./impostor-cache";
 import type { FromWorker, PoseMessage, ToWorker } from "./net-messages";
 import { parseCameraString, poseFromYawPitch, v3, type Pose } from "./pose";
 
@@ -43,6 +43,10 @@ interface ClientCounters {
   bytesReceived: number;
   framesDrawn: number;
   drawn: number;
+  /** Quads outside the view, not drawn, in the last frame. */
+  skipped: number;
+  /** Crossfades running after the last frame. */
+  fading: number;
   cached: number;
   viewpointsSent: number;
   lastSeqSent: number;
@@ -65,6 +69,12 @@ function statsSnapshot(stats: Stats | undefined, client: ClientCounters) {
           bytesSent: Number(stats.bytesSent),
           jobsSuperseded: Number(stats.jobsSuperseded),
           objectsCulled: Number(stats.objectsCulled),
+          jobsCancelled: Number(stats.jobsCancelled),
+          jobsRequested: Number(stats.jobsRequested),
+          jobsPredicted: Number(stats.jobsPredicted),
+          impostorsEmpty: Number(stats.impostorsEmpty),
+          meanLifetimeS: stats.meanLifetimeS,
+          meanExpectedLifetimeS: stats.meanExpectedLifetimeS,
         }
       : null,
     client: { ...client },
@@ -100,6 +110,7 @@ function start(): void {
   const token = params.get("token");
   const cameraParam = params.get("camera");
   const fovParam = params.get("fov");
+  const fadeParam = params.get("fade");
 
   const client: ClientCounters = {
     impostorsReceived: 0,
@@ -108,6 +119,8 @@ function start(): void {
     bytesReceived: 0,
     framesDrawn: 0,
     drawn: 0,
+    skipped: 0,
+    fading: 0,
     cached: 0,
     viewpointsSent: 0,
     lastSeqSent: 0,
@@ -135,15 +148,23 @@ function start(): void {
     return;
   }
 
+  let errorText = "";
+  // fade=<ms> sets the crossfade length, fade=0 turns it off.
+  let fadeMs = DEFAULT_FADE_MS;
+  if (fadeParam !== null) {
+    const f = Number(fadeParam);
+    if (Number.isFinite(f) && f >= 0) fadeMs = f;
+    else errorText = `ignored fade "${fadeParam}"`;
+  }
+
   THREE.ColorManagement.enabled = false;
   const compositor = new Compositor(document.body);
   compositor.setSize(window.innerWidth, window.innerHeight);
-  const cache = new ImpostorCache(compositor.makeImpostorMaterial);
+  const cache = new ImpostorCache(compositor.makeImpostorMaterial, { fadeMs });
   const hud = new Hud(document.body);
   const controls = new Controls(compositor.canvas);
 
   let fovDeg = DEFAULT_FOV_DEG;
-  let errorText = "";
   if (fovParam !== null) {
     const f = Number(fovParam);
     if (Number.isFinite(f) && f > 0 && f < 180) fovDeg = f;
@@ -233,7 +254,7 @@ function start(): void {
         break;
       case "impostor": {
         client.impostorsReceived++;
-        const r = cache.put(m.update, m.pixels);
+        const r = cache.put(m.update, m.pixels, performance.now());
         if (r === "dropped") client.impostorsDropped++;
         else lastTextureFrame = client.framesDrawn;
         break;
@@ -261,9 +282,11 @@ function start(): void {
 
   const drawFrame = (): void => {
     const pose = controls.pose();
+    client.fading = cache.advance(performance.now());
     const r = compositor.render(pose, cache.entries());
     client.framesDrawn++;
     client.drawn = r.drawn;
+    client.skipped = r.skipped;
     client.cached = cache.size;
   };
 
@@ -274,7 +297,9 @@ function start(): void {
     lastStats.jobsPending === 0 &&
     workerBacklog === 0 &&
     lastSent.version === poseVersion &&
-    client.framesDrawn > lastTextureFrame;
+    client.framesDrawn > lastTextureFrame &&
+    // A frame mid-crossfade is not the steady image (advance() ran for the last frame drawn).
+    cache.fading === 0;
 
   // HUD rates: counters sampled every HUD_INTERVAL_MS, averaged over RATE_WINDOW samples.
   const samples: Array<{ t: number; frames: number; received: number; bytes: number }> = [];
@@ -289,10 +314,14 @@ function start(): void {
     hud.update({
       fps: rate(b.frames - a.frames),
       drawn: client.drawn,
+      skipped: client.skipped,
+      fading: client.fading,
+      fadeMs: cache.fadeMs,
       cached: cache.size,
       receivedPerSec: rate(b.received - a.received),
       bytesPerSec: rate(b.bytes - a.bytes),
       jobsPending: lastStats?.jobsPending,
+      server: lastStats,
       settled: isSettled(),
       connection: client.connection,
       mode: controls.enabled ? controls.mode : "fixed camera",
