@@ -6,6 +6,7 @@ import { mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
 import path from "node:path";
 import { diffImage, readPng, rmsRgb, writePng, type Rgba } from "./images";
+import "./hooks";
 import { expect, renderReference, test, type Server } from "./server";
 
 const WIDTH = 640;
@@ -48,18 +49,6 @@ const CAMERA_B = (() => {
 
 const cameraString = (c: typeof CAMERA_A) =>
   [c.x, c.y, c.z, c.yaw, c.pitch].map((v) => Number(v.toFixed(4))).join(",");
-
-interface Hooks {
-  settled: boolean;
-  stats: { client: { impostorsReceived: number; connection: string }; server: unknown };
-  setCamera(c: string): void;
-  capture(): Promise<{ width: number; height: number; data: string }>;
-}
-declare global {
-  interface Window {
-    trompe: Hooks;
-  }
-}
 
 async function waitSettled(page: Page, minReceived = 0): Promise<void> {
   try {
