@@ -6,7 +6,13 @@ import type { HeightGridLike } from "../web/src/ground";
 export interface Hooks {
   settled: boolean;
   stats: {
-    client: { impostorsReceived: number; connection: string; fading: number; skipped: number };
+    client: {
+      impostorsReceived: number;
+      impostorsReplaced: number;
+      connection: string;
+      fading: number;
+      skipped: number;
+    };
     server: unknown;
   };
   /** SceneInfo as proto JSON: fields at their default value are left out. */

@@ -32,13 +32,18 @@ const SAMPLED = [0, 4, 7];
  * Upper bounds, measured with Chromium on SwiftShader (bit-exact run to run)
  * against `trompe serve` defaults (seed 1, 2x2 strata, zlib, threshold 1 px,
  * crossfade on) on the synthetic campus, at eye height:
- * RMS over RGB (0..255): pose 0 <RMS0>, pose 4 <RMS4>, pose 7 <RMS7>.
- * Hole pixels (any channel off by more than HOLE_DIFF, or the clear colour
- * where the reference has anything): pose 0 <H0>, pose 4 <H4>, pose 7 <H7>.
+ * RMS over RGB (0..255): pose 0 2.532, pose 4 4.276, pose 7 5.988. It grows
+ * along the walk as more impostors are reused under the 1 px threshold and so
+ * resampled and shifted by up to a pixel; nearly all of it is on the fine leaf
+ * texture of the tree canopies along the horizon (the diff images show it).
+ * Pixels off by more than HOLE_DIFF in some channel: 133, 426, 986, all of
+ * them single leaf texels scattered over canopies; a missing terrain tile or
+ * a late impostor in this view leaves a solid patch of tens of thousands.
+ * Pixels at the clear colour where the reference has something: 0, 0, 0.
  */
-const MAX_RMS = 99;
+const MAX_RMS = 7.5;
 const HOLE_DIFF = 60;
-const MAX_HOLE_PIXELS = 1_000_000;
+const MAX_HOLE_PIXELS = 2_500;
 
 async function waitSettled(page: Page, minReceived = 0): Promise<void> {
   try {
@@ -142,6 +147,7 @@ test("walking north across the quad: sampled poses match the reference, no holes
         const fading = await page.evaluate(() => window.trompe.stats.client.fading);
         expect(fading, "settled means no crossfade is running").toBe(0);
         const r = await compare(testInfo, `pose-${i}`, shot, path_[i]);
+        await page.screenshot({ path: path.join(r.dir, "page.png") });
         results.push({ pose: i, rms: r.rms, clear: r.holes.clear, far: r.holes.far });
       } else {
         await page.waitForTimeout(WALK_STEP_MS);
@@ -149,6 +155,8 @@ test("walking north across the quad: sampled poses match the reference, no holes
       received.push(await page.evaluate(() => window.trompe.stats.client.impostorsReceived));
     }
     console.log(`impostors received after each pose: ${received.join(" ")}`);
+    const replaced = await page.evaluate(() => window.trompe.stats.client.impostorsReplaced);
+    console.log(`impostors replaced (crossfades started) along the walk: ${replaced}`);
     console.log(JSON.stringify(results));
 
     for (const r of results) {
@@ -163,6 +171,9 @@ test("walking north across the quad: sampled poses match the reference, no holes
         received[SAMPLED[k - 1]],
       );
     }
+    // Walking replaces impostors already on screen (the near terrain): those
+    // are the crossfades, all finished by the time each pose settled.
+    expect(replaced, "impostors replaced by newer generations").toBeGreaterThan(0);
     expect(pageErrors).toEqual([]);
   } finally {
     await context.close();

@@ -39,6 +39,8 @@ declare global {
 interface ClientCounters {
   impostorsReceived: number;
   impostorsDropped: number;
+  /** Updates that replaced an older generation (each starts a crossfade when fading is on). */
+  impostorsReplaced: number;
   retired: number;
   bytesReceived: number;
   framesDrawn: number;
@@ -115,6 +117,7 @@ function start(): void {
   const client: ClientCounters = {
     impostorsReceived: 0,
     impostorsDropped: 0,
+    impostorsReplaced: 0,
     retired: 0,
     bytesReceived: 0,
     framesDrawn: 0,
@@ -257,6 +260,7 @@ function start(): void {
         const r = cache.put(m.update, m.pixels, performance.now());
         if (r === "dropped") client.impostorsDropped++;
         else lastTextureFrame = client.framesDrawn;
+        if (r === "replaced") client.impostorsReplaced++;
         break;
       }
       case "retire":
