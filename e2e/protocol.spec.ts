@@ -136,7 +136,8 @@ test.describe("handshake", () => {
     if (msg.body.case === "sceneInfo") {
       const s = msg.body.value;
       expect(s.tiles?.nx).toBeGreaterThan(0);
-      expect(s.sky).toBeDefined();
+      expect(s.skyMap).toBeDefined();
+      expect(s.skyMap!.rgb.length).toBe(s.skyMap!.width * s.skyMap!.height * 3);
       expect(s.initialViewpoint?.position).toBeDefined();
     }
   });

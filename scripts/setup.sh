@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs what a fresh Debian machine lacks and builds Trompe.
 #   scripts/setup.sh          what serving needs (Embree, protoc, npm modules), then builds
-#   scripts/setup.sh --test   also what the tests need (Chromium)
+#   scripts/setup.sh --test   also what the tests need (Chromium; pvlib, the sun's oracle)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -17,6 +17,14 @@ if [ ${#missing[@]} -gt 0 ]; then
   sudo=""; [ "$(id -u)" -ne 0 ] && sudo="sudo"
   $sudo apt-get update -q
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
+# pvlib (NREL SPA) is the oracle of cluster/tests/oracles/sun_pvlib.py.
+if [ "${1:-}" = "--test" ] && ! python3 -c "import pvlib" 2>/dev/null; then
+  echo "==> pip install pvlib"
+  command -v python3 >/dev/null || { echo "error: python3 is not on PATH (the sun's oracle test needs it)" >&2; exit 1; }
+  python3 -m pip install --quiet --disable-pip-version-check pvlib \
+    || python3 -m pip install --quiet --disable-pip-version-check --break-system-packages pvlib
 fi
 
 command -v cargo >/dev/null || { echo "error: Rust's cargo is not on PATH (install it from https://rustup.rs)" >&2; exit 1; }

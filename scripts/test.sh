@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # Sets up what is missing and runs every test: Rust (unit and integration),
-# web unit tests, and the end-to-end frame tests in Chromium.
+# the sun against pvlib, web unit tests, and the end-to-end frame tests in
+# Chromium.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --test
 echo "==> Rust tests"
 cargo test --release --locked --workspace
+echo "==> the sun against pvlib (NREL SPA)"
+python3 cluster/tests/oracles/sun_pvlib.py --bin "$PWD/target/release/trompe"
 echo "==> web unit tests"
 npm run test:web --silent
 echo "==> end-to-end tests"

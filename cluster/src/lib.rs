@@ -24,4 +24,5 @@ pub mod impostor;
 pub mod queue;
 pub mod render;
 pub mod scene;
+pub mod sky;
 pub mod worker;

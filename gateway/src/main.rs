@@ -3,6 +3,7 @@
 //!   trompe serve                      the campus at http://127.0.0.1:8080/?token=...
 //!   trompe render --camera ... --out  a full-frame reference render
 //!   trompe bench throughput           impostor render throughput
+//!   trompe sun --time ... --lat --lon where the sun is (NREL SPA)
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -15,6 +16,8 @@ use trompe_cluster::camera::{Camera, Pose};
 use trompe_cluster::director::Settings;
 use trompe_cluster::render::{Quality, Renderer};
 use trompe_cluster::scene::{synthetic, Scene};
+use trompe_cluster::sky::sun::{sun_position_with, Weather};
+use trompe_cluster::sky::UtcTime;
 use trompe_gateway::auth::Token;
 use trompe_gateway::{codec, server};
 use trompe_proto::v1::Codec;
@@ -35,6 +38,49 @@ enum Command {
     /// Measure the cluster.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Where the sun is at a UTC time and place (NREL SPA).
+    Sun(SunArgs),
+    /// Write the scene's sky map as a PNG (zenith at the top).
+    Sky(SkyArgs),
+}
+
+#[derive(Args)]
+struct SunArgs {
+    /// UTC time, e.g. 2025-06-21T20:30:00Z.
+    #[arg(long)]
+    time: Option<UtcTime>,
+    /// Latitude in degrees, north positive.
+    #[arg(long, allow_hyphen_values = true)]
+    lat: Option<f64>,
+    /// Longitude in degrees, east positive.
+    #[arg(long, allow_hyphen_values = true)]
+    lon: Option<f64>,
+    /// Height above sea level in metres.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    height: f64,
+    /// Pressure (hPa) and temperature (degrees Celsius) for refraction.
+    #[arg(long, default_value_t = 1013.25)]
+    pressure: f64,
+    #[arg(long, default_value_t = 12.0, allow_hyphen_values = true)]
+    temperature: f64,
+    /// TT - UT1 in seconds (default: an estimate for the date).
+    #[arg(long, allow_hyphen_values = true)]
+    delta_t: Option<f64>,
+    /// Print JSON (one object per line).
+    #[arg(long)]
+    json: bool,
+    /// Read "TIME LAT LON [DELTA_T]" lines from standard input, one answer each.
+    #[arg(long, conflicts_with_all = ["time", "lat", "lon", "delta_t"])]
+    batch: bool,
+}
+
+#[derive(Args)]
+struct SkyArgs {
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    scene: SceneArgs,
 }
 
 #[derive(Args, Clone)]
@@ -45,12 +91,35 @@ struct SceneArgs {
     /// Samples per pixel are strata x strata (stratified, jittered).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=8))]
     strata: u32,
+    /// UTC time of the sun and sky (default: a June afternoon, 2025-06-21T21:30:00Z).
+    #[arg(long)]
+    time: Option<UtcTime>,
+    /// Turbidity of the air: 2 very clear, 3 clear, 6 hazy.
+    #[arg(long, default_value_t = 2.0)]
+    turbidity: f64,
 }
 
 impl SceneArgs {
+    fn params(&self) -> synthetic::Params {
+        let mut sky = synthetic::campus_sky();
+        if let Some(t) = self.time {
+            sky.time = t;
+        }
+        sky.turbidity = self.turbidity;
+        synthetic::Params { seed: self.seed, sky, ..Default::default() }
+    }
+
+    fn scene(&self) -> Result<Scene> {
+        anyhow::ensure!(self.turbidity >= 1.0 && self.turbidity.is_finite(), "--turbidity must be at least 1, not {}", self.turbidity);
+        let t0 = Instant::now();
+        let scene = synthetic::try_generate(&self.params()).context("the scene's sun")?;
+        tracing::info!("scene generated with its sky in {:.2} s", t0.elapsed().as_secs_f64());
+        Ok(scene)
+    }
+
     fn load(&self) -> Result<Arc<Renderer>> {
         let t0 = Instant::now();
-        let scene = Arc::new(synthetic::generate(&synthetic::Params { seed: self.seed, ..Default::default() }));
+        let scene = Arc::new(self.scene()?);
         let renderer = Renderer::new(scene.clone(), Quality { strata: self.strata }).context("starting the Embree renderer")?;
         tracing::info!(
             "scene {} ready: {} objects, {} triangles, in {:.2} s",
@@ -141,7 +210,65 @@ fn main() -> Result<()> {
         Command::Serve(a) => serve(a),
         Command::Render(a) => render(a),
         Command::Bench(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
+        Command::Sun(a) => sun(a),
+        Command::Sky(a) => sky(a),
     }
+}
+
+fn sun(a: SunArgs) -> Result<()> {
+    let weather = Weather { pressure_hpa: a.pressure, temperature_c: a.temperature };
+    let answer = |time: &UtcTime, lat: f64, lon: f64, delta_t: Option<f64>| -> Result<String> {
+        let p = sun_position_with(time, lat, lon, a.height, weather, delta_t)?;
+        let d = p.direction();
+        Ok(if a.json {
+            serde_json::json!({
+                "time": time.to_string(),
+                "latitude_deg": lat,
+                "longitude_deg": lon,
+                "azimuth_deg": p.azimuth_deg,
+                "elevation_deg": p.elevation_deg,
+                "geometric_elevation_deg": p.geometric_elevation_deg,
+                "delta_t_s": p.delta_t_s,
+                "direction": [d.x, d.y, d.z],
+            })
+            .to_string()
+        } else {
+            format!(
+                "{time} at {lat}, {lon}: azimuth {:.4} (clockwise from north), elevation {:.4} apparent, {:.4} geometric (delta T {:.1} s); towards the sun (east, north, up) {:.6} {:.6} {:.6}",
+                p.azimuth_deg, p.elevation_deg, p.geometric_elevation_deg, p.delta_t_s, d.x, d.y, d.z
+            )
+        })
+    };
+    let mut out = std::io::stdout().lock();
+    if a.batch {
+        for (n, line) in std::io::stdin().lines().enumerate() {
+            let line = line?;
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.is_empty() {
+                continue;
+            }
+            anyhow::ensure!(f.len() == 3 || f.len() == 4, "line {}: expected TIME LAT LON [DELTA_T], got {line:?}", n + 1);
+            let time: UtcTime = f[0].parse()?;
+            let num = |s: &str| s.parse::<f64>().with_context(|| format!("line {}: {s:?} is not a number", n + 1));
+            let delta_t = f.get(3).map(|s| num(s)).transpose()?;
+            writeln!(out, "{}", answer(&time, num(f[1])?, num(f[2])?, delta_t)?)?;
+        }
+    } else {
+        let (Some(time), Some(lat), Some(lon)) = (a.time, a.lat, a.lon) else {
+            anyhow::bail!("give --time, --lat and --lon (or --batch)");
+        };
+        writeln!(out, "{}", answer(&time, lat, lon, a.delta_t)?)?;
+    }
+    Ok(())
+}
+
+fn sky(a: SkyArgs) -> Result<()> {
+    let scene = a.scene.scene()?;
+    let tmp = a.out.with_extension("png.partial");
+    scene.sky.image().write_png(&tmp)?;
+    std::fs::rename(&tmp, &a.out).with_context(|| format!("moving the image to {}", a.out.display()))?;
+    println!("{}", a.out.display());
+    Ok(())
 }
 
 fn serve(a: ServeArgs) -> Result<()> {

@@ -11,6 +11,7 @@ import {
   Codec,
   Protocol,
   ServerMessageSchema,
+  SkyMapping,
 } from "../../web/src/gen/trompe_pb";
 
 type ClientInit = MessageInitShape<typeof ClientMessageSchema>;
@@ -94,11 +95,6 @@ const server: Array<[string, ServerInit]> = [
           boundsMin: { x: -1280, y: -1280, z: -61.25 },
           boundsMax: { x: 1280, y: 1280, z: 88.5 },
           tiles: { minX: -1280, minY: -1280, tileSize: 160, nx: 16, ny: 16 },
-          sky: {
-            zenith: { r: 0.25, g: 0.5, b: 0.875 },
-            horizon: { r: 0.1, g: 0.7, b: 0.9 },
-            exponent: 0.4,
-          },
           sunDirection: { x: -0.3, y: 0.4, z: 0.8660254037844386 },
           ground: {
             minX: -1280,
@@ -119,6 +115,18 @@ const server: Array<[string, ServerInit]> = [
           },
           objectCount: 1234,
           errorThresholdPx: 0.75,
+          skyMap: {
+            width: 4,
+            height: 2,
+            mapping: SkyMapping.AZIMUTH_SQRT_ELEVATION,
+            // Row 0 (horizon) pale, row 1 (towards the zenith) deep blue.
+            rgb: new Uint8Array([
+              200, 210, 230, 190, 205, 228, 180, 200, 226, 170, 195, 224,
+              60, 100, 200, 55, 95, 198, 50, 90, 196, 45, 85, 194,
+            ]),
+            sunRadiusDeg: 0.2665,
+            sunColor: { r: 1, g: 0.95, b: 0.875 },
+          },
         },
       },
     },

@@ -1,16 +1,30 @@
 // The compositor: draws a frame from the impostor cache with three.js: the sky
-// (SceneInfo.Sky per pixel), then one premultiplied-alpha quad per impostor,
-// back to front (order.ts), no depth test, no colour-space conversion.
+// (SceneInfo.sky_map per pixel, sampled exactly as the renderer samples it),
+// then one premultiplied-alpha quad per impostor, back to front (order.ts),
+// no depth test, no colour-space conversion.
 import * as THREE from "three";
 import type { ImpostorEntry } from "./impostor-cache";
 import { backToFront, type TileGridLike } from "./order";
 import { cross, normalize, type Pose } from "./pose";
 
-export interface SkyLike {
-  zenith?: { r: number; g: number; b: number };
-  horizon?: { r: number; g: number; b: number };
-  exponent: number;
+export interface SkyMapLike {
+  width: number;
+  height: number;
+  /** SkyMapping: 1 is AZIMUTH_SQRT_ELEVATION, the only one there is. */
+  mapping: number;
+  rgb: Uint8Array;
+  sunRadiusDeg: number;
+  sunColor?: { r: number; g: number; b: number };
 }
+
+export interface Vec3Like {
+  x: number;
+  y: number;
+  z: number;
+}
+
+/** SkyMapping.AZIMUTH_SQRT_ELEVATION in proto/trompe.proto. */
+const AZIMUTH_SQRT_ELEVATION = 1;
 
 export const NEAR = 0.05;
 export const FAR = 100000;
@@ -22,24 +36,55 @@ void main() {
 }`;
 
 // Pixel centre -> NDC -> view direction, exactly as the Viewpoint defines it;
-// then t = max(d.z, 0) ^ exponent, sky = horizon (1 - t) + zenith t.
+// then the sun's disk, or the sky map looked up as SKY_MAPPING_AZIMUTH_SQRT_ELEVATION
+// defines (proto/trompe.proto) and as the renderer does (cluster/src/sky/map.rs):
+// bilinear by hand between texelFetch'ed texels, so no texture filtering
+// precision enters.
 const SKY_FRAGMENT = /* glsl */ `
 precision highp float;
+precision highp int;
+precision highp sampler2D;
 uniform vec2 uViewport;
 uniform vec3 uForward;
 uniform vec3 uRight;
 uniform vec3 uUp;
 uniform float uTanHalfY;
 uniform float uAspect;
-uniform vec3 uZenith;
-uniform vec3 uHorizon;
-uniform float uExponent;
+uniform sampler2D uSkyMap;
+uniform vec2 uMapSize;
+uniform vec3 uSunDirection;
+uniform float uSunCos;
+uniform float uSunDisk;
+uniform vec3 uSunColor;
 out vec4 fragColor;
+const float PI = 3.141592653589793;
+vec3 texel(int i, int j) {
+  return texelFetch(uSkyMap, ivec2(i, j), 0).rgb;
+}
+vec3 skyMap(vec3 d) {
+  float w = uMapSize.x;
+  float h = uMapSize.y;
+  float u = atan(d.y, d.x) / (2.0 * PI);
+  u -= floor(u);
+  float s = u * w - 0.5;
+  float t = clamp(sqrt(asin(clamp(d.z, 0.0, 1.0)) / (0.5 * PI)) * h - 0.5, 0.0, h - 1.0);
+  float fs = floor(s);
+  float ft = floor(t);
+  float fx = s - fs;
+  float fy = t - ft;
+  int iw = int(w);
+  int ih = int(h);
+  int i0 = int(mod(fs, w));
+  int i1 = (i0 + 1) % iw;
+  int j0 = min(int(ft), ih - 1);
+  int j1 = min(j0 + 1, ih - 1);
+  return mix(mix(texel(i0, j0), texel(i1, j0), fx), mix(texel(i0, j1), texel(i1, j1), fx), fy);
+}
 void main() {
   vec2 ndc = gl_FragCoord.xy / uViewport * 2.0 - 1.0;
   vec3 d = normalize(uForward + (ndc.x * uTanHalfY * uAspect) * uRight + (ndc.y * uTanHalfY) * uUp);
-  float t = d.z > 0.0 ? pow(d.z, uExponent) : 0.0;
-  fragColor = vec4(uHorizon * (1.0 - t) + uZenith * t, 1.0);
+  vec3 c = (uSunDisk > 0.5 && dot(d, uSunDirection) >= uSunCos) ? uSunColor : skyMap(d);
+  fragColor = vec4(c, 1.0);
 }`;
 
 const QUAD_VERTEX = /* glsl */ `
@@ -76,6 +121,7 @@ export class Compositor {
   private readonly impostors = new THREE.Group();
   private readonly sky: THREE.Mesh;
   private readonly skyMaterial: THREE.RawShaderMaterial;
+  private skyTexture: THREE.DataTexture | undefined;
   private readonly frustum = new THREE.Frustum();
   private readonly viewProjection = new THREE.Matrix4();
   private grid: TileGridLike | undefined;
@@ -113,9 +159,12 @@ export class Compositor {
         uUp: { value: new THREE.Vector3(0, 0, 1) },
         uTanHalfY: { value: Math.tan((30 * Math.PI) / 180) },
         uAspect: { value: 1 },
-        uZenith: { value: new THREE.Vector3(0, 0, 0) },
-        uHorizon: { value: new THREE.Vector3(0, 0, 0) },
-        uExponent: { value: 1 },
+        uSkyMap: { value: null },
+        uMapSize: { value: new THREE.Vector2(1, 1) },
+        uSunDirection: { value: new THREE.Vector3(0, 0, 1) },
+        uSunCos: { value: 1 },
+        uSunDisk: { value: 0 },
+        uSunColor: { value: new THREE.Vector3(1, 1, 1) },
       },
       depthTest: false,
       depthWrite: false,
@@ -151,17 +200,41 @@ export class Compositor {
       blendDstAlpha: THREE.OneMinusSrcAlphaFactor,
     });
 
-  setSky(sky: SkyLike | undefined): void {
+  /** Shows `map` behind the impostors, with the sun's disk towards `sun`; nothing (black) without a map. */
+  setSky(map: SkyMapLike | undefined, sun: Vec3Like | undefined): void {
     const u = this.skyMaterial.uniforms;
-    if (!sky) {
+    this.skyTexture?.dispose();
+    this.skyTexture = undefined;
+    const n = map ? map.width * map.height : 0;
+    if (!map || n === 0 || map.mapping !== AZIMUTH_SQRT_ELEVATION || map.rgb.length !== 3 * n) {
       this.sky.visible = false;
       return;
     }
-    const z = sky.zenith ?? { r: 0, g: 0, b: 0 };
-    const h = sky.horizon ?? { r: 0, g: 0, b: 0 };
-    (u.uZenith.value as THREE.Vector3).set(z.r, z.g, z.b);
-    (u.uHorizon.value as THREE.Vector3).set(h.r, h.g, h.b);
-    u.uExponent.value = sky.exponent;
+    const rgba = new Uint8Array(4 * n);
+    for (let k = 0; k < n; k++) {
+      rgba[4 * k] = map.rgb[3 * k];
+      rgba[4 * k + 1] = map.rgb[3 * k + 1];
+      rgba[4 * k + 2] = map.rgb[3 * k + 2];
+      rgba[4 * k + 3] = 255;
+    }
+    // Row 0 (the horizon) is texel row 0: texelFetch reads the rows as given.
+    const tex = new THREE.DataTexture(rgba, map.width, map.height, THREE.RGBAFormat, THREE.UnsignedByteType);
+    tex.minFilter = THREE.NearestFilter;
+    tex.magFilter = THREE.NearestFilter;
+    tex.generateMipmaps = false;
+    tex.flipY = false;
+    tex.colorSpace = THREE.NoColorSpace;
+    tex.needsUpdate = true;
+    this.skyTexture = tex;
+    u.uSkyMap.value = tex;
+    (u.uMapSize.value as THREE.Vector2).set(map.width, map.height);
+    const len = sun ? Math.hypot(sun.x, sun.y, sun.z) : 0;
+    const disk = len > 0 && map.sunRadiusDeg > 0;
+    if (disk && sun) (u.uSunDirection.value as THREE.Vector3).set(sun.x / len, sun.y / len, sun.z / len);
+    u.uSunCos.value = Math.cos((map.sunRadiusDeg * Math.PI) / 180);
+    u.uSunDisk.value = disk ? 1 : 0;
+    const c = map.sunColor ?? { r: 1, g: 1, b: 1 };
+    (u.uSunColor.value as THREE.Vector3).set(c.r, c.g, c.b);
     this.sky.visible = true;
   }
 

@@ -194,7 +194,7 @@ function start(): void {
 
   const onScene = (s: SceneInfo): void => {
     scene = s;
-    compositor.setSky(s.sky);
+    compositor.setSky(s.skyMap, s.sunDirection);
     compositor.setGrid(s.tiles);
     controls.setGround(s.ground);
     if (!havePose) {

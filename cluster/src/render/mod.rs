@@ -177,7 +177,7 @@ impl Renderer {
         let (w, h) = (cam.width, cam.height);
         let n = self.quality.strata;
         let inv = 1.0 / (n * n) as f32;
-        let sky = self.scene.sky;
+        let sky = &self.scene.sky;
         let mut rgba = vec![0u8; (w * h * 4) as usize];
         rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
             for i in 0..w {

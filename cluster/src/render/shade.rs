@@ -1,34 +1,18 @@
-//! Surface shading: albedo by material, sunlight with a shadow ray, and an
-//! ambient sky term; the result is display-encoded (sRGB curve), the space
-//! in which samples are averaged and impostors composited.
+//! Surface shading: albedo by material, sunlight with a shadow ray, and
+//! the sky's light from the scene's sky map (its irradiance for the
+//! surface's normal, ground-reflected light included); lambertian, in the
+//! sky map's display-linear units, so that surfaces and sky share one
+//! exposure. The result is display-encoded (sRGB curve), the space in which
+//! samples are averaged and impostors composited.
 
 use super::embree::{Bvh, Hit};
 use crate::geometry::{Material, Mesh};
 use crate::scene::Scene;
+use crate::sky::srgb_encode;
 use glam::{DVec3, Vec3};
 use noise::{NoiseFn, Perlin};
+use std::f32::consts::PI;
 use std::sync::OnceLock;
-
-/// Irradiance from the sun on a surface facing it, relative to the sky's.
-const SUN: f32 = 2.2;
-const SKY: f32 = 2.0;
-
-fn srgb_encode(l: f32) -> f32 {
-    let l = l.clamp(0.0, 1.0);
-    if l <= 0.003_130_8 {
-        12.92 * l
-    } else {
-        1.055 * l.powf(1.0 / 2.4) - 0.055
-    }
-}
-
-fn srgb_decode(v: f32) -> f32 {
-    if v <= 0.040_45 {
-        v / 12.92
-    } else {
-        ((v + 0.055) / 1.055).powf(2.4)
-    }
-}
 
 fn perlin() -> &'static Perlin {
     static P: OnceLock<Perlin> = OnceLock::new();
@@ -66,14 +50,10 @@ pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, hit: &Hit, mesh: 
     // No shadow ray where the sun is down or behind the surface.
     let direct = if scene.sun.z > 0.0 && cos > 0.0 {
         let origin = (p + n.as_dvec3() * 0.02).as_vec3();
-        if world.occluded(origin, sun, 0.0, f32::INFINITY) { 0.0 } else { SUN * cos }
+        if world.occluded(origin, sun, 0.0, f32::INFINITY) { Vec3::ZERO } else { scene.sky.sunlight * cos }
     } else {
-        0.0
+        Vec3::ZERO
     };
-    // Sky irradiance: between the horizon's colour and the zenith's.
-    let sky = [0, 1, 2].map(|c| srgb_decode(0.5 * (scene.sky.horizon[c] + scene.sky.zenith[c])));
-    let sky = Vec3::from_array(sky);
-    let ambient = sky * (SKY * (0.55 + 0.45 * n.z));
-    let lin = a * (Vec3::splat(direct) + ambient);
+    let lin = a / PI * (direct + scene.sky.irradiance(n));
     [srgb_encode(lin.x), srgb_encode(lin.y), srgb_encode(lin.z)]
 }

@@ -1,13 +1,15 @@
 //! The scene: everything the director can make an impostor of. A scene is a
 //! heightfield terrain cut into square tiles plus objects standing on those
-//! tiles, a sun and a sky. Positions are metres relative to `origin`.
+//! tiles, a sun and a sky map. Positions are metres relative to `origin`.
 
 pub mod source;
 pub mod synthetic;
 
 use crate::camera::vec3;
 use crate::geometry::{Aabb, Mesh};
+use crate::sky::SkyMap;
 use glam::DVec3;
+use std::sync::Arc;
 use trompe_proto::v1 as pb;
 
 /// One node the director can make an impostor of.
@@ -96,28 +98,6 @@ impl TileGrid {
     }
 }
 
-/// The sky model of `Sky` in `proto/trompe.proto`: display-encoded colours
-/// blended by the elevation of the view direction.
-#[derive(Clone, Copy, Debug)]
-pub struct Sky {
-    pub zenith: [f32; 3],
-    pub horizon: [f32; 3],
-    pub exponent: f64,
-}
-
-impl Sky {
-    /// Display-encoded sky colour along unit direction `d`.
-    pub fn color(&self, d: DVec3) -> [f32; 3] {
-        let t = d.z.max(0.0).powf(self.exponent) as f32;
-        [0, 1, 2].map(|c| self.horizon[c] * (1.0 - t) + self.zenith[c] * t)
-    }
-
-    fn to_proto(self) -> pb::Sky {
-        let color = |c: [f32; 3]| pb::Color { r: c[0], g: c[1], b: c[2] };
-        pb::Sky { zenith: Some(color(self.zenith)), horizon: Some(color(self.horizon)), exponent: self.exponent }
-    }
-}
-
 #[derive(Clone, Debug)]
 pub struct Scene {
     pub id: String,
@@ -129,9 +109,10 @@ pub struct Scene {
     pub tiles: TileGrid,
     /// Objects indexed by id.
     pub objects: Vec<SceneObject>,
-    /// Unit vector towards the sun.
+    /// Unit vector towards the sun (its apparent position).
     pub sun: DVec3,
-    pub sky: Sky,
+    /// The sky map, drawn where rays miss and lighting every surface.
+    pub sky: Arc<SkyMap>,
     /// Where a new client starts.
     pub start: crate::camera::Pose,
 }
@@ -159,12 +140,12 @@ impl Scene {
                 nx: self.tiles.nx,
                 ny: self.tiles.ny,
             }),
-            sky: Some(self.sky.to_proto()),
             sun_direction: Some(vec3(self.sun)),
             ground: Some(self.terrain.coarse(4)),
             initial_viewpoint: Some(start.to_viewpoint(0)),
             object_count: self.objects.len() as u32,
             error_threshold_px,
+            sky_map: Some(self.sky.to_proto()),
         }
     }
 }

@@ -2,10 +2,13 @@
 //! rises into hills towards the edges (so distant impostors exist), a flat
 //! quad in the middle, and box buildings around it. Same seed, same scene,
 //! on every machine (ChaCha and Perlin noise are platform independent).
+//! The sun and sky are those of a real place and time: by default the
+//! University of Illinois' campus on a June afternoon.
 
-use super::{HeightField, Scene, SceneObject, Sky, TileGrid};
+use super::{HeightField, Scene, SceneObject, TileGrid};
 use crate::camera::Pose;
 use crate::geometry::{Aabb, Material, Mesh};
+use crate::sky::{MapSettings, SkyParams, UtcTime};
 use glam::{DVec3, Vec3};
 use noise::{Fbm, MultiFractal, NoiseFn, Perlin};
 use rand::{Rng, SeedableRng};
@@ -22,11 +25,25 @@ pub struct Params {
     /// Tiles along each side.
     pub tiles: u32,
     pub buildings: usize,
+    /// Where and when the sun is, and the sky made with it.
+    pub sky: SkyParams,
+}
+
+/// The default sky: Urbana-Champaign, 21 June 2025, 16:30 local (CDT), the
+/// sun in the west at about 42 degrees.
+pub fn campus_sky() -> SkyParams {
+    SkyParams {
+        time: UtcTime { year: 2025, month: 6, day: 21, hour: 21, minute: 30, second: 0.0 },
+        latitude_deg: 40.11,
+        longitude_deg: -88.23,
+        turbidity: 2.0,
+        map: MapSettings { altitude_m: 220.0, ..MapSettings::default() },
+    }
 }
 
 impl Default for Params {
     fn default() -> Self {
-        Params { seed: 1, size: 2560.0, spacing: 5.0, tiles: 16, buildings: 36 }
+        Params { seed: 1, size: 2560.0, spacing: 5.0, tiles: 16, buildings: 36, sky: campus_sky() }
     }
 }
 
@@ -83,7 +100,13 @@ fn tile_mesh(h: &HeightField, i0: usize, j0: usize, cells: usize) -> Mesh {
     m
 }
 
+/// The scene for `p`; fails only where the sun's position cannot be
+/// computed (a time outside SPA's years -2000..6000).
 pub fn generate(p: &Params) -> Scene {
+    try_generate(p).expect("the synthetic scene's sun")
+}
+
+pub fn try_generate(p: &Params) -> Result<Scene, crate::sky::SunError> {
     let terrain = heightfield(p);
     let cells_per_tile = (terrain.nx - 1) / p.tiles as usize;
     assert_eq!(cells_per_tile * p.tiles as usize, terrain.nx - 1, "tiles must divide the height grid evenly");
@@ -157,11 +180,9 @@ pub fn generate(p: &Params) -> Scene {
         bounds.grow(o.bounds.min);
         bounds.grow(o.bounds.max);
     }
-    let sun_elevation: f64 = 38f64.to_radians();
-    let sun_azimuth: f64 = 215f64.to_radians(); // counter-clockwise from east: south-west
-    let sun = DVec3::new(sun_elevation.cos() * sun_azimuth.cos(), sun_elevation.cos() * sun_azimuth.sin(), sun_elevation.sin());
+    let (sun, sky) = p.sky.build()?;
     let start_z = terrain.sample(-60.0, -300.0) + 1.7;
-    Scene {
+    Ok(Scene {
         id: format!("synthetic-{}", p.seed),
         name: "Synthetic campus".into(),
         origin: DVec3::ZERO,
@@ -169,10 +190,10 @@ pub fn generate(p: &Params) -> Scene {
         terrain,
         tiles,
         objects,
-        sun,
-        sky: Sky { zenith: [0.27, 0.47, 0.82], horizon: [0.74, 0.82, 0.92], exponent: 0.45 },
+        sun: sun.direction(),
+        sky: std::sync::Arc::new(sky),
         start: Pose { eye: DVec3::new(-60.0, -300.0, start_z), yaw_deg: 80.0, pitch_deg: 2.0 },
-    }
+    })
 }
 
 #[cfg(test)]
