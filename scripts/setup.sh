@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Installs what a fresh Debian machine lacks and builds Trompe.
 #   scripts/setup.sh          what serving needs (Embree, protoc, npm modules), then builds
-#   scripts/setup.sh --test   also what the tests need (Chromium; pvlib, the sun's oracle)
+#   scripts/setup.sh --test   also what the tests need (Chromium; the Python oracles, pyproj and pvlib, and the fixture tools in .venv)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(libembree-dev protobuf-compiler pkg-config)
-[ "${1:-}" = "--test" ] && packages+=(chromium)
+[ "${1:-}" = "--test" ] && packages+=(chromium python3-venv)
 
 missing=()
 for p in "${packages[@]}"; do
@@ -19,16 +19,20 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
 fi
 
-# pvlib (NREL SPA) is the oracle of cluster/tests/oracles/sun_pvlib.py.
-if [ "${1:-}" = "--test" ] && ! python3 -c "import pvlib" 2>/dev/null; then
-  echo "==> pip install pvlib"
-  command -v python3 >/dev/null || { echo "error: python3 is not on PATH (the sun's oracle test needs it)" >&2; exit 1; }
-  python3 -m pip install --quiet --disable-pip-version-check pvlib \
-    || python3 -m pip install --quiet --disable-pip-version-check --break-system-packages pvlib
-fi
-
 command -v cargo >/dev/null || { echo "error: Rust's cargo is not on PATH (install it from https://rustup.rs)" >&2; exit 1; }
 command -v npm >/dev/null || { echo "error: npm is not on PATH (Node.js 20 or newer is needed)" >&2; exit 1; }
+
+# Python oracles (pyproj for the importer, pvlib for the sun), in a virtual environment
+# so the system Python stays untouched; reinstalled when the list changes.
+if [ "${1:-}" = "--test" ]; then
+  req=cluster/tests/oracles/requirements.txt
+  if [ ! -f .venv/.installed ] || [ $req -nt .venv/.installed ]; then
+    echo "==> Python oracles (.venv: $(grep -v '^#' $req | tr '\n' ' '))"
+    python3 -m venv .venv
+    .venv/bin/pip install -q -r $req
+    touch .venv/.installed
+  fi
+fi
 
 # npm modules: reinstall when the lock file is newer than the install.
 if [ ! -f node_modules/.package-lock.json ] || [ package-lock.json -nt node_modules/.package-lock.json ]; then

@@ -8,7 +8,7 @@ scripts/setup.sh --test
 echo "==> Rust tests"
 cargo test --release --locked --workspace
 echo "==> the sun against pvlib (NREL SPA)"
-python3 cluster/tests/oracles/sun_pvlib.py --bin "$PWD/target/release/trompe"
+.venv/bin/python cluster/tests/oracles/sun_pvlib.py --bin "$PWD/target/release/trompe"
 echo "==> web unit tests"
 npm run test:web --silent
 echo "==> end-to-end tests"

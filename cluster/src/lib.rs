@@ -20,9 +20,11 @@
 pub mod camera;
 pub mod director;
 pub mod geometry;
+pub mod import;
 pub mod impostor;
 pub mod queue;
 pub mod render;
 pub mod scene;
 pub mod sky;
+pub mod terrain;
 pub mod worker;

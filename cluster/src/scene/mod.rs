@@ -1,33 +1,65 @@
 //! The scene: everything the director can make an impostor of. A scene is a
-//! heightfield terrain cut into square tiles plus objects standing on those
-//! tiles, a sun and a sky map. Positions are metres relative to `origin`.
+//! graph of nodes over a heightfield terrain cut into square tiles: tiles,
+//! buildings (whose children are their walls and roof), and so on; plus the
+//! classified ground, a sun and a sky map. Positions are metres relative to
+//! `origin`. Scenes are built from a [`source::SceneSource`] by
+//! [`build::from_source`].
 
+pub mod build;
+pub mod file;
+pub mod ground;
 pub mod source;
 pub mod synthetic;
+pub mod trees;
 
 use crate::camera::vec3;
 use crate::geometry::{Aabb, Mesh};
 use crate::sky::SkyMap;
 use glam::DVec3;
-use std::sync::Arc;
 use trompe_proto::v1 as pb;
 
-/// One node the director can make an impostor of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NodeKind {
+    Tile,
+    Building,
+    Wall,
+    Roof,
+    Tree,
+}
+
+/// A node of the scene graph: something the director can make an impostor
+/// of. Leaves carry geometry; a group's geometry is its descendants'.
 #[derive(Clone, Debug)]
 pub struct SceneObject {
     pub id: u32,
     pub name: String,
+    pub kind: NodeKind,
     pub bounds: Aabb,
     /// Index of the terrain tile this object is, or stands on.
     pub tile: u32,
+    /// Every tile it stands on or overhangs (empty for tiles).
+    pub tiles: Vec<u32>,
     /// 0 for a terrain tile, 1 for an object standing on a tile.
     pub layer: u32,
+    pub parent: Option<u32>,
+    pub children: Vec<u32>,
     pub mesh: Mesh,
+    /// A placed tree prototype (instead of a mesh of its own).
+    pub instance: Option<trees::Placement>,
 }
 
 impl SceneObject {
+    pub fn leaf(id: u32, name: String, kind: NodeKind, tile: u32, layer: u32, mesh: Mesh) -> Self {
+        let bounds = mesh.bounds();
+        SceneObject { id, name, kind, bounds, tile, tiles: Vec::new(), layer, parent: None, children: Vec::new(), mesh, instance: None }
+    }
+
+    pub fn group(id: u32, name: String, kind: NodeKind, tile: u32, layer: u32) -> Self {
+        SceneObject { id, name, kind, bounds: Aabb::EMPTY, tile, tiles: Vec::new(), layer, parent: None, children: Vec::new(), mesh: Mesh::default(), instance: None }
+    }
+
     pub fn draw_order(&self) -> pb::DrawOrder {
-        pb::DrawOrder { tile: self.tile, layer: self.layer, anchor: Some(vec3(self.bounds.center())) }
+        pb::DrawOrder { tile: self.tile, layer: self.layer, anchor: Some(vec3(self.bounds.center())), tiles: self.tiles.clone() }
     }
 }
 
@@ -107,12 +139,18 @@ pub struct Scene {
     pub bounds: Aabb,
     pub terrain: HeightField,
     pub tiles: TileGrid,
-    /// Objects indexed by id.
+    /// The scene graph's nodes, indexed by id.
     pub objects: Vec<SceneObject>,
+    /// The nodes that get impostors by default (a cut through the graph:
+    /// every leaf below it is covered exactly once).
+    pub cut: Vec<u32>,
+    pub ground: ground::GroundMap,
+    /// The tree models every placed tree is an instance of.
+    pub trees: std::sync::Arc<trees::Prototypes>,
     /// Unit vector towards the sun (its apparent position).
     pub sun: DVec3,
     /// The sky map, drawn where rays miss and lighting every surface.
-    pub sky: Arc<SkyMap>,
+    pub sky: std::sync::Arc<SkyMap>,
     /// Where a new client starts.
     pub start: crate::camera::Pose,
 }
@@ -122,8 +160,30 @@ impl Scene {
         self.objects.get(id as usize)
     }
 
+    /// The leaves under `id` (itself if it is one).
+    pub fn leaves(&self, id: u32) -> Vec<u32> {
+        let mut out = Vec::new();
+        let mut stack = vec![id];
+        while let Some(n) = stack.pop() {
+            let o = &self.objects[n as usize];
+            if o.children.is_empty() {
+                out.push(n);
+            } else {
+                stack.extend(o.children.iter().rev());
+            }
+        }
+        out
+    }
+
+    /// Triangles stored: meshes, plus each tree model once.
     pub fn triangle_count(&self) -> usize {
-        self.objects.iter().map(|o| o.mesh.triangles.len()).sum()
+        self.objects.iter().map(|o| o.mesh.triangles.len()).sum::<usize>() + self.trees.triangles()
+    }
+
+    /// Whether a node has geometry of its own (a mesh or a placed tree).
+    pub fn has_geometry(&self, id: u32) -> bool {
+        let o = &self.objects[id as usize];
+        o.instance.is_some() || !o.mesh.triangles.is_empty()
     }
 
     pub fn info(&self, start: &crate::camera::Camera, error_threshold_px: f64) -> pb::SceneInfo {
@@ -143,7 +203,7 @@ impl Scene {
             sun_direction: Some(vec3(self.sun)),
             ground: Some(self.terrain.coarse(4)),
             initial_viewpoint: Some(start.to_viewpoint(0)),
-            object_count: self.objects.len() as u32,
+            object_count: self.cut.len() as u32,
             error_threshold_px,
             sky_map: Some(self.sky.to_proto()),
         }

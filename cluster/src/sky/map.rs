@@ -30,7 +30,8 @@ pub struct MapSettings {
     /// Display-linear units per unit of model radiance (the model's
     /// radiance is relative to the solar irradiance above the atmosphere).
     pub exposure: f64,
-    /// Altitude of the eye above sea level, metres.
+    /// Altitude of the eye above sea level, metres (a scene sets it to
+    /// its origin's).
     pub altitude_m: f64,
 }
 

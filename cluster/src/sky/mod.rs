@@ -12,32 +12,39 @@ pub use sun::{sun_position, SunError, SunPosition, UtcTime};
 
 use atmosphere::Atmosphere;
 
-/// What a scene's sky is made from.
+/// When a scene's sky is seen and through how much haze; the place comes
+/// from the scene (its latitude, longitude and altitude).
 #[derive(Clone, Debug, PartialEq)]
-pub struct SkyParams {
+pub struct SkyConditions {
+    /// UTC.
     pub time: UtcTime,
-    pub latitude_deg: f64,
-    pub longitude_deg: f64,
     /// Preetham's turbidity: 2 very clear, 3 clear, 6 hazy.
     pub turbidity: f64,
     pub map: MapSettings,
 }
 
-impl SkyParams {
-    /// The sun and the sky map.
-    pub fn build(&self) -> Result<(SunPosition, SkyMap), SunError> {
-        let sun = sun::sun_position_with(
-            &self.time,
-            self.latitude_deg,
-            self.longitude_deg,
-            self.map.altitude_m,
-            sun::Weather::default(),
-            None,
-        )?;
+impl Default for SkyConditions {
+    /// A June afternoon: 21 June 2025, 21:30 UTC (16:30 in Illinois, where
+    /// the campus puts the sun in the west at about 42 degrees); very clear.
+    fn default() -> Self {
+        SkyConditions {
+            time: UtcTime { year: 2025, month: 6, day: 21, hour: 21, minute: 30, second: 0.0 },
+            turbidity: 2.0,
+            map: MapSettings::default(),
+        }
+    }
+}
+
+impl SkyConditions {
+    /// The sun and the sky map seen from `latitude_deg`, `longitude_deg`
+    /// at `altitude_m` above sea level.
+    pub fn build(&self, latitude_deg: f64, longitude_deg: f64, altitude_m: f64) -> Result<(SunPosition, SkyMap), SunError> {
+        let altitude_m = if altitude_m.is_finite() { altitude_m.max(0.0) } else { 0.0 };
+        let sun = sun::sun_position_with(&self.time, latitude_deg, longitude_deg, altitude_m, sun::Weather::default(), None)?;
         let t0 = std::time::Instant::now();
         let atmosphere = Atmosphere::earth(self.turbidity);
         let t1 = std::time::Instant::now();
-        let map = SkyMap::build(&atmosphere, sun.direction(), &self.map);
+        let map = SkyMap::build(&atmosphere, sun.direction(), &MapSettings { altitude_m, ..self.map });
         tracing::info!(
             "sky: sun at azimuth {:.2}, elevation {:.2} degrees (apparent); atmosphere tables {:.0} ms, {}x{} sky map {:.0} ms",
             sun.azimuth_deg,

@@ -9,7 +9,7 @@ not of two delta T extrapolations), height 0 m, 1013.25 hPa and 12 C, and
 asserts that azimuth, geometric elevation and apparent (refracted)
 elevation all agree within 0.01 degree.
 
-    python3 cluster/tests/oracles/sun_pvlib.py --bin target/release/trompe
+    .venv/bin/python cluster/tests/oracles/sun_pvlib.py --bin target/release/trompe
 """
 import argparse
 import json
