@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs what a fresh Debian machine lacks and builds Trompe.
 #   scripts/setup.sh          what serving needs (Embree, protoc, npm modules), then builds
-#   scripts/setup.sh --test   also what the tests need (Chromium; pyproj and the fixture tools in .venv)
+#   scripts/setup.sh --test   also what the tests need (Chromium; the Python oracles, pyproj and pvlib, and the fixture tools in .venv)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -22,7 +22,7 @@ fi
 command -v cargo >/dev/null || { echo "error: Rust's cargo is not on PATH (install it from https://rustup.rs)" >&2; exit 1; }
 command -v npm >/dev/null || { echo "error: npm is not on PATH (Node.js 20 or newer is needed)" >&2; exit 1; }
 
-# Python oracles for the importer's tests (pyproj), in a virtual environment
+# Python oracles (pyproj for the importer, pvlib for the sun), in a virtual environment
 # so the system Python stays untouched; reinstalled when the list changes.
 if [ "${1:-}" = "--test" ]; then
   req=cluster/tests/oracles/requirements.txt

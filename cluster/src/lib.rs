@@ -25,5 +25,6 @@ pub mod impostor;
 pub mod queue;
 pub mod render;
 pub mod scene;
+pub mod sky;
 pub mod terrain;
 pub mod worker;

@@ -9,6 +9,7 @@ use super::trees::Prototypes;
 use super::{HeightField, NodeKind, Scene, SceneObject, TileGrid};
 use crate::camera::Pose;
 use crate::geometry::{Aabb, Material, Mesh};
+use crate::sky::{SkyConditions, SunError};
 use glam::{DVec2, DVec3, Vec3};
 
 #[derive(Clone, Debug)]
@@ -20,19 +21,19 @@ pub struct BuildParams {
     /// How far building walls sink below the lowest ground they stand on,
     /// so no gap shows on slopes.
     pub foundation_depth: f64,
-    /// Unit vector towards the sun.
-    pub sun: DVec3,
+    /// When the sky is seen (the sun's place in it follows from the
+    /// source's latitude and longitude) and how hazy it is.
+    pub sky: SkyConditions,
     pub start: Option<Pose>,
 }
 
 impl Default for BuildParams {
     fn default() -> Self {
-        let (el, az) = (38f64.to_radians(), 215f64.to_radians());
         BuildParams {
             tree_variants: 6,
             cells_per_tile: 32,
             foundation_depth: 1.5,
-            sun: DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()),
+            sky: SkyConditions::default(),
             start: None,
         }
     }
@@ -50,6 +51,8 @@ pub enum BuildError {
     Height { index: usize, value: f32 },
     #[error("building \"{name}\": {reason}")]
     Building { name: String, reason: String },
+    #[error("the sun: {0}")]
+    Sun(#[from] SunError),
 }
 
 /// Builds the scene. Buildings that lie outside the terrain are an error
@@ -122,6 +125,8 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         bounds.grow(o.bounds.max);
     }
     let ground = GroundMap::new(src, &bounds);
+    // The sun and sky of the source's place, seen from its origin.
+    let (sun, sky) = params.sky.build(src.latitude_deg, src.longitude_deg, src.origin.z)?;
     let start = params.start.unwrap_or_else(|| {
         let at = DVec2::new(0.5 * (bounds.min.x + bounds.max.x), 0.5 * (bounds.min.y + bounds.max.y));
         Pose { eye: DVec3::new(at.x, at.y, terrain.sample(at.x, at.y) + 1.7), yaw_deg: 90.0, pitch_deg: 0.0 }
@@ -137,8 +142,8 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         cut,
         ground,
         trees: std::sync::Arc::new(prototypes),
-        sun: params.sun,
-        sky: super::Sky { zenith: [0.27, 0.47, 0.82], horizon: [0.74, 0.82, 0.92], exponent: 0.45 },
+        sun: sun.direction(),
+        sky: std::sync::Arc::new(sky),
         start,
     })
 }

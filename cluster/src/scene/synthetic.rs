@@ -5,12 +5,14 @@
 //! rolling terrain rising into hills at the rim (so distant impostors
 //! exist). Same seed, same campus, on every machine (ChaCha and Perlin noise
 //! are platform independent). The layout is a [`SceneSource`], built into a
-//! scene like any imported one.
+//! scene like any imported one; its sun and sky are those of the real
+//! campus's place at [`Params::sky`]'s time (a June afternoon by default).
 
-use super::build::{from_source, BuildParams};
+use super::build::{from_source, BuildError, BuildParams};
 use super::source::{Building, Elevation, GroundArea, GroundClass, RoofShape, SceneSource, Species, Tree, Way};
 use super::Scene;
 use crate::camera::Pose;
+use crate::sky::SkyConditions;
 use glam::{DVec2, DVec3};
 use noise::{Fbm, MultiFractal, NoiseFn, Perlin};
 use rand::{Rng, SeedableRng};
@@ -30,11 +32,14 @@ pub struct Params {
     pub buildings: usize,
     /// At most this many trees.
     pub trees: usize,
+    /// When the sky is seen and how hazy (the place is the campus's:
+    /// latitude 40.107, longitude -88.227).
+    pub sky: SkyConditions,
 }
 
 impl Default for Params {
     fn default() -> Self {
-        Params { seed: 1, size: 2560.0, spacing: 5.0, tiles: 16, buildings: 1000, trees: 12_000 }
+        Params { seed: 1, size: 2560.0, spacing: 5.0, tiles: 16, buildings: 1000, trees: 12_000, sky: SkyConditions::default() }
     }
 }
 
@@ -247,6 +252,12 @@ pub fn layout(p: &Params) -> SceneSource {
 
 /// The synthetic campus, built.
 pub fn generate(p: &Params) -> Scene {
+    try_generate(p).expect("the synthetic campus is valid")
+}
+
+/// The same; fails only where the sun cannot be placed (a time outside
+/// SPA's years -2000..6000).
+pub fn try_generate(p: &Params) -> Result<Scene, BuildError> {
     let src = layout(p);
     let cells = (src.elevation.nx - 1) / p.tiles as usize;
     let start_z = {
@@ -257,11 +268,12 @@ pub fn generate(p: &Params) -> Scene {
     let params = BuildParams {
         cells_per_tile: cells.max(1),
         start: Some(Pose { eye: DVec3::new(0.0, -140.0, start_z), yaw_deg: 90.0, pitch_deg: 2.0 }),
+        sky: p.sky.clone(),
         ..BuildParams::default()
     };
-    let mut scene = from_source(&src, &params).expect("the synthetic campus is valid");
+    let mut scene = from_source(&src, &params)?;
     scene.id = format!("synthetic-{}", p.seed);
-    scene
+    Ok(scene)
 }
 
 #[cfg(test)]
