@@ -6,13 +6,12 @@ import { mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
 import path from "node:path";
 import { diffImage, readPng, rmsRgb, writePng, type Rgba } from "./images";
-import "./hooks";
+import { capture, waitSettled } from "./hooks";
 import { expect, renderReference, test, type Server } from "./server";
 
 const WIDTH = 640;
 const HEIGHT = 480;
 const FOV_DEG = 60;
-const SETTLE_TIMEOUT_MS = 120_000;
 
 /**
  * Upper bounds on the RMS difference (RGB, 0..255) between a settled
@@ -50,24 +49,6 @@ const CAMERA_B = (() => {
 
 const cameraString = (c: typeof CAMERA_A) =>
   [c.x, c.y, c.z, c.yaw, c.pitch].map((v) => Number(v.toFixed(4))).join(",");
-
-async function waitSettled(page: Page, minReceived = 0): Promise<void> {
-  try {
-    await page.waitForFunction(
-      (min) => window.trompe?.settled === true && window.trompe.stats.client.impostorsReceived > min,
-      minReceived,
-      { timeout: SETTLE_TIMEOUT_MS, polling: 250 },
-    );
-  } catch (e) {
-    const stats = await page.evaluate(() => window.trompe?.stats).catch(() => undefined);
-    throw new Error(`not settled within ${SETTLE_TIMEOUT_MS} ms; stats ${JSON.stringify(stats)}\n${e}`);
-  }
-}
-
-async function capture(page: Page): Promise<Rgba> {
-  const c = await page.evaluate(() => window.trompe.capture());
-  return { width: c.width, height: c.height, data: new Uint8Array(Buffer.from(c.data, "base64")) };
-}
 
 /** Compares a capture with the reference for `camera`, saving actual, reference and diff PNGs. */
 async function compareWithReference(testInfo: TestInfo, actual: Rgba, camera: string, bound: number): Promise<void> {

@@ -2,19 +2,18 @@
 // quad, one pose every WALK_STEP_MS through setCamera; at three sampled poses
 // the settled composite is compared with `trompe render` of that pose (RMS
 // over RGB) and checked for holes, and new impostors must arrive as it walks.
-import type { Page, TestInfo } from "@playwright/test";
+import type { TestInfo } from "@playwright/test";
 import { mkdirSync, mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
 import path from "node:path";
 import { groundHeight, type HeightGridLike } from "../web/src/ground";
 import { diffImage, readPng, rmsRgb, writePng, type Rgba } from "./images";
-import "./hooks";
+import { capture, SETTLE_TIMEOUT_MS, waitSettled } from "./hooks";
 import { expect, renderReference, test } from "./server";
 
 const WIDTH = 640;
 const HEIGHT = 480;
 const FOV_DEG = 60;
-const SETTLE_TIMEOUT_MS = 120_000;
 const EYE_HEIGHT_M = 1.7;
 
 /** The stored path: from the scene's start on the quad, 1.5 m steps due north (yaw 90). */
@@ -44,24 +43,6 @@ const SAMPLED = [0, 4, 7];
 const MAX_RMS = 7.5;
 const HOLE_DIFF = 60;
 const MAX_HOLE_PIXELS = 2_500;
-
-async function waitSettled(page: Page, minReceived = 0): Promise<void> {
-  try {
-    await page.waitForFunction(
-      (min) => window.trompe?.settled === true && window.trompe.stats.client.impostorsReceived > min,
-      minReceived,
-      { timeout: SETTLE_TIMEOUT_MS, polling: 250 },
-    );
-  } catch (e) {
-    const stats = await page.evaluate(() => window.trompe?.stats).catch(() => undefined);
-    throw new Error(`not settled within ${SETTLE_TIMEOUT_MS} ms; stats ${JSON.stringify(stats)}\n${e}`);
-  }
-}
-
-async function capture(page: Page): Promise<Rgba> {
-  const c = await page.evaluate(() => window.trompe.capture());
-  return { width: c.width, height: c.height, data: new Uint8Array(Buffer.from(c.data, "base64")) };
-}
 
 /**
  * Pixels that show a hole: the clear colour (opaque black, which neither the
