@@ -3,9 +3,6 @@
 // and waits for window.trompe.settled.
 //   node bench/web/first-settled.mjs [--camera x,y,z,yaw,pitch] [--size 1024x768]
 import { spawn } from "node:child_process";
-import { mkdtempSync } from "node:fs";
-import { tmpdir } from "node:os";
-import path from "node:path";
 import { chromium } from "@playwright/test";
 
 const args = process.argv.slice(2);
@@ -30,8 +27,10 @@ const url = await new Promise((resolve, reject) => {
 const browser = await chromium.launch({
   executablePath: "/usr/bin/chromium",
   args: ["--headless", "--no-sandbox", "--no-first-run", "--disable-background-networking", "--disable-component-update",
-    "--disable-sync", "--disable-quic", "--hide-scrollbars", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-    `--user-data-dir=${mkdtempSync(path.join(tmpdir(), "trompe-chromium-"))}`],
+    "--disable-sync", "--disable-quic", "--hide-scrollbars", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
+}).catch((e) => {
+  server.kill();
+  throw e;
 });
 try {
   const page = await browser.newPage({ viewport: { width, height } });
