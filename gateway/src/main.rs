@@ -18,7 +18,7 @@ use trompe_cluster::director::Settings;
 use trompe_cluster::render::{Quality, Renderer};
 use trompe_cluster::import::{self as importer, Inputs};
 use trompe_cluster::scene::source::SceneSource;
-use trompe_cluster::scene::{build, synthetic, Scene};
+use trompe_cluster::scene::{build, synthetic, NodeKind, Scene};
 use trompe_cluster::sky::sun::{sun_position_with, Weather};
 use trompe_cluster::sky::{SkyConditions, UtcTime};
 use trompe_gateway::auth::Token;
@@ -170,9 +170,12 @@ impl SceneArgs {
         let scene = Arc::new(self.scene()?);
         let renderer = Renderer::new(scene.clone(), Quality { strata: self.strata }).context("starting the Embree renderer")?;
         tracing::info!(
-            "scene {} ready: {} objects, {} triangles, in {:.2} s",
+            "scene {} ready: {} nodes ({} buildings, {} trees, {} terrain tiles), {} triangles, in {:.2} s",
             scene.id,
             scene.objects.len(),
+            scene.objects.iter().filter(|o| o.kind == NodeKind::Building).count(),
+            scene.objects.iter().filter(|o| o.kind == NodeKind::Tree).count(),
+            scene.objects.iter().filter(|o| o.kind == NodeKind::Tile).count(),
             scene.triangle_count(),
             t0.elapsed().as_secs_f64()
         );
