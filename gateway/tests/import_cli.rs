@@ -58,9 +58,10 @@ fn imports_a_campus_and_refuses_a_corrupt_extract() {
     let mut reader = decoder.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size()];
     reader.next_frame(&mut buf).unwrap();
-    // Brick by hue, lit or in shade (walls away from the sun are dark under
-    // the physical sky light): red well above green and blue.
-    let brick = buf.chunks_exact(4).filter(|p| p[0] > 40 && p[0] as f32 > 1.5 * p[1] as f32 && p[0] as f32 > 1.5 * p[2] as f32).count();
+    // Brick by hue, lit or in shade, windows and mortar averaged in at this
+    // distance: red clearly above green and blue (terrain, roofs and sky
+    // never are).
+    let brick = buf.chunks_exact(4).filter(|p| p[0] > 40 && p[0] as i32 > p[1] as i32 + 12 && p[0] as i32 > p[2] as i32 + 15).count();
     assert!(brick > 100, "only {brick} brick pixels in the imported scene's frame");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -176,6 +176,7 @@ impl Renderer {
         };
         let (w, h) = (plane.width, plane.height);
         let eye = plane.eye();
+        let pixel_angle = plane.texel_angle();
         let n = self.quality.strata;
         let inv = 1.0 / (n * n) as f32;
         let mut rgba = vec![0u8; (w * h * 4) as usize];
@@ -186,7 +187,7 @@ impl Renderer {
                 // takes the very samples a full frame takes for that pixel.
                 let (px, py) = plane.pixel(i, j);
                 for (sx, sy) in stratified(n, seed(u32::MAX, px as u32, py as u32)) {
-                    if let Some(c) = self.trace(primary, eye, plane.sample(i, j, sx, sy)) {
+                    if let Some(c) = self.trace(primary, eye, plane.sample(i, j, sx, sy), pixel_angle) {
                         acc[0] += c[0];
                         acc[1] += c[1];
                         acc[2] += c[2];
@@ -215,7 +216,7 @@ impl Renderer {
                 let mut acc = [0f32; 3];
                 for (sx, sy) in stratified(n, seed(u32::MAX, i, j as u32)) {
                     let dir = cam.ray_dir(i as f64 + sx, j as f64 + sy);
-                    let c = self.trace(Primary::World, cam.eye, dir).unwrap_or_else(|| sky.color(dir.normalize()));
+                    let c = self.trace(Primary::World, cam.eye, dir, 1.0 / cam.focal_px()).unwrap_or_else(|| sky.color(dir.normalize()));
                     for k in 0..3 {
                         acc[k] += c[k];
                     }
@@ -231,7 +232,7 @@ impl Renderer {
     }
 
     /// Display-encoded colour of the first surface along the ray, if any.
-    fn trace(&self, primary: Primary, eye: DVec3, dir: DVec3) -> Option<[f32; 3]> {
+    fn trace(&self, primary: Primary, eye: DVec3, dir: DVec3, pixel_angle: f64) -> Option<[f32; 3]> {
         let d = dir.normalize();
         let (o, dv) = (eye.as_vec3(), d.as_vec3());
         // The top-level geometry a hit belongs to: its instance, if any.
@@ -262,12 +263,13 @@ impl Renderer {
             }
         };
         let node = &self.scene.objects[id as usize];
+        let wall_z = (node.bounds.min.z, node.bounds.max.z);
         let surface = match &node.instance {
             Some(p) => {
                 let m = &self.scene.trees.models[p.prototype];
-                shade::Surface { material: m.mesh.materials[hit.prim as usize], albedo: Some(m.albedo[hit.prim as usize]) }
+                shade::Surface { material: m.mesh.materials[hit.prim as usize], albedo: Some(m.albedo[hit.prim as usize]), wall_z, pixel_angle }
             }
-            None => shade::Surface { material: node.mesh.materials[hit.prim as usize], albedo: None },
+            None => shade::Surface { material: node.mesh.materials[hit.prim as usize], albedo: None, wall_z, pixel_angle },
         };
         Some(shade::shade(&self.scene, &self.world, eye, d, hit.t, hit.ng, surface))
     }

@@ -8,6 +8,7 @@
 use super::embree::Bvh;
 use crate::geometry::Material;
 use crate::scene::source::GroundClass;
+use crate::scene::build::FOUNDATION_DEPTH;
 use crate::scene::Scene;
 use crate::sky::srgb_encode;
 use glam::{DVec3, Vec3};
@@ -42,7 +43,7 @@ fn albedo(scene: &Scene, material: Material, p: DVec3, n: Vec3) -> Vec3 {
             };
             base * fine
         }
-        Material::Brick => Vec3::new(0.24, 0.075, 0.045),
+        Material::Brick => Vec3::new(0.24, 0.075, 0.045), // brick() does the pattern
         Material::Roof => Vec3::new(0.16, 0.16, 0.18),
         // Typical values; a tree's own colours are `TreeModel::albedo`.
         Material::Bark => Vec3::new(0.09, 0.065, 0.045),
@@ -56,6 +57,61 @@ fn albedo(scene: &Scene, material: Material, p: DVec3, n: Vec3) -> Vec3 {
 pub struct Surface {
     pub material: Material,
     pub albedo: Option<Vec3>,
+    /// Height range of the wall it belongs to (for brick courses and
+    /// window rows).
+    pub wall_z: (f64, f64),
+    /// Size of a pixel per metre of distance (radians per pixel): how much
+    /// detail one sample stands for.
+    pub pixel_angle: f64,
+}
+
+/// Running-bond brick (sec. 6.6): 215 x 65 mm bricks in 10 mm mortar, each
+/// course offset by half a brick; windows as dark recessed rectangles on a
+/// 3.2 m x 3.5 m grid of bays and floors. Detail smaller than the pixel
+/// `footprint` (metres) is replaced by its average, so mortar lines are
+/// drawn only where wider than a pixel and distant walls do not shimmer.
+fn brick(p: DVec3, n: Vec3, wall_z: (f64, f64), footprint: f64) -> Vec3 {
+    const COURSE: f64 = 0.075;
+    const LENGTH: f64 = 0.225;
+    const MORTAR: f64 = 0.010;
+    let brick_red = Vec3::new(0.24, 0.075, 0.045);
+    let mortar = Vec3::new(0.30, 0.28, 0.25);
+    let glass = Vec3::new(0.02, 0.025, 0.035);
+    // Along the wall and up from its foot.
+    let s = p.x * -(n.y as f64) + p.y * n.x as f64;
+    let z = p.z - wall_z.0 - FOUNDATION_DEPTH;
+    let mortar_fraction = 1.0 - ((LENGTH - MORTAR) * (COURSE - MORTAR)) / (LENGTH * COURSE);
+    let wall = if footprint < MORTAR {
+        let course = (z / COURSE).floor();
+        let offset = if course.rem_euclid(2.0) == 1.0 { 0.5 * LENGTH } else { 0.0 };
+        let (u, v) = ((s + offset).rem_euclid(LENGTH), z.rem_euclid(COURSE));
+        if u < MORTAR || v < MORTAR {
+            mortar
+        } else {
+            // Each brick its own shade.
+            let k = ((s + offset) / LENGTH).floor() as i64 * 73_856_093 ^ course as i64 * 19_349_663;
+            let jitter = ((k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f32 / (1u64 << 24) as f32;
+            brick_red * (0.85 + 0.3 * jitter)
+        }
+    } else {
+        brick_red.lerp(mortar, mortar_fraction as f32)
+    };
+    // Windows: rows on every floor above the ground floor's sill, none in
+    // the top 1.5 m of the wall.
+    let (bay, floor) = (3.2, 3.5);
+    let (wx, wz) = (s.rem_euclid(bay), z.rem_euclid(floor));
+    let in_rows = z > 0.8 && z < wall_z.1 - wall_z.0 - FOUNDATION_DEPTH - 1.5;
+    if !in_rows {
+        return wall;
+    }
+    if footprint < 0.3 {
+        if (0.9..2.3).contains(&wx) && (1.0..2.6).contains(&wz) {
+            return glass;
+        }
+        wall
+    } else {
+        wall.lerp(glass, ((1.4 * 1.6) / (bay * floor)) as f32)
+    }
 }
 
 /// Display-encoded colour of the surface hit at distance `t` along unit
@@ -68,7 +124,11 @@ pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, t: f32, ng: Vec3,
         n = -n;
     }
     let material = surface.material;
-    let a = surface.albedo.unwrap_or_else(|| albedo(scene, material, p, n));
+    let a = match (surface.albedo, material) {
+        (Some(a), _) => a,
+        (None, Material::Brick) => brick(p, n, surface.wall_z, t as f64 * surface.pixel_angle),
+        (None, _) => albedo(scene, material, p, n),
+    };
     let sun = scene.sun.as_vec3();
     let cos = n.dot(sun);
     // No shadow ray where the sun is down or behind the surface.

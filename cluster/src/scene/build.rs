@@ -12,6 +12,10 @@ use crate::geometry::{Aabb, Material, Mesh};
 use crate::sky::{SkyConditions, SunError};
 use glam::{DVec2, DVec3, Vec3};
 
+/// How far building walls sink below the lowest ground they stand on, by
+/// default, so no gap shows on slopes.
+pub const FOUNDATION_DEPTH: f64 = 1.5;
+
 #[derive(Clone, Debug)]
 pub struct BuildParams {
     /// Prototype variants per tree species.
@@ -32,7 +36,7 @@ impl Default for BuildParams {
         BuildParams {
             tree_variants: 6,
             cells_per_tile: 32,
-            foundation_depth: 1.5,
+            foundation_depth: FOUNDATION_DEPTH,
             sky: SkyConditions::default(),
             start: None,
         }
