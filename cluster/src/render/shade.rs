@@ -141,3 +141,50 @@ pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, t: f32, ng: Vec3,
     let lin = a / PI * (direct + scene.sky.irradiance(n));
     [srgb_encode(lin.x), srgb_encode(lin.y), srgb_encode(lin.z)]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Samples a 4 m x 4 m patch of a south-facing wall, 3 m above its foot.
+    fn patch(footprint: f64) -> Vec<Vec3> {
+        let n = Vec3::new(0.0, -1.0, 0.0);
+        let wall_z = (-FOUNDATION_DEPTH, 20.0);
+        (0..400)
+            .flat_map(|i| (0..400).map(move |j| (i, j)))
+            .map(|(i, j)| brick(DVec3::new(0.01 * i as f64 + 0.003, 0.0, 3.0 + 0.01 * j as f64 + 0.003), n, wall_z, footprint))
+            .collect()
+    }
+
+    fn mean(v: &[Vec3]) -> Vec3 {
+        v.iter().copied().sum::<Vec3>() / v.len() as f32
+    }
+
+    #[test]
+    fn near_walls_show_mortar_and_windows_and_far_ones_their_average() {
+        let near = patch(0.001);
+        let far = patch(1.0);
+        let mortar = near.iter().filter(|c| c.x > 0.29 && c.y > 0.27).count() as f64 / near.len() as f64;
+        let glass = near.iter().filter(|c| c.x < 0.03).count() as f64 / near.len() as f64;
+        assert!(mortar > 0.05, "mortar lines show up close: {mortar}");
+        assert!(glass > 0.05, "windows show up close: {glass}");
+        // Far away every sample is the same average colour...
+        assert!(far.iter().all(|c| (*c - far[0]).length() < 1e-6));
+        // ...and close to the mean of the detailed pattern (within the
+        // patch's sampling of whole bays).
+        let (m_near, m_far) = (mean(&near), mean(&far));
+        assert!((m_near - m_far).length() < 0.03, "{m_near} vs {m_far}");
+    }
+
+    #[test]
+    fn courses_are_offset_by_half_a_brick() {
+        let n = Vec3::new(0.0, -1.0, 0.0);
+        let wall_z = (-FOUNDATION_DEPTH, 20.0);
+        // A vertical joint at s = 0 in one course is the middle of a brick
+        // in the next.
+        let at = |s: f64, z: f64| brick(DVec3::new(s, 0.0, z), n, wall_z, 0.0001);
+        let mortar = Vec3::new(0.30, 0.28, 0.25);
+        assert_eq!(at(0.004, 0.04), mortar);
+        assert_ne!(at(0.004, 0.04 + 0.075), mortar);
+    }
+}
