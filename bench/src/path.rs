@@ -170,6 +170,9 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
                 queue.retain(|q| q.1 != *o);
                 st.cancelled += 1;
             }
+            for o in &d.retired {
+                cache.retire(*o);
+            }
             for (o, p) in &d.reprioritized {
                 if let Some(q) = queue.iter_mut().find(|q| q.1 == *o) {
                     q.0 = *p;

@@ -203,6 +203,11 @@ impl ImpostorCache {
         }
     }
 
+    /// Forgets an impostor the client has been told to drop.
+    pub fn retire(&mut self, object: u32) {
+        self.shown.remove(&object);
+    }
+
     /// Forgets a request that will not be delivered (cancelled or failed).
     pub fn abandon(&mut self, object: u32) -> Option<u64> {
         self.due_since.remove(&object);
@@ -262,8 +267,14 @@ pub struct Decision {
     pub requests: Vec<Request>,
     /// Renders already queued and still wanted, with their new priority.
     pub reprioritized: Vec<(u32, f64)>,
-    /// Renders queued for objects that have left the view.
+    /// Renders queued for objects that have left the view, or that a split
+    /// or merge no longer needs.
     pub cancelled: Vec<u32>,
+    /// Impostors the client should drop: the other side of a split or
+    /// merge, once its replacement is showing.
+    pub retired: Vec<u32>,
+    /// Groves shown as their trees this view.
+    pub split: usize,
     pub visible: usize,
     pub culled: usize,
     /// Visible objects whose impostor (shown or on its way) is good enough.
@@ -313,11 +324,79 @@ fn plan_ahead(bounds: &crate::geometry::Aabb, view: &View, lifetime: f64, settin
     ImpostorPlane::plan(bounds, cam, &settings.resolution).map(|p| (p, false))
 }
 
+/// A grove splits into its trees when eq. 3's allowed motion for it, at the
+/// camera's speed (or a walker's, when slower), would last less than this.
+const MIN_GROVE_REUSE_S: f64 = 4.0;
+/// The speed a still camera is assumed to start moving at, m/s.
+const REFERENCE_SPEED: f64 = 1.5;
+
+/// Whether a grove should show as its trees (sec. 4.4.1: nearby geometry
+/// split so each impostor is thin, distant geometry merged into few large
+/// ones).
+fn splits(o: &crate::scene::SceneObject, view: &View, threshold_px: f64) -> bool {
+    let cam = &view.camera;
+    if o.bounds.contains(cam.eye) {
+        return true;
+    }
+    let to = o.bounds.center() - cam.eye;
+    let z = to.length().max(1e-6);
+    let los = to / z;
+    let s = o.bounds.size();
+    let depth = 0.5 * (s.x * los.x.abs() + s.y * los.y.abs() + s.z * los.z.abs());
+    let speed = view.velocity.length().max(REFERENCE_SPEED);
+    allowed_motion(z, depth, threshold_px, cam.focal_px()) / speed < MIN_GROVE_REUSE_S
+}
+
+/// This view's cut through the scene graph: the scene's default cut, with
+/// groves replaced by their trees where they split. Every leaf is covered
+/// once by what it returns; the other side of a change stays on the client
+/// until its replacement shows (so no hole opens), then is retired.
+fn cut_for(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Settings, d: &mut Decision) -> Vec<u32> {
+    let mut nodes = Vec::with_capacity(scene.cut.len());
+    for &id in &scene.cut {
+        let o = &scene.objects[id as usize];
+        if o.kind != crate::scene::NodeKind::Grove {
+            nodes.push(id);
+            continue;
+        }
+        let shown = |n: u32| cache.shown.contains_key(&n);
+        let in_view = |n: u32| view.camera.may_see(&scene.objects[n as usize].bounds, 1.0);
+        if splits(o, view, settings.threshold_px) {
+            d.split += 1;
+            nodes.extend_from_slice(&o.children);
+            if cache.pending.contains_key(&id) {
+                d.cancelled.push(id);
+            }
+            if shown(id) && o.children.iter().all(|c| shown(*c) || !in_view(*c)) {
+                d.retired.push(id);
+            }
+        } else {
+            nodes.push(id);
+            for c in &o.children {
+                if cache.pending.contains_key(c) {
+                    d.cancelled.push(*c);
+                }
+                if shown(id) && shown(*c) {
+                    d.retired.push(*c);
+                }
+            }
+        }
+    }
+    nodes
+}
+
+/// This view's cut through the scene graph (which nodes get impostors),
+/// whatever the client has.
+pub fn view_cut(scene: &Scene, view: &View, settings: &Settings) -> Vec<u32> {
+    cut_for(scene, view, &ImpostorCache::default(), settings, &mut Decision::default())
+}
+
 /// Which impostors `view` needs rendered, given what the session has.
 pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Settings) -> Decision {
     let cam = &view.camera;
     let mut d = Decision::default();
-    for o in scene.cut.iter().map(|id| &scene.objects[*id as usize]) {
+    let nodes = cut_for(scene, view, cache, settings, &mut d);
+    for o in nodes.into_iter().map(|id| &scene.objects[id as usize]) {
         if !cam.may_see(&o.bounds, 1.0) {
             d.culled += 1;
             if cache.pending.contains_key(&o.id) {
@@ -390,9 +469,11 @@ mod tests {
         let s = scene();
         let c = cam(&s, 0.0, -300.0, 90.0);
         let d = decide(&s, &still(&c), &ImpostorCache::default(), &Settings::default());
-        assert_eq!(d.visible + d.culled, s.cut.len());
+        let cut = view_cut(&s, &still(&c), &Settings::default());
+        assert_eq!(d.visible + d.culled, cut.len());
         assert_eq!(d.requests.len(), d.visible);
-        assert!(d.culled > s.cut.len() / 3, "looking one way culls what is behind: {} culled", d.culled);
+        assert!(d.split > 0, "groves near the eye show as trees");
+        assert!(d.culled > cut.len() / 3, "looking one way culls what is behind: {} culled", d.culled);
         let mut ids: Vec<u32> = d.requests.iter().map(|r| r.object).collect();
         ids.sort();
         ids.dedup();
@@ -429,15 +510,17 @@ mod tests {
         for r in &d.requests {
             assert!(r.error_px > 1.0);
         }
-        for o in s.cut.iter().map(|id| &s.objects[*id as usize]) {
+        for o in view_cut(&s, &still(&c1), &Settings::default()).iter().map(|id| &s.objects[*id as usize]) {
             if c1.may_see(&o.bounds, 1.0) && !d.requests.iter().any(|r| r.object == o.id) {
                 let e = cache.shown(o.id).unwrap().plane.staleness(&o.bounds, &c1).error_px();
                 assert!(e <= 1.0, "object {} kept with error {e}", o.id);
             }
         }
-        // A looser threshold renews fewer.
+        // A looser threshold renews fewer of what the client has (it also
+        // merges more groves, which are new requests).
         let loose = decide(&s, &still(&c1), &cache, &Settings { threshold_px: 8.0, ..Settings::default() });
-        assert!(loose.requests.len() < d.requests.len());
+        let renewed = loose.requests.iter().filter(|r| cache.shown(r.object).is_some()).count();
+        assert!(renewed < d.requests.len(), "{renewed} vs {}", d.requests.len());
     }
 
     #[test]
@@ -580,5 +663,57 @@ mod tests {
         let (without, _) = run(false);
         assert!(with < without, "prediction {with} renders, without {without}");
         assert!(reuse_with.replaced > 0 && reuse_with.achieved_s > 0.0);
+    }
+
+    /// Split and merge follow the scene graph and cover every leaf once, from
+    /// anywhere: near groves split, far ones merge.
+    #[test]
+    fn every_cut_covers_every_leaf_exactly_once() {
+        let s = scene();
+        let leaves: usize = s.cut.iter().map(|c| s.leaves(*c).len()).sum();
+        for (x, y, z, yaw) in [(0.0, -140.0, 1.7, 90.0), (-900.0, 900.0, 40.0, -45.0), (0.0, 0.0, 400.0, 10.0), (600.0, -100.0, 2.0, 180.0)] {
+            let ground = s.terrain.sample(x, y);
+            let c = Camera::from_pose(&Pose { eye: glam::DVec3::new(x, y, ground + z), yaw_deg: yaw, pitch_deg: -5.0 }, 60.0, 1024, 768).unwrap();
+            let cut = view_cut(&s, &still(&c), &Settings::default());
+            let mut covered: Vec<u32> = cut.iter().flat_map(|n| s.leaves(*n)).collect();
+            covered.sort();
+            let n = covered.len();
+            covered.dedup();
+            assert_eq!(covered.len(), n, "a leaf is covered twice from {x},{y}");
+            assert_eq!(n, leaves, "a leaf is not covered from {x},{y}");
+            let groves = cut.iter().filter(|n| s.objects[**n as usize].kind == crate::scene::NodeKind::Grove).count();
+            let trees = cut.iter().filter(|n| s.objects[**n as usize].kind == crate::scene::NodeKind::Tree).count();
+            assert!(groves > 0, "far groves stay merged");
+            if z < 10.0 {
+                assert!(trees > 0, "groves around a walker split into trees");
+            }
+        }
+    }
+
+    /// The other side of a merge is dropped only once its replacement shows.
+    #[test]
+    fn a_merge_retires_the_trees_only_after_the_grove_arrives() {
+        let s = scene();
+        let near = cam(&s, 0.0, -140.0, 90.0);
+        let mut cache = ImpostorCache::default();
+        let d = decide(&s, &still(&near), &cache, &Settings::default());
+        apply(&mut cache, &d);
+        // Fly far away: the groves merge again.
+        let far = Camera::from_pose(&Pose { eye: glam::DVec3::new(0.0, -1100.0, 300.0), yaw_deg: 90.0, pitch_deg: -15.0 }, 60.0, 1024, 768).unwrap();
+        let d1 = decide(&s, &still(&far), &cache, &Settings::default());
+        assert!(d1.retired.is_empty(), "nothing retires before the groves are rendered");
+        let groves: Vec<&Request> = d1.requests.iter().filter(|r| s.objects[r.object as usize].kind == crate::scene::NodeKind::Grove).collect();
+        assert!(!groves.is_empty());
+        for r in &groves {
+            let g = cache.request(r, 1.0);
+            cache.deliver(r.object, g, r.plane);
+        }
+        let d2 = decide(&s, &still(&far), &cache, &Settings::default());
+        assert!(!d2.retired.is_empty());
+        for t in &d2.retired {
+            let tree = &s.objects[*t as usize];
+            assert_eq!(tree.kind, crate::scene::NodeKind::Tree);
+            assert!(cache.shown(tree.parent.unwrap()).is_some(), "a tree retires only when its grove shows");
+        }
     }
 }

@@ -183,6 +183,12 @@ where
                             for job in work.submit {
                                 shared.queue.submit(job);
                             }
+                            if !work.retire.is_empty() {
+                                let retire = server_message::Body::Retire(pb::ImpostorRetire { object_ids: work.retire });
+                                if tx.send(server_message(retire)).await.is_err() {
+                                    break Ok(());
+                                }
+                            }
                         }
                         // A bad viewpoint is reported and skipped; the
                         // session keeps what it has.

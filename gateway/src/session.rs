@@ -63,6 +63,8 @@ pub struct Work {
     pub reprioritize: Vec<(JobKey, f64)>,
     /// Queued jobs no longer wanted.
     pub cancel: Vec<JobKey>,
+    /// Impostors the client should drop now.
+    pub retire: Vec<u32>,
 }
 
 impl Session {
@@ -108,6 +110,10 @@ impl Session {
                 self.cancelled += 1;
                 work.cancel.push(key(object));
             }
+        }
+        for object in d.retired {
+            self.cache.retire(object);
+            work.retire.push(object);
         }
         work.reprioritize = d.reprioritized.into_iter().map(|(o, p)| (key(o), p)).collect();
         self.requested += d.requests.len() as u64;

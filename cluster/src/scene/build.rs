@@ -100,6 +100,7 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         cut.push(id);
     }
     let prototypes = Prototypes::generate(params.tree_variants.max(1));
+    let mut trees_on: Vec<Vec<u32>> = vec![Vec::new(); (tiles.nx * tiles.ny) as usize];
     for (k, t) in src.trees.iter().enumerate() {
         let Some(tile) = tiles.tile_at(t.position.x, t.position.y) else { continue };
         if !(t.height > 0.0 && t.height.is_finite()) {
@@ -121,6 +122,33 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         o.tiles = touched;
         o.instance = Some(placement);
         objects.push(o);
+        trees_on[tile as usize].push(id);
+    }
+    // Each tile's trees under one grove node: the director shows the grove
+    // from afar and its trees up close.
+    for (tile, members) in trees_on.into_iter().enumerate() {
+        if members.is_empty() {
+            continue;
+        }
+        let id = objects.len() as u32;
+        let mut g = SceneObject::group(id, format!("grove on tile {tile}"), NodeKind::Grove, tile as u32, 1);
+        let mut b = Aabb::EMPTY;
+        let mut touched: Vec<u32> = Vec::new();
+        for m in &members {
+            let o = &mut objects[*m as usize];
+            o.parent = Some(id);
+            b.grow(o.bounds.min);
+            b.grow(o.bounds.max);
+            for t in &o.tiles {
+                if !touched.contains(t) {
+                    touched.push(*t);
+                }
+            }
+        }
+        g.bounds = b;
+        g.tiles = touched;
+        g.children = members;
+        objects.push(g);
         cut.push(id);
     }
     let mut bounds = Aabb::EMPTY;

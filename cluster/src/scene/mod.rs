@@ -25,6 +25,9 @@ pub enum NodeKind {
     Wall,
     Roof,
     Tree,
+    /// The trees standing on one tile, as one node: what distant trees
+    /// merge into (sec. 4.4.1, 5.4).
+    Grove,
 }
 
 /// A node of the scene graph: something the director can make an impostor
