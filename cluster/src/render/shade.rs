@@ -10,7 +10,7 @@ use crate::geometry::Material;
 use crate::scene::source::GroundClass;
 use crate::scene::build::FOUNDATION_DEPTH;
 use crate::scene::Scene;
-use crate::sky::srgb_encode;
+use crate::sky::{srgb_decode, srgb_encode};
 use glam::{DVec3, Vec3};
 use noise::{NoiseFn, Perlin};
 use std::f32::consts::PI;
@@ -29,6 +29,12 @@ fn albedo(scene: &Scene, material: Material, p: DVec3, n: Vec3) -> Vec3 {
             // per-class base (sec. 5.4).
             let patch = (0.5 + 0.5 * perlin().get([p.x / 45.0, p.y / 45.0])) as f32;
             let fine = 1.0 + 0.08 * perlin().get([p.x / 3.1, p.y / 3.1]) as f32;
+            // An orthophoto, where there is one, is the albedo source: its
+            // display colour taken as reflectance, with the detail on top.
+            // (Its baked-in sun and shadows stay in it for now.)
+            if let Some(c) = scene.orthophoto.as_ref().and_then(|o| o.sample(p.x, p.y)) {
+                return Vec3::new(srgb_decode(c[0]), srgb_decode(c[1]), srgb_decode(c[2])) * 0.8 * fine;
+            }
             let base = match scene.ground.class_at(p.x, p.y) {
                 GroundClass::Grass | GroundClass::Footprint => {
                     let grass = Vec3::new(0.10, 0.20, 0.05);

@@ -173,6 +173,7 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         objects,
         cut,
         ground,
+        orthophoto: src.orthophoto.clone(),
         trees: std::sync::Arc::new(prototypes),
         sun: sun.direction(),
         sky: std::sync::Arc::new(sky),

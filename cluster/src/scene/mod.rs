@@ -148,6 +148,8 @@ pub struct Scene {
     /// every leaf below it is covered exactly once).
     pub cut: Vec<u32>,
     pub ground: ground::GroundMap,
+    /// An aerial photo the terrain takes its albedo from, where it covers.
+    pub orthophoto: Option<source::Orthophoto>,
     /// The tree models every placed tree is an instance of.
     pub trees: std::sync::Arc<trees::Prototypes>,
     /// Unit vector towards the sun (its apparent position).

@@ -92,7 +92,7 @@ pub struct Way {
 /// sRGB, rows north to south.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Orthophoto {
-    /// North-west corner of the north-west pixel.
+    /// North-west corner of the north-west pixel (relative to the origin).
     pub min_x: f64,
     pub max_y: f64,
     pub pixel_size: f64,
@@ -119,4 +119,41 @@ pub struct SceneSource {
     pub ground: Vec<GroundArea>,
     pub ways: Vec<Way>,
     pub orthophoto: Option<Orthophoto>,
+}
+
+impl Orthophoto {
+    /// Bilinear sRGB colour (0..1) at (x, y), or `None` outside the photo.
+    pub fn sample(&self, x: f64, y: f64) -> Option<[f32; 3]> {
+        let fx = (x - self.min_x) / self.pixel_size - 0.5;
+        let fy = (self.max_y - y) / self.pixel_size - 0.5;
+        if !(fx >= -0.5 && fy >= -0.5 && fx <= self.width as f64 - 0.5 && fy <= self.height as f64 - 0.5) || self.width == 0 || self.height == 0 {
+            return None;
+        }
+        let (fx, fy) = (fx.clamp(0.0, (self.width - 1) as f64), fy.clamp(0.0, (self.height - 1) as f64));
+        let (i, j) = ((fx as usize).min(self.width.saturating_sub(2)), (fy as usize).min(self.height.saturating_sub(2)));
+        let (tx, ty) = ((fx - i as f64) as f32, (fy - j as f64) as f32);
+        let px = |i: usize, j: usize, c: usize| self.rgb[(j.min(self.height - 1) * self.width + i.min(self.width - 1)) * 3 + c] as f32 / 255.0;
+        Some([0, 1, 2].map(|c| {
+            let top = px(i, j, c) * (1.0 - tx) + px(i + 1, j, c) * tx;
+            let bottom = px(i, j + 1, c) * (1.0 - tx) + px(i + 1, j + 1, c) * tx;
+            top * (1.0 - ty) + bottom * ty
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_orthophoto_samples_bilinearly_inside_and_nothing_outside() {
+        // 2x1 pixels of 10 m: black to the west, white to the east.
+        let o = Orthophoto { min_x: 0.0, max_y: 10.0, pixel_size: 10.0, width: 2, height: 1, rgb: vec![0, 0, 0, 255, 255, 255] };
+        assert_eq!(o.sample(5.0, 5.0), Some([0.0; 3]));
+        assert_eq!(o.sample(15.0, 5.0), Some([1.0; 3]));
+        let mid = o.sample(10.0, 5.0).unwrap();
+        assert!((mid[0] - 0.5).abs() < 1e-6);
+        assert_eq!(o.sample(-1.0, 5.0), None);
+        assert_eq!(o.sample(5.0, 11.0), None);
+    }
 }
