@@ -382,4 +382,33 @@ mod tests {
     fn to_u8_f(v: f32) -> u8 {
         to_u8(v)
     }
+
+    #[test]
+    fn an_orthophoto_colours_the_ground_it_covers() {
+        use crate::scene::build::{from_source, BuildParams};
+        use crate::scene::source::{Elevation, Orthophoto, SceneSource};
+        use glam::DVec2;
+        // Flat ground; a photo red to the west of x = 0, blue to the east.
+        let src = SceneSource {
+            name: "photo".into(),
+            origin: DVec3::ZERO,
+            epsg: 0,
+            latitude_deg: 40.0,
+            longitude_deg: -88.0,
+            elevation: Elevation { min: DVec2::splat(-80.0), spacing: 5.0, nx: 33, ny: 33, heights: vec![0.0; 33 * 33] },
+            buildings: vec![],
+            trees: vec![],
+            ground: vec![],
+            ways: vec![],
+            orthophoto: Some(Orthophoto { min_x: -80.0, max_y: 80.0, pixel_size: 80.0, width: 2, height: 2, rgb: vec![200, 30, 30, 30, 30, 200, 200, 30, 30, 30, 30, 200] }),
+        };
+        let scene = Arc::new(from_source(&src, &BuildParams { tree_variants: 1, ..Default::default() }).unwrap());
+        let r = Renderer::new(scene, Quality { strata: 1 }).unwrap();
+        let cam = Camera::look(DVec3::new(0.0, 0.0, 60.0), DVec3::new(0.0, 0.001, -1.0), DVec3::Y, 60.0, 40, 30).unwrap();
+        let img = r.render_frame(&cam);
+        let px = |i: u32, j: u32| &img.rgba[((j * 40 + i) * 4) as usize..][..3];
+        let (west, east) = (px(5, 15), px(34, 15));
+        assert!(west[0] > west[2] + 30, "west is red: {west:?}");
+        assert!(east[2] > east[0] + 30, "east is blue: {east:?}");
+    }
 }
