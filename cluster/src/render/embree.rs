@@ -117,61 +117,28 @@ impl Drop for Bvh {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Hit {
-    pub t: f32,
-    /// Geometric normal, not normalized, in the winding's direction.
-    pub ng: Vec3,
-    pub geom: u32,
-    pub prim: u32,
+/// A single ray for `rtcIntersect1`/`rtcOccluded1`.
+pub(crate) fn ray(org: Vec3, dir: Vec3, tnear: f32, tfar: f32) -> sys::RTCRay {
+    sys::RTCRay {
+        org_x: org.x,
+        org_y: org.y,
+        org_z: org.z,
+        tnear,
+        dir_x: dir.x,
+        dir_y: dir.y,
+        dir_z: dir.z,
+        time: 0.0,
+        tfar,
+        mask: u32::MAX,
+        id: 0,
+        flags: 0,
+    }
 }
 
 impl Bvh {
-    /// The closest hit along `org + t dir` for t in (tnear, tfar).
-    pub fn intersect(&self, org: Vec3, dir: Vec3, tnear: f32, tfar: f32) -> Option<Hit> {
-        let mut rh = sys::RTCRayHit {
-            ray: sys::RTCRay {
-                org_x: org.x,
-                org_y: org.y,
-                org_z: org.z,
-                tnear,
-                dir_x: dir.x,
-                dir_y: dir.y,
-                dir_z: dir.z,
-                time: 0.0,
-                tfar,
-                mask: u32::MAX,
-                id: 0,
-                flags: 0,
-            },
-            hit: sys::RTCHit { geomID: sys::RTC_INVALID_GEOMETRY_ID, ..Default::default() },
-        };
-        let mut ctx = sys::RTCIntersectContext::new(sys::RTC_INTERSECT_CONTEXT_FLAG_COHERENT);
-        unsafe { sys::rtcIntersect1(self.scene, &mut ctx, &mut rh) };
-        (rh.hit.geomID != sys::RTC_INVALID_GEOMETRY_ID).then(|| Hit {
-            t: rh.ray.tfar,
-            ng: Vec3::new(rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z),
-            geom: rh.hit.geomID,
-            prim: rh.hit.primID,
-        })
-    }
-
     /// Whether anything lies along `org + t dir` for t in (tnear, tfar).
     pub fn occluded(&self, org: Vec3, dir: Vec3, tnear: f32, tfar: f32) -> bool {
-        let mut ray = sys::RTCRay {
-            org_x: org.x,
-            org_y: org.y,
-            org_z: org.z,
-            tnear,
-            dir_x: dir.x,
-            dir_y: dir.y,
-            dir_z: dir.z,
-            time: 0.0,
-            tfar,
-            mask: u32::MAX,
-            id: 0,
-            flags: 0,
-        };
+        let mut ray = ray(org, dir, tnear, tfar);
         let mut ctx = sys::RTCIntersectContext::new(sys::RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT);
         unsafe { sys::rtcOccluded1(self.scene, &mut ctx, &mut ray) };
         ray.tfar == f32::NEG_INFINITY
@@ -190,11 +157,11 @@ mod tests {
         let mut m = Mesh::default();
         m.push_box(Aabb::new(DVec3::new(-1.0, -1.0, -1.0), DVec3::new(1.0, 1.0, 1.0)), Material::Brick, Material::Roof);
         let bvh = dev.build([&m], BuildQuality::High).unwrap();
-        let hit = bvh.intersect(Vec3::new(-5.0, 0.1, 0.2), Vec3::X, 0.0, f32::INFINITY).unwrap();
+        let hit = bvh.trace(Vec3::new(-5.0, 0.1, 0.2), Vec3::X, 0.0, f32::INFINITY).unwrap();
         assert!((hit.t - 4.0).abs() < 1e-5);
         assert!(hit.ng.normalize().dot(-Vec3::X) > 0.999, "normal {:?} faces the ray", hit.ng);
         assert_eq!(hit.geom, 0);
-        assert!(bvh.intersect(Vec3::new(-5.0, 3.0, 0.0), Vec3::X, 0.0, f32::INFINITY).is_none());
+        assert!(bvh.trace(Vec3::new(-5.0, 3.0, 0.0), Vec3::X, 0.0, f32::INFINITY).is_none());
         assert!(bvh.occluded(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, 0.0, 10.0));
         assert!(!bvh.occluded(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, 0.0, 3.9));
     }

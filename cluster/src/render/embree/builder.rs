@@ -287,20 +287,7 @@ impl Bvh {
     /// cut to their outline and instances resolved.
     pub fn trace(&self, org: Vec3, dir: Vec3, tnear: f32, tfar: f32) -> Option<SceneHit> {
         let mut rh = sys::RTCRayHit {
-            ray: sys::RTCRay {
-                org_x: org.x,
-                org_y: org.y,
-                org_z: org.z,
-                tnear,
-                dir_x: dir.x,
-                dir_y: dir.y,
-                dir_z: dir.z,
-                time: 0.0,
-                tfar,
-                mask: u32::MAX,
-                id: 0,
-                flags: 0,
-            },
+            ray: super::ray(org, dir, tnear, tfar),
             hit: sys::RTCHit { geomID: sys::RTC_INVALID_GEOMETRY_ID, instID: [sys::RTC_INVALID_GEOMETRY_ID], ..Default::default() },
         };
         let mut ctx = sys::RTCIntersectContext::new(sys::RTC_INTERSECT_CONTEXT_FLAG_COHERENT);
