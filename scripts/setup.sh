@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs what a fresh Debian machine lacks and builds Trompe.
 #   scripts/setup.sh          what serving needs (Embree, protoc, npm modules), then builds
-#   scripts/setup.sh --test   also what the tests need (Chromium; the Python oracles, pyproj and pvlib, and the fixture tools in .venv)
+#   scripts/setup.sh --test   also what the tests need (Chromium; the Python oracles, pyproj, pvlib and scipy, and the fixture tools in .venv)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sets up what is missing and runs every test: Rust (unit and integration),
-# the sun against pvlib, web unit tests, and the end-to-end frame tests in
+# the sun against pvlib, the blur's matrix root against scipy, web unit tests, and the end-to-end frame tests in
 # Chromium.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -9,6 +9,8 @@ echo "==> Rust tests"
 cargo test --release --locked --workspace
 echo "==> the sun against pvlib (NREL SPA)"
 .venv/bin/python cluster/tests/oracles/sun_pvlib.py --bin "$PWD/target/release/trompe"
+echo "==> the motion blur's matrix root against scipy"
+.venv/bin/python cluster/tests/oracles/matrix_root_scipy.py
 echo "==> web unit tests"
 npm run test:web --silent
 echo "==> end-to-end tests"

@@ -2,11 +2,14 @@
 // (SceneInfo.sky_map per pixel, sampled exactly as the renderer samples it),
 // then one premultiplied-alpha quad per impostor, back to front (order.ts),
 // no depth test, no colour-space conversion; an object in a crossfade draws
-// its outgoing image, then the new one, in its place.
+// its outgoing image, then the new one, in its place. While the camera
+// moves, the frame goes through the motion blur (blur.ts) on its way out.
 import * as THREE from "three";
+import { bruteSamples, DEFAULT_MAX_SAMPLES, MotionBlur, passSchedule, sampleCount } from "./blur";
 import type { ImpostorEntry } from "./impostor-cache";
+import { interpolatePose, motionLength, screenMotion } from "./motion";
 import { backToFront, type TileGridLike } from "./order";
-import { cross, normalize, type Pose } from "./pose";
+import { cross, normalize, posesEqual, type Pose } from "./pose";
 
 export interface SkyMapLike {
   width: number;
@@ -117,7 +120,32 @@ export interface FrameResult {
   drawn: number;
   /** Quads (current or outgoing images) left undrawn because they lie outside the view. */
   skipped: number;
+  /** Samples of the motion blur this frame (a power of two); 0 when drawn unblurred. */
+  blurSamples: number;
 }
+
+/**
+ * How a moving frame is blurred: "fast" is the fast exponentiation blur;
+ * "image" and "poses" are the brute-force averages it is checked against (n
+ * shifted copies of the frame, or n composites at the poses in between).
+ */
+export type BlurMethod = "fast" | "image" | "poses";
+
+export interface MotionOptions {
+  /** The pose of the previous frame; by default the last one rendered. */
+  from?: Pose;
+  method?: BlurMethod;
+  /** Samples instead of one per pixel of streak (a power of two). */
+  samples?: number;
+}
+
+/**
+ * A streak longer than this fraction of the screen width is a jump of the
+ * camera (a cut, setCamera), not motion within one frame: drawn unblurred.
+ */
+const CUT_FRACTION = 0.5;
+/** Depth (metres) for the motion fit when nothing is drawn. */
+const DEFAULT_DEPTH_M = 100;
 
 function setOpacity(quad: THREE.Mesh, w: number): void {
   const m = quad.material as THREE.ShaderMaterial;
@@ -138,6 +166,13 @@ export class Compositor {
   private grid: TileGridLike | undefined;
   private width = 1;
   private height = 1;
+  private readonly blur: MotionBlur;
+  /** Motion blur on or off, and its most samples per frame. */
+  blurEnabled = true;
+  maxBlurSamples = DEFAULT_MAX_SAMPLES;
+  private previous: Pose | undefined;
+  /** Median depth along the view of what the last prepared frame draws. */
+  private depth = DEFAULT_DEPTH_M;
 
   constructor(container: HTMLElement) {
     this.renderer = new THREE.WebGLRenderer({
@@ -188,6 +223,7 @@ export class Compositor {
     this.sky.name = "sky";
     this.scene.add(this.sky);
     this.scene.add(this.impostors);
+    this.blur = new MotionBlur(this.renderer);
   }
 
   /** A material for one impostor quad: premultiplied alpha, (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha. */
@@ -257,6 +293,7 @@ export class Compositor {
     this.width = Math.max(1, Math.floor(width));
     this.height = Math.max(1, Math.floor(height));
     this.renderer.setSize(this.width, this.height, true);
+    this.blur.setSize(this.width, this.height);
   }
 
   get size(): { width: number; height: number } {
@@ -293,8 +330,8 @@ export class Compositor {
     u.uAspect.value = this.width / this.height;
   }
 
-  /** Draws one frame: sky, then every impostor in the frustum, back to front. */
-  render(pose: Pose, entries: Iterable<ImpostorEntry>): FrameResult {
+  /** Places the camera and every impostor in the frustum, back to front. */
+  private prepare(pose: Pose, entries: Iterable<ImpostorEntry>): { drawn: number; skipped: number } {
     this.placeCamera(pose);
     this.viewProjection.multiplyMatrices(this.camera.projectionMatrix, this.camera.matrixWorldInverse);
     this.frustum.setFromProjectionMatrix(this.viewProjection);
@@ -319,8 +356,68 @@ export class Compositor {
       if (e.outgoing) e.outgoing.layer.quad.renderOrder = 2 * i;
       e.quad.renderOrder = 2 * i + 1;
     });
-    this.renderer.render(this.scene, this.camera);
+    this.depth = this.medianDepth(pose, sorted);
     return { drawn: sorted.length, skipped };
+  }
+
+  private medianDepth(pose: Pose, entries: ImpostorEntry[]): number {
+    const f = normalize(pose.forward);
+    const c = new THREE.Vector3();
+    const depths = entries
+      .map((e) => {
+        e.bounds.getCenter(c);
+        return (c.x - pose.position.x) * f.x + (c.y - pose.position.y) * f.y + (c.z - pose.position.z) * f.z;
+      })
+      .filter((d) => d > NEAR)
+      .sort((a, b) => a - b);
+    return depths.length ? depths[depths.length >> 1] : DEFAULT_DEPTH_M;
+  }
+
+  private draw = (target: THREE.WebGLRenderTarget | null): void => {
+    this.renderer.setRenderTarget(target);
+    this.renderer.render(this.scene, this.camera);
+  };
+
+  /**
+   * Draws one frame: sky, then every impostor in the frustum, back to front;
+   * blurred by the motion from the previous frame's pose when the camera
+   * moved (not when still, nor across a cut, nor where the motion has no
+   * real root, nor with the blur off).
+   */
+  render(pose: Pose, entries: Iterable<ImpostorEntry>, motion: MotionOptions = {}): FrameResult {
+    const from = motion.from ?? this.previous;
+    this.previous = pose;
+    const list = [...entries];
+    const result = this.prepare(pose, list);
+    const moved = this.blurEnabled && from !== undefined && !posesEqual(from, pose);
+    const m = moved ? screenMotion(from, pose, this.width, this.height, this.depth) : undefined;
+    const length = m ? motionLength(m, this.width, this.height) : 0;
+    const n = motion.samples ?? (length > CUT_FRACTION * this.width ? 0 : sampleCount(length, this.maxBlurSamples));
+    const method = motion.method ?? "fast";
+    if (m && from && n >= 2) {
+      if (method === "fast") {
+        const passes = passSchedule(m, n);
+        if (passes) {
+          this.blur.fast(this.draw, passes);
+          return { ...result, blurSamples: n };
+        }
+      } else if (method === "image") {
+        const samples = bruteSamples(m, n);
+        if (samples) {
+          this.blur.bruteImage(this.draw, samples);
+          return { ...result, blurSamples: n };
+        }
+      } else {
+        this.blur.brutePoses((i, target) => {
+          this.prepare(interpolatePose(pose, from, i / n), list);
+          this.draw(target);
+        }, n);
+        this.prepare(pose, list);
+        return { ...result, blurSamples: n };
+      }
+    }
+    this.draw(null);
+    return { ...result, blurSamples: 0 };
   }
 
   /** The drawing buffer as RGBA8, rows top to bottom; call right after render, in the same task. */
