@@ -15,13 +15,21 @@ export interface Hooks {
       connection: string;
       fading: number;
       skipped: number;
+      framesBlurred: number;
+      blurSamples: number;
     };
     server: unknown;
   };
   /** SceneInfo as proto JSON: fields at their default value are left out. */
   scene: { ground?: Partial<HeightGridLike> } | null;
+  blur: boolean;
   setCamera(c: string): void;
   capture(): Promise<{ width: number; height: number; data: string }>;
+  captureMotion(
+    from: string,
+    method: "fast" | "image" | "poses",
+    samples?: number,
+  ): Promise<{ width: number; height: number; data: string; samples: number; ms: number }>;
 }
 
 declare global {

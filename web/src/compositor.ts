@@ -420,6 +420,12 @@ export class Compositor {
     return { ...result, blurSamples: 0 };
   }
 
+  /** Waits for the GPU to finish the frame: a 1-pixel read-back, the reliable sync point. */
+  finish(): void {
+    const gl = this.renderer.getContext();
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+  }
+
   /** The drawing buffer as RGBA8, rows top to bottom; call right after render, in the same task. */
   readPixels(): { width: number; height: number; data: Uint8Array } {
     const gl = this.renderer.getContext();

@@ -16,18 +16,24 @@ const base: HudState = {
   settled: false,
   connection: "open",
   mode: "fly",
+  blur: 0,
 };
 
 describe("hudLines", () => {
   it("shows the client's counts and no server lines before any Stats", () => {
     expect(hudLines(base)).toEqual([
-      "60 fps  fly",
+      "60 fps  fly  blur still",
       "impostors 120 shown / 160 held, 37 off view  fading 2",
       "received 12/s  34.5 kB/s",
       "jobs pending 3  settled no",
       "open",
     ]);
     expect(hudLines({ ...base, fadeMs: 0 })[1]).toMatch(/fade off$/);
+  });
+
+  it("shows the motion blur's samples while moving, and when it is off", () => {
+    expect(hudLines({ ...base, blur: 16 })[0]).toBe("60 fps  fly  blur 16");
+    expect(hudLines({ ...base, blur: undefined })[0]).toBe("60 fps  fly  blur off");
   });
 
   it("shows reuse, lifetimes against eq. 4, skipped work and predicted renders", () => {

@@ -1,7 +1,8 @@
 // The heads-up display: a small text overlay in the page corner with frame
-// rate, impostors drawn, held and skipped outside the view, crossfades,
-// bandwidth, and the server's Stats (reuse, lifetimes against eq. 4, work
-// skipped or predicted), whether the view has settled, and the connection.
+// rate, motion blur samples (and the blur's on/off toggle), impostors drawn,
+// held and skipped outside the view, crossfades, bandwidth, and the server's
+// Stats (reuse, lifetimes against eq. 4, work skipped or predicted), whether
+// the view has settled, and the connection.
 
 /** The Stats fields the HUD shows (a subset of the generated Stats message). */
 export interface ServerStatsLike {
@@ -27,6 +28,8 @@ export interface HudState {
   /** Crossfades running; fadeMs 0 means crossfading is off. */
   fading: number;
   fadeMs: number;
+  /** Motion blur samples of the last frame (0: still); undefined when the blur is off. */
+  blur?: number;
   receivedPerSec: number;
   bytesPerSec: number;
   jobsPending: number | undefined;
@@ -54,8 +57,9 @@ export function formatSeconds(s: number): string {
 /** The HUD's lines, kept separate from the DOM so they can be checked. */
 export function hudLines(s: HudState): string[] {
   const fade = s.fadeMs > 0 ? `fading ${s.fading}` : "fade off";
+  const blur = s.blur === undefined ? "blur off" : s.blur > 0 ? `blur ${s.blur}` : "blur still";
   const lines = [
-    `${s.fps.toFixed(0)} fps  ${s.mode}`,
+    `${s.fps.toFixed(0)} fps  ${s.mode}  ${blur}`,
     `impostors ${s.drawn} shown / ${s.cached} held, ${s.skipped} off view  ${fade}`,
     `received ${s.receivedPerSec.toFixed(0)}/s  ${formatBytes(s.bytesPerSec)}/s`,
     `jobs pending ${s.jobsPending ?? "-"}  settled ${s.settled ? "yes" : "no"}`,
@@ -102,6 +106,29 @@ export class Hud {
 
   set visible(v: boolean) {
     this.el.style.display = v ? "block" : "none";
+  }
+
+  /** A checkbox under the HUD's text (the HUD itself lets pointer events through to the view). */
+  addToggle(label: string, checked: boolean, onChange: (on: boolean) => void): HTMLInputElement {
+    const box = document.createElement("label");
+    Object.assign(box.style, {
+      position: "fixed",
+      bottom: "6px",
+      left: "6px",
+      padding: "2px 6px",
+      font: "11px ui-monospace, monospace",
+      color: "#e8e8e8",
+      background: "rgba(0, 0, 0, 0.45)",
+      borderRadius: "3px",
+      userSelect: "none",
+    } satisfies Partial<CSSStyleDeclaration>);
+    const input = document.createElement("input");
+    input.type = "checkbox";
+    input.checked = checked;
+    input.addEventListener("change", () => onChange(input.checked));
+    box.append(input, ` ${label}`);
+    this.el.parentElement?.appendChild(box);
+    return input;
   }
 
   update(s: HudState): void {

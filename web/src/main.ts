@@ -1,10 +1,12 @@
-// Entry point: reads ?token, &camera, &fov and &fade, then wires controls ->
+// Entry point: reads ?token, &camera, &fov, &fade and &blur, then wires controls ->
 // network worker (viewpoints), worker -> impostor cache, cache -> compositor,
 // drawing every animation frame without waiting on the network; test hooks on window.trompe.
 import { toJson } from "@bufbuild/protobuf";
 import * as THREE from "three";
 import { SceneInfoSchema, type SceneInfo, type Stats } from "./gen/trompe_pb";
-import { Compositor } from "./compositor";
+import { DEFAULT_MAX_SAMPLES } from "./blur";
+import { Compositor, type BlurMethod } from "./compositor";
+import { isPowerOfTwo } from "./matrix-root";
 import { Controls } from "./controls";
 import { Hud, showNotice } from "./hud";
 import { DEFAULT_FADE_MS, ImpostorCache } from "./impostor-cache";
@@ -22,12 +24,27 @@ export interface Capture {
   data: string;
 }
 
+export interface MotionCapture extends Capture {
+  /** Blur samples drawn (0: unblurred). */
+  samples: number;
+  /** Milliseconds from the start of the frame to its last pixel (a 1-pixel read-back). */
+  ms: number;
+}
+
 export interface TrompeHooks {
   readonly settled: boolean;
   readonly stats: ReturnType<typeof statsSnapshot>;
   readonly scene: unknown;
+  /** Motion blur on or off (the HUD's toggle, B key, &blur=0). */
+  blur: boolean;
   setCamera(camera: string): void;
   capture(): Promise<Capture>;
+  /**
+   * The current camera's frame, blurred as if the previous frame had been
+   * at camera `from` (x,y,z,yaw,pitch), by `method`, with `samples` (a power
+   * of two) or one sample per pixel of streak.
+   */
+  captureMotion(from: string, method: BlurMethod, samples?: number): Promise<MotionCapture>;
 }
 
 declare global {
@@ -49,6 +66,9 @@ interface ClientCounters {
   skipped: number;
   /** Crossfades running after the last frame. */
   fading: number;
+  /** Frames drawn motion-blurred, and the samples of the last frame (0: unblurred). */
+  framesBlurred: number;
+  blurSamples: number;
   cached: number;
   viewpointsSent: number;
   lastSeqSent: number;
@@ -113,6 +133,7 @@ function start(): void {
   const cameraParam = params.get("camera");
   const fovParam = params.get("fov");
   const fadeParam = params.get("fade");
+  const blurParam = params.get("blur");
 
   const client: ClientCounters = {
     impostorsReceived: 0,
@@ -124,6 +145,8 @@ function start(): void {
     drawn: 0,
     skipped: 0,
     fading: 0,
+    framesBlurred: 0,
+    blurSamples: 0,
     cached: 0,
     viewpointsSent: 0,
     lastSeqSent: 0,
@@ -145,8 +168,10 @@ function start(): void {
       settled: false,
       stats: statsSnapshot(undefined, client),
       scene: null,
+      blur: false,
       setCamera() {},
       capture: () => Promise.reject(new Error("no token: the client is not running")),
+      captureMotion: () => Promise.reject(new Error("no token: the client is not running")),
     };
     return;
   }
@@ -160,12 +185,30 @@ function start(): void {
     else errorText = `ignored fade "${fadeParam}"`;
   }
 
+  // blur=0 turns the motion blur off, blur=<n> (a power of two) caps its samples.
+  let maxBlurSamples = DEFAULT_MAX_SAMPLES;
+  let blurOn = true;
+  if (blurParam !== null) {
+    const b = Number(blurParam);
+    if (b === 0) blurOn = false;
+    else if (isPowerOfTwo(b) && b >= 2) maxBlurSamples = b;
+    else errorText = `ignored blur "${blurParam}" (0, or a power of two from 2)`;
+  }
+
   THREE.ColorManagement.enabled = false;
   const compositor = new Compositor(document.body);
+  compositor.blurEnabled = blurOn;
+  compositor.maxBlurSamples = maxBlurSamples;
   compositor.setSize(window.innerWidth, window.innerHeight);
   const cache = new ImpostorCache(compositor.makeImpostorMaterial, { fadeMs });
   const hud = new Hud(document.body);
   const controls = new Controls(compositor.canvas);
+  const blurToggle = hud.addToggle("motion blur (B)", blurOn, (on) => {
+    compositor.blurEnabled = on;
+  });
+  window.addEventListener("keydown", (e) => {
+    if (e.code === "KeyB" && !e.repeat) blurToggle.checked = compositor.blurEnabled = !compositor.blurEnabled;
+  });
 
   let fovDeg = DEFAULT_FOV_DEG;
   if (fovParam !== null) {
@@ -291,6 +334,8 @@ function start(): void {
     client.framesDrawn++;
     client.drawn = r.drawn;
     client.skipped = r.skipped;
+    client.blurSamples = r.blurSamples;
+    if (r.blurSamples > 0) client.framesBlurred++;
     client.cached = cache.size;
   };
 
@@ -321,6 +366,7 @@ function start(): void {
       skipped: client.skipped,
       fading: client.fading,
       fadeMs: cache.fadeMs,
+      blur: compositor.blurEnabled ? client.blurSamples : undefined,
       cached: cache.size,
       receivedPerSec: rate(b.received - a.received),
       bytesPerSec: rate(b.bytes - a.bytes),
@@ -360,6 +406,12 @@ function start(): void {
     get scene() {
       return scene ? toJson(SceneInfoSchema, scene) : null;
     },
+    get blur() {
+      return compositor.blurEnabled;
+    },
+    set blur(on: boolean) {
+      blurToggle.checked = compositor.blurEnabled = on;
+    },
     setCamera(camera: string) {
       const c = parseCameraString(camera);
       controls.enabled = false;
@@ -371,6 +423,15 @@ function start(): void {
       drawFrame();
       const px = compositor.readPixels();
       return { width: px.width, height: px.height, data: toBase64(px.data) };
+    },
+    async captureMotion(from: string, method: BlurMethod, samples?: number): Promise<MotionCapture> {
+      const previous = poseFromYawPitch(parseCameraString(from), controls.pose().fovYDeg);
+      const t0 = performance.now();
+      const r = compositor.render(controls.pose(), cache.entries(), { from: previous, method, samples });
+      compositor.finish();
+      const ms = performance.now() - t0;
+      const px = compositor.readPixels();
+      return { width: px.width, height: px.height, data: toBase64(px.data), samples: r.blurSamples, ms };
     },
   };
 }
