@@ -91,7 +91,7 @@ impl World<'_> {
                 px[3] = 255;
             }
         });
-        Image { width: w, height: h, rgba }
+        Image { width: w, height: h, rgba, reflectance: None }
     }
 }
 

@@ -216,13 +216,14 @@ where
                     }
                 };
                 let codec = shared.codec;
-                let (ready, payload) = tokio::task::spawn_blocking(move || {
+                let (ready, payload, reflectance) = tokio::task::spawn_blocking(move || {
                     let p = codec::encode(&ready.image.rgba, codec);
-                    (ready, p)
+                    let r = ready.image.reflectance.as_deref().map(|r| codec::encode(r, codec)).unwrap_or_default();
+                    (ready, p, r)
                 })
                 .await
                 .expect("compression does not panic");
-                let update = session.update(&ready, codec, payload);
+                let update = session.update(&ready, codec, payload, reflectance);
                 if tx.send(server_message(server_message::Body::Impostor(update))).await.is_err()
                     || tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_err()
                 {

@@ -166,10 +166,11 @@ impl Session {
         }
     }
 
-    /// The wire update for a ready impostor, with its compressed payload.
-    pub fn update(&mut self, ready: &Ready, codec: pb::Codec, payload: Vec<u8>) -> pb::ImpostorUpdate {
+    /// The wire update for a ready impostor, with its compressed payload
+    /// and glass reflectance (empty where it shows no glass).
+    pub fn update(&mut self, ready: &Ready, codec: pb::Codec, payload: Vec<u8>, reflectance: Vec<u8>) -> pb::ImpostorUpdate {
         self.sent += 1;
-        self.bytes += payload.len() as u64;
+        self.bytes += (payload.len() + reflectance.len()) as u64;
         pb::ImpostorUpdate {
             object_id: ready.object,
             generation: ready.generation,
@@ -181,6 +182,7 @@ impl Session {
             order: self.scene.object(ready.object).map(|o| o.draw_order()),
             viewpoint_seq: ready.viewpoint_seq,
             render_ms: ready.render_ms,
+            reflectance,
         }
     }
 
@@ -226,7 +228,7 @@ mod tests {
             generation: job.generation,
             plane: job.plane,
             viewpoint_seq: job.viewpoint_seq,
-            image: Ok(Image { width: job.plane.width, height: job.plane.height, rgba: vec![255; (job.plane.width * job.plane.height * 4) as usize] }),
+            image: Ok(Image { width: job.plane.width, height: job.plane.height, rgba: vec![255; (job.plane.width * job.plane.height * 4) as usize], reflectance: None }),
             render_ms: 1.0,
         }
     }
@@ -284,7 +286,7 @@ mod tests {
         let mut s = session();
         let jobs = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
         let mut r = result(&jobs[0]);
-        r.image = Ok(Image { width: 2, height: 2, rgba: vec![0; 16] });
+        r.image = Ok(Image { width: 2, height: 2, rgba: vec![0; 16], reflectance: None });
         assert!(matches!(s.finished(r), Some(Outcome::Nothing(o)) if o == jobs[0].key.object));
         assert_eq!(s.stats().impostors_empty, 1);
         assert_eq!(s.stats().jobs_pending as usize, jobs.len() - 1);

@@ -2,7 +2,10 @@
 // (SceneInfo.sky_map per pixel, sampled exactly as the renderer samples it),
 // then one premultiplied-alpha quad per impostor, back to front (order.ts),
 // no depth test, no colour-space conversion; an object in a crossfade draws
-// its outgoing image, then the new one, in its place. While the camera
+// its outgoing image, then the new one, in its place. Impostors that show
+// window glass add the sky map's reflection per fragment (paper 6.2), with
+// the view of the moment, as SceneInfo.glass_f0 defines and the reference
+// renderer does (cluster/src/render/shade.rs, reflection). While the camera
 // moves, the frame goes through the motion blur (blur.ts) on its way out.
 import * as THREE from "three";
 import { bruteSamples, DEFAULT_MAX_SAMPLES, MotionBlur, passSchedule, sampleCount } from "./blur";
@@ -39,28 +42,16 @@ void main() {
   gl_Position = vec4(position.xy, 0.0, 1.0);
 }`;
 
-// Pixel centre -> NDC -> view direction, exactly as the Viewpoint defines it;
-// then the sun's disk, or the sky map looked up as SKY_MAPPING_AZIMUTH_SQRT_ELEVATION
-// defines (proto/trompe.proto) and as the renderer does (cluster/src/sky/map.rs):
+// The sky map looked up as SKY_MAPPING_AZIMUTH_SQRT_ELEVATION defines
+// (proto/trompe.proto) and as the renderer does (cluster/src/sky/map.rs):
 // bilinear by hand between texelFetch'ed texels, so no texture filtering
 // precision enters.
-const SKY_FRAGMENT = /* glsl */ `
+const SKY_MAP = /* glsl */ `
 precision highp float;
 precision highp int;
 precision highp sampler2D;
-uniform vec2 uViewport;
-uniform vec3 uForward;
-uniform vec3 uRight;
-uniform vec3 uUp;
-uniform float uTanHalfY;
-uniform float uAspect;
 uniform sampler2D uSkyMap;
 uniform vec2 uMapSize;
-uniform vec3 uSunDirection;
-uniform float uSunCos;
-uniform float uSunDisk;
-uniform vec3 uSunColor;
-out vec4 fragColor;
 const float PI = 3.141592653589793;
 vec3 texel(int i, int j) {
   return texelFetch(uSkyMap, ivec2(i, j), 0).rgb;
@@ -83,7 +74,22 @@ vec3 skyMap(vec3 d) {
   int j0 = min(int(ft), ih - 1);
   int j1 = min(j0 + 1, ih - 1);
   return mix(mix(texel(i0, j0), texel(i1, j0), fx), mix(texel(i0, j1), texel(i1, j1), fx), fy);
-}
+}`;
+
+// Pixel centre -> NDC -> view direction, exactly as the Viewpoint defines it;
+// then the sun's disk, or the sky map.
+const SKY_FRAGMENT = /* glsl */ `${SKY_MAP}
+uniform vec2 uViewport;
+uniform vec3 uForward;
+uniform vec3 uRight;
+uniform vec3 uUp;
+uniform float uTanHalfY;
+uniform float uAspect;
+uniform vec3 uSunDirection;
+uniform float uSunCos;
+uniform float uSunDisk;
+uniform vec3 uSunColor;
+out vec4 fragColor;
 void main() {
   vec2 ndc = gl_FragCoord.xy / uViewport * 2.0 - 1.0;
   vec3 d = normalize(uForward + (ndc.x * uTanHalfY * uAspect) * uRight + (ndc.y * uTanHalfY) * uUp);
@@ -97,8 +103,11 @@ in vec2 uv;
 uniform mat4 modelViewMatrix;
 uniform mat4 projectionMatrix;
 out vec2 vUv;
+out vec3 vWorld;
 void main() {
   vUv = uv;
+  // Quads are placed in scene coordinates: the model matrix is the identity.
+  vWorld = position;
   gl_Position = projectionMatrix * modelViewMatrix * vec4(position, 1.0);
 }`;
 
@@ -113,6 +122,30 @@ in vec2 vUv;
 out vec4 fragColor;
 void main() {
   fragColor = texture(map, vUv) * uOpacity;
+}`;
+
+// The same, plus the glass's reflection of the sky map along the mirror
+// direction, by Schlick's Fresnel term (SceneInfo.glass_f0): uReflectance
+// holds the glass fraction g and g (n * 0.5 + 0.5) for its normal n.
+const REFLECTING_FRAGMENT = /* glsl */ `${SKY_MAP}
+uniform sampler2D map;
+uniform sampler2D uReflectance;
+uniform float uOpacity;
+uniform vec3 uEye;
+uniform float uGlassF0;
+in vec2 vUv;
+in vec3 vWorld;
+out vec4 fragColor;
+void main() {
+  vec4 c = texture(map, vUv);
+  vec4 r = texture(uReflectance, vUv);
+  if (r.r > 0.0 && uGlassF0 > 0.0) {
+    vec3 n = normalize(r.gba / r.r * 2.0 - 1.0);
+    vec3 d = normalize(vWorld - uEye);
+    float f = uGlassF0 + (1.0 - uGlassF0) * pow(1.0 - clamp(-dot(d, n), 0.0, 1.0), 5.0);
+    c.rgb += r.r * f * skyMap(d - 2.0 * dot(d, n) * n);
+  }
+  fragColor = c * uOpacity;
 }`;
 
 export interface FrameResult {
@@ -160,6 +193,16 @@ export class Compositor {
   private readonly impostors = new THREE.Group();
   private readonly sky: THREE.Mesh;
   private readonly skyMaterial: THREE.RawShaderMaterial;
+  /** Uniforms every reflecting impostor shares with the sky: the map, the eye, f0 (0: no reflections). */
+  private readonly shared = {
+    uSkyMap: { value: null as THREE.Texture | null },
+    uMapSize: { value: new THREE.Vector2(1, 1) },
+    uEye: { value: new THREE.Vector3() },
+    uGlassF0: { value: 0 },
+  };
+  private glassF0 = 0;
+  /** Window reflections on or off (off draws the impostors' own colour only). */
+  reflectionsEnabled = true;
   private skyTexture: THREE.DataTexture | undefined;
   private readonly frustum = new THREE.Frustum();
   private readonly viewProjection = new THREE.Matrix4();
@@ -205,8 +248,8 @@ export class Compositor {
         uUp: { value: new THREE.Vector3(0, 0, 1) },
         uTanHalfY: { value: Math.tan((30 * Math.PI) / 180) },
         uAspect: { value: 1 },
-        uSkyMap: { value: null },
-        uMapSize: { value: new THREE.Vector2(1, 1) },
+        uSkyMap: this.shared.uSkyMap,
+        uMapSize: this.shared.uMapSize,
         uSunDirection: { value: new THREE.Vector3(0, 0, 1) },
         uSunCos: { value: 1 },
         uSunDisk: { value: 0 },
@@ -226,13 +269,19 @@ export class Compositor {
     this.blur = new MotionBlur(this.renderer);
   }
 
-  /** A material for one impostor quad: premultiplied alpha, (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha. */
-  makeImpostorMaterial = (texture: THREE.Texture): THREE.Material =>
+  /**
+   * A material for one impostor quad: premultiplied alpha, (ONE,
+   * ONE_MINUS_SRC_ALPHA) on colour and alpha; reflecting the sky where a
+   * reflectance texture says it shows glass.
+   */
+  makeImpostorMaterial = (texture: THREE.Texture, reflectance?: THREE.Texture): THREE.Material =>
     new THREE.RawShaderMaterial({
       glslVersion: THREE.GLSL3,
       vertexShader: QUAD_VERTEX,
-      fragmentShader: QUAD_FRAGMENT,
-      uniforms: { map: { value: texture }, uOpacity: { value: 1 } },
+      fragmentShader: reflectance ? REFLECTING_FRAGMENT : QUAD_FRAGMENT,
+      uniforms: reflectance
+        ? { map: { value: texture }, uOpacity: { value: 1 }, uReflectance: { value: reflectance }, ...this.shared }
+        : { map: { value: texture }, uOpacity: { value: 1 } },
       transparent: true,
       depthTest: false,
       depthWrite: false,
@@ -247,11 +296,17 @@ export class Compositor {
       blendDstAlpha: THREE.OneMinusSrcAlphaFactor,
     });
 
-  /** Shows `map` behind the impostors, with the sun's disk towards `sun`; nothing (black) without a map. */
-  setSky(map: SkyMapLike | undefined, sun: Vec3Like | undefined): void {
+  /**
+   * Shows `map` behind the impostors, with the sun's disk towards `sun`, and
+   * reflected in window glass of Fresnel reflectance `glassF0` at normal
+   * incidence; nothing (black) without a map.
+   */
+  setSky(map: SkyMapLike | undefined, sun: Vec3Like | undefined, glassF0 = 0): void {
+    this.glassF0 = glassF0;
     const u = this.skyMaterial.uniforms;
     this.skyTexture?.dispose();
     this.skyTexture = undefined;
+    this.shared.uSkyMap.value = null;
     const n = map ? map.width * map.height : 0;
     if (!map || n === 0 || map.mapping !== AZIMUTH_SQRT_ELEVATION || map.rgb.length !== 3 * n) {
       this.sky.visible = false;
@@ -273,8 +328,8 @@ export class Compositor {
     tex.colorSpace = THREE.NoColorSpace;
     tex.needsUpdate = true;
     this.skyTexture = tex;
-    u.uSkyMap.value = tex;
-    (u.uMapSize.value as THREE.Vector2).set(map.width, map.height);
+    this.shared.uSkyMap.value = tex;
+    this.shared.uMapSize.value.set(map.width, map.height);
     const len = sun ? Math.hypot(sun.x, sun.y, sun.z) : 0;
     const disk = len > 0 && map.sunRadiusDeg > 0;
     if (disk && sun) (u.uSunDirection.value as THREE.Vector3).set(sun.x / len, sun.y / len, sun.z / len);
@@ -328,6 +383,8 @@ export class Compositor {
     (u.uUp.value as THREE.Vector3).set(up.x, up.y, up.z);
     u.uTanHalfY.value = Math.tan((pose.fovYDeg * Math.PI) / 360);
     u.uAspect.value = this.width / this.height;
+    this.shared.uEye.value.set(pose.position.x, pose.position.y, pose.position.z);
+    this.shared.uGlassF0.value = this.reflectionsEnabled && this.sky.visible ? this.glassF0 : 0;
   }
 
   /** Places the camera and every impostor in the frustum, back to front. */

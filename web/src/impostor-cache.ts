@@ -21,6 +21,8 @@ export interface ImpostorUpdateLike {
 export interface ImpostorLayer {
   readonly generation: bigint;
   readonly texture: THREE.DataTexture;
+  /** Glass fraction and normal per texel, where the image shows window glass. */
+  readonly reflectance?: THREE.DataTexture;
   /** The textured quad, in scene coordinates. */
   readonly quad: THREE.Mesh;
   readonly bounds: THREE.Box3;
@@ -71,7 +73,10 @@ export function fadeWeights(s: number): { outgoing: number; incoming: number } {
 
 export type PutResult = "added" | "replaced" | "dropped";
 
-/** RGBA8 texels as sent: premultiplied, rows top to bottom, no colour-space conversion. */
+/**
+ * RGBA8 texels as sent: premultiplied, rows top to bottom, no colour-space
+ * conversion (the reflectance texels too: premultiplied by the glass fraction).
+ */
 export function makeImpostorTexture(pixels: ArrayBuffer, width: number, height: number): THREE.DataTexture {
   const tex = new THREE.DataTexture(new Uint8Array(pixels), width, height, THREE.RGBAFormat, THREE.UnsignedByteType);
   tex.colorSpace = THREE.NoColorSpace;
@@ -114,7 +119,7 @@ export class ImpostorCache {
   fadeMs: number;
 
   constructor(
-    private readonly makeMaterial: (texture: THREE.Texture) => THREE.Material,
+    private readonly makeMaterial: (texture: THREE.Texture, reflectance?: THREE.Texture) => THREE.Material,
     options: CacheOptions = {},
   ) {
     this.fadeMs = Math.max(0, options.fadeMs ?? DEFAULT_FADE_MS);
@@ -143,12 +148,13 @@ export class ImpostorCache {
    * in, the older one it was covering is dropped at once (a third image in
    * flight is rare and would only stack more layers).
    */
-  put(update: ImpostorUpdateLike, pixels: ArrayBuffer, nowMs = 0): PutResult {
+  put(update: ImpostorUpdateLike, pixels: ArrayBuffer, nowMs = 0, reflectancePixels?: ArrayBuffer): PutResult {
     const old = this.byId.get(update.objectId);
     if (old && old.generation >= update.generation) return "dropped";
     const texture = makeImpostorTexture(pixels, update.width, update.height);
+    const reflectance = reflectancePixels ? makeImpostorTexture(reflectancePixels, update.width, update.height) : undefined;
     const geometry = makeQuadGeometry(update.corners);
-    const quad = new THREE.Mesh(geometry, this.makeMaterial(texture));
+    const quad = new THREE.Mesh(geometry, this.makeMaterial(texture, reflectance));
     quad.frustumCulled = false;
     quad.matrixAutoUpdate = false;
     quad.name = `impostor ${update.objectId}`;
@@ -158,7 +164,13 @@ export class ImpostorCache {
       if (old.outgoing) ImpostorCache.dispose(old.outgoing.layer);
       if (this.fadeMs > 0) {
         outgoing = {
-          layer: { generation: old.generation, texture: old.texture, quad: old.quad, bounds: old.bounds },
+          layer: {
+            generation: old.generation,
+            texture: old.texture,
+            reflectance: old.reflectance,
+            quad: old.quad,
+            bounds: old.bounds,
+          },
           startMs: nowMs,
         };
       } else {
@@ -170,6 +182,7 @@ export class ImpostorCache {
       objectId: update.objectId,
       generation: update.generation,
       texture,
+      reflectance,
       quad,
       bounds: geometry.boundingBox!.clone(),
       order: {
@@ -243,6 +256,7 @@ export class ImpostorCache {
   private static dispose(e: ImpostorLayer): void {
     e.quad.removeFromParent();
     e.texture.dispose();
+    e.reflectance?.dispose();
     e.quad.geometry.dispose();
     const m = e.quad.material;
     (Array.isArray(m) ? m : [m]).forEach((x) => x.dispose());

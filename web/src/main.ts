@@ -1,4 +1,4 @@
-// Entry point: reads ?token, &camera, &fov, &fade and &blur, then wires controls ->
+// Entry point: reads ?token, &camera, &fov, &fade, &blur and &reflect, then wires controls ->
 // network worker (viewpoints), worker -> impostor cache, cache -> compositor,
 // drawing every animation frame without waiting on the network; test hooks on window.trompe.
 import { toJson } from "@bufbuild/protobuf";
@@ -134,6 +134,7 @@ function start(): void {
   const fovParam = params.get("fov");
   const fadeParam = params.get("fade");
   const blurParam = params.get("blur");
+  const reflectParam = params.get("reflect");
 
   const client: ClientCounters = {
     impostorsReceived: 0,
@@ -199,6 +200,9 @@ function start(): void {
   const compositor = new Compositor(document.body);
   compositor.blurEnabled = blurOn;
   compositor.maxBlurSamples = maxBlurSamples;
+  // reflect=0 leaves the sky's reflection out of window glass.
+  if (reflectParam === "0") compositor.reflectionsEnabled = false;
+  else if (reflectParam !== null && reflectParam !== "1") errorText = `ignored reflect "${reflectParam}" (0 or 1)`;
   compositor.setSize(window.innerWidth, window.innerHeight);
   const cache = new ImpostorCache(compositor.makeImpostorMaterial, { fadeMs });
   const hud = new Hud(document.body);
@@ -261,7 +265,7 @@ function start(): void {
 
   const onScene = (s: SceneInfo): void => {
     scene = s;
-    compositor.setSky(s.skyMap, s.sunDirection);
+    compositor.setSky(s.skyMap, s.sunDirection, s.glassF0);
     compositor.setGrid(s.tiles);
     controls.setGround(s.ground);
     if (!havePose) {
@@ -300,7 +304,7 @@ function start(): void {
         break;
       case "impostor": {
         client.impostorsReceived++;
-        const r = cache.put(m.update, m.pixels, performance.now());
+        const r = cache.put(m.update, m.pixels, performance.now(), m.reflectance);
         if (r === "dropped") client.impostorsDropped++;
         else lastTextureFrame = client.framesDrawn;
         if (r === "replaced") client.impostorsReplaced++;

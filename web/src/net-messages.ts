@@ -21,11 +21,13 @@ export type ToWorker =
   /** `version` increases whenever the main thread's pose changes. */
   | { type: "pose"; version: number; pose: PoseMessage };
 
-/** Decoded texels travel separately (transferred); the update's payload is emptied. */
+/** Decoded texels travel separately (transferred); the update's payload and reflectance are emptied. */
 export interface ImpostorMessage {
   type: "impostor";
   update: ImpostorUpdate;
   pixels: ArrayBuffer;
+  /** Glass fraction and normal per texel (ImpostorUpdate.reflectance), where the impostor shows glass. */
+  reflectance?: ArrayBuffer;
   backlog: number;
 }
 

@@ -11,9 +11,17 @@
 //! Objects standing on the terrain are held out by it: where terrain lies
 //! in front of the object, its impostor is transparent, so the parts of a
 //! building below ground never paint over the ground drawn before it.
+//!
+//! Window glass reflects the sky (paper 6.2) as seen from the viewer, so it
+//! is not baked into impostors, which outlive the view: an impostor carries
+//! its glass fraction and normal per texel ([`Image::reflectance`]) for the
+//! browser to add the reflection, and a reference frame adds the same
+//! ([`shade::reflection`]) to every sample.
 
 pub mod embree;
 mod shade;
+
+pub use shade::GLASS_F0;
 
 use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
@@ -59,6 +67,17 @@ pub struct Image {
     pub width: u32,
     pub height: u32,
     pub rgba: Vec<u8>,
+    /// Where an impostor shows window glass: per texel, RGBA8, the glass
+    /// fraction g and the glass's unit normal n as g (n * 0.5 + 0.5) (the
+    /// layout of ImpostorUpdate.reflectance); None where there is no glass.
+    pub reflectance: Option<Vec<u8>>,
+}
+
+/// One shaded sample: its colour, and how much of it is window glass facing which way.
+struct Sample {
+    color: [f32; 3],
+    glass: f32,
+    normal: glam::Vec3,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -180,27 +199,37 @@ impl Renderer {
         let n = self.quality.strata;
         let inv = 1.0 / (n * n) as f32;
         let mut rgba = vec![0u8; (w * h * 4) as usize];
+        let mut reflectance = vec![0u8; (w * h * 4) as usize];
+        let mut any_glass = false;
         for j in 0..h {
             for i in 0..w {
                 let mut acc = [0f32; 4];
+                let (mut glass, mut normal) = (0f32, glam::Vec3::ZERO);
                 // Seeded by the screen pixel, so a fresh impostor's texel
                 // takes the very samples a full frame takes for that pixel.
                 let (px, py) = plane.pixel(i, j);
                 for (sx, sy) in stratified(n, seed(u32::MAX, px as u32, py as u32)) {
-                    if let Some(c) = self.trace(primary, eye, plane.sample(i, j, sx, sy), pixel_angle) {
-                        acc[0] += c[0];
-                        acc[1] += c[1];
-                        acc[2] += c[2];
+                    if let Some(s) = self.trace(primary, eye, plane.sample(i, j, sx, sy), pixel_angle) {
+                        acc[0] += s.color[0];
+                        acc[1] += s.color[1];
+                        acc[2] += s.color[2];
                         acc[3] += 1.0;
+                        glass += s.glass;
+                        normal += s.glass * s.normal;
                     }
                 }
-                let px = &mut rgba[((j * w + i) * 4) as usize..][..4];
-                for k in 0..4 {
-                    px[k] = to_u8(acc[k] * inv);
+                let k = ((j * w + i) * 4) as usize;
+                for c in 0..4 {
+                    rgba[k + c] = to_u8(acc[c] * inv);
+                }
+                if glass > 0.0 {
+                    any_glass = true;
+                    let (g, n) = (glass * inv, normal.normalize_or_zero());
+                    reflectance[k..k + 4].copy_from_slice(&[to_u8(g), to_u8(g * (n.x * 0.5 + 0.5)), to_u8(g * (n.y * 0.5 + 0.5)), to_u8(g * (n.z * 0.5 + 0.5))]);
                 }
             }
         }
-        Ok(Image { width: w, height: h, rgba })
+        Ok(Image { width: w, height: h, rgba, reflectance: any_glass.then_some(reflectance) })
     }
 
     /// A full frame of the whole scene from `cam`: the ground truth a
@@ -216,7 +245,14 @@ impl Renderer {
                 let mut acc = [0f32; 3];
                 for (sx, sy) in stratified(n, seed(u32::MAX, i, j as u32)) {
                     let dir = cam.ray_dir(i as f64 + sx, j as f64 + sy);
-                    let c = self.trace(Primary::World, cam.eye, dir, 1.0 / cam.focal_px()).unwrap_or_else(|| sky.color(dir.normalize()));
+                    let c = match self.trace(Primary::World, cam.eye, dir, 1.0 / cam.focal_px()) {
+                        Some(s) if s.glass > 0.0 => {
+                            let r = shade::reflection(&self.scene, dir.normalize(), s.normal);
+                            [0, 1, 2].map(|k| s.color[k] + s.glass * r[k])
+                        }
+                        Some(s) => s.color,
+                        None => sky.color(dir.normalize()),
+                    };
                     for k in 0..3 {
                         acc[k] += c[k];
                     }
@@ -228,11 +264,11 @@ impl Renderer {
                 px[3] = 255;
             }
         });
-        Image { width: w, height: h, rgba }
+        Image { width: w, height: h, rgba, reflectance: None }
     }
 
-    /// Display-encoded colour of the first surface along the ray, if any.
-    fn trace(&self, primary: Primary, eye: DVec3, dir: DVec3, pixel_angle: f64) -> Option<[f32; 3]> {
+    /// The first surface along the ray, if any: its display-encoded colour, glass and facing normal.
+    fn trace(&self, primary: Primary, eye: DVec3, dir: DVec3, pixel_angle: f64) -> Option<Sample> {
         let d = dir.normalize();
         let (o, dv) = (eye.as_vec3(), d.as_vec3());
         // The top-level geometry a hit belongs to: its instance, if any.
@@ -271,7 +307,12 @@ impl Renderer {
             }
             None => shade::Surface { material: node.mesh.materials[hit.prim as usize], albedo: None, wall_z, pixel_angle },
         };
-        Some(shade::shade(&self.scene, &self.world, eye, d, hit.t, hit.ng, surface))
+        let normal = shade::facing(hit.ng, d);
+        Some(Sample {
+            color: shade::shade(&self.scene, &self.world, eye, d, hit.t, hit.ng, surface),
+            glass: shade::glass(eye, d, hit.t, normal, surface),
+            normal,
+        })
     }
 }
 

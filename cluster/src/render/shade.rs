@@ -102,21 +102,32 @@ fn brick(p: DVec3, n: Vec3, wall_z: (f64, f64), footprint: f64) -> Vec3 {
     } else {
         brick_red.lerp(mortar, mortar_fraction as f32)
     };
-    // Windows: rows on every floor above the ground floor's sill, none in
-    // the top 1.5 m of the wall.
+    let g = window(p, n, wall_z, footprint);
+    if g == 0.0 {
+        wall
+    } else if g == 1.0 {
+        glass
+    } else {
+        wall.lerp(glass, g)
+    }
+}
+
+/// The glass fraction of a brick wall at `p`: windows in rows on every
+/// floor above the ground floor's sill, none in the top 1.5 m of the wall,
+/// 1.4 m x 1.6 m on a 3.2 m x 3.5 m grid of bays and floors; where the pixel
+/// `footprint` (metres) is wider than 0.3 m, their average over the grid.
+fn window(p: DVec3, n: Vec3, wall_z: (f64, f64), footprint: f64) -> f32 {
+    let s = p.x * -(n.y as f64) + p.y * n.x as f64;
+    let z = p.z - wall_z.0 - FOUNDATION_DEPTH;
     let (bay, floor) = (3.2, 3.5);
     let (wx, wz) = (s.rem_euclid(bay), z.rem_euclid(floor));
     let in_rows = z > 0.8 && z < wall_z.1 - wall_z.0 - FOUNDATION_DEPTH - 1.5;
     if !in_rows {
-        return wall;
-    }
-    if footprint < 0.3 {
-        if (0.9..2.3).contains(&wx) && (1.0..2.6).contains(&wz) {
-            return glass;
-        }
-        wall
+        0.0
+    } else if footprint < 0.3 {
+        if (0.9..2.3).contains(&wx) && (1.0..2.6).contains(&wz) { 1.0 } else { 0.0 }
     } else {
-        wall.lerp(glass, ((1.4 * 1.6) / (bay * floor)) as f32)
+        ((1.4 * 1.6) / (bay * floor)) as f32
     }
 }
 
@@ -125,10 +136,7 @@ fn brick(p: DVec3, n: Vec3, wall_z: (f64, f64), footprint: f64) -> Vec3 {
 /// side).
 pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, t: f32, ng: Vec3, surface: Surface) -> [f32; 3] {
     let p = eye + d * t as f64;
-    let mut n = ng.normalize_or_zero();
-    if n.dot(d.as_vec3()) > 0.0 {
-        n = -n;
-    }
+    let n = facing(ng, d);
     let material = surface.material;
     let a = match (surface.albedo, material) {
         (Some(a), _) => a,
@@ -193,4 +201,35 @@ mod tests {
         assert_eq!(at(0.004, 0.04), mortar);
         assert_ne!(at(0.004, 0.04 + 0.075), mortar);
     }
+}
+
+/// The unit normal of geometric normal `ng` (any length, either side) on the
+/// side facing a ray along `d`.
+pub fn facing(ng: Vec3, d: DVec3) -> Vec3 {
+    let n = ng.normalize_or_zero();
+    if n.dot(d.as_vec3()) > 0.0 { -n } else { n }
+}
+
+/// Fresnel reflectance of window glass at normal incidence, ((1.5 - 1) /
+/// (1.5 + 1))^2; the browser reads it from SceneInfo.glass_f0.
+pub const GLASS_F0: f32 = 0.04;
+
+/// The glass fraction of the surface hit at distance `t` along `d` from
+/// `eye` (facing normal `n`): windows are in brick walls only.
+pub fn glass(eye: DVec3, d: DVec3, t: f32, n: Vec3, surface: Surface) -> f32 {
+    match (surface.albedo, surface.material) {
+        (None, Material::Brick) => window(eye + d * t as f64, n, surface.wall_z, t as f64 * surface.pixel_angle),
+        _ => 0.0,
+    }
+}
+
+/// What a unit of glass with facing normal `n` reflects towards a viewer
+/// looking along unit `d`, display-encoded: the sky map (no sun disk) along
+/// the mirror direction, by Schlick's Fresnel term (SceneInfo.glass_f0 in
+/// proto/trompe.proto; the browser adds the same, web/src/compositor.ts).
+pub fn reflection(scene: &Scene, d: DVec3, n: Vec3) -> [f32; 3] {
+    let n = n.as_dvec3();
+    let cos = (-d.dot(n)).clamp(0.0, 1.0) as f32;
+    let f = GLASS_F0 + (1.0 - GLASS_F0) * (1.0 - cos).powi(5);
+    scene.sky.lookup(d - 2.0 * d.dot(n) * n).map(|c| f * c)
 }

@@ -211,6 +211,7 @@ impl Scene {
             object_count: self.cut.len() as u32,
             error_threshold_px,
             sky_map: Some(self.sky.to_proto()),
+            glass_f0: crate::render::GLASS_F0,
         }
     }
 }

@@ -253,7 +253,7 @@ impl SkyMap {
                 rgba.push(255);
             }
         }
-        crate::render::Image { width: w, height: h, rgba }
+        crate::render::Image { width: w, height: h, rgba, reflectance: None }
     }
 }
 
