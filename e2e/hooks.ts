@@ -17,6 +17,9 @@ export interface Hooks {
       skipped: number;
       framesBlurred: number;
       blurSamples: number;
+      impostorsWithGlass: number;
+      reflectanceBytes: number;
+      bytesReceived: number;
     };
     server: unknown;
   };

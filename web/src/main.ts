@@ -58,6 +58,9 @@ interface ClientCounters {
   impostorsDropped: number;
   /** Updates that replaced an older generation (each starts a crossfade when fading is on). */
   impostorsReplaced: number;
+  /** Impostors that came with a glass reflectance, and its bytes on the wire. */
+  impostorsWithGlass: number;
+  reflectanceBytes: number;
   retired: number;
   bytesReceived: number;
   framesDrawn: number;
@@ -140,6 +143,8 @@ function start(): void {
     impostorsReceived: 0,
     impostorsDropped: 0,
     impostorsReplaced: 0,
+    impostorsWithGlass: 0,
+    reflectanceBytes: 0,
     retired: 0,
     bytesReceived: 0,
     framesDrawn: 0,
@@ -304,6 +309,8 @@ function start(): void {
         break;
       case "impostor": {
         client.impostorsReceived++;
+        if (m.reflectance) client.impostorsWithGlass++;
+        client.reflectanceBytes += m.reflectanceBytes;
         const r = cache.put(m.update, m.pixels, performance.now(), m.reflectance);
         if (r === "dropped") client.impostorsDropped++;
         else lastTextureFrame = client.framesDrawn;

@@ -28,6 +28,8 @@ export interface ImpostorMessage {
   pixels: ArrayBuffer;
   /** Glass fraction and normal per texel (ImpostorUpdate.reflectance), where the impostor shows glass. */
   reflectance?: ArrayBuffer;
+  /** Compressed size of the reflectance on the wire (0 without glass). */
+  reflectanceBytes: number;
   backlog: number;
 }
 

@@ -95,10 +95,11 @@ async function handleFrame(
       const u = body.value;
       const pixels = await decodePayload(u.codec, u.payload, u.width, u.height);
       const reflectance = u.reflectance.length ? await decodePayload(u.codec, u.reflectance, u.width, u.height) : undefined;
+      const reflectanceBytes = u.reflectance.length;
       u.payload = new Uint8Array(0);
       u.reflectance = new Uint8Array(0);
       const transfer = reflectance ? [pixels, reflectance] : [pixels];
-      return { msg: { type: "impostor", update: u, pixels, reflectance, backlog: 0 }, transfer };
+      return { msg: { type: "impostor", update: u, pixels, reflectance, reflectanceBytes, backlog: 0 }, transfer };
     }
     case "retire":
       return { msg: { type: "retire", objectIds: [...body.value.objectIds], backlog: 0 }, transfer: [] };

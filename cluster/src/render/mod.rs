@@ -385,6 +385,49 @@ mod tests {
     }
 
     #[test]
+    fn building_impostors_carry_their_windows_glass_and_tiles_none() {
+        let scene = small_scene();
+        let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        let b = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Building).unwrap();
+        let c = b.bounds.center();
+        let eye = c + DVec3::new(-70.0, -50.0, 0.0);
+        let cam = Camera::look(eye, c - eye, DVec3::Z, 60.0, 320, 240).unwrap();
+        let plane = ImpostorPlane::plan(&b.bounds, &cam, &Resolution::default()).unwrap();
+        let img = r.render_impostor(b.id, &plane).unwrap();
+        let refl = img.reflectance.expect("a building's walls have windows");
+        assert_eq!(refl.len(), img.rgba.len());
+        let glass: Vec<_> = refl.chunks_exact(4).zip(img.rgba.chunks_exact(4)).filter(|(g, _)| g[0] > 0).collect();
+        assert!(glass.len() > 50, "{} glass texels", glass.len());
+        for (g, px) in &glass {
+            // Glass is a fraction of what the texel covers, and lies in walls: its normal is horizontal.
+            assert!(g[0] <= px[3], "{g:?} on {px:?}");
+            if g[0] == 255 {
+                let n = [1, 2, 3].map(|k| g[k] as f32 / 255.0 * 2.0 - 1.0);
+                assert!(n[2].abs() < 0.02 && (n[0].hypot(n[1]) - 1.0).abs() < 0.02, "normal {n:?}");
+            }
+        }
+        let tile = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Tile).unwrap();
+        let cam = Camera::look(tile.bounds.center() + DVec3::new(0.0, -200.0, 150.0), DVec3::new(0.0, 200.0, -150.0), DVec3::Z, 60.0, 160, 120).unwrap();
+        let plane = ImpostorPlane::plan(&tile.bounds, &cam, &Resolution::default()).unwrap();
+        assert_eq!(r.render_impostor(tile.id, &plane).unwrap().reflectance, None, "no glass, no channel");
+    }
+
+    #[test]
+    fn glass_reflects_the_sky_by_fresnel_more_at_grazing_angles() {
+        let scene = small_scene();
+        let n = glam::Vec3::new(-1.0, 0.0, 0.0);
+        let head_on = shade::reflection(&scene, DVec3::new(1.0, 0.0, 0.0), n);
+        let sky = scene.sky.lookup(DVec3::new(-1.0, 0.0, 0.0));
+        for k in 0..3 {
+            assert!((head_on[k] - GLASS_F0 * sky[k]).abs() < 1e-6, "{head_on:?} vs f0 {sky:?}");
+        }
+        let d = DVec3::new(0.05, 1.0, 0.1).normalize();
+        let grazing = shade::reflection(&scene, d, n);
+        let mirror = scene.sky.lookup(DVec3::new(-d.x, d.y, d.z));
+        assert!(grazing[2] > 0.6 * mirror[2] && grazing[2] <= mirror[2], "{grazing:?} vs {mirror:?}");
+    }
+
+    #[test]
     fn terrain_in_front_of_a_building_holds_it_out() {
         let scene = small_scene();
         let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
