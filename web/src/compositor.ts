@@ -446,35 +446,37 @@ export class Compositor {
     this.previous = pose;
     const list = [...entries];
     const result = this.prepare(pose, list);
-    const moved = this.blurEnabled && from !== undefined && !posesEqual(from, pose);
-    const m = moved ? screenMotion(from, pose, this.width, this.height, this.depth) : undefined;
-    const length = m ? motionLength(m, this.width, this.height) : 0;
+    const blurSamples = from && this.blurEnabled && !posesEqual(from, pose) ? this.drawBlurred(from, pose, list, motion) : 0;
+    if (blurSamples === 0) this.draw(null);
+    return { ...result, blurSamples };
+  }
+
+  /** Draws the prepared frame blurred by the motion from `from`; the samples, or 0 (and nothing drawn) where it stays sharp. */
+  private drawBlurred(from: Pose, pose: Pose, list: ImpostorEntry[], motion: MotionOptions): number {
+    const m = screenMotion(from, pose, this.width, this.height, this.depth);
+    if (!m) return 0;
+    const length = motionLength(m, this.width, this.height);
     const n = motion.samples ?? (length > CUT_FRACTION * this.width ? 0 : sampleCount(length, this.maxBlurSamples));
-    const method = motion.method ?? "fast";
-    if (m && from && n >= 2) {
-      if (method === "fast") {
+    if (n < 2) return 0;
+    switch (motion.method ?? "fast") {
+      case "fast": {
         const passes = passSchedule(m, n);
-        if (passes) {
-          this.blur.fast(this.draw, passes);
-          return { ...result, blurSamples: n };
-        }
-      } else if (method === "image") {
+        if (passes) this.blur.fast(this.draw, passes);
+        return passes ? n : 0;
+      }
+      case "image": {
         const samples = bruteSamples(m, n);
-        if (samples) {
-          this.blur.bruteImage(this.draw, samples);
-          return { ...result, blurSamples: n };
-        }
-      } else {
+        if (samples) this.blur.bruteImage(this.draw, samples);
+        return samples ? n : 0;
+      }
+      case "poses":
         this.blur.brutePoses((i, target) => {
           this.prepare(interpolatePose(pose, from, i / n), list);
           this.draw(target);
         }, n);
         this.prepare(pose, list);
-        return { ...result, blurSamples: n };
-      }
+        return n;
     }
-    this.draw(null);
-    return { ...result, blurSamples: 0 };
   }
 
   /** Waits for the GPU to finish the frame: a 1-pixel read-back, the reliable sync point. */
