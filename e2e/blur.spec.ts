@@ -25,17 +25,17 @@ const TO = "-220,-300,70,57,-12";
  * Upper bounds on the RMS difference over RGB (0..255), measured with
  * Chromium on SwiftShader (bit-exact run to run) against `trompe serve`
  * defaults on the synthetic campus:
- * fast vs n shifted copies 0.519 — the same sum of n terms, but each pass
+ * fast vs n shifted copies 0.524 — the same sum of n terms, but each pass
  * samples the last one's result between texels, so bilinear filtering
  * compounds over the lg n passes where the copies are filtered once, and
  * each pass rounds to half floats;
- * fast vs n composites at the poses between 4.079 over the whole frame,
- * 3.670 inside a margin of the streak's length — the affine fit of the
+ * fast vs n composites at the poses between 3.997 over the whole frame,
+ * 3.601 inside a margin of the streak's length — the affine fit of the
  * pan's homography puts streak ends a pixel or two off towards the sides
  * (the diff shows every edge outlined), each composite resamples the
  * impostors anew (the brick texture), and at the screen's edges the copies
  * clamp where the composites show what lies beyond.
- * The blur itself, fast vs the still frame: 14.872, far above both.
+ * The blur itself, fast vs the still frame: 14.670, far above both.
  */
 const MAX_RMS_IMAGE = 0.8;
 const MAX_RMS_POSES = 6.0;
