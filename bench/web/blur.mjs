@@ -6,8 +6,7 @@
 // fastest of --reps frames (the least disturbed by whatever else the machine
 // runs), each from the first draw to a 1-pixel read-back.
 //   node bench/web/blur.mjs [--size 640x480] [--max 128] [--reps 5]
-import { spawn } from "node:child_process";
-import { chromium } from "@playwright/test";
+import { launchBrowser, startServer } from "./page.mjs";
 
 const args = process.argv.slice(2);
 const opt = (name, fallback) => {
@@ -19,26 +18,9 @@ const maxN = Number(opt("--max", "128"));
 const reps = Number(opt("--reps", "5"));
 const from = "-220,-300,70,55,-12";
 const to = "-220,-300,70,57,-12";
-const bin = process.env.TROMPE_BIN ?? "target/release/trompe";
 
-const server = spawn(bin, ["serve", "--port", "0", "--web-dir", "web/dist"], { stdio: ["ignore", "pipe", "inherit"] });
-const url = await new Promise((resolve, reject) => {
-  let out = "";
-  server.stdout.on("data", (d) => {
-    out += d;
-    const m = out.match(/http:\/\/127\.0\.0\.1:\d+\/\?token=\w+/);
-    if (m) resolve(m[0]);
-  });
-  server.on("exit", (code) => reject(new Error(`trompe serve exited with ${code}`)));
-});
-const browser = await chromium.launch({
-  executablePath: "/usr/bin/chromium",
-  args: ["--headless", "--no-sandbox", "--no-first-run", "--disable-background-networking", "--disable-component-update",
-    "--disable-sync", "--disable-quic", "--hide-scrollbars", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
-}).catch((e) => {
-  server.kill();
-  throw e;
-});
+const { server, url } = await startServer();
+const browser = await launchBrowser(server);
 try {
   const page = await browser.newPage({ viewport: { width, height } });
   await page.goto(`${url}&camera=${to}&fov=60`);

@@ -2,8 +2,7 @@
 // free port, opens the printed URL in Debian's Chromium (SwiftShader WebGL)
 // and waits for window.trompe.settled.
 //   node bench/web/first-settled.mjs [--camera x,y,z,yaw,pitch] [--size 1024x768]
-import { spawn } from "node:child_process";
-import { chromium } from "@playwright/test";
+import { launchBrowser, startServer } from "./page.mjs";
 
 const args = process.argv.slice(2);
 const opt = (name, fallback) => {
@@ -12,26 +11,9 @@ const opt = (name, fallback) => {
 };
 const [width, height] = opt("--size", "1024x768").split("x").map(Number);
 const camera = opt("--camera", "");
-const bin = process.env.TROMPE_BIN ?? "target/release/trompe";
 
-const server = spawn(bin, ["serve", "--port", "0", "--web-dir", "web/dist"], { stdio: ["ignore", "pipe", "inherit"] });
-const url = await new Promise((resolve, reject) => {
-  let out = "";
-  server.stdout.on("data", (d) => {
-    out += d;
-    const m = out.match(/http:\/\/127\.0\.0\.1:\d+\/\?token=\w+/);
-    if (m) resolve(m[0]);
-  });
-  server.on("exit", (code) => reject(new Error(`trompe serve exited with ${code}`)));
-});
-const browser = await chromium.launch({
-  executablePath: "/usr/bin/chromium",
-  args: ["--headless", "--no-sandbox", "--no-first-run", "--disable-background-networking", "--disable-component-update",
-    "--disable-sync", "--disable-quic", "--hide-scrollbars", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
-}).catch((e) => {
-  server.kill();
-  throw e;
-});
+const { server, url } = await startServer();
+const browser = await launchBrowser(server);
 try {
   const page = await browser.newPage({ viewport: { width, height } });
   const t0 = Date.now();

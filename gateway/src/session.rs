@@ -242,14 +242,16 @@ mod tests {
         assert_eq!(s.stats().jobs_pending as usize, jobs.len());
         for j in &jobs {
             let Some(Outcome::Impostor(ready)) = s.finished(result(j)) else { panic!("newest request is sent") };
-            let u = s.update(&ready, pb::Codec::RawRgba, vec![1, 2, 3]);
+            // Bytes sent count the reflectance too.
+            let u = s.update(&ready, pb::Codec::RawRgba, vec![1, 2, 3], vec![4, 5]);
             assert_eq!(u.corners.len(), 4);
             assert!(u.order.is_some());
+            assert_eq!(u.reflectance, vec![4, 5]);
         }
         let st = s.stats();
         assert_eq!((st.viewpoint_seq, st.jobs_pending), (1, 0));
         assert_eq!(st.impostors_sent as usize, jobs.len());
-        assert_eq!(st.bytes_sent as usize, 3 * jobs.len());
+        assert_eq!(st.bytes_sent as usize, 5 * jobs.len());
     }
 
     #[test]

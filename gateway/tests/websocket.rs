@@ -113,10 +113,11 @@ async fn a_viewpoint_brings_decodable_impostors_until_the_session_settles() {
     let server_message::Body::SceneInfo(info) = next_server_message(&mut ws).await else { panic!("SceneInfo comes first") };
     assert_eq!(info.object_count as usize, r.scene.cut.len());
     assert_eq!(info.tiles.unwrap().nx, 4);
+    assert!(info.glass_f0 > 0.0, "SceneInfo says how window glass reflects");
 
     let cam = Camera::from_pose(&"0,-250,60,90,-12".parse().unwrap(), 60.0, 320, 240).unwrap();
     ws.send(client(client_message::Body::Viewpoint(cam.to_viewpoint(1)))).await.unwrap();
-    let mut impostors = 0;
+    let (mut impostors, mut with_glass) = (0, 0);
     loop {
         match next_server_message(&mut ws).await {
             server_message::Body::Impostor(u) => {
@@ -125,6 +126,12 @@ async fn a_viewpoint_brings_decodable_impostors_until_the_session_settles() {
                 let codec = pb::Codec::try_from(u.codec).unwrap();
                 let rgba = codec::decode(&u.payload, codec, u.width, u.height).unwrap();
                 assert!(rgba.chunks_exact(4).any(|p| p[3] > 0), "impostor {} is not empty", u.object_id);
+                if !u.reflectance.is_empty() {
+                    // Glass fraction and normal per texel, in the payload's codec; glass only where covered.
+                    let glass = codec::decode(&u.reflectance, codec, u.width, u.height).unwrap();
+                    assert!(glass.chunks_exact(4).zip(rgba.chunks_exact(4)).all(|(g, p)| g[0] <= p[3]));
+                    with_glass += 1;
+                }
                 assert_eq!(u.viewpoint_seq, 1);
             }
             server_message::Body::Stats(s) if s.viewpoint_seq == 1 && s.jobs_pending == 0 && impostors > 0 => {
@@ -136,6 +143,7 @@ async fn a_viewpoint_brings_decodable_impostors_until_the_session_settles() {
         }
     }
     assert!(impostors >= 4, "only {impostors} impostors");
+    assert!(with_glass > 0 && with_glass < impostors, "{with_glass} of {impostors} impostors show window glass");
 
     // The same viewpoint again needs nothing new.
     ws.send(client(client_message::Body::Viewpoint(cam.to_viewpoint(2)))).await.unwrap();

@@ -10,9 +10,9 @@
 import * as THREE from "three";
 import { bruteSamples, DEFAULT_MAX_SAMPLES, MotionBlur, passSchedule, sampleCount } from "./blur";
 import type { ImpostorEntry } from "./impostor-cache";
-import { interpolatePose, motionLength, screenMotion } from "./motion";
+import { cameraAxes, interpolatePose, motionLength, screenMotion } from "./motion";
 import { backToFront, type TileGridLike } from "./order";
-import { cross, normalize, posesEqual, type Pose } from "./pose";
+import { normalize, posesEqual, type Pose } from "./pose";
 
 export interface SkyMapLike {
   width: number;
@@ -363,15 +363,8 @@ export class Compositor {
     c.near = NEAR;
     c.far = FAR;
     c.updateProjectionMatrix();
-    const f = normalize(pose.forward);
-    const right = normalize(cross(f, pose.up));
-    const up = cross(right, f);
-    const basis = new THREE.Matrix4().makeBasis(
-      new THREE.Vector3(right.x, right.y, right.z),
-      new THREE.Vector3(up.x, up.y, up.z),
-      new THREE.Vector3(-f.x, -f.y, -f.z),
-    );
-    c.matrix.copy(basis).setPosition(pose.position.x, pose.position.y, pose.position.z);
+    const { forward: f, right, up, rotation } = cameraAxes(pose);
+    c.matrix.copy(rotation).setPosition(pose.position.x, pose.position.y, pose.position.z);
     c.matrixWorld.copy(c.matrix);
     c.matrixWorldInverse.copy(c.matrixWorld).invert();
     c.matrix.decompose(c.position, c.quaternion, c.scale);

@@ -19,11 +19,27 @@ interface View {
   tanX: number;
 }
 
-function view(pose: Pose, aspect: number): View {
+/**
+ * A pose's camera axes (right = forward x up; up made orthogonal to
+ * forward) and its rotation as three.js cameras take it: x right, y up,
+ * looking along -z.
+ */
+export function cameraAxes(pose: Pose): { forward: V3; right: V3; up: V3; rotation: THREE.Matrix4 } {
   const forward = normalize(pose.forward);
   const right = normalize(cross(forward, pose.up));
+  const up = cross(right, forward);
+  const rotation = new THREE.Matrix4().makeBasis(
+    new THREE.Vector3(right.x, right.y, right.z),
+    new THREE.Vector3(up.x, up.y, up.z),
+    new THREE.Vector3(-forward.x, -forward.y, -forward.z),
+  );
+  return { forward, right, up, rotation };
+}
+
+function view(pose: Pose, aspect: number): View {
+  const { forward, right, up } = cameraAxes(pose);
   const tanY = Math.tan((pose.fovYDeg * Math.PI) / 360);
-  return { position: pose.position, forward, right, up: cross(right, forward), tanY, tanX: tanY * aspect };
+  return { position: pose.position, forward, right, up, tanY, tanX: tanY * aspect };
 }
 
 /**
@@ -111,17 +127,7 @@ export function motionLength(motion: Affine2, width: number, height: number): nu
  * line, orientation by quaternion slerp, field of view linearly.
  */
 export function interpolatePose(a: Pose, b: Pose, s: number): Pose {
-  const quat = (p: Pose) => {
-    const f = normalize(p.forward);
-    const r = normalize(cross(f, p.up));
-    const u = cross(r, f);
-    const m = new THREE.Matrix4().makeBasis(
-      new THREE.Vector3(r.x, r.y, r.z),
-      new THREE.Vector3(u.x, u.y, u.z),
-      new THREE.Vector3(-f.x, -f.y, -f.z),
-    );
-    return new THREE.Quaternion().setFromRotationMatrix(m);
-  };
+  const quat = (p: Pose) => new THREE.Quaternion().setFromRotationMatrix(cameraAxes(p).rotation);
   const q = quat(a).slerp(quat(b), s);
   const f = new THREE.Vector3(0, 0, -1).applyQuaternion(q);
   const u = new THREE.Vector3(0, 1, 0).applyQuaternion(q);
