@@ -91,6 +91,7 @@ test("a pan is blurred like the brute-force average of its n samples; a still ca
     await waitSettled(page, before);
 
     const still = await capture(page);
+    await page.screenshot({ path: testInfo.outputPath("page.png") });
     expect(await page.evaluate(() => window.trompe.stats.client.blurSamples), "a still camera is drawn unblurred").toBe(0);
     const unmoved = await captureMotion(page, TO, "fast");
     expect(unmoved.samples, "no motion, no blur").toBe(0);
