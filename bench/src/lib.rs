@@ -3,7 +3,10 @@
 //! jobs from a few campus viewpoints, and camera-path runs of the director
 //! under a simulated clock ([`path`]).
 
+pub mod composite;
+pub mod order;
 pub mod path;
+pub mod wgpu_device;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;

@@ -1,5 +1,6 @@
 // Tests for the back-to-front order (order.ts): the quadtree traversal is a
 // permutation of the tiles, and no tile is drawn before a tile it hides.
+import { readFileSync } from "node:fs";
 import { describe, expect, it } from "vitest";
 import { backToFront, tileOrder, tileRanks, type TileGridLike } from "./order";
 
@@ -159,4 +160,34 @@ describe("backToFront", () => {
     ).map((i) => i.id);
     expect(spanning).toEqual([1, 4, 2, 3]);
   });
+});
+
+describe("shared vectors with the bench's native compositor", () => {
+  // bench/golden/draw-order.json; bench/src/order.rs checks the same file.
+  interface Vector {
+    name: string;
+    grid: TileGridLike;
+    eye: [number, number, number];
+    forward: [number, number, number];
+    tileOrder: number[];
+    items: Array<{ id: number; order: { tile: number; layer: number; anchor: [number, number, number]; tiles: number[] } }>;
+    sorted: number[];
+  }
+  const vectors: Vector[] = JSON.parse(readFileSync(new URL("../../bench/golden/draw-order.json", import.meta.url), "utf8"));
+
+  it("has vectors", () => expect(vectors.length).toBeGreaterThanOrEqual(4));
+  for (const v of vectors) {
+    it(`orders ${v.name} as the native compositor does`, () => {
+      const eye = { x: v.eye[0], y: v.eye[1], z: v.eye[2] };
+      const forward = { x: v.forward[0], y: v.forward[1], z: v.forward[2] };
+      expect(Array.from(tileOrder(eye, v.grid))).toEqual(v.tileOrder);
+      const orderOf = (i: Vector["items"][number]) => ({
+        tile: i.order.tile,
+        layer: i.order.layer,
+        anchor: { x: i.order.anchor[0], y: i.order.anchor[1], z: i.order.anchor[2] },
+        tiles: i.order.tiles,
+      });
+      expect(backToFront(v.items, orderOf, (i) => i.id, eye, forward, v.grid).map((i) => i.id)).toEqual(v.sorted);
+    });
+  }
 });

@@ -1,0 +1,54 @@
+// Writes bench/golden/draw-order.json: draw-order vectors computed by the
+// browser's order (web/src/order.ts), which the bench's native compositor
+// (bench/src/order.rs) must reproduce. Run: npx tsx bench/golden/make-draw-order.ts
+import { writeFileSync } from "node:fs";
+import { backToFront, tileOrder, type DrawOrderLike, type TileGridLike } from "../../web/src/order";
+
+function rng(seed: number): () => number {
+  let a = seed >>> 0;
+  return () => {
+    a = (a + 0x6d2b79f5) >>> 0;
+    let t = a;
+    t = Math.imul(t ^ (t >>> 15), t | 1);
+    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
+    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
+  };
+}
+
+const cases: Array<{ name: string; grid: TileGridLike; eye: [number, number, number]; yawDeg: number; seed: number }> = [
+  { name: "campus grid, eye inside", grid: { minX: -1280, minY: -1280, tileSize: 160, nx: 16, ny: 16 }, eye: [-60, -140, 230], yawDeg: 60, seed: 1 },
+  { name: "campus grid, eye outside", grid: { minX: -1280, minY: -1280, tileSize: 160, nx: 16, ny: 16 }, eye: [-1500, 900, 400], yawDeg: -30, seed: 2 },
+  { name: "odd grid", grid: { minX: 0, minY: 0, tileSize: 1, nx: 7, ny: 5 }, eye: [3.5, 1.2, 2], yawDeg: 200, seed: 3 },
+  { name: "one row", grid: { minX: -10, minY: 0, tileSize: 5, nx: 9, ny: 1 }, eye: [12, -3, 1], yawDeg: 90, seed: 4 },
+  { name: "eye on a split line", grid: { minX: 0, minY: 0, tileSize: 10, nx: 8, ny: 8 }, eye: [40, 40, 5], yawDeg: 135, seed: 5 },
+];
+
+const vectors = cases.map(({ name, grid, eye, yawDeg, seed }) => {
+  const r = rng(seed);
+  const n = grid.nx * grid.ny;
+  const items: Array<{ id: number; order: { tile: number; layer: number; anchor: [number, number, number]; tiles: number[] } }> = [];
+  for (let id = 0; id < 60; id++) {
+    // Tiles, objects on them, some spanning tiles, a few off the grid, and
+    // pairs with equal keys so the tie-break decides.
+    const tile = id % 17 === 16 ? n + 3 : Math.floor(r() * n);
+    const layer = id < n && id % 3 === 0 ? 0 : 1;
+    const x = grid.minX + (tile % grid.nx + r()) * grid.tileSize;
+    const y = grid.minY + (Math.floor(tile / grid.nx) + r()) * grid.tileSize;
+    const anchor: [number, number, number] = id % 11 === 5 && items.length > 0 ? items[items.length - 1].order.anchor : [x, y, r() * 20];
+    const tiles = id % 5 === 2 ? [tile, Math.floor(r() * n), Math.floor(r() * n)] : [];
+    items.push({ id: 1000 - id * 7, order: { tile, layer, anchor, tiles } });
+  }
+  const yaw = (yawDeg * Math.PI) / 180;
+  const forward = { x: Math.cos(yaw) * Math.cos(-0.1), y: Math.sin(yaw) * Math.cos(-0.1), z: Math.sin(-0.1) };
+  const e = { x: eye[0], y: eye[1], z: eye[2] };
+  const orderOf = (i: (typeof items)[number]): DrawOrderLike => ({
+    tile: i.order.tile,
+    layer: i.order.layer,
+    anchor: { x: i.order.anchor[0], y: i.order.anchor[1], z: i.order.anchor[2] },
+    tiles: i.order.tiles,
+  });
+  const sorted = backToFront(items, orderOf, (i) => i.id, e, forward, grid).map((i) => i.id);
+  return { name, grid, eye, forward: [forward.x, forward.y, forward.z], tileOrder: Array.from(tileOrder(e, grid)), items, sorted };
+});
+
+writeFileSync(new URL("./draw-order.json", import.meta.url), JSON.stringify(vectors, null, 1) + "\n");

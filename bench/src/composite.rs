@@ -1,0 +1,478 @@
+//! The native compositor: draws a client frame from impostors the way the
+//! browser does (`web/src/compositor.ts`), with wgpu, so the bench measures
+//! what a viewer would see. The sky map is looked up per pixel exactly as
+//! the renderer and the browser look it up; then one textured quad per
+//! impostor, back to front ([`crate::order`]), premultiplied RGBA blended
+//! with (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha, no depth test, no
+//! colour-space conversion, trilinear filtering over box-filtered mipmaps;
+//! an object in a crossfade draws its outgoing image, then its new one.
+
+use crate::order::{back_to_front, DrawOrder};
+use anyhow::{Context, Result};
+use glam::DVec3;
+use std::collections::HashMap;
+use std::sync::Arc;
+use trompe_cluster::camera::Camera;
+use trompe_cluster::render::Image;
+use trompe_cluster::scene::TileGrid;
+use trompe_cluster::sky::SkyMap;
+
+/// The browser's near and far planes (web/src/compositor.ts).
+pub const NEAR: f64 = 0.05;
+pub const FAR: f64 = 100000.0;
+
+/// One image of an object on its quad.
+#[derive(Clone, Debug)]
+pub struct Layer {
+    /// Top-left, top-right, bottom-right, bottom-left, scene coordinates.
+    pub corners: [DVec3; 4],
+    /// Premultiplied RGBA8, rows top to bottom.
+    pub image: Arc<Image>,
+    /// Scales all four channels (the crossfade).
+    pub opacity: f32,
+}
+
+/// What the client has for one object this frame.
+#[derive(Clone, Debug)]
+pub struct Quad {
+    pub object: u32,
+    pub order: DrawOrder,
+    pub current: Layer,
+    /// The image being replaced, drawn first while the crossfade runs.
+    pub outgoing: Option<Layer>,
+}
+
+const SHADER: &str = r#"
+struct Sky {
+  forward: vec4<f32>,
+  right: vec4<f32>,
+  up: vec4<f32>,
+  sun: vec4<f32>,        // xyz towards the sun, w = cos of its radius
+  sun_color: vec4<f32>,  // rgb, w = 1 when the disk shows
+  view: vec4<f32>,       // viewport w, h, tan(fov_y / 2), aspect
+};
+@group(0) @binding(0) var<uniform> sky: Sky;
+@group(0) @binding(1) var sky_map: texture_2d<f32>;
+
+@vertex
+fn sky_vs(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+  let p = vec2<f32>(f32((i << 1u) & 2u), f32(i & 2u)) * 2.0 - 1.0;
+  return vec4<f32>(p, 0.0, 1.0);
+}
+
+fn texel(i: i32, j: i32) -> vec3<f32> {
+  return textureLoad(sky_map, vec2<i32>(i, j), 0).rgb;
+}
+
+// SKY_MAPPING_AZIMUTH_SQRT_ELEVATION, bilinear by hand as the browser's
+// shader and cluster/src/sky/map.rs do.
+fn sky_lookup(d: vec3<f32>) -> vec3<f32> {
+  let size = vec2<f32>(textureDimensions(sky_map));
+  let w = size.x;
+  let h = size.y;
+  let PI = 3.141592653589793;
+  var u = atan2(d.y, d.x) / (2.0 * PI);
+  u = u - floor(u);
+  let s = u * w - 0.5;
+  let t = clamp(sqrt(asin(clamp(d.z, 0.0, 1.0)) / (0.5 * PI)) * h - 0.5, 0.0, h - 1.0);
+  let fs = floor(s);
+  let ft = floor(t);
+  let fx = s - fs;
+  let fy = t - ft;
+  let iw = i32(w);
+  let ih = i32(h);
+  let i0 = i32(fs - w * floor(fs / w));
+  let i1 = (i0 + 1) % iw;
+  let j0 = min(i32(ft), ih - 1);
+  let j1 = min(j0 + 1, ih - 1);
+  return mix(mix(texel(i0, j0), texel(i1, j0), fx), mix(texel(i0, j1), texel(i1, j1), fx), fy);
+}
+
+@fragment
+fn sky_fs(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
+  // Pixel centre -> NDC (y up) -> view direction, as the Viewpoint defines it.
+  let ndc = vec2<f32>(frag.x / sky.view.x * 2.0 - 1.0, 1.0 - frag.y / sky.view.y * 2.0);
+  let d = normalize(sky.forward.xyz + (ndc.x * sky.view.z * sky.view.w) * sky.right.xyz + (ndc.y * sky.view.z) * sky.up.xyz);
+  var c = sky_lookup(d);
+  if (sky.sun_color.w > 0.5 && dot(d, sky.sun.xyz) >= sky.sun.w) {
+    c = sky.sun_color.rgb;
+  }
+  return vec4<f32>(c, 1.0);
+}
+
+@group(0) @binding(0) var image: texture_2d<f32>;
+@group(0) @binding(1) var linear: sampler;
+
+struct QuadOut {
+  @builtin(position) clip: vec4<f32>,
+  @location(0) uv: vec2<f32>,
+  @location(1) opacity: f32,
+};
+
+@vertex
+fn quad_vs(@location(0) clip: vec4<f32>, @location(1) uv: vec2<f32>, @location(2) opacity: f32) -> QuadOut {
+  return QuadOut(clip, uv, opacity);
+}
+
+// The texel as is, already premultiplied and display-encoded; the fade
+// scales all four channels.
+@fragment
+fn quad_fs(v: QuadOut) -> @location(0) vec4<f32> {
+  return textureSample(image, linear, v.uv) * v.opacity;
+}
+"#;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Vertex {
+    clip: [f32; 4],
+    uv: [f32; 2],
+    opacity: f32,
+}
+
+struct Texture {
+    /// Held so the pointer key stays unique while the texture lives.
+    _image: Arc<Image>,
+    bind: wgpu::BindGroup,
+}
+
+/// A headless compositor of one viewport size, for one scene's sky and
+/// tile grid.
+pub struct Compositor {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    adapter_name: String,
+    width: u32,
+    height: u32,
+    grid: TileGrid,
+    sky_uniform: wgpu::Buffer,
+    sky_bind: wgpu::BindGroup,
+    sky_pipeline: wgpu::RenderPipeline,
+    quad_pipeline: wgpu::RenderPipeline,
+    quad_layout: wgpu::BindGroupLayout,
+    sampler: wgpu::Sampler,
+    target: wgpu::Texture,
+    readback: wgpu::Buffer,
+    padded_row: u32,
+    /// Uploaded impostor images, by the address of the image.
+    textures: HashMap<usize, Texture>,
+    /// Towards the sun and the cosine of its radius; its disk's colour and
+    /// whether it shows.
+    sun: [f32; 4],
+    sun_color: [f32; 4],
+}
+
+const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
+impl Compositor {
+    pub fn new(width: u32, height: u32, sky: &SkyMap, grid: TileGrid) -> Result<Self> {
+        let (adapter, device, queue) = crate::wgpu_device::headless()?;
+        let adapter_name = adapter.get_info().name;
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("compositor"), source: wgpu::ShaderSource::Wgsl(SHADER.into()) });
+        let target = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("frame"),
+            size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: (padded_row * height) as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+
+        // The sky: its map as RGBA8 texels, read with textureLoad.
+        let n = (sky.width * sky.height) as usize;
+        let rgba: Vec<u8> = (0..n).flat_map(|k| [sky.rgb[3 * k], sky.rgb[3 * k + 1], sky.rgb[3 * k + 2], 255]).collect();
+        let sky_texture = upload(&device, &queue, sky.width, sky.height, &[rgba]);
+        let sky_uniform = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("sky"),
+            size: 6 * 16,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let sky_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("sky"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+                    count: None,
+                },
+                texture_entry(1, false),
+            ],
+        });
+        let sky_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("sky"),
+            layout: &sky_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: sky_uniform.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&sky_texture.create_view(&Default::default())) },
+            ],
+        });
+        let quad_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("impostor"),
+            entries: &[
+                texture_entry(0, true),
+                wgpu::BindGroupLayoutEntry { binding: 1, visibility: wgpu::ShaderStages::FRAGMENT, ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering), count: None },
+            ],
+        });
+        let pipeline = |name: &str, layout: &wgpu::BindGroupLayout, vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], blend: Option<wgpu::BlendState>| {
+            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: &[Some(layout)], immediate_size: 0 });
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(name),
+                layout: Some(&pl),
+                vertex: wgpu::VertexState { module: &module, entry_point: Some(vs), compilation_options: Default::default(), buffers },
+                primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+                depth_stencil: None,
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState { format: FORMAT, blend, write_mask: wgpu::ColorWrites::ALL })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let sky_pipeline = pipeline("sky", &sky_layout, "sky_vs", "sky_fs", &[], None);
+        let premultiplied = wgpu::BlendComponent { src_factor: wgpu::BlendFactor::One, dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha, operation: wgpu::BlendOperation::Add };
+        let vertex_layout = wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<Vertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &wgpu::vertex_attr_array![0 => Float32x4, 1 => Float32x2, 2 => Float32],
+        };
+        let quad_pipeline = pipeline("impostor", &quad_layout, "quad_vs", "quad_fs", &[Some(vertex_layout)], Some(wgpu::BlendState { color: premultiplied, alpha: premultiplied }));
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("trilinear"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            ..Default::default()
+        });
+        let mut c = Compositor {
+            device,
+            queue,
+            adapter_name,
+            width,
+            height,
+            grid,
+            sky_uniform,
+            sky_bind,
+            sky_pipeline,
+            quad_pipeline,
+            quad_layout,
+            sampler,
+            target,
+            readback,
+            padded_row,
+            textures: HashMap::new(),
+            sun: [0.0; 4],
+            sun_color: [0.0; 4],
+        };
+        c.set_sun(sky);
+        Ok(c)
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// The adapter it draws on ("llvmpipe" for lavapipe).
+    pub fn adapter(&self) -> &str {
+        &self.adapter_name
+    }
+
+    fn set_sun(&mut self, sky: &SkyMap) {
+        self.sun = [sky.sun.x as f32, sky.sun.y as f32, sky.sun.z as f32, sky.sun_radius_deg.to_radians().cos() as f32];
+        self.sun_color = [sky.sun_color[0], sky.sun_color[1], sky.sun_color[2], if sky.sun_radius_deg > 0.0 { 1.0 } else { 0.0 }];
+    }
+
+    /// Draws one frame from `cam` (whose viewport must be this
+    /// compositor's): the sky, then every quad back to front.
+    pub fn draw(&mut self, cam: &Camera, quads: &[Quad]) -> Result<Image> {
+        anyhow::ensure!((cam.width, cam.height) == (self.width, self.height), "camera viewport {}x{} is not the compositor's {}x{}", cam.width, cam.height, self.width, self.height);
+        let tan = (0.5 * cam.fov_y_deg.to_radians()).tan();
+        let aspect = self.width as f64 / self.height as f64;
+        let v4 = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32, 0.0];
+        let uniform: [[f32; 4]; 6] =
+            [v4(cam.forward), v4(cam.right), v4(cam.up), self.sun, self.sun_color, [self.width as f32, self.height as f32, tan as f32, aspect as f32]];
+        self.queue.write_buffer(&self.sky_uniform, 0, bytemuck::cast_slice(&uniform));
+
+        let keyed: Vec<(&DrawOrder, u32)> = quads.iter().map(|q| (&q.order, q.object)).collect();
+        let sorted = back_to_front(&keyed, cam.eye, cam.forward, Some(&self.grid));
+        // Each layer's corners in clip space, computed in f64 relative to the
+        // eye (the browser's float32 matrices agree to far below a pixel).
+        let clip = |p: DVec3| {
+            let d = p - cam.eye;
+            let (x, y, z) = (d.dot(cam.right), d.dot(cam.up), d.dot(cam.forward));
+            [(x / (tan * aspect)) as f32, (y / tan) as f32, ((z - NEAR) * FAR / (FAR - NEAR)) as f32, z as f32]
+        };
+        let mut vertices: Vec<Vertex> = Vec::new();
+        let mut draws: Vec<usize> = Vec::new();
+        let mut used = std::collections::HashSet::new();
+        for k in sorted {
+            let q = &quads[k];
+            for layer in q.outgoing.iter().chain(std::iter::once(&q.current)) {
+                if layer.opacity <= 0.0 || layer.image.width == 0 || layer.image.height == 0 {
+                    continue;
+                }
+                let key = Arc::as_ptr(&layer.image) as usize;
+                if !self.textures.contains_key(&key) {
+                    let t = upload(&self.device, &self.queue, layer.image.width, layer.image.height, &mipmaps(&layer.image));
+                    let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: None,
+                        layout: &self.quad_layout,
+                        entries: &[
+                            wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&t.create_view(&Default::default())) },
+                            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.sampler) },
+                        ],
+                    });
+                    self.textures.insert(key, Texture { _image: layer.image.clone(), bind });
+                }
+                used.insert(key);
+                let c = layer.corners.map(clip);
+                let uv = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+                for i in [0, 1, 2, 0, 2, 3] {
+                    vertices.push(Vertex { clip: c[i], uv: uv[i], opacity: layer.opacity });
+                }
+                draws.push(key);
+            }
+        }
+        let vertex_buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("quads"),
+            size: (vertices.len().max(1) * std::mem::size_of::<Vertex>()) as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        self.queue.write_buffer(&vertex_buffer, 0, bytemuck::cast_slice(&vertices));
+
+        let view = self.target.create_view(&Default::default());
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("frame"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.sky_pipeline);
+            pass.set_bind_group(0, &self.sky_bind, &[]);
+            pass.draw(0..3, 0..1);
+            pass.set_pipeline(&self.quad_pipeline);
+            pass.set_vertex_buffer(0, vertex_buffer.slice(..));
+            for (i, key) in draws.iter().enumerate() {
+                pass.set_bind_group(0, &self.textures[key].bind, &[]);
+                let first = (6 * i) as u32;
+                pass.draw(first..first + 6, 0..1);
+            }
+        }
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo { texture: &self.target, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyBufferInfo { buffer: &self.readback, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(self.padded_row), rows_per_image: None } },
+            wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
+        );
+        self.queue.submit([enc.finish()]);
+        let slice = self.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device.poll(wgpu::PollType::wait_indefinitely()).context("waiting for the frame")?;
+        rx.recv().context("the frame's readback was dropped")?.context("mapping the frame")?;
+        let mut rgba = Vec::with_capacity((self.width * self.height * 4) as usize);
+        {
+            let data = slice.get_mapped_range().context("reading the frame")?;
+            for row in data.chunks_exact(self.padded_row as usize) {
+                rgba.extend_from_slice(&row[..(self.width * 4) as usize]);
+            }
+        }
+        self.readback.unmap();
+        // Keep the textures this frame drew: the next frame shows most of them.
+        self.textures.retain(|k, _| used.contains(k));
+        Ok(Image { width: self.width, height: self.height, rgba })
+    }
+}
+
+fn texture_entry(binding: u32, filterable: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable }, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false },
+        count: None,
+    }
+}
+
+/// A texture with the given mip levels (RGBA8, level 0 first).
+fn upload(device: &wgpu::Device, queue: &wgpu::Queue, width: u32, height: u32, levels: &[Vec<u8>]) -> wgpu::Texture {
+    let t = device.create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+        mip_level_count: levels.len() as u32,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: FORMAT,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    for (level, data) in levels.iter().enumerate() {
+        let (w, h) = ((width >> level).max(1), (height >> level).max(1));
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo { texture: &t, mip_level: level as u32, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            data,
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(h) },
+            wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        );
+    }
+    t
+}
+
+/// The mip chain WebGL's generateMipmap makes (each level half the last,
+/// rounded down, to 1x1): every texel a bilinear sample of the level above
+/// at its centre, which is the 2x2 box average where sizes are even (what
+/// a linear-filtered blit does).
+pub fn mipmaps(img: &Image) -> Vec<Vec<u8>> {
+    let mut levels = vec![img.rgba.clone()];
+    let (mut w, mut h) = (img.width, img.height);
+    while w > 1 || h > 1 {
+        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let src = levels.last().unwrap();
+        let at = |i: i64, j: i64, c: usize| src[((j.clamp(0, h as i64 - 1) * w as i64 + i.clamp(0, w as i64 - 1)) * 4) as usize + c] as f32;
+        let mut out = vec![0u8; (nw * nh * 4) as usize];
+        for j in 0..nh {
+            for i in 0..nw {
+                // Centre of the destination texel in source texels, minus a half.
+                let x = (i as f64 + 0.5) * w as f64 / nw as f64 - 0.5;
+                let y = (j as f64 + 0.5) * h as f64 / nh as f64 - 0.5;
+                let (x0, y0) = (x.floor(), y.floor());
+                let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
+                let (x0, y0) = (x0 as i64, y0 as i64);
+                for c in 0..4 {
+                    let top = at(x0, y0, c) * (1.0 - fx) + at(x0 + 1, y0, c) * fx;
+                    let bottom = at(x0, y0 + 1, c) * (1.0 - fx) + at(x0 + 1, y0 + 1, c) * fx;
+                    out[((j * nw + i) * 4) as usize + c] = (top * (1.0 - fy) + bottom * fy + 0.5) as u8;
+                }
+            }
+        }
+        levels.push(out);
+        (w, h) = (nw, nh);
+    }
+    levels
+}
