@@ -4,8 +4,10 @@
 //! under a simulated clock ([`path`]).
 
 pub mod composite;
+pub mod measure;
 pub mod order;
 pub mod path;
+pub mod sim;
 pub mod wgpu_device;
 
 use std::sync::atomic::{AtomicUsize, Ordering};

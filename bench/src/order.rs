@@ -21,6 +21,17 @@ pub struct DrawOrder {
     pub tiles: Vec<i64>,
 }
 
+impl DrawOrder {
+    pub fn from_wire(o: &trompe_proto::v1::DrawOrder) -> Self {
+        DrawOrder {
+            tile: o.tile as i64,
+            layer: o.layer as i64,
+            anchor: o.anchor.as_ref().map(|a| [a.x, a.y, a.z]),
+            tiles: o.tiles.iter().map(|t| *t as i64).collect(),
+        }
+    }
+}
+
 /// Tile indices (ty * nx + tx) back to front as seen from `eye` (x and y
 /// only): the index rectangle is split at its middle tile on each axis more
 /// than one tile wide, the far side of each split line visited first.

@@ -1,18 +1,16 @@
-//! Camera-path runs of the director under a simulated clock: a stored path
-//! is replayed at 60 Hz, viewpoints go to the director at 20 Hz, and a
-//! server of P workers finishes the queued renders highest priority first,
-//! each taking the cost model's time, arriving one network latency later.
-//! Per frame it records what the display shows and how wrong that is (the
-//! key-point error of every impostor on screen, area weighted), so runs
-//! with prediction on and off, or other thresholds, compare side by side.
-//! No pixels are rendered: the director's decisions and the error model are
-//! what is measured.
+//! Stored camera paths (`bench/paths/*.path.json`), and the pixel-free
+//! replay of one against the director ([`crate::sim`]): per frame, what
+//! the display shows and how wrong that is by the key-point error of every
+//! impostor on screen, area weighted, so runs with prediction on and off,
+//! or other thresholds, compare side by side in seconds.
 
+use crate::sim::{Job, Network, Priority, Rendered, Server, Simulation};
+use anyhow::{Context, Result};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
-use std::collections::BinaryHeap;
+use std::path::Path;
 use trompe_cluster::camera::{Camera, Pose};
-use trompe_cluster::director::{decide, ImpostorCache, Settings, View};
+use trompe_cluster::director::Settings;
 use trompe_cluster::impostor::screen_area;
 use trompe_cluster::scene::Scene;
 
@@ -30,6 +28,43 @@ pub struct CameraPath {
 impl CameraPath {
     pub fn duration(&self) -> f64 {
         self.keys.last().map_or(0.0, |k| k.0)
+    }
+
+    /// Frames at the display's 60 Hz, both ends included.
+    pub fn frames(&self) -> usize {
+        (self.duration() * crate::sim::DISPLAY_HZ + 1e-9).floor() as usize + 1
+    }
+
+    pub fn camera_at(&self, t: f64) -> Camera {
+        Camera::from_pose(&self.pose_at(t), self.fov_y_deg, self.width, self.height).expect("path poses are valid")
+    }
+
+    /// The first `seconds` of the path at `width` x `height` with the same
+    /// field of view (the quick profile's shorter, smaller runs).
+    pub fn shortened(&self, seconds: f64, width: u32, height: u32) -> CameraPath {
+        let mut keys: Vec<(f64, [f64; 5])> = self.keys.iter().copied().filter(|k| k.0 < seconds).collect();
+        let end = self.pose_at(seconds);
+        keys.push((seconds.min(self.duration()), [end.eye.x, end.eye.y, end.eye.z, end.yaw_deg, end.pitch_deg]));
+        CameraPath { keys, width, height, ..self.clone() }
+    }
+
+    pub fn read(file: &Path) -> Result<CameraPath> {
+        let text = std::fs::read_to_string(file).with_context(|| format!("reading camera path {}", file.display()))?;
+        let p: CameraPath = serde_json::from_str(&text).with_context(|| format!("{}: not a camera path", file.display()))?;
+        anyhow::ensure!(p.keys.len() >= 2, "{}: a camera path needs at least two keys, it has {}", file.display(), p.keys.len());
+        anyhow::ensure!(p.keys.windows(2).all(|w| w[1].0 > w[0].0), "{}: key times must increase", file.display());
+        Camera::from_pose(&p.pose_at(0.0), p.fov_y_deg, p.width, p.height).with_context(|| format!("{}: first key", file.display()))?;
+        Ok(p)
+    }
+
+    /// The stored paths, by name, from `dir` (`bench/paths` in the repository).
+    pub fn read_dir(dir: &Path, names: &[&str]) -> Result<Vec<CameraPath>> {
+        names.iter().map(|n| CameraPath::read(&dir.join(format!("{n}.path.json")))).collect()
+    }
+
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let file = dir.join(format!("{}.path.json", self.name));
+        std::fs::write(&file, serde_json::to_string_pretty(self)? + "\n").with_context(|| format!("writing {}", file.display()))
     }
 
     pub fn pose_at(&self, t: f64) -> Pose {
@@ -77,21 +112,6 @@ impl CameraPath {
     }
 }
 
-/// The simulated server and network.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct Server {
-    pub workers: usize,
-    /// Milliseconds per million texels per worker (measured: `trompe bench throughput`).
-    pub ms_per_mtexel: f64,
-    pub latency_s: f64,
-}
-
-impl Default for Server {
-    fn default() -> Self {
-        Server { workers: 2, ms_per_mtexel: 700.0, latency_s: 0.03 }
-    }
-}
-
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct PathStats {
     pub path: String,
@@ -114,89 +134,18 @@ pub struct PathStats {
     pub mean_expected_lifetime_s: f64,
 }
 
-struct InFlight {
-    done_s: f64,
-    object: u32,
-    generation: u64,
-    plane: trompe_cluster::impostor::ImpostorPlane,
-}
-
-impl PartialEq for InFlight {
-    fn eq(&self, o: &Self) -> bool {
-        self.done_s == o.done_s
-    }
-}
-impl Eq for InFlight {}
-impl PartialOrd for InFlight {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for InFlight {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        o.done_s.total_cmp(&self.done_s)
-    }
-}
-
-/// Replays `path` against the director with `settings` on `server`.
-pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Server) -> PathStats {
-    let frame_dt = 1.0 / 60.0;
-    let frames = (path.duration() / frame_dt).floor() as usize + 1;
-    let mut cache = ImpostorCache::default();
-    cache.cost.ms_per_mtexel = server.ms_per_mtexel;
-    // (priority, object, generation, plane)
-    let mut queue: Vec<(f64, u32, u64, trompe_cluster::impostor::ImpostorPlane)> = Vec::new();
-    let mut in_flight: BinaryHeap<InFlight> = BinaryHeap::new();
-    let mut worker_free = vec![0.0f64; server.workers.max(1)];
+/// Replays `path` against the director with `settings` on `server`, no
+/// pixels rendered: the error is the key-point error of every impostor on
+/// screen, area weighted.
+pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Server, latency_s: f64) -> PathStats {
+    let network = Network { mbit_s: f64::INFINITY, latency_s };
+    let mut sim = Simulation::new(scene, path, *settings, *server, network, Priority::Director);
+    let frames = sim.frames();
     let mut st = PathStats { path: path.name.clone(), predict: settings.predict, threshold_px: settings.threshold_px, frames, ..Default::default() };
-    let (mut err_area, mut area, mut stale_area, mut missing, mut visible, mut culled) = (0.0, 0.0, 0.0, 0usize, 0usize, 0usize);
-    let mut prev: Option<(f64, DVec3)> = None;
+    let (mut err_area, mut area, mut stale_area, mut missing, mut visible) = (0.0, 0.0, 0.0, 0usize, 0usize);
+    let mut no_pixels = |jobs: &[Job]| jobs.iter().map(|_| Rendered { image: None, bytes: 0 }).collect();
     for f in 0..frames {
-        let t = f as f64 * frame_dt;
-        let cam = Camera::from_pose(&path.pose_at(t), path.fov_y_deg, path.width, path.height).expect("path poses are valid");
-        // Arrivals: renders finished and shipped by now.
-        while in_flight.peek().is_some_and(|j| j.done_s <= t) {
-            let j = in_flight.pop().unwrap();
-            cache.deliver(j.object, j.generation, j.plane);
-        }
-        // A viewpoint every third frame (20 Hz), with the velocity seen.
-        if f % 3 == 0 {
-            let velocity = prev.map_or(DVec3::ZERO, |(pt, pe)| (cam.eye - pe) / (t - pt).max(1e-6));
-            prev = Some((t, cam.eye));
-            let d = decide(scene, &View { camera: cam, velocity, time_s: t }, &cache, settings);
-            culled += d.culled;
-            for o in &d.cancelled {
-                cache.abandon(*o);
-                queue.retain(|q| q.1 != *o);
-                st.cancelled += 1;
-            }
-            for o in &d.retired {
-                cache.retire(*o);
-            }
-            for (o, p) in &d.reprioritized {
-                if let Some(q) = queue.iter_mut().find(|q| q.1 == *o) {
-                    q.0 = *p;
-                }
-            }
-            for r in &d.requests {
-                let g = cache.request(r, t);
-                queue.retain(|q| q.1 != r.object);
-                queue.push((r.priority, r.object, g, r.plane));
-            }
-            queue.sort_by(|a, b| b.0.total_cmp(&a.0));
-        }
-        // Free workers take the best queued jobs.
-        for free in worker_free.iter_mut() {
-            while *free <= t + frame_dt && !queue.is_empty() {
-                let (_, object, generation, plane) = queue.remove(0);
-                let texels = (plane.width * plane.height) as f64;
-                let start = free.max(t);
-                *free = start + server.ms_per_mtexel * texels * 1e-9 + 0.0002;
-                st.renders += 1;
-                st.mpix_rendered += texels * 1e-6;
-                in_flight.push(InFlight { done_s: *free + server.latency_s, object, generation, plane });
-            }
-        }
+        let cam = sim.step(f, &mut no_pixels);
         // What the display shows this frame, and how wrong it is.
         for id in &scene.cut {
             let o = &scene.objects[*id as usize];
@@ -204,7 +153,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
                 continue;
             }
             visible += 1;
-            match cache.shown(o.id) {
+            match sim.cache.shown(o.id) {
                 None => missing += 1,
                 Some(c) => {
                     let a = screen_area(&c.plane, &cam);
@@ -221,12 +170,16 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
             }
         }
     }
-    st.renders_per_frame = st.renders as f64 / frames as f64;
+    let t = sim.totals;
+    st.renders = t.renders;
+    st.renders_per_frame = t.renders as f64 / frames as f64;
+    st.mpix_rendered = t.texels as f64 * 1e-6;
+    st.cancelled = t.cancelled;
     st.mean_error_px = if area > 0.0 { err_area / area } else { 0.0 };
     st.stale_fraction = if area > 0.0 { stale_area / area } else { 0.0 };
     st.missing_fraction = missing as f64 / visible.max(1) as f64;
-    st.culled_per_frame = culled as f64 / (frames as f64 / 3.0);
-    let r = cache.reuse;
+    st.culled_per_frame = t.culled as f64 / t.viewpoints.max(1) as f64;
+    let r = sim.cache.reuse;
     st.mean_lifetime_s = if r.replaced > 0 { r.achieved_s / r.replaced as f64 } else { 0.0 };
     st.mean_expected_lifetime_s = if r.bounded > 0 { r.expected_s / r.bounded as f64 } else { 0.0 };
     st
@@ -235,6 +188,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
 #[cfg(test)]
 mod tests {
     use super::*;
+    use trompe_cluster::director::{decide, ImpostorCache, View};
     use trompe_cluster::scene::synthetic;
 
     #[test]
@@ -254,7 +208,8 @@ mod tests {
         let scene = synthetic::generate(&synthetic::Params { trees: 200, ..Default::default() });
         let z = scene.terrain.sample(0.0, -140.0) + 1.7;
         let still = CameraPath { name: "still".into(), fov_y_deg: 60.0, width: 320, height: 240, keys: vec![(0.0, [0.0, -140.0, z, 90.0, 0.0]), (3.0, [0.0, -140.0, z, 90.0, 0.0])] };
-        let s = run(&scene, &still, &Settings::default(), &Server::default());
+        let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
+        let s = run(&scene, &still, &Settings::default(), &server, 0.03);
         let cam = Camera::from_pose(&still.pose_at(0.0), 60.0, 320, 240).unwrap();
         let first = decide(&scene, &View::still(cam), &ImpostorCache::default(), &Settings::default()).requests.len();
         assert_eq!(s.renders, first, "nothing more after the first viewpoint's renders");

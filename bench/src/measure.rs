@@ -1,0 +1,461 @@
+//! Run time against error with real pixels: a path replayed with the real
+//! director and the real renderer under the simulated clock
+//! ([`crate::sim`]), the client's frame composited natively
+//! ([`crate::composite`]) at sampled frames and compared with the full
+//! reference render of the same camera (RMS on the 0..255 scale, PSNR);
+//! and the baselines on the same scene and renderer: screen shipping
+//! (whole frames rendered within the same server budget, the client showing
+//! the latest) and a full re-render of every frame.
+
+use crate::composite::{Compositor, Layer, Quad};
+use crate::order::DrawOrder;
+use crate::path::CameraPath;
+use crate::sim::{ClientEntry, Job, Network, Priority, Rendered, Server, Simulation, DISPLAY_HZ};
+use anyhow::Result;
+use flate2::{write::ZlibEncoder, Compression};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::HashMap;
+use std::io::Write;
+use std::sync::{Arc, Mutex};
+use trompe_cluster::director::Settings;
+use trompe_cluster::impostor::{screen_area, ImpostorPlane};
+use trompe_cluster::render::{Image, Renderer};
+use trompe_cluster::scene::Scene;
+
+/// RMS difference of the colour channels, 0..255.
+pub fn rms(a: &Image, b: &Image) -> f64 {
+    assert_eq!((a.width, a.height), (b.width, b.height), "images of different sizes");
+    let sum: f64 = a.rgba.chunks_exact(4).zip(b.rgba.chunks_exact(4)).map(|(p, q)| (0..3).map(|c| (p[c] as f64 - q[c] as f64).powi(2)).sum::<f64>()).sum();
+    (sum / (3.0 * (a.width * a.height) as f64)).sqrt()
+}
+
+/// PSNR in dB for an RMS error on the 0..255 scale (capped at 99 for identical images).
+pub fn psnr(rms: f64) -> f64 {
+    if rms <= 0.0 {
+        99.0
+    } else {
+        (20.0 * (255.0 / rms).log10()).min(99.0)
+    }
+}
+
+/// What goes on the wire for an image: the gateway's codec, zlib of the
+/// premultiplied RGBA bytes (gateway/src/codec.rs, level 6).
+pub fn wire_bytes(rgba: &[u8]) -> u64 {
+    let mut e = ZlibEncoder::new(Vec::with_capacity(rgba.len() / 4), Compression::new(6));
+    e.write_all(rgba).expect("writing to memory");
+    e.finish().expect("writing to memory").len() as u64
+}
+
+/// Everything runs on one path share: the renderer, the compositor, the
+/// reference frames at the sampled frames, and the impostors rendered so
+/// far (the same job in two runs is the same image, rendered once).
+pub struct Bench<'a> {
+    pub renderer: &'a Renderer,
+    pub compositor: Compositor,
+    /// Every `sample_every`-th frame is composited and compared.
+    pub sample_every: usize,
+    references: HashMap<(String, usize), Arc<Image>>,
+    /// Frames rendered from a camera at an instant (screen shipping).
+    shipped: HashMap<(String, u64), Arc<Image>>,
+    impostors: Mutex<HashMap<PlaneKey, Rendered>>,
+    /// Real seconds spent rendering, for the log.
+    pub real_render_s: f64,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+struct PlaneKey {
+    object: u32,
+    corners: [u64; 12],
+    size: (u32, u32),
+}
+
+impl PlaneKey {
+    fn new(object: u32, p: &ImpostorPlane) -> Self {
+        let mut corners = [0u64; 12];
+        for (k, c) in p.corners.iter().enumerate() {
+            corners[3 * k] = c.x.to_bits();
+            corners[3 * k + 1] = c.y.to_bits();
+            corners[3 * k + 2] = c.z.to_bits();
+        }
+        PlaneKey { object, corners, size: (p.width, p.height) }
+    }
+}
+
+/// One sampled frame of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct FrameRow {
+    pub frame: usize,
+    pub t_s: f64,
+    pub rms: f64,
+    pub psnr_db: f64,
+    /// Impostors (or frames) the client had.
+    pub shown: usize,
+    /// Server render time and bytes sent so far.
+    pub render_s: f64,
+    pub bytes: u64,
+}
+
+/// A whole run.
+#[derive(Clone, Debug, Serialize)]
+pub struct Run {
+    pub method: String,
+    pub path: String,
+    pub threshold_px: f64,
+    pub predict: bool,
+    pub priority: String,
+    pub workers: usize,
+    pub mbit_s: f64,
+    pub latency_s: f64,
+    pub frames: usize,
+    pub sampled: usize,
+    pub mean_rms: f64,
+    pub max_rms: f64,
+    pub mean_psnr_db: f64,
+    /// Server render time in worker-seconds (the measured cost model's).
+    pub render_s: f64,
+    pub bytes: u64,
+    pub renders: usize,
+    pub mtexels: f64,
+    /// Frames of reuse per render: impostors on screen summed over frames, per render.
+    pub reuse_frames: f64,
+    /// Achieved against eq. 4's expected lifetime of replaced impostors, seconds.
+    pub mean_lifetime_s: f64,
+    pub mean_expected_lifetime_s: f64,
+    /// Mean quad area on screen over the viewport (D of eq. 5).
+    pub depth_complexity: f64,
+    #[serde(skip)]
+    pub rows: Vec<FrameRow>,
+}
+
+impl<'a> Bench<'a> {
+    pub fn new(renderer: &'a Renderer, width: u32, height: u32, sample_every: usize) -> Result<Self> {
+        let scene = renderer.scene();
+        let compositor = Compositor::new(width, height, &scene.sky, scene.tiles)?;
+        Ok(Bench {
+            renderer,
+            compositor,
+            sample_every: sample_every.max(1),
+            references: HashMap::new(),
+            shipped: HashMap::new(),
+            impostors: Mutex::new(HashMap::new()),
+            real_render_s: 0.0,
+        })
+    }
+
+    /// The frames of `path` that are composited and compared.
+    pub fn samples(&self, path: &CameraPath) -> Vec<usize> {
+        (0..path.frames()).step_by(self.sample_every).collect()
+    }
+
+    /// The full render of `path` at frame `f`.
+    pub fn reference(&mut self, path: &CameraPath, f: usize) -> Arc<Image> {
+        let key = (path.name.clone(), f);
+        if let Some(r) = self.references.get(&key) {
+            return r.clone();
+        }
+        let img = self.frame_at(path, f as f64 / DISPLAY_HZ);
+        self.references.insert(key, img.clone());
+        img
+    }
+
+    /// The full render of `path`'s camera at time `t`.
+    fn frame_at(&mut self, path: &CameraPath, t: f64) -> Arc<Image> {
+        let key = (path.name.clone(), t.to_bits());
+        if let Some(r) = self.shipped.get(&key) {
+            return r.clone();
+        }
+        let t0 = std::time::Instant::now();
+        let img = Arc::new(self.renderer.render_frame(&path.camera_at(t)));
+        self.real_render_s += t0.elapsed().as_secs_f64();
+        self.shipped.insert(key, img.clone());
+        img
+    }
+
+    /// Renders jobs in parallel, each at most once over every run.
+    fn render(&self, jobs: &[Job]) -> Vec<Rendered> {
+        jobs.par_iter()
+            .map(|j| {
+                let key = PlaneKey::new(j.object, &j.plane);
+                if let Some(r) = self.impostors.lock().unwrap().get(&key) {
+                    return r.clone();
+                }
+                let img = self.renderer.render_impostor(j.object, &j.plane).expect("an impostor the director planned renders");
+                let r = Rendered { bytes: wire_bytes(&img.rgba), image: Some(Arc::new(img)) };
+                self.impostors.lock().unwrap().insert(key, r.clone());
+                r
+            })
+            .collect()
+    }
+
+    /// The impostor pipeline on `path`.
+    pub fn impostors(&mut self, path: &CameraPath, settings: Settings, server: Server, network: Network, priority: Priority) -> Result<Run> {
+        let scene = self.renderer.scene().clone();
+        let mut sim = Simulation::new(&scene, path, settings, server, network, priority);
+        let samples = self.samples(path);
+        let mut rows = Vec::new();
+        let (mut on_screen, mut area, mut area_frames) = (0usize, 0.0, 0usize);
+        let t_real = std::time::Instant::now();
+        for f in 0..sim.frames() {
+            let cam = {
+                let this = &*self;
+                let mut render = |jobs: &[Job]| this.render(jobs);
+                sim.step(f, &mut render)
+            };
+            on_screen += sim.client.keys().filter(|o| cam.may_see(&scene.objects[**o as usize].bounds, 1.0)).count();
+            if !samples.contains(&f) {
+                continue;
+            }
+            let t = f as f64 / DISPLAY_HZ;
+            let quads = client_quads(&scene, &sim.client, t);
+            area += sim.client.values().map(|e| screen_area(&e.current.plane, &cam)).sum::<f64>() / (cam.width * cam.height) as f64;
+            area_frames += 1;
+            let shown = self.compositor.draw(&cam, &quads)?;
+            let reference = self.reference(path, f);
+            let e = rms(&shown, &reference);
+            rows.push(FrameRow { frame: f, t_s: t, rms: e, psnr_db: psnr(e), shown: quads.len(), render_s: sim.totals.render_s, bytes: sim.totals.bytes });
+        }
+        self.real_render_s += t_real.elapsed().as_secs_f64();
+        let r = sim.cache.reuse;
+        let totals = sim.totals;
+        Ok(finish(
+            Run {
+                method: "impostors".into(),
+                path: path.name.clone(),
+                threshold_px: settings.threshold_px,
+                predict: settings.predict,
+                priority: priority.name().into(),
+                workers: server.workers,
+                mbit_s: network.mbit_s,
+                latency_s: network.latency_s,
+                frames: sim.frames(),
+                render_s: totals.render_s,
+                bytes: totals.bytes,
+                renders: totals.renders,
+                mtexels: totals.texels as f64 * 1e-6,
+                reuse_frames: on_screen as f64 / totals.renders.max(1) as f64,
+                mean_lifetime_s: if r.replaced > 0 { r.achieved_s / r.replaced as f64 } else { 0.0 },
+                mean_expected_lifetime_s: if r.bounded > 0 { r.expected_s / r.bounded as f64 } else { 0.0 },
+                depth_complexity: area / area_frames.max(1) as f64,
+                ..Run::empty()
+            },
+            rows,
+        ))
+    }
+
+    /// Screen shipping: the server renders whole frames with all P workers
+    /// on each (a frame takes the cost model's time over P), back to back
+    /// but no faster than the display, each from the camera when it starts;
+    /// the link sends each compressed frame; the client shows the latest
+    /// that has arrived (R = 1), black before the first.
+    pub fn screen_shipping(&mut self, path: &CameraPath, server: Server, network: Network) -> Result<Run> {
+        let texels = (path.width * path.height) as f64;
+        let frame_cost_s = server.cost().estimate_ms(texels) * 1e-3;
+        let wall = frame_cost_s / server.workers.max(1) as f64;
+        let duration = path.duration();
+        // Bytes of a frame: the compressed size of the frames this run shows.
+        let mut measured: Vec<u64> = Vec::new();
+        let mut starts = Vec::new();
+        let mut t = 0.0;
+        while t <= duration {
+            starts.push(t);
+            t += wall.max(1.0 / DISPLAY_HZ);
+        }
+        let bytes_of = |sizes: &[u64]| if sizes.is_empty() { 4 * texels as u64 } else { sizes.iter().sum::<u64>() / sizes.len() as u64 };
+        // First pass: arrival times with the bytes of the first frame, then
+        // again with the mean of the frames shown (frames differ little).
+        let first = self.frame_at(path, 0.0);
+        measured.push(wire_bytes(&first.rgba));
+        let mut rows = Vec::new();
+        let mut shown_frames = std::collections::BTreeSet::new();
+        for pass in 0..2 {
+            let frame_bytes = bytes_of(&measured);
+            let mut link_free: f64 = 0.0;
+            let arrivals: Vec<f64> = starts
+                .iter()
+                .map(|s| {
+                    link_free = link_free.max(s + wall) + frame_bytes as f64 * 8.0 / (network.mbit_s * 1e6);
+                    link_free + network.latency_s
+                })
+                .collect();
+            rows.clear();
+            for f in self.samples(path) {
+                let t = f as f64 / DISPLAY_HZ;
+                let latest = arrivals.iter().rposition(|a| *a <= t);
+                let reference = self.reference(path, f);
+                let e = match latest {
+                    None => rms(&black(path.width, path.height), &reference),
+                    Some(k) => {
+                        let img = self.frame_at(path, starts[k]);
+                        if pass == 0 && shown_frames.insert(k) {
+                            measured.push(wire_bytes(&img.rgba));
+                        }
+                        rms(&img, &reference)
+                    }
+                };
+                let sent = arrivals.iter().filter(|a| **a <= t).count();
+                rows.push(FrameRow { frame: f, t_s: t, rms: e, psnr_db: psnr(e), shown: latest.map_or(0, |_| 1), render_s: sent as f64 * frame_cost_s, bytes: sent as u64 * frame_bytes });
+            }
+        }
+        let frame_bytes = bytes_of(&measured);
+        Ok(finish(
+            Run {
+                method: "screen-shipping".into(),
+                path: path.name.clone(),
+                workers: server.workers,
+                mbit_s: network.mbit_s,
+                latency_s: network.latency_s,
+                frames: path.frames(),
+                render_s: starts.len() as f64 * frame_cost_s,
+                bytes: starts.len() as u64 * frame_bytes,
+                renders: starts.len(),
+                mtexels: starts.len() as f64 * texels * 1e-6,
+                reuse_frames: path.frames() as f64 / starts.len() as f64,
+                depth_complexity: 1.0,
+                ..Run::empty()
+            },
+            rows,
+        ))
+    }
+
+    /// A full render of every displayed frame, shown at once: zero error
+    /// by definition, the most server time.
+    pub fn full_rerender(&mut self, path: &CameraPath, server: Server) -> Run {
+        let texels = (path.width * path.height) as f64;
+        let frames = path.frames();
+        let reference = self.reference(path, 0);
+        let frame_bytes = wire_bytes(&reference.rgba);
+        let cost = server.cost().estimate_ms(texels) * 1e-3;
+        let rows = self.samples(path).into_iter().map(|f| FrameRow { frame: f, t_s: f as f64 / DISPLAY_HZ, rms: 0.0, psnr_db: psnr(0.0), shown: 1, render_s: (f + 1) as f64 * cost, bytes: (f + 1) as u64 * frame_bytes }).collect();
+        finish(
+            Run {
+                method: "full-rerender".into(),
+                path: path.name.clone(),
+                workers: server.workers,
+                frames,
+                render_s: frames as f64 * cost,
+                bytes: frames as u64 * frame_bytes,
+                renders: frames,
+                mtexels: frames as f64 * texels * 1e-6,
+                reuse_frames: 1.0,
+                depth_complexity: 1.0,
+                ..Run::empty()
+            },
+            rows,
+        )
+    }
+}
+
+impl Run {
+    fn empty() -> Run {
+        Run {
+            method: String::new(),
+            path: String::new(),
+            threshold_px: 0.0,
+            predict: false,
+            priority: String::new(),
+            workers: 0,
+            mbit_s: f64::INFINITY,
+            latency_s: 0.0,
+            frames: 0,
+            sampled: 0,
+            mean_rms: 0.0,
+            max_rms: 0.0,
+            mean_psnr_db: 0.0,
+            render_s: 0.0,
+            bytes: 0,
+            renders: 0,
+            mtexels: 0.0,
+            reuse_frames: 0.0,
+            mean_lifetime_s: 0.0,
+            mean_expected_lifetime_s: 0.0,
+            depth_complexity: 0.0,
+            rows: Vec::new(),
+        }
+    }
+}
+
+/// The quads the client draws at `t`: every object's image (and the one it
+/// is replacing, while the crossfade runs) with its place in the order.
+pub fn client_quads(scene: &Scene, client: &HashMap<u32, ClientEntry>, t: f64) -> Vec<Quad> {
+    let layer = |s: &crate::sim::Shown, opacity: f32| s.image.as_ref().map(|image| Layer { corners: s.plane.corners, image: image.clone(), opacity });
+    let mut quads: Vec<Quad> = client
+        .iter()
+        .filter_map(|(id, e)| {
+            let (w_out, w_cur) = e.weights(t);
+            let o = &scene.objects[*id as usize];
+            let order = DrawOrder::from_wire(&o.draw_order());
+            Some(Quad { object: *id, order, current: layer(&e.current, w_cur)?, outgoing: e.outgoing.as_ref().and_then(|s| layer(s, w_out)) })
+        })
+        .collect();
+    // Map order is arbitrary; the draw order's tie-break wants a fixed input.
+    quads.sort_by_key(|q| q.object);
+    quads
+}
+
+fn finish(mut run: Run, rows: Vec<FrameRow>) -> Run {
+    let n = rows.len().max(1) as f64;
+    run.sampled = rows.len();
+    run.mean_rms = rows.iter().map(|r| r.rms).sum::<f64>() / n;
+    run.max_rms = rows.iter().map(|r| r.rms).fold(0.0, f64::max);
+    run.mean_psnr_db = rows.iter().map(|r| r.psnr_db).sum::<f64>() / n;
+    run.rows = rows;
+    run
+}
+
+fn black(width: u32, height: u32) -> Image {
+    let mut rgba = vec![0u8; (width * height * 4) as usize];
+    rgba.chunks_exact_mut(4).for_each(|p| p[3] = 255);
+    Image { width, height, rgba }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trompe_cluster::render::Quality;
+    use trompe_cluster::scene::synthetic;
+
+    fn small() -> Renderer {
+        let scene = synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 6, trees: 40, ..Default::default() });
+        Renderer::new(Arc::new(scene), Quality { strata: 1 }).unwrap()
+    }
+
+    fn still_path(r: &Renderer, seconds: f64) -> CameraPath {
+        let s = r.scene();
+        let z = s.terrain.sample(-150.0, -150.0) + 30.0;
+        CameraPath { name: "still".into(), fov_y_deg: 60.0, width: 160, height: 120, keys: vec![(0.0, [-150.0, -150.0, z, 45.0, -10.0]), (seconds, [-150.0, -150.0, z, 45.0, -10.0])] }
+    }
+
+    /// Once every impostor has arrived, a still view's composite is its
+    /// reference frame up to resampling (the frame tests' bound).
+    #[test]
+    fn a_settled_still_view_composites_to_its_reference() {
+        let r = small();
+        let mut bench = Bench::new(&r, 160, 120, 30).unwrap();
+        let path = still_path(&r, 2.0);
+        let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
+        let run = bench.impostors(&path, Settings::default(), server, Network::default(), Priority::Director).unwrap();
+        assert_eq!(run.rows.first().unwrap().shown, 0, "nothing has arrived at frame 0");
+        let last = run.rows.last().unwrap();
+        assert!(last.shown > 0);
+        assert!(last.rms < 6.0, "settled RMS {}", last.rms);
+        assert!(run.rows[0].rms > 3.0 * last.rms, "the sky alone is far from the frame: {} vs {}", run.rows[0].rms, last.rms);
+        assert!(run.bytes > 0 && run.render_s > 0.0);
+    }
+
+    /// Screen shipping shows black until its first frame arrives, then the
+    /// reference itself on a still path.
+    #[test]
+    fn screen_shipping_of_a_still_view_is_exact_once_it_arrives() {
+        let r = small();
+        let mut bench = Bench::new(&r, 160, 120, 30).unwrap();
+        let path = still_path(&r, 2.0);
+        let server = Server { workers: 4, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
+        let run = bench.screen_shipping(&path, server, Network::default()).unwrap();
+        assert!(run.rows[0].rms > 10.0);
+        assert_eq!(run.rows.last().unwrap().rms, 0.0);
+        let full = bench.full_rerender(&path, server);
+        assert!(full.render_s >= run.render_s, "{} vs {}", full.render_s, run.render_s);
+        assert_eq!(full.mean_rms, 0.0);
+    }
+}
