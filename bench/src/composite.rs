@@ -42,6 +42,17 @@ pub struct Quad {
     pub outgoing: Option<Layer>,
 }
 
+/// Where the compositor's time went: uploads (with their mip chains) and
+/// whole frames (sky, quads and readback).
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct DrawStats {
+    pub frames: usize,
+    pub draw_s: f64,
+    pub upload_s: f64,
+    pub uploaded_texels: u64,
+    pub layers_drawn: usize,
+}
+
 const SHADER: &str = r#"
 struct Sky {
   forward: vec4<f32>,
@@ -160,6 +171,7 @@ pub struct Compositor {
     /// whether it shows.
     sun: [f32; 4],
     sun_color: [f32; 4],
+    pub stats: DrawStats,
 }
 
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -279,6 +291,7 @@ impl Compositor {
             textures: HashMap::new(),
             sun: [0.0; 4],
             sun_color: [0.0; 4],
+            stats: DrawStats::default(),
         };
         c.set_sun(sky);
         Ok(c)
@@ -301,6 +314,7 @@ impl Compositor {
     /// Draws one frame from `cam` (whose viewport must be this
     /// compositor's): the sky, then every quad back to front.
     pub fn draw(&mut self, cam: &Camera, quads: &[Quad]) -> Result<Image> {
+        let t0 = std::time::Instant::now();
         anyhow::ensure!((cam.width, cam.height) == (self.width, self.height), "camera viewport {}x{} is not the compositor's {}x{}", cam.width, cam.height, self.width, self.height);
         let tan = (0.5 * cam.fov_y_deg.to_radians()).tan();
         let aspect = self.width as f64 / self.height as f64;
@@ -329,6 +343,7 @@ impl Compositor {
                 }
                 let key = Arc::as_ptr(&layer.image) as usize;
                 if !self.textures.contains_key(&key) {
+                    let t_up = std::time::Instant::now();
                     let t = upload(&self.device, &self.queue, layer.image.width, layer.image.height, &mipmaps(&layer.image));
                     let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
                         label: None,
@@ -339,6 +354,8 @@ impl Compositor {
                         ],
                     });
                     self.textures.insert(key, Texture { _image: layer.image.clone(), bind });
+                    self.stats.upload_s += t_up.elapsed().as_secs_f64();
+                    self.stats.uploaded_texels += (layer.image.width * layer.image.height) as u64;
                 }
                 used.insert(key);
                 let c = layer.corners.map(clip);
@@ -407,6 +424,9 @@ impl Compositor {
         self.readback.unmap();
         // Keep the textures this frame drew: the next frame shows most of them.
         self.textures.retain(|k, _| used.contains(k));
+        self.stats.frames += 1;
+        self.stats.layers_drawn += draws.len();
+        self.stats.draw_s += t0.elapsed().as_secs_f64();
         Ok(Image { width: self.width, height: self.height, rgba })
     }
 }

@@ -5,9 +5,12 @@
 
 pub mod composite;
 pub mod measure;
+pub mod model;
 pub mod order;
 pub mod path;
+pub mod plot;
 pub mod sim;
+pub mod suite;
 pub mod wgpu_device;
 
 use std::sync::atomic::{AtomicUsize, Ordering};

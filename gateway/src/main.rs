@@ -2,6 +2,7 @@
 //!
 //!   trompe serve                      the campus at http://127.0.0.1:8080/?token=...
 //!   trompe render --camera ... --out  a full-frame reference render
+//!   trompe bench --quick --out DIR    run time against error, against screen shipping
 //!   trompe bench throughput           impostor render throughput
 //!   trompe sun --time ... --lat --lon where the sun is (NREL SPA)
 //!   trompe import --elevation ... --out  real data (GeoTIFF, OSM) into a scene file
@@ -38,9 +39,10 @@ enum Command {
     Serve(ServeArgs),
     /// Render one full reference frame of the scene from a camera.
     Render(RenderArgs),
-    /// Measure the cluster.
-    #[command(subcommand)]
-    Bench(BenchCommand),
+    /// Measure: `--quick` or `--full` runs the whole suite (run time
+    /// against error on the stored camera paths, against screen shipping);
+    /// the subcommands run one part.
+    Bench(BenchArgs),
     /// Where the sun is at a UTC time and place (NREL SPA).
     Sun(SunArgs),
     /// Write the scene's sky map as a PNG (zenith at the top).
@@ -236,6 +238,30 @@ struct RenderArgs {
     scene: SceneArgs,
 }
 
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
+struct BenchArgs {
+    #[command(subcommand)]
+    command: Option<BenchCommand>,
+    /// The quick profile: minutes on 2 cores (half resolution, 4 s of each path).
+    #[arg(long, conflicts_with = "full")]
+    quick: bool,
+    /// The full profile: the paper's 1024x768, whole paths, P up to 64.
+    #[arg(long)]
+    full: bool,
+    /// Where the CSVs, plots, summary.md and summary.json go.
+    #[arg(long, default_value = "target/bench/suite")]
+    out: PathBuf,
+    /// The stored camera paths.
+    #[arg(long, default_value = "bench/paths")]
+    paths: PathBuf,
+    /// Render workers of the headline runs.
+    #[arg(long, default_value_t = 8)]
+    workers: usize,
+    #[command(flatten)]
+    scene: SceneArgs,
+}
+
 #[derive(Subcommand)]
 enum BenchCommand {
     /// Replay the stored camera paths against the director under a simulated
@@ -252,7 +278,13 @@ enum BenchCommand {
         ms_per_mtexel: f64,
         #[arg(long, default_value_t = 1.0)]
         threshold: f64,
-        /// Write the stored paths and a CSV of the results here.
+        /// The stored camera paths.
+        #[arg(long, default_value = "bench/paths")]
+        paths: PathBuf,
+        /// First write the standard paths for this scene into --paths.
+        #[arg(long)]
+        store: bool,
+        /// Write a CSV of the results here.
         #[arg(long, default_value = "target/bench")]
         out_dir: PathBuf,
         #[command(flatten)]
@@ -280,10 +312,13 @@ fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Serve(a) => serve(a),
         Command::Render(a) => render(a),
-        Command::Bench(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
-        Command::Bench(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, out_dir, scene }) => {
-            bench_path(&path, workers, ms_per_mtexel, threshold, &out_dir, scene)
-        }
+        Command::Bench(b) => match b.command {
+            Some(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
+            Some(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, paths, store, out_dir, scene }) => {
+                bench_path(&path, workers, ms_per_mtexel, threshold, &paths, store, &out_dir, scene)
+            }
+            None => bench_suite(b),
+        },
         Command::Sun(a) => sun(a),
         Command::Sky(a) => sky(a),
         Command::Import(a) => import(a),
@@ -481,22 +516,46 @@ fn import(a: ImportArgs) -> Result<()> {
     Ok(())
 }
 
-fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, out_dir: &std::path::Path, scene: SceneArgs) -> Result<()> {
-    use trompe_bench::path::{run, CameraPath, Server};
+fn bench_suite(b: BenchArgs) -> Result<()> {
+    anyhow::ensure!(b.quick || b.full, "give --quick or --full (or a subcommand: path, throughput)");
+    anyhow::ensure!(b.workers >= 1, "--workers must be at least 1");
+    let renderer = b.scene.load()?;
+    let opts = trompe_bench::suite::Options { quick: b.quick, out_dir: b.out.clone(), paths_dir: b.paths, workers: b.workers };
+    let s = trompe_bench::suite::run(&renderer, &opts)?;
+    println!(
+        "walk at 1 px: mean RMS {:.3}; screen shipping needs {:.1}x the server render time and {:.1}x the bytes at equal error; tables 1 and 2 match: {}",
+        s["mean_rms_walk_1px"].as_f64().unwrap_or(f64::NAN),
+        s["render_time_ratio_vs_screen_shipping"].as_f64().unwrap_or(f64::NAN),
+        s["bytes_ratio_vs_screen_shipping"].as_f64().unwrap_or(f64::NAN),
+        s["tables_1_2_match"]
+    );
+    println!("wrote {}", b.out.join("summary.md").display());
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, paths_dir: &std::path::Path, store: bool, out_dir: &std::path::Path, scene: SceneArgs) -> Result<()> {
+    use trompe_bench::path::{run, CameraPath};
+    use trompe_bench::sim::Server;
     let renderer = scene.load()?;
     let scene = renderer.scene();
-    let paths: Vec<CameraPath> = CameraPath::standard(scene).into_iter().filter(|p| which == "all" || p.name == which).collect();
-    anyhow::ensure!(!paths.is_empty(), "--path {which}: no such path (walk, drive, fly, pan, all)");
+    let names: Vec<&str> = trompe_bench::suite::PATHS.iter().copied().filter(|p| which == "all" || *p == which).collect();
+    anyhow::ensure!(!names.is_empty(), "--path {which}: no such path (walk, drive, fly, pan, all)");
+    if store {
+        std::fs::create_dir_all(paths_dir).with_context(|| format!("creating {}", paths_dir.display()))?;
+        for p in CameraPath::standard(scene) {
+            p.write(paths_dir)?;
+        }
+    }
+    let paths = CameraPath::read_dir(paths_dir, &names)?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let server = Server { workers, ms_per_mtexel, latency_s: 0.03 };
+    let server = Server { workers, fixed_ms: 0.2, ms_per_mtexel };
     let mut csv = String::from("path,predict,threshold_px,frames,renders,renders_per_frame,mpix_rendered,mean_error_px,stale_fraction,missing_fraction,cancelled,culled_per_frame,mean_lifetime_s,mean_expected_lifetime_s\n");
     println!("{:<6} {:>7} {:>8} {:>9} {:>8} {:>10} {:>7} {:>8} {:>9} {:>10} {:>10}", "path", "predict", "renders", "/frame", "Mpix", "error px", "stale", "missing", "cancelled", "life s", "eq.4 s");
     for p in &paths {
-        let file = out_dir.join(format!("{}.path.json", p.name));
-        std::fs::write(&file, serde_json::to_string_pretty(p)?).with_context(|| format!("writing {}", file.display()))?;
         for predict in [false, true] {
             let settings = Settings { threshold_px: threshold, predict, ..Settings::default() };
-            let s = run(scene, p, &settings, &server);
+            let s = run(scene, p, &settings, &server, 0.03);
             println!(
                 "{:<6} {:>7} {:>8} {:>9.2} {:>8.2} {:>10.3} {:>6.1}% {:>7.1}% {:>9} {:>10.2} {:>10.2}",
                 s.path, predict, s.renders, s.renders_per_frame, s.mpix_rendered, s.mean_error_px, 100.0 * s.stale_fraction, 100.0 * s.missing_fraction, s.cancelled, s.mean_lifetime_s, s.mean_expected_lifetime_s

@@ -1,0 +1,401 @@
+//! `trompe bench --quick|--full --out DIR`: the whole suite. Measures the
+//! render cost on this machine, replays the stored paths with real renders
+//! under the simulated clock for every sweep (threshold, prioritization,
+//! prediction, P, bandwidth), runs screen shipping and full re-render on
+//! the same scene and renderer, checks the paper's model, and writes a CSV
+//! per run, `runs.csv`, SVG plots, `summary.md` and `summary.json`.
+
+use crate::measure::{Bench, Run};
+use crate::model::{tables_1_2, Pipeline};
+use crate::path::CameraPath;
+use crate::plot::{chart, Series};
+use crate::sim::{Network, Priority, Server};
+use anyhow::{Context, Result};
+use serde_json::json;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use trompe_cluster::director::Settings;
+use trompe_cluster::render::Renderer;
+
+pub struct Options {
+    pub quick: bool,
+    pub out_dir: PathBuf,
+    /// Where the stored camera paths are (`bench/paths`).
+    pub paths_dir: PathBuf,
+    /// P of the headline runs.
+    pub workers: usize,
+}
+
+/// What a profile measures.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Profile {
+    pub name: &'static str,
+    pub width: u32,
+    pub height: u32,
+    /// Paths cut to their first this many seconds (None: whole).
+    pub seconds: Option<f64>,
+    pub sample_every: usize,
+    pub thresholds: Vec<f64>,
+    pub workers: Vec<usize>,
+    pub mbit_s: Vec<f64>,
+    pub shipping_workers: Vec<usize>,
+    /// Impostor jobs timed for the cost model.
+    pub calibration_jobs: usize,
+}
+
+impl Profile {
+    /// Quick: under 10 minutes on 2 cores. Half the paper's resolution
+    /// (same field of view) and the first 4 s of each path, because a
+    /// reference frame at 1024x768 costs about a second here.
+    pub fn quick() -> Self {
+        Profile {
+            name: "quick",
+            width: 512,
+            height: 384,
+            seconds: Some(4.0),
+            sample_every: 12,
+            thresholds: vec![0.25, 0.5, 1.0, 2.0, 4.0, 8.0],
+            workers: vec![1, 2, 4, 8],
+            mbit_s: vec![10.0, 100.0, 1000.0],
+            shipping_workers: vec![1, 2, 4, 8, 16, 32, 64],
+            calibration_jobs: 12,
+        }
+    }
+
+    /// Full: the paper's settings, whole paths, P up to 64.
+    pub fn full() -> Self {
+        Profile {
+            name: "full",
+            width: 1024,
+            height: 768,
+            seconds: None,
+            sample_every: 6,
+            thresholds: vec![0.25, 0.5, 1.0, 2.0, 4.0, 8.0],
+            workers: vec![1, 2, 4, 8, 16, 32, 64],
+            mbit_s: vec![10.0, 100.0, 1000.0],
+            shipping_workers: vec![1, 2, 4, 8, 16, 32, 64],
+            calibration_jobs: 32,
+        }
+    }
+}
+
+pub const PATHS: [&str; 4] = ["walk", "drive", "fly", "pan"];
+
+/// Measures one worker's impostor render time on this machine: real jobs
+/// from the default bench poses, each rendered once to build its BVH and
+/// then timed, fitted as `fixed + rate x texels` by least squares.
+pub fn calibrate(renderer: &Renderer, width: u32, height: u32, jobs: usize) -> Server {
+    let poses = crate::default_poses(renderer);
+    let all = crate::jobs_from(renderer, &poses, width, height);
+    let step = (all.len() / jobs.max(1)).max(1);
+    let picked: Vec<_> = all.iter().step_by(step).take(jobs).collect();
+    let samples: Vec<(f64, f64)> = picked
+        .iter()
+        .map(|(id, plane)| {
+            renderer.render_impostor(*id, plane).expect("a bench job renders");
+            let t0 = Instant::now();
+            renderer.render_impostor(*id, plane).expect("a bench job renders");
+            ((plane.width * plane.height) as f64 * 1e-6, t0.elapsed().as_secs_f64() * 1e3)
+        })
+        .collect();
+    let n = samples.len() as f64;
+    let (mx, my) = (samples.iter().map(|s| s.0).sum::<f64>() / n, samples.iter().map(|s| s.1).sum::<f64>() / n);
+    let sxx: f64 = samples.iter().map(|s| (s.0 - mx).powi(2)).sum();
+    let sxy: f64 = samples.iter().map(|s| (s.0 - mx) * (s.1 - my)).sum();
+    let rate = if sxx > 0.0 { sxy / sxx } else { my / mx.max(1e-9) };
+    let fixed = (my - rate * mx).max(0.0);
+    Server { workers: 1, fixed_ms: fixed, ms_per_mtexel: rate.max(1e-3) }
+}
+
+/// Where screen shipping's error-against-cost curve reaches `error`:
+/// (render s, bytes, whether `error` lies on the curve). The curve is the
+/// shipping runs by budget, closed by full re-render at zero error;
+/// between points, cost is interpolated on a log scale.
+pub fn equal_error(curve: &[(f64, f64, f64)], error: f64) -> Option<(f64, f64, bool)> {
+    let first = curve.first()?;
+    if error >= first.2 {
+        return Some((first.0, first.1, false));
+    }
+    for w in curve.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if error <= a.2 && error >= b.2 && a.2 > b.2 {
+            let s = (a.2 - error) / (a.2 - b.2);
+            let lerp = |x: f64, y: f64| (x.ln() + (y.ln() - x.ln()) * s).exp();
+            return Some((lerp(a.0, b.0), lerp(a.1, b.1), true));
+        }
+    }
+    curve.last().map(|l| (l.0, l.1, error >= l.2))
+}
+
+fn label(r: &Run) -> String {
+    match r.method.as_str() {
+        "impostors" => format!("impostors-{}-t{}-{}-{}-p{}-{}mbit", r.path, r.threshold_px, if r.predict { "predict" } else { "nopredict" }, r.priority, r.workers, r.mbit_s),
+        "screen-shipping" => format!("screen-shipping-{}-p{}-{}mbit", r.path, r.workers, r.mbit_s),
+        m => format!("{m}-{}", r.path),
+    }
+}
+
+fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
+    let per_run = dir.join("runs");
+    std::fs::create_dir_all(&per_run).with_context(|| format!("creating {}", per_run.display()))?;
+    let mut all = String::from("label,method,path,threshold_px,predict,priority,workers,mbit_s,latency_s,frames,sampled,mean_rms,max_rms,mean_psnr_db,render_s,bytes,renders,mtexels,reuse_frames,mean_lifetime_s,mean_expected_lifetime_s,depth_complexity\n");
+    for r in runs {
+        let l = label(r);
+        writeln!(
+            all,
+            "{l},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.3},{:.4},{},{},{:.4},{:.2},{:.4},{:.4},{:.3}",
+            r.method, r.path, r.threshold_px, r.predict, r.priority, r.workers, r.mbit_s, r.latency_s, r.frames, r.sampled, r.mean_rms, r.max_rms, r.mean_psnr_db, r.render_s, r.bytes, r.renders, r.mtexels, r.reuse_frames, r.mean_lifetime_s, r.mean_expected_lifetime_s, r.depth_complexity
+        )?;
+        let mut csv = String::from("frame,t_s,rms,psnr_db,shown,render_s,bytes\n");
+        for f in &r.rows {
+            writeln!(csv, "{},{:.4},{:.4},{:.3},{},{:.4},{}", f.frame, f.t_s, f.rms, f.psnr_db, f.shown, f.render_s, f.bytes)?;
+        }
+        let file = per_run.join(format!("{l}.csv"));
+        std::fs::write(&file, csv).with_context(|| format!("writing {}", file.display()))?;
+    }
+    let file = dir.join("runs.csv");
+    std::fs::write(&file, all).with_context(|| format!("writing {}", file.display()))
+}
+
+/// The GPU model's fit (eq. 1, Appendix A) for the summary.
+fn gpu_model(_opts: &Options) -> Result<serde_json::Value> {
+    // The GPU model (bench/src/gpu) reports here:
+    // serde_json::to_value(crate::gpu::run(&crate::gpu::Options { quick: opts.quick, out_dir: opts.out_dir.join("gpu") })?)
+    Ok(serde_json::Value::Null)
+}
+
+/// Runs the suite; returns the summary it wrote.
+pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
+    let started = Instant::now();
+    let profile = if opts.quick { Profile::quick() } else { Profile::full() };
+    std::fs::create_dir_all(&opts.out_dir).with_context(|| format!("creating {}", opts.out_dir.display()))?;
+    let stored = CameraPath::read_dir(&opts.paths_dir, &PATHS)?;
+    let paths: Vec<CameraPath> = stored.iter().map(|p| match profile.seconds {
+        Some(s) => p.shortened(s, profile.width, profile.height),
+        None => CameraPath { width: profile.width, height: profile.height, ..p.clone() },
+    }).collect();
+    let walk = &paths[0];
+
+    eprintln!("measuring the render cost ({} jobs)...", profile.calibration_jobs);
+    let cost = calibrate(renderer, profile.width, profile.height, profile.calibration_jobs);
+    let server = |workers: usize| Server { workers, ..cost };
+    let net = Network::default();
+    let p0 = opts.workers;
+    let base = Settings::default();
+
+    // The impostor runs: the walk with every sweep, the other paths at 1 px.
+    let mut plan: Vec<(usize, Settings, Server, Network, Priority)> = Vec::new();
+    for &t in &profile.thresholds {
+        plan.push((0, Settings { threshold_px: t, ..base }, server(p0), net, Priority::Director));
+    }
+    plan.push((0, Settings { predict: false, ..base }, server(p0), net, Priority::Director));
+    plan.push((0, base, server(p0), net, Priority::Fifo));
+    for &w in profile.workers.iter().filter(|w| **w != p0) {
+        plan.push((0, base, server(w), net, Priority::Director));
+    }
+    for &m in profile.mbit_s.iter().filter(|m| **m != net.mbit_s) {
+        plan.push((0, base, server(p0), Network { mbit_s: m, ..net }, Priority::Director));
+    }
+    for k in 1..paths.len() {
+        for predict in [true, false] {
+            plan.push((k, Settings { predict, ..base }, server(p0), net, Priority::Director));
+        }
+    }
+    let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every)?;
+    let steps = plan.len() + profile.shipping_workers.len() + 2 * paths.len();
+    let bar = indicatif::ProgressBar::new(steps as u64).with_style(
+        indicatif::ProgressStyle::with_template("{msg:48} [{bar:32}] {pos}/{len} {elapsed}").expect("a valid template").progress_chars("=> "),
+    );
+    bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    let mut runs: Vec<Run> = Vec::new();
+    for (k, settings, srv, network, priority) in &plan {
+        bar.set_message(format!("{} {} px P={} {}", paths[*k].name, settings.threshold_px, srv.workers, priority.name()));
+        runs.push(bench.impostors(&paths[*k], *settings, *srv, *network, *priority)?);
+        bar.inc(1);
+    }
+    for &w in &profile.shipping_workers {
+        bar.set_message(format!("screen shipping walk P={w}"));
+        runs.push(bench.screen_shipping(walk, server(w), net)?);
+        bar.inc(1);
+    }
+    for p in &paths {
+        bar.set_message(format!("baselines {}", p.name));
+        if p.name != walk.name {
+            runs.push(bench.screen_shipping(p, server(p0), net)?);
+        }
+        bar.inc(1);
+        runs.push(bench.full_rerender(p, server(p0)));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    write_csvs(&opts.out_dir, &runs)?;
+
+    // The headline: the walk at 1 px, P0, default network and priority.
+    let is = |r: &Run, path: &str, t: f64| r.method == "impostors" && r.path == path && r.threshold_px == t && r.predict && r.priority == "director" && r.workers == p0 && r.mbit_s == net.mbit_s;
+    let headline = runs.iter().find(|r| is(r, "walk", 1.0)).context("the headline run")?.clone();
+    let mut curve: Vec<(f64, f64, f64)> = runs.iter().filter(|r| r.method == "screen-shipping" && r.path == "walk").map(|r| (r.render_s, r.bytes as f64, r.mean_rms)).collect();
+    curve.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let full_walk = runs.iter().find(|r| r.method == "full-rerender" && r.path == "walk").context("full re-render of the walk")?;
+    curve.push((full_walk.render_s, full_walk.bytes as f64, 0.0));
+    let (ship_s, ship_bytes, on_curve) = equal_error(&curve, headline.mean_rms).context("no screen shipping runs")?;
+    let time_ratio = ship_s / headline.render_s.max(1e-12);
+    let bytes_ratio = ship_bytes / (headline.bytes as f64).max(1.0);
+
+    // Eq. 5 on the headline run.
+    let stats = bench.compositor.stats;
+    let texel_bytes = headline.bytes as f64 / (headline.mtexels * 1e6).max(1.0);
+    let viewport = (profile.width * profile.height) as f64;
+    let pipeline = Pipeline::new(
+        1e9 / cost.ms_per_mtexel,
+        p0,
+        headline.reuse_frames,
+        net.mbit_s * 1e6 / 8.0 / texel_bytes.max(1e-9),
+        stats.uploaded_texels as f64 / stats.upload_s.max(1e-9),
+        stats.frames as f64 * viewport * headline.depth_complexity / stats.draw_s.max(1e-9),
+        headline.depth_complexity,
+    );
+    let tables = tables_1_2();
+    let reuse: Vec<serde_json::Value> = runs
+        .iter()
+        .filter(|r| r.method == "impostors" && r.threshold_px == 1.0 && r.predict && r.workers == p0 && r.priority == "director" && r.mbit_s == net.mbit_s)
+        .map(|r| json!({"path": r.path, "mean_lifetime_s": r.mean_lifetime_s, "eq4_expected_lifetime_s": r.mean_expected_lifetime_s, "achieved_over_bound": r.mean_lifetime_s / r.mean_expected_lifetime_s.max(1e-12), "reuse_frames": r.reuse_frames, "mean_rms": r.mean_rms}))
+        .collect();
+    let samples = bench.samples(walk).len();
+
+    plots(&opts.out_dir, &runs, p0, &headline)?;
+    let summary = json!({
+        "profile": profile,
+        "workers": p0,
+        "network": net,
+        "cost_model": {"fixed_ms": cost.fixed_ms, "ms_per_mtexel": cost.ms_per_mtexel},
+        "compositor_adapter": bench.compositor.adapter(),
+        "sampled_frames_per_path": samples,
+        "render_time_ratio_vs_screen_shipping": time_ratio,
+        "bytes_ratio_vs_screen_shipping": bytes_ratio,
+        "equal_error_on_screen_shipping_curve": on_curve,
+        "mean_rms_walk_1px": headline.mean_rms,
+        "walk_1px": {"render_s": headline.render_s, "bytes": headline.bytes, "mean_psnr_db": headline.mean_psnr_db, "max_rms": headline.max_rms},
+        "screen_shipping_at_equal_error": {"render_s": ship_s, "bytes": ship_bytes},
+        "targets": {
+            "render_time_ratio_at_least_20": time_ratio >= 20.0,
+            "bytes_ratio_at_least_20": bytes_ratio >= 20.0,
+            "mean_rms_walk_1px_at_most_2": headline.mean_rms <= 2.0,
+        },
+        "tables_1_2_match": tables.matches,
+        "tables_1_2_mismatches": tables.mismatches,
+        "reuse_against_eq4": reuse,
+        "eq5": pipeline,
+        "compositor": stats,
+        "gpu_model": gpu_model(opts)?,
+        "real_seconds": started.elapsed().as_secs_f64(),
+    });
+    std::fs::write(opts.out_dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n").context("writing summary.json")?;
+    std::fs::write(opts.out_dir.join("summary.md"), markdown(&summary, &runs, &headline)).context("writing summary.md")?;
+    Ok(summary)
+}
+
+fn plots(dir: &Path, runs: &[Run], p0: usize, headline: &Run) -> Result<()> {
+    let walk = |r: &&Run| r.path == "walk";
+    let thresholds: Vec<&Run> = runs.iter().filter(walk).filter(|r| r.method == "impostors" && r.predict && r.priority == "director" && r.workers == p0 && r.mbit_s == headline.mbit_s).collect();
+    let shipping: Vec<&Run> = runs.iter().filter(walk).filter(|r| r.method == "screen-shipping").collect();
+    let full: Vec<&Run> = runs.iter().filter(walk).filter(|r| r.method == "full-rerender").collect();
+    let workers: Vec<&Run> = runs.iter().filter(walk).filter(|r| r.method == "impostors" && r.threshold_px == 1.0 && r.predict && r.priority == "director" && r.mbit_s == headline.mbit_s).collect();
+    let series = |pick: &dyn Fn(&Run) -> f64| {
+        let line = |name: &str, rs: &[&Run]| {
+            let mut p: Vec<(f64, f64)> = rs.iter().map(|r| (pick(r), r.mean_rms)).collect();
+            p.sort_by(|a, b| a.0.total_cmp(&b.0));
+            Series { name: name.into(), points: p, line: true }
+        };
+        vec![
+            line(&format!("impostors, threshold 0.25..8 px, P = {p0}"), &thresholds),
+            line("impostors, 1 px, P = 1..64", &workers),
+            line("screen shipping, P = 1..64", &shipping),
+            Series { name: "full re-render".into(), points: full.iter().map(|r| (pick(r), r.mean_rms)).collect(), line: false },
+        ]
+    };
+    chart(&dir.join("pareto.svg"), "Walk: error against server render time", "server render time, worker-seconds (log)", "mean RMS error (0..255)", true, &series(&|r| r.render_s))?;
+    chart(&dir.join("bytes.svg"), "Walk: error against bytes on the wire", "bytes sent (log)", "mean RMS error (0..255)", true, &series(&|r| r.bytes as f64))?;
+    let over_time = |r: &Run, name: String| Series { name, points: r.rows.iter().map(|f| (f.t_s, f.rms)).collect(), line: true };
+    let mut lines = vec![over_time(headline, format!("impostors, 1 px, P = {p0}"))];
+    if let Some(s) = shipping.iter().find(|r| r.workers == p0) {
+        lines.push(over_time(s, format!("screen shipping, P = {p0}")));
+    }
+    if let Some(s) = shipping.iter().max_by_key(|r| r.workers) {
+        lines.push(over_time(s, format!("screen shipping, P = {}", s.workers)));
+    }
+    chart(&dir.join("error-over-time.svg"), "Walk: per-frame error", "time, s", "RMS error (0..255)", false, &lines)
+}
+
+fn markdown(s: &serde_json::Value, runs: &[Run], headline: &Run) -> String {
+    let p = &s["profile"];
+    let mut m = String::new();
+    let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    let _ = writeln!(m, "# Bench: run time against error, impostors against screen shipping\n");
+    let _ = writeln!(
+        m,
+        "Profile **{}**: {}x{} (90 degree horizontal field of view), {}, every {}th frame at 60 Hz composited and compared ({} frames per path), P = {} workers for the headline, network {} Mbit/s with {} ms latency. Scene: the synthetic campus.\n",
+        p["name"].as_str().unwrap_or(""),
+        p["width"],
+        p["height"],
+        match p["seconds"].as_f64() { Some(x) => format!("the first {x} s of each path"), None => "whole paths".into() },
+        p["sample_every"],
+        s["sampled_frames_per_path"],
+        s["workers"],
+        s["network"]["mbit_s"],
+        f(&s["network"]["latency_s"]) * 1e3,
+    );
+    if p["name"] == "quick" {
+        let _ = writeln!(m, "The quick profile halves the paper's 1024x768 and shortens the paths so that it finishes in minutes on 2 cores; `--full` runs the paper's settings.\n");
+    }
+    let _ = writeln!(m, "## Headline (walk, 1 px)\n");
+    let _ = writeln!(m, "| measure | value | target |\n|---|---|---|");
+    let _ = writeln!(m, "| server render time, screen shipping / impostors at equal mean RMS | {:.2}x | at least 20x |", f(&s["render_time_ratio_vs_screen_shipping"]));
+    let _ = writeln!(m, "| bytes, screen shipping / impostors at equal mean RMS | {:.2}x | at least 20x |", f(&s["bytes_ratio_vs_screen_shipping"]));
+    let _ = writeln!(m, "| mean per-frame RMS, impostors (0..255) | {:.3} | at most 2 |", f(&s["mean_rms_walk_1px"]));
+    let _ = writeln!(m, "| mean PSNR | {:.2} dB | |", headline.mean_psnr_db);
+    let _ = writeln!(m, "| impostor server render time, bytes | {:.2} worker-s, {} bytes | |", headline.render_s, headline.bytes);
+    let _ = writeln!(m, "| screen shipping at that error (interpolated) | {:.2} worker-s, {:.0} bytes | |\n", f(&s["screen_shipping_at_equal_error"]["render_s"]), f(&s["screen_shipping_at_equal_error"]["bytes"]));
+    if s["equal_error_on_screen_shipping_curve"] != true {
+        let _ = writeln!(m, "The impostors' mean RMS lies outside screen shipping's measured curve (closed by full re-render at zero error), so the ratios compare with the curve's nearest end and are bounds, not equal-error figures.\n");
+    }
+    let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} spp); screen shipping frames cost the same per texel. Bytes are the gateway's codec (zlib of RGBA) for impostors and frames alike. Composited with wgpu on `{}`.\n", f(&s["cost_model"]["fixed_ms"]), f(&s["cost_model"]["ms_per_mtexel"]), 4, s["compositor_adapter"].as_str().unwrap_or(""));
+    let _ = writeln!(m, "## The paper's model\n");
+    let _ = writeln!(m, "- `tables_1_2_match`: **{}** (eq. 3 and 4 of the director against Tables 1 and 2, cell by cell).", s["tables_1_2_match"]);
+    let _ = writeln!(m, "- Achieved reuse against eq. 4's bound (1 px, P = {}):\n", s["workers"]);
+    let _ = writeln!(m, "| path | mean lifetime s | eq. 4 lifetime s | achieved / bound | frames of reuse per render | mean RMS |\n|---|---|---|---|---|---|");
+    for r in s["reuse_against_eq4"].as_array().into_iter().flatten() {
+        let _ = writeln!(m, "| {} | {:.3} | {:.3} | {:.2} | {:.1} | {:.3} |", r["path"].as_str().unwrap_or(""), f(&r["mean_lifetime_s"]), f(&r["eq4_expected_lifetime_s"]), f(&r["achieved_over_bound"]), f(&r["reuse_frames"]), f(&r["mean_rms"]));
+    }
+    let e = &s["eq5"];
+    let _ = writeln!(m, "\n- Eq. 5 on this machine (walk, 1 px): B = min(B_R P R, B_N C_N R, B_U C_U R, B_C) / D, in pixels per second:\n");
+    let _ = writeln!(m, "| term | value |\n|---|---|");
+    let _ = writeln!(m, "| B_R (one worker) | {:.3e} |\n| P | {} |\n| R (frames of reuse) | {:.1} |\n| B_N C_N | {:.3e} |\n| B_U C_U | {:.3e} |\n| B_C | {:.3e} |\n| D | {:.2} |", f(&e["b_r"]), e["workers"], f(&e["r"]), f(&e["b_n_c_n"]), f(&e["b_u_c_u"]), f(&e["b_c"]), f(&e["d"]));
+    for t in e["terms"].as_array().into_iter().flatten() {
+        let _ = writeln!(m, "| {} | {:.3e} |", t[0].as_str().unwrap_or(""), f(&t[1]));
+    }
+    let _ = writeln!(m, "| **B** | {:.3e} |\n\nBottleneck: **{}**. B_U C_U is the compositor's upload with mip chains, B_C its whole-frame rate (sky, quads, readback) on `{}`.\n", f(&e["b"]), e["bottleneck"].as_str().unwrap_or(""), s["compositor_adapter"].as_str().unwrap_or(""));
+    let _ = writeln!(m, "## Runs\n\n| run | mean RMS | max RMS | render worker-s | bytes | renders |\n|---|---|---|---|---|---|");
+    for r in runs {
+        let _ = writeln!(m, "| {} | {:.3} | {:.3} | {:.3} | {} | {} |", label(r), r.mean_rms, r.max_rms, r.render_s, r.bytes, r.renders);
+    }
+    let _ = writeln!(m, "\nPlots: `pareto.svg` (error against server render time), `bytes.svg` (error against bytes), `error-over-time.svg`. Per-run CSVs in `runs/`, all runs in `runs.csv`.\n\n`gpu_model`: {}.", if s["gpu_model"].is_null() { "not measured in this build".to_string() } else { s["gpu_model"].to_string() });
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equal_error_interpolates_on_the_curve_and_flags_the_ends() {
+        let curve = [(1.0, 10.0, 8.0), (10.0, 100.0, 4.0), (100.0, 1000.0, 0.0)];
+        let (s, b, on) = equal_error(&curve, 6.0).unwrap();
+        assert!(on);
+        assert!((s - 10f64.sqrt()).abs() < 1e-9 && (b - 10.0 * 10f64.sqrt()).abs() < 1e-9);
+        let (s, _, on) = equal_error(&curve, 9.0).unwrap();
+        assert!(!on && s == 1.0, "above the cheapest point");
+        let (s, _, on) = equal_error(&curve, 0.0).unwrap();
+        assert!(on && s == 100.0);
+    }
+}
