@@ -5,7 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(libembree-dev protobuf-compiler pkg-config)
+# mesa-vulkan-drivers and libvulkan1: lavapipe, the Vulkan device `trompe bench` composites with where there is no GPU.
+packages=(libembree-dev protobuf-compiler pkg-config mesa-vulkan-drivers libvulkan1)
 [ "${1:-}" = "--test" ] && packages+=(chromium python3-venv)
 
 missing=()

@@ -9,6 +9,10 @@ echo "==> Rust tests"
 cargo test --release --locked --workspace
 echo "==> the sun against pvlib (NREL SPA)"
 .venv/bin/python cluster/tests/oracles/sun_pvlib.py --bin "$PWD/target/release/trompe"
+echo "==> bench smoke run (every part of trompe bench on a tiny budget)"
+rm -rf target/bench/smoke
+target/release/trompe bench --smoke --out target/bench/smoke
+python3 bench/check-summary.py target/bench/smoke
 echo "==> web unit tests"
 npm run test:web --silent
 echo "==> end-to-end tests"

@@ -19,7 +19,7 @@ use trompe_cluster::director::Settings;
 use trompe_cluster::render::Renderer;
 
 pub struct Options {
-    pub quick: bool,
+    pub profile: Profile,
     pub out_dir: PathBuf,
     /// Where the stored camera paths are (`bench/paths`).
     pub paths_dir: PathBuf,
@@ -60,6 +60,23 @@ impl Profile {
             mbit_s: vec![10.0, 100.0, 1000.0],
             shipping_workers: vec![1, 2, 4, 8, 16, 32, 64],
             calibration_jobs: 12,
+        }
+    }
+
+    /// Smoke: every part of the suite on a tiny budget (CI, about a
+    /// minute): 256x192, the first second of each path.
+    pub fn smoke() -> Self {
+        Profile {
+            name: "smoke",
+            width: 256,
+            height: 192,
+            seconds: Some(1.0),
+            sample_every: 15,
+            thresholds: vec![1.0, 4.0],
+            workers: vec![2],
+            mbit_s: vec![100.0],
+            shipping_workers: vec![1, 8, 64],
+            calibration_jobs: 4,
         }
     }
 
@@ -161,14 +178,14 @@ fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
 /// The GPU model's fit (eq. 1, Appendix A) for the summary.
 fn gpu_model(_opts: &Options) -> Result<serde_json::Value> {
     // The GPU model (bench/src/gpu) reports here:
-    // serde_json::to_value(crate::gpu::run(&crate::gpu::Options { quick: opts.quick, out_dir: opts.out_dir.join("gpu") })?)
+    // serde_json::to_value(crate::gpu::run(&crate::gpu::Options { quick: opts.profile.name != "full", out_dir: opts.out_dir.join("gpu") })?)
     Ok(serde_json::Value::Null)
 }
 
 /// Runs the suite; returns the summary it wrote.
 pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
     let started = Instant::now();
-    let profile = if opts.quick { Profile::quick() } else { Profile::full() };
+    let profile = opts.profile.clone();
     std::fs::create_dir_all(&opts.out_dir).with_context(|| format!("creating {}", opts.out_dir.display()))?;
     let stored = CameraPath::read_dir(&opts.paths_dir, &PATHS)?;
     let paths: Vec<CameraPath> = stored.iter().map(|p| match profile.seconds {
@@ -208,19 +225,26 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
         indicatif::ProgressStyle::with_template("{msg:48} [{bar:32}] {pos}/{len} {elapsed}").expect("a valid template").progress_chars("=> "),
     );
     bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    // Off a terminal the bar hides itself; say each step on a line instead.
+    let step = |msg: String| {
+        if bar.is_hidden() {
+            eprintln!("[{:>4.0} s] {msg}", started.elapsed().as_secs_f64());
+        }
+        bar.set_message(msg);
+    };
     let mut runs: Vec<Run> = Vec::new();
     for (k, settings, srv, network, priority) in &plan {
-        bar.set_message(format!("{} {} px P={} {}", paths[*k].name, settings.threshold_px, srv.workers, priority.name()));
+        step(format!("{} {} px P={} {}", paths[*k].name, settings.threshold_px, srv.workers, priority.name()));
         runs.push(bench.impostors(&paths[*k], *settings, *srv, *network, *priority)?);
         bar.inc(1);
     }
     for &w in &profile.shipping_workers {
-        bar.set_message(format!("screen shipping walk P={w}"));
+        step(format!("screen shipping walk P={w}"));
         runs.push(bench.screen_shipping(walk, server(w), net)?);
         bar.inc(1);
     }
     for p in &paths {
-        bar.set_message(format!("baselines {}", p.name));
+        step(format!("baselines {}", p.name));
         if p.name != walk.name {
             runs.push(bench.screen_shipping(p, server(p0), net)?);
         }
@@ -345,8 +369,8 @@ fn markdown(s: &serde_json::Value, runs: &[Run], headline: &Run) -> String {
         s["network"]["mbit_s"],
         f(&s["network"]["latency_s"]) * 1e3,
     );
-    if p["name"] == "quick" {
-        let _ = writeln!(m, "The quick profile halves the paper's 1024x768 and shortens the paths so that it finishes in minutes on 2 cores; `--full` runs the paper's settings.\n");
+    if p["name"] != "full" {
+        let _ = writeln!(m, "This profile lowers the paper's 1024x768 and shortens the paths so that it finishes in minutes on 2 cores; `--full` runs the paper's settings.\n");
     }
     let _ = writeln!(m, "## Headline (walk, 1 px)\n");
     let _ = writeln!(m, "| measure | value | target |\n|---|---|---|");

@@ -247,8 +247,11 @@ struct BenchArgs {
     #[arg(long, conflicts_with = "full")]
     quick: bool,
     /// The full profile: the paper's 1024x768, whole paths, P up to 64.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "smoke")]
     full: bool,
+    /// Every part on a tiny budget (CI): 256x192, 1 s of each path.
+    #[arg(long, conflicts_with = "quick")]
+    smoke: bool,
     /// Where the CSVs, plots, summary.md and summary.json go.
     #[arg(long, default_value = "target/bench/suite")]
     out: PathBuf,
@@ -517,10 +520,16 @@ fn import(a: ImportArgs) -> Result<()> {
 }
 
 fn bench_suite(b: BenchArgs) -> Result<()> {
-    anyhow::ensure!(b.quick || b.full, "give --quick or --full (or a subcommand: path, throughput)");
+    use trompe_bench::suite::Profile;
+    let profile = match (b.quick, b.full, b.smoke) {
+        (true, _, _) => Profile::quick(),
+        (_, true, _) => Profile::full(),
+        (_, _, true) => Profile::smoke(),
+        _ => anyhow::bail!("give --quick, --full or --smoke (or a subcommand: path, throughput)"),
+    };
     anyhow::ensure!(b.workers >= 1, "--workers must be at least 1");
     let renderer = b.scene.load()?;
-    let opts = trompe_bench::suite::Options { quick: b.quick, out_dir: b.out.clone(), paths_dir: b.paths, workers: b.workers };
+    let opts = trompe_bench::suite::Options { profile, out_dir: b.out.clone(), paths_dir: b.paths, workers: b.workers };
     let s = trompe_bench::suite::run(&renderer, &opts)?;
     println!(
         "walk at 1 px: mean RMS {:.3}; screen shipping needs {:.1}x the server render time and {:.1}x the bytes at equal error; tables 1 and 2 match: {}",
