@@ -23,6 +23,9 @@ use trompe_cluster::impostor::{screen_area, ImpostorPlane};
 use trompe_cluster::render::{Image, Renderer};
 use trompe_cluster::scene::Scene;
 
+/// The longest a run waits at its first pose for everything to arrive.
+pub const SETTLE_MAX_S: f64 = 60.0;
+
 /// RMS difference of the colour channels, 0..255.
 pub fn rms(a: &Image, b: &Image) -> f64 {
     assert_eq!((a.width, a.height), (b.width, b.height), "images of different sizes");
@@ -124,6 +127,8 @@ pub struct Run {
     pub mean_expected_lifetime_s: f64,
     /// Mean quad area on screen over the viewport (D of eq. 5).
     pub depth_complexity: f64,
+    /// Seconds the client held the first pose before the path started.
+    pub settle_s: f64,
     #[serde(skip)]
     pub rows: Vec<FrameRow>,
 }
@@ -196,24 +201,26 @@ impl<'a> Bench<'a> {
         let mut rows = Vec::new();
         let (mut on_screen, mut area, mut area_frames) = (0usize, 0.0, 0usize);
         let t_real = std::time::Instant::now();
+        let this = &*self;
+        let mut render = |jobs: &[Job]| this.render(jobs);
+        let settle_s = sim.settle(&mut render, SETTLE_MAX_S);
+        let mut cams = Vec::new();
         for f in 0..sim.frames() {
-            let cam = {
-                let this = &*self;
-                let mut render = |jobs: &[Job]| this.render(jobs);
-                sim.step(f, &mut render)
-            };
+            let cam = sim.step(f as i64, &mut render);
             on_screen += sim.client.keys().filter(|o| cam.may_see(&scene.objects[**o as usize].bounds, 1.0)).count();
             if !samples.contains(&f) {
                 continue;
             }
             let t = f as f64 / DISPLAY_HZ;
-            let quads = client_quads(&scene, &sim.client, t);
             area += sim.client.values().map(|e| screen_area(&e.current.plane, &cam)).sum::<f64>() / (cam.width * cam.height) as f64;
             area_frames += 1;
+            cams.push((f, cam, client_quads(&scene, &sim.client, t), sim.totals));
+        }
+        for (f, cam, quads, totals) in cams {
             let shown = self.compositor.draw(&cam, &quads)?;
             let reference = self.reference(path, f);
             let e = rms(&shown, &reference);
-            rows.push(FrameRow { frame: f, t_s: t, rms: e, psnr_db: psnr(e), shown: quads.len(), render_s: sim.totals.render_s, bytes: sim.totals.bytes });
+            rows.push(FrameRow { frame: f, t_s: f as f64 / DISPLAY_HZ, rms: e, psnr_db: psnr(e), shown: quads.len(), render_s: totals.render_s, bytes: totals.bytes });
         }
         self.real_render_s += t_real.elapsed().as_secs_f64();
         let r = sim.cache.reuse;
@@ -237,6 +244,7 @@ impl<'a> Bench<'a> {
                 mean_lifetime_s: if r.replaced > 0 { r.achieved_s / r.replaced as f64 } else { 0.0 },
                 mean_expected_lifetime_s: if r.bounded > 0 { r.expected_s / r.bounded as f64 } else { 0.0 },
                 depth_complexity: area / area_frames.max(1) as f64,
+                settle_s,
                 ..Run::empty()
             },
             rows,
@@ -247,7 +255,8 @@ impl<'a> Bench<'a> {
     /// on each (a frame takes the cost model's time over P), back to back
     /// but no faster than the display, each from the camera when it starts;
     /// the link sends each compressed frame; the client shows the latest
-    /// that has arrived (R = 1), black before the first.
+    /// that has arrived (R = 1); before the first, the frame of the first
+    /// pose, which a settled client has (as the impostor runs settle).
     pub fn screen_shipping(&mut self, path: &CameraPath, server: Server, network: Network) -> Result<Run> {
         let texels = (path.width * path.height) as f64;
         let frame_cost_s = server.cost().estimate_ms(texels) * 1e-3;
@@ -284,7 +293,7 @@ impl<'a> Bench<'a> {
                 let latest = arrivals.iter().rposition(|a| *a <= t);
                 let reference = self.reference(path, f);
                 let e = match latest {
-                    None => rms(&black(path.width, path.height), &reference),
+                    None => rms(&first, &reference),
                     Some(k) => {
                         let img = self.frame_at(path, starts[k]);
                         if pass == 0 && shown_frames.insert(k) {
@@ -370,6 +379,7 @@ impl Run {
             mean_lifetime_s: 0.0,
             mean_expected_lifetime_s: 0.0,
             depth_complexity: 0.0,
+            settle_s: 0.0,
             rows: Vec::new(),
         }
     }
@@ -403,11 +413,6 @@ fn finish(mut run: Run, rows: Vec<FrameRow>) -> Run {
     run
 }
 
-fn black(width: u32, height: u32) -> Image {
-    let mut rgba = vec![0u8; (width * height * 4) as usize];
-    rgba.chunks_exact_mut(4).for_each(|p| p[3] = 255);
-    Image { width, height, rgba }
-}
 
 #[cfg(test)]
 mod tests {
@@ -435,25 +440,23 @@ mod tests {
         let path = still_path(&r, 2.0);
         let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
         let run = bench.impostors(&path, Settings::default(), server, Network::default(), Priority::Director).unwrap();
-        assert_eq!(run.rows.first().unwrap().shown, 0, "nothing has arrived at frame 0");
-        let last = run.rows.last().unwrap();
-        assert!(last.shown > 0);
-        assert!(last.rms < 6.0, "settled RMS {}", last.rms);
-        assert!(run.rows[0].rms > 3.0 * last.rms, "the sky alone is far from the frame: {} vs {}", run.rows[0].rms, last.rms);
-        assert!(run.bytes > 0 && run.render_s > 0.0);
+        assert!(run.settle_s > 0.0, "the first view takes time to arrive");
+        for row in &run.rows {
+            assert!(row.shown > 0);
+            assert!(row.rms < 6.0, "settled RMS {}", row.rms);
+        }
+        assert_eq!(run.renders, 0, "a still camera needs nothing more once settled");
     }
 
-    /// Screen shipping shows black until its first frame arrives, then the
-    /// reference itself on a still path.
+    /// Screen shipping of a still view is the reference itself.
     #[test]
-    fn screen_shipping_of_a_still_view_is_exact_once_it_arrives() {
+    fn screen_shipping_of_a_still_view_is_exact() {
         let r = small();
         let mut bench = Bench::new(&r, 160, 120, 30).unwrap();
         let path = still_path(&r, 2.0);
         let server = Server { workers: 4, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
         let run = bench.screen_shipping(&path, server, Network::default()).unwrap();
-        assert!(run.rows[0].rms > 10.0);
-        assert_eq!(run.rows.last().unwrap().rms, 0.0);
+        assert!(run.rows.iter().all(|r| r.rms == 0.0));
         let full = bench.full_rerender(&path, server);
         assert!(full.render_s >= run.render_s, "{} vs {}", full.render_s, run.render_s);
         assert_eq!(full.mean_rms, 0.0);

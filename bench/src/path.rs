@@ -145,7 +145,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
     let (mut err_area, mut area, mut stale_area, mut missing, mut visible) = (0.0, 0.0, 0.0, 0usize, 0usize);
     let mut no_pixels = |jobs: &[Job]| jobs.iter().map(|_| Rendered { image: None, bytes: 0 }).collect();
     for f in 0..frames {
-        let cam = sim.step(f, &mut no_pixels);
+        let cam = sim.step(f as i64, &mut no_pixels);
         // What the display shows this frame, and how wrong it is.
         for id in &scene.cut {
             let o = &scene.objects[*id as usize];

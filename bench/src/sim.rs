@@ -210,8 +210,8 @@ impl<'a> Simulation<'a> {
             queue: Vec::new(),
             seq: 0,
             in_flight: BinaryHeap::new(),
-            worker_free: vec![0.0; server.workers.max(1)],
-            link_free: 0.0,
+            worker_free: vec![f64::NEG_INFINITY; server.workers.max(1)],
+            link_free: f64::NEG_INFINITY,
             prev: None,
             client: HashMap::new(),
             totals: Totals::default(),
@@ -223,8 +223,28 @@ impl<'a> Simulation<'a> {
         self.path.frames()
     }
 
-    /// Advances to frame `f` (call for 0, 1, 2, ... in turn) and returns its camera.
-    pub fn step(&mut self, f: usize, render: &mut Render) -> Camera {
+    /// Holds the path's first pose, as a client waiting for its first
+    /// settled frame, until everything asked for has arrived (at most
+    /// `max_s`); returns how long that took. The path then starts at
+    /// t = 0 with the totals and reuse counts cleared, so runs compare
+    /// moving cameras, not start-up.
+    pub fn settle(&mut self, render: &mut Render, max_s: f64) -> f64 {
+        let first = -((max_s * DISPLAY_HZ / VIEWPOINT_EVERY as f64).ceil() as i64) * VIEWPOINT_EVERY as i64;
+        let mut f = first;
+        while f < 0 {
+            self.step(f, render);
+            f += 1;
+            if f.rem_euclid(VIEWPOINT_EVERY as i64) == 0 && self.queue.is_empty() && self.in_flight.is_empty() {
+                break;
+            }
+        }
+        self.totals = Totals::default();
+        self.cache.reuse = Default::default();
+        (f - first) as f64 / DISPLAY_HZ
+    }
+
+    /// Advances to frame `f` (in turn; negative while settling) and returns its camera.
+    pub fn step(&mut self, f: i64, render: &mut Render) -> Camera {
         let frame_dt = 1.0 / DISPLAY_HZ;
         let t = f as f64 * frame_dt;
         let cam = self.path.camera_at(t);
@@ -251,7 +271,7 @@ impl<'a> Simulation<'a> {
                 e.outgoing = None;
             }
         }
-        if f % VIEWPOINT_EVERY == 0 {
+        if f.rem_euclid(VIEWPOINT_EVERY as i64) == 0 {
             self.viewpoint(t, cam);
         }
         // Free workers take the best queued jobs.

@@ -45,18 +45,18 @@ pub struct Profile {
 }
 
 impl Profile {
-    /// Quick: under 10 minutes on 2 cores. Half the paper's resolution
-    /// (same field of view) and the first 4 s of each path, because a
+    /// Quick: under 10 minutes on 2 cores. 3/8 of the paper's resolution
+    /// (same field of view) and the first 3 s of each path, because a
     /// reference frame at 1024x768 costs about a second here.
     pub fn quick() -> Self {
         Profile {
             name: "quick",
-            width: 512,
-            height: 384,
-            seconds: Some(4.0),
-            sample_every: 12,
+            width: 384,
+            height: 288,
+            seconds: Some(3.0),
+            sample_every: 10,
             thresholds: vec![0.25, 0.5, 1.0, 2.0, 4.0, 8.0],
-            workers: vec![1, 2, 4, 8],
+            workers: vec![2, 8, 32],
             mbit_s: vec![10.0, 100.0, 1000.0],
             shipping_workers: vec![1, 2, 4, 8, 16, 32, 64],
             calibration_jobs: 12,
@@ -101,7 +101,7 @@ pub const PATHS: [&str; 4] = ["walk", "drive", "fly", "pan"];
 
 /// Measures one worker's impostor render time on this machine: real jobs
 /// from the default bench poses, each rendered once to build its BVH and
-/// then timed, fitted as `fixed + rate x texels` by least squares.
+/// then timed (best of three), fitted as `fixed + rate x texels` by least squares.
 pub fn calibrate(renderer: &Renderer, width: u32, height: u32, jobs: usize) -> Server {
     let poses = crate::default_poses(renderer);
     let all = crate::jobs_from(renderer, &poses, width, height);
@@ -111,9 +111,15 @@ pub fn calibrate(renderer: &Renderer, width: u32, height: u32, jobs: usize) -> S
         .iter()
         .map(|(id, plane)| {
             renderer.render_impostor(*id, plane).expect("a bench job renders");
-            let t0 = Instant::now();
-            renderer.render_impostor(*id, plane).expect("a bench job renders");
-            ((plane.width * plane.height) as f64 * 1e-6, t0.elapsed().as_secs_f64() * 1e3)
+            // The best of three: other work on the machine only ever adds time.
+            let ms = (0..3)
+                .map(|_| {
+                    let t0 = Instant::now();
+                    renderer.render_impostor(*id, plane).expect("a bench job renders");
+                    t0.elapsed().as_secs_f64() * 1e3
+                })
+                .fold(f64::INFINITY, f64::min);
+            ((plane.width * plane.height) as f64 * 1e-6, ms)
         })
         .collect();
     let n = samples.len() as f64;
@@ -276,14 +282,14 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
         headline.reuse_frames,
         net.mbit_s * 1e6 / 8.0 / texel_bytes.max(1e-9),
         stats.uploaded_texels as f64 / stats.upload_s.max(1e-9),
-        stats.frames as f64 * viewport * headline.depth_complexity / stats.draw_s.max(1e-9),
+        stats.frames as f64 * viewport * headline.depth_complexity / (stats.draw_s - stats.upload_s).max(1e-9),
         headline.depth_complexity,
     );
     let tables = tables_1_2();
     let reuse: Vec<serde_json::Value> = runs
         .iter()
         .filter(|r| r.method == "impostors" && r.threshold_px == 1.0 && r.predict && r.workers == p0 && r.priority == "director" && r.mbit_s == net.mbit_s)
-        .map(|r| json!({"path": r.path, "mean_lifetime_s": r.mean_lifetime_s, "eq4_expected_lifetime_s": r.mean_expected_lifetime_s, "achieved_over_bound": r.mean_lifetime_s / r.mean_expected_lifetime_s.max(1e-12), "reuse_frames": r.reuse_frames, "mean_rms": r.mean_rms}))
+        .map(|r| json!({"path": r.path, "mean_lifetime_s": r.mean_lifetime_s, "eq4_expected_lifetime_s": r.mean_expected_lifetime_s, "achieved_over_bound": if r.mean_expected_lifetime_s > 1e-3 { json!(r.mean_lifetime_s / r.mean_expected_lifetime_s) } else { serde_json::Value::Null }, "reuse_frames": r.reuse_frames, "mean_rms": r.mean_rms}))
         .collect();
     let samples = bench.samples(walk).len();
 
@@ -299,7 +305,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
         "bytes_ratio_vs_screen_shipping": bytes_ratio,
         "equal_error_on_screen_shipping_curve": on_curve,
         "mean_rms_walk_1px": headline.mean_rms,
-        "walk_1px": {"render_s": headline.render_s, "bytes": headline.bytes, "mean_psnr_db": headline.mean_psnr_db, "max_rms": headline.max_rms},
+        "walk_1px": {"render_s": headline.render_s, "bytes": headline.bytes, "settle_s": headline.settle_s, "mean_psnr_db": headline.mean_psnr_db, "max_rms": headline.max_rms},
         "screen_shipping_at_equal_error": {"render_s": ship_s, "bytes": ship_bytes},
         "targets": {
             "render_time_ratio_at_least_20": time_ratio >= 20.0,
@@ -358,7 +364,7 @@ fn markdown(s: &serde_json::Value, runs: &[Run], headline: &Run) -> String {
     let _ = writeln!(m, "# Bench: run time against error, impostors against screen shipping\n");
     let _ = writeln!(
         m,
-        "Profile **{}**: {}x{} (90 degree horizontal field of view), {}, every {}th frame at 60 Hz composited and compared ({} frames per path), P = {} workers for the headline, network {} Mbit/s with {} ms latency. Scene: the synthetic campus.\n",
+        "Profile **{}**: {}x{} (90 degree horizontal field of view), {}, every {}th frame at 60 Hz composited and compared ({} frames per path) once the client has settled at the first pose (start-up is left out of error, time and bytes alike), P = {} workers for the headline, network {} Mbit/s with {} ms latency. Scene: the synthetic campus.\n",
         p["name"].as_str().unwrap_or(""),
         p["width"],
         p["height"],
@@ -389,7 +395,8 @@ fn markdown(s: &serde_json::Value, runs: &[Run], headline: &Run) -> String {
     let _ = writeln!(m, "- Achieved reuse against eq. 4's bound (1 px, P = {}):\n", s["workers"]);
     let _ = writeln!(m, "| path | mean lifetime s | eq. 4 lifetime s | achieved / bound | frames of reuse per render | mean RMS |\n|---|---|---|---|---|---|");
     for r in s["reuse_against_eq4"].as_array().into_iter().flatten() {
-        let _ = writeln!(m, "| {} | {:.3} | {:.3} | {:.2} | {:.1} | {:.3} |", r["path"].as_str().unwrap_or(""), f(&r["mean_lifetime_s"]), f(&r["eq4_expected_lifetime_s"]), f(&r["achieved_over_bound"]), f(&r["reuse_frames"]), f(&r["mean_rms"]));
+        let ratio = r["achieved_over_bound"].as_f64().map_or("-".to_string(), |x| format!("{x:.2}"));
+        let _ = writeln!(m, "| {} | {:.3} | {:.3} | {ratio} | {:.1} | {:.3} |", r["path"].as_str().unwrap_or(""), f(&r["mean_lifetime_s"]), f(&r["eq4_expected_lifetime_s"]), f(&r["reuse_frames"]), f(&r["mean_rms"]));
     }
     let e = &s["eq5"];
     let _ = writeln!(m, "\n- Eq. 5 on this machine (walk, 1 px): B = min(B_R P R, B_N C_N R, B_U C_U R, B_C) / D, in pixels per second:\n");
@@ -398,7 +405,7 @@ fn markdown(s: &serde_json::Value, runs: &[Run], headline: &Run) -> String {
     for t in e["terms"].as_array().into_iter().flatten() {
         let _ = writeln!(m, "| {} | {:.3e} |", t[0].as_str().unwrap_or(""), f(&t[1]));
     }
-    let _ = writeln!(m, "| **B** | {:.3e} |\n\nBottleneck: **{}**. B_U C_U is the compositor's upload with mip chains, B_C its whole-frame rate (sky, quads, readback) on `{}`.\n", f(&e["b"]), e["bottleneck"].as_str().unwrap_or(""), s["compositor_adapter"].as_str().unwrap_or(""));
+    let _ = writeln!(m, "| **B** | {:.3e} |\n\nBottleneck: **{}**. B_U C_U is the compositor's upload with mip chains, B_C its frame rate without uploads (sky, quads, readback) on `{}`.\n", f(&e["b"]), e["bottleneck"].as_str().unwrap_or(""), s["compositor_adapter"].as_str().unwrap_or(""));
     let _ = writeln!(m, "## Runs\n\n| run | mean RMS | max RMS | render worker-s | bytes | renders |\n|---|---|---|---|---|---|");
     for r in runs {
         let _ = writeln!(m, "| {} | {:.3} | {:.3} | {:.3} | {} | {} |", label(r), r.mean_rms, r.max_rms, r.render_s, r.bytes, r.renders);
@@ -420,6 +427,6 @@ mod tests {
         let (s, _, on) = equal_error(&curve, 9.0).unwrap();
         assert!(!on && s == 1.0, "above the cheapest point");
         let (s, _, on) = equal_error(&curve, 0.0).unwrap();
-        assert!(on && s == 100.0);
+        assert!(on && (s - 100.0).abs() < 1e-9, "{s}");
     }
 }
