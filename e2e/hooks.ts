@@ -22,6 +22,8 @@ export interface Hooks {
   scene: { ground?: Partial<HeightGridLike> } | null;
   setCamera(c: string): void;
   capture(): Promise<{ width: number; height: number; data: string }>;
+  /** The camera and every impostor with its texels (web/src/main.ts ExportedFrame). */
+  exportFrame(): unknown;
 }
 
 declare global {

@@ -496,3 +496,84 @@ pub fn mipmaps(img: &Image) -> Vec<Vec<u8>> {
     }
     levels
 }
+
+/// A frame as the browser exported it (`window.trompe.exportFrame()` in
+/// web/src/main.ts): its camera and every impostor it holds, corners as the
+/// browser's float32 quads have them.
+#[derive(Debug, serde::Deserialize)]
+#[serde(rename_all = "camelCase")]
+pub struct ExportedFrame {
+    pub width: u32,
+    pub height: u32,
+    pub pose: ExportedPose,
+    pub quads: Vec<ExportedQuad>,
+}
+
+#[derive(Debug, serde::Deserialize)]
+#[serde(rename_all = "camelCase")]
+pub struct ExportedPose {
+    pub position: [f64; 3],
+    pub forward: [f64; 3],
+    pub up: [f64; 3],
+    pub fov_y_deg: f64,
+}
+
+#[derive(Debug, serde::Deserialize)]
+#[serde(rename_all = "camelCase")]
+pub struct ExportedQuad {
+    pub object_id: u32,
+    pub corners: [[f64; 3]; 4],
+    pub width: u32,
+    pub height: u32,
+    pub order: ExportedOrder,
+    pub weight: f32,
+    pub rgba: String,
+}
+
+#[derive(Debug, serde::Deserialize)]
+pub struct ExportedOrder {
+    pub tile: i64,
+    pub layer: i64,
+    #[serde(default)]
+    pub anchor: Option<[f64; 3]>,
+    #[serde(default)]
+    pub tiles: Vec<i64>,
+}
+
+impl ExportedFrame {
+    pub fn read(file: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("{}: not an exported frame", file.display()))
+    }
+
+    pub fn camera(&self) -> Result<Camera> {
+        let p = &self.pose;
+        Ok(Camera::look(DVec3::from(p.position), DVec3::from(p.forward), DVec3::from(p.up), p.fov_y_deg, self.width, self.height)?)
+    }
+
+    /// The quads to draw, texels decoded and checked against their size.
+    pub fn quads(&self) -> Result<Vec<Quad>> {
+        use base64::Engine as _;
+        self.quads
+            .iter()
+            .map(|q| {
+                let rgba = base64::engine::general_purpose::STANDARD.decode(&q.rgba).with_context(|| format!("object {}: texels are not base64", q.object_id))?;
+                anyhow::ensure!(rgba.len() == (q.width * q.height * 4) as usize, "object {}: {} bytes of texels for {}x{} RGBA", q.object_id, rgba.len(), q.width, q.height);
+                let order = DrawOrder { tile: q.order.tile, layer: q.order.layer, anchor: q.order.anchor, tiles: q.order.tiles.clone() };
+                let current = Layer { corners: q.corners.map(DVec3::from), image: Arc::new(Image { width: q.width, height: q.height, rgba }), opacity: q.weight };
+                Ok(Quad { object: q.object_id, order, current, outgoing: None })
+            })
+            .collect()
+    }
+}
+
+/// An RGBA8 PNG (what the browser's frame capture is saved as).
+pub fn read_png(file: &std::path::Path) -> Result<Image> {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(file).with_context(|| format!("opening {}", file.display()))?));
+    let mut reader = decoder.read_info().with_context(|| format!("{}: not a PNG", file.display()))?;
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).with_context(|| format!("decoding {}", file.display()))?;
+    anyhow::ensure!(info.color_type == png::ColorType::Rgba && info.bit_depth == png::BitDepth::Eight, "{}: {:?} {:?}, not 8-bit RGBA", file.display(), info.color_type, info.bit_depth);
+    buf.truncate(info.buffer_size());
+    Ok(Image { width: info.width, height: info.height, rgba: buf })
+}

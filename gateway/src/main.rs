@@ -293,6 +293,21 @@ enum BenchCommand {
         #[command(flatten)]
         scene: SceneArgs,
     },
+    /// Composite a frame the browser exported (window.trompe.exportFrame())
+    /// natively, as the bench does, and compare it with the browser's capture.
+    Composite {
+        /// The exported frame (JSON).
+        #[arg(long)]
+        frame: PathBuf,
+        /// The native composite (PNG).
+        #[arg(long)]
+        out: PathBuf,
+        /// The browser's capture of the same frame (PNG): prints the RMS difference.
+        #[arg(long)]
+        against: Option<PathBuf>,
+        #[command(flatten)]
+        scene: SceneArgs,
+    },
     /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
     Throughput {
         /// Largest worker count to measure.
@@ -320,6 +335,7 @@ fn main() -> Result<()> {
             Some(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, paths, store, out_dir, scene }) => {
                 bench_path(&path, workers, ms_per_mtexel, threshold, &paths, store, &out_dir, scene)
             }
+            Some(BenchCommand::Composite { frame, out, against, scene }) => bench_composite(&frame, &out, against.as_deref(), scene),
             None => bench_suite(b),
         },
         Command::Sun(a) => sun(a),
@@ -516,6 +532,27 @@ fn import(a: ImportArgs) -> Result<()> {
     if !im.warnings.is_empty() {
         println!("  {} warnings", im.warnings.len());
     }
+    Ok(())
+}
+
+fn bench_composite(frame: &std::path::Path, out: &std::path::Path, against: Option<&std::path::Path>, scene: SceneArgs) -> Result<()> {
+    use trompe_bench::composite::{read_png, Compositor, ExportedFrame};
+    let scene = scene.scene()?;
+    let f = ExportedFrame::read(frame)?;
+    let cam = f.camera().with_context(|| format!("{}: pose", frame.display()))?;
+    let quads = f.quads()?;
+    let mut c = Compositor::new(f.width, f.height, &scene.sky, scene.tiles)?;
+    let img = c.draw(&cam, &quads)?;
+    img.write_png(out)?;
+    let rms = match against {
+        Some(p) => {
+            let b = read_png(p)?;
+            anyhow::ensure!((b.width, b.height) == (img.width, img.height), "{}: {}x{}, the frame is {}x{}", p.display(), b.width, b.height, img.width, img.height);
+            Some(trompe_bench::measure::rms(&img, &b))
+        }
+        None => None,
+    };
+    println!("{}", serde_json::json!({"out": out.display().to_string(), "quads": quads.len(), "adapter": c.adapter(), "rms": rms}));
     Ok(())
 }
 

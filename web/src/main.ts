@@ -22,12 +22,34 @@ export interface Capture {
   data: string;
 }
 
+/** One impostor as the compositor draws it: its quad (float32 corners, as drawn), order and texels. */
+export interface ExportedQuad {
+  objectId: number;
+  corners: number[][];
+  width: number;
+  height: number;
+  order: { tile: number; layer: number; anchor?: number[]; tiles: number[] };
+  weight: number;
+  /** Base64 premultiplied RGBA8, rows top to bottom. */
+  rgba: string;
+}
+
+/** What `trompe bench composite` needs to draw the page's frame natively. */
+export interface ExportedFrame {
+  width: number;
+  height: number;
+  pose: { position: number[]; forward: number[]; up: number[]; fovYDeg: number };
+  quads: ExportedQuad[];
+}
+
 export interface TrompeHooks {
   readonly settled: boolean;
   readonly stats: ReturnType<typeof statsSnapshot>;
   readonly scene: unknown;
   setCamera(camera: string): void;
   capture(): Promise<Capture>;
+  /** The current camera and every impostor the cache holds (call when settled: no crossfade). */
+  exportFrame(): ExportedFrame;
 }
 
 declare global {
@@ -147,6 +169,9 @@ function start(): void {
       scene: null,
       setCamera() {},
       capture: () => Promise.reject(new Error("no token: the client is not running")),
+      exportFrame: () => {
+        throw new Error("no token: the client is not running");
+      },
     };
     return;
   }
@@ -371,6 +396,26 @@ function start(): void {
       drawFrame();
       const px = compositor.readPixels();
       return { width: px.width, height: px.height, data: toBase64(px.data) };
+    },
+    exportFrame(): ExportedFrame {
+      const pose = controls.pose();
+      const v = (p: { x: number; y: number; z: number }) => [p.x, p.y, p.z];
+      const quads: ExportedQuad[] = [];
+      for (const e of cache.entries()) {
+        const pos = e.quad.geometry.getAttribute("position");
+        const img = e.texture.image as { data: Uint8Array; width: number; height: number };
+        quads.push({
+          objectId: e.objectId,
+          corners: [0, 1, 2, 3].map((k) => [pos.getX(k), pos.getY(k), pos.getZ(k)]),
+          width: img.width,
+          height: img.height,
+          order: { tile: e.order.tile, layer: e.order.layer, anchor: e.order.anchor ? v(e.order.anchor) : undefined, tiles: [...(e.order.tiles ?? [])] },
+          weight: e.weight,
+          rgba: toBase64(img.data),
+        });
+      }
+      const { width, height } = compositor.size;
+      return { width, height, pose: { position: v(pose.position), forward: v(pose.forward), up: v(pose.up), fovYDeg: pose.fovYDeg }, quads };
     },
   };
 }
