@@ -1,7 +1,11 @@
 //! Benchmarks of the cluster: impostor render throughput (jobs/s and
 //! finished Mpix/s) with N worker threads on a fixed set of real impostor
-//! jobs from a few campus viewpoints, and camera-path runs of the director
-//! under a simulated clock ([`path`]).
+//! jobs from a few campus viewpoints; and run time against error on stored
+//! camera paths ([`suite`], `trompe bench --quick`): a session replayed
+//! under a simulated clock with the real director and renderer ([`sim`],
+//! [`measure`]), composited as the browser composites ([`composite`],
+//! [`order`]) and compared with reference frames, against screen shipping
+//! and full re-render, with the paper's model checked ([`model`]).
 
 pub mod composite;
 pub mod measure;
