@@ -19,11 +19,12 @@ const HEIGHT = 480;
 /**
  * RMS over RGB (0..255) between the browser's frame and the native
  * composite of the same impostors. Both draw the same sky lookup and the
- * same quads in the same order with the same blending; what differs is
- * the two rasterizers' texture filtering and mip chains (SwiftShader
- * against lavapipe). Bound stated from measurement (see the test log).
+ * same quads in the same order with the same blending; what differs is the
+ * two rasterizers' texture filtering and mip chains (SwiftShader against
+ * lavapipe). Measured with Chromium on SwiftShader and lavapipe (LLVM 15):
+ * 0.028 at the start of the walk, 0.140 halfway, 0.081 at its end.
  */
-const MAX_RMS = 1.5;
+const MAX_RMS = 0.5;
 
 interface StoredPath {
   fov_y_deg: number;
