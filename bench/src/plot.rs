@@ -45,7 +45,7 @@ pub fn chart(file: &Path, title: &str, x_label: &str, y_label: &str, log_x: bool
                     chart.draw_series(p.iter().map(|q| Circle::new(*q, 4, c.filled()))).map_err(err)?.label(s.name.clone()).legend(move |(x, y)| Circle::new((x + 8, y), 4, c.filled()));
                 }
             }
-            chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).draw().map_err(err)?;
+            chart.configure_series_labels().position(SeriesLabelPosition::LowerLeft).background_style(WHITE.mix(0.85)).border_style(BLACK).draw().map_err(err)?;
         }};
     }
     if log_x {
