@@ -1,6 +1,6 @@
 // Writes bench/golden/draw-order.json: draw-order vectors computed by the
 // browser's order (web/src/order.ts), which the bench's native compositor
-// (bench/src/order.rs) must reproduce. Run: npx tsx bench/golden/make-draw-order.ts
+// (bench/src/order.rs) must reproduce. Run: npm run golden:order
 import { writeFileSync } from "node:fs";
 import { backToFront, tileOrder, type DrawOrderLike, type TileGridLike } from "../../web/src/order";
 
