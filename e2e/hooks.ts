@@ -33,6 +33,8 @@ export interface Hooks {
     method: "fast" | "image" | "poses",
     samples?: number,
   ): Promise<{ width: number; height: number; data: string; samples: number; ms: number }>;
+  /** The camera and every impostor with its texels (web/src/main.ts ExportedFrame). */
+  exportFrame(): unknown;
 }
 
 declare global {

@@ -11,6 +11,10 @@ echo "==> the sun against pvlib (NREL SPA)"
 .venv/bin/python cluster/tests/oracles/sun_pvlib.py --bin "$PWD/target/release/trompe"
 echo "==> the motion blur's matrix root against scipy"
 .venv/bin/python cluster/tests/oracles/matrix_root_scipy.py
+echo "==> bench smoke run (every part of trompe bench on a tiny budget)"
+rm -rf target/bench/smoke
+target/release/trompe bench --smoke --out target/bench/smoke
+python3 bench/check-summary.py target/bench/smoke
 echo "==> web unit tests"
 npm run test:web --silent
 echo "==> end-to-end tests"
