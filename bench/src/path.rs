@@ -14,6 +14,8 @@ use std::collections::BinaryHeap;
 use trompe_cluster::camera::{Camera, Pose};
 use trompe_cluster::director::{decide, ImpostorCache, Settings, View};
 use trompe_cluster::impostor::screen_area;
+use trompe_cluster::nearfield::{GroundPatch, Projection};
+use trompe_cluster::scene::NodeKind;
 use trompe_cluster::scene::Scene;
 
 /// A stored camera path: poses at fixed times, linearly interpolated.
@@ -106,6 +108,11 @@ pub struct PathStats {
     pub mean_error_px: f64,
     /// Fraction of on-screen area whose impostor was over the threshold.
     pub stale_fraction: f64,
+    /// The part of that stale area that is terrain tiles (the near field,
+    /// when it is not drawn from ground patches), as a fraction of all area.
+    pub stale_tile_fraction: f64,
+    /// Ground patches rendered (near-field tiles; counted in `renders`).
+    pub patches: usize,
     /// Fraction of visible objects with nothing to show yet.
     pub missing_fraction: f64,
     pub cancelled: usize,
@@ -119,6 +126,7 @@ struct InFlight {
     object: u32,
     generation: u64,
     plane: trompe_cluster::impostor::ImpostorPlane,
+    projection: Projection,
 }
 
 impl PartialEq for InFlight {
@@ -144,12 +152,12 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
     let frames = (path.duration() / frame_dt).floor() as usize + 1;
     let mut cache = ImpostorCache::default();
     cache.cost.ms_per_mtexel = server.ms_per_mtexel;
-    // (priority, object, generation, plane)
-    let mut queue: Vec<(f64, u32, u64, trompe_cluster::impostor::ImpostorPlane)> = Vec::new();
+    // (priority, object, generation, plane, projection)
+    let mut queue: Vec<(f64, u32, u64, trompe_cluster::impostor::ImpostorPlane, Projection)> = Vec::new();
     let mut in_flight: BinaryHeap<InFlight> = BinaryHeap::new();
     let mut worker_free = vec![0.0f64; server.workers.max(1)];
     let mut st = PathStats { path: path.name.clone(), predict: settings.predict, threshold_px: settings.threshold_px, frames, ..Default::default() };
-    let (mut err_area, mut area, mut stale_area, mut missing, mut visible, mut culled) = (0.0, 0.0, 0.0, 0usize, 0usize, 0usize);
+    let (mut err_area, mut area, mut stale_area, mut stale_tiles, mut missing, mut visible, mut culled) = (0.0, 0.0, 0.0, 0.0, 0usize, 0usize, 0usize);
     let mut prev: Option<(f64, DVec3)> = None;
     for f in 0..frames {
         let t = f as f64 * frame_dt;
@@ -157,7 +165,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
         // Arrivals: renders finished and shipped by now.
         while in_flight.peek().is_some_and(|j| j.done_s <= t) {
             let j = in_flight.pop().unwrap();
-            cache.deliver(j.object, j.generation, j.plane);
+            cache.deliver(j.object, j.generation, j.plane, j.projection);
         }
         // A viewpoint every third frame (20 Hz), with the velocity seen.
         if f % 3 == 0 {
@@ -181,20 +189,26 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
             for r in &d.requests {
                 let g = cache.request(r, t);
                 queue.retain(|q| q.1 != r.object);
-                queue.push((r.priority, r.object, g, r.plane));
+                queue.push((r.priority, r.object, g, r.plane, r.projection));
             }
             queue.sort_by(|a, b| b.0.total_cmp(&a.0));
         }
         // Free workers take the best queued jobs.
         for free in worker_free.iter_mut() {
             while *free <= t + frame_dt && !queue.is_empty() {
-                let (_, object, generation, plane) = queue.remove(0);
-                let texels = (plane.width * plane.height) as f64;
+                let (_, object, generation, plane, projection) = queue.remove(0);
+                let texels = match projection {
+                    Projection::Perspective => plane.width * plane.height,
+                    Projection::TopDown => {
+                        st.patches += 1;
+                        GroundPatch::of(scene, object).map_or(0, |p| p.texels())
+                    }
+                } as f64;
                 let start = free.max(t);
                 *free = start + server.ms_per_mtexel * texels * 1e-9 + 0.0002;
                 st.renders += 1;
                 st.mpix_rendered += texels * 1e-6;
-                in_flight.push(InFlight { done_s: *free + server.latency_s, object, generation, plane });
+                in_flight.push(InFlight { done_s: *free + server.latency_s, object, generation, plane, projection });
             }
         }
         // What the display shows this frame, and how wrong it is.
@@ -208,7 +222,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
                 None => missing += 1,
                 Some(c) => {
                     let a = screen_area(&c.plane, &cam);
-                    let e = c.plane.staleness(&o.bounds, &cam).error_px();
+                    let e = c.error_px(&o.bounds, &cam);
                     // An uncovered or far-off impostor counts as 100 px, so
                     // a few near-degenerate ones do not swamp the mean.
                     let e = e.min(100.0);
@@ -216,6 +230,9 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
                     area += a;
                     if e > settings.threshold_px {
                         stale_area += a;
+                        if o.kind == NodeKind::Tile {
+                            stale_tiles += a;
+                        }
                     }
                 }
             }
@@ -224,6 +241,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
     st.renders_per_frame = st.renders as f64 / frames as f64;
     st.mean_error_px = if area > 0.0 { err_area / area } else { 0.0 };
     st.stale_fraction = if area > 0.0 { stale_area / area } else { 0.0 };
+    st.stale_tile_fraction = if area > 0.0 { stale_tiles / area } else { 0.0 };
     st.missing_fraction = missing as f64 / visible.max(1) as f64;
     st.culled_per_frame = culled as f64 / (frames as f64 / 3.0);
     let r = cache.reuse;

@@ -15,6 +15,7 @@
 
 use crate::camera::Camera;
 use crate::impostor::{screen_area, ImpostorPlane, Resolution};
+use crate::nearfield::{self, Projection};
 use crate::scene::Scene;
 use glam::DVec3;
 use std::collections::HashMap;
@@ -28,7 +29,7 @@ const UNCOVERED_ERROR_PX: f64 = 32.0;
 
 /// The error that ranks a render: what the client shows now, with nothing
 /// shown worst of all.
-fn rank_error(e: Option<f64>) -> f64 {
+pub(crate) fn rank_error(e: Option<f64>) -> f64 {
     match e {
         None => MISSING_ERROR_PX,
         Some(e) if e.is_infinite() => UNCOVERED_ERROR_PX,
@@ -57,11 +58,13 @@ pub struct Settings {
     pub predict: bool,
     /// Never predict further ahead than this.
     pub max_prediction_s: f64,
+    /// Draw near-field tiles from ground patches ([`nearfield`]).
+    pub near_field: bool,
 }
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { threshold_px: 1.0, resolution: Resolution::default(), predict: true, max_prediction_s: 1.0 }
+        Settings { threshold_px: 1.0, resolution: Resolution::default(), predict: true, max_prediction_s: 1.0, near_field: true }
     }
 }
 
@@ -133,10 +136,22 @@ impl CostModel {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Cached {
     pub plane: ImpostorPlane,
+    pub projection: Projection,
     pub generation: u64,
     /// When it was asked for, and how long eq. 4 said it would last.
     pub requested_s: f64,
     pub expected_lifetime_s: f64,
+}
+
+impl Cached {
+    /// The key-point error it shows to `cam`, in pixels; none for a ground
+    /// patch, which has no parallax.
+    pub fn error_px(&self, bounds: &crate::geometry::Aabb, cam: &Camera) -> f64 {
+        match self.projection {
+            Projection::Perspective => self.plane.staleness(bounds, cam).error_px(),
+            Projection::TopDown => 0.0,
+        }
+    }
 }
 
 /// Achieved against expected lifetimes of impostors that were replaced.
@@ -177,7 +192,7 @@ impl ImpostorCache {
             }
         }
         self.due_since.entry(r.object).or_insert(now_s);
-        self.pending.insert(r.object, Cached { plane: r.plane, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s });
+        self.pending.insert(r.object, Cached { plane: r.plane, projection: r.projection, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s });
         generation
     }
 
@@ -186,7 +201,7 @@ impl ImpostorCache {
     /// is on its way but this is still newer than what the client shows (an
     /// older image beats none, and a render superseded while in flight must
     /// not leave the object blank forever); [`Delivery::Stale`] otherwise.
-    pub fn deliver(&mut self, object: u32, generation: u64, plane: ImpostorPlane) -> Delivery {
+    pub fn deliver(&mut self, object: u32, generation: u64, plane: ImpostorPlane, projection: Projection) -> Delivery {
         match self.pending.get(&object) {
             Some(p) if p.generation == generation => {
                 let p = self.pending.remove(&object).unwrap();
@@ -196,7 +211,7 @@ impl ImpostorCache {
             }
             _ if self.shown.get(&object).is_none_or(|s| s.generation < generation) => {
                 let requested_s = self.pending.get(&object).map_or(0.0, |p| p.requested_s);
-                self.shown.insert(object, Cached { plane, generation, requested_s, expected_lifetime_s: f64::INFINITY });
+                self.shown.insert(object, Cached { plane, projection, generation, requested_s, expected_lifetime_s: f64::INFINITY });
                 Delivery::Interim
             }
             _ => Delivery::Stale,
@@ -228,7 +243,7 @@ impl ImpostorCache {
 
     /// The impostor a decision should judge: the one on its way if any,
     /// else the one shown.
-    fn current(&self, object: u32) -> Option<&Cached> {
+    pub(crate) fn current(&self, object: u32) -> Option<&Cached> {
         self.pending.get(&object).or_else(|| self.shown.get(&object))
     }
 }
@@ -259,6 +274,8 @@ pub struct Request {
     pub expected_lifetime_s: f64,
     /// Planned from the predicted camera.
     pub predicted: bool,
+    /// An impostor, or a near-field tile's ground patch.
+    pub projection: Projection,
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -328,23 +345,29 @@ fn plan_ahead(bounds: &crate::geometry::Aabb, view: &View, lifetime: f64, settin
 /// camera's speed (or a walker's, when slower), would last less than this.
 const MIN_GROVE_REUSE_S: f64 = 4.0;
 /// The speed a still camera is assumed to start moving at, m/s.
-const REFERENCE_SPEED: f64 = 1.5;
+pub const REFERENCE_SPEED: f64 = 1.5;
+
+/// Eq. 3 for an object with `bounds` seen from `cam`, moving in any
+/// direction: its content reaches half the box's extent along the line of
+/// sight in front of its plane; zero when the eye is inside the box.
+pub fn allowed_motion_of(cam: &Camera, bounds: &crate::geometry::Aabb, threshold_px: f64) -> f64 {
+    if bounds.contains(cam.eye) {
+        return 0.0;
+    }
+    let to = bounds.center() - cam.eye;
+    let z = to.length().max(1e-6);
+    let los = to / z;
+    let s = bounds.size();
+    let depth = 0.5 * (s.x * los.x.abs() + s.y * los.y.abs() + s.z * los.z.abs());
+    allowed_motion(z, depth, threshold_px, cam.focal_px())
+}
 
 /// Whether a grove should show as its trees (sec. 4.4.1: nearby geometry
 /// split so each impostor is thin, distant geometry merged into few large
 /// ones).
 fn splits(o: &crate::scene::SceneObject, view: &View, threshold_px: f64) -> bool {
-    let cam = &view.camera;
-    if o.bounds.contains(cam.eye) {
-        return true;
-    }
-    let to = o.bounds.center() - cam.eye;
-    let z = to.length().max(1e-6);
-    let los = to / z;
-    let s = o.bounds.size();
-    let depth = 0.5 * (s.x * los.x.abs() + s.y * los.y.abs() + s.z * los.z.abs());
     let speed = view.velocity.length().max(REFERENCE_SPEED);
-    allowed_motion(z, depth, threshold_px, cam.focal_px()) / speed < MIN_GROVE_REUSE_S
+    allowed_motion_of(&view.camera, &o.bounds, threshold_px) / speed < MIN_GROVE_REUSE_S
 }
 
 /// This view's cut through the scene graph: the scene's default cut, with
@@ -407,7 +430,15 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         let lifetime = expected_lifetime_s(cam, &o.bounds, view.velocity, settings.threshold_px);
         let age = cache.due_since.get(&o.id).map_or(0.0, |t| (view.time_s - t).max(0.0));
         let boost = (1.0 + age / AGE_DOUBLING_S) * reuse_weight(lifetime);
-        let current = cache.current(o.id).map(|c| c.plane.staleness(&o.bounds, cam).error_px());
+        let patch_shown = cache.current(o.id).is_some_and(|c| c.projection == Projection::TopDown);
+        if settings.near_field && nearfield::is_near(o, view, settings, patch_shown) {
+            if !nearfield::decide_patch(scene, o, cam, cache, settings, 1.0 + age / AGE_DOUBLING_S, &mut d) {
+                d.culled += 1;
+            }
+            continue;
+        }
+        // A tile that has left the near field goes back to an impostor.
+        let current = cache.current(o.id).filter(|_| !patch_shown).map(|c| c.error_px(&o.bounds, cam));
         let error_px = current.unwrap_or(f64::INFINITY);
         if error_px <= settings.threshold_px {
             d.visible += 1;
@@ -415,7 +446,7 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
             // On its way and still good: re-rank it for this view by the
             // error of what the client shows meanwhile.
             if let Some(p) = cache.pending.get(&o.id) {
-                let shown = cache.shown.get(&o.id).map(|c| c.plane.staleness(&o.bounds, cam).error_px());
+                let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
                 let cost = cache.cost.estimate_ms((p.plane.width * p.plane.height) as f64);
                 d.reprioritized.push((o.id, screen_area(&p.plane, cam) * rank_error(shown) * boost / cost));
             }
@@ -430,9 +461,9 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         };
         d.visible += 1;
         let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
-        let shown = cache.shown.get(&o.id).map(|c| c.plane.staleness(&o.bounds, cam).error_px());
+        let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
         let priority = screen_area(&plane, cam) * rank_error(shown) * boost / cost;
-        d.requests.push(Request { object: o.id, plane, priority, error_px, expected_lifetime_s: lifetime, predicted });
+        d.requests.push(Request { object: o.id, plane, priority, error_px, expected_lifetime_s: lifetime, predicted, projection: Projection::Perspective });
     }
     d.requests.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.object.cmp(&b.object)));
     d
@@ -456,7 +487,7 @@ mod tests {
     fn apply(cache: &mut ImpostorCache, d: &Decision) {
         for r in &d.requests {
             let g = cache.request(r, 0.0);
-            assert_eq!(cache.deliver(r.object, g, r.plane), Delivery::Newest);
+            assert_eq!(cache.deliver(r.object, g, r.plane, r.projection), Delivery::Newest);
         }
     }
 
@@ -512,7 +543,7 @@ mod tests {
         }
         for o in view_cut(&s, &still(&c1), &Settings::default()).iter().map(|id| &s.objects[*id as usize]) {
             if c1.may_see(&o.bounds, 1.0) && !d.requests.iter().any(|r| r.object == o.id) {
-                let e = cache.shown(o.id).unwrap().plane.staleness(&o.bounds, &c1).error_px();
+                let e = cache.shown(o.id).unwrap().error_px(&o.bounds, &c1);
                 assert!(e <= 1.0, "object {} kept with error {e}", o.id);
             }
         }
@@ -529,9 +560,9 @@ mod tests {
         let mut cache = ImpostorCache::default();
         let c0 = cam(&s, 0.0, -300.0, 90.0);
         let d0 = decide(&s, &still(&c0), &cache, &Settings::default());
-        // The ground under the eye: any step makes it stale.
-        let under = s.tiles.tile_at(c0.eye.x, c0.eye.y).unwrap();
-        let r = d0.requests.iter().find(|r| s.objects[r.object as usize].tile == under && s.objects[r.object as usize].layer == 0).unwrap();
+        // The most important impostor (the ground under the eye is a patch,
+        // which no step makes stale).
+        let r = d0.requests.iter().find(|r| r.projection == Projection::Perspective).unwrap();
         let g1 = cache.request(r, 0.0);
         // Same camera again: the pending request is good enough.
         assert!(!decide(&s, &still(&c0), &cache, &Settings::default()).requests.iter().any(|q| q.object == r.object));
@@ -542,9 +573,9 @@ mod tests {
         let g2 = cache.request(r1, 0.1);
         assert!(g2 > g1);
         // The superseded render still shows until the newest arrives.
-        assert_eq!(cache.deliver(r.object, g1, r.plane), Delivery::Interim);
-        assert_eq!(cache.deliver(r.object, g2, r1.plane), Delivery::Newest);
-        assert_eq!(cache.deliver(r.object, g1, r.plane), Delivery::Stale, "late and older than what is shown");
+        assert_eq!(cache.deliver(r.object, g1, r.plane, r.projection), Delivery::Interim);
+        assert_eq!(cache.deliver(r.object, g2, r1.plane, r1.projection), Delivery::Newest);
+        assert_eq!(cache.deliver(r.object, g1, r.plane, r.projection), Delivery::Stale, "late and older than what is shown");
         assert_eq!(cache.pending(), 0);
     }
 
@@ -647,12 +678,12 @@ mod tests {
                 renders += d.requests.len();
                 for r in &d.requests {
                     let g = cache.request(r, t);
-                    cache.deliver(r.object, g, r.plane);
+                    cache.deliver(r.object, g, r.plane, r.projection);
                 }
                 for id in &s.cut {
                     let o = &s.objects[*id as usize];
                     if let (true, Some(shown)) = (c.may_see(&o.bounds, 1.0), cache.shown(o.id)) {
-                        let e = shown.plane.staleness(&o.bounds, &c).error_px();
+                        let e = shown.error_px(&o.bounds, &c);
                         assert!(e <= settings.threshold_px, "step {step}: object {} shows {e} px", o.id);
                     }
                 }
@@ -706,7 +737,7 @@ mod tests {
         assert!(!groves.is_empty());
         for r in &groves {
             let g = cache.request(r, 1.0);
-            cache.deliver(r.object, g, r.plane);
+            cache.deliver(r.object, g, r.plane, r.projection);
         }
         let d2 = decide(&s, &still(&far), &cache, &Settings::default());
         assert!(!d2.retired.is_empty());

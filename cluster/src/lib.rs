@@ -22,6 +22,7 @@ pub mod director;
 pub mod geometry;
 pub mod import;
 pub mod impostor;
+pub mod nearfield;
 pub mod queue;
 pub mod render;
 pub mod scene;

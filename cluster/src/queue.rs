@@ -24,6 +24,8 @@ pub struct Job {
     /// Newer requests for the same object have higher generations.
     pub generation: u64,
     pub plane: ImpostorPlane,
+    /// An impostor on `plane`, or the object's ground patch.
+    pub projection: crate::nearfield::Projection,
     /// Larger runs first.
     pub priority: f64,
     /// The viewpoint that asked for it.
@@ -197,7 +199,7 @@ pub(crate) mod tests {
     }
 
     fn job(session: u64, object: u32, generation: u64, priority: f64) -> Job {
-        Job { key: JobKey { session, object }, generation, plane: plane(), priority, viewpoint_seq: 0 }
+        Job { key: JobKey { session, object }, generation, plane: plane(), projection: Default::default(), priority, viewpoint_seq: 0 }
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! [`ResultSink`] (the gateway routes it to the session that asked).
 
 use crate::impostor::ImpostorPlane;
+use crate::nearfield::{GroundPatch, Projection};
 use crate::queue::{JobKey, JobQueue};
 use crate::render::{Image, Renderer};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -16,6 +17,7 @@ pub struct JobResult {
     pub key: JobKey,
     pub generation: u64,
     pub plane: ImpostorPlane,
+    pub projection: Projection,
     pub viewpoint_seq: u64,
     /// The image, or why it could not be made.
     pub image: Result<Image, String>,
@@ -44,11 +46,19 @@ impl WorkerPool {
                         while !stop.load(Ordering::Relaxed) {
                             let Some(job) = queue.pop(Duration::from_millis(200)) else { continue };
                             let t0 = Instant::now();
-                            let image = renderer.render_impostor(job.key.object, &job.plane).map_err(|e| e.to_string());
+                            let object = job.key.object;
+                            let image = match job.projection {
+                                Projection::Perspective => renderer.render_impostor(object, &job.plane).map_err(|e| e.to_string()),
+                                Projection::TopDown => match GroundPatch::of(renderer.scene(), object) {
+                                    Some(patch) => Ok(renderer.render_ground(&patch)),
+                                    None => Err(format!("object {object} is not a terrain tile and has no ground patch")),
+                                },
+                            };
                             sink.deliver(JobResult {
                                 key: job.key,
                                 generation: job.generation,
                                 plane: job.plane,
+                                projection: job.projection,
                                 viewpoint_seq: job.viewpoint_seq,
                                 image,
                                 render_ms: t0.elapsed().as_secs_f64() * 1e3,
@@ -105,7 +115,7 @@ mod tests {
         let mut expected = Vec::new();
         for o in scene.cut.iter().map(|id| &scene.objects[*id as usize]) {
             if let Some(plane) = crate::impostor::ImpostorPlane::plan(&o.bounds, &cam, &Resolution::default()) {
-                queue.submit(Job { key: JobKey { session: 1, object: o.id }, generation: 1, plane, priority: 1.0, viewpoint_seq: 3 });
+                queue.submit(Job { key: JobKey { session: 1, object: o.id }, generation: 1, plane, projection: Projection::Perspective, priority: 1.0, viewpoint_seq: 3 });
                 expected.push(o.id);
             }
         }

@@ -489,21 +489,54 @@ fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, o
     anyhow::ensure!(!paths.is_empty(), "--path {which}: no such path (walk, drive, fly, pan, all)");
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let server = Server { workers, ms_per_mtexel, latency_s: 0.03 };
-    let mut csv = String::from("path,predict,threshold_px,frames,renders,renders_per_frame,mpix_rendered,mean_error_px,stale_fraction,missing_fraction,cancelled,culled_per_frame,mean_lifetime_s,mean_expected_lifetime_s\n");
-    println!("{:<6} {:>7} {:>8} {:>9} {:>8} {:>10} {:>7} {:>8} {:>9} {:>10} {:>10}", "path", "predict", "renders", "/frame", "Mpix", "error px", "stale", "missing", "cancelled", "life s", "eq.4 s");
+    let mut csv = String::from("path,near_field,predict,threshold_px,frames,renders,patches,renders_per_frame,mpix_rendered,mean_error_px,stale_fraction,stale_tile_fraction,missing_fraction,cancelled,culled_per_frame,mean_lifetime_s,mean_expected_lifetime_s\n");
+    println!(
+        "{:<6} {:>5} {:>7} {:>8} {:>7} {:>9} {:>8} {:>10} {:>7} {:>7} {:>8} {:>9} {:>10} {:>10}",
+        "path", "near", "predict", "renders", "patches", "/frame", "Mpix", "error px", "stale", "tiles", "missing", "cancelled", "life s", "eq.4 s"
+    );
     for p in &paths {
         let file = out_dir.join(format!("{}.path.json", p.name));
         std::fs::write(&file, serde_json::to_string_pretty(p)?).with_context(|| format!("writing {}", file.display()))?;
-        for predict in [false, true] {
-            let settings = Settings { threshold_px: threshold, predict, ..Settings::default() };
+        // The near field off first: the same director drawing every tile as an impostor.
+        for (near_field, predict) in [(false, false), (false, true), (true, false), (true, true)] {
+            let settings = Settings { threshold_px: threshold, predict, near_field, ..Settings::default() };
             let s = run(scene, p, &settings, &server);
             println!(
-                "{:<6} {:>7} {:>8} {:>9.2} {:>8.2} {:>10.3} {:>6.1}% {:>7.1}% {:>9} {:>10.2} {:>10.2}",
-                s.path, predict, s.renders, s.renders_per_frame, s.mpix_rendered, s.mean_error_px, 100.0 * s.stale_fraction, 100.0 * s.missing_fraction, s.cancelled, s.mean_lifetime_s, s.mean_expected_lifetime_s
+                "{:<6} {:>5} {:>7} {:>8} {:>7} {:>9.2} {:>8.2} {:>10.3} {:>6.1}% {:>6.1}% {:>7.1}% {:>9} {:>10.2} {:>10.2}",
+                s.path,
+                near_field,
+                predict,
+                s.renders,
+                s.patches,
+                s.renders_per_frame,
+                s.mpix_rendered,
+                s.mean_error_px,
+                100.0 * s.stale_fraction,
+                100.0 * s.stale_tile_fraction,
+                100.0 * s.missing_fraction,
+                s.cancelled,
+                s.mean_lifetime_s,
+                s.mean_expected_lifetime_s
             );
             csv += &format!(
-                "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.1},{:.4},{:.4}\n",
-                s.path, s.predict, s.threshold_px, s.frames, s.renders, s.renders_per_frame, s.mpix_rendered, s.mean_error_px, s.stale_fraction, s.missing_fraction, s.cancelled, s.culled_per_frame, s.mean_lifetime_s, s.mean_expected_lifetime_s
+                "{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.1},{:.4},{:.4}\n",
+                s.path,
+                near_field,
+                s.predict,
+                s.threshold_px,
+                s.frames,
+                s.renders,
+                s.patches,
+                s.renders_per_frame,
+                s.mpix_rendered,
+                s.mean_error_px,
+                s.stale_fraction,
+                s.stale_tile_fraction,
+                s.missing_fraction,
+                s.cancelled,
+                s.culled_per_frame,
+                s.mean_lifetime_s,
+                s.mean_expected_lifetime_s
             );
         }
     }

@@ -6,7 +6,7 @@
 use crate::auth::{admit, Refusal, Token};
 use crate::codec;
 use crate::hub::ResultHub;
-use crate::session::{Outcome, Session};
+use crate::session::{Outcome, Session, Work};
 use axum::extract::{Request, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -140,6 +140,27 @@ fn decode(msg: Option<Result<Message, tokio_tungstenite::tungstenite::Error>>) -
     }
 }
 
+/// Hands a session's work to the queue and its swap to the client; false
+/// when the client has gone.
+async fn dispatch<T>(work: Work, queue: &dyn JobQueue, tx: &mut T) -> bool
+where
+    T: futures_util::Sink<Message> + Unpin,
+{
+    for key in &work.cancel {
+        queue.cancel(key);
+    }
+    for (key, priority) in &work.reprioritize {
+        queue.reprioritize(key, *priority);
+    }
+    for job in work.submit {
+        queue.submit(job);
+    }
+    match work.swap {
+        Some(swap) => tx.send(server_message(server_message::Body::Swap(swap))).await.is_ok(),
+        None => true,
+    }
+}
+
 async fn connection<S>(ws: WebSocketStream<S>, shared: Arc<Shared>)
 where
     S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin,
@@ -174,20 +195,8 @@ where
                 Ok(Some(ClientMessage { body: Some(client_message::Body::Viewpoint(vp)) })) => {
                     match session.viewpoint(&vp) {
                         Ok(work) => {
-                            for key in &work.cancel {
-                                shared.queue.cancel(key);
-                            }
-                            for (key, priority) in &work.reprioritize {
-                                shared.queue.reprioritize(key, *priority);
-                            }
-                            for job in work.submit {
-                                shared.queue.submit(job);
-                            }
-                            if !work.retire.is_empty() {
-                                let retire = server_message::Body::Retire(pb::ImpostorRetire { object_ids: work.retire });
-                                if tx.send(server_message(retire)).await.is_err() {
-                                    break Ok(());
-                                }
+                            if !dispatch(work, shared.queue.as_ref(), &mut tx).await {
+                                break Ok(());
                             }
                         }
                         // A bad viewpoint is reported and skipped; the
@@ -205,9 +214,8 @@ where
                 let ready = match session.finished(result) {
                     None => continue,
                     Some(Outcome::Impostor(ready)) => ready,
-                    Some(Outcome::Nothing(object)) => {
-                        let retire = server_message::Body::Retire(pb::ImpostorRetire { object_ids: vec![object] });
-                        if tx.send(server_message(retire)).await.is_err()
+                    Some(Outcome::Nothing(swap)) => {
+                        if tx.send(server_message(server_message::Body::Swap(swap))).await.is_err()
                             || tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_err()
                         {
                             break Ok(());
@@ -223,7 +231,9 @@ where
                 .await
                 .expect("compression does not panic");
                 let update = session.update(&ready, codec, payload);
+                let held = update.held;
                 if tx.send(server_message(server_message::Body::Impostor(update))).await.is_err()
+                    || (held && !dispatch(session.redecide(), shared.queue.as_ref(), &mut tx).await)
                     || tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_err()
                 {
                     break Ok(());

@@ -1,13 +1,20 @@
 //! One client's session: viewpoints in, render jobs out, finished
 //! impostors turned into wire updates, and the counters its Stats report.
 //! Synchronous and free of sockets; the server drives it.
+//!
+//! A split or merge reaches the client as one atomic change: an update for
+//! one side while the other side still shows is sent held (the client keeps
+//! it undrawn), and the director's retirement of the other side goes out as
+//! an [`pb::ImpostorSwap`] that reveals the held side in the same frame.
 
+use std::collections::HashSet;
 use std::sync::Arc;
 use trompe_cluster::camera::{vec3, Camera, CameraError};
 use trompe_cluster::director::{decide, ImpostorCache, Settings, View};
+use trompe_cluster::nearfield::{GroundPatch, Projection};
 use trompe_cluster::queue::{Job, JobKey};
 use trompe_cluster::render::Image;
-use trompe_cluster::scene::Scene;
+use trompe_cluster::scene::{NodeKind, Scene};
 use trompe_cluster::worker::JobResult;
 use trompe_proto::v1 as pb;
 
@@ -22,9 +29,9 @@ pub enum Outcome {
     /// An image to compress and send.
     Impostor(Ready),
     /// Nothing of the object shows (all of it hidden behind terrain, or too
-    /// small to catch a sample): the client drops what it had, and no
-    /// empty texture crosses the network.
-    Nothing(u32),
+    /// small to catch a sample): the client drops what it had (and shows
+    /// what was held for it), and no empty texture crosses the network.
+    Nothing(pb::ImpostorSwap),
 }
 
 /// A finished impostor ready to compress and send.
@@ -33,6 +40,8 @@ pub struct Ready {
     pub generation: u64,
     pub corners: [glam::DVec3; 4],
     pub image: Image,
+    /// The height grid a ground patch is draped over.
+    pub drape: Option<pb::HeightGrid>,
     pub viewpoint_seq: u64,
     pub render_ms: f64,
 }
@@ -42,7 +51,10 @@ pub struct Session {
     scene: Arc<Scene>,
     settings: Settings,
     cache: ImpostorCache,
+    /// Sent held: the client has them but does not draw them yet.
+    held: HashSet<u32>,
     last_seq: u64,
+    last_view: Option<View>,
     visible: usize,
     valid: usize,
     culled_total: u64,
@@ -63,8 +75,8 @@ pub struct Work {
     pub reprioritize: Vec<(JobKey, f64)>,
     /// Queued jobs no longer wanted.
     pub cancel: Vec<JobKey>,
-    /// Impostors the client should drop now.
-    pub retire: Vec<u32>,
+    /// What the client should drop now, and show in its place.
+    pub swap: Option<pb::ImpostorSwap>,
 }
 
 impl Session {
@@ -74,7 +86,9 @@ impl Session {
             scene,
             settings,
             cache: ImpostorCache::default(),
+            held: HashSet::new(),
             last_seq: 0,
+            last_view: None,
             visible: 0,
             valid: 0,
             culled_total: 0,
@@ -99,11 +113,26 @@ impl Session {
         let velocity = if velocity.is_finite() { velocity } else { glam::DVec3::ZERO };
         let view = View { camera, velocity, time_s: vp.client_time_ms * 1e-3 };
         self.last_seq = vp.seq;
-        let d = decide(&self.scene, &view, &self.cache, &self.settings);
+        self.last_view = Some(view);
+        Ok(self.work_for(&view))
+    }
+
+    /// The last viewpoint decided again, for when a held update has gone
+    /// out: the swap that shows it need not wait for the camera to move.
+    pub fn redecide(&mut self) -> Work {
+        match self.last_view {
+            Some(view) => self.work_for(&view),
+            None => Work::default(),
+        }
+    }
+
+    fn work_for(&mut self, view: &View) -> Work {
+        let d = decide(&self.scene, view, &self.cache, &self.settings);
         self.visible = d.visible;
         self.valid = d.valid;
         self.culled_total += d.culled as u64;
-        let key = |object| JobKey { session: self.id, object };
+        let session = self.id;
+        let key = |object| JobKey { session, object };
         let mut work = Work::default();
         for object in d.cancelled {
             if self.cache.abandon(object).is_some() {
@@ -111,10 +140,7 @@ impl Session {
                 work.cancel.push(key(object));
             }
         }
-        for object in d.retired {
-            self.cache.retire(object);
-            work.retire.push(object);
-        }
+        work.swap = self.retire(&d.retired);
         work.reprioritize = d.reprioritized.into_iter().map(|(o, p)| (key(o), p)).collect();
         self.requested += d.requests.len() as u64;
         self.predicted += d.requests.iter().filter(|r| r.predicted).count() as u64;
@@ -123,11 +149,12 @@ impl Session {
                 key: key(r.object),
                 generation: self.cache.request(&r, view.time_s),
                 plane: r.plane,
+                projection: r.projection,
                 priority: r.priority,
-                viewpoint_seq: vp.seq,
+                viewpoint_seq: self.last_seq,
             });
         }
-        Ok(work)
+        work
     }
 
     /// A finished job: ready to send if it is the newest request for its
@@ -138,15 +165,17 @@ impl Session {
             self.cache.cost.observe((img.width * img.height) as f64, r.render_ms);
         }
         match r.image {
-            Ok(image) if self.cache.deliver(object, r.generation, r.plane).show() => {
+            Ok(image) if self.cache.deliver(object, r.generation, r.plane, r.projection).show() => {
                 if image.covered() == 0 {
                     self.empty += 1;
-                    return Some(Outcome::Nothing(object));
+                    return Some(Outcome::Nothing(self.retire(&[object]).unwrap_or_default()));
                 }
+                let patch = (r.projection == Projection::TopDown).then(|| GroundPatch::of(&self.scene, object)).flatten();
                 Some(Outcome::Impostor(Ready {
                     object,
                     generation: r.generation,
-                    corners: r.plane.corners,
+                    corners: patch.map_or(r.plane.corners, |p| p.corners(&self.scene)),
+                    drape: patch.map(|p| p.drape(&self.scene)),
                     image,
                     viewpoint_seq: r.viewpoint_seq,
                     render_ms: r.render_ms,
@@ -166,10 +195,54 @@ impl Session {
         }
     }
 
+    /// Drops `objects` from what the client has: the swap that retires
+    /// them and reveals what was held back for them (the other side of
+    /// their split or merge); `None` when there is nothing to send.
+    fn retire(&mut self, objects: &[u32]) -> Option<pb::ImpostorSwap> {
+        if objects.is_empty() {
+            return None;
+        }
+        let mut reveal = Vec::new();
+        for &object in objects {
+            self.cache.retire(object);
+            self.held.remove(&object);
+            for other in self.other_side(object) {
+                if !objects.contains(&other) && self.held.remove(&other) {
+                    reveal.push(other);
+                }
+            }
+        }
+        reveal.sort_unstable();
+        Some(pb::ImpostorSwap { reveal, retire: objects.to_vec() })
+    }
+
+    /// The other side of a split or merge `object` takes part in: a grove's
+    /// trees, or a tree's grove.
+    fn other_side(&self, object: u32) -> Vec<u32> {
+        let Some(o) = self.scene.object(object) else { return Vec::new() };
+        match o.kind {
+            NodeKind::Grove => o.children.clone(),
+            NodeKind::Tree => o.parent.into_iter().collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// Whether an update for `object` must wait for a swap: the other side
+    /// of its split or merge is on the client.
+    fn must_hold(&self, object: u32) -> bool {
+        self.other_side(object).iter().any(|o| self.cache.shown(*o).is_some())
+    }
+
     /// The wire update for a ready impostor, with its compressed payload.
     pub fn update(&mut self, ready: &Ready, codec: pb::Codec, payload: Vec<u8>) -> pb::ImpostorUpdate {
         self.sent += 1;
         self.bytes += payload.len() as u64;
+        let held = self.must_hold(ready.object);
+        if held {
+            self.held.insert(ready.object);
+        } else {
+            self.held.remove(&ready.object);
+        }
         pb::ImpostorUpdate {
             object_id: ready.object,
             generation: ready.generation,
@@ -181,6 +254,8 @@ impl Session {
             order: self.scene.object(ready.object).map(|o| o.draw_order()),
             viewpoint_seq: ready.viewpoint_seq,
             render_ms: ready.render_ms,
+            drape: ready.drape.clone(),
+            held,
         }
     }
 
@@ -225,6 +300,7 @@ mod tests {
             key: job.key,
             generation: job.generation,
             plane: job.plane,
+            projection: job.projection,
             viewpoint_seq: job.viewpoint_seq,
             image: Ok(Image { width: job.plane.width, height: job.plane.height, rgba: vec![255; (job.plane.width * job.plane.height * 4) as usize] }),
             render_ms: 1.0,
@@ -279,13 +355,64 @@ mod tests {
         assert_eq!(s.stats().jobs_pending as usize, jobs.len(), "pending work survives a bad message");
     }
 
+    fn deliver_all(s: &mut Session, jobs: &[Job]) -> Vec<pb::ImpostorUpdate> {
+        let mut sent = Vec::new();
+        for j in jobs {
+            if let Some(Outcome::Impostor(ready)) = s.finished(result(j)) {
+                sent.push(s.update(&ready, pb::Codec::RawRgba, vec![]));
+            }
+        }
+        sent
+    }
+
+    /// A split reaches the client as one change: the trees arrive held
+    /// while their grove shows, and one swap reveals them and retires the
+    /// grove; nothing else is ever held.
+    #[test]
+    fn a_split_is_one_swap_of_held_trees_for_their_grove() {
+        let mut s = session();
+        let far = Camera::from_pose(&"0,-900,400,90,-25".parse().unwrap(), 60.0, 320, 240).unwrap();
+        let first = s.viewpoint(&far.to_viewpoint(1)).unwrap();
+        let sent = deliver_all(&mut s, &first.submit);
+        assert!(sent.iter().all(|u| !u.held), "nothing is held while nothing is replaced");
+        let groves: Vec<u32> = sent.iter().map(|u| u.object_id).filter(|o| s.scene.objects[*o as usize].kind == NodeKind::Grove).collect();
+        assert!(!groves.is_empty());
+        // Down among the trees: groves split.
+        let z = s.scene.terrain.sample(0.0, -200.0) + 1.7;
+        let near = Camera::from_pose(&format!("0,-200,{z},90,0").parse().unwrap(), 60.0, 320, 240).unwrap();
+        let work = s.viewpoint(&near.to_viewpoint(2)).unwrap();
+        // Groves whose trees are all out of view may go at once; nothing is
+        // held yet, so nothing is revealed.
+        let early = work.swap.unwrap_or_default();
+        assert!(early.reveal.is_empty());
+        let trees = deliver_all(&mut s, &work.submit);
+        let split: Vec<&pb::ImpostorUpdate> = trees
+            .iter()
+            .filter(|u| s.scene.objects[u.object_id as usize].parent.is_some_and(|p| groves.contains(&p) && !early.retire.contains(&p)))
+            .collect();
+        assert!(!split.is_empty(), "trees of a shown grove were rendered");
+        assert!(split.iter().all(|u| u.held), "trees of a grove still shown arrive held");
+        assert!(trees.iter().filter(|u| u.held).all(|u| split.iter().any(|t| t.object_id == u.object_id)));
+        let swap = s.redecide().swap.expect("the trees are all there: the grove goes");
+        for g in &swap.retire {
+            assert_eq!(s.scene.objects[*g as usize].kind, NodeKind::Grove);
+            // Every held tree of a retired grove is revealed in the same swap.
+            for t in split.iter().filter(|t| s.scene.objects[t.object_id as usize].parent == Some(*g)) {
+                assert!(swap.reveal.contains(&t.object_id), "tree {} of grove {g} not revealed", t.object_id);
+            }
+        }
+        assert!(swap.reveal.iter().all(|t| swap.retire.contains(&s.scene.objects[*t as usize].parent.unwrap())));
+        // Revealed trees are no longer held: a newer image of one is sent as is.
+        assert!(!s.held.iter().any(|t| swap.reveal.contains(t)));
+    }
+
     #[test]
     fn an_empty_image_retires_instead_of_crossing_the_network() {
         let mut s = session();
         let jobs = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
         let mut r = result(&jobs[0]);
         r.image = Ok(Image { width: 2, height: 2, rgba: vec![0; 16] });
-        assert!(matches!(s.finished(r), Some(Outcome::Nothing(o)) if o == jobs[0].key.object));
+        assert!(matches!(s.finished(r), Some(Outcome::Nothing(w)) if w.retire == [jobs[0].key.object]));
         assert_eq!(s.stats().impostors_empty, 1);
         assert_eq!(s.stats().jobs_pending as usize, jobs.len() - 1);
     }

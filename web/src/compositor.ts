@@ -2,9 +2,11 @@
 // (SceneInfo.sky_map per pixel, sampled exactly as the renderer samples it),
 // then one premultiplied-alpha quad per impostor, back to front (order.ts),
 // no depth test, no colour-space conversion; an object in a crossfade draws
-// its outgoing image, then the new one, in its place.
+// its outgoing image, then the new one, in its place. Near-field ground
+// patches (nearfield.ts) are the one exception to no depth: they alone write
+// and test depth, so a patch's own hills hide what lies behind them.
 import * as THREE from "three";
-import type { ImpostorEntry } from "./impostor-cache";
+import type { ImpostorEntry, LayerKind } from "./impostor-cache";
 import { backToFront, type TileGridLike } from "./order";
 import { cross, normalize, type Pose } from "./pose";
 
@@ -190,16 +192,19 @@ export class Compositor {
     this.scene.add(this.impostors);
   }
 
-  /** A material for one impostor quad: premultiplied alpha, (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha. */
-  makeImpostorMaterial = (texture: THREE.Texture): THREE.Material =>
+  /**
+   * A material for one impostor quad or ground patch: premultiplied alpha,
+   * (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha; depth only for patches.
+   */
+  makeImpostorMaterial = (texture: THREE.Texture, kind: LayerKind = "quad"): THREE.Material =>
     new THREE.RawShaderMaterial({
       glslVersion: THREE.GLSL3,
       vertexShader: QUAD_VERTEX,
       fragmentShader: QUAD_FRAGMENT,
       uniforms: { map: { value: texture }, uOpacity: { value: 1 } },
       transparent: true,
-      depthTest: false,
-      depthWrite: false,
+      depthTest: kind === "ground",
+      depthWrite: kind === "ground",
       side: THREE.DoubleSide,
       premultipliedAlpha: false,
       blending: THREE.CustomBlending,

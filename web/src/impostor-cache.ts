@@ -1,8 +1,12 @@
 // The client's impostor store, object_id -> {generation, texture, quad, order}:
-// main.ts puts decoded updates and retires in, the compositor draws its entries.
-// Higher generations replace (crossfading from the old image, paper 3.3), lower
-// ones drop; replaced resources are disposed once their fade ends.
+// main.ts puts decoded updates, retires and swaps in, the compositor draws its
+// entries. Higher generations replace (crossfading from the old image, paper
+// 3.3), lower ones drop; replaced resources are disposed once their fade ends.
+// Held updates (one side of a split or merge) wait undrawn until a swap shows
+// them and retires the other side at once.
 import * as THREE from "three";
+import type { HeightGridLike } from "./ground";
+import { makeDrapeGeometry } from "./nearfield";
 import type { DrawOrderLike } from "./order";
 import type { V3 } from "./pose";
 
@@ -15,7 +19,14 @@ export interface ImpostorUpdateLike {
   height: number;
   order?: DrawOrderLike;
   viewpointSeq?: bigint;
+  /** A near-field ground patch: the texture is draped over this grid, not put on a quad. */
+  drape?: HeightGridLike;
+  /** Kept undrawn until a swap reveals it. */
+  held?: boolean;
 }
+
+/** What a material is for: an impostor quad, or a draped ground patch. */
+export type LayerKind = "quad" | "ground";
 
 /** One drawable image of an object: its texture on its quad. */
 export interface ImpostorLayer {
@@ -69,7 +80,7 @@ export function fadeWeights(s: number): { outgoing: number; incoming: number } {
   return { outgoing: Math.min(1, 2 * (1 - t)), incoming: Math.min(1, 2 * t) };
 }
 
-export type PutResult = "added" | "replaced" | "dropped";
+export type PutResult = "added" | "replaced" | "dropped" | "held";
 
 /** RGBA8 texels as sent: premultiplied, rows top to bottom, no colour-space conversion. */
 export function makeImpostorTexture(pixels: ArrayBuffer, width: number, height: number): THREE.DataTexture {
@@ -111,10 +122,12 @@ export class ImpostorCache {
   private readonly byId = new Map<number, ImpostorEntry>();
   /** Entries with an outgoing layer, so advance() does not walk the whole cache. */
   private readonly fadingIds = new Set<number>();
+  /** Held entries, not drawn until revealed. */
+  private readonly heldById = new Map<number, ImpostorEntry>();
   fadeMs: number;
 
   constructor(
-    private readonly makeMaterial: (texture: THREE.Texture) => THREE.Material,
+    private readonly makeMaterial: (texture: THREE.Texture, kind: LayerKind) => THREE.Material,
     options: CacheOptions = {},
   ) {
     this.fadeMs = Math.max(0, options.fadeMs ?? DEFAULT_FADE_MS);
@@ -133,6 +146,11 @@ export class ImpostorCache {
     return this.byId.get(objectId);
   }
 
+  /** Entries received held and not yet revealed. */
+  get held(): number {
+    return this.heldById.size;
+  }
+
   entries(): IterableIterator<ImpostorEntry> {
     return this.byId.values();
   }
@@ -144,15 +162,71 @@ export class ImpostorCache {
    * flight is rare and would only stack more layers).
    */
   put(update: ImpostorUpdateLike, pixels: ArrayBuffer, nowMs = 0): PutResult {
-    const old = this.byId.get(update.objectId);
-    if (old && old.generation >= update.generation) return "dropped";
+    const shown = this.byId.get(update.objectId);
+    const waiting = this.heldById.get(update.objectId);
+    if ((shown && shown.generation >= update.generation) || (waiting && waiting.generation >= update.generation)) return "dropped";
+    if (update.held) {
+      if (waiting) ImpostorCache.dispose(waiting);
+      this.heldById.set(update.objectId, this.makeEntry(update, pixels));
+      return "held";
+    }
+    if (waiting) {
+      this.heldById.delete(update.objectId);
+      ImpostorCache.dispose(waiting);
+    }
+    return this.show(this.makeEntry(update, pixels), nowMs);
+  }
+
+  /**
+   * One atomic change: the held entries named in `reveal` are shown and the
+   * objects in `retire` removed, both before the next frame is drawn.
+   * Returns how many of each there were.
+   */
+  swap(reveal: Iterable<number>, retire: Iterable<number>, nowMs = 0): { revealed: number; retired: number } {
+    const retired = this.retire(retire);
+    let revealed = 0;
+    for (const id of reveal) {
+      const e = this.heldById.get(id);
+      if (!e) continue;
+      this.heldById.delete(id);
+      if (this.show(e, nowMs) !== "dropped") revealed++;
+    }
+    return { revealed, retired };
+  }
+
+  private makeEntry(update: ImpostorUpdateLike, pixels: ArrayBuffer): ImpostorEntry {
     const texture = makeImpostorTexture(pixels, update.width, update.height);
-    const geometry = makeQuadGeometry(update.corners);
-    const quad = new THREE.Mesh(geometry, this.makeMaterial(texture));
+    const geometry = update.drape ? makeDrapeGeometry(update.drape, update.corners) : makeQuadGeometry(update.corners);
+    const quad = new THREE.Mesh(geometry, this.makeMaterial(texture, update.drape ? "ground" : "quad"));
     quad.frustumCulled = false;
     quad.matrixAutoUpdate = false;
-    quad.name = `impostor ${update.objectId}`;
+    quad.name = `${update.drape ? "ground patch" : "impostor"} ${update.objectId}`;
     const o = update.order;
+    return {
+      objectId: update.objectId,
+      generation: update.generation,
+      texture,
+      quad,
+      bounds: geometry.boundingBox!.clone(),
+      order: {
+        tile: o?.tile ?? 0,
+        layer: o?.layer ?? 0,
+        anchor: o?.anchor ? { x: o.anchor.x, y: o.anchor.y, z: o.anchor.z } : undefined,
+        tiles: o?.tiles ? Array.from(o.tiles) : undefined,
+      },
+      viewpointSeq: update.viewpointSeq ?? 0n,
+      weight: 1,
+      outgoingWeight: 0,
+    };
+  }
+
+  /** Draws `entry` from now on, crossfading from the image it replaces. */
+  private show(entry: ImpostorEntry, nowMs: number): PutResult {
+    const old = this.byId.get(entry.objectId);
+    if (old && old.generation >= entry.generation) {
+      ImpostorCache.dispose(entry);
+      return "dropped";
+    }
     let outgoing: FadingLayer | undefined;
     if (old) {
       if (old.outgoing) ImpostorCache.dispose(old.outgoing.layer);
@@ -166,25 +240,12 @@ export class ImpostorCache {
       }
     }
     const w = outgoing ? fadeWeights(0) : { outgoing: 0, incoming: 1 };
-    this.byId.set(update.objectId, {
-      objectId: update.objectId,
-      generation: update.generation,
-      texture,
-      quad,
-      bounds: geometry.boundingBox!.clone(),
-      order: {
-        tile: o?.tile ?? 0,
-        layer: o?.layer ?? 0,
-        anchor: o?.anchor ? { x: o.anchor.x, y: o.anchor.y, z: o.anchor.z } : undefined,
-        tiles: o?.tiles ? Array.from(o.tiles) : undefined,
-      },
-      viewpointSeq: update.viewpointSeq ?? 0n,
-      outgoing,
-      weight: w.incoming,
-      outgoingWeight: w.outgoing,
-    });
-    if (outgoing) this.fadingIds.add(update.objectId);
-    else this.fadingIds.delete(update.objectId);
+    entry.outgoing = outgoing;
+    entry.weight = w.incoming;
+    entry.outgoingWeight = w.outgoing;
+    this.byId.set(entry.objectId, entry);
+    if (outgoing) this.fadingIds.add(entry.objectId);
+    else this.fadingIds.delete(entry.objectId);
     return old ? "replaced" : "added";
   }
 
@@ -216,10 +277,15 @@ export class ImpostorCache {
     return this.fadingIds.size;
   }
 
-  /** Removes the named objects; returns how many were present. */
+  /** Removes the named objects, shown or held; returns how many were shown. */
   retire(objectIds: Iterable<number>): number {
     let n = 0;
     for (const id of objectIds) {
+      const waiting = this.heldById.get(id);
+      if (waiting) {
+        this.heldById.delete(id);
+        ImpostorCache.dispose(waiting);
+      }
       const e = this.byId.get(id);
       if (!e) continue;
       this.byId.delete(id);
@@ -232,6 +298,8 @@ export class ImpostorCache {
   }
 
   clear(): void {
+    for (const e of this.heldById.values()) ImpostorCache.dispose(e);
+    this.heldById.clear();
     for (const e of this.byId.values()) {
       if (e.outgoing) ImpostorCache.dispose(e.outgoing.layer);
       ImpostorCache.dispose(e);

@@ -42,6 +42,10 @@ interface ClientCounters {
   /** Updates that replaced an older generation (each starts a crossfade when fading is on). */
   impostorsReplaced: number;
   retired: number;
+  /** Held impostors shown by a swap (the arriving side of a split or merge). */
+  revealed: number;
+  /** Near-field ground patches received. */
+  groundPatches: number;
   bytesReceived: number;
   framesDrawn: number;
   drawn: number;
@@ -119,6 +123,8 @@ function start(): void {
     impostorsDropped: 0,
     impostorsReplaced: 0,
     retired: 0,
+    revealed: 0,
+    groundPatches: 0,
     bytesReceived: 0,
     framesDrawn: 0,
     drawn: 0,
@@ -261,6 +267,14 @@ function start(): void {
         if (r === "dropped") client.impostorsDropped++;
         else lastTextureFrame = client.framesDrawn;
         if (r === "replaced") client.impostorsReplaced++;
+        if (m.update.drape) client.groundPatches++;
+        break;
+      }
+      case "swap": {
+        const s = cache.swap(m.reveal, m.retire, performance.now());
+        client.retired += s.retired;
+        client.revealed += s.revealed;
+        if (s.revealed > 0) lastTextureFrame = client.framesDrawn;
         break;
       }
       case "retire":

@@ -36,6 +36,7 @@ export type FromWorker =
   | { type: "scene"; scene: SceneInfo; backlog: number }
   | ImpostorMessage
   | { type: "retire"; objectIds: number[]; backlog: number }
+  | { type: "swap"; reveal: number[]; retire: number[]; backlog: number }
   | { type: "stats"; stats: Stats; backlog: number }
   /** A Viewpoint with this seq went out for pose `version`. */
   | { type: "sent"; seq: number; version: number }

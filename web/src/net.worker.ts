@@ -99,6 +99,11 @@ async function handleFrame(
     }
     case "retire":
       return { msg: { type: "retire", objectIds: [...body.value.objectIds], backlog: 0 }, transfer: [] };
+    case "swap":
+      return {
+        msg: { type: "swap", reveal: [...body.value.reveal], retire: [...body.value.retire], backlog: 0 },
+        transfer: [],
+      };
     case "stats":
       return { msg: { type: "stats", stats: body.value, backlog: 0 }, transfer: [] };
     default:

@@ -17,6 +17,7 @@ mod shade;
 
 use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
+use crate::nearfield::GroundPatch;
 use crate::scene::Scene;
 use embree::{Bvh, BuildQuality, Device, SceneBuilder, SceneError, SceneHit};
 use glam::DVec3;
@@ -203,6 +204,42 @@ impl Renderer {
         Ok(Image { width: w, height: h, rgba })
     }
 
+    /// The ground patch of a terrain tile: its lit ground seen from
+    /// straight above, one texel per `patch.texel` square, opaque over the
+    /// whole tile. Primary rays see only the terrain (what stands on it
+    /// stays in its own impostors); shadow rays see the whole scene, and the
+    /// shading is the reference frame's, which for the lambertian ground
+    /// does not depend on where it is seen from.
+    pub fn render_ground(&self, patch: &GroundPatch) -> Image {
+        let b = self.scene.objects[patch.object as usize].bounds;
+        let primary = Primary::Tile { id: patch.object, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: 1e-6 };
+        let above = b.max.z + 10.0;
+        let pixel_angle = patch.texel_x.max(patch.texel_y) / (above - b.min.z);
+        let n = self.quality.strata;
+        let inv = 1.0 / (n * n) as f32;
+        let w = patch.width;
+        let mut rgba = vec![0u8; (w * patch.height * 4) as usize];
+        rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
+            for i in 0..w {
+                let mut acc = [0f32; 4];
+                for (sx, sy) in stratified(n, seed(patch.object, i, j as u32)) {
+                    let (x, y) = patch.sample(i, j as u32, sx, sy);
+                    if let Some(c) = self.trace(primary, DVec3::new(x, y, above), DVec3::NEG_Z, pixel_angle) {
+                        acc[0] += c[0];
+                        acc[1] += c[1];
+                        acc[2] += c[2];
+                        acc[3] += 1.0;
+                    }
+                }
+                let px = &mut row[(i * 4) as usize..][..4];
+                for k in 0..4 {
+                    px[k] = to_u8(acc[k] * inv);
+                }
+            }
+        });
+        Image { width: w, height: patch.height, rgba }
+    }
+
     /// A full frame of the whole scene from `cam`: the ground truth a
     /// composite of impostors is compared with.
     pub fn render_frame(&self, cam: &Camera) -> Image {
@@ -381,6 +418,44 @@ mod tests {
 
     fn to_u8_f(v: f32) -> u8 {
         to_u8(v)
+    }
+
+    /// The patch is the reference frame's ground: looking straight down at
+    /// a tile, the frame's pixels match the patch's texels at the same
+    /// ground points (to a few levels of sampling noise), and the patch is
+    /// opaque over all of its tile.
+    #[test]
+    fn a_ground_patch_is_the_ground_the_reference_frame_sees() {
+        // Bare ground: the frame sees nothing the patch leaves out.
+        let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 0, trees: 0, ..Default::default() }));
+        let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        let tile = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Tile && o.tile == 5).unwrap();
+        let patch = GroundPatch::of(&scene, tile.id).unwrap();
+        let img = r.render_ground(&patch);
+        assert_eq!(img.covered(), (patch.width * patch.height) as usize, "opaque over the whole tile");
+        // A frame from 40 m straight above the tile's centre, 1 px = 1 texel.
+        let c = tile.bounds.center();
+        let h = scene.terrain.sample(c.x, c.y);
+        let (w, fov) = (64u32, 2.0 * (0.5 * 64.0 * patch.texel_x / 40.0f64).atan().to_degrees());
+        let cam = Camera::look(DVec3::new(c.x, c.y, h + 40.0), DVec3::new(0.0, 0.0001, -1.0), DVec3::Y, fov, w, w).unwrap();
+        let frame = r.render_frame(&cam);
+        let (mut sum, mut n) = (0.0, 0);
+        for j in 8..56 {
+            for i in 8..56 {
+                let d = cam.ray_dir(i as f64 + 0.5, j as f64 + 0.5).normalize();
+                let t = (h + 40.0 - scene.terrain.sample(c.x, c.y)) / -d.z;
+                let p = cam.eye + d * t;
+                let (ti, tj) = (((p.x - patch.min_x) / patch.texel_x) as u32, ((patch.max_y - p.y) / patch.texel_y) as u32);
+                let a = &frame.rgba[((j * w + i) * 4) as usize..][..3];
+                let b = &img.rgba[((tj * patch.width + ti) * 4) as usize..][..3];
+                for k in 0..3 {
+                    sum += (a[k] as f64 - b[k] as f64).powi(2);
+                    n += 1;
+                }
+            }
+        }
+        let rms = (sum / n as f64).sqrt();
+        assert!(rms < 6.0, "patch against frame: RMS {rms}");
     }
 
     #[test]

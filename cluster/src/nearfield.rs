@@ -1,0 +1,271 @@
+//! The near field (sec. 3.2, 6.5): terrain tiles so close that eq. 4 says
+//! no impostor of them would last a single frame at the camera's speed (the
+//! ground under a walker's feet is the whole view's worst parallax). Such a
+//! tile is not split further; it is drawn as what it is, a heightfield: the
+//! renderer makes a top-down image of its lit ground ([`GroundPatch`]: the
+//! sun with its shadows from the whole scene, the sky's light, the ground
+//! classes; not the buildings and trees standing on it, which stay
+//! impostors), and the client drapes it over the tile's height grid. The
+//! ground is lambertian, so that radiance is the same from every eye: the
+//! draped patch shows no parallax at any speed and is never re-rendered
+//! while the tile stays near. It takes the tile's place in the back-to-front
+//! order, so what stands on the tile is still drawn after it.
+//!
+//! Splitting tiles further along the terrain quadtree was the other way:
+//! it only moves the problem (the piece under the eye is still within a
+//! metre or two, so eq. 4 still gives it no frame of reuse) and multiplies
+//! the renders of a moving camera, where the patch costs one render per tile
+//! walked onto.
+
+use crate::camera::Camera;
+use crate::director::{allowed_motion_of, Decision, ImpostorCache, Request, Settings, View, REFERENCE_SPEED};
+use crate::impostor::{screen_area, ImpostorPlane};
+use crate::scene::{NodeKind, Scene, SceneObject};
+use trompe_proto::v1 as pb;
+
+/// Ground size of a patch texel, metres: about a screen pixel at 1024x768
+/// and 60 degrees from 70 m up, and a few pixels at a walker's feet, where
+/// the ground's own detail is smooth (only class edges and shadow edges
+/// soften).
+pub const PATCH_TEXEL_M: f64 = 0.125;
+/// Longest side of a patch texture.
+const MAX_PATCH_SIDE: u32 = 2048;
+/// Display frames of eq. 4 reuse (at 60 Hz) below which a tile is drawn
+/// from its patch: not even one.
+const ENTER_FRAMES: f64 = 1.0;
+/// Frames above which a tile drawn from its patch goes back to an
+/// impostor. Far above ENTER_FRAMES so a tile on the boundary does not
+/// switch back and forth as the camera moves.
+const LEAVE_FRAMES: f64 = 30.0;
+/// The display rate eq. 4 counts frames at.
+const DISPLAY_HZ: f64 = 60.0;
+
+/// What kind of image a render makes of its object.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Projection {
+    /// An impostor: the object seen from the plane's eye.
+    #[default]
+    Perspective,
+    /// A terrain tile's ground seen from straight above ([`GroundPatch`]).
+    TopDown,
+}
+
+/// The top-down image of one terrain tile: texel (i, j) covers
+/// x in `min_x + [i, i + 1) * texel`, y in `max_y - [j + 1, j) * texel`
+/// (rows from north to south, as the wire's rows go top to bottom).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GroundPatch {
+    pub object: u32,
+    pub min_x: f64,
+    pub max_y: f64,
+    pub texel_x: f64,
+    pub texel_y: f64,
+    pub width: u32,
+    pub height: u32,
+    /// The tile's grid of terrain samples: first column and row, and count.
+    grid: (usize, usize, usize, usize),
+}
+
+impl GroundPatch {
+    /// The patch of terrain tile `object`; `None` for anything else.
+    pub fn of(scene: &Scene, object: u32) -> Option<GroundPatch> {
+        let o = scene.object(object).filter(|o| o.kind == NodeKind::Tile)?;
+        let t = &scene.terrain;
+        let (lo, hi) = (o.bounds.min, o.bounds.max);
+        let i0 = ((lo.x - t.min_x) / t.spacing).round() as usize;
+        let j0 = ((lo.y - t.min_y) / t.spacing).round() as usize;
+        let nx = ((hi.x - lo.x) / t.spacing).round() as usize + 1;
+        let ny = ((hi.y - lo.y) / t.spacing).round() as usize + 1;
+        let side = |len: f64| ((len / PATCH_TEXEL_M).ceil() as u32).clamp(1, MAX_PATCH_SIDE);
+        let (width, height) = (side(hi.x - lo.x), side(hi.y - lo.y));
+        Some(GroundPatch {
+            object,
+            min_x: lo.x,
+            max_y: hi.y,
+            texel_x: (hi.x - lo.x) / width as f64,
+            texel_y: (hi.y - lo.y) / height as f64,
+            width,
+            height,
+            grid: (i0, j0, nx, ny),
+        })
+    }
+
+    pub fn texels(&self) -> u32 {
+        self.width * self.height
+    }
+
+    /// The ground point (x, y) of offset (sx, sy) in [0, 1)^2 within texel (i, j).
+    pub fn sample(&self, i: u32, j: u32, sx: f64, sy: f64) -> (f64, f64) {
+        (self.min_x + (i as f64 + sx) * self.texel_x, self.max_y - (j as f64 + sy) * self.texel_y)
+    }
+
+    /// The texture's corners on the ground, TL, TR, BR, BL (the wire order),
+    /// at the terrain's height there.
+    pub fn corners(&self, scene: &Scene) -> [glam::DVec3; 4] {
+        let (x0, x1) = (self.min_x, self.min_x + self.width as f64 * self.texel_x);
+        let (y0, y1) = (self.max_y - self.height as f64 * self.texel_y, self.max_y);
+        [(x0, y1), (x1, y1), (x1, y0), (x0, y0)].map(|(x, y)| glam::DVec3::new(x, y, scene.terrain.sample(x, y)))
+    }
+
+    /// The tile's terrain samples, which the client drapes the image over
+    /// (the same vertices the renderer's tile mesh has).
+    pub fn drape(&self, scene: &Scene) -> pb::HeightGrid {
+        let t = &scene.terrain;
+        let (i0, j0, nx, ny) = self.grid;
+        let heights = (0..ny).flat_map(|j| (0..nx).map(move |i| t.at(i0 + i, j0 + j))).collect();
+        pb::HeightGrid {
+            min_x: t.min_x + i0 as f64 * t.spacing,
+            min_y: t.min_y + j0 as f64 * t.spacing,
+            spacing: t.spacing,
+            nx: nx as u32,
+            ny: ny as u32,
+            heights,
+        }
+    }
+}
+
+/// Whether terrain tile `o` is drawn from its ground patch for `view`:
+/// no impostor of it would last one display frame of motion at the
+/// camera's speed (a still camera is taken to start walking sideways). Eq.
+/// 4 decides where it says so; where it promises more, the key points of a
+/// fresh impostor, one frame of motion later, have the last word (eq. 4's
+/// thin bar at the box's centre is optimistic for a tile whose near edge is
+/// far closer than its centre). A tile already drawn from its patch keeps it
+/// until eq. 4 promises [`LEAVE_FRAMES`].
+pub fn is_near(o: &SceneObject, view: &View, settings: &Settings, patch_shown: bool) -> bool {
+    if o.kind != NodeKind::Tile {
+        return false;
+    }
+    let cam = &view.camera;
+    let speed = view.velocity.length().max(REFERENCE_SPEED);
+    let frames = allowed_motion_of(cam, &o.bounds, settings.threshold_px) * DISPLAY_HZ / speed;
+    if patch_shown {
+        return frames < LEAVE_FRAMES;
+    }
+    if frames < ENTER_FRAMES {
+        return true;
+    }
+    let step = if view.velocity.length() > 1e-3 { view.velocity / DISPLAY_HZ } else { cam.right * (REFERENCE_SPEED / DISPLAY_HZ) };
+    let mut next = *cam;
+    next.eye += step;
+    ImpostorPlane::plan(&o.bounds, cam, &settings.resolution).is_some_and(|p| p.staleness(&o.bounds, &next).error_px() > settings.threshold_px)
+}
+
+/// The decision for a near-field tile in view: its patch, asked for once.
+/// Returns false (nothing decided) when no impostor plane can be planned
+/// for the tile, i.e. it is not in view after all.
+pub(crate) fn decide_patch(scene: &Scene, o: &SceneObject, cam: &Camera, cache: &ImpostorCache, settings: &Settings, boost: f64, d: &mut Decision) -> bool {
+    // The plane stands in for the patch's screen footprint in the priority.
+    let Some(plane) = ImpostorPlane::plan(&o.bounds, cam, &settings.resolution) else { return false };
+    let Some(patch) = GroundPatch::of(scene, o.id) else { return false };
+    d.visible += 1;
+    let cost = cache.cost.estimate_ms(patch.texels() as f64);
+    let shown_error = cache.shown(o.id).map(|c| c.error_px(&o.bounds, cam));
+    let priority = screen_area(&plane, cam) * crate::director::rank_error(shown_error) * boost / cost;
+    match cache.current(o.id) {
+        Some(c) if c.projection == Projection::TopDown => {
+            d.valid += 1;
+            if cache.pending_generation(o.id).is_some() {
+                d.reprioritized.push((o.id, priority));
+            }
+        }
+        current => d.requests.push(Request {
+            object: o.id,
+            plane,
+            priority,
+            error_px: current.map_or(f64::INFINITY, |c| c.error_px(&o.bounds, cam)),
+            expected_lifetime_s: f64::INFINITY,
+            predicted: false,
+            projection: Projection::TopDown,
+        }),
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Pose;
+    use crate::director::{decide, Delivery};
+    use crate::scene::synthetic;
+    use glam::DVec3;
+
+    fn walker(s: &Scene, x: f64, y: f64, z: f64) -> View {
+        looking(s, x, y, z, 0.0)
+    }
+
+    fn looking(s: &Scene, x: f64, y: f64, z: f64, pitch_deg: f64) -> View {
+        let ground = s.terrain.sample(x, y);
+        let c = Camera::from_pose(&Pose { eye: DVec3::new(x, y, ground + z), yaw_deg: 90.0, pitch_deg }, 60.0, 1024, 768).unwrap();
+        View::still(c)
+    }
+
+    #[test]
+    fn a_patch_covers_its_tile_on_the_terrain_grid() {
+        let s = synthetic::generate(&synthetic::Params { trees: 0, buildings: 0, ..Default::default() });
+        let tile = &s.objects[s.tiles.tile_at(0.0, -140.0).unwrap() as usize];
+        let p = GroundPatch::of(&s, tile.id).unwrap();
+        assert!(GroundPatch::of(&s, s.cut.iter().copied().find(|id| s.objects[*id as usize].kind != NodeKind::Tile).unwrap_or(u32::MAX)).is_none());
+        assert!(p.texel_x <= PATCH_TEXEL_M && p.texel_y <= PATCH_TEXEL_M);
+        let c = p.corners(&s);
+        assert_eq!((c[0].x, c[0].y, c[2].x, c[2].y), (tile.bounds.min.x, tile.bounds.max.y, tile.bounds.max.x, tile.bounds.min.y));
+        let g = p.drape(&s);
+        assert_eq!(g.heights.len(), (g.nx * g.ny) as usize);
+        assert_eq!((g.min_x, g.min_y), (tile.bounds.min.x, tile.bounds.min.y));
+        assert!((g.min_x + (g.nx - 1) as f64 * g.spacing - tile.bounds.max.x).abs() < 1e-9);
+        // The grid's heights are the tile mesh's vertices.
+        for v in &tile.mesh.vertices {
+            let (i, j) = (((v.x as f64 - g.min_x) / g.spacing).round() as u32, ((v.y as f64 - g.min_y) / g.spacing).round() as u32);
+            assert_eq!(g.heights[(j * g.nx + i) as usize], v.z);
+        }
+    }
+
+    #[test]
+    fn the_tile_under_a_walker_is_near_and_distant_ones_are_not() {
+        let s = synthetic::generate(&synthetic::Params { trees: 0, ..Default::default() });
+        let st = Settings::default();
+        let v = walker(&s, 0.0, -140.0, 1.7);
+        let under = &s.objects[s.tiles.tile_at(0.0, -140.0).unwrap() as usize];
+        assert!(is_near(under, &v, &st, false));
+        let near: Vec<&SceneObject> = s.objects.iter().filter(|o| is_near(o, &v, &st, false)).collect();
+        assert!(near.len() <= 9, "{} tiles near a walker", near.len());
+        assert!(near.iter().all(|o| o.kind == NodeKind::Tile));
+        // High above, nothing is near; a patch already shown is kept a while.
+        let high = walker(&s, 0.0, -140.0, 600.0);
+        assert!(!is_near(under, &high, &st, false));
+        let low = walker(&s, 0.0, -140.0, 150.0);
+        assert!(!is_near(under, &low, &st, false) || is_near(under, &low, &st, true));
+    }
+
+    /// A walking camera asks for the patch of the tile under it once, and
+    /// then never again while it walks; the tile's impostor is not asked
+    /// for; flying away brings the impostor back.
+    #[test]
+    fn a_near_tile_is_asked_for_once_as_a_patch() {
+        let s = synthetic::generate(&synthetic::Params { trees: 0, ..Default::default() });
+        let under = s.tiles.tile_at(0.0, -140.0).unwrap();
+        let mut cache = ImpostorCache::default();
+        let settings = Settings::default();
+        let mut patches = 0;
+        for step in 0..20 {
+            let mut v = walker(&s, 0.0, -140.0 + 0.3 * step as f64, 1.7);
+            v.velocity = DVec3::new(0.0, 6.0, 0.0);
+            v.time_s = step as f64 * 0.05;
+            let d = decide(&s, &v, &cache, &settings);
+            for r in &d.requests {
+                if r.object == under {
+                    assert_eq!(r.projection, Projection::TopDown, "step {step}");
+                    patches += 1;
+                }
+                let g = cache.request(r, v.time_s);
+                assert_eq!(cache.deliver(r.object, g, r.plane, r.projection), Delivery::Newest);
+            }
+            assert_eq!(cache.shown(under).unwrap().error_px(&s.objects[under as usize].bounds, &v.camera), 0.0);
+        }
+        assert_eq!(patches, 1);
+        let far = looking(&s, 0.0, -140.0, 800.0, -80.0);
+        let d = decide(&s, &far, &cache, &settings);
+        let back = d.requests.iter().find(|r| r.object == under).expect("the tile is asked for as an impostor again");
+        assert_eq!(back.projection, Projection::Perspective);
+    }
+}
