@@ -181,7 +181,35 @@ const server: Array<[string, ServerInit]> = [
       },
     },
   ],
+  [
+    "impostor_ground_patch",
+    {
+      body: {
+        case: "impostor",
+        value: {
+          objectId: 119,
+          generation: 9n,
+          corners: [
+            { x: -160, y: 0, z: 1.25 },
+            { x: 0, y: 0, z: 0.5 },
+            { x: 0, y: -160, z: -0.75 },
+            { x: -160, y: -160, z: 0 },
+          ],
+          width: 1,
+          height: 1,
+          codec: Codec.RAW_RGBA,
+          payload: new Uint8Array([40, 60, 20, 255]),
+          order: { tile: 119, layer: 0, anchor: { x: -80, y: -80, z: 0.25 } },
+          viewpointSeq: 3n,
+          renderMs: 812.5,
+          drape: { minX: -160, minY: -160, spacing: 160, nx: 2, ny: 2, heights: [0, -0.75, 1.25, 0.5] },
+        },
+      },
+    },
+  ],
+  ["impostor_held", { body: { case: "impostor", value: { objectId: 5001, generation: 2n, width: 1, height: 1, codec: Codec.RAW_RGBA, payload: new Uint8Array([0, 0, 0, 0]), held: true } } }],
   ["retire", { body: { case: "retire", value: { objectIds: [7, 0, 4294967295, 12] } } }],
+  ["swap", { body: { case: "swap", value: { reveal: [5001, 5002, 4294967295], retire: [5000] } } }],
   [
     "stats",
     {

@@ -187,3 +187,63 @@ describe("ImpostorCache", () => {
     expect(cache.size).toBe(0);
   });
 });
+
+describe("ImpostorCache held updates and swaps", () => {
+  const held = (objectId: number, generation: bigint): ImpostorUpdateLike => ({ ...update(objectId, generation), held: true });
+
+  it("keeps a held update undrawn until a swap reveals it and retires the other side in the same call", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }));
+    // A grove (10) shows; its trees (11, 12) arrive held.
+    cache.put(update(10, 1n), pixels());
+    expect(cache.put(held(11, 2n), pixels())).toBe("held");
+    expect(cache.put(held(12, 3n), pixels())).toBe("held");
+    const drawn = () => [...cache.entries()].map((e) => e.objectId).sort((a, b) => a - b);
+    expect(drawn()).toEqual([10]);
+    expect(cache.held).toBe(2);
+    // An older held image is dropped, a newer one replaces the held one.
+    expect(cache.put(held(11, 1n), pixels())).toBe("dropped");
+    expect(cache.put(held(11, 4n), pixels())).toBe("held");
+    expect(cache.held).toBe(2);
+    expect(cache.swap([11, 12, 99], [10], 5)).toEqual({ revealed: 2, retired: 1 });
+    expect(drawn()).toEqual([11, 12]);
+    expect(cache.get(11)!.generation).toBe(4n);
+    expect(cache.held).toBe(0);
+    // Revealed where nothing showed: no crossfade, full opacity at once.
+    expect(cache.get(11)!.weight).toBe(1);
+    expect(cache.fading).toBe(0);
+  });
+
+  it("an unheld update of a held object shows at once; retiring a held object disposes it", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }));
+    cache.put(held(1, 1n), pixels());
+    expect(cache.put(update(1, 2n), pixels())).toBe("added");
+    expect(cache.held).toBe(0);
+    cache.put(held(2, 1n), pixels());
+    // Retired while held: it was never drawn, so it counts as no retirement of a shown one.
+    expect(cache.swap([2], [2])).toEqual({ revealed: 0, retired: 0 });
+    expect(cache.held).toBe(0);
+    expect(cache.get(2)).toBeUndefined();
+  });
+
+  it("builds a ground patch as a draped heightfield with a ground material", () => {
+    const kinds: string[] = [];
+    const cache = new ImpostorCache((map, kind) => {
+      kinds.push(kind);
+      return new THREE.MeshBasicMaterial({ map });
+    });
+    const grid = { minX: 0, minY: 0, spacing: 5, nx: 3, ny: 3, heights: [0, 0, 0, 0, 4, 0, 0, 0, 0] };
+    const patchCorners = [
+      { x: 0, y: 10, z: 0 },
+      { x: 10, y: 10, z: 0 },
+      { x: 10, y: 0, z: 0 },
+      { x: 0, y: 0, z: 0 },
+    ];
+    cache.put({ objectId: 5, generation: 1n, corners: patchCorners, width: 2, height: 1, drape: grid }, pixels());
+    const e = cache.get(5)!;
+    expect(kinds).toEqual(["ground"]);
+    expect(e.quad.geometry.index!.count).toBe(2 * 2 * 6);
+    expect(e.bounds.max.z).toBe(4);
+    cache.put(update(6, 1n), pixels());
+    expect(kinds).toEqual(["ground", "quad"]);
+  });
+});

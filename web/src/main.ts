@@ -317,7 +317,9 @@ function start(): void {
     lastSent.version === poseVersion &&
     client.framesDrawn > lastTextureFrame &&
     // A frame mid-crossfade is not the steady image (advance() ran for the last frame drawn).
-    cache.fading === 0;
+    cache.fading === 0 &&
+    // Nor is one with the arriving side of a split or merge still held back.
+    cache.held === 0;
 
   // HUD rates: counters sampled every HUD_INTERVAL_MS, averaged over RATE_WINDOW samples.
   const samples: Array<{ t: number; frames: number; received: number; bytes: number }> = [];
