@@ -560,16 +560,17 @@ mod tests {
         let mut cache = ImpostorCache::default();
         let c0 = cam(&s, 0.0, -300.0, 90.0);
         let d0 = decide(&s, &still(&c0), &cache, &Settings::default());
-        // The most important impostor (the ground under the eye is a patch,
-        // which no step makes stale).
-        let r = d0.requests.iter().find(|r| r.projection == Projection::Perspective).unwrap();
+        // The nearest impostor (the ground under the eye is a patch, which
+        // no step makes stale).
+        let dist = |r: &&Request| s.objects[r.object as usize].bounds.center().distance(c0.eye);
+        let r = d0.requests.iter().filter(|r| r.projection == Projection::Perspective).min_by(|a, b| dist(a).total_cmp(&dist(b))).unwrap();
         let g1 = cache.request(r, 0.0);
         // Same camera again: the pending request is good enough.
         assert!(!decide(&s, &still(&c0), &cache, &Settings::default()).requests.iter().any(|q| q.object == r.object));
         // A big move asks again; the first render is then superseded.
         let c1 = cam(&s, 3.0, -295.0, 90.0);
         let d1 = decide(&s, &still(&c1), &cache, &Settings::default());
-        let r1 = d1.requests.iter().find(|q| q.object == r.object).expect("the most important object is asked for again");
+        let r1 = d1.requests.iter().find(|q| q.object == r.object).expect("the nearest object is asked for again");
         let g2 = cache.request(r1, 0.1);
         assert!(g2 > g1);
         // The superseded render still shows until the newest arrives.
