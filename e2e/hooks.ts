@@ -12,6 +12,8 @@ export interface Hooks {
     client: {
       impostorsReceived: number;
       impostorsReplaced: number;
+      groundPatches: number;
+      revealed: number;
       connection: string;
       fading: number;
       skipped: number;

@@ -2,6 +2,9 @@
 // quad, one pose every WALK_STEP_MS through setCamera; at three sampled poses
 // the settled composite is compared with `trompe render` of that pose (RMS
 // over RGB) and checked for holes, and new impostors must arrive as it walks.
+// Then one more step, watched frame by frame while it settles, checks for
+// pops: no change between displayed frames may approach the change the step
+// itself makes between the two poses' reference renders.
 import type { TestInfo } from "@playwright/test";
 import { mkdirSync, mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
@@ -20,6 +23,8 @@ const EYE_HEIGHT_M = 1.7;
 const START = { x: 0, y: -140 };
 const STEP_M = 1.5;
 const POSES = 8;
+/** The step watched for pops: from the last pose of the walk to one more. */
+const POP_POSE = POSES;
 const YAW_DEG = 90;
 const PITCH_DEG = 0;
 /** A pose every half second: a brisk walk at 3 m/s, the pace the server sees between viewpoints. */
@@ -30,19 +35,40 @@ const SAMPLED = [0, 4, 7];
 /**
  * Upper bounds, measured with Chromium on SwiftShader (bit-exact run to run)
  * against `trompe serve` defaults (seed 1, 2x2 strata, zlib, threshold 1 px,
- * crossfade on) on the synthetic campus, at eye height:
- * RMS over RGB (0..255): pose 0 2.532, pose 4 4.276, pose 7 5.988. It grows
- * along the walk as more impostors are reused under the 1 px threshold and so
- * resampled and shifted by up to a pixel; nearly all of it is on the fine leaf
- * texture of the tree canopies along the horizon (the diff images show it).
- * Pixels off by more than HOLE_DIFF in some channel: 133, 426, 986, all of
- * them single leaf texels scattered over canopies; a missing terrain tile or
- * a late impostor in this view leaves a solid patch of tens of thousands.
- * Pixels at the clear colour where the reference has something: 0, 0, 0.
+ * crossfade on, near field on) on the synthetic campus, at eye height:
+ * RMS over RGB (0..255): pose 0 2.572, pose 4 3.875, pose 7 5.266 (before
+ * the near field, when the ground under the walker was an impostor too:
+ * 2.532, 4.276, 5.988). The ground under the walker is its draped ground
+ * patch, exact in parallax and only softened at the feet (a patch texel is
+ * 12.5 cm); what grows along the walk is reuse under the 1 px threshold of
+ * the other impostors, resampled and shifted by up to a pixel, nearly all of
+ * it on the fine leaf texture of the canopies along the horizon (the diff
+ * images show it). The bound is the largest measured figure plus 20%, for
+ * arrival timing on a slower machine changing what is reused.
+ * Pixels off by more than HOLE_DIFF in some channel: 63, 232, 584 (133, 426,
+ * 986 before), all of them single leaf texels scattered over canopies; a
+ * missing terrain tile or a late impostor in this view leaves a solid patch
+ * of tens of thousands. Pixels at the clear colour where the reference has
+ * something: 0, 0, 0.
  */
-const MAX_RMS = 7.5;
+const MAX_RMS = 6.3;
 const HOLE_DIFF = 60;
-const MAX_HOLE_PIXELS = 2_500;
+const MAX_HOLE_PIXELS = 900;
+
+/** Most frames captured, back to back, while the watched step settles. */
+const POP_FRAMES = 40;
+/**
+ * A pop is a frame-to-frame change of the display that the camera did not
+ * make: after the step's own frame, every change between consecutive
+ * captures must stay under POP_FRACTION of the RMS between the two poses'
+ * reference renders (an impostor appearing at once, a hole opening, a grove
+ * and its trees shown together or neither, all change far more than a
+ * crossfade's slice does between two captures). Measured: the step's
+ * reference change 13.469; displayed changes 11.222 (the step's own frame,
+ * old impostors seen from the new pose), then 3.239 and 2.988 as its
+ * impostors arrived, crossfaded in.
+ */
+const POP_FRACTION = 0.5;
 
 /**
  * Pixels that show a hole: the clear colour (opaque black, which neither the
@@ -108,15 +134,16 @@ test("walking north across the quad: sampled poses match the reference, no holes
       ny: ground.ny ?? 0,
       heights: ground.heights ?? [],
     };
-    const path_ = Array.from({ length: POSES }, (_, i) => {
+    const path_ = Array.from({ length: POP_POSE + 1 }, (_, i) => {
       const x = START.x;
-      const y = START.y + i * STEP_M;
+      const y = START.y + Math.min(i, POP_POSE) * STEP_M;
       const g = groundHeight(grid, x, y);
       expect(g, "SceneInfo.ground gives a height on the path").toBeDefined();
       return [x, y, g! + EYE_HEIGHT_M, YAW_DEG, PITCH_DEG].map((v) => Number(v.toFixed(4))).join(",");
     });
 
     const received: number[] = [];
+    let last: Rgba | undefined;
     const results: Array<{ pose: number; rms: number; clear: number; far: number }> = [];
     for (let i = 0; i < POSES; i++) {
       const before = await page.evaluate(() => window.trompe.stats.client.impostorsReceived);
@@ -130,12 +157,39 @@ test("walking north across the quad: sampled poses match the reference, no holes
         const r = await compare(testInfo, `pose-${i}`, shot, path_[i]);
         await page.screenshot({ path: path.join(r.dir, "page.png") });
         results.push({ pose: i, rms: r.rms, clear: r.holes.clear, far: r.holes.far });
+        last = shot;
       } else {
         await page.waitForTimeout(WALK_STEP_MS);
       }
       received.push(await page.evaluate(() => window.trompe.stats.client.impostorsReceived));
     }
+    // The watched step: frames captured as the new pose's impostors arrive.
+    const before = await page.evaluate(() => window.trompe.stats.client.impostorsReceived);
+    await page.evaluate((c) => window.trompe.setCamera(c), path_[POP_POSE]);
+    const changes: number[] = [];
+    let prev = last!;
+    for (let k = 0; k < POP_FRAMES; k++) {
+      const frame = await capture(page);
+      changes.push(rmsRgb(frame, prev));
+      prev = frame;
+      const done = await page.evaluate((min) => window.trompe.settled && window.trompe.stats.client.impostorsReceived > min, before);
+      if (done) break;
+    }
+    const refs = await Promise.all(
+      [POSES - 1, POP_POSE].map(async (i) => {
+        const file = path.join(mkdtempSync(path.join(tmpdir(), "trompe-ref-")), "ref.png");
+        await renderReference(path_[i], file, { width: WIDTH, height: HEIGHT, fovDeg: FOV_DEG });
+        return readPng(file);
+      }),
+    );
+    const stepChange = rmsRgb(refs[0], refs[1]);
+    const later = changes.slice(1);
+    console.log(
+      `pop check: reference change for the step ${stepChange.toFixed(3)}; displayed changes ${changes.map((c) => c.toFixed(3)).join(" ")}`,
+    );
+    const { groundPatches: patches, revealed } = await page.evaluate(() => window.trompe.stats.client);
     console.log(`impostors received after each pose: ${received.join(" ")}`);
+    console.log(`ground patches received: ${patches}; held impostors revealed by swaps: ${revealed}`);
     const replaced = await page.evaluate(() => window.trompe.stats.client.impostorsReplaced);
     console.log(`impostors replaced (crossfades started) along the walk: ${replaced}`);
     console.log(JSON.stringify(results));
@@ -155,6 +209,12 @@ test("walking north across the quad: sampled poses match the reference, no holes
     // Walking replaces impostors already on screen (the near terrain): those
     // are the crossfades, all finished by the time each pose settled.
     expect(replaced, "impostors replaced by newer generations").toBeGreaterThan(0);
+    // The ground under the walker is a draped ground patch (the near field).
+    expect(patches, "ground patches for the near field").toBeGreaterThan(0);
+    expect(later.length, "frames captured while the step settled").toBeGreaterThan(0);
+    for (const [k, c] of later.entries()) {
+      expect(c, `frame ${k + 2} after the step: change against the one before (a pop)`).toBeLessThan(POP_FRACTION * stepChange);
+    }
     expect(pageErrors).toEqual([]);
   } finally {
     await context.close();
