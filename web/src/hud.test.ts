@@ -12,6 +12,7 @@ const base: HudState = {
   fadeMs: 150,
   receivedPerSec: 12,
   bytesPerSec: 34_500,
+  groundPatches: 2,
   jobsPending: 3,
   settled: false,
   connection: "open",
@@ -23,7 +24,7 @@ describe("hudLines", () => {
     expect(hudLines(base)).toEqual([
       "60 fps  fly",
       "impostors 120 shown / 160 held, 37 off view  fading 2",
-      "received 12/s  34.5 kB/s",
+      "received 12/s  34.5 kB/s  ground patches 2",
       "jobs pending 3  settled no",
       "open",
     ]);

@@ -29,6 +29,8 @@ export interface HudState {
   fadeMs: number;
   receivedPerSec: number;
   bytesPerSec: number;
+  /** Near-field ground patches received (each draws a tile with no parallax). */
+  groundPatches: number;
   jobsPending: number | undefined;
   server?: ServerStatsLike;
   settled: boolean;
@@ -57,7 +59,7 @@ export function hudLines(s: HudState): string[] {
   const lines = [
     `${s.fps.toFixed(0)} fps  ${s.mode}`,
     `impostors ${s.drawn} shown / ${s.cached} held, ${s.skipped} off view  ${fade}`,
-    `received ${s.receivedPerSec.toFixed(0)}/s  ${formatBytes(s.bytesPerSec)}/s`,
+    `received ${s.receivedPerSec.toFixed(0)}/s  ${formatBytes(s.bytesPerSec)}/s  ground patches ${s.groundPatches}`,
     `jobs pending ${s.jobsPending ?? "-"}  settled ${s.settled ? "yes" : "no"}`,
   ];
   const v = s.server;

@@ -340,6 +340,7 @@ function start(): void {
       cached: cache.size,
       receivedPerSec: rate(b.received - a.received),
       bytesPerSec: rate(b.bytes - a.bytes),
+      groundPatches: client.groundPatches,
       jobsPending: lastStats?.jobsPending,
       server: lastStats,
       settled: isSettled(),
