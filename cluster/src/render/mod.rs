@@ -178,30 +178,36 @@ impl Renderer {
         let (w, h) = (plane.width, plane.height);
         let eye = plane.eye();
         let pixel_angle = plane.texel_angle();
-        let n = self.quality.strata;
-        let inv = 1.0 / (n * n) as f32;
         let mut rgba = vec![0u8; (w * h * 4) as usize];
         for j in 0..h {
             for i in 0..w {
-                let mut acc = [0f32; 4];
                 // Seeded by the screen pixel, so a fresh impostor's texel
                 // takes the very samples a full frame takes for that pixel.
                 let (px, py) = plane.pixel(i, j);
-                for (sx, sy) in stratified(n, seed(u32::MAX, px as u32, py as u32)) {
-                    if let Some(c) = self.trace(primary, eye, plane.sample(i, j, sx, sy), pixel_angle) {
-                        acc[0] += c[0];
-                        acc[1] += c[1];
-                        acc[2] += c[2];
-                        acc[3] += 1.0;
-                    }
-                }
-                let px = &mut rgba[((j * w + i) * 4) as usize..][..4];
-                for k in 0..4 {
-                    px[k] = to_u8(acc[k] * inv);
-                }
+                let texel = self.texel(primary, seed(u32::MAX, px as u32, py as u32), pixel_angle, |sx, sy| (eye, plane.sample(i, j, sx, sy)));
+                rgba[((j * w + i) * 4) as usize..][..4].copy_from_slice(&texel);
             }
         }
         Ok(Image { width: w, height: h, rgba })
+    }
+
+    /// One premultiplied RGBA texel: the mean of the stratified samples,
+    /// `ray(sx, sy)` giving each one's origin and direction; transparent
+    /// where rays miss.
+    fn texel(&self, primary: Primary, seed: u64, pixel_angle: f64, ray: impl Fn(f64, f64) -> (DVec3, DVec3)) -> [u8; 4] {
+        let n = self.quality.strata;
+        let mut acc = [0f32; 4];
+        for (sx, sy) in stratified(n, seed) {
+            let (from, dir) = ray(sx, sy);
+            if let Some(c) = self.trace(primary, from, dir, pixel_angle) {
+                acc[0] += c[0];
+                acc[1] += c[1];
+                acc[2] += c[2];
+                acc[3] += 1.0;
+            }
+        }
+        let inv = 1.0 / (n * n) as f32;
+        acc.map(|a| to_u8(a * inv))
     }
 
     /// The ground patch of a terrain tile: its lit ground seen from
@@ -215,26 +221,15 @@ impl Renderer {
         let primary = Primary::Tile { id: patch.object, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: 1e-6 };
         let above = b.max.z + 10.0;
         let pixel_angle = patch.texel_x.max(patch.texel_y) / (above - b.min.z);
-        let n = self.quality.strata;
-        let inv = 1.0 / (n * n) as f32;
         let w = patch.width;
         let mut rgba = vec![0u8; (w * patch.height * 4) as usize];
         rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
             for i in 0..w {
-                let mut acc = [0f32; 4];
-                for (sx, sy) in stratified(n, seed(patch.object, i, j as u32)) {
+                let texel = self.texel(primary, seed(patch.object, i, j as u32), pixel_angle, |sx, sy| {
                     let (x, y) = patch.sample(i, j as u32, sx, sy);
-                    if let Some(c) = self.trace(primary, DVec3::new(x, y, above), DVec3::NEG_Z, pixel_angle) {
-                        acc[0] += c[0];
-                        acc[1] += c[1];
-                        acc[2] += c[2];
-                        acc[3] += 1.0;
-                    }
-                }
-                let px = &mut row[(i * 4) as usize..][..4];
-                for k in 0..4 {
-                    px[k] = to_u8(acc[k] * inv);
-                }
+                    (DVec3::new(x, y, above), DVec3::NEG_Z)
+                });
+                row[(i * 4) as usize..][..4].copy_from_slice(&texel);
             }
         });
         Image { width: w, height: patch.height, rgba }
