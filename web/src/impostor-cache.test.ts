@@ -204,12 +204,41 @@ describe("ImpostorCache held updates and swaps", () => {
     expect(cache.put(held(11, 1n), pixels())).toBe("dropped");
     expect(cache.put(held(11, 4n), pixels())).toBe("held");
     expect(cache.held).toBe(2);
-    expect(cache.swap([11, 12, 99], [10], 5)).toEqual({ revealed: 2, retired: 1 });
-    expect(drawn()).toEqual([11, 12]);
+    const grove = cache.get(10)!;
+    expect(cache.swap([11, 12, 99], [10], 1000)).toEqual({ revealed: 2, retired: 1 });
+    expect(cache.get(10)).toBeUndefined();
     expect(cache.get(11)!.generation).toBe(4n);
     expect(cache.held).toBe(0);
-    // Revealed where nothing showed: no crossfade, full opacity at once.
-    expect(cache.get(11)!.weight).toBe(1);
+    // The two sides crossfade: the trees ramp up over the grove at full
+    // opacity, then the grove ramps down under them, and goes.
+    const weights = () => [...cache.entries()].map((e) => [e.objectId, e.weight]);
+    expect(drawn()).toEqual([10, 11, 12]);
+    cache.advance(1000 + DEFAULT_FADE_MS / 4);
+    expect(weights()).toEqual([
+      [11, 0.5],
+      [12, 0.5],
+      [10, 1],
+    ]);
+    cache.advance(1000 + (3 * DEFAULT_FADE_MS) / 4);
+    expect(weights()).toEqual([
+      [11, 1],
+      [12, 1],
+      [10, 0.5],
+    ]);
+    const disposed = vi.fn();
+    grove.texture.addEventListener("dispose", disposed);
+    expect(cache.fading).toBe(3);
+    expect(cache.advance(1000 + DEFAULT_FADE_MS)).toBe(0);
+    expect(drawn()).toEqual([11, 12]);
+    expect(disposed).toHaveBeenCalledTimes(1);
+  });
+
+  it("swaps at once with fading off", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 0 });
+    cache.put(update(10, 1n), pixels());
+    cache.put(held(11, 2n), pixels());
+    expect(cache.swap([11], [10])).toEqual({ revealed: 1, retired: 1 });
+    expect([...cache.entries()].map((e) => [e.objectId, e.weight])).toEqual([[11, 1]]);
     expect(cache.fading).toBe(0);
   });
 

@@ -3,7 +3,8 @@
 // entries. Higher generations replace (crossfading from the old image, paper
 // 3.3), lower ones drop; replaced resources are disposed once their fade ends.
 // Held updates (one side of a split or merge) wait undrawn until a swap shows
-// them and retires the other side at once.
+// them and retires the other side in the same frame, the one fading in over
+// the other as a replaced image does.
 import * as THREE from "three";
 import type { HeightGridLike } from "./ground";
 import { makeDrapeGeometry } from "./nearfield";
@@ -124,6 +125,10 @@ export class ImpostorCache {
   private readonly fadingIds = new Set<number>();
   /** Held entries, not drawn until revealed. */
   private readonly heldById = new Map<number, ImpostorEntry>();
+  /** Revealed entries fading in, with the time they were revealed. */
+  private readonly fadingIn = new Map<number, number>();
+  /** Entries a swap retired, drawn fading out under what replaced them. */
+  private departing: Array<{ entry: ImpostorEntry; startMs: number }> = [];
   fadeMs: number;
 
   constructor(
@@ -137,9 +142,9 @@ export class ImpostorCache {
     return this.byId.size;
   }
 
-  /** Objects whose crossfade is still running. */
+  /** Crossfades still running: replacements, and both sides of swaps. */
   get fading(): number {
-    return this.fadingIds.size;
+    return this.fadingIds.size + this.fadingIn.size + this.departing.length;
   }
 
   get(objectId: number): ImpostorEntry | undefined {
@@ -151,8 +156,10 @@ export class ImpostorCache {
     return this.heldById.size;
   }
 
-  entries(): IterableIterator<ImpostorEntry> {
-    return this.byId.values();
+  /** What to draw: every shown entry, and those a swap retired while they fade out. */
+  *entries(): IterableIterator<ImpostorEntry> {
+    yield* this.byId.values();
+    for (const d of this.departing) yield d.entry;
   }
 
   /**
@@ -179,19 +186,56 @@ export class ImpostorCache {
 
   /**
    * One atomic change: the held entries named in `reveal` are shown and the
-   * objects in `retire` removed, both before the next frame is drawn.
+   * objects in `retire` removed, both from the next frame drawn on. With
+   * fading on, the two sides crossfade as a replacement does (fadeWeights):
+   * the revealed ones ramp up over the retired ones, which then ramp down.
    * Returns how many of each there were.
    */
   swap(reveal: Iterable<number>, retire: Iterable<number>, nowMs = 0): { revealed: number; retired: number } {
-    const retired = this.retire(retire);
+    let retired = 0;
+    if (this.fadeMs > 0) {
+      for (const id of retire) {
+        this.dropHeld(id);
+        const e = this.byId.get(id);
+        if (!e) continue;
+        this.forget(id);
+        if (e.outgoing) ImpostorCache.dispose(e.outgoing.layer);
+        e.outgoing = undefined;
+        e.weight = 1;
+        this.departing.push({ entry: e, startMs: nowMs });
+        retired++;
+      }
+    } else {
+      retired = this.retire(retire);
+    }
     let revealed = 0;
     for (const id of reveal) {
       const e = this.heldById.get(id);
       if (!e) continue;
       this.heldById.delete(id);
-      if (this.show(e, nowMs) !== "dropped") revealed++;
+      const r = this.show(e, nowMs);
+      if (r === "dropped") continue;
+      revealed++;
+      if (r === "added" && this.fadeMs > 0) {
+        e.weight = fadeWeights(0).incoming;
+        this.fadingIn.set(id, nowMs);
+      }
     }
     return { revealed, retired };
+  }
+
+  private dropHeld(id: number): void {
+    const waiting = this.heldById.get(id);
+    if (!waiting) return;
+    this.heldById.delete(id);
+    ImpostorCache.dispose(waiting);
+  }
+
+  /** Takes `id` out of the shown entries and their fades (disposing nothing). */
+  private forget(id: number): void {
+    this.byId.delete(id);
+    this.fadingIds.delete(id);
+    this.fadingIn.delete(id);
   }
 
   private makeEntry(update: ImpostorUpdateLike, pixels: ArrayBuffer): ImpostorEntry {
@@ -274,22 +318,38 @@ export class ImpostorCache {
         e.outgoingWeight = w.outgoing;
       }
     }
-    return this.fadingIds.size;
+    const progress = (startMs: number) => (this.fadeMs > 0 ? (nowMs - startMs) / this.fadeMs : 1);
+    for (const [id, startMs] of this.fadingIn) {
+      const e = this.byId.get(id);
+      const s = progress(startMs);
+      // A replacement since has its own crossfade.
+      if (!e || e.outgoing || s >= 1) {
+        if (e && !e.outgoing) e.weight = 1;
+        this.fadingIn.delete(id);
+      } else {
+        e.weight = fadeWeights(s).incoming;
+      }
+    }
+    this.departing = this.departing.filter((d) => {
+      const s = progress(d.startMs);
+      if (s >= 1) {
+        ImpostorCache.dispose(d.entry);
+        return false;
+      }
+      d.entry.weight = fadeWeights(s).outgoing;
+      return true;
+    });
+    return this.fading;
   }
 
   /** Removes the named objects, shown or held; returns how many were shown. */
   retire(objectIds: Iterable<number>): number {
     let n = 0;
     for (const id of objectIds) {
-      const waiting = this.heldById.get(id);
-      if (waiting) {
-        this.heldById.delete(id);
-        ImpostorCache.dispose(waiting);
-      }
+      this.dropHeld(id);
       const e = this.byId.get(id);
       if (!e) continue;
-      this.byId.delete(id);
-      this.fadingIds.delete(id);
+      this.forget(id);
       if (e.outgoing) ImpostorCache.dispose(e.outgoing.layer);
       ImpostorCache.dispose(e);
       n++;
@@ -304,8 +364,11 @@ export class ImpostorCache {
       if (e.outgoing) ImpostorCache.dispose(e.outgoing.layer);
       ImpostorCache.dispose(e);
     }
+    for (const d of this.departing) ImpostorCache.dispose(d.entry);
+    this.departing = [];
     this.byId.clear();
     this.fadingIds.clear();
+    this.fadingIn.clear();
   }
 
   private static dispose(e: ImpostorLayer): void {
