@@ -427,7 +427,7 @@ impl Compositor {
         self.stats.frames += 1;
         self.stats.layers_drawn += draws.len();
         self.stats.draw_s += t0.elapsed().as_secs_f64();
-        Ok(Image { width: self.width, height: self.height, rgba })
+        Ok(Image { width: self.width, height: self.height, rgba, reflectance: None })
     }
 }
 
@@ -560,7 +560,7 @@ impl ExportedFrame {
                 let rgba = base64::engine::general_purpose::STANDARD.decode(&q.rgba).with_context(|| format!("object {}: texels are not base64", q.object_id))?;
                 anyhow::ensure!(rgba.len() == (q.width * q.height * 4) as usize, "object {}: {} bytes of texels for {}x{} RGBA", q.object_id, rgba.len(), q.width, q.height);
                 let order = DrawOrder { tile: q.order.tile, layer: q.order.layer, anchor: q.order.anchor, tiles: q.order.tiles.clone() };
-                let current = Layer { corners: q.corners.map(DVec3::from), image: Arc::new(Image { width: q.width, height: q.height, rgba }), opacity: q.weight };
+                let current = Layer { corners: q.corners.map(DVec3::from), image: Arc::new(Image { width: q.width, height: q.height, rgba, reflectance: None }), opacity: q.weight };
                 Ok(Quad { object: q.object_id, order, current, outgoing: None })
             })
             .collect()
@@ -575,5 +575,5 @@ pub fn read_png(file: &std::path::Path) -> Result<Image> {
     let info = reader.next_frame(&mut buf).with_context(|| format!("decoding {}", file.display()))?;
     anyhow::ensure!(info.color_type == png::ColorType::Rgba && info.bit_depth == png::BitDepth::Eight, "{}: {:?} {:?}, not 8-bit RGBA", file.display(), info.color_type, info.bit_depth);
     buf.truncate(info.buffer_size());
-    Ok(Image { width: info.width, height: info.height, rgba: buf })
+    Ok(Image { width: info.width, height: info.height, rgba: buf, reflectance: None })
 }

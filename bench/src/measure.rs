@@ -195,6 +195,9 @@ impl<'a> Bench<'a> {
 
     /// The impostor pipeline on `path`.
     pub fn impostors(&mut self, path: &CameraPath, settings: Settings, server: Server, network: Network, priority: Priority) -> Result<Run> {
+        // Every tile as an impostor: the native compositor draws quads
+        // only, not the browser's near-field ground patches (nearfield.ts).
+        let settings = Settings { near_field: false, ..settings };
         let scene = self.renderer.scene().clone();
         let mut sim = Simulation::new(&scene, path, settings, server, network, priority);
         let samples = self.samples(path);

@@ -12,7 +12,7 @@ use std::path::Path;
 use trompe_cluster::camera::{Camera, Pose};
 use trompe_cluster::director::Settings;
 use trompe_cluster::impostor::screen_area;
-use trompe_cluster::scene::Scene;
+use trompe_cluster::scene::{NodeKind, Scene};
 
 /// A stored camera path: poses at fixed times, linearly interpolated.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -117,8 +117,12 @@ pub struct PathStats {
     pub path: String,
     pub predict: bool,
     pub threshold_px: f64,
+    /// Tiles under the eye drawn as ground patches (director Settings.near_field).
+    pub near_field: bool,
     pub frames: usize,
     pub renders: usize,
+    /// Of the renders, near-field ground patches.
+    pub patches: usize,
     pub renders_per_frame: f64,
     pub mpix_rendered: f64,
     /// Area-weighted mean key-point error of what is on screen, pixels
@@ -126,6 +130,8 @@ pub struct PathStats {
     pub mean_error_px: f64,
     /// Fraction of on-screen area whose impostor was over the threshold.
     pub stale_fraction: f64,
+    /// The part of `stale_fraction` that is terrain tiles.
+    pub stale_tile_fraction: f64,
     /// Fraction of visible objects with nothing to show yet.
     pub missing_fraction: f64,
     pub cancelled: usize,
@@ -141,8 +147,8 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
     let network = Network { mbit_s: f64::INFINITY, latency_s };
     let mut sim = Simulation::new(scene, path, *settings, *server, network, Priority::Director);
     let frames = sim.frames();
-    let mut st = PathStats { path: path.name.clone(), predict: settings.predict, threshold_px: settings.threshold_px, frames, ..Default::default() };
-    let (mut err_area, mut area, mut stale_area, mut missing, mut visible) = (0.0, 0.0, 0.0, 0usize, 0usize);
+    let mut st = PathStats { path: path.name.clone(), near_field: settings.near_field, predict: settings.predict, threshold_px: settings.threshold_px, frames, ..Default::default() };
+    let (mut err_area, mut area, mut stale_area, mut stale_tiles, mut missing, mut visible) = (0.0, 0.0, 0.0, 0.0, 0usize, 0usize);
     let mut no_pixels = |jobs: &[Job]| jobs.iter().map(|_| Rendered { image: None, bytes: 0 }).collect();
     for f in 0..frames {
         let cam = sim.step(f as i64, &mut no_pixels);
@@ -157,7 +163,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
                 None => missing += 1,
                 Some(c) => {
                     let a = screen_area(&c.plane, &cam);
-                    let e = c.plane.staleness(&o.bounds, &cam).error_px();
+                    let e = c.error_px(&o.bounds, &cam);
                     // An uncovered or far-off impostor counts as 100 px, so
                     // a few near-degenerate ones do not swamp the mean.
                     let e = e.min(100.0);
@@ -165,6 +171,9 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
                     area += a;
                     if e > settings.threshold_px {
                         stale_area += a;
+                        if o.kind == NodeKind::Tile {
+                            stale_tiles += a;
+                        }
                     }
                 }
             }
@@ -172,11 +181,13 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
     }
     let t = sim.totals;
     st.renders = t.renders;
+    st.patches = t.patches;
     st.renders_per_frame = t.renders as f64 / frames as f64;
     st.mpix_rendered = t.texels as f64 * 1e-6;
     st.cancelled = t.cancelled;
     st.mean_error_px = if area > 0.0 { err_area / area } else { 0.0 };
     st.stale_fraction = if area > 0.0 { stale_area / area } else { 0.0 };
+    st.stale_tile_fraction = if area > 0.0 { stale_tiles / area } else { 0.0 };
     st.missing_fraction = missing as f64 / visible.max(1) as f64;
     st.culled_per_frame = t.culled as f64 / t.viewpoints.max(1) as f64;
     let r = sim.cache.reuse;

@@ -17,6 +17,7 @@ use std::sync::Arc;
 use trompe_cluster::camera::Camera;
 use trompe_cluster::director::{decide, CostModel, ImpostorCache, Settings, View};
 use trompe_cluster::impostor::ImpostorPlane;
+use trompe_cluster::nearfield::{GroundPatch, Projection};
 use trompe_cluster::render::Image;
 use trompe_cluster::scene::Scene;
 
@@ -81,6 +82,8 @@ impl Priority {
 pub struct Job {
     pub object: u32,
     pub plane: ImpostorPlane,
+    /// A quad facing the viewpoint, or a near-field ground patch.
+    pub projection: Projection,
 }
 
 /// What rendering a job gave: the image (when pixels are rendered) and
@@ -100,6 +103,7 @@ pub type Render<'a> = dyn FnMut(&[Job]) -> Vec<Rendered> + 'a;
 pub struct Shown {
     pub generation: u64,
     pub plane: ImpostorPlane,
+    pub projection: Projection,
     pub image: Option<Arc<Image>>,
     pub arrived_s: f64,
 }
@@ -131,6 +135,8 @@ impl ClientEntry {
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct Totals {
     pub renders: usize,
+    /// Of the renders, near-field ground patches.
+    pub patches: usize,
     pub texels: u64,
     /// Server render time, worker-seconds (the cost model's).
     pub render_s: f64,
@@ -148,6 +154,7 @@ struct Queued {
     object: u32,
     generation: u64,
     plane: ImpostorPlane,
+    projection: Projection,
 }
 
 struct InFlight {
@@ -155,6 +162,7 @@ struct InFlight {
     object: u32,
     generation: u64,
     plane: ImpostorPlane,
+    projection: Projection,
     image: Option<Arc<Image>>,
 }
 
@@ -251,9 +259,9 @@ impl<'a> Simulation<'a> {
         // Arrivals: what the link has delivered by now.
         while self.in_flight.peek().is_some_and(|j| j.arrive_s <= t) {
             let j = self.in_flight.pop().unwrap();
-            if self.cache.deliver(j.object, j.generation, j.plane).show() {
+            if self.cache.deliver(j.object, j.generation, j.plane, j.projection).show() {
                 self.totals.delivered += 1;
-                let shown = Shown { generation: j.generation, plane: j.plane, image: j.image, arrived_s: j.arrive_s };
+                let shown = Shown { generation: j.generation, plane: j.plane, projection: j.projection, image: j.image, arrived_s: j.arrive_s };
                 match self.client.get_mut(&j.object) {
                     Some(e) if e.current.generation < j.generation => {
                         let old = std::mem::replace(&mut e.current, shown);
@@ -280,14 +288,20 @@ impl<'a> Simulation<'a> {
         for w in 0..self.worker_free.len() {
             while self.worker_free[w] <= t + frame_dt && !self.queue.is_empty() {
                 let q = self.queue.remove(0);
-                let texels = (q.plane.width * q.plane.height) as f64;
+                let texels = match q.projection {
+                    Projection::Perspective => q.plane.width * q.plane.height,
+                    Projection::TopDown => {
+                        self.totals.patches += 1;
+                        GroundPatch::of(self.scene, q.object).map_or(0, |p| p.texels())
+                    }
+                } as f64;
                 let busy = cost.estimate_ms(texels) * 1e-3;
                 let done = self.worker_free[w].max(t) + busy;
                 self.worker_free[w] = done;
                 self.totals.renders += 1;
                 self.totals.texels += texels as u64;
                 self.totals.render_s += busy;
-                started.push((Job { object: q.object, plane: q.plane }, q.generation, done));
+                started.push((Job { object: q.object, plane: q.plane, projection: q.projection }, q.generation, done));
             }
         }
         if !started.is_empty() {
@@ -302,7 +316,7 @@ impl<'a> Simulation<'a> {
                 let send = self.link_free.max(done) + r.bytes as f64 * 8.0 / (self.network.mbit_s * 1e6);
                 self.link_free = send;
                 self.totals.bytes += r.bytes;
-                self.in_flight.push(InFlight { arrive_s: send + self.network.latency_s, object: job.object, generation, plane: job.plane, image: r.image.clone() });
+                self.in_flight.push(InFlight { arrive_s: send + self.network.latency_s, object: job.object, generation, plane: job.plane, projection: job.projection, image: r.image.clone() });
             }
         }
         cam
@@ -332,7 +346,7 @@ impl<'a> Simulation<'a> {
             let generation = self.cache.request(r, t);
             self.queue.retain(|q| q.object != r.object);
             self.seq += 1;
-            self.queue.push(Queued { priority: r.priority, seq: self.seq, object: r.object, generation, plane: r.plane });
+            self.queue.push(Queued { priority: r.priority, seq: self.seq, object: r.object, generation, plane: r.plane, projection: r.projection });
         }
         match self.priority {
             Priority::Director => self.queue.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.seq.cmp(&b.seq))),

@@ -2,14 +2,17 @@
 // (SceneInfo.sky_map per pixel, sampled exactly as the renderer samples it),
 // then one premultiplied-alpha quad per impostor, back to front (order.ts),
 // no depth test, no colour-space conversion; an object in a crossfade draws
-// its outgoing image, then the new one, in its place. Impostors that show
-// window glass add the sky map's reflection per fragment (paper 6.2), with
-// the view of the moment, as SceneInfo.glass_f0 defines and the reference
-// renderer does (cluster/src/render/shade.rs, reflection). While the camera
-// moves, the frame goes through the motion blur (blur.ts) on its way out.
+// its outgoing image, then the new one, in its place. Near-field ground
+// patches (nearfield.ts) are the one exception to no depth: they alone write
+// and test depth, so a patch's own hills hide what lies behind them.
+// Impostors that show window glass add the sky map's reflection per fragment
+// (paper 6.2), with the view of the moment, as SceneInfo.glass_f0 defines and
+// the reference renderer does (cluster/src/render/shade.rs, reflection).
+// While the camera moves, the frame goes through the motion blur (blur.ts) on
+// its way out.
 import * as THREE from "three";
 import { bruteSamples, DEFAULT_MAX_SAMPLES, MotionBlur, passSchedule, sampleCount } from "./blur";
-import type { ImpostorEntry } from "./impostor-cache";
+import type { ImpostorEntry, LayerKind } from "./impostor-cache";
 import { cameraAxes, interpolatePose, motionLength, screenMotion } from "./motion";
 import { backToFront, type TileGridLike } from "./order";
 import { normalize, posesEqual, type Pose } from "./pose";
@@ -270,11 +273,11 @@ export class Compositor {
   }
 
   /**
-   * A material for one impostor quad: premultiplied alpha, (ONE,
-   * ONE_MINUS_SRC_ALPHA) on colour and alpha; reflecting the sky where a
-   * reflectance texture says it shows glass.
+   * A material for one impostor quad or ground patch: premultiplied alpha,
+   * (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha; depth only for patches;
+   * reflecting the sky where a reflectance texture says it shows glass.
    */
-  makeImpostorMaterial = (texture: THREE.Texture, reflectance?: THREE.Texture): THREE.Material =>
+  makeImpostorMaterial = (texture: THREE.Texture, kind: LayerKind = "quad", reflectance?: THREE.Texture): THREE.Material =>
     new THREE.RawShaderMaterial({
       glslVersion: THREE.GLSL3,
       vertexShader: QUAD_VERTEX,
@@ -283,8 +286,8 @@ export class Compositor {
         ? { map: { value: texture }, uOpacity: { value: 1 }, uReflectance: { value: reflectance }, ...this.shared }
         : { map: { value: texture }, uOpacity: { value: 1 } },
       transparent: true,
-      depthTest: false,
-      depthWrite: false,
+      depthTest: kind === "ground",
+      depthWrite: kind === "ground",
       side: THREE.DoubleSide,
       premultipliedAlpha: false,
       blending: THREE.CustomBlending,

@@ -1,8 +1,13 @@
 // The client's impostor store, object_id -> {generation, texture, quad, order}:
-// main.ts puts decoded updates and retires in, the compositor draws its entries.
-// Higher generations replace (crossfading from the old image, paper 3.3), lower
-// ones drop; replaced resources are disposed once their fade ends.
+// main.ts puts decoded updates, retires and swaps in, the compositor draws its
+// entries. Higher generations replace (crossfading from the old image, paper
+// 3.3), lower ones drop; replaced resources are disposed once their fade ends.
+// Held updates (one side of a split or merge) wait undrawn until a swap shows
+// them and retires the other side in the same frame, the one fading in over
+// the other as a replaced image does.
 import * as THREE from "three";
+import type { HeightGridLike } from "./ground";
+import { makeDrapeGeometry } from "./nearfield";
 import type { DrawOrderLike } from "./order";
 import type { V3 } from "./pose";
 
@@ -15,7 +20,14 @@ export interface ImpostorUpdateLike {
   height: number;
   order?: DrawOrderLike;
   viewpointSeq?: bigint;
+  /** A near-field ground patch: the texture is draped over this grid, not put on a quad. */
+  drape?: HeightGridLike;
+  /** Kept undrawn until a swap reveals it. */
+  held?: boolean;
 }
+
+/** What a material is for: an impostor quad, or a draped ground patch. */
+export type LayerKind = "quad" | "ground";
 
 /** One drawable image of an object: its texture on its quad. */
 export interface ImpostorLayer {
@@ -71,7 +83,7 @@ export function fadeWeights(s: number): { outgoing: number; incoming: number } {
   return { outgoing: Math.min(1, 2 * (1 - t)), incoming: Math.min(1, 2 * t) };
 }
 
-export type PutResult = "added" | "replaced" | "dropped";
+export type PutResult = "added" | "replaced" | "dropped" | "held";
 
 /**
  * RGBA8 texels as sent: premultiplied, rows top to bottom, no colour-space
@@ -116,10 +128,16 @@ export class ImpostorCache {
   private readonly byId = new Map<number, ImpostorEntry>();
   /** Entries with an outgoing layer, so advance() does not walk the whole cache. */
   private readonly fadingIds = new Set<number>();
+  /** Held entries, not drawn until revealed. */
+  private readonly heldById = new Map<number, ImpostorEntry>();
+  /** Revealed entries fading in, with the time they were revealed. */
+  private readonly fadingIn = new Map<number, number>();
+  /** Entries a swap retired, drawn fading out under what replaced them. */
+  private departing: Array<{ entry: ImpostorEntry; startMs: number }> = [];
   fadeMs: number;
 
   constructor(
-    private readonly makeMaterial: (texture: THREE.Texture, reflectance?: THREE.Texture) => THREE.Material,
+    private readonly makeMaterial: (texture: THREE.Texture, kind: LayerKind, reflectance?: THREE.Texture) => THREE.Material,
     options: CacheOptions = {},
   ) {
     this.fadeMs = Math.max(0, options.fadeMs ?? DEFAULT_FADE_MS);
@@ -129,17 +147,24 @@ export class ImpostorCache {
     return this.byId.size;
   }
 
-  /** Objects whose crossfade is still running. */
+  /** Crossfades still running: replacements, and both sides of swaps. */
   get fading(): number {
-    return this.fadingIds.size;
+    return this.fadingIds.size + this.fadingIn.size + this.departing.length;
   }
 
   get(objectId: number): ImpostorEntry | undefined {
     return this.byId.get(objectId);
   }
 
-  entries(): IterableIterator<ImpostorEntry> {
-    return this.byId.values();
+  /** Entries received held and not yet revealed. */
+  get held(): number {
+    return this.heldById.size;
+  }
+
+  /** What to draw: every shown entry, and those a swap retired while they fade out. */
+  *entries(): IterableIterator<ImpostorEntry> {
+    yield* this.byId.values();
+    for (const d of this.departing) yield d.entry;
   }
 
   /**
@@ -149,16 +174,110 @@ export class ImpostorCache {
    * flight is rare and would only stack more layers).
    */
   put(update: ImpostorUpdateLike, pixels: ArrayBuffer, nowMs = 0, reflectancePixels?: ArrayBuffer): PutResult {
-    const old = this.byId.get(update.objectId);
-    if (old && old.generation >= update.generation) return "dropped";
+    const shown = this.byId.get(update.objectId);
+    const waiting = this.heldById.get(update.objectId);
+    if ((shown && shown.generation >= update.generation) || (waiting && waiting.generation >= update.generation)) return "dropped";
+    if (update.held) {
+      if (waiting) ImpostorCache.dispose(waiting);
+      this.heldById.set(update.objectId, this.makeEntry(update, pixels, reflectancePixels));
+      return "held";
+    }
+    if (waiting) {
+      this.heldById.delete(update.objectId);
+      ImpostorCache.dispose(waiting);
+    }
+    return this.show(this.makeEntry(update, pixels, reflectancePixels), nowMs);
+  }
+
+  /**
+   * One atomic change: the held entries named in `reveal` are shown and the
+   * objects in `retire` removed, both from the next frame drawn on. With
+   * fading on, the two sides crossfade as a replacement does (fadeWeights):
+   * the revealed ones ramp up over the retired ones, which then ramp down.
+   * Returns how many of each there were.
+   */
+  swap(reveal: Iterable<number>, retire: Iterable<number>, nowMs = 0): { revealed: number; retired: number } {
+    let retired = 0;
+    if (this.fadeMs > 0) {
+      for (const id of retire) {
+        this.dropHeld(id);
+        const e = this.byId.get(id);
+        if (!e) continue;
+        this.forget(id);
+        if (e.outgoing) ImpostorCache.dispose(e.outgoing.layer);
+        e.outgoing = undefined;
+        e.weight = 1;
+        this.departing.push({ entry: e, startMs: nowMs });
+        retired++;
+      }
+    } else {
+      retired = this.retire(retire);
+    }
+    let revealed = 0;
+    for (const id of reveal) {
+      const e = this.heldById.get(id);
+      if (!e) continue;
+      this.heldById.delete(id);
+      const r = this.show(e, nowMs);
+      if (r === "dropped") continue;
+      revealed++;
+      if (r === "added" && this.fadeMs > 0) {
+        e.weight = fadeWeights(0).incoming;
+        this.fadingIn.set(id, nowMs);
+      }
+    }
+    return { revealed, retired };
+  }
+
+  private dropHeld(id: number): void {
+    const waiting = this.heldById.get(id);
+    if (!waiting) return;
+    this.heldById.delete(id);
+    ImpostorCache.dispose(waiting);
+  }
+
+  /** Takes `id` out of the shown entries and their fades (disposing nothing). */
+  private forget(id: number): void {
+    this.byId.delete(id);
+    this.fadingIds.delete(id);
+    this.fadingIn.delete(id);
+  }
+
+  private makeEntry(update: ImpostorUpdateLike, pixels: ArrayBuffer, reflectancePixels?: ArrayBuffer): ImpostorEntry {
     const texture = makeImpostorTexture(pixels, update.width, update.height);
     const reflectance = reflectancePixels ? makeImpostorTexture(reflectancePixels, update.width, update.height) : undefined;
-    const geometry = makeQuadGeometry(update.corners);
-    const quad = new THREE.Mesh(geometry, this.makeMaterial(texture, reflectance));
+    const geometry = update.drape ? makeDrapeGeometry(update.drape, update.corners) : makeQuadGeometry(update.corners);
+    const quad = new THREE.Mesh(geometry, this.makeMaterial(texture, update.drape ? "ground" : "quad", reflectance));
     quad.frustumCulled = false;
     quad.matrixAutoUpdate = false;
-    quad.name = `impostor ${update.objectId}`;
+    quad.name = `${update.drape ? "ground patch" : "impostor"} ${update.objectId}`;
     const o = update.order;
+    return {
+      objectId: update.objectId,
+      generation: update.generation,
+      texture,
+      reflectance,
+      quad,
+      bounds: geometry.boundingBox!.clone(),
+      order: {
+        tile: o?.tile ?? 0,
+        layer: o?.layer ?? 0,
+        anchor: o?.anchor ? { x: o.anchor.x, y: o.anchor.y, z: o.anchor.z } : undefined,
+        tiles: o?.tiles ? Array.from(o.tiles) : undefined,
+      },
+      viewpointSeq: update.viewpointSeq ?? 0n,
+      weight: 1,
+      outgoingWeight: 0,
+    };
+  }
+
+  /** Draws `entry` from now on, crossfading from the image it replaces. */
+  private show(entry: ImpostorEntry, nowMs: number): PutResult {
+    const old = this.byId.get(entry.objectId);
+    if (old && old.generation >= entry.generation) {
+      ImpostorCache.dispose(entry);
+      return "dropped";
+    }
     let outgoing: FadingLayer | undefined;
     if (old) {
       if (old.outgoing) ImpostorCache.dispose(old.outgoing.layer);
@@ -178,26 +297,12 @@ export class ImpostorCache {
       }
     }
     const w = outgoing ? fadeWeights(0) : { outgoing: 0, incoming: 1 };
-    this.byId.set(update.objectId, {
-      objectId: update.objectId,
-      generation: update.generation,
-      texture,
-      reflectance,
-      quad,
-      bounds: geometry.boundingBox!.clone(),
-      order: {
-        tile: o?.tile ?? 0,
-        layer: o?.layer ?? 0,
-        anchor: o?.anchor ? { x: o.anchor.x, y: o.anchor.y, z: o.anchor.z } : undefined,
-        tiles: o?.tiles ? Array.from(o.tiles) : undefined,
-      },
-      viewpointSeq: update.viewpointSeq ?? 0n,
-      outgoing,
-      weight: w.incoming,
-      outgoingWeight: w.outgoing,
-    });
-    if (outgoing) this.fadingIds.add(update.objectId);
-    else this.fadingIds.delete(update.objectId);
+    entry.outgoing = outgoing;
+    entry.weight = w.incoming;
+    entry.outgoingWeight = w.outgoing;
+    this.byId.set(entry.objectId, entry);
+    if (outgoing) this.fadingIds.add(entry.objectId);
+    else this.fadingIds.delete(entry.objectId);
     return old ? "replaced" : "added";
   }
 
@@ -226,17 +331,38 @@ export class ImpostorCache {
         e.outgoingWeight = w.outgoing;
       }
     }
-    return this.fadingIds.size;
+    const progress = (startMs: number) => (this.fadeMs > 0 ? (nowMs - startMs) / this.fadeMs : 1);
+    for (const [id, startMs] of this.fadingIn) {
+      const e = this.byId.get(id);
+      const s = progress(startMs);
+      // A replacement since has its own crossfade.
+      if (!e || e.outgoing || s >= 1) {
+        if (e && !e.outgoing) e.weight = 1;
+        this.fadingIn.delete(id);
+      } else {
+        e.weight = fadeWeights(s).incoming;
+      }
+    }
+    this.departing = this.departing.filter((d) => {
+      const s = progress(d.startMs);
+      if (s >= 1) {
+        ImpostorCache.dispose(d.entry);
+        return false;
+      }
+      d.entry.weight = fadeWeights(s).outgoing;
+      return true;
+    });
+    return this.fading;
   }
 
-  /** Removes the named objects; returns how many were present. */
+  /** Removes the named objects, shown or held; returns how many were shown. */
   retire(objectIds: Iterable<number>): number {
     let n = 0;
     for (const id of objectIds) {
+      this.dropHeld(id);
       const e = this.byId.get(id);
       if (!e) continue;
-      this.byId.delete(id);
-      this.fadingIds.delete(id);
+      this.forget(id);
       if (e.outgoing) ImpostorCache.dispose(e.outgoing.layer);
       ImpostorCache.dispose(e);
       n++;
@@ -245,12 +371,17 @@ export class ImpostorCache {
   }
 
   clear(): void {
+    for (const e of this.heldById.values()) ImpostorCache.dispose(e);
+    this.heldById.clear();
     for (const e of this.byId.values()) {
       if (e.outgoing) ImpostorCache.dispose(e.outgoing.layer);
       ImpostorCache.dispose(e);
     }
+    for (const d of this.departing) ImpostorCache.dispose(d.entry);
+    this.departing = [];
     this.byId.clear();
     this.fadingIds.clear();
+    this.fadingIn.clear();
   }
 
   private static dispose(e: ImpostorLayer): void {

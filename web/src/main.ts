@@ -84,6 +84,10 @@ interface ClientCounters {
   impostorsWithGlass: number;
   reflectanceBytes: number;
   retired: number;
+  /** Held impostors shown by a swap (the arriving side of a split or merge). */
+  revealed: number;
+  /** Near-field ground patches received. */
+  groundPatches: number;
   bytesReceived: number;
   framesDrawn: number;
   drawn: number;
@@ -168,6 +172,8 @@ function start(): void {
     impostorsWithGlass: 0,
     reflectanceBytes: 0,
     retired: 0,
+    revealed: 0,
+    groundPatches: 0,
     bytesReceived: 0,
     framesDrawn: 0,
     drawn: 0,
@@ -340,6 +346,14 @@ function start(): void {
         if (r === "dropped") client.impostorsDropped++;
         else lastTextureFrame = client.framesDrawn;
         if (r === "replaced") client.impostorsReplaced++;
+        if (m.update.drape) client.groundPatches++;
+        break;
+      }
+      case "swap": {
+        const s = cache.swap(m.reveal, m.retire, performance.now());
+        client.retired += s.retired;
+        client.revealed += s.revealed;
+        if (s.revealed > 0) lastTextureFrame = client.framesDrawn;
         break;
       }
       case "retire":
@@ -384,7 +398,9 @@ function start(): void {
     lastSent.version === poseVersion &&
     client.framesDrawn > lastTextureFrame &&
     // A frame mid-crossfade is not the steady image (advance() ran for the last frame drawn).
-    cache.fading === 0;
+    cache.fading === 0 &&
+    // Nor is one with the arriving side of a split or merge still held back.
+    cache.held === 0;
 
   // HUD rates: counters sampled every HUD_INTERVAL_MS, averaged over RATE_WINDOW samples.
   const samples: Array<{ t: number; frames: number; received: number; bytes: number }> = [];
@@ -406,6 +422,7 @@ function start(): void {
       cached: cache.size,
       receivedPerSec: rate(b.received - a.received),
       bytesPerSec: rate(b.bytes - a.bytes),
+      groundPatches: client.groundPatches,
       jobsPending: lastStats?.jobsPending,
       server: lastStats,
       settled: isSettled(),

@@ -25,6 +25,7 @@ pub use shade::GLASS_F0;
 
 use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
+use crate::nearfield::GroundPatch;
 use crate::scene::Scene;
 use embree::{Bvh, BuildQuality, Device, SceneBuilder, SceneError, SceneHit};
 use glam::DVec3;
@@ -196,40 +197,76 @@ impl Renderer {
         let (w, h) = (plane.width, plane.height);
         let eye = plane.eye();
         let pixel_angle = plane.texel_angle();
-        let n = self.quality.strata;
-        let inv = 1.0 / (n * n) as f32;
         let mut rgba = vec![0u8; (w * h * 4) as usize];
         let mut reflectance = vec![0u8; (w * h * 4) as usize];
         let mut any_glass = false;
         for j in 0..h {
             for i in 0..w {
-                let mut acc = [0f32; 4];
-                let (mut glass, mut normal) = (0f32, glam::Vec3::ZERO);
                 // Seeded by the screen pixel, so a fresh impostor's texel
                 // takes the very samples a full frame takes for that pixel.
                 let (px, py) = plane.pixel(i, j);
-                for (sx, sy) in stratified(n, seed(u32::MAX, px as u32, py as u32)) {
-                    if let Some(s) = self.trace(primary, eye, plane.sample(i, j, sx, sy), pixel_angle) {
-                        acc[0] += s.color[0];
-                        acc[1] += s.color[1];
-                        acc[2] += s.color[2];
-                        acc[3] += 1.0;
-                        glass += s.glass;
-                        normal += s.glass * s.normal;
-                    }
-                }
+                let (texel, glass) = self.texel(primary, seed(u32::MAX, px as u32, py as u32), pixel_angle, |sx, sy| (eye, plane.sample(i, j, sx, sy)));
                 let k = ((j * w + i) * 4) as usize;
-                for c in 0..4 {
-                    rgba[k + c] = to_u8(acc[c] * inv);
-                }
-                if glass > 0.0 {
+                rgba[k..k + 4].copy_from_slice(&texel);
+                if let Some(g) = glass {
                     any_glass = true;
-                    let (g, n) = (glass * inv, normal.normalize_or_zero());
-                    reflectance[k..k + 4].copy_from_slice(&[to_u8(g), to_u8(g * (n.x * 0.5 + 0.5)), to_u8(g * (n.y * 0.5 + 0.5)), to_u8(g * (n.z * 0.5 + 0.5))]);
+                    reflectance[k..k + 4].copy_from_slice(&g);
                 }
             }
         }
         Ok(Image { width: w, height: h, rgba, reflectance: any_glass.then_some(reflectance) })
+    }
+
+    /// One premultiplied RGBA texel: the mean of the stratified samples,
+    /// `ray(sx, sy)` giving each one's origin and direction; transparent
+    /// where rays miss. With it, where any sample shows window glass, the
+    /// texel's reflectance (ImpostorUpdate.reflectance's layout).
+    fn texel(&self, primary: Primary, seed: u64, pixel_angle: f64, ray: impl Fn(f64, f64) -> (DVec3, DVec3)) -> ([u8; 4], Option<[u8; 4]>) {
+        let n = self.quality.strata;
+        let mut acc = [0f32; 4];
+        let (mut glass, mut normal) = (0f32, glam::Vec3::ZERO);
+        for (sx, sy) in stratified(n, seed) {
+            let (from, dir) = ray(sx, sy);
+            if let Some(s) = self.trace(primary, from, dir, pixel_angle) {
+                acc[0] += s.color[0];
+                acc[1] += s.color[1];
+                acc[2] += s.color[2];
+                acc[3] += 1.0;
+                glass += s.glass;
+                normal += s.glass * s.normal;
+            }
+        }
+        let inv = 1.0 / (n * n) as f32;
+        let reflectance = (glass > 0.0).then(|| {
+            let (g, n) = (glass * inv, normal.normalize_or_zero());
+            [to_u8(g), to_u8(g * (n.x * 0.5 + 0.5)), to_u8(g * (n.y * 0.5 + 0.5)), to_u8(g * (n.z * 0.5 + 0.5))]
+        });
+        (acc.map(|a| to_u8(a * inv)), reflectance)
+    }
+
+    /// The ground patch of a terrain tile: its lit ground seen from
+    /// straight above, one texel per `patch.texel` square, opaque over the
+    /// whole tile. Primary rays see only the terrain (what stands on it
+    /// stays in its own impostors); shadow rays see the whole scene, and the
+    /// shading is the reference frame's, which for the lambertian ground
+    /// does not depend on where it is seen from.
+    pub fn render_ground(&self, patch: &GroundPatch) -> Image {
+        let b = self.scene.objects[patch.object as usize].bounds;
+        let primary = Primary::Tile { id: patch.object, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: 1e-6 };
+        let above = b.max.z + 10.0;
+        let pixel_angle = patch.texel_x.max(patch.texel_y) / (above - b.min.z);
+        let w = patch.width;
+        let mut rgba = vec![0u8; (w * patch.height * 4) as usize];
+        rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
+            for i in 0..w {
+                let (texel, _) = self.texel(primary, seed(patch.object, i, j as u32), pixel_angle, |sx, sy| {
+                    let (x, y) = patch.sample(i, j as u32, sx, sy);
+                    (DVec3::new(x, y, above), DVec3::NEG_Z)
+                });
+                row[(i * 4) as usize..][..4].copy_from_slice(&texel);
+            }
+        });
+        Image { width: w, height: patch.height, rgba, reflectance: None }
     }
 
     /// A full frame of the whole scene from `cam`: the ground truth a
@@ -465,6 +502,44 @@ mod tests {
 
     fn to_u8_f(v: f32) -> u8 {
         to_u8(v)
+    }
+
+    /// The patch is the reference frame's ground: looking straight down at
+    /// a tile, the frame's pixels match the patch's texels at the same
+    /// ground points (to a few levels of sampling noise), and the patch is
+    /// opaque over all of its tile.
+    #[test]
+    fn a_ground_patch_is_the_ground_the_reference_frame_sees() {
+        // Bare ground: the frame sees nothing the patch leaves out.
+        let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 0, trees: 0, ..Default::default() }));
+        let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        let tile = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Tile && o.tile == 5).unwrap();
+        let patch = GroundPatch::of(&scene, tile.id).unwrap();
+        let img = r.render_ground(&patch);
+        assert_eq!(img.covered(), (patch.width * patch.height) as usize, "opaque over the whole tile");
+        // A frame from 40 m straight above the tile's centre, 1 px = 1 texel.
+        let c = tile.bounds.center();
+        let h = scene.terrain.sample(c.x, c.y);
+        let (w, fov) = (64u32, 2.0 * (0.5 * 64.0 * patch.texel_x / 40.0f64).atan().to_degrees());
+        let cam = Camera::look(DVec3::new(c.x, c.y, h + 40.0), DVec3::new(0.0, 0.0001, -1.0), DVec3::Y, fov, w, w).unwrap();
+        let frame = r.render_frame(&cam);
+        let (mut sum, mut n) = (0.0, 0);
+        for j in 8..56 {
+            for i in 8..56 {
+                let d = cam.ray_dir(i as f64 + 0.5, j as f64 + 0.5).normalize();
+                let t = (h + 40.0 - scene.terrain.sample(c.x, c.y)) / -d.z;
+                let p = cam.eye + d * t;
+                let (ti, tj) = (((p.x - patch.min_x) / patch.texel_x) as u32, ((patch.max_y - p.y) / patch.texel_y) as u32);
+                let a = &frame.rgba[((j * w + i) * 4) as usize..][..3];
+                let b = &img.rgba[((tj * patch.width + ti) * 4) as usize..][..3];
+                for k in 0..3 {
+                    sum += (a[k] as f64 - b[k] as f64).powi(2);
+                    n += 1;
+                }
+            }
+        }
+        let rms = (sum / n as f64).sqrt();
+        assert!(rms < 6.0, "patch against frame: RMS {rms}");
     }
 
     #[test]
