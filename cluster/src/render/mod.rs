@@ -13,12 +13,16 @@
 //! building below ground never paint over the ground drawn before it.
 
 pub mod embree;
+mod light;
+pub mod penumbra;
 mod shade;
+pub mod skylight;
 
 use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
 use crate::scene::Scene;
 use embree::{Bvh, BuildQuality, Device, SceneBuilder, SceneError, SceneHit};
+pub use light::{Lighting, FINEST_TEXEL, SUN_DIAMETER_DEG};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::path::Path;
@@ -105,6 +109,8 @@ pub struct Renderer {
     objects: Vec<OnceLock<(Bvh, Vec<u32>)>>,
     /// One BVH per tree model, instanced by every tree that uses it.
     prototypes: Vec<Arc<Bvh>>,
+    /// Penumbra limit maps and sky-light grids, per region, once needed.
+    light: Lighting,
     quality: Quality,
 }
 
@@ -137,7 +143,8 @@ impl Renderer {
         let terrain = device.build(tiles.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
         let terrain_ids = tiles.iter().map(|o| o.id).collect();
         let objects = scene.objects.iter().map(|_| OnceLock::new()).collect();
-        Ok(Renderer { scene, device, world, world_ids, terrain, terrain_ids, objects, prototypes, quality })
+        let light = Lighting::new(&scene);
+        Ok(Renderer { scene, device, world, world_ids, terrain, terrain_ids, objects, prototypes, light, quality })
     }
 
     pub fn scene(&self) -> &Arc<Scene> {
@@ -146,6 +153,10 @@ impl Renderer {
 
     pub fn quality(&self) -> Quality {
         self.quality
+    }
+
+    pub fn lighting(&self) -> &Lighting {
+        &self.light
     }
 
     /// Object BVHs built so far (the rest are never built unless needed).
@@ -262,16 +273,21 @@ impl Renderer {
                 (hit, owner)
             }
         };
+        let surface = self.surface(&hit, id, pixel_angle);
+        Some(shade::shade(&self.scene, self, eye, d, hit.t, hit.ng, surface))
+    }
+
+    /// What a hit on node `id` is made of.
+    fn surface(&self, hit: &SceneHit, id: u32, pixel_angle: f64) -> shade::Surface {
         let node = &self.scene.objects[id as usize];
         let wall_z = (node.bounds.min.z, node.bounds.max.z);
-        let surface = match &node.instance {
+        match &node.instance {
             Some(p) => {
                 let m = &self.scene.trees.models[p.prototype];
                 shade::Surface { material: m.mesh.materials[hit.prim as usize], albedo: Some(m.albedo[hit.prim as usize]), wall_z, pixel_angle }
             }
             None => shade::Surface { material: node.mesh.materials[hit.prim as usize], albedo: None, wall_z, pixel_angle },
-        };
-        Some(shade::shade(&self.scene, &self.world, eye, d, hit.t, hit.ng, surface))
+        }
     }
 }
 

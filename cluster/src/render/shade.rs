@@ -1,11 +1,11 @@
-//! Surface shading: albedo by material, sunlight with a shadow ray, and
-//! the sky's light from the scene's sky map (its irradiance for the
-//! surface's normal, ground-reflected light included); lambertian, in the
+//! Surface shading: albedo by material, sunlight through the penumbra
+//! limit map, and the sky's light from the scene's sky map (its
+//! irradiance for the surface's normal, ground-reflected light included)
+//! times what the sky-light grid lets through from above; lambertian, in the
 //! sky map's display-linear units, so that surfaces and sky share one
 //! exposure. The result is display-encoded (sRGB curve), the space in which
 //! samples are averaged and impostors composited.
 
-use super::embree::Bvh;
 use crate::geometry::Material;
 use crate::scene::source::GroundClass;
 use crate::scene::build::FOUNDATION_DEPTH;
@@ -22,7 +22,7 @@ fn perlin() -> &'static Perlin {
 }
 
 /// Linear albedo of a material at point `p` with unit normal `n`.
-fn albedo(scene: &Scene, material: Material, p: DVec3, n: Vec3) -> Vec3 {
+pub(super) fn albedo(scene: &Scene, material: Material, p: DVec3, n: Vec3) -> Vec3 {
     match material {
         Material::Terrain => {
             // A stationary texture model (slow patches of colour) times a
@@ -123,7 +123,7 @@ fn brick(p: DVec3, n: Vec3, wall_z: (f64, f64), footprint: f64) -> Vec3 {
 /// Display-encoded colour of the surface hit at distance `t` along unit
 /// direction `d` from `eye`, with geometric normal `ng` (any length, either
 /// side).
-pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, t: f32, ng: Vec3, surface: Surface) -> [f32; 3] {
+pub fn shade(scene: &Scene, light: &super::Renderer, eye: DVec3, d: DVec3, t: f32, ng: Vec3, surface: Surface) -> [f32; 3] {
     let p = eye + d * t as f64;
     let mut n = ng.normalize_or_zero();
     if n.dot(d.as_vec3()) > 0.0 {
@@ -137,14 +137,13 @@ pub fn shade(scene: &Scene, world: &Bvh, eye: DVec3, d: DVec3, t: f32, ng: Vec3,
     };
     let sun = scene.sun.as_vec3();
     let cos = n.dot(sun);
-    // No shadow ray where the sun is down or behind the surface.
+    // No shadow work where the sun is down or behind the surface.
     let direct = if scene.sun.z > 0.0 && cos > 0.0 {
-        let origin = (p + n.as_dvec3() * 0.02).as_vec3();
-        if world.occluded(origin, sun, 0.0, f32::INFINITY) { Vec3::ZERO } else { scene.sky.sunlight * cos }
+        scene.sky.sunlight * cos * light.sun_visible(p, n, t as f64 * surface.pixel_angle)
     } else {
         Vec3::ZERO
     };
-    let lin = a / PI * (direct + scene.sky.irradiance(n));
+    let lin = a / PI * (direct + scene.sky.irradiance(n) * light.sky_visible(p, n));
     [srgb_encode(lin.x), srgb_encode(lin.y), srgb_encode(lin.z)]
 }
 

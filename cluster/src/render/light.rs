@@ -1,0 +1,184 @@
+//! Light per region (sec. 4.4.3): the scene's penumbra limit maps and
+//! sky-light grids, one per terrain tile (maps also per level of detail),
+//! each built the first time a sample in that tile needs it and kept. A
+//! worker rendering one impostor builds only the tiles its samples fall
+//! in; nothing is built where the sun is down (no maps) or where no
+//! geometry stands within reach (no grid: open sky).
+
+use super::embree::SceneHit;
+use super::penumbra::{LightFrame, PenumbraLimitMap, Window};
+use super::skylight::{ColumnHit, GridSpec, SkyLightGrid, Voxels, CELL, LAYER};
+use super::Renderer;
+use crate::geometry::{Aabb, Material};
+use crate::scene::{NodeKind, Scene};
+use glam::{DVec3, Vec3};
+use std::sync::OnceLock;
+
+/// Texel size of the finest penumbra limit map, metres; level `k` has
+/// texels `2^k` times larger, for samples whose footprint is that large.
+pub const FINEST_TEXEL: f64 = 0.2;
+/// Levels of detail of the penumbra limit maps.
+const LEVELS: usize = 7;
+/// Angular diameter of the sun, degrees.
+pub const SUN_DIAMETER_DEG: f64 = 2.0 * crate::sky::SUN_RADIUS_DEG;
+/// How far around a tile the sky-light grid reaches for occluders whose
+/// shade spreads into it, metres (four standard deviations of the spread
+/// under a 40 m building).
+const SKY_MARGIN: f64 = 16.0;
+
+/// The scene's light, region by region.
+pub struct Lighting {
+    /// The sun's frame; none when the sun is down.
+    frame: Option<LightFrame>,
+    /// Per tile: the box holding everything standing on it or reaching
+    /// over it.
+    columns: Vec<Aabb>,
+    /// Per tile and level.
+    maps: Vec<OnceLock<PenumbraLimitMap>>,
+    /// Per tile; `None` where nothing stands within reach.
+    grids: Vec<OnceLock<Option<SkyLightGrid>>>,
+    /// Light falling on a horizontal surface from the open sky.
+    sky_top: Vec3,
+}
+
+impl Lighting {
+    pub fn new(scene: &Scene) -> Lighting {
+        let t = &scene.tiles;
+        let n = (t.nx * t.ny) as usize;
+        let mut columns: Vec<Aabb> = (0..n as u32)
+            .map(|k| {
+                let (tx, ty) = ((k % t.nx) as f64, (k / t.nx) as f64);
+                let (x0, y0) = (t.min_x + tx * t.tile_size, t.min_y + ty * t.tile_size);
+                Aabb::new(DVec3::new(x0, y0, f64::INFINITY), DVec3::new(x0 + t.tile_size, y0 + t.tile_size, f64::NEG_INFINITY))
+            })
+            .collect();
+        for o in scene.objects.iter().filter(|o| o.children.is_empty() && scene.has_geometry(o.id)) {
+            let tiles = if o.kind == NodeKind::Tile { std::slice::from_ref(&o.tile) } else { &o.tiles[..] };
+            for k in tiles.iter().chain(std::iter::once(&o.tile)) {
+                let c = &mut columns[*k as usize];
+                c.min.z = c.min.z.min(o.bounds.min.z);
+                c.max.z = c.max.z.max(o.bounds.max.z);
+            }
+        }
+        let frame = (scene.sun.z > 0.0).then(|| LightFrame::new(scene.sun, SUN_DIAMETER_DEG, &scene.bounds));
+        Lighting {
+            frame,
+            columns,
+            maps: (0..n * LEVELS).map(|_| OnceLock::new()).collect(),
+            grids: (0..n).map(|_| OnceLock::new()).collect(),
+            sky_top: scene.sky.irradiance(Vec3::Z),
+        }
+    }
+
+    /// Penumbra limit maps and sky-light grids built so far.
+    pub fn built(&self) -> (usize, usize) {
+        (self.maps.iter().filter(|m| m.get().is_some()).count(), self.grids.iter().filter(|g| g.get().is_some()).count())
+    }
+}
+
+/// The tile a point lies over, or the nearest one.
+fn tile_of(scene: &Scene, p: DVec3) -> usize {
+    let t = &scene.tiles;
+    let i = ((p.x - t.min_x) / t.tile_size).floor().clamp(0.0, (t.nx - 1) as f64) as u32;
+    let j = ((p.y - t.min_y) / t.tile_size).floor().clamp(0.0, (t.ny - 1) as f64) as u32;
+    (j * t.nx + i) as usize
+}
+
+impl Renderer {
+    /// Fraction of the sun's disk seen from `p` on a surface with unit
+    /// normal `n` facing it, for a sample standing for `footprint` metres.
+    pub(super) fn sun_visible(&self, p: DVec3, n: Vec3, footprint: f64) -> f32 {
+        let Some(frame) = &self.light.frame else { return 0.0 };
+        let tile = tile_of(&self.scene, p);
+        let level = ((footprint.max(FINEST_TEXEL) / FINEST_TEXEL).log2().floor() as usize).min(LEVELS - 1);
+        let map = self.light.maps[tile * LEVELS + level].get_or_init(|| {
+            let column = &self.light.columns[tile];
+            let (lo, hi) = frame.footprint(column);
+            let texel = FINEST_TEXEL * (1u32 << level) as f64;
+            // The deepest shadow in the column: from its top to its
+            // bottom along the light.
+            let reach = (column.max.z - column.min.z) / frame.sun.z.max(0.05);
+            PenumbraLimitMap::build(&self.world, frame, Window::covering(lo, hi, texel), reach)
+        });
+        let h = map.window.texel;
+        let cos = (n.dot(frame.sun.as_vec3()) as f64).clamp(1e-3, 1.0);
+        // A texel's depth stands for a slanted surface across the texel.
+        let tan = ((1.0 - cos * cos).sqrt() / cos).min(8.0);
+        map.visible(p + n.as_dvec3() * (0.5 * h), h * (0.5 + 0.75 * tan)) as f32
+    }
+
+    /// Light from above at `p` on a surface with unit normal `n`, per
+    /// channel as a multiple of the open sky's: how much of the sky and its
+    /// first bounce the geometry above lets through.
+    pub(super) fn sky_visible(&self, p: DVec3, n: Vec3) -> Vec3 {
+        let tile = tile_of(&self.scene, p);
+        let grid = self.light.grids[tile].get_or_init(|| self.sky_grid(tile));
+        match grid {
+            Some(g) => g.ratio(p + n.as_dvec3() * CELL),
+            None => Vec3::ONE,
+        }
+    }
+
+    /// The sky-light grid over a tile and the margin around it, or `None`
+    /// if nothing but ground lies there.
+    fn sky_grid(&self, tile: usize) -> Option<SkyLightGrid> {
+        let scene = &self.scene;
+        let t = &scene.tiles;
+        let margin = (SKY_MARGIN / CELL).ceil() as usize;
+        let (x0, y0) = (self.light.columns[tile].min.x - margin as f64 * CELL, self.light.columns[tile].min.y - margin as f64 * CELL);
+        let cells = (t.tile_size / CELL).ceil() as usize + 2 * margin;
+        let (x1, y1) = (x0 + cells as f64 * CELL, y0 + cells as f64 * CELL);
+        let over = |c: &Aabb| c.max.x > x0 && c.min.x < x1 && c.max.y > y0 && c.min.y < y1;
+        let standing = scene.objects.iter().filter(|o| o.kind != NodeKind::Tile && o.children.is_empty() && scene.has_geometry(o.id) && over(&o.bounds));
+        let top = standing.map(|o| o.bounds.max.z).fold(f64::NEG_INFINITY, f64::max);
+        if !top.is_finite() {
+            return None;
+        }
+        let bottom = self.light.columns.iter().filter(|c| over(c)).map(|c| c.min.z).fold(f64::INFINITY, f64::min);
+        let z_top = top + LAYER;
+        let spec = GridSpec { x0, y0, nx: cells, ny: cells, z_top, nz: ((z_top - bottom) / LAYER).ceil() as usize + 1 };
+        let voxels = Voxels::rasterize(spec, |x, y| self.column_hits(x, y, z_top));
+        Some(SkyLightGrid::build(&voxels, self.light.sky_top, margin))
+    }
+
+    /// What a vertical ray at (x, y) meets from `z_top` down to the ground.
+    fn column_hits(&self, x: f64, y: f64, z_top: f64) -> Vec<ColumnHit> {
+        let (down, origin) = (-Vec3::Z, DVec3::new(x, y, z_top));
+        let mut hits = Vec::new();
+        let mut t0 = 0.0;
+        while hits.len() < 64 {
+            let Some(hit) = self.world.trace(origin.as_vec3(), down, t0, f32::INFINITY) else { break };
+            t0 = hit.t + 1e-3;
+            let z = z_top - hit.t as f64;
+            let id = self.world_ids[hit.instance.unwrap_or(hit.geom) as usize];
+            if self.scene.objects[id as usize].kind == NodeKind::Tile {
+                hits.push(ColumnHit::Ground { z });
+                break;
+            }
+            hits.push(ColumnHit::Surface { z, emission: self.bounce(&hit, id, DVec3::new(x, y, z)) });
+        }
+        hits
+    }
+
+    /// The sunlight a surface hit reflects downwards per unit of
+    /// horizontal area (its first bounce).
+    fn bounce(&self, hit: &SceneHit, id: u32, p: DVec3) -> Vec3 {
+        let surface = self.surface(hit, id, 0.0);
+        let mut n = hit.ng.normalize_or_zero();
+        let Some(frame) = &self.light.frame else { return Vec3::ZERO };
+        let sun = frame.sun.as_vec3();
+        // Leaves are lit from whichever side faces the sun; solids from
+        // the side the ray came from.
+        if (surface.material == Material::Leaf && n.dot(sun) < 0.0) || (surface.material != Material::Leaf && n.z < 0.0) {
+            n = -n;
+        }
+        let cos = n.dot(sun);
+        if cos <= 0.0 || self.world.occluded((p + n.as_dvec3() * 0.02).as_vec3(), sun, 0.0, f32::INFINITY) {
+            return Vec3::ZERO;
+        }
+        let albedo = surface.albedo.unwrap_or_else(|| super::shade::albedo(&self.scene, surface.material, p, n));
+        // Lambertian: of what it reflects, (1 - n.z) / 2 goes downwards;
+        // per horizontal area its area is 1 / |n.z| times larger.
+        albedo * self.scene.sky.sunlight * cos * (0.5 * (1.0 - n.z)) / n.z.abs().max(0.25)
+    }
+}
