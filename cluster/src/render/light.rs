@@ -7,7 +7,7 @@
 
 use super::embree::SceneHit;
 use super::penumbra::{LightFrame, PenumbraLimitMap, Window};
-use super::skylight::{ColumnHit, GridSpec, SkyLightGrid, Voxels, CELL, LAYER};
+use super::skylight::{ColumnHit, GridSpec, SkyLightGrid, Voxels, LAYER};
 use super::Renderer;
 use crate::geometry::{Aabb, Material};
 use crate::scene::{NodeKind, Scene};
@@ -19,12 +19,19 @@ use std::sync::OnceLock;
 pub const FINEST_TEXEL: f64 = 0.2;
 /// Levels of detail of the penumbra limit maps.
 const LEVELS: usize = 7;
+/// Voxel width of the finest sky-light grid, metres; level `k` has
+/// voxels `2^k` times wider, for samples whose footprint is that large.
+const FINEST_CELL: f64 = 2.0;
+const SKY_LEVELS: usize = 4;
 /// Angular diameter of the sun, degrees.
 pub const SUN_DIAMETER_DEG: f64 = 2.0 * crate::sky::SUN_RADIUS_DEG;
 /// How far around a tile the sky-light grid reaches for occluders whose
 /// shade spreads into it, metres (four standard deviations of the spread
 /// under a 40 m building).
 const SKY_MARGIN: f64 = 16.0;
+/// Surfaces a sky-light grid's vertical ray records before it goes
+/// straight to the ground.
+const COLUMN_HITS: usize = 12;
 
 /// The scene's light, region by region.
 pub struct Lighting {
@@ -35,7 +42,7 @@ pub struct Lighting {
     columns: Vec<Aabb>,
     /// Per tile and level.
     maps: Vec<OnceLock<PenumbraLimitMap>>,
-    /// Per tile; `None` where nothing stands within reach.
+    /// Per tile and level; `None` where nothing stands within reach.
     grids: Vec<OnceLock<Option<SkyLightGrid>>>,
     /// Light falling on a horizontal surface from the open sky.
     sky_top: Vec3,
@@ -65,7 +72,7 @@ impl Lighting {
             frame,
             columns,
             maps: (0..n * LEVELS).map(|_| OnceLock::new()).collect(),
-            grids: (0..n).map(|_| OnceLock::new()).collect(),
+            grids: (0..n * SKY_LEVELS).map(|_| OnceLock::new()).collect(),
             sky_top: scene.sky.irradiance(Vec3::Z),
         }
     }
@@ -74,6 +81,12 @@ impl Lighting {
     pub fn built(&self) -> (usize, usize) {
         (self.maps.iter().filter(|m| m.get().is_some()).count(), self.grids.iter().filter(|g| g.get().is_some()).count())
     }
+}
+
+/// The level of detail whose texels are at most twice `footprint` (at
+/// least `finest`).
+fn level(footprint: f64, finest: f64, levels: usize) -> usize {
+    ((2.0 * footprint).max(finest) / finest).log2().floor().min((levels - 1) as f64) as usize
 }
 
 /// The tile a point lies over, or the nearest one.
@@ -90,7 +103,8 @@ impl Renderer {
     pub(super) fn sun_visible(&self, p: DVec3, n: Vec3, footprint: f64) -> f32 {
         let Some(frame) = &self.light.frame else { return 0.0 };
         let tile = tile_of(&self.scene, p);
-        let level = ((footprint.max(FINEST_TEXEL) / FINEST_TEXEL).log2().floor() as usize).min(LEVELS - 1);
+        // Straight edges stay sharp across texels, as p is interpolated.
+        let level = level(footprint, FINEST_TEXEL, LEVELS);
         let map = self.light.maps[tile * LEVELS + level].get_or_init(|| {
             let column = &self.light.columns[tile];
             let (lo, hi) = frame.footprint(column);
@@ -98,7 +112,10 @@ impl Renderer {
             // The deepest shadow in the column: from its top to its
             // bottom along the light.
             let reach = (column.max.z - column.min.z) / frame.sun.z.max(0.05);
-            PenumbraLimitMap::build(&self.world, frame, Window::covering(lo, hi, texel), reach)
+            let t0 = std::time::Instant::now();
+            let map = PenumbraLimitMap::build(&self.world, frame, Window::covering(lo, hi, texel), reach);
+            tracing::debug!("penumbra limit map: tile {tile} level {level}, {}x{} texels, {:.1} ms", map.window.nu, map.window.nv, t0.elapsed().as_secs_f64() * 1e3);
+            map
         });
         let h = map.window.texel;
         let cos = (n.dot(frame.sun.as_vec3()) as f64).clamp(1e-3, 1.0);
@@ -110,24 +127,26 @@ impl Renderer {
     /// Light from above at `p` on a surface with unit normal `n`, per
     /// channel as a multiple of the open sky's: how much of the sky and its
     /// first bounce the geometry above lets through.
-    pub(super) fn sky_visible(&self, p: DVec3, n: Vec3) -> Vec3 {
+    pub(super) fn sky_visible(&self, p: DVec3, n: Vec3, footprint: f64) -> Vec3 {
         let tile = tile_of(&self.scene, p);
-        let grid = self.light.grids[tile].get_or_init(|| self.sky_grid(tile));
+        // Sky light varies slowly: voxels up to eight times the footprint.
+        let level = level(4.0 * footprint, FINEST_CELL, SKY_LEVELS);
+        let grid = self.light.grids[tile * SKY_LEVELS + level].get_or_init(|| self.sky_grid(tile, FINEST_CELL * (1u32 << level) as f64));
         match grid {
-            Some(g) => g.ratio(p + n.as_dvec3() * CELL),
+            Some(g) => g.ratio(p + n.as_dvec3() * g.cell),
             None => Vec3::ONE,
         }
     }
 
     /// The sky-light grid over a tile and the margin around it, or `None`
     /// if nothing but ground lies there.
-    fn sky_grid(&self, tile: usize) -> Option<SkyLightGrid> {
+    fn sky_grid(&self, tile: usize, cell: f64) -> Option<SkyLightGrid> {
         let scene = &self.scene;
         let t = &scene.tiles;
-        let margin = (SKY_MARGIN / CELL).ceil() as usize;
-        let (x0, y0) = (self.light.columns[tile].min.x - margin as f64 * CELL, self.light.columns[tile].min.y - margin as f64 * CELL);
-        let cells = (t.tile_size / CELL).ceil() as usize + 2 * margin;
-        let (x1, y1) = (x0 + cells as f64 * CELL, y0 + cells as f64 * CELL);
+        let margin = (SKY_MARGIN / cell).ceil() as usize;
+        let (x0, y0) = (self.light.columns[tile].min.x - margin as f64 * cell, self.light.columns[tile].min.y - margin as f64 * cell);
+        let cells = (t.tile_size / cell).ceil() as usize + 2 * margin;
+        let (x1, y1) = (x0 + cells as f64 * cell, y0 + cells as f64 * cell);
         let over = |c: &Aabb| c.max.x > x0 && c.min.x < x1 && c.max.y > y0 && c.min.y < y1;
         let standing = scene.objects.iter().filter(|o| o.kind != NodeKind::Tile && o.children.is_empty() && scene.has_geometry(o.id) && over(&o.bounds));
         let top = standing.map(|o| o.bounds.max.z).fold(f64::NEG_INFINITY, f64::max);
@@ -136,26 +155,36 @@ impl Renderer {
         }
         let bottom = self.light.columns.iter().filter(|c| over(c)).map(|c| c.min.z).fold(f64::INFINITY, f64::min);
         let z_top = top + LAYER;
-        let spec = GridSpec { x0, y0, nx: cells, ny: cells, z_top, nz: ((z_top - bottom) / LAYER).ceil() as usize + 1 };
+        let spec = GridSpec { x0, y0, cell, nx: cells, ny: cells, z_top, nz: ((z_top - bottom) / LAYER).ceil() as usize + 1 };
+        let t0 = std::time::Instant::now();
         let voxels = Voxels::rasterize(spec, |x, y| self.column_hits(x, y, z_top));
-        Some(SkyLightGrid::build(&voxels, self.light.sky_top, margin))
+        let grid = SkyLightGrid::build(&voxels, self.light.sky_top, margin);
+        tracing::debug!("sky-light grid: tile {tile}, {}x{}x{} voxels, {} planes kept, {:.1} ms", spec.nx, spec.ny, spec.nz, grid.stored_planes(), t0.elapsed().as_secs_f64() * 1e3);
+        Some(grid)
     }
 
-    /// What a vertical ray at (x, y) meets from `z_top` down to the ground.
+    /// What a vertical ray at (x, y) meets from `z_top` down to the ground:
+    /// its first [`COLUMN_HITS`] surfaces (by then a canopy has taken
+    /// nearly all the light), the first two of them sunlit where the sun
+    /// reaches them (below those, leaves lie in their own canopy's shade).
     fn column_hits(&self, x: f64, y: f64, z_top: f64) -> Vec<ColumnHit> {
-        let (down, origin) = (-Vec3::Z, DVec3::new(x, y, z_top));
+        let (down, origin) = (-Vec3::Z, DVec3::new(x, y, z_top).as_vec3());
         let mut hits = Vec::new();
         let mut t0 = 0.0;
-        while hits.len() < 64 {
-            let Some(hit) = self.world.trace(origin.as_vec3(), down, t0, f32::INFINITY) else { break };
+        while hits.len() < COLUMN_HITS {
+            let Some(hit) = self.world.trace(origin, down, t0, f32::INFINITY) else { return hits };
             t0 = hit.t + 1e-3;
             let z = z_top - hit.t as f64;
             let id = self.world_ids[hit.instance.unwrap_or(hit.geom) as usize];
             if self.scene.objects[id as usize].kind == NodeKind::Tile {
                 hits.push(ColumnHit::Ground { z });
-                break;
+                return hits;
             }
-            hits.push(ColumnHit::Surface { z, emission: self.bounce(&hit, id, DVec3::new(x, y, z)) });
+            let emission = if hits.len() < 2 { self.bounce(&hit, id, DVec3::new(x, y, z)) } else { Vec3::ZERO };
+            hits.push(ColumnHit::Surface { z, emission });
+        }
+        if let Some(g) = self.terrain.trace(origin, down, t0, f32::INFINITY) {
+            hits.push(ColumnHit::Ground { z: z_top - g.t as f64 });
         }
         hits
     }

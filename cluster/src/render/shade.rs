@@ -138,12 +138,13 @@ pub fn shade(scene: &Scene, light: &super::Renderer, eye: DVec3, d: DVec3, t: f3
     let sun = scene.sun.as_vec3();
     let cos = n.dot(sun);
     // No shadow work where the sun is down or behind the surface.
+    let footprint = t as f64 * surface.pixel_angle;
     let direct = if scene.sun.z > 0.0 && cos > 0.0 {
-        scene.sky.sunlight * cos * light.sun_visible(p, n, t as f64 * surface.pixel_angle)
+        scene.sky.sunlight * cos * light.sun_visible(p, n, footprint)
     } else {
         Vec3::ZERO
     };
-    let lin = a / PI * (direct + scene.sky.irradiance(n) * light.sky_visible(p, n));
+    let lin = a / PI * (direct + scene.sky.irradiance(n) * light.sky_visible(p, n, footprint));
     [srgb_encode(lin.x), srgb_encode(lin.y), srgb_encode(lin.z)]
 }
 

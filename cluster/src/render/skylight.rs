@@ -15,7 +15,7 @@
 //! destroyed on the way (light that would leave the grid sideways is
 //! reflected back in). Diffusion stands in for the spread of directions
 //! of the sky's light: each metre of depth widens the lateral spread's
-//! variance by [`SPREAD_M`] square metres.
+//! variance by [`SPREAD_M`] square metres, whatever the voxels' width.
 //!
 //! A grid keeps only the columns' planes where the light differs from
 //! the open sky's, down to just below the ground.
@@ -23,24 +23,23 @@
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-/// Lateral variance of the spread per metre of depth (m^2 per m): the
-/// 5-tap binomial kernel's variance of one cell per layer, with cells
-/// [`CELL`] wide and layers [`LAYER`] deep.
-pub const SPREAD_M: f64 = CELL * CELL / LAYER;
-/// Width of a voxel, metres.
-pub const CELL: f64 = 2.0;
+/// Lateral variance of the spread per metre of depth (m^2 per m). Under
+/// the middle of a tree crown 8 m across whose lowest leaves are 4 m up,
+/// this lets through about 60% of the sky (the crown hides the sky within
+/// 45 degrees of the zenith: half of its light).
+pub const SPREAD_M: f64 = 4.0;
 /// Depth of a layer, metres.
 pub const LAYER: f64 = 1.0;
 /// Rays per column are `SUBSAMPLES^2`.
 const SUBSAMPLES: usize = 2;
-const KERNEL: [f32; 5] = [1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0];
 
-/// The voxels of a grid: `nx * ny` columns of `CELL`-wide voxels from
-/// `(x0, y0)`, `nz` layers `LAYER` deep below `z_top`.
+/// The voxels of a grid: `nx * ny` columns of voxels `cell` metres wide
+/// from `(x0, y0)`, `nz` layers `LAYER` deep below `z_top`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GridSpec {
     pub x0: f64,
     pub y0: f64,
+    pub cell: f64,
     pub nx: usize,
     pub ny: usize,
     pub z_top: f64,
@@ -48,6 +47,14 @@ pub struct GridSpec {
 }
 
 impl GridSpec {
+    /// The spread of one layer as passes of a 3-tap kernel
+    /// `[w, 1 - 2w, w]` (variance 2w cells^2 each, w at most 1/4).
+    fn passes(&self) -> (usize, f32) {
+        let variance = SPREAD_M * LAYER / (self.cell * self.cell);
+        let m = (variance / 0.5).ceil().max(1.0);
+        (m as usize, (variance / (2.0 * m)) as f32)
+    }
+
     fn layer(&self, z: f64) -> Option<usize> {
         let k = ((self.z_top - z) / LAYER).floor();
         (k >= 0.0 && k < self.nz as f64).then_some(k as usize)
@@ -92,8 +99,8 @@ impl Voxels {
                 let mut ground = nz;
                 let mut blocked = vec![false; nz];
                 for s in 0..SUBSAMPLES * SUBSAMPLES {
-                    let x = spec.x0 + (i as f64 + ((s % SUBSAMPLES) as f64 + 0.5) / SUBSAMPLES as f64) * CELL;
-                    let y = spec.y0 + (j as f64 + ((s / SUBSAMPLES) as f64 + 0.5) / SUBSAMPLES as f64) * CELL;
+                    let x = spec.x0 + (i as f64 + ((s % SUBSAMPLES) as f64 + 0.5) / SUBSAMPLES as f64) * spec.cell;
+                    let y = spec.y0 + (j as f64 + ((s / SUBSAMPLES) as f64 + 0.5) / SUBSAMPLES as f64) * spec.cell;
                     blocked.fill(false);
                     for hit in column(x, y) {
                         match hit {
@@ -145,15 +152,16 @@ fn reflect(t: isize, n: usize) -> usize {
     t.clamp(0, n - 1) as usize
 }
 
-/// One binomial pass along x (`stride` 1) or y (`stride` nx), scattering
-/// each cell's light to its neighbours: the sum is kept exactly.
-fn spread(from: &[Vec3], to: &mut [Vec3], nx: usize, ny: usize, along_x: bool) {
+/// One pass of the kernel `[w, 1 - 2w, w]` along x or y, scattering each
+/// cell's light to its neighbours: the sum is kept exactly.
+fn spread(from: &[Vec3], to: &mut [Vec3], nx: usize, ny: usize, along_x: bool, w: f32) {
     to.fill(Vec3::ZERO);
+    let kernel = [w, 1.0 - 2.0 * w, w];
     for j in 0..ny {
         for i in 0..nx {
             let l = from[j * nx + i];
-            for (o, w) in KERNEL.iter().enumerate() {
-                let o = o as isize - 2;
+            for (o, w) in kernel.iter().enumerate() {
+                let o = o as isize - 1;
                 let (ti, tj) = if along_x { (reflect(i as isize + o, nx), j) } else { (i, reflect(j as isize + o, ny)) };
                 to[tj * nx + ti] += l * *w;
             }
@@ -166,7 +174,8 @@ fn spread(from: &[Vec3], to: &mut [Vec3], nx: usize, ny: usize, along_x: bool) {
 pub fn sweep(v: &Voxels, sky: Vec3) -> (Vec<Vec3>, Budget) {
     let GridSpec { nx, ny, nz, .. } = v.spec;
     let n = nx * ny;
-    let area = CELL * CELL;
+    let area = v.spec.cell * v.spec.cell;
+    let (passes, w) = v.spec.passes();
     let mut planes = Vec::with_capacity((nz + 1) * n);
     planes.resize(n, sky);
     let mut b = Budget { from_sky: sky.as_dvec3() * (n as f64 * area), ..Budget::default() };
@@ -182,8 +191,10 @@ pub fn sweep(v: &Voxels, sky: Vec3) -> (Vec<Vec3>, Budget) {
         }
         b.absorbed += absorbed * area;
         b.emitted += emitted * area;
-        spread(&passed, &mut half, nx, ny, true);
-        spread(&half, &mut passed, nx, ny, false);
+        for _ in 0..passes {
+            spread(&passed, &mut half, nx, ny, true, w);
+            spread(&half, &mut passed, nx, ny, false, w);
+        }
         planes.extend_from_slice(&passed);
     }
     b.out_bottom = planes[nz * n..].iter().map(|l| l.as_dvec3()).sum::<DVec3>() * area;
@@ -197,6 +208,7 @@ pub struct SkyLightGrid {
     /// Corner of the first stored column.
     x0: f64,
     y0: f64,
+    pub cell: f64,
     nx: usize,
     ny: usize,
     z_top: f64,
@@ -232,8 +244,9 @@ impl SkyLightGrid {
             }
         }
         SkyLightGrid {
-            x0: spec.x0 + keep as f64 * CELL,
-            y0: spec.y0 + keep as f64 * CELL,
+            x0: spec.x0 + keep as f64 * spec.cell,
+            y0: spec.y0 + keep as f64 * spec.cell,
+            cell: spec.cell,
             nx,
             ny,
             z_top: spec.z_top,
@@ -259,8 +272,8 @@ impl SkyLightGrid {
     /// Light from above at `q`, per channel as a multiple of the open
     /// sky's: bilinear across columns, linear between planes.
     pub fn ratio(&self, q: DVec3) -> Vec3 {
-        let fi = ((q.x - self.x0) / CELL - 0.5).clamp(0.0, (self.nx - 1) as f64);
-        let fj = ((q.y - self.y0) / CELL - 0.5).clamp(0.0, (self.ny - 1) as f64);
+        let fi = ((q.x - self.x0) / self.cell - 0.5).clamp(0.0, (self.nx - 1) as f64);
+        let fj = ((q.y - self.y0) / self.cell - 0.5).clamp(0.0, (self.ny - 1) as f64);
         let fk = ((self.z_top - q.z) / LAYER).clamp(0.0, self.nz as f64);
         let (i0, j0, k0) = (fi as usize, fj as usize, fk as usize);
         let (i1, j1, k1) = ((i0 + 1).min(self.nx - 1), (j0 + 1).min(self.ny - 1), (k0 + 1).min(self.nz));
@@ -284,7 +297,7 @@ mod tests {
     use super::*;
 
     fn spec(nx: usize, ny: usize, nz: usize) -> GridSpec {
-        GridSpec { x0: 0.0, y0: 0.0, nx, ny, z_top: nz as f64 * LAYER, nz }
+        GridSpec { x0: 0.0, y0: 0.0, cell: 2.0, nx, ny, z_top: nz as f64 * LAYER, nz }
     }
 
     /// A roof 14 m up over x, y in 10..20 (its walls let diffused light
