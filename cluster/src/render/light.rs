@@ -16,9 +16,13 @@ use std::sync::OnceLock;
 
 /// Texel size of the finest penumbra limit map, metres; level `k` has
 /// texels `2^k` times larger, for samples whose footprint is that large.
-pub const FINEST_TEXEL: f64 = 0.2;
+pub const FINEST_TEXEL: f64 = 0.05;
 /// Levels of detail of the penumbra limit maps.
-const LEVELS: usize = 7;
+const LEVELS: usize = 9;
+/// At level 0 a tile's penumbra limit maps cover `2^SPLIT` x `2^SPLIT`
+/// regions of it, at level `k` `2^(SPLIT - k)` a side: each map about 200
+/// texels across.
+const SPLIT: usize = 4;
 /// Voxel width of the finest sky-light grid, metres; level `k` has
 /// voxels `2^k` times wider, for samples whose footprint is that large.
 const FINEST_CELL: f64 = 2.0;
@@ -40,8 +44,12 @@ pub struct Lighting {
     /// Per tile: the box holding everything standing on it or reaching
     /// over it.
     columns: Vec<Aabb>,
-    /// Per tile and level.
-    maps: Vec<OnceLock<PenumbraLimitMap>>,
+    /// Per tile: the boxes of what stands on it or reaches over it.
+    standing: Vec<Vec<Aabb>>,
+    /// Per tile: the height of its highest ground.
+    ground_top: Vec<f64>,
+    /// Per level, per region of each tile (tile by tile).
+    maps: Vec<Vec<OnceLock<PenumbraLimitMap>>>,
     /// Per tile and level; `None` where nothing stands within reach.
     grids: Vec<OnceLock<Option<SkyLightGrid>>>,
     /// Light falling on a horizontal surface from the open sky.
@@ -59,19 +67,28 @@ impl Lighting {
                 Aabb::new(DVec3::new(x0, y0, f64::INFINITY), DVec3::new(x0 + t.tile_size, y0 + t.tile_size, f64::NEG_INFINITY))
             })
             .collect();
+        let mut standing = vec![Vec::new(); n];
+        let mut ground_top = vec![f64::NEG_INFINITY; n];
         for o in scene.objects.iter().filter(|o| o.children.is_empty() && scene.has_geometry(o.id)) {
             let tiles = if o.kind == NodeKind::Tile { std::slice::from_ref(&o.tile) } else { &o.tiles[..] };
             for k in tiles.iter().chain(std::iter::once(&o.tile)) {
                 let c = &mut columns[*k as usize];
                 c.min.z = c.min.z.min(o.bounds.min.z);
                 c.max.z = c.max.z.max(o.bounds.max.z);
+                if o.kind == NodeKind::Tile {
+                    ground_top[*k as usize] = o.bounds.max.z;
+                } else {
+                    standing[*k as usize].push(o.bounds);
+                }
             }
         }
         let frame = (scene.sun.z > 0.0).then(|| LightFrame::new(scene.sun, SUN_DIAMETER_DEG, &scene.bounds));
         Lighting {
             frame,
             columns,
-            maps: (0..n * LEVELS).map(|_| OnceLock::new()).collect(),
+            standing,
+            ground_top,
+            maps: (0..LEVELS).map(|k| (0..n << (2 * SPLIT.saturating_sub(k))).map(|_| OnceLock::new()).collect()).collect(),
             grids: (0..n * SKY_LEVELS).map(|_| OnceLock::new()).collect(),
             sky_top: scene.sky.irradiance(Vec3::Z),
         }
@@ -79,7 +96,7 @@ impl Lighting {
 
     /// Penumbra limit maps and sky-light grids built so far.
     pub fn built(&self) -> (usize, usize) {
-        (self.maps.iter().filter(|m| m.get().is_some()).count(), self.grids.iter().filter(|g| g.get().is_some()).count())
+        (self.maps.iter().flatten().filter(|m| m.get().is_some()).count(), self.grids.iter().filter(|g| g.get().is_some()).count())
     }
 }
 
@@ -102,16 +119,27 @@ impl Renderer {
     /// normal `n` facing it, for a sample standing for `footprint` metres.
     pub(super) fn sun_visible(&self, p: DVec3, n: Vec3, footprint: f64) -> f32 {
         let Some(frame) = &self.light.frame else { return 0.0 };
-        let tile = tile_of(&self.scene, p);
         // Straight edges stay sharp across texels, as p is interpolated.
         let level = level(footprint, FINEST_TEXEL, LEVELS);
-        let map = self.light.maps[tile * LEVELS + level].get_or_init(|| {
-            let column = &self.light.columns[tile];
-            let (lo, hi) = frame.footprint(column);
+        let tile = tile_of(&self.scene, p);
+        let split = SPLIT.saturating_sub(level);
+        let column = &self.light.columns[tile];
+        let side = self.scene.tiles.tile_size / (1u32 << split) as f64;
+        let last = (1usize << split) - 1;
+        let (si, sj) = (((p.x - column.min.x) / side).clamp(0.0, last as f64) as usize, ((p.y - column.min.y) / side).clamp(0.0, last as f64) as usize);
+        let map = self.light.maps[level][((tile << split) + sj) << split | si].get_or_init(|| {
+            // The region, from the ground up to the top of what stands
+            // over it.
+            let (x0, y0) = (column.min.x + si as f64 * side, column.min.y + sj as f64 * side);
+            let mut region = Aabb::new(DVec3::new(x0, y0, column.min.z), DVec3::new(x0 + side, y0 + side, self.light.ground_top[tile]));
+            for b in self.light.standing[tile].iter().filter(|b| b.max.x > x0 && b.min.x < x0 + side && b.max.y > y0 && b.min.y < y0 + side) {
+                region.max.z = region.max.z.max(b.max.z);
+            }
+            let (lo, hi) = frame.footprint(&region);
             let texel = FINEST_TEXEL * (1u32 << level) as f64;
-            // The deepest shadow in the column: from its top to its
+            // The deepest shadow in the region: from its top to its
             // bottom along the light.
-            let reach = (column.max.z - column.min.z) / frame.sun.z.max(0.05);
+            let reach = (region.max.z - region.min.z) / frame.sun.z.max(0.05);
             let t0 = std::time::Instant::now();
             let map = PenumbraLimitMap::build(&self.world, frame, Window::covering(lo, hi, texel), reach);
             tracing::debug!("penumbra limit map: tile {tile} level {level}, {}x{} texels, {:.1} ms", map.window.nu, map.window.nv, t0.elapsed().as_secs_f64() * 1e3);

@@ -15,7 +15,9 @@
 //! then each texel takes, of the nearby texels that lie in front of it,
 //! the one whose shadow reaches it first (its outer penumbra), or keeps
 //! its own surface as the occluder, with the distance to where that
-//! surface ends (its inner penumbra). Lookups interpolate `c` and `p`
+//! surface ends (its inner penumbra). A texel in a gap also keeps the
+//! first occluder on the gap's other side (its [`Limits`]' second pair).
+//! Lookups interpolate `c` and `p`
 //! across texels that share an occluder, so straight shadow edges stay
 //! sharp however coarse the map; elsewhere they blend the visible
 //! fractions of the four nearest texels.
@@ -106,16 +108,43 @@ impl Window {
     }
 }
 
+/// Limits of one light-space ray: the paper's `c` and `p`, and a second
+/// pair for an occluder on the far side of a gap (the two edges of a
+/// slit between leaves each hide part of the disk; the penumbra limit
+/// map's one pair would let the whole gap shine).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    pub c: f32,
+    pub p: f32,
+    pub c2: f32,
+    pub p2: f32,
+}
+
+impl Limits {
+    const NONE: Limits = Limits { c: f32::INFINITY, p: f32::INFINITY, c2: f32::INFINITY, p2: f32::INFINITY };
+
+    /// The visible fraction at depth `z` (slit: both edges hide their
+    /// part of the disk).
+    fn fraction(&self, z: f64, bias: f64) -> f64 {
+        let one = |c: f32, p: f32| {
+            let (c, p) = (c as f64, p as f64);
+            if !(z > c + bias) {
+                return 1.0; // in front of the occluder, on it, or no occluder
+            }
+            disk_fraction((c - p) / (c - z))
+        };
+        (one(self.c, self.p) + one(self.c2, self.p2) - 1.0).max(0.0)
+    }
+}
+
 /// One region's penumbra limit map.
 #[derive(Clone, Debug)]
 pub struct PenumbraLimitMap {
     pub frame: LightFrame,
     pub window: Window,
-    /// Active occluder depth per texel, row by row (`j * nu + i`);
-    /// infinite where the ray meets nothing.
-    c: Vec<f32>,
-    /// Signed penumbra limit depth per texel.
-    p: Vec<f32>,
+    /// Per texel, row by row (`j * nu + i`); `c` is infinite where the
+    /// ray meets nothing.
+    limits: Vec<Limits>,
 }
 
 impl PenumbraLimitMap {
@@ -138,59 +167,73 @@ impl PenumbraLimitMap {
                 }
             }
         });
-        let (nu, nv) = (window.nu, window.nv);
+        let nu = window.nu;
         let r = margin as isize;
         let inv_tan = 1.0 / frame.tan_radius;
-        let mut c = vec![0f32; nu * nv];
-        let mut p = vec![0f32; nu * nv];
-        c.par_chunks_mut(nu).zip(p.par_chunks_mut(nu)).enumerate().for_each(|(j, (crow, prow))| {
-            for i in 0..nu {
+        let mut limits = vec![Limits::NONE; nu * window.nv];
+        limits.par_chunks_mut(nu).enumerate().for_each(|(j, row)| {
+            for (i, out) in row.iter_mut().enumerate() {
                 let (oi, oj) = ((i + margin) as isize, (j + margin) as isize);
                 let at = |di: isize, dj: isize| depth[((oj + dj) as usize) * outer.nu + (oi + di) as usize] as f64;
                 let own = at(0, 0);
                 if !own.is_finite() {
-                    (crow[i], prow[i]) = (f32::INFINITY, f32::INFINITY);
                     continue;
                 }
-                // Outer penumbra: a nearer surface whose shadow begins on
-                // this ray before its own surface does; the edge is half a
-                // texel short of that surface's texel centre.
-                let mut best = (own, f64::INFINITY);
-                // Inner penumbra: the nearest texel beyond where this
-                // surface ends.
-                let mut inner = r as f64 * h;
-                for dj in -r..=r {
-                    for di in -r..=r {
-                        if di == 0 && dj == 0 {
-                            continue;
-                        }
-                        let d = ((di * di + dj * dj) as f64).sqrt() * h;
-                        let y = d - 0.5 * h;
-                        let other = at(di, dj);
-                        if other < own {
-                            let start = other + y * inv_tan;
-                            if start < best.0 {
-                                best = (start, other);
-                            }
-                        } else if other - own > EDGE_SLOPE * d {
-                            inner = inner.min(y);
+                // Where the shadow of a nearer surface at offset (di, dj)
+                // begins on this ray: the edge is half a texel short of
+                // that surface's texel centre.
+                let start = |di: isize, dj: isize| {
+                    let other = at(di, dj);
+                    let d = ((di * di + dj * dj) as f64).sqrt() * h;
+                    (other < own).then(|| (other + (d - 0.5 * h) * inv_tan, other))
+                };
+                let window = || (-r..=r).flat_map(move |dj| (-r..=r).map(move |di| (di, dj))).filter(|o| *o != (0, 0));
+                // Outer penumbra: the nearer surface whose shadow reaches
+                // this ray first, if before its own surface...
+                let mut best = (own, f64::INFINITY, (0, 0));
+                for (di, dj) in window() {
+                    if let Some((z, c)) = start(di, dj) {
+                        if z < best.0 {
+                            best = (z, c, (di, dj));
                         }
                     }
                 }
-                (crow[i], prow[i]) = if best.1.is_finite() {
-                    (best.1 as f32, best.0 as f32)
-                } else {
-                    (own as f32, (own - inner * inv_tan) as f32)
-                };
+                if best.1.is_finite() {
+                    // ...and the first on the other side of the gap.
+                    let (bi, bj) = best.2;
+                    let mut facing = (f64::INFINITY, f64::INFINITY);
+                    for (di, dj) in window().filter(|(di, dj)| di * bi + dj * bj < 0) {
+                        if let Some((z, c)) = start(di, dj) {
+                            if z < facing.0 {
+                                facing = (z, c);
+                            }
+                        }
+                    }
+                    *out = Limits { c: best.1 as f32, p: best.0 as f32, c2: facing.1 as f32, p2: facing.0 as f32 };
+                    continue;
+                }
+                // Inner penumbra: its own surface is the occluder, up to
+                // the nearest texel beyond where that surface ends that
+                // meets the deepest surface around (the receiver: a texel
+                // that meets a lower leaf of the same crown is still shade).
+                let deepest = window().map(|(di, dj)| at(di, dj)).filter(|d| d.is_finite()).fold(own, f64::max);
+                let mut inner = r as f64 * h;
+                for (di, dj) in window() {
+                    let d = ((di * di + dj * dj) as f64).sqrt() * h;
+                    let other = at(di, dj);
+                    if other - own > EDGE_SLOPE * d && other > deepest - EDGE_SLOPE * r as f64 * h {
+                        inner = inner.min(d - 0.5 * h);
+                    }
+                }
+                *out = Limits { c: own as f32, p: (own - inner * inv_tan) as f32, ..Limits::NONE };
             }
         });
-        PenumbraLimitMap { frame: *frame, window, c, p }
+        PenumbraLimitMap { frame: *frame, window, limits }
     }
 
-    /// `(c, p)` of texel `(i, j)`.
-    pub fn texel(&self, i: usize, j: usize) -> (f64, f64) {
-        let k = j * self.window.nu + i;
-        (self.c[k] as f64, self.p[k] as f64)
+    /// The limits of texel `(i, j)`.
+    pub fn texel(&self, i: usize, j: usize) -> Limits {
+        self.limits[j * self.window.nu + i]
     }
 
     /// Fraction of the light seen from `x` (a point lifted a little off
@@ -206,25 +249,22 @@ impl PenumbraLimitMap {
         let (tx, ty) = (fi - i0 as f64, fj - j0 as f64);
         let texels = [self.texel(i0, j0), self.texel(i1, j0), self.texel(i0, j1), self.texel(i1, j1)];
         let weights = [(1.0 - tx) * (1.0 - ty), tx * (1.0 - ty), (1.0 - tx) * ty, tx * ty];
-        let z = q.z;
-        let (lo, hi) = texels.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| (lo.min(t.0), hi.max(t.0)));
-        if hi - lo < EDGE_SLOPE * w.texel {
-            // One occluder under all four: its edge distance, and so p,
-            // is linear across them.
-            let (c, p) = texels.iter().zip(weights).fold((0.0, 0.0), |(c, p), (t, w)| (c + w * t.0, p + w * t.1));
-            return fraction(c, p, z, bias);
+        let agree = |f: fn(&Limits) -> f32| {
+            let (lo, hi) = texels.iter().map(f).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), c| (lo.min(c), hi.max(c)));
+            lo == hi || (hi - lo) as f64 <= EDGE_SLOPE * w.texel
+        };
+        if agree(|t| t.c) && agree(|t| t.c2) {
+            // One occluder (or pair) under all four: its edge distance,
+            // and so p, is linear across them.
+            let mix = |f: fn(&Limits) -> f32| {
+                let v: f64 = texels.iter().zip(weights).map(|(t, w)| w * f(t) as f64).sum();
+                if v.is_finite() { v as f32 } else { f32::INFINITY }
+            };
+            let l = Limits { c: mix(|t| t.c), p: mix(|t| t.p), c2: mix(|t| t.c2), p2: mix(|t| t.p2) };
+            return l.fraction(q.z, bias);
         }
-        texels.iter().zip(weights).map(|(t, w)| w * fraction(t.0, t.1, z, bias)).sum()
+        texels.iter().zip(weights).map(|(t, w)| w * t.fraction(q.z, bias)).sum()
     }
-}
-
-/// The visible fraction at depth `z` on a ray with occluder depth `c` and
-/// penumbra limit `p`.
-fn fraction(c: f64, p: f64, z: f64, bias: f64) -> f64 {
-    if !(z > c + bias) {
-        return 1.0; // in front of the occluder, on it, or no occluder
-    }
-    disk_fraction((c - p) / (c - z))
 }
 
 #[cfg(test)]
