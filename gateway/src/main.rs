@@ -3,6 +3,7 @@
 //!   trompe serve                      the campus at http://127.0.0.1:8080/?token=...
 //!   trompe render --camera ... --out  a full-frame reference render
 //!   trompe bench throughput           impostor render throughput
+//!   trompe bench light                penumbra limit map and sky-light grid build times
 //!   trompe sun --time ... --lat --lon where the sun is (NREL SPA)
 //!   trompe import --elevation ... --out  real data (GeoTIFF, OSM) into a scene file
 
@@ -258,6 +259,21 @@ enum BenchCommand {
         #[command(flatten)]
         scene: SceneArgs,
     },
+    /// Build time of a penumbra limit map over the campus centre (sec. 6.4.1:
+    /// under 1 s for 1024 x 1024 unoptimized) and of one tile's sky-light grid.
+    Light {
+        /// Texels along each side of the map.
+        #[arg(long, default_value_t = 1024)]
+        size: usize,
+        /// Texel size in metres.
+        #[arg(long, default_value_t = 0.25)]
+        texel: f64,
+        /// Builds to time.
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        #[command(flatten)]
+        scene: SceneArgs,
+    },
     /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
     Throughput {
         /// Largest worker count to measure.
@@ -281,6 +297,7 @@ fn main() -> Result<()> {
         Command::Serve(a) => serve(a),
         Command::Render(a) => render(a),
         Command::Bench(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
+        Command::Bench(BenchCommand::Light { size, texel, runs, scene }) => bench_light(size, texel, runs, scene),
         Command::Bench(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, out_dir, scene }) => {
             bench_path(&path, workers, ms_per_mtexel, threshold, &out_dir, scene)
         }
@@ -413,6 +430,36 @@ fn bench_throughput(max_workers: usize, width: u32, height: u32, scene: SceneArg
             bytes.load(Ordering::Relaxed) as f64 / t.jobs as f64,
             4.0 * t.texels as f64 / t.jobs as f64,
         );
+    }
+    Ok(())
+}
+
+fn bench_light(size: usize, texel: f64, runs: usize, scene: SceneArgs) -> Result<()> {
+    use trompe_cluster::render::penumbra::{LightFrame, Window};
+    anyhow::ensure!(size > 0 && texel > 0.0 && texel.is_finite(), "--size and --texel must be positive, not {size} and {texel}");
+    let renderer = scene.load()?;
+    let scene = renderer.scene();
+    anyhow::ensure!(scene.sun.z > 0.0, "the sun is down at that --time: no shadows to build");
+    let frame = LightFrame::new(scene.sun, trompe_cluster::render::SUN_DIAMETER_DEG, &scene.bounds);
+    let centre = frame.project(glam::DVec3::new(0.0, 0.0, scene.terrain.sample(0.0, 0.0)));
+    let half = 0.5 * size as f64 * texel;
+    let window = Window { u0: centre.x - half, v0: centre.y - half, texel, nu: size, nv: size };
+    // The tallest thing on the campus, seen along the light.
+    let top = scene.objects.iter().filter(|o| o.kind != NodeKind::Tile).map(|o| o.bounds.max.z).fold(0.0, f64::max);
+    let reach = top / scene.sun.z.max(0.05);
+    println!("penumbra limit map {size} x {size}, {texel} m texels, sun at {:.1} degrees elevation, {:.2} degrees across", scene.sun.z.asin().to_degrees(), trompe_cluster::render::SUN_DIAMETER_DEG);
+    for run in 1..=runs.max(1) {
+        let t0 = Instant::now();
+        renderer.penumbra_map(window, reach).context("the sun is down")?;
+        let s = t0.elapsed().as_secs_f64();
+        println!("  run {run}: {:.3} s ({:.2} Mtexel/s)", s, (size * size) as f64 / s / 1e6);
+    }
+    let tile = scene.tiles.tile_at(0.0, 0.0).context("the campus centre lies on no tile")? as usize;
+    for run in 1..=runs.max(1) {
+        let t0 = Instant::now();
+        let grid = renderer.sky_light_grid(tile);
+        let s = t0.elapsed().as_secs_f64();
+        println!("  sky-light grid of tile {tile} (2 m voxels), run {run}: {:.3} s, {} planes kept", s, grid.map_or(0, |g| g.stored_planes()));
     }
     Ok(())
 }

@@ -16,7 +16,7 @@ use std::sync::OnceLock;
 
 /// Texel size of the finest penumbra limit map, metres; level `k` has
 /// texels `2^k` times larger, for samples whose footprint is that large.
-pub const FINEST_TEXEL: f64 = 0.05;
+const FINEST_TEXEL: f64 = 0.05;
 /// Levels of detail of the penumbra limit maps.
 const LEVELS: usize = 9;
 /// At level 0 a tile's penumbra limit maps cover `2^SPLIT` x `2^SPLIT`
@@ -97,6 +97,20 @@ impl Lighting {
     /// Penumbra limit maps and sky-light grids built so far.
     pub fn built(&self) -> (usize, usize) {
         (self.maps.iter().flatten().filter(|m| m.get().is_some()).count(), self.grids.iter().filter(|g| g.get().is_some()).count())
+    }
+}
+
+impl Renderer {
+    /// A penumbra limit map of the sun over `window` (for measuring the
+    /// build); `None` when the sun is down.
+    pub fn penumbra_map(&self, window: Window, reach: f64) -> Option<PenumbraLimitMap> {
+        Some(PenumbraLimitMap::build(&self.world, self.light.frame.as_ref()?, window, reach))
+    }
+
+    /// The sky-light grid of a tile at the finest level, built afresh (for
+    /// measuring the build); `None` where nothing stands near the tile.
+    pub fn sky_light_grid(&self, tile: usize) -> Option<SkyLightGrid> {
+        self.sky_grid(tile, FINEST_CELL)
     }
 }
 
@@ -237,5 +251,99 @@ impl Renderer {
         // Lambertian: of what it reflects, (1 - n.z) / 2 goes downwards;
         // per horizontal area its area is 1 / |n.z| times larger.
         albedo * self.scene.sky.sunlight * cos * (0.5 * (1.0 - n.z)) / n.z.abs().max(0.25)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::Quality;
+    use crate::scene::build::{from_source, BuildParams};
+    use crate::scene::source::{Building, Elevation, RoofShape, SceneSource, Species, Tree};
+    use glam::DVec2;
+    use std::sync::Arc;
+
+    /// Flat ground with one 15 m building and one 14 m tree, under the
+    /// default June afternoon sun.
+    fn renderer() -> Renderer {
+        let rect = |x0: f64, y0: f64, x1: f64, y1: f64| vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x1, y1), DVec2::new(x0, y1)];
+        let src = SceneSource {
+            name: "light".into(),
+            origin: DVec3::ZERO,
+            epsg: 0,
+            latitude_deg: 40.107,
+            longitude_deg: -88.227,
+            elevation: Elevation { min: DVec2::splat(-160.0), spacing: 5.0, nx: 65, ny: 65, heights: vec![0.0; 65 * 65] },
+            buildings: vec![Building { name: "block".into(), footprint: rect(-10.0, -6.0, 10.0, 6.0), height: 15.0, roof: RoofShape::Flat }],
+            trees: vec![Tree { position: DVec2::new(0.0, 50.0), species: Species::Broadleaf, height: 14.0, seed: 3 }],
+            ground: vec![],
+            ways: vec![],
+            orthophoto: None,
+        };
+        let scene = Arc::new(from_source(&src, &BuildParams { tree_variants: 1, ..Default::default() }).unwrap());
+        Renderer::new(scene, Quality { strata: 1 }).unwrap()
+    }
+
+    /// Many-sample area-light reference: the fraction of `n x n` stratified
+    /// directions across the sun's disk that reach `p`.
+    fn reference(r: &Renderer, p: DVec3, n: usize) -> f64 {
+        let frame = r.light.frame.as_ref().unwrap();
+        let mut lit = 0;
+        for k in 0..n * n {
+            let (a, b) = (((k % n) as f64 + 0.5) / n as f64, ((k / n) as f64 + 0.5) / n as f64);
+            let (rho, phi) = (frame.tan_radius * a.sqrt(), std::f64::consts::TAU * b);
+            let dir = (frame.sun + (frame.u * phi.cos() + frame.v * phi.sin()) * rho).normalize();
+            lit += !r.world.occluded((p + DVec3::Z * 0.02).as_vec3(), dir.as_vec3(), 0.0, f32::INFINITY) as usize;
+        }
+        lit as f64 / (n * n) as f64
+    }
+
+    /// RMS difference between the map and the reference on the ground
+    /// around `at` and downwind of it along the shadow, and the number of
+    /// samples in penumbra.
+    fn shadow_rms(r: &Renderer, at: DVec2, size: f64) -> (f64, usize) {
+        let sun = r.scene.sun;
+        let away = -DVec2::new(sun.x, sun.y).normalize();
+        let (mut sum, mut n, mut soft) = (0.0, 0, 0);
+        let step = 0.25;
+        let steps = (2.0 * size / step) as i32;
+        for j in 0..steps {
+            for i in 0..steps {
+                let q = at + away * (size * 0.4) + DVec2::new(i as f64, j as f64) * step - DVec2::splat(size);
+                let p = DVec3::new(q.x, q.y, 0.0);
+                if r.scene.objects.iter().any(|o| o.kind == NodeKind::Wall && o.bounds.contains(p + DVec3::Z * 0.5)) {
+                    continue; // inside the building
+                }
+                let want = reference(r, p, 12);
+                let got = r.sun_visible(p, Vec3::Z, 0.01) as f64;
+                soft += (want > 0.02 && want < 0.98) as usize;
+                sum += (got - want) * (got - want);
+                n += 1;
+            }
+        }
+        ((sum / n as f64).sqrt(), soft)
+    }
+
+    #[test]
+    fn soft_shadows_match_an_area_light_reference() {
+        let r = renderer();
+        assert!(r.scene.sun.z > 0.5, "a high sun: {}", r.scene.sun);
+        let (building, soft_b) = shadow_rms(&r, DVec2::new(0.0, 0.0), 20.0);
+        let (tree, soft_t) = shadow_rms(&r, DVec2::new(0.0, 50.0), 12.0);
+        println!("penumbra limit map vs 144-ray area light: building RMS {building:.4} ({soft_b} samples in penumbra), tree RMS {tree:.4} ({soft_t})");
+        assert!(soft_b > 50 && soft_t > 50, "penumbrae were sampled");
+        // Measured 0.0169 and 0.0490 (the tree's leaves overlap in depth,
+        // which one or two limits per ray only approximate); 50% margin.
+        assert!(building < 0.025, "building RMS {building}");
+        assert!(tree < 0.075, "tree RMS {tree}");
+    }
+
+    #[test]
+    fn nothing_is_built_until_a_sample_needs_it() {
+        let r = renderer();
+        assert_eq!(r.lighting().built(), (0, 0));
+        r.sun_visible(DVec3::new(5.0, 5.0, 0.0), Vec3::Z, 0.01);
+        r.sky_visible(DVec3::new(5.0, 5.0, 0.0), Vec3::Z, 0.01);
+        assert_eq!(r.lighting().built(), (1, 1), "one map and one grid, for the tile sampled");
     }
 }

@@ -4,7 +4,9 @@
 //! only the impostor approximation.
 //!
 //! Primary rays of an impostor see only its own object (a BVH built the
-//! first time the object is rendered); shadow rays see the whole scene.
+//! first time the object is rendered); the light ([`light`]: penumbra
+//! limit maps for the sun, sky-light grids for the sky) is built from the
+//! whole scene, region by region, the first time a sample needs it.
 //! A terrain tile's impostor also keeps terrain hits within
 //! [`SEAM_TEXELS`] texels outside the tile, so neighbouring tiles overlap
 //! instead of leaving a seam where both edges are partly transparent.
@@ -22,7 +24,7 @@ use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
 use crate::scene::Scene;
 use embree::{Bvh, BuildQuality, Device, SceneBuilder, SceneError, SceneHit};
-pub use light::{Lighting, FINEST_TEXEL, SUN_DIAMETER_DEG};
+pub use light::{Lighting, SUN_DIAMETER_DEG};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::path::Path;
