@@ -4,7 +4,9 @@
 //! only the impostor approximation.
 //!
 //! Primary rays of an impostor see only its own object (a BVH built the
-//! first time the object is rendered); shadow rays see the whole scene.
+//! first time the object is rendered); the light ([`light`]: penumbra
+//! limit maps for the sun, sky-light grids for the sky) is built from the
+//! whole scene, region by region, the first time a sample needs it.
 //! A terrain tile's impostor also keeps terrain hits within
 //! [`SEAM_TEXELS`] texels outside the tile, so neighbouring tiles overlap
 //! instead of leaving a seam where both edges are partly transparent.
@@ -19,7 +21,10 @@
 //! ([`shade::reflection`]) to every sample.
 
 pub mod embree;
+mod light;
+pub mod penumbra;
 mod shade;
+pub mod skylight;
 
 pub use shade::GLASS_F0;
 
@@ -28,6 +33,7 @@ use crate::impostor::ImpostorPlane;
 use crate::nearfield::GroundPatch;
 use crate::scene::Scene;
 use embree::{Bvh, BuildQuality, Device, SceneBuilder, SceneError, SceneHit};
+pub use light::{Lighting, SUN_DIAMETER_DEG};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::path::Path;
@@ -125,6 +131,8 @@ pub struct Renderer {
     objects: Vec<OnceLock<(Bvh, Vec<u32>)>>,
     /// One BVH per tree model, instanced by every tree that uses it.
     prototypes: Vec<Arc<Bvh>>,
+    /// Penumbra limit maps and sky-light grids, per region, once needed.
+    light: Lighting,
     quality: Quality,
 }
 
@@ -157,7 +165,8 @@ impl Renderer {
         let terrain = device.build(tiles.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
         let terrain_ids = tiles.iter().map(|o| o.id).collect();
         let objects = scene.objects.iter().map(|_| OnceLock::new()).collect();
-        Ok(Renderer { scene, device, world, world_ids, terrain, terrain_ids, objects, prototypes, quality })
+        let light = Lighting::new(&scene);
+        Ok(Renderer { scene, device, world, world_ids, terrain, terrain_ids, objects, prototypes, light, quality })
     }
 
     pub fn scene(&self) -> &Arc<Scene> {
@@ -166,6 +175,10 @@ impl Renderer {
 
     pub fn quality(&self) -> Quality {
         self.quality
+    }
+
+    pub fn lighting(&self) -> &Lighting {
+        &self.light
     }
 
     /// Object BVHs built so far (the rest are never built unless needed).
@@ -335,21 +348,26 @@ impl Renderer {
                 (hit, owner)
             }
         };
+        let surface = self.surface(&hit, id, pixel_angle);
+        let normal = shade::facing(hit.ng, d);
+        Some(Sample {
+            color: shade::shade(&self.scene, self, eye, d, hit.t, hit.ng, surface),
+            glass: shade::glass(eye, d, hit.t, normal, surface),
+            normal,
+        })
+    }
+
+    /// What a hit on node `id` is made of.
+    fn surface(&self, hit: &SceneHit, id: u32, pixel_angle: f64) -> shade::Surface {
         let node = &self.scene.objects[id as usize];
         let wall_z = (node.bounds.min.z, node.bounds.max.z);
-        let surface = match &node.instance {
+        match &node.instance {
             Some(p) => {
                 let m = &self.scene.trees.models[p.prototype];
                 shade::Surface { material: m.mesh.materials[hit.prim as usize], albedo: Some(m.albedo[hit.prim as usize]), wall_z, pixel_angle }
             }
             None => shade::Surface { material: node.mesh.materials[hit.prim as usize], albedo: None, wall_z, pixel_angle },
-        };
-        let normal = shade::facing(hit.ng, d);
-        Some(Sample {
-            color: shade::shade(&self.scene, &self.world, eye, d, hit.t, hit.ng, surface),
-            glass: shade::glass(eye, d, hit.t, normal, surface),
-            normal,
-        })
+        }
     }
 }
 
