@@ -74,3 +74,59 @@ pub fn throughput(renderer: &Renderer, jobs: &[(u32, ImpostorPlane)], workers: u
         mpix_per_s: texels as f64 / seconds / 1e6,
     }
 }
+
+/// One side of the terrain level-of-detail comparison.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct TerrainSide {
+    /// Triangles of the terrain meshes the tile impostors traced.
+    pub triangles: usize,
+    pub seconds: f64,
+}
+
+/// Tile impostors rendered with simplified terrain and with the full grid.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct TerrainLodReport {
+    pub tiles: usize,
+    pub simplified: TerrainSide,
+    pub full: TerrainSide,
+    /// Jobs per terrain level (index 0: the full grid).
+    pub per_level: Vec<usize>,
+    /// RMS difference (0-255, RGBA) over every texel of every tile impostor.
+    pub rms: f64,
+    /// The largest RMS of one tile impostor.
+    pub worst_rms: f64,
+}
+
+/// Renders every tile job with simplified terrain and with the full grid,
+/// the two runs interleaved job by job on one thread so they share the
+/// machine's state; the simplified levels are built before timing.
+pub fn terrain_lod(renderer: &mut Renderer, jobs: &[(u32, ImpostorPlane)]) -> TerrainLodReport {
+    let scene = renderer.scene().clone();
+    let tiles: Vec<&(u32, ImpostorPlane)> =
+        jobs.iter().filter(|(id, _)| scene.objects[*id as usize].kind == trompe_cluster::scene::NodeKind::Tile).collect();
+    let mut r = TerrainLodReport { tiles: tiles.len(), per_level: vec![0; trompe_cluster::render::terrain_lod::LEVELS + 1], ..Default::default() };
+    renderer.set_terrain_lod(true);
+    for (id, plane) in &tiles {
+        r.simplified.triangles += renderer.tile_triangles(*id, plane).expect("a tile");
+        r.per_level[renderer.tile_level(*id, plane)] += 1;
+    }
+    let (mut sq, mut n) = (0.0, 0usize);
+    for (id, plane) in &tiles {
+        let mut timed = |on: bool, side: &mut TerrainSide| {
+            renderer.set_terrain_lod(on);
+            let t0 = Instant::now();
+            let img = renderer.render_impostor(*id, plane).expect("render");
+            side.seconds += t0.elapsed().as_secs_f64();
+            img
+        };
+        let simplified = timed(true, &mut r.simplified);
+        let full = timed(false, &mut r.full);
+        r.full.triangles += scene.objects[*id as usize].mesh.triangles.len();
+        let e: f64 = simplified.rgba.iter().zip(&full.rgba).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum();
+        r.worst_rms = r.worst_rms.max((e / full.rgba.len() as f64).sqrt());
+        (sq, n) = (sq + e, n + full.rgba.len());
+    }
+    renderer.set_terrain_lod(true);
+    r.rms = (sq / n.max(1) as f64).sqrt();
+    r
+}

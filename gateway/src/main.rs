@@ -3,6 +3,7 @@
 //!   trompe serve                      the campus at http://127.0.0.1:8080/?token=...
 //!   trompe render --camera ... --out  a full-frame reference render
 //!   trompe bench throughput           impostor render throughput
+//!   trompe bench terrain              tile impostors: simplified terrain against the full grid
 //!   trompe sun --time ... --lat --lon where the sun is (NREL SPA)
 //!   trompe import --elevation ... --out  real data (GeoTIFF, OSM) into a scene file
 
@@ -258,6 +259,16 @@ enum BenchCommand {
         #[command(flatten)]
         scene: SceneArgs,
     },
+    /// Tile impostors of the bench poses with simplified terrain and with
+    /// the full grid, side by side: triangles, render time and RMS.
+    Terrain {
+        #[arg(long, default_value_t = 1024)]
+        width: u32,
+        #[arg(long, default_value_t = 768)]
+        height: u32,
+        #[command(flatten)]
+        scene: SceneArgs,
+    },
     /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
     Throughput {
         /// Largest worker count to measure.
@@ -281,6 +292,7 @@ fn main() -> Result<()> {
         Command::Serve(a) => serve(a),
         Command::Render(a) => render(a),
         Command::Bench(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
+        Command::Bench(BenchCommand::Terrain { width, height, scene }) => bench_terrain(width, height, scene),
         Command::Bench(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, out_dir, scene }) => {
             bench_path(&path, workers, ms_per_mtexel, threshold, &out_dir, scene)
         }
@@ -414,6 +426,28 @@ fn bench_throughput(max_workers: usize, width: u32, height: u32, scene: SceneArg
             4.0 * t.texels as f64 / t.jobs as f64,
         );
     }
+    Ok(())
+}
+
+fn bench_terrain(width: u32, height: u32, scene: SceneArgs) -> Result<()> {
+    let mut renderer = Arc::into_inner(scene.load()?).expect("a renderer just made has one owner");
+    let poses = trompe_bench::default_poses(&renderer);
+    let jobs = trompe_bench::jobs_from(&renderer, &poses, width, height);
+    let t0 = Instant::now();
+    anyhow::ensure!(renderer.scene().terrain_tree().is_some(), "this scene's height map is not a (2^k+1)-square grid tiled as the scene: no terrain quadtree");
+    println!("terrain quadtree preprocessed in {:.2} s", t0.elapsed().as_secs_f64());
+    let r = trompe_bench::terrain_lod(&mut renderer, &jobs);
+    println!("{} tile impostors from {} poses at {width}x{height}; jobs per level (0 = full grid): {:?}", r.tiles, poses.len(), r.per_level);
+    println!("{:<12} {:>10} {:>9}", "terrain", "triangles", "seconds");
+    for (name, s) in [("full grid", r.full), ("simplified", r.simplified)] {
+        println!("{:<12} {:>10} {:>9.3}", name, s.triangles, s.seconds);
+    }
+    println!(
+        "ratio        {:>10.3} {:>9.3}",
+        r.simplified.triangles as f64 / r.full.triangles as f64,
+        r.simplified.seconds / r.full.seconds
+    );
+    println!("RMS (0-255, RGBA) simplified against full grid: {:.3} over all texels, {:.3} worst impostor", r.rms, r.worst_rms);
     Ok(())
 }
 

@@ -11,9 +11,13 @@
 //! Objects standing on the terrain are held out by it: where terrain lies
 //! in front of the object, its impostor is transparent, so the parts of a
 //! building below ground never paint over the ground drawn before it.
+//! Tile impostors trace the terrain simplified as far as their view allows
+//! ([`terrain_lod`]); the holdout, shadow rays and reference frames keep
+//! the full grid.
 
 pub mod embree;
 mod shade;
+pub mod terrain_lod;
 
 use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
@@ -36,8 +40,10 @@ enum Primary<'a> {
     /// `holdout` lies in front of them.
     Object { bvh: &'a Bvh, ids: &'a [u32], holdout: Option<&'a Bvh> },
     /// One terrain tile and a seam of `reach` metres per metre of distance
-    /// around its xy rectangle.
-    Tile { id: u32, lo: [f64; 2], hi: [f64; 2], reach: f64 },
+    /// around its xy rectangle, traced in `terrain` (the full grid, or a
+    /// simplified level whose hits are shaded as the full grid under them
+    /// when `simplified`).
+    Tile { id: u32, terrain: &'a Bvh, simplified: bool, lo: [f64; 2], hi: [f64; 2], reach: f64 },
 }
 
 /// Render quality shared by impostors and reference frames.
@@ -105,6 +111,9 @@ pub struct Renderer {
     objects: Vec<OnceLock<(Bvh, Vec<u32>)>>,
     /// One BVH per tree model, instanced by every tree that uses it.
     prototypes: Vec<Arc<Bvh>>,
+    /// Simplified terrain levels for tile impostors, and whether to use them.
+    lod: terrain_lod::TerrainLod,
+    terrain_lod: bool,
     quality: Quality,
 }
 
@@ -137,7 +146,8 @@ impl Renderer {
         let terrain = device.build(tiles.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
         let terrain_ids = tiles.iter().map(|o| o.id).collect();
         let objects = scene.objects.iter().map(|_| OnceLock::new()).collect();
-        Ok(Renderer { scene, device, world, world_ids, terrain, terrain_ids, objects, prototypes, quality })
+        let lod = terrain_lod::TerrainLod::default();
+        Ok(Renderer { scene, device, world, world_ids, terrain, terrain_ids, objects, prototypes, lod, terrain_lod: true, quality })
     }
 
     pub fn scene(&self) -> &Arc<Scene> {
@@ -146,6 +156,39 @@ impl Renderer {
 
     pub fn quality(&self) -> Quality {
         self.quality
+    }
+
+    /// Whether tile impostors use simplified terrain (on by default; off
+    /// they trace the full grid, for comparison).
+    pub fn set_terrain_lod(&mut self, on: bool) {
+        self.terrain_lod = on;
+    }
+
+    /// The terrain level a tile's impostor on `plane` is traced at (0: the
+    /// full grid), by [`terrain_lod::level_for`].
+    pub fn tile_level(&self, id: u32, plane: &ImpostorPlane) -> usize {
+        let o = &self.scene.objects[id as usize];
+        if !self.terrain_lod || o.kind != crate::scene::NodeKind::Tile || self.scene.terrain_tree().is_none() {
+            return 0;
+        }
+        terrain_lod::level_for(&o.bounds, plane.eye(), plane.texel_angle())
+    }
+
+    /// Simplified terrain level `level` (1 or more), where the scene has a
+    /// terrain quadtree.
+    fn lod_level(&self, level: usize) -> Result<Option<&terrain_lod::Level>, SceneError> {
+        let Some(tree) = self.scene.terrain_tree().filter(|_| level > 0) else { return Ok(None) };
+        let tiles: Vec<u32> = self.terrain_ids.iter().map(|id| self.scene.objects[*id as usize].tile).collect();
+        Ok(Some(self.lod.level(&self.device, tree, &tiles, level)?))
+    }
+
+    /// Triangles of the terrain mesh a tile's impostor on `plane` traces.
+    pub fn tile_triangles(&self, id: u32, plane: &ImpostorPlane) -> Result<usize, SceneError> {
+        let k = self.terrain_ids.iter().position(|t| *t == id).expect("a terrain tile");
+        Ok(match self.lod_level(self.tile_level(id, plane))? {
+            None => self.scene.objects[id as usize].mesh.triangles.len(),
+            Some(l) => l.triangles[k],
+        })
     }
 
     /// Object BVHs built so far (the rest are never built unless needed).
@@ -169,7 +212,9 @@ impl Renderer {
         let object = &self.scene.objects[id as usize];
         let primary = if object.kind == crate::scene::NodeKind::Tile {
             let b = object.bounds;
-            Primary::Tile { id, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: SEAM_TEXELS * plane.texel_angle() }
+            let level = self.lod_level(self.tile_level(id, plane))?;
+            let terrain = level.map_or(&self.terrain, |l| &l.bvh);
+            Primary::Tile { id, terrain, simplified: level.is_some(), lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: SEAM_TEXELS * plane.texel_angle() }
         } else {
             let (bvh, ids) = self.object_bvh(id)?;
             Primary::Object { bvh, ids, holdout: Some(&self.terrain) }
@@ -237,6 +282,9 @@ impl Renderer {
         let (o, dv) = (eye.as_vec3(), d.as_vec3());
         // The top-level geometry a hit belongs to: its instance, if any.
         let top = |h: &SceneHit| h.instance.unwrap_or(h.geom) as usize;
+        // Where shading sees the hit from: the eye, except on simplified
+        // terrain, whose hits move onto the full grid under them.
+        let mut shading_eye = eye;
         let (hit, id) = match primary {
             Primary::World => {
                 let hit = self.world.trace(o, dv, 0.0, f32::INFINITY)?;
@@ -249,15 +297,22 @@ impl Renderer {
                 }
                 (hit, ids[top(&hit)])
             }
-            Primary::Tile { id, lo, hi, reach } => {
-                let hit = self.terrain.trace(o, dv, 0.0, f32::INFINITY)?;
+            Primary::Tile { id, terrain, simplified, lo, hi, reach } => {
+                let mut hit = terrain.trace(o, dv, 0.0, f32::INFINITY)?;
+                let mut p = eye + d * hit.t as f64;
+                if simplified {
+                    let (q, n) = full_grid_hit(&self.scene.terrain, eye, d, hit.t as f64);
+                    (p, shading_eye) = (q, q - d * hit.t as f64);
+                    hit.ng = n.as_vec3();
+                    // Every terrain triangle is terrain: the full grid's
+                    // first stands for the material.
+                    hit.prim = 0;
+                }
+                // The seam, judged where the full grid is hit.
                 let owner = self.terrain_ids[hit.geom as usize];
-                if owner != id {
-                    let p = eye + d * hit.t as f64;
-                    let outside = (lo[0] - p.x).max(p.x - hi[0]).max(lo[1] - p.y).max(p.y - hi[1]);
-                    if outside > reach * hit.t as f64 {
-                        return None;
-                    }
+                let outside = (lo[0] - p.x).max(p.x - hi[0]).max(lo[1] - p.y).max(p.y - hi[1]);
+                if (owner != id || simplified) && outside > reach * hit.t as f64 {
+                    return None;
                 }
                 (hit, owner)
             }
@@ -271,8 +326,37 @@ impl Renderer {
             }
             None => shade::Surface { material: node.mesh.materials[hit.prim as usize], albedo: None, wall_z, pixel_angle },
         };
-        Some(shade::shade(&self.scene, &self.world, eye, d, hit.t, hit.ng, surface))
+        Some(shade::shade(&self.scene, &self.world, shading_eye, d, hit.t, hit.ng, surface))
     }
+}
+
+/// Where the ray `eye + t d` meets the full-resolution surface near its
+/// hit at `t` on simplified terrain, and the normal there: a few Newton
+/// steps along the ray on the height difference (exact within one
+/// triangle), else the point of the full surface straight under or over
+/// the simplified hit.
+fn full_grid_hit(terrain: &crate::scene::HeightField, eye: DVec3, d: DVec3, t: f64) -> (DVec3, DVec3) {
+    let mut s = t;
+    for _ in 0..4 {
+        let p = eye + d * s;
+        let (z, n) = terrain.surface(p.x, p.y);
+        let gap = p.z - z;
+        if gap.abs() < 1e-4 {
+            return (DVec3::new(p.x, p.y, z), n);
+        }
+        // d(gap)/ds = d.z - grad . d.xy, with grad = -n.xy / n.z.
+        let slope = d.z + (n.x * d.x + n.y * d.y) / n.z;
+        if slope.abs() < 1e-6 {
+            break;
+        }
+        s -= gap / slope;
+        if (s - t).abs() > 0.05 * t {
+            break;
+        }
+    }
+    let p = eye + d * t;
+    let (z, n) = terrain.surface(p.x, p.y);
+    (DVec3::new(p.x, p.y, z), n)
 }
 
 fn to_u8(v: f32) -> u8 {
@@ -307,6 +391,7 @@ mod tests {
     use crate::camera::Pose;
     use crate::impostor::Resolution;
     use crate::scene::synthetic;
+    use rand::{Rng, SeedableRng};
 
     fn small_scene() -> Arc<Scene> {
         Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 6, ..Default::default() }))
@@ -377,6 +462,60 @@ mod tests {
         }
         assert!(px(32, 47) != top, "the bottom row is ground");
         assert!(img.rgba.chunks_exact(4).all(|p| p[3] == 255));
+    }
+
+    /// RMS difference of two images' bytes, RGBA, on the 0-255 scale.
+    fn rms(a: &Image, b: &Image) -> f64 {
+        let sq: f64 = a.rgba.iter().zip(&b.rgba).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum();
+        (sq / a.rgba.len() as f64).sqrt()
+    }
+
+    #[test]
+    fn simplified_tiles_look_like_the_full_grid_with_fewer_triangles() {
+        let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 0, trees: 0, ..Default::default() }));
+        let mut r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        let (x, y) = (-300.0, -300.0);
+        let pose: Pose = format!("{x},{y},{},45,-6", scene.terrain.sample(x, y) + 25.0).parse().unwrap();
+        let cam = Camera::from_pose(&pose, 60.0, 640, 480).unwrap();
+        let tiles: Vec<_> = scene.objects.iter().filter(|o| o.kind == crate::scene::NodeKind::Tile).collect();
+        let (mut full_tris, mut lod_tris, mut coarse, mut sq, mut bytes) = (0, 0, 0, 0.0, 0usize);
+        let mut worst: f64 = 0.0;
+        for o in &tiles {
+            let Some(plane) = ImpostorPlane::plan(&o.bounds, &cam, &Resolution::default()) else { continue };
+            r.set_terrain_lod(true);
+            let level = r.tile_level(o.id, &plane);
+            let (lod, n) = (r.render_impostor(o.id, &plane).unwrap(), r.tile_triangles(o.id, &plane).unwrap());
+            r.set_terrain_lod(false);
+            let (full, n_full) = (r.render_impostor(o.id, &plane).unwrap(), r.tile_triangles(o.id, &plane).unwrap());
+            assert_eq!(n_full, o.mesh.triangles.len());
+            coarse += (level > 0) as usize;
+            (full_tris, lod_tris) = (full_tris + n_full, lod_tris + n);
+            let e = rms(&lod, &full);
+            worst = worst.max(e);
+            sq += e * e * lod.rgba.len() as f64;
+            bytes += lod.rgba.len();
+        }
+        let total = (sq / bytes as f64).sqrt();
+        assert!(coarse >= 8, "only {coarse} of {} tiles were simplified", tiles.len());
+        assert!(lod_tris * 2 < full_tris, "{lod_tris} triangles simplified against {full_tris} full");
+        // Measured: RMS 0.59 (0-255) over all tiles' texels, 4.98 on the
+        // worst tile (a far one 128x9 texels: the coverage of its far edge),
+        // with 2304 of 32768 triangles. Colours agree wherever coverage does.
+        assert!(total < 1.0 && worst < 6.5, "RMS {total:.3} over all tiles, {worst:.3} worst, {lod_tris} of {full_tris} triangles");
+    }
+
+    #[test]
+    fn the_full_grid_surface_is_where_rays_meet_the_tile_meshes() {
+        let scene = small_scene();
+        let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..500 {
+            let (x, y) = (rng.gen_range(-310.0..310.0), rng.gen_range(-310.0..310.0));
+            let hit = r.terrain.trace(glam::Vec3::new(x as f32, y as f32, 1000.0), -glam::Vec3::Z, 0.0, f32::INFINITY).unwrap();
+            let (z, n) = scene.terrain.surface(x, y);
+            assert!((1000.0 - hit.t as f64 - z).abs() < 1e-3, "({x}, {y}): ray at {}, surface at {z}", 1000.0 - hit.t);
+            assert!(hit.ng.normalize().as_dvec3().dot(n).abs() > 0.9999, "({x}, {y}): normal {n} against {}", hit.ng.normalize());
+        }
     }
 
     fn to_u8_f(v: f32) -> u8 {

@@ -178,11 +178,12 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         sun: sun.direction(),
         sky: std::sync::Arc::new(sky),
         start,
+        terrain_tree: Default::default(),
     })
 }
 
-/// A terrain tile: the grid cells it covers, each quad split along the
-/// diagonal whose end points differ less in height (the flatter fold).
+/// A terrain tile at full resolution: the grid cells it covers, each split
+/// along its flatter fold ([`HeightField::folds_sw_ne`]).
 fn tile_mesh(h: &HeightField, i0: usize, j0: usize, cells_x: usize, cells_y: usize) -> Mesh {
     let mut m = Mesh::default();
     let side = cells_x + 1;
@@ -198,8 +199,7 @@ fn tile_mesh(h: &HeightField, i0: usize, j0: usize, cells_x: usize, cells_y: usi
         for i in 0..cells_x {
             let v = |di: usize, dj: usize| ((j + dj) * side + i + di) as u32;
             let (a, b, c, d) = (v(0, 0), v(1, 0), v(1, 1), v(0, 1));
-            let z = |k: u32| m.vertices[k as usize].z;
-            if (z(a) - z(c)).abs() <= (z(b) - z(d)).abs() {
+            if h.folds_sw_ne(i0 + i, j0 + j) {
                 m.push_triangle([a, b, c], Material::Terrain);
                 m.push_triangle([a, c, d], Material::Terrain);
             } else {

@@ -92,6 +92,36 @@ impl HeightField {
         (h(i, j) * (1.0 - tx) + h(i + 1, j) * tx) * (1.0 - ty) + (h(i, j + 1) * (1.0 - tx) + h(i + 1, j + 1) * tx) * ty
     }
 
+    /// Whether the full-resolution mesh splits cell (i, j) along its
+    /// south-west to north-east diagonal: the one whose end points differ
+    /// less in height (the flatter fold); else south-east to north-west.
+    pub fn folds_sw_ne(&self, i: usize, j: usize) -> bool {
+        let (sw, se, ne, nw) = (self.at(i, j), self.at(i + 1, j), self.at(i + 1, j + 1), self.at(i, j + 1));
+        (sw - ne).abs() <= (se - nw).abs()
+    }
+
+    /// The full-resolution surface at (x, y), clamped to the grid: its
+    /// height and upward unit normal, on the triangle the scene's tile
+    /// meshes put there.
+    pub fn surface(&self, x: f64, y: f64) -> (f64, DVec3) {
+        let fx = ((x - self.min_x) / self.spacing).clamp(0.0, (self.nx - 1) as f64);
+        let fy = ((y - self.min_y) / self.spacing).clamp(0.0, (self.ny - 1) as f64);
+        let (i, j) = ((fx as usize).min(self.nx - 2), (fy as usize).min(self.ny - 2));
+        let (u, v) = (fx - i as f64, fy - j as f64);
+        let h = |di: usize, dj: usize| self.at(i + di, j + dj) as f64;
+        let (sw, se, ne, nw) = (h(0, 0), h(1, 0), h(1, 1), h(0, 1));
+        // The plane of the triangle holding (u, v), through its corner
+        // `z0` at cell coordinates `at`, with slopes per cell along x and y.
+        let (z0, at, gx, gy) = match (self.folds_sw_ne(i, j), u >= v, u + v <= 1.0) {
+            (true, true, _) => (sw, (0.0, 0.0), se - sw, ne - se),
+            (true, false, _) => (sw, (0.0, 0.0), ne - nw, nw - sw),
+            (false, _, true) => (sw, (0.0, 0.0), se - sw, nw - sw),
+            (false, _, false) => (ne, (1.0, 1.0), ne - nw, ne - se),
+        };
+        let z = z0 + gx * (u - at.0) + gy * (v - at.1);
+        (z, DVec3::new(-gx / self.spacing, -gy / self.spacing, 1.0).normalize())
+    }
+
     /// Every `step`-th sample, for the client's walking height.
     pub fn coarse(&self, step: usize) -> pb::HeightGrid {
         let (nx, ny) = ((self.nx - 1) / step + 1, (self.ny - 1) / step + 1);
@@ -158,9 +188,18 @@ pub struct Scene {
     pub sky: std::sync::Arc<SkyMap>,
     /// Where a new client starts.
     pub start: crate::camera::Pose,
+    /// The terrain's LP02 quadtree, preprocessed the first time level of
+    /// detail or occlusion culling asks for it; `None` when the height map
+    /// is not a (2^k+1)-square grid tiled as the scene is.
+    pub terrain_tree: std::sync::OnceLock<Option<std::sync::Arc<crate::terrain::TerrainTree>>>,
 }
 
 impl Scene {
+    /// The terrain quadtree ([`Scene::terrain_tree`]), built on first use.
+    pub fn terrain_tree(&self) -> Option<&crate::terrain::TerrainTree> {
+        self.terrain_tree.get_or_init(|| crate::terrain::TerrainTree::for_scene(self).ok().map(std::sync::Arc::new)).as_deref()
+    }
+
     pub fn object(&self, id: u32) -> Option<&SceneObject> {
         self.objects.get(id as usize)
     }

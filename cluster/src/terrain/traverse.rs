@@ -277,10 +277,24 @@ impl TerrainTree {
     /// error of `threshold_px` pixels, triangles back to front from the
     /// camera, with what lies outside its view frustum left out.
     pub fn tile_mesh(&self, tile: u32, camera: &Camera, threshold_px: f64) -> Result<Mesh, TerrainError> {
-        let mut mesh = Mesh::default();
-        let mut local = std::collections::HashMap::new();
         let mut triangles = Vec::new();
         self.traverse(tile, Refinement::Screen { camera, threshold_px }, true, &mut |t| triangles.push(t))?;
+        Ok(self.mesh_of(&triangles))
+    }
+
+    /// The mesh of one tile with no grid sample further than `max_error_m`
+    /// from it vertically, whatever the view: tiles meshed with the same
+    /// bound meet without cracks, so a terrain of them is watertight.
+    pub fn tile_mesh_within(&self, tile: u32, max_error_m: f64) -> Result<Mesh, TerrainError> {
+        let mut triangles = Vec::new();
+        self.traverse(tile, Refinement::Vertical { max_error_m }, false, &mut |t| triangles.push(t))?;
+        Ok(self.mesh_of(&triangles))
+    }
+
+    /// Triangles of grid vertex indices as a terrain mesh in the scene frame.
+    fn mesh_of(&self, triangles: &[[u32; 3]]) -> Mesh {
+        let mut mesh = Mesh::default();
+        let mut local = std::collections::HashMap::new();
         for t in triangles {
             let tri = t.map(|v| {
                 *local.entry(v).or_insert_with(|| {
@@ -290,7 +304,7 @@ impl TerrainTree {
             });
             mesh.push_triangle(tri, Material::Terrain);
         }
-        Ok(mesh)
+        mesh
     }
 }
 
