@@ -98,8 +98,8 @@ pub struct TerrainLodReport {
 }
 
 /// Renders every tile job with simplified terrain and with the full grid,
-/// the two runs interleaved job by job on one thread so they share the
-/// machine's state; the simplified levels are built before timing.
+/// the two interleaved job by job on one thread so they share the
+/// machine's load; the simplified levels are built before timing.
 pub fn terrain_lod(renderer: &mut Renderer, jobs: &[(u32, ImpostorPlane)]) -> TerrainLodReport {
     let scene = renderer.scene().clone();
     let tiles: Vec<&(u32, ImpostorPlane)> =
@@ -111,7 +111,7 @@ pub fn terrain_lod(renderer: &mut Renderer, jobs: &[(u32, ImpostorPlane)]) -> Te
         r.per_level[renderer.tile_level(*id, plane)] += 1;
     }
     let (mut sq, mut n) = (0.0, 0usize);
-    for (id, plane) in &tiles {
+    for (k, (id, plane)) in tiles.iter().enumerate() {
         let mut timed = |on: bool, side: &mut TerrainSide| {
             renderer.set_terrain_lod(on);
             let t0 = Instant::now();
@@ -119,8 +119,15 @@ pub fn terrain_lod(renderer: &mut Renderer, jobs: &[(u32, ImpostorPlane)]) -> Te
             side.seconds += t0.elapsed().as_secs_f64();
             img
         };
-        let simplified = timed(true, &mut r.simplified);
-        let full = timed(false, &mut r.full);
+        // Each side goes first every other job: the first render of a
+        // view warms the caches for the second.
+        let (simplified, full) = if k % 2 == 0 {
+            let s = timed(true, &mut r.simplified);
+            (s, timed(false, &mut r.full))
+        } else {
+            let f = timed(false, &mut r.full);
+            (timed(true, &mut r.simplified), f)
+        };
         r.full.triangles += scene.objects[*id as usize].mesh.triangles.len();
         let e: f64 = simplified.rgba.iter().zip(&full.rgba).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum();
         r.worst_rms = r.worst_rms.max((e / full.rgba.len() as f64).sqrt());

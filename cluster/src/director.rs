@@ -57,11 +57,13 @@ pub struct Settings {
     pub predict: bool,
     /// Never predict further ahead than this.
     pub max_prediction_s: f64,
+    /// Cull objects the terrain or a building certainly hides ([`crate::cull`]).
+    pub occlusion_culling: bool,
 }
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { threshold_px: 1.0, resolution: Resolution::default(), predict: true, max_prediction_s: 1.0 }
+        Settings { threshold_px: 1.0, resolution: Resolution::default(), predict: true, max_prediction_s: 1.0, occlusion_culling: true }
     }
 }
 
@@ -276,7 +278,10 @@ pub struct Decision {
     /// Groves shown as their trees this view.
     pub split: usize,
     pub visible: usize,
+    /// Out of view or hidden: no jobs made.
     pub culled: usize,
+    /// Of those culled, the ones in view but hidden by terrain or buildings.
+    pub occluded: usize,
     /// Visible objects whose impostor (shown or on its way) is good enough.
     pub valid: usize,
 }
@@ -396,9 +401,12 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
     let cam = &view.camera;
     let mut d = Decision::default();
     let nodes = cut_for(scene, view, cache, settings, &mut d);
+    let occlusion = if settings.occlusion_culling { crate::cull::Occlusion::new(scene, cam.eye) } else { None };
     for o in nodes.into_iter().map(|id| &scene.objects[id as usize]) {
-        if !cam.may_see(&o.bounds, 1.0) {
+        let in_view = cam.may_see(&o.bounds, 1.0);
+        if !in_view || occlusion.as_ref().is_some_and(|h| h.hides(&o.bounds)) {
             d.culled += 1;
+            d.occluded += in_view as usize;
             if cache.pending.contains_key(&o.id) {
                 d.cancelled.push(o.id);
             }
@@ -464,6 +472,13 @@ mod tests {
         View::still(*c)
     }
 
+    /// What the client must show well from `c`: objects in view and not
+    /// hidden.
+    fn seen(s: &Scene, c: &Camera) -> impl Fn(&crate::scene::SceneObject) -> bool {
+        let (c, hidden) = (*c, crate::cull::Occlusion::new(s, c.eye));
+        move |o| c.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds))
+    }
+
     #[test]
     fn a_new_session_requests_every_visible_object_once() {
         let s = scene();
@@ -510,8 +525,9 @@ mod tests {
         for r in &d.requests {
             assert!(r.error_px > 1.0);
         }
+        let seen = seen(&s, &c1);
         for o in view_cut(&s, &still(&c1), &Settings::default()).iter().map(|id| &s.objects[*id as usize]) {
-            if c1.may_see(&o.bounds, 1.0) && !d.requests.iter().any(|r| r.object == o.id) {
+            if seen(o) && !d.requests.iter().any(|r| r.object == o.id) {
                 let e = cache.shown(o.id).unwrap().plane.staleness(&o.bounds, &c1).error_px();
                 assert!(e <= 1.0, "object {} kept with error {e}", o.id);
             }
@@ -603,7 +619,9 @@ mod tests {
     fn priority_grows_with_area_error_and_waiting() {
         let s = scene();
         let c = cam(&s, 0.0, -300.0, 90.0);
-        let d = decide(&s, &still(&c), &ImpostorCache::default(), &Settings::default());
+        // The priority terms alone, over every object in view.
+        let all = Settings { occlusion_culling: false, ..Settings::default() };
+        let d = decide(&s, &still(&c), &ImpostorCache::default(), &all);
         let (big, small) = (&d.requests[0], d.requests.last().unwrap());
         assert!(screen_area(&big.plane, &c) >= screen_area(&small.plane, &c) || big.error_px > small.error_px);
         // The same request waiting a second ranks higher.
@@ -613,7 +631,7 @@ mod tests {
         cache.abandon(r.object);
         cache.due_since.insert(r.object, 0.0);
         let later = View { time_s: 1.0, ..still(&c) };
-        let d2 = decide(&s, &later, &cache, &Settings::default());
+        let d2 = decide(&s, &later, &cache, &all);
         let r2 = d2.requests.iter().find(|q| q.object == small.object).unwrap();
         assert!(r2.priority > 2.5 * small.priority, "{} vs {}", r2.priority, small.priority);
     }
@@ -649,9 +667,10 @@ mod tests {
                     let g = cache.request(r, t);
                     cache.deliver(r.object, g, r.plane);
                 }
+                let seen = seen(&s, &c);
                 for id in &s.cut {
                     let o = &s.objects[*id as usize];
-                    if let (true, Some(shown)) = (c.may_see(&o.bounds, 1.0), cache.shown(o.id)) {
+                    if let (true, Some(shown)) = (seen(o), cache.shown(o.id)) {
                         let e = shown.plane.staleness(&o.bounds, &c).error_px();
                         assert!(e <= settings.threshold_px, "step {step}: object {} shows {e} px", o.id);
                     }

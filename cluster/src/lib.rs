@@ -18,6 +18,7 @@
 //! ```
 
 pub mod camera;
+pub mod cull;
 pub mod director;
 pub mod geometry;
 pub mod import;

@@ -28,10 +28,12 @@
 //! println!("{} triangles", mesh.triangles.len());
 //! ```
 
+mod columns;
 mod grid;
 mod preprocess;
 mod traverse;
 
+pub use columns::Column;
 pub use preprocess::Diagonals;
 pub use traverse::{Refinement, Stats};
 
