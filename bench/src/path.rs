@@ -109,7 +109,10 @@ pub struct PathStats {
     /// Fraction of visible objects with nothing to show yet.
     pub missing_fraction: f64,
     pub cancelled: usize,
+    /// Objects culled per viewpoint: out of view, or hidden.
     pub culled_per_frame: f64,
+    /// Of those, hidden by terrain or buildings ([`trompe_cluster::cull`]).
+    pub occluded_per_frame: f64,
     pub mean_lifetime_s: f64,
     pub mean_expected_lifetime_s: f64,
 }
@@ -149,7 +152,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
     let mut in_flight: BinaryHeap<InFlight> = BinaryHeap::new();
     let mut worker_free = vec![0.0f64; server.workers.max(1)];
     let mut st = PathStats { path: path.name.clone(), predict: settings.predict, threshold_px: settings.threshold_px, frames, ..Default::default() };
-    let (mut err_area, mut area, mut stale_area, mut missing, mut visible, mut culled) = (0.0, 0.0, 0.0, 0usize, 0usize, 0usize);
+    let (mut err_area, mut area, mut stale_area, mut missing, mut visible, mut culled, mut occluded) = (0.0, 0.0, 0.0, 0usize, 0usize, 0usize, 0usize);
     let mut prev: Option<(f64, DVec3)> = None;
     for f in 0..frames {
         let t = f as f64 * frame_dt;
@@ -165,6 +168,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
             prev = Some((t, cam.eye));
             let d = decide(scene, &View { camera: cam, velocity, time_s: t }, &cache, settings);
             culled += d.culled;
+            occluded += d.occluded;
             for o in &d.cancelled {
                 cache.abandon(*o);
                 queue.retain(|q| q.1 != *o);
@@ -197,10 +201,12 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
                 in_flight.push(InFlight { done_s: *free + server.latency_s, object, generation, plane });
             }
         }
-        // What the display shows this frame, and how wrong it is.
+        // What the display shows this frame, and how wrong it is; what
+        // the ground hides is painted over, whatever its impostor.
+        let hidden = if settings.occlusion_culling { trompe_cluster::cull::Occlusion::new(scene, cam.eye) } else { None };
         for id in &scene.cut {
             let o = &scene.objects[*id as usize];
-            if !cam.may_see(&o.bounds, 1.0) {
+            if !cam.may_see(&o.bounds, 1.0) || hidden.as_ref().is_some_and(|h| h.hides(&o.bounds)) {
                 continue;
             }
             visible += 1;
@@ -225,7 +231,9 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
     st.mean_error_px = if area > 0.0 { err_area / area } else { 0.0 };
     st.stale_fraction = if area > 0.0 { stale_area / area } else { 0.0 };
     st.missing_fraction = missing as f64 / visible.max(1) as f64;
-    st.culled_per_frame = culled as f64 / (frames as f64 / 3.0);
+    let viewpoints = frames.div_ceil(3) as f64;
+    st.culled_per_frame = culled as f64 / viewpoints;
+    st.occluded_per_frame = occluded as f64 / viewpoints;
     let r = cache.reuse;
     st.mean_lifetime_s = if r.replaced > 0 { r.achieved_s / r.replaced as f64 } else { 0.0 };
     st.mean_expected_lifetime_s = if r.bounded > 0 { r.expected_s / r.bounded as f64 } else { 0.0 };

@@ -99,7 +99,15 @@ fn osm_features_are_counted_classified_and_projected_like_pyproj() {
         assert!(altgeld.footprint.iter().any(|&p| (p + o - xy(&ex["altgeld_corner"])).length() < 1e-3));
         assert_eq!(b("way 2").height, 12.0, "4 levels of 3 m");
         assert_eq!(b("way 3").height, 8.0, "the default");
-        assert_eq!(b("Illini Union").footprint.len(), 4, "outer ring joined from two ways, inner left out");
+        let union = b("Illini Union");
+        assert_eq!(union.footprint.len(), 4, "outer ring joined from two ways");
+        assert_eq!(union.holes.len(), 1, "its inner ring is a courtyard");
+        assert_eq!(union.holes[0].len(), 4);
+        assert!(union.holes[0].iter().any(|&p| (p + o - xy(&ex["union_courtyard_corner"])).length() < 1e-3));
+        let park = s.ground.iter().find(|g| g.class == GroundClass::Grass && !g.holes.is_empty()).expect("the park with a pond");
+        assert!(park.holes[0].iter().any(|&p| (p + o - xy(&ex["pond_corner"])).length() < 1e-3));
+        let court = s.ground.iter().find(|g| g.class == GroundClass::Footprint && !g.holes.is_empty()).expect("the union's footprint");
+        assert_eq!(court.holes, union.holes, "the ground under a building leaves its courtyard open");
         for building in &s.buildings {
             let p = &building.footprint;
             let area2: f64 = (0..p.len()).map(|i| p[i].perp_dot(p[(i + 1) % p.len()])).sum();
@@ -113,7 +121,7 @@ fn osm_features_are_counted_classified_and_projected_like_pyproj() {
         assert!(s.ways.iter().any(|w| w.class == GroundClass::Road && w.width == 5.0), "width=5 overrides the service default");
         let classes: Vec<_> = s.ground.iter().map(|g| g.class).collect();
         use GroundClass::*;
-        assert_eq!(classes, vec![Grass, Grass, Parking, Footprint, Footprint, Footprint, Footprint]);
+        assert_eq!(classes, vec![Grass, Grass, Grass, Parking, Footprint, Footprint, Footprint, Footprint]);
     }
     // Both encodings of the same extract give the same scene, to well
     // under a millimetre (PBF stores degrees as integers of 100 nanodegrees,
@@ -123,6 +131,7 @@ fn osm_features_are_counted_classified_and_projected_like_pyproj() {
     let close = |p: &[DVec2], q: &[DVec2]| p.len() == q.len() && p.iter().zip(q).all(|(p, q)| (*p - *q).length() < 1e-6);
     for (x, y) in a.buildings.iter().zip(&b.buildings) {
         assert!(x.name == y.name && x.height == y.height && x.roof == y.roof && close(&x.footprint, &y.footprint), "{x:?} vs {y:?}");
+        assert!(x.holes.len() == y.holes.len() && x.holes.iter().zip(&y.holes).all(|(p, q)| close(p, q)));
     }
     for (x, y) in a.trees.iter().zip(&b.trees) {
         assert!(x.seed == y.seed && x.species == y.species && x.height == y.height && close(&[x.position], &[y.position]));
@@ -132,6 +141,7 @@ fn osm_features_are_counted_classified_and_projected_like_pyproj() {
     }
     for (x, y) in a.ground.iter().zip(&b.ground) {
         assert!(x.class == y.class && close(&x.polygon, &y.polygon));
+        assert!(x.holes.len() == y.holes.len() && x.holes.iter().zip(&y.holes).all(|(p, q)| close(p, q)));
     }
     assert_eq!(a.elevation, b.elevation);
 }

@@ -253,6 +253,9 @@ enum BenchCommand {
         ms_per_mtexel: f64,
         #[arg(long, default_value_t = 1.0)]
         threshold: f64,
+        /// Leave out occlusion culling (objects the terrain or buildings hide).
+        #[arg(long)]
+        no_occlusion: bool,
         /// Write the stored paths and a CSV of the results here.
         #[arg(long, default_value = "target/bench")]
         out_dir: PathBuf,
@@ -293,8 +296,8 @@ fn main() -> Result<()> {
         Command::Render(a) => render(a),
         Command::Bench(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
         Command::Bench(BenchCommand::Terrain { width, height, scene }) => bench_terrain(width, height, scene),
-        Command::Bench(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, out_dir, scene }) => {
-            bench_path(&path, workers, ms_per_mtexel, threshold, &out_dir, scene)
+        Command::Bench(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, no_occlusion, out_dir, scene }) => {
+            bench_path(&path, workers, ms_per_mtexel, threshold, !no_occlusion, &out_dir, scene)
         }
         Command::Sun(a) => sun(a),
         Command::Sky(a) => sky(a),
@@ -515,7 +518,7 @@ fn import(a: ImportArgs) -> Result<()> {
     Ok(())
 }
 
-fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, out_dir: &std::path::Path, scene: SceneArgs) -> Result<()> {
+fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, occlusion_culling: bool, out_dir: &std::path::Path, scene: SceneArgs) -> Result<()> {
     use trompe_bench::path::{run, CameraPath, Server};
     let renderer = scene.load()?;
     let scene = renderer.scene();
@@ -523,21 +526,24 @@ fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, o
     anyhow::ensure!(!paths.is_empty(), "--path {which}: no such path (walk, drive, fly, pan, all)");
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let server = Server { workers, ms_per_mtexel, latency_s: 0.03 };
-    let mut csv = String::from("path,predict,threshold_px,frames,renders,renders_per_frame,mpix_rendered,mean_error_px,stale_fraction,missing_fraction,cancelled,culled_per_frame,mean_lifetime_s,mean_expected_lifetime_s\n");
-    println!("{:<6} {:>7} {:>8} {:>9} {:>8} {:>10} {:>7} {:>8} {:>9} {:>10} {:>10}", "path", "predict", "renders", "/frame", "Mpix", "error px", "stale", "missing", "cancelled", "life s", "eq.4 s");
+    let mut csv = String::from("path,predict,threshold_px,frames,renders,renders_per_frame,mpix_rendered,mean_error_px,stale_fraction,missing_fraction,cancelled,culled_per_frame,occluded_per_frame,mean_lifetime_s,mean_expected_lifetime_s\n");
+    println!(
+        "{:<6} {:>7} {:>8} {:>9} {:>8} {:>10} {:>7} {:>8} {:>9} {:>10} {:>10} {:>8} {:>8}",
+        "path", "predict", "renders", "/frame", "Mpix", "error px", "stale", "missing", "cancelled", "life s", "eq.4 s", "culled", "hidden"
+    );
     for p in &paths {
         let file = out_dir.join(format!("{}.path.json", p.name));
         std::fs::write(&file, serde_json::to_string_pretty(p)?).with_context(|| format!("writing {}", file.display()))?;
         for predict in [false, true] {
-            let settings = Settings { threshold_px: threshold, predict, ..Settings::default() };
+            let settings = Settings { threshold_px: threshold, predict, occlusion_culling, ..Settings::default() };
             let s = run(scene, p, &settings, &server);
             println!(
-                "{:<6} {:>7} {:>8} {:>9.2} {:>8.2} {:>10.3} {:>6.1}% {:>7.1}% {:>9} {:>10.2} {:>10.2}",
-                s.path, predict, s.renders, s.renders_per_frame, s.mpix_rendered, s.mean_error_px, 100.0 * s.stale_fraction, 100.0 * s.missing_fraction, s.cancelled, s.mean_lifetime_s, s.mean_expected_lifetime_s
+                "{:<6} {:>7} {:>8} {:>9.2} {:>8.2} {:>10.3} {:>6.1}% {:>7.1}% {:>9} {:>10.2} {:>10.2} {:>8.1} {:>8.1}",
+                s.path, predict, s.renders, s.renders_per_frame, s.mpix_rendered, s.mean_error_px, 100.0 * s.stale_fraction, 100.0 * s.missing_fraction, s.cancelled, s.mean_lifetime_s, s.mean_expected_lifetime_s, s.culled_per_frame, s.occluded_per_frame
             );
             csv += &format!(
-                "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.1},{:.4},{:.4}\n",
-                s.path, s.predict, s.threshold_px, s.frames, s.renders, s.renders_per_frame, s.mpix_rendered, s.mean_error_px, s.stale_fraction, s.missing_fraction, s.cancelled, s.culled_per_frame, s.mean_lifetime_s, s.mean_expected_lifetime_s
+                "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.1},{:.1},{:.4},{:.4}\n",
+                s.path, s.predict, s.threshold_px, s.frames, s.renders, s.renders_per_frame, s.mpix_rendered, s.mean_error_px, s.stale_fraction, s.missing_fraction, s.cancelled, s.culled_per_frame, s.occluded_per_frame, s.mean_lifetime_s, s.mean_expected_lifetime_s
             );
         }
     }

@@ -200,9 +200,10 @@ pub fn extract(
     let mut f = Features::default();
     let proj = |pts: &[(f64, f64)]| -> Option<Vec<DVec2>> { pts.iter().map(|&(lon, lat)| project(lon, lat)).collect() };
 
-    // Closed rings with the tags that say what they are: ways first, then
-    // the outer rings of multipolygon relations.
-    let mut rings: Vec<(Id, &Tags, Vec<(f64, f64)>)> = Vec::new();
+    // Closed rings with the tags that say what they are, and the inner
+    // rings they leave out: ways first, then the outer rings of multipolygon
+    // relations with the inner rings inside each.
+    let mut rings: Vec<(Id, &Tags, Vec<(f64, f64)>, Vec<Vec<(f64, f64)>>)> = Vec::new();
     let mut way_ids: Vec<i64> = data.ways.keys().copied().collect();
     way_ids.sort_unstable();
     for &id in &way_ids {
@@ -240,15 +241,15 @@ pub fn extract(
             cx.warnings.push(format!("way {id}: an area that is not closed; skipped"));
             continue;
         }
-        rings.push((Id::Way(id), &w.tags, pts));
+        rings.push((Id::Way(id), &w.tags, pts, Vec::new()));
     }
     for r in &data.relations {
         if tag(&r.tags, "type") != Some("multipolygon") || !(is_building(&r.tags) || area_class(&r.tags).is_some()) {
             continue;
         }
-        let mut segments = Vec::new();
+        let (mut segments, mut inner) = (Vec::new(), Vec::new());
         let mut complete = true;
-        for m in r.members.iter().filter(|m| m.kind == MemberKind::Way && (m.role == "outer" || m.role.is_empty())) {
+        for m in r.members.iter().filter(|m| m.kind == MemberKind::Way && matches!(m.role.as_str(), "outer" | "inner" | "")) {
             let Some(w) = data.ways.get(&m.id) else {
                 if lenient {
                     cx.warnings.push(format!("relation {}: way {} is not in the file; relation skipped", r.id, m.id));
@@ -262,27 +263,39 @@ pub fn extract(
                 complete = false;
                 break;
             }
-            segments.push((m.id, w.refs.clone()));
+            if m.role == "inner" { &mut inner } else { &mut segments }.push((m.id, w.refs.clone()));
         }
         if !complete {
             continue;
         }
         let (closed, open) = assemble_rings(segments);
-        for w in open {
-            cx.warnings.push(format!("relation {}: outer way {w} does not close a ring; left out", r.id));
+        let (holes, open_inner) = assemble_rings(inner);
+        for (w, role) in open.into_iter().map(|w| (w, "outer")).chain(open_inner.into_iter().map(|w| (w, "inner"))) {
+            cx.warnings.push(format!("relation {}: {role} way {w} does not close a ring; left out", r.id));
         }
+        let at = |ring: &[i64]| -> Vec<(f64, f64)> { ring.iter().map(|n| data.nodes[n]).collect() };
+        let holes: Vec<Vec<(f64, f64)>> = holes.iter().map(|h| at(h)).collect();
         for ring in closed {
-            let pts = ring.iter().map(|n| data.nodes[n]).collect();
-            rings.push((Id::Relation(r.id), &r.tags, pts));
+            let pts = at(&ring);
+            let outline: Vec<DVec2> = pts.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
+            let within = holes.iter().filter(|h| crate::scene::ground::inside(&outline, DVec2::new(h[0].0, h[0].1))).cloned().collect();
+            rings.push((Id::Relation(r.id), &r.tags, pts, within));
         }
     }
 
     let mut footprints = Vec::new();
-    for (id, tags, pts) in rings {
+    for (id, tags, pts, inner) in rings {
         let Some(poly) = proj(&pts).and_then(|p| polygon(&p)) else {
             cx.warnings.push(format!("{id}: a degenerate ring; skipped"));
             continue;
         };
+        let mut holes = Vec::with_capacity(inner.len());
+        for h in inner {
+            match proj(&h).and_then(|p| polygon(&p)) {
+                Some(p) => holes.push(p),
+                None => cx.warnings.push(format!("{id}: a degenerate inner ring; left out")),
+            }
+        }
         if !poly.iter().any(|&p| inside(p)) {
             f.outside += 1;
             continue;
@@ -320,10 +333,10 @@ pub fn extract(
                 _ => DEFAULT_BUILDING_HEIGHT_M,
             };
             let name = tag(tags, "name").map(str::to_owned).unwrap_or_else(|| id.to_string());
-            footprints.push(GroundArea { class: GroundClass::Footprint, polygon: poly.clone() });
-            f.buildings.push(Building { name, footprint: poly, height, roof });
+            footprints.push(GroundArea { class: GroundClass::Footprint, polygon: poly.clone(), holes: holes.clone() });
+            f.buildings.push(Building { name, footprint: poly, holes, height, roof });
         } else if let Some(class) = area_class(tags) {
-            f.ground.push(GroundArea { class, polygon: poly });
+            f.ground.push(GroundArea { class, polygon: poly, holes });
         }
     }
     // Parking is painted over parks and grass, footprints over everything.

@@ -215,15 +215,21 @@ fn signed_area(p: &[DVec2]) -> f64 {
     (0..p.len()).map(|i| p[i].perp_dot(p[(i + 1) % p.len()])).sum::<f64>() * 0.5
 }
 
+/// A ring without repeated or closing points.
+fn clean_ring(ring: &[DVec2]) -> Vec<DVec2> {
+    let mut r = ring.to_vec();
+    r.dedup_by(|a, b| a.distance(*b) < 1e-3);
+    if r.len() > 2 && r[0].distance(r[r.len() - 1]) < 1e-3 {
+        r.pop();
+    }
+    r
+}
+
 /// Adds a building group node and its wall and roof nodes; returns the
 /// group's id.
 fn add_building(objects: &mut Vec<SceneObject>, terrain: &HeightField, tiles: &TileGrid, b: &Building, foundation: f64) -> Result<u32, BuildError> {
     let err = |reason: String| BuildError::Building { name: b.name.clone(), reason };
-    let mut fp: Vec<DVec2> = b.footprint.clone();
-    fp.dedup_by(|a, b| a.distance(*b) < 1e-3);
-    if fp.len() > 2 && fp[0].distance(fp[fp.len() - 1]) < 1e-3 {
-        fp.pop();
-    }
+    let mut fp = clean_ring(&b.footprint);
     if fp.len() < 3 {
         return Err(err(format!("footprint has {} distinct corners; it needs at least 3", fp.len())));
     }
@@ -239,6 +245,18 @@ fn add_building(objects: &mut Vec<SceneObject>, terrain: &HeightField, tiles: &T
     }
     if area < 0.0 {
         fp.reverse();
+    }
+    let mut holes = Vec::with_capacity(b.holes.len());
+    for (k, h) in b.holes.iter().enumerate() {
+        let mut h = clean_ring(h);
+        if h.len() < 3 || h.iter().any(|p| !p.is_finite()) || signed_area(&h).abs() < 1e-6 {
+            return Err(err(format!("courtyard {} is not a ring of 3 or more finite corners", k + 1)));
+        }
+        // Clockwise, so every wall runs with the building on its left.
+        if signed_area(&h) > 0.0 {
+            h.reverse();
+        }
+        holes.push(h);
     }
     // Ground under the footprint: corners and a grid over its box.
     let (mut lo_xy, mut hi_xy) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
@@ -269,8 +287,8 @@ fn add_building(objects: &mut Vec<SceneObject>, terrain: &HeightField, tiles: &T
     objects.push(SceneObject::group(group, b.name.clone(), NodeKind::Building, tile, 1));
     objects[group as usize].tiles = touched.clone();
     let mut children = Vec::new();
-    for i in 0..fp.len() {
-        let (p, q) = (fp[i], fp[(i + 1) % fp.len()]);
+    let edges = std::iter::once(&fp).chain(&holes).flat_map(|r| (0..r.len()).map(move |i| (r[i], r[(i + 1) % r.len()])));
+    for (i, (p, q)) in edges.enumerate() {
         let v = |p: DVec2, z: f64| Vec3::new(p.x as f32, p.y as f32, z as f32);
         let mut m = Mesh::default();
         m.push_quad([v(p, base), v(q, base), v(q, top), v(p, top)], Material::Brick);
@@ -281,7 +299,7 @@ fn add_building(objects: &mut Vec<SceneObject>, terrain: &HeightField, tiles: &T
         objects.push(wall);
         children.push(id);
     }
-    let roof = roof_mesh(&fp, top, b.roof).map_err(err)?;
+    let roof = roof_mesh(&fp, &holes, top, b.roof).map_err(err)?;
     let id = objects.len() as u32;
     let mut r = SceneObject::leaf(id, format!("{} roof", b.name), NodeKind::Roof, tile, 1, roof);
     r.parent = Some(group);
@@ -300,13 +318,13 @@ fn add_building(objects: &mut Vec<SceneObject>, terrain: &HeightField, tiles: &T
     Ok(group)
 }
 
-/// A flat roof (the footprint triangulated by ear clipping) or, for
-/// footprints close to rectangles, a hipped one rising a sixth of the
-/// shorter side (at most 6 m).
-fn roof_mesh(fp: &[DVec2], top: f64, shape: RoofShape) -> Result<Mesh, String> {
+/// A flat roof (the footprint less its courtyards, triangulated by ear
+/// clipping) or, for footprints close to rectangles without courtyards, a
+/// hipped one rising a sixth of the shorter side (at most 6 m).
+fn roof_mesh(fp: &[DVec2], holes: &[Vec<DVec2>], top: f64, shape: RoofShape) -> Result<Mesh, String> {
     let v = |p: DVec2, z: f64| Vec3::new(p.x as f32, p.y as f32, z as f32);
     let mut m = Mesh::default();
-    if shape == RoofShape::Hipped && fp.len() == 4 {
+    if shape == RoofShape::Hipped && fp.len() == 4 && holes.is_empty() {
         let (a, b, c, d) = (fp[0], fp[1], fp[2], fp[3]);
         let right = |u: DVec2, w: DVec2| u.normalize().dot(w.normalize()).abs() < 0.05;
         if right(b - a, c - b) && right(c - b, d - c) {
@@ -329,13 +347,15 @@ fn roof_mesh(fp: &[DVec2], top: f64, shape: RoofShape) -> Result<Mesh, String> {
             return Ok(m);
         }
     }
-    let flat: Vec<f64> = fp.iter().flat_map(|p| [p.x, p.y]).collect();
-    let tris = earcutr::earcut(&flat, &[], 2).map_err(|e| format!("footprint cannot be triangulated: {e:?}"))?;
+    let ring_points: Vec<DVec2> = fp.iter().chain(holes.iter().flatten()).copied().collect();
+    let flat: Vec<f64> = ring_points.iter().flat_map(|p| [p.x, p.y]).collect();
+    let starts: Vec<usize> = holes.iter().scan(fp.len(), |at, h| Some(std::mem::replace(at, *at + h.len()))).collect();
+    let tris = earcutr::earcut(&flat, &starts, 2).map_err(|e| format!("footprint cannot be triangulated: {e:?}"))?;
     if tris.is_empty() {
         return Err("footprint cannot be triangulated (self-intersecting?)".into());
     }
     let base = m.vertices.len() as u32;
-    m.vertices.extend(fp.iter().map(|p| v(*p, top)));
+    m.vertices.extend(ring_points.iter().map(|p| v(*p, top)));
     for t in tris.chunks_exact(3) {
         m.push_triangle([base + t[0] as u32, base + t[1] as u32, base + t[2] as u32], Material::Roof);
     }
@@ -357,7 +377,7 @@ mod tests {
             elevation: Elevation { min: DVec2::new(-100.0, -100.0), spacing: 5.0, nx: 41, ny: 41, heights: vec![1.0; 41 * 41] },
             buildings,
             trees: vec![],
-            ground: vec![GroundArea { class: GroundClass::Road, polygon: vec![DVec2::new(-10.0, -100.0), DVec2::new(10.0, -100.0), DVec2::new(10.0, 100.0), DVec2::new(-10.0, 100.0)] }],
+            ground: vec![GroundArea { class: GroundClass::Road, polygon: vec![DVec2::new(-10.0, -100.0), DVec2::new(10.0, -100.0), DVec2::new(10.0, 100.0), DVec2::new(-10.0, 100.0)], holes: vec![] }],
             ways: vec![],
             orthophoto: None,
         }
@@ -367,6 +387,7 @@ mod tests {
         Building {
             name: name.into(),
             footprint: vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x1, y1), DVec2::new(x0, y1)],
+            holes: vec![],
             height: 12.0,
             roof,
         }
@@ -440,10 +461,33 @@ mod tests {
     }
 
     #[test]
+    fn a_courtyard_gets_walls_and_no_roof() {
+        let mut b = rect("Court", 20.0, 20.0, 60.0, 50.0, RoofShape::Hipped);
+        // Either winding: the builder orders it.
+        b.holes = vec![vec![DVec2::new(30.0, 30.0), DVec2::new(30.0, 40.0), DVec2::new(45.0, 40.0), DVec2::new(45.0, 30.0)]];
+        let s = from_source(&flat_source(vec![b]), &BuildParams::default()).unwrap();
+        let group = s.objects.iter().find(|o| o.kind == NodeKind::Building).unwrap();
+        let walls: Vec<_> = group.children.iter().map(|c| &s.objects[*c as usize]).filter(|o| o.kind == NodeKind::Wall).collect();
+        assert_eq!(walls.len(), 8, "four outside, four round the courtyard");
+        let roof = s.objects.iter().find(|o| o.kind == NodeKind::Roof).unwrap();
+        let area: f32 = roof.mesh.triangles.iter().map(|t| {
+            let [a, b, c] = t.map(|i| roof.mesh.vertices[i as usize]);
+            0.5 * (b - a).cross(c - a).length()
+        }).sum();
+        assert!((area - (1200.0 - 150.0)).abs() < 0.1, "roof area {area}");
+        assert_eq!(s.ground.class_at(25.0, 25.0), crate::scene::source::GroundClass::Footprint);
+        assert_eq!(s.ground.class_at(40.0, 35.0), crate::scene::source::GroundClass::Grass, "open to the sky");
+        let mut bad = rect("Bad", 20.0, 20.0, 60.0, 50.0, RoofShape::Flat);
+        bad.holes = vec![vec![DVec2::new(30.0, 30.0), DVec2::new(31.0, 30.0)]];
+        assert!(from_source(&flat_source(vec![bad]), &BuildParams::default()).unwrap_err().to_string().contains("courtyard 1"));
+    }
+
+    #[test]
     fn an_l_shaped_footprint_gets_a_flat_roof_over_its_whole_area() {
         let l = Building {
             name: "L".into(),
             footprint: [(0.0, 0.0), (30.0, 0.0), (30.0, 10.0), (10.0, 10.0), (10.0, 30.0), (0.0, 30.0)].iter().map(|(x, y)| DVec2::new(*x, *y)).collect(),
+            holes: vec![],
             height: 9.0,
             roof: RoofShape::Hipped,
         };

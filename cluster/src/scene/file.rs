@@ -137,6 +137,7 @@ fn to_proto(s: &SceneSource) -> pb::SceneSource {
             .map(|b| pb::Building {
                 name: b.name.clone(),
                 footprint: Some(polyline(&b.footprint)),
+                holes: b.holes.iter().map(|h| polyline(h)).collect(),
                 height: b.height,
                 roof: match b.roof {
                     RoofShape::Flat => pb::RoofShape::Flat,
@@ -159,7 +160,11 @@ fn to_proto(s: &SceneSource) -> pb::SceneSource {
                 seed: t.seed,
             })
             .collect(),
-        ground: s.ground.iter().map(|g| pb::GroundArea { class: class_to_proto(g.class) as i32, polygon: Some(polyline(&g.polygon)) }).collect(),
+        ground: s
+            .ground
+            .iter()
+            .map(|g| pb::GroundArea { class: class_to_proto(g.class) as i32, polygon: Some(polyline(&g.polygon)), holes: g.holes.iter().map(|h| polyline(h)).collect() })
+            .collect(),
         ways: s
             .ways
             .iter()
@@ -198,6 +203,10 @@ fn points(p: Option<pb::Polyline>, field: String) -> Result<Vec<DVec2>, DecodeEr
     Ok(xy.chunks_exact(2).map(|c| DVec2::new(c[0], c[1])).collect())
 }
 
+fn rings(r: Vec<pb::Polyline>, field: &str) -> Result<Vec<Vec<DVec2>>, DecodeError> {
+    r.into_iter().enumerate().map(|(k, p)| points(Some(p), format!("{field}[{k}]"))).collect()
+}
+
 fn class_from_proto(v: i32, field: String) -> Result<GroundClass, DecodeError> {
     Ok(match pb::GroundClass::try_from(v) {
         Ok(pb::GroundClass::Grass) => GroundClass::Grass,
@@ -227,7 +236,8 @@ fn from_proto(m: pb::SceneSource) -> Result<SceneSource, DecodeError> {
             _ => return Err(invalid(format!("buildings[{i}].roof"), b.roof, "is not a known roof shape")),
         };
         let footprint = points(b.footprint, format!("buildings[{i}].footprint"))?;
-        buildings.push(Building { name: b.name, footprint, height: b.height, roof });
+        let holes = rings(b.holes, &format!("buildings[{i}].holes"))?;
+        buildings.push(Building { name: b.name, footprint, holes, height: b.height, roof });
     }
     let mut trees = Vec::with_capacity(m.trees.len());
     for (i, t) in m.trees.into_iter().enumerate() {
@@ -241,7 +251,11 @@ fn from_proto(m: pb::SceneSource) -> Result<SceneSource, DecodeError> {
     }
     let mut ground = Vec::with_capacity(m.ground.len());
     for (i, g) in m.ground.into_iter().enumerate() {
-        ground.push(GroundArea { class: class_from_proto(g.class, format!("ground[{i}].class"))?, polygon: points(g.polygon, format!("ground[{i}].polygon"))? });
+        ground.push(GroundArea {
+            class: class_from_proto(g.class, format!("ground[{i}].class"))?,
+            polygon: points(g.polygon, format!("ground[{i}].polygon"))?,
+            holes: rings(g.holes, &format!("ground[{i}].holes"))?,
+        });
     }
     let mut ways = Vec::with_capacity(m.ways.len());
     for (i, w) in m.ways.into_iter().enumerate() {
@@ -287,11 +301,12 @@ mod tests {
             buildings: vec![Building {
                 name: "Hall".into(),
                 footprint: vec![DVec2::new(0.0, 0.0), DVec2::new(10.0, 0.0), DVec2::new(10.0, 5.0)],
+                holes: vec![vec![DVec2::new(6.0, 1.0), DVec2::new(8.0, 1.0), DVec2::new(8.0, 2.0)]],
                 height: 12.5,
                 roof: RoofShape::Hipped,
             }],
             trees: vec![Tree { position: DVec2::new(3.0, -4.0), species: Species::Conifer, height: 9.0, seed: 77 }],
-            ground: vec![GroundArea { class: GroundClass::Parking, polygon: vec![DVec2::ZERO, DVec2::X, DVec2::Y] }],
+            ground: vec![GroundArea { class: GroundClass::Parking, polygon: vec![DVec2::ZERO, DVec2::X, DVec2::Y], holes: vec![] }],
             ways: vec![Way { class: GroundClass::Sidewalk, points: vec![DVec2::ZERO, DVec2::new(5.0, 5.0)], width: 2.0 }],
             orthophoto: Some(Orthophoto { min_x: -10.0, max_y: 10.0, pixel_size: 0.5, width: 2, height: 1, rgb: vec![1, 2, 3, 4, 5, 6] }),
         }

@@ -13,7 +13,8 @@ const BUCKET: f64 = 16.0;
 
 #[derive(Clone, Debug)]
 enum Shape {
-    Polygon(Vec<DVec2>),
+    /// An outer ring less its holes.
+    Polygon(Vec<DVec2>, Vec<Vec<DVec2>>),
     /// A polyline of half-width `r`.
     Way(Vec<DVec2>, f64),
 }
@@ -34,7 +35,8 @@ pub struct GroundMap {
     buckets: Vec<Vec<u32>>,
 }
 
-fn inside(poly: &[DVec2], p: DVec2) -> bool {
+/// Whether `p` lies inside the ring `poly` (even-odd rule).
+pub(crate) fn inside(poly: &[DVec2], p: DVec2) -> bool {
     let mut c = false;
     let n = poly.len();
     for i in 0..n {
@@ -61,13 +63,13 @@ impl GroundMap {
     pub fn new(src: &SceneSource, bounds: &Aabb) -> Self {
         let mut features: Vec<Feature> = Vec::new();
         for a in &src.ground {
-            features.push(Feature { class: a.class, shape: Shape::Polygon(a.polygon.clone()) });
+            features.push(Feature { class: a.class, shape: Shape::Polygon(a.polygon.clone(), a.holes.clone()) });
         }
         for w in &src.ways {
             features.push(Feature { class: w.class, shape: Shape::Way(w.points.clone(), 0.5 * w.width) });
         }
         for b in &src.buildings {
-            features.push(Feature { class: GroundClass::Footprint, shape: Shape::Polygon(b.footprint.clone()) });
+            features.push(Feature { class: GroundClass::Footprint, shape: Shape::Polygon(b.footprint.clone(), b.holes.clone()) });
         }
         let min = DVec2::new(bounds.min.x, bounds.min.y);
         let nx = (((bounds.max.x - bounds.min.x) / BUCKET).ceil() as usize).max(1);
@@ -75,7 +77,7 @@ impl GroundMap {
         let mut buckets = vec![Vec::new(); nx * ny];
         for (k, f) in features.iter().enumerate() {
             let (pts, pad) = match &f.shape {
-                Shape::Polygon(p) => (p, 0.0),
+                Shape::Polygon(p, _) => (p, 0.0),
                 Shape::Way(p, r) => (p, *r),
             };
             let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
@@ -111,7 +113,7 @@ impl GroundMap {
         for &k in &self.buckets[j as usize * self.nx + i as usize] {
             let f = &self.features[k as usize];
             let hit = match &f.shape {
-                Shape::Polygon(poly) => inside(poly, p),
+                Shape::Polygon(poly, holes) => inside(poly, p) && !holes.iter().any(|h| inside(h, p)),
                 Shape::Way(pts, r) => near_polyline(pts, *r, p),
             };
             if hit {
@@ -129,11 +131,11 @@ impl GroundMap {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::source::{Elevation, GroundArea, Way};
+    use crate::scene::source::{Building, Elevation, GroundArea, RoofShape, Way};
     use glam::DVec3;
 
     #[test]
-    fn classes_follow_polygons_ways_and_painting_order() {
+    fn classes_follow_polygons_holes_ways_and_painting_order() {
         let square = |x0: f64, y0: f64, s: f64| vec![DVec2::new(x0, y0), DVec2::new(x0 + s, y0), DVec2::new(x0 + s, y0 + s), DVec2::new(x0, y0 + s)];
         let src = SceneSource {
             name: "t".into(),
@@ -142,11 +144,11 @@ mod tests {
             latitude_deg: 0.0,
             longitude_deg: 0.0,
             elevation: Elevation { min: DVec2::ZERO, spacing: 1.0, nx: 2, ny: 2, heights: vec![0.0; 4] },
-            buildings: vec![],
+            buildings: vec![Building { name: "Court".into(), footprint: square(60.0, 10.0, 30.0), holes: vec![square(70.0, 20.0, 10.0)], height: 9.0, roof: RoofShape::Flat }],
             trees: vec![],
             ground: vec![
-                GroundArea { class: GroundClass::Parking, polygon: square(10.0, 10.0, 30.0) },
-                GroundArea { class: GroundClass::Sidewalk, polygon: square(20.0, 20.0, 5.0) },
+                GroundArea { class: GroundClass::Parking, polygon: square(10.0, 10.0, 30.0), holes: vec![square(30.0, 30.0, 5.0)] },
+                GroundArea { class: GroundClass::Sidewalk, polygon: square(20.0, 20.0, 5.0), holes: vec![] },
             ],
             ways: vec![Way { class: GroundClass::Road, points: vec![DVec2::new(0.0, 60.0), DVec2::new(100.0, 60.0)], width: 8.0 }],
             orthophoto: None,
@@ -155,6 +157,9 @@ mod tests {
         assert_eq!(g.class_at(5.0, 5.0), GroundClass::Grass);
         assert_eq!(g.class_at(15.0, 15.0), GroundClass::Parking);
         assert_eq!(g.class_at(22.0, 22.0), GroundClass::Sidewalk, "later areas paint over earlier");
+        assert_eq!(g.class_at(32.0, 32.0), GroundClass::Grass, "a hole in the parking lot");
+        assert_eq!(g.class_at(65.0, 15.0), GroundClass::Footprint);
+        assert_eq!(g.class_at(75.0, 25.0), GroundClass::Grass, "a courtyard is open ground");
         assert_eq!(g.class_at(50.0, 63.9), GroundClass::Road);
         assert_eq!(g.class_at(50.0, 64.1), GroundClass::Grass, "the road's edge is exact");
         assert_eq!(g.class_at(-50.0, 60.0), GroundClass::Grass, "outside the map");

@@ -37,6 +37,8 @@ pub enum RoofShape {
 pub struct Building {
     pub name: String,
     pub footprint: Polygon,
+    /// Courtyards: inner rings, each inside the footprint (any winding).
+    pub holes: Vec<Polygon>,
     /// Wall height above the footprint's lowest ground, in metres.
     pub height: f64,
     pub roof: RoofShape,
@@ -77,6 +79,8 @@ pub enum GroundClass {
 pub struct GroundArea {
     pub class: GroundClass,
     pub polygon: Polygon,
+    /// Inner rings the area leaves out (any winding).
+    pub holes: Vec<Polygon>,
 }
 
 /// A linear feature (street, path) of a given width, painted onto the

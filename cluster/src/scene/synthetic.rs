@@ -86,7 +86,7 @@ pub fn layout(p: &Params) -> SceneSource {
     // The quad: one block each way from the centre, a lawn with diagonal
     // paths and a path around it.
     let q = tile;
-    ground.push(GroundArea { class: GroundClass::Grass, polygon: rect(-q, -q, q, q) });
+    ground.push(GroundArea { class: GroundClass::Grass, polygon: rect(-q, -q, q, q), holes: vec![] });
     let path = |a: DVec2, b: DVec2| Way { class: GroundClass::Sidewalk, points: vec![a, b], width: 4.0 };
     let c = q - 8.0;
     ways.push(path(DVec2::new(-c, -c), DVec2::new(c, c)));
@@ -172,7 +172,7 @@ pub fn layout(p: &Params) -> SceneSource {
             let inset = 16.0;
             let (x0, y0, x1, y1) = (x0 + inset, y0 + inset, x0 + tile - inset, y0 + tile - inset);
             if rng.gen_bool(0.25) {
-                ground.push(GroundArea { class: GroundClass::Parking, polygon: rect(x0, y0, x1, y1) });
+                ground.push(GroundArea { class: GroundClass::Parking, polygon: rect(x0, y0, x1, y1), holes: vec![] });
                 continue;
             }
             let (w, d) = (rng.gen_range(0.3..0.7) * (x1 - x0), rng.gen_range(0.3..0.7) * (y1 - y0));
@@ -197,7 +197,7 @@ pub fn layout(p: &Params) -> SceneSource {
             continue;
         }
         let roof = if fp.len() == 4 && rng.gen_bool(0.5) { RoofShape::Hipped } else { RoofShape::Flat };
-        buildings.push(Building { name: format!("Hall {}", k + 1), footprint: fp, height: rng.gen_range(9.0..24.0), roof });
+        buildings.push(Building { name: format!("Hall {}", k + 1), footprint: fp, holes: vec![], height: rng.gen_range(9.0..24.0), roof });
     }
 
     // Woods beyond the town and groves inside it: rejection-sample places
