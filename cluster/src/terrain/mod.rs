@@ -14,6 +14,11 @@
 //! (fig. 7). The grid is cut into square tiles; each tile is a subtree, and
 //! tiles agree along shared edges because they read one global error field.
 //!
+//! [`TerrainTree::tile_mesh_within`] gives a tile simplified to a vertical
+//! error, view-independent, which tile impostors trace
+//! (`render::terrain_lod`); [`TerrainTree::columns`] reads the squares' lowest
+//! samples out as solid columns for occlusion culling (`cull`).
+//!
 //! [`TerrainTree::tile_mesh`] gives the triangles of one tile for a camera
 //! and a threshold in pixels (fig. 6: 16, 4, 1, 0), back to front from the
 //! camera (figs. 8-9), with subtrees outside the view frustum left unexpanded.
