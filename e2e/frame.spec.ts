@@ -18,15 +18,17 @@ const FOV_DEG = 60;
  * composite and the reference render. Measured with Chromium 156 on
  * SwiftShader (bit-exact run to run) against `trompe serve` defaults
  * (seed 1, 2x2 strata, zlib, threshold 1 px) on the synthetic campus:
- * camera A 2.116 — every impostor fresh, texels on the screen's pixel grid,
+ * camera A 2.131 — every impostor fresh, texels on the screen's pixel grid,
  * so what remains is where antialiased edges of two impostors meet (a
  * building's foot on the ground, the horizon) and where part-transparent
  * tree canopies overlap: impostors composite per object, the reference per
  * sample (1.230 before the campus had trees; the distant trees merge into
  * one impostor per tile, whose own trees the ray tracer orders exactly);
- * camera B 4.890 — after the move, impostors still under the 1 px threshold
+ * camera B 4.895 — after the move, impostors still under the 1 px threshold
  * are reused, so their texels are resampled and shifted by up to a pixel;
- * on the fine leaf texture of distant woods that costs the most.
+ * on the fine leaf texture of distant woods that costs the most. (Tile
+ * impostors trace simplified terrain since A 2.116, B 4.890: 0.015 and
+ * 0.005 more.)
  */
 const MAX_RMS_START = 3.0;
 const MAX_RMS_MOVED = 6.5;
