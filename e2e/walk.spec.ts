@@ -32,12 +32,13 @@ const SAMPLED = [0, 4, 7];
  * against `trompe serve` defaults (seed 1, 2x2 strata, zlib, threshold 1 px,
  * crossfade on) on the synthetic campus, at eye height:
  * RMS over RGB (0..255): pose 0 2.126, pose 4 3.583, pose 7 5.051 (2.532,
- * 4.276, 5.988 before occlusion culling left the hidden objects' jobs out,
- * so the visible ones arrive sooner). It grows
+ * 4.276, 5.988 before simplified terrain and occlusion culling, which makes
+ * no jobs for what hills and buildings hide). It grows
  * along the walk as more impostors are reused under the 1 px threshold and so
  * resampled and shifted by up to a pixel; nearly all of it is on the fine leaf
  * texture of the tree canopies along the horizon (the diff images show it).
- * Pixels off by more than HOLE_DIFF in some channel: 62, 228, 581, all of
+ * Pixels off by more than HOLE_DIFF in some channel: 62, 228, 581 (were
+ * 133, 426, 986), all of
  * them single leaf texels scattered over canopies; a missing terrain tile or
  * a late impostor in this view leaves a solid patch of tens of thousands.
  * Pixels at the clear colour where the reference has something: 0, 0, 0.
