@@ -434,11 +434,11 @@ fn bench_throughput(max_workers: usize, width: u32, height: u32, scene: SceneArg
 
 fn bench_terrain(width: u32, height: u32, scene: SceneArgs) -> Result<()> {
     let mut renderer = Arc::into_inner(scene.load()?).expect("a renderer just made has one owner");
-    let poses = trompe_bench::default_poses(&renderer);
-    let jobs = trompe_bench::jobs_from(&renderer, &poses, width, height);
     let t0 = Instant::now();
     anyhow::ensure!(renderer.scene().terrain_tree().is_some(), "this scene's height map is not a (2^k+1)-square grid tiled as the scene: no terrain quadtree");
     println!("terrain quadtree preprocessed in {:.2} s", t0.elapsed().as_secs_f64());
+    let poses = trompe_bench::default_poses(&renderer);
+    let jobs = trompe_bench::jobs_from(&renderer, &poses, width, height);
     let r = trompe_bench::terrain_lod(&mut renderer, &jobs);
     println!("{} tile impostors from {} poses at {width}x{height}; jobs per level (0 = full grid): {:?}", r.tiles, poses.len(), r.per_level);
     println!("{:<12} {:>10} {:>9}", "terrain", "triangles", "seconds");
