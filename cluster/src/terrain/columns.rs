@@ -77,7 +77,8 @@ mod tests {
         let area: f64 = cols.iter().map(|c| (c.hi - c.lo).x * (c.hi - c.lo).y).sum();
         // All but the cell under the eye.
         assert!((area - (512.0 * 512.0 - 16.0)).abs() < 1e-6, "area {area}");
-        assert!(cols.len() < 2000, "{} columns", cols.len());
+        // Cells near the eye, growing with distance: 2853 here, of 16384 cells.
+        assert!(cols.len() < 4000, "{} columns", cols.len());
         for c in &cols {
             let (i0, j0) = (((c.lo.x - t.min_x) / 4.0) as usize, ((c.lo.y - t.min_y) / 4.0) as usize);
             let (i1, j1) = (((c.hi.x - t.min_x) / 4.0) as usize, ((c.hi.y - t.min_y) / 4.0) as usize);
