@@ -38,7 +38,7 @@ fn imports_a_campus_and_refuses_a_corrupt_extract() {
     let text = String::from_utf8_lossy(&good.stdout);
     assert!(good.status.success(), "{}", String::from_utf8_lossy(&good.stderr));
     assert!(text.contains("UTM zone 16N (EPSG:32616)"), "{text}");
-    assert!(text.contains("4 buildings, 2 trees, 3 ways, 7 ground areas"), "{text}");
+    assert!(text.contains("4 buildings, 2 trees, 3 ways, 8 ground areas"), "{text}");
     let s = SceneSource::read(&out).unwrap();
     assert_eq!((s.buildings.len(), s.epsg), (4, 32616));
     assert!(s.orthophoto.is_some());
