@@ -135,7 +135,10 @@ pub struct PathStats {
     /// Fraction of visible objects with nothing to show yet.
     pub missing_fraction: f64,
     pub cancelled: usize,
+    /// Objects culled per viewpoint: out of view, or hidden.
     pub culled_per_frame: f64,
+    /// Of those, hidden by terrain or buildings ([`trompe_cluster::cull`]).
+    pub occluded_per_frame: f64,
     pub mean_lifetime_s: f64,
     pub mean_expected_lifetime_s: f64,
 }
@@ -152,10 +155,12 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
     let mut no_pixels = |jobs: &[Job]| jobs.iter().map(|_| Rendered { image: None, bytes: 0 }).collect();
     for f in 0..frames {
         let cam = sim.step(f as i64, &mut no_pixels);
-        // What the display shows this frame, and how wrong it is.
+        // What the display shows this frame, and how wrong it is; what
+        // the ground hides is painted over, whatever its impostor.
+        let hidden = if settings.occlusion_culling { trompe_cluster::cull::Occlusion::new(scene, cam.eye) } else { None };
         for id in &scene.cut {
             let o = &scene.objects[*id as usize];
-            if !cam.may_see(&o.bounds, 1.0) {
+            if !cam.may_see(&o.bounds, 1.0) || hidden.as_ref().is_some_and(|h| h.hides(&o.bounds)) {
                 continue;
             }
             visible += 1;
@@ -190,6 +195,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
     st.stale_tile_fraction = if area > 0.0 { stale_tiles / area } else { 0.0 };
     st.missing_fraction = missing as f64 / visible.max(1) as f64;
     st.culled_per_frame = t.culled as f64 / t.viewpoints.max(1) as f64;
+    st.occluded_per_frame = t.occluded as f64 / t.viewpoints.max(1) as f64;
     let r = sim.cache.reuse;
     st.mean_lifetime_s = if r.replaced > 0 { r.achieved_s / r.replaced as f64 } else { 0.0 };
     st.mean_expected_lifetime_s = if r.bounded > 0 { r.expected_s / r.bounded as f64 } else { 0.0 };

@@ -144,6 +144,8 @@ pub struct Totals {
     pub delivered: usize,
     pub cancelled: usize,
     pub culled: usize,
+    /// Of the culled, hidden by terrain or buildings.
+    pub occluded: usize,
     pub viewpoints: usize,
 }
 
@@ -328,6 +330,7 @@ impl<'a> Simulation<'a> {
         self.totals.viewpoints += 1;
         let d = decide(self.scene, &View { camera: cam, velocity, time_s: t }, &self.cache, &self.settings);
         self.totals.culled += d.culled;
+        self.totals.occluded += d.occluded;
         for o in &d.cancelled {
             self.cache.abandon(*o);
             self.queue.retain(|q| q.object != *o);

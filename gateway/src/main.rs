@@ -5,6 +5,7 @@
 //!   trompe bench --quick --out DIR    run time against error, against screen shipping
 //!   trompe bench throughput           impostor render throughput
 //!   trompe bench light                penumbra limit map and sky-light grid build times
+//!   trompe bench terrain              tile impostors: simplified terrain against the full grid
 //!   trompe sun --time ... --lat --lon where the sun is (NREL SPA)
 //!   trompe import --elevation ... --out  real data (GeoTIFF, OSM) into a scene file
 
@@ -288,6 +289,9 @@ enum BenchCommand {
         /// First write the standard paths for this scene into --paths.
         #[arg(long)]
         store: bool,
+        /// Leave out occlusion culling (objects the terrain or buildings hide).
+        #[arg(long)]
+        no_occlusion: bool,
         /// Write a CSV of the results here.
         #[arg(long, default_value = "target/bench")]
         out_dir: PathBuf,
@@ -324,6 +328,16 @@ enum BenchCommand {
         #[command(flatten)]
         scene: SceneArgs,
     },
+    /// Tile impostors of the bench poses with simplified terrain and with
+    /// the full grid, side by side: triangles, render time and RMS.
+    Terrain {
+        #[arg(long, default_value_t = 1024)]
+        width: u32,
+        #[arg(long, default_value_t = 768)]
+        height: u32,
+        #[command(flatten)]
+        scene: SceneArgs,
+    },
     /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
     Throughput {
         /// Largest worker count to measure.
@@ -348,9 +362,10 @@ fn main() -> Result<()> {
         Command::Render(a) => render(a),
         Command::Bench(b) => match b.command {
             Some(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
-            Some(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, paths, store, out_dir, scene }) => {
-                bench_path(&path, workers, ms_per_mtexel, threshold, &paths, store, &out_dir, scene)
+            Some(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, paths, store, no_occlusion, out_dir, scene }) => {
+                bench_path(&path, workers, ms_per_mtexel, threshold, &paths, store, !no_occlusion, &out_dir, scene)
             }
+            Some(BenchCommand::Terrain { width, height, scene }) => bench_terrain(width, height, scene),
             Some(BenchCommand::Light { size, texel, runs, scene }) => bench_light(size, texel, runs, scene),
             Some(BenchCommand::Composite { frame, out, against, scene }) => bench_composite(&frame, &out, against.as_deref(), scene),
             None => bench_suite(b),
@@ -518,6 +533,28 @@ fn bench_light(size: usize, texel: f64, runs: usize, scene: SceneArgs) -> Result
     Ok(())
 }
 
+fn bench_terrain(width: u32, height: u32, scene: SceneArgs) -> Result<()> {
+    let mut renderer = Arc::into_inner(scene.load()?).expect("a renderer just made has one owner");
+    let t0 = Instant::now();
+    anyhow::ensure!(renderer.scene().terrain_tree().is_some(), "this scene's height map is not a (2^k+1)-square grid tiled as the scene: no terrain quadtree");
+    println!("terrain quadtree preprocessed in {:.2} s", t0.elapsed().as_secs_f64());
+    let poses = trompe_bench::default_poses(&renderer);
+    let jobs = trompe_bench::jobs_from(&renderer, &poses, width, height);
+    let r = trompe_bench::terrain_lod(&mut renderer, &jobs);
+    println!("{} tile impostors from {} poses at {width}x{height}; jobs per level (0 = full grid): {:?}", r.tiles, poses.len(), r.per_level);
+    println!("{:<12} {:>10} {:>9}", "terrain", "triangles", "seconds");
+    for (name, s) in [("full grid", r.full), ("simplified", r.simplified)] {
+        println!("{:<12} {:>10} {:>9.3}", name, s.triangles, s.seconds);
+    }
+    println!(
+        "ratio        {:>10.3} {:>9.3}",
+        r.simplified.triangles as f64 / r.full.triangles as f64,
+        r.simplified.seconds / r.full.seconds
+    );
+    println!("RMS (0-255, RGBA) simplified against full grid: {:.3} over all texels, {:.3} worst impostor", r.rms, r.worst_rms);
+    Ok(())
+}
+
 /// Progress of the import's long steps on stderr.
 struct Bars {
     bar: std::sync::Mutex<Option<indicatif::ProgressBar>>,
@@ -627,7 +664,17 @@ fn bench_suite(b: BenchArgs) -> Result<()> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, paths_dir: &std::path::Path, store: bool, out_dir: &std::path::Path, scene: SceneArgs) -> Result<()> {
+fn bench_path(
+    which: &str,
+    workers: usize,
+    ms_per_mtexel: f64,
+    threshold: f64,
+    paths_dir: &std::path::Path,
+    store: bool,
+    occlusion_culling: bool,
+    out_dir: &std::path::Path,
+    scene: SceneArgs,
+) -> Result<()> {
     use trompe_bench::path::{run, CameraPath};
     use trompe_bench::sim::Server;
     let renderer = scene.load()?;
@@ -643,18 +690,18 @@ fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, p
     let paths = CameraPath::read_dir(paths_dir, &names)?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let server = Server { workers, fixed_ms: 0.2, ms_per_mtexel };
-    let mut csv = String::from("path,near_field,predict,threshold_px,frames,renders,patches,renders_per_frame,mpix_rendered,mean_error_px,stale_fraction,stale_tile_fraction,missing_fraction,cancelled,culled_per_frame,mean_lifetime_s,mean_expected_lifetime_s\n");
+    let mut csv = String::from("path,near_field,predict,threshold_px,frames,renders,patches,renders_per_frame,mpix_rendered,mean_error_px,stale_fraction,stale_tile_fraction,missing_fraction,cancelled,culled_per_frame,occluded_per_frame,mean_lifetime_s,mean_expected_lifetime_s\n");
     println!(
-        "{:<6} {:>5} {:>7} {:>8} {:>7} {:>9} {:>8} {:>10} {:>7} {:>7} {:>8} {:>9} {:>10} {:>10}",
-        "path", "near", "predict", "renders", "patches", "/frame", "Mpix", "error px", "stale", "tiles", "missing", "cancelled", "life s", "eq.4 s"
+        "{:<6} {:>5} {:>7} {:>8} {:>7} {:>9} {:>8} {:>10} {:>7} {:>7} {:>8} {:>9} {:>10} {:>10} {:>8} {:>8}",
+        "path", "near", "predict", "renders", "patches", "/frame", "Mpix", "error px", "stale", "tiles", "missing", "cancelled", "life s", "eq.4 s", "culled", "hidden"
     );
     for p in &paths {
         // The near field off first: the same director drawing every tile as an impostor.
         for (near_field, predict) in [(false, false), (false, true), (true, false), (true, true)] {
-            let settings = Settings { threshold_px: threshold, predict, near_field, ..Settings::default() };
+            let settings = Settings { threshold_px: threshold, predict, near_field, occlusion_culling, ..Settings::default() };
             let s = run(scene, p, &settings, &server, 0.03);
             println!(
-                "{:<6} {:>5} {:>7} {:>8} {:>7} {:>9.2} {:>8.2} {:>10.3} {:>6.1}% {:>6.1}% {:>7.1}% {:>9} {:>10.2} {:>10.2}",
+                "{:<6} {:>5} {:>7} {:>8} {:>7} {:>9.2} {:>8.2} {:>10.3} {:>6.1}% {:>6.1}% {:>7.1}% {:>9} {:>10.2} {:>10.2} {:>8.1} {:>8.1}",
                 s.path,
                 near_field,
                 predict,
@@ -668,10 +715,12 @@ fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, p
                 100.0 * s.missing_fraction,
                 s.cancelled,
                 s.mean_lifetime_s,
-                s.mean_expected_lifetime_s
+                s.mean_expected_lifetime_s,
+                s.culled_per_frame,
+                s.occluded_per_frame
             );
             csv += &format!(
-                "{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.1},{:.4},{:.4}\n",
+                "{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.1},{:.1},{:.4},{:.4}\n",
                 s.path,
                 near_field,
                 s.predict,
@@ -687,6 +736,7 @@ fn bench_path(which: &str, workers: usize, ms_per_mtexel: f64, threshold: f64, p
                 s.missing_fraction,
                 s.cancelled,
                 s.culled_per_frame,
+                s.occluded_per_frame,
                 s.mean_lifetime_s,
                 s.mean_expected_lifetime_s
             );
