@@ -1,9 +1,12 @@
 //! Benchmarks of the cluster: impostor render throughput (jobs/s and
 //! finished Mpix/s) with N worker threads on a fixed set of real impostor
 //! jobs from a few campus viewpoints, and camera-path runs of the director
-//! under a simulated clock ([`path`]).
+//! under a simulated clock ([`path`]), and the GPU model of eq. 1 and
+//! appendix A fitted to native wgpu and browser WebGL2 measurements ([`gpu`]).
 
+pub mod gpu;
 pub mod path;
+pub mod wgpu_device;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
