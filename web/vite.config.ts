@@ -1,7 +1,11 @@
 // Build and dev-server settings for the web client. The gateway serves the
 // built web/dist as static files and the WebSocket at /ws on the same port;
 // in development Vite forwards /ws to a gateway given by TROMPE_GATEWAY.
+// gpu-model.html, the WebGL2 side of `trompe bench gpu`, is a second page.
+import { fileURLToPath } from "node:url";
 import { defineConfig } from "vitest/config";
+
+const page = (name: string) => fileURLToPath(new URL(name, import.meta.url));
 
 export default defineConfig({
   base: "./",
@@ -12,6 +16,9 @@ export default defineConfig({
     sourcemap: true,
     // three.js alone is about 600 kB minified.
     chunkSizeWarningLimit: 1000,
+    rolldownOptions: {
+      input: { main: page("index.html"), gpuModel: page("gpu-model.html") },
+    },
   },
   worker: {
     format: "es",

@@ -3,6 +3,7 @@
 //!   trompe serve                      the campus at http://127.0.0.1:8080/?token=...
 //!   trompe render --camera ... --out  a full-frame reference render
 //!   trompe bench throughput           impostor render throughput
+//!   trompe bench gpu                  eq. 1's GPU model fitted (appendix A)
 //!   trompe sun --time ... --lat --lon where the sun is (NREL SPA)
 //!   trompe import --elevation ... --out  real data (GeoTIFF, OSM) into a scene file
 
@@ -258,6 +259,23 @@ enum BenchCommand {
         #[command(flatten)]
         scene: SceneArgs,
     },
+    /// The GPU model of eq. 1 and appendix A: triangle and fill rate of right
+    /// triangles 1 to 256 px, alpha and beta of the max and additive models,
+    /// per-pixel and texture upload costs, natively through wgpu.
+    Gpu {
+        /// The short plan (a smoke test: fewer sizes, shorter draws).
+        #[arg(long)]
+        quick: bool,
+        /// Write the CSV, Markdown table, JSON and SVG plots here.
+        #[arg(long, default_value = "target/bench")]
+        out: PathBuf,
+        /// WebGL2 measurements to fit alongside (written by `npm run bench:gpu-web`).
+        #[arg(long)]
+        browser: Option<PathBuf>,
+        /// Fit only the --browser measurements.
+        #[arg(long, requires = "browser")]
+        skip_native: bool,
+    },
     /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
     Throughput {
         /// Largest worker count to measure.
@@ -283,6 +301,9 @@ fn main() -> Result<()> {
         Command::Bench(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
         Command::Bench(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, out_dir, scene }) => {
             bench_path(&path, workers, ms_per_mtexel, threshold, &out_dir, scene)
+        }
+        Command::Bench(BenchCommand::Gpu { quick, out, browser, skip_native }) => {
+            bench_gpu(&trompe_bench::gpu::Options { quick, out_dir: out, browser, skip_native })
         }
         Command::Sun(a) => sun(a),
         Command::Sky(a) => sky(a),
@@ -478,6 +499,20 @@ fn import(a: ImportArgs) -> Result<()> {
     if !im.warnings.is_empty() {
         println!("  {} warnings", im.warnings.len());
     }
+    Ok(())
+}
+
+fn bench_gpu(opts: &trompe_bench::gpu::Options) -> Result<()> {
+    let report = trompe_bench::gpu::run(opts)?;
+    println!("{:<40} {:>8} {:>12} {:>8} {:>8} {:>12} {:>8}", "device", "max α ns", "max β ns/px", "max RMS", "add α ns", "add β ns/px", "add RMS");
+    for d in &report.devices {
+        let (m, a) = (&d.max_model, &d.additive_model);
+        println!(
+            "{:<40} {:>8.1} {:>12.3} {:>7.1}% {:>8.1} {:>12.3} {:>7.1}%",
+            d.device, m.alpha_s * 1e9, m.beta_s * 1e9, 100.0 * m.rms_relative, a.alpha_s * 1e9, a.beta_s * 1e9, 100.0 * a.rms_relative
+        );
+    }
+    println!("wrote {}", opts.out_dir.join("gpu_model.md").display());
     Ok(())
 }
 

@@ -177,7 +177,9 @@ impl Bench {
         let run = |instances: u32| self.timed(|_| {}, |pass| self.record(pass, &mesh, mode, instances)).map(|t| t - baseline);
         let mut instances = 1;
         loop {
-            let t = run(instances)?;
+            // The fastest of three: a busy machine only ever adds time, and
+            // one slow run must not stop the growth early.
+            let t = (0..3).map(|_| run(instances)).collect::<Result<Vec<_>>>()?.into_iter().fold(f64::INFINITY, f64::min);
             let grow = plan.draw_s / t.max(plan.draw_s / 64.0);
             if grow < 2.0 || instances == MAX_INSTANCES {
                 instances = ((instances as f64 * grow).ceil() as u32).clamp(1, MAX_INSTANCES);
@@ -190,7 +192,7 @@ impl Bench {
     }
 
     /// `textures` distinct textures of `size` uploaded and each drawn once,
-    /// less the same draws of textures already there, run by run.
+    /// less the median of the same draws of textures already there.
     fn upload(&self, plan: &Plan, size: u32) -> Result<Upload> {
         let count = (plan.upload_bytes / (4 * size * size)).clamp(*UPLOADS.start(), *UPLOADS.end());
         let textures: Vec<_> = (0..count).map(|_| texture(&self.device, size)).collect();
@@ -209,13 +211,14 @@ impl Bench {
                 queue.write_texture(t.as_image_copy(), &data, copy_layout(size), extent(size));
             }
         };
-        self.timed(write, record)?;
+        // The draws alone first, then the uploads: an upload run may leave
+        // work behind that the next run pays for, so runs of one kind
+        // follow each other.
         self.timed(|_| {}, record)?;
-        let mut seconds = Vec::with_capacity(plan.runs);
-        for _ in 0..plan.runs {
-            let drawn = self.timed(|_| {}, record)?;
-            seconds.push(self.timed(write, record)? - drawn);
-        }
+        let drawn = (0..plan.runs).map(|_| self.timed(|_| {}, record)).collect::<Result<Vec<_>>>()?;
+        let baseline = median(&drawn);
+        self.timed(write, record)?;
+        let seconds = (0..plan.runs).map(|_| self.timed(write, record).map(|t| t - baseline)).collect::<Result<Vec<_>>>()?;
         Ok(Upload { size_px: size, mipmaps: false, textures: count, seconds })
     }
 
