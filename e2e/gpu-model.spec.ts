@@ -21,7 +21,8 @@ const median = (xs: number[]) => [...xs].sort((a, b) => a - b)[Math.floor(xs.len
 
 test("the GPU-model page measures WebGL2 rates that the model fitter reads", async ({ page, server }, testInfo) => {
   test.setTimeout(MEASURE_TIMEOUT_MS + 60_000);
-  await page.goto(`${new URL(server.url).origin}/gpu-model.html${full ? "" : "?quick=1"}`);
+  const response = await page.goto(`${new URL(server.url).origin}/gpu-model.html${full ? "" : "?quick=1"}`);
+  expect(response?.ok(), "web/dist/gpu-model.html is served (build it with `npm run build:web`)").toBe(true);
   await page.waitForFunction(() => window.trompeGpu?.done, undefined, { timeout: MEASURE_TIMEOUT_MS, polling: 500 });
   const state: GpuModelPage = await page.evaluate(() => window.trompeGpu);
   expect(state.error).toBeUndefined();

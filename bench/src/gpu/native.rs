@@ -192,7 +192,8 @@ impl Bench {
     }
 
     /// `textures` distinct textures of `size` uploaded and each drawn once,
-    /// less the median of the same draws of textures already there.
+    /// less the median of the same draws of textures already there. Level
+    /// 0 only: wgpu builds no mipmap chains (the page measures those too).
     fn upload(&self, plan: &Plan, size: u32) -> Result<Upload> {
         let count = (plan.upload_bytes / (4 * size * size)).clamp(*UPLOADS.start(), *UPLOADS.end());
         let textures: Vec<_> = (0..count).map(|_| texture(&self.device, size)).collect();

@@ -65,7 +65,7 @@ fn plot(d: &DeviceModel, rate: &Rate, path: &Path) -> Result<(), Box<dyn std::er
         .margin(16)
         .x_label_area_size(40)
         .y_label_area_size(64)
-        .build_cartesian_2d((1f64..256f64).log_scale(), (lo / 1.5..hi * 1.5).log_scale())?;
+        .build_cartesian_2d((0.8f64..320f64).log_scale(), (lo / 1.5..hi * 1.5).log_scale())?;
     chart.configure_mesh().x_desc("triangle short side (pixels)").y_desc(rate.y_desc).draw()?;
     let label = |f: &Fit, name: &str| format!("{name}: α = {:.1} ns, β = {:.3} ns/px", f.alpha_s * 1e9, f.beta_s * 1e9);
     chart

@@ -5,7 +5,7 @@
 
 use super::fit::{self, Fit};
 use super::samples::{median, Draw};
-use super::{DeviceModel, Report, UploadCost};
+use super::{DeviceModel, Report};
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::fmt::Write;
@@ -131,17 +131,21 @@ fn ns(s: f64) -> String {
     format!("{:.3}", s * 1e9)
 }
 
-fn upload(c: &Option<UploadCost>) -> String {
-    c.as_ref().map_or("not resolved".into(), |c| {
-        let sizes: Vec<_> = c.sizes_px.iter().map(u32::to_string).collect();
-        format!(
-            "{:.3} us + {:.3} ns/pixel ({:.0} MB/s; {} px)",
-            c.overhead_s * 1e6,
-            c.pixel_s * 1e9,
-            c.bytes_per_s / 1e6,
-            sizes.join(", ")
-        )
-    })
+/// The upload line of `d` with or without mipmaps, or why there is none.
+fn upload(d: &DeviceModel, mipmaps: bool) -> String {
+    let cost = if mipmaps { &d.mipmapped_upload } else { &d.upload };
+    let Some(c) = cost else {
+        let measured = d.measured.uploads.iter().any(|u| u.mipmaps == mipmaps);
+        return if measured { "not resolved (below the timing noise)" } else { "not measured" }.into();
+    };
+    let sizes: Vec<_> = c.sizes_px.iter().map(u32::to_string).collect();
+    format!(
+        "{:.3} us + {:.3} ns/pixel ({:.0} MB/s; {} px)",
+        c.overhead_s * 1e6,
+        c.pixel_s * 1e9,
+        c.bytes_per_s / 1e6,
+        sizes.join(", ")
+    )
 }
 
 fn model(f: &Fit) -> String {
@@ -158,14 +162,14 @@ fn markdown(report: &Report) -> String {
          uploads are RGBA8 textures of 16 to 256 px into textures already allocated, each drawn once, \
          fitted over the sizes listed (those that timed above the noise).\n\n\
          | device | max α (ns) | max β (ns/px) | max RMS | additive α (ns) | additive β (ns/px) | additive RMS \
-         | plain (ns/px) | textured | blended | textured + blended | upload |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+         | plain (ns/px) | textured | blended | textured + blended | upload | mipmapped upload |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for d in &report.devices {
         let (m, a, p) = (&d.max_model, &d.additive_model, &d.pixel_s);
         let _ = writeln!(
             md,
-            "| {} | {:.1} | {:.3} | {:.1}% | {:.1} | {:.3} | {:.1}% | {} | {} | {} | {} | {} |",
+            "| {} | {:.1} | {:.3} | {:.1}% | {:.1} | {:.3} | {:.1}% | {} | {} | {} | {} | {} | {} |",
             d.device,
             m.alpha_s * 1e9,
             m.beta_s * 1e9,
@@ -177,7 +181,8 @@ fn markdown(report: &Report) -> String {
             ns(p.textured),
             ns(p.blended),
             ns(p.textured_blended),
-            upload(&d.upload),
+            upload(d, false),
+            upload(d, true),
         );
     }
     for d in &report.devices {
@@ -201,8 +206,8 @@ fn markdown(report: &Report) -> String {
             ns(p.textured),
             ns(p.blended),
             ns(p.textured_blended),
-            upload(&d.upload),
-            upload(&d.mipmapped_upload),
+            upload(d, false),
+            upload(d, true),
         );
         for t in &d.measured.triangles {
             let r = triangle_row(d, t);
