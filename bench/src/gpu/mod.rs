@@ -178,7 +178,7 @@ impl DeviceModel {
 }
 
 /// `(s + γ r, seconds per triangle)` for every triangle size measured.
-pub fn triangle_points(m: &Measurements) -> Vec<(f64, f64)> {
+fn triangle_points(m: &Measurements) -> Vec<(f64, f64)> {
     m.triangles.iter().map(|d| (fit::pixel_work(d.side_px as f64), d.per_triangle_s())).collect()
 }
 
