@@ -72,7 +72,7 @@ impl Plan {
             runs: if quick { 5 } else { 9 },
             draw_s: if quick { 0.015 } else { 0.06 },
             upload_sizes: vec![16, 32, 64, 128, 256],
-            upload_bytes: if quick { 4 << 20 } else { 16 << 20 },
+            upload_bytes: if quick { 16 << 20 } else { 32 << 20 },
         }
     }
 }
@@ -183,7 +183,8 @@ fn triangle_points(m: &Measurements) -> Vec<(f64, f64)> {
 }
 
 /// The upload line through the sizes (with or without mipmaps) whose
-/// uploads timed above zero; none where fewer than two did.
+/// uploads timed above zero; none where fewer than two did, or where the
+/// line does not rise with size.
 fn upload_cost(m: &Measurements, mipmaps: bool) -> Result<Option<UploadCost>> {
     let fitted: Vec<_> = m.uploads.iter().filter(|u| u.mipmaps == mipmaps && u.per_upload_s() > 0.0).collect();
     let points: Vec<_> = fitted.iter().map(|u| ((u.size_px * u.size_px) as f64, u.per_upload_s())).collect();
@@ -191,6 +192,10 @@ fn upload_cost(m: &Measurements, mipmaps: bool) -> Result<Option<UploadCost>> {
         return Ok(None);
     }
     let f = fit::fit(Model::Additive, &points).with_context(|| format!("fitting the upload cost of {}", m.device))?;
+    if f.beta_s <= 0.0 {
+        // Bandwidth lost in the noise: no cost to report.
+        return Ok(None);
+    }
     Ok(Some(UploadCost {
         sizes_px: fitted.iter().map(|u| u.size_px).collect(),
         overhead_s: f.alpha_s,

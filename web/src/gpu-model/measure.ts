@@ -57,7 +57,7 @@ export function plan(quick: boolean): Plan {
     runs: quick ? 5 : 9,
     drawS: quick ? 0.015 : 0.06,
     uploadSizes: [16, 32, 64, 128, 256],
-    uploadBytes: quick ? 4 << 20 : 16 << 20,
+    uploadBytes: quick ? 16 << 20 : 32 << 20,
   };
 }
 
