@@ -5,9 +5,12 @@
 //! under a simulated clock with the real director and renderer ([`sim`],
 //! [`measure`]), composited as the browser composites ([`composite`],
 //! [`order`]) and compared with reference frames, against screen shipping
-//! and full re-render, with the paper's model checked ([`model`]).
+//! and full re-render, with the paper's model checked ([`model`]); and the
+//! GPU model of eq. 1 and appendix A fitted to native wgpu and browser WebGL2
+//! measurements ([`gpu`]).
 
 pub mod composite;
+pub mod gpu;
 pub mod measure;
 pub mod model;
 pub mod order;

@@ -25,6 +25,8 @@ pub struct Options {
     pub paths_dir: PathBuf,
     /// P of the headline runs.
     pub workers: usize,
+    /// WebGL2 measurements for the GPU model (`npm run bench:gpu-web`), fitted beside the native ones.
+    pub gpu_browser: Option<PathBuf>,
 }
 
 /// What a profile measures.
@@ -181,11 +183,11 @@ fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
     std::fs::write(&file, all).with_context(|| format!("writing {}", file.display()))
 }
 
-/// The GPU model's fit (eq. 1, Appendix A) for the summary.
-fn gpu_model(_opts: &Options) -> Result<serde_json::Value> {
-    // The GPU model (bench/src/gpu) reports here:
-    // serde_json::to_value(crate::gpu::run(&crate::gpu::Options { quick: opts.profile.name != "full", out_dir: opts.out_dir.join("gpu") })?)
-    Ok(serde_json::Value::Null)
+/// The GPU model's fit (eq. 1, Appendix A) for the summary: the native
+/// device's, and the browser's where its measurements are given.
+fn gpu_model(opts: &Options) -> Result<serde_json::Value> {
+    let gpu = crate::gpu::Options { quick: opts.profile.name != "full", out_dir: opts.out_dir.join("gpu"), browser: opts.gpu_browser.clone(), skip_native: false };
+    Ok(serde_json::to_value(crate::gpu::run(&gpu)?)?)
 }
 
 /// Runs the suite; returns the summary it wrote.

@@ -6,6 +6,7 @@
 //!   trompe bench throughput           impostor render throughput
 //!   trompe bench light                penumbra limit map and sky-light grid build times
 //!   trompe bench terrain              tile impostors: simplified terrain against the full grid
+//!   trompe bench gpu                  eq. 1's GPU model fitted (appendix A)
 //!   trompe sun --time ... --lat --lon where the sun is (NREL SPA)
 //!   trompe import --elevation ... --out  real data (GeoTIFF, OSM) into a scene file
 
@@ -263,6 +264,9 @@ struct BenchArgs {
     /// Render workers of the headline runs.
     #[arg(long, default_value_t = 8)]
     workers: usize,
+    /// WebGL2 measurements (`npm run bench:gpu-web`) to fit in the GPU model beside the native device.
+    #[arg(long)]
+    gpu_browser: Option<PathBuf>,
     #[command(flatten)]
     scene: SceneArgs,
 }
@@ -338,6 +342,23 @@ enum BenchCommand {
         #[command(flatten)]
         scene: SceneArgs,
     },
+    /// The GPU model of eq. 1 and appendix A: triangle and fill rate of right
+    /// triangles 1 to 256 px, alpha and beta of the max and additive models,
+    /// per-pixel and texture upload costs, natively through wgpu.
+    Gpu {
+        /// The short plan (a smoke test: fewer sizes, shorter draws).
+        #[arg(long)]
+        quick: bool,
+        /// Write the CSV, Markdown table, JSON and SVG plots here.
+        #[arg(long, default_value = "target/bench")]
+        out: PathBuf,
+        /// WebGL2 measurements to fit alongside (written by `npm run bench:gpu-web`).
+        #[arg(long)]
+        browser: Option<PathBuf>,
+        /// Fit only the --browser measurements.
+        #[arg(long, requires = "browser")]
+        skip_native: bool,
+    },
     /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
     Throughput {
         /// Largest worker count to measure.
@@ -368,6 +389,7 @@ fn main() -> Result<()> {
             Some(BenchCommand::Terrain { width, height, scene }) => bench_terrain(width, height, scene),
             Some(BenchCommand::Light { size, texel, runs, scene }) => bench_light(size, texel, runs, scene),
             Some(BenchCommand::Composite { frame, out, against, scene }) => bench_composite(&frame, &out, against.as_deref(), scene),
+            Some(BenchCommand::Gpu { quick, out, browser, skip_native }) => bench_gpu(&trompe_bench::gpu::Options { quick, out_dir: out, browser, skip_native }),
             None => bench_suite(b),
         },
         Command::Sun(a) => sun(a),
@@ -619,6 +641,20 @@ fn import(a: ImportArgs) -> Result<()> {
     Ok(())
 }
 
+fn bench_gpu(opts: &trompe_bench::gpu::Options) -> Result<()> {
+    let report = trompe_bench::gpu::run(opts)?;
+    println!("{:<40} {:>8} {:>12} {:>8} {:>8} {:>12} {:>8}", "device", "max α ns", "max β ns/px", "max RMS", "add α ns", "add β ns/px", "add RMS");
+    for d in &report.devices {
+        let (m, a) = (&d.max_model, &d.additive_model);
+        println!(
+            "{:<40} {:>8.1} {:>12.3} {:>7.1}% {:>8.1} {:>12.3} {:>7.1}%",
+            d.device, m.alpha_s * 1e9, m.beta_s * 1e9, 100.0 * m.rms_relative, a.alpha_s * 1e9, a.beta_s * 1e9, 100.0 * a.rms_relative
+        );
+    }
+    println!("wrote {}", opts.out_dir.join("gpu_model.md").display());
+    Ok(())
+}
+
 fn bench_composite(frame: &std::path::Path, out: &std::path::Path, against: Option<&std::path::Path>, scene: SceneArgs) -> Result<()> {
     use trompe_bench::composite::{read_png, Compositor, ExportedFrame};
     let scene = scene.scene()?;
@@ -650,7 +686,7 @@ fn bench_suite(b: BenchArgs) -> Result<()> {
     };
     anyhow::ensure!(b.workers >= 1, "--workers must be at least 1");
     let renderer = b.scene.load()?;
-    let opts = trompe_bench::suite::Options { profile, out_dir: b.out.clone(), paths_dir: b.paths, workers: b.workers };
+    let opts = trompe_bench::suite::Options { profile, out_dir: b.out.clone(), paths_dir: b.paths, workers: b.workers, gpu_browser: b.gpu_browser };
     let s = trompe_bench::suite::run(&renderer, &opts)?;
     println!(
         "walk at 1 px: mean RMS {:.3}; screen shipping needs {:.1}x the server render time and {:.1}x the bytes at equal error; tables 1 and 2 match: {}",
