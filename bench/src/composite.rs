@@ -6,6 +6,10 @@
 //! with (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha, no depth test, no
 //! colour-space conversion, trilinear filtering over box-filtered mipmaps;
 //! an object in a crossfade draws its outgoing image, then its new one.
+//! Where an impostor shows window glass ([`Image::reflectance`]) the quad
+//! adds the sky map's reflection per fragment with the view of the frame,
+//! by Schlick's Fresnel term of f0 [`GLASS_F0`] (what SceneInfo.glass_f0
+//! carries to the browser).
 
 use crate::order::{back_to_front, DrawOrder};
 use anyhow::{Context, Result};
@@ -13,7 +17,7 @@ use glam::DVec3;
 use std::collections::HashMap;
 use std::sync::Arc;
 use trompe_cluster::camera::Camera;
-use trompe_cluster::render::Image;
+use trompe_cluster::render::{Image, GLASS_F0};
 use trompe_cluster::scene::TileGrid;
 use trompe_cluster::sky::SkyMap;
 
@@ -26,7 +30,8 @@ pub const FAR: f64 = 100000.0;
 pub struct Layer {
     /// Top-left, top-right, bottom-right, bottom-left, scene coordinates.
     pub corners: [DVec3; 4],
-    /// Premultiplied RGBA8, rows top to bottom.
+    /// Premultiplied RGBA8, rows top to bottom, and its glass reflectance
+    /// where it shows windows.
     pub image: Arc<Image>,
     /// Scales all four channels (the crossfade).
     pub opacity: f32,
@@ -61,6 +66,7 @@ struct Sky {
   sun: vec4<f32>,        // xyz towards the sun, w = cos of its radius
   sun_color: vec4<f32>,  // rgb, w = 1 when the disk shows
   view: vec4<f32>,       // viewport w, h, tan(fov_y / 2), aspect
+  glass: vec4<f32>,      // x = Fresnel reflectance of glass at normal incidence
 };
 @group(0) @binding(0) var<uniform> sky: Sky;
 @group(0) @binding(1) var sky_map: texture_2d<f32>;
@@ -111,25 +117,43 @@ fn sky_fs(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
   return vec4<f32>(c, 1.0);
 }
 
-@group(0) @binding(0) var image: texture_2d<f32>;
-@group(0) @binding(1) var linear: sampler;
+// The quads draw with the sky's group 0 (its uniform and map, for the
+// reflection) and their own images in group 1.
+@group(1) @binding(0) var image: texture_2d<f32>;
+@group(1) @binding(1) var linear: sampler;
+// Glass fraction g and g (n * 0.5 + 0.5) for its normal n, premultiplied
+// like the image; all zero where the impostor shows no glass.
+@group(1) @binding(2) var reflectance: texture_2d<f32>;
 
 struct QuadOut {
   @builtin(position) clip: vec4<f32>,
   @location(0) uv: vec2<f32>,
   @location(1) opacity: f32,
+  // The point on the quad less the eye, in scene axes.
+  @location(2) from_eye: vec3<f32>,
 };
 
 @vertex
-fn quad_vs(@location(0) clip: vec4<f32>, @location(1) uv: vec2<f32>, @location(2) opacity: f32) -> QuadOut {
-  return QuadOut(clip, uv, opacity);
+fn quad_vs(@location(0) clip: vec4<f32>, @location(1) uv: vec2<f32>, @location(2) opacity: f32, @location(3) from_eye: vec3<f32>) -> QuadOut {
+  return QuadOut(clip, uv, opacity, from_eye);
 }
 
-// The texel as is, already premultiplied and display-encoded; the fade
-// scales all four channels.
+// REFLECTING_FRAGMENT in web/src/compositor.ts (QUAD_FRAGMENT where g is
+// 0): the texel as is, already premultiplied and display-encoded, plus g
+// times the sky map along the mirror direction of the view ray by
+// Schlick's Fresnel term; the fade scales all four channels.
 @fragment
 fn quad_fs(v: QuadOut) -> @location(0) vec4<f32> {
-  return textureSample(image, linear, v.uv) * v.opacity;
+  var c = textureSample(image, linear, v.uv);
+  let r = textureSample(reflectance, linear, v.uv);
+  let f0 = sky.glass.x;
+  if (r.r > 0.0 && f0 > 0.0) {
+    let n = normalize(r.gba / r.r * 2.0 - 1.0);
+    let d = normalize(v.from_eye);
+    let f = f0 + (1.0 - f0) * pow(1.0 - clamp(-dot(d, n), 0.0, 1.0), 5.0);
+    c = vec4<f32>(c.rgb + r.r * f * sky_lookup(reflect(d, n)), c.a);
+  }
+  return c * v.opacity;
 }
 "#;
 
@@ -139,11 +163,13 @@ struct Vertex {
     clip: [f32; 4],
     uv: [f32; 2],
     opacity: f32,
+    from_eye: [f32; 3],
 }
 
 struct Texture {
     /// Held so the pointer key stays unique while the texture lives.
     _image: Arc<Image>,
+    /// The image and its reflectance (or [`Compositor::no_glass`]).
     bind: wgpu::BindGroup,
 }
 
@@ -162,6 +188,8 @@ pub struct Compositor {
     quad_pipeline: wgpu::RenderPipeline,
     quad_layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
+    /// The reflectance of an image without glass: one zero texel.
+    no_glass: wgpu::TextureView,
     target: wgpu::Texture,
     readback: wgpu::Buffer,
     padded_row: u32,
@@ -205,7 +233,7 @@ impl Compositor {
         let sky_texture = upload(&device, &queue, sky.width, sky.height, &[rgba]);
         let sky_uniform = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("sky"),
-            size: 6 * 16,
+            size: 7 * 16,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -234,10 +262,11 @@ impl Compositor {
             entries: &[
                 texture_entry(0, true),
                 wgpu::BindGroupLayoutEntry { binding: 1, visibility: wgpu::ShaderStages::FRAGMENT, ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering), count: None },
+                texture_entry(2, true),
             ],
         });
-        let pipeline = |name: &str, layout: &wgpu::BindGroupLayout, vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], blend: Option<wgpu::BlendState>| {
-            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: &[Some(layout)], immediate_size: 0 });
+        let pipeline = |name: &str, layouts: &[Option<&wgpu::BindGroupLayout>], vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], blend: Option<wgpu::BlendState>| {
+            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: layouts, immediate_size: 0 });
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(name),
                 layout: Some(&pl),
@@ -255,14 +284,14 @@ impl Compositor {
                 cache: None,
             })
         };
-        let sky_pipeline = pipeline("sky", &sky_layout, "sky_vs", "sky_fs", &[], None);
+        let sky_pipeline = pipeline("sky", &[Some(&sky_layout)], "sky_vs", "sky_fs", &[], None);
         let premultiplied = wgpu::BlendComponent { src_factor: wgpu::BlendFactor::One, dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha, operation: wgpu::BlendOperation::Add };
         let vertex_layout = wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<Vertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &wgpu::vertex_attr_array![0 => Float32x4, 1 => Float32x2, 2 => Float32],
+            attributes: &wgpu::vertex_attr_array![0 => Float32x4, 1 => Float32x2, 2 => Float32, 3 => Float32x3],
         };
-        let quad_pipeline = pipeline("impostor", &quad_layout, "quad_vs", "quad_fs", &[Some(vertex_layout)], Some(wgpu::BlendState { color: premultiplied, alpha: premultiplied }));
+        let quad_pipeline = pipeline("impostor", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "quad_fs", &[Some(vertex_layout)], Some(wgpu::BlendState { color: premultiplied, alpha: premultiplied }));
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("trilinear"),
             address_mode_u: wgpu::AddressMode::ClampToEdge,
@@ -272,6 +301,7 @@ impl Compositor {
             mipmap_filter: wgpu::MipmapFilterMode::Linear,
             ..Default::default()
         });
+        let no_glass = upload(&device, &queue, 1, 1, &[vec![0; 4]]).create_view(&Default::default());
         let mut c = Compositor {
             device,
             queue,
@@ -285,6 +315,7 @@ impl Compositor {
             quad_pipeline,
             quad_layout,
             sampler,
+            no_glass,
             target,
             readback,
             padded_row,
@@ -319,8 +350,8 @@ impl Compositor {
         let tan = (0.5 * cam.fov_y_deg.to_radians()).tan();
         let aspect = self.width as f64 / self.height as f64;
         let v4 = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32, 0.0];
-        let uniform: [[f32; 4]; 6] =
-            [v4(cam.forward), v4(cam.right), v4(cam.up), self.sun, self.sun_color, [self.width as f32, self.height as f32, tan as f32, aspect as f32]];
+        let view = [self.width as f32, self.height as f32, tan as f32, aspect as f32];
+        let uniform: [[f32; 4]; 7] = [v4(cam.forward), v4(cam.right), v4(cam.up), self.sun, self.sun_color, view, [GLASS_F0, 0.0, 0.0, 0.0]];
         self.queue.write_buffer(&self.sky_uniform, 0, bytemuck::cast_slice(&uniform));
 
         let keyed: Vec<(&DrawOrder, u32)> = quads.iter().map(|q| (&q.order, q.object)).collect();
@@ -344,24 +375,30 @@ impl Compositor {
                 let key = Arc::as_ptr(&layer.image) as usize;
                 if !self.textures.contains_key(&key) {
                     let t_up = std::time::Instant::now();
-                    let t = upload(&self.device, &self.queue, layer.image.width, layer.image.height, &mipmaps(&layer.image));
+                    let (w, h) = (layer.image.width, layer.image.height);
+                    let t = upload(&self.device, &self.queue, w, h, &mipmaps(w, h, &layer.image.rgba));
+                    // The same mip chain and filtering as the image, as the browser has it.
+                    let glass = layer.image.reflectance.as_ref().map(|r| upload(&self.device, &self.queue, w, h, &mipmaps(w, h, r)).create_view(&Default::default()));
                     let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
                         label: None,
                         layout: &self.quad_layout,
                         entries: &[
                             wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&t.create_view(&Default::default())) },
                             wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.sampler) },
+                            wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(glass.as_ref().unwrap_or(&self.no_glass)) },
                         ],
                     });
                     self.textures.insert(key, Texture { _image: layer.image.clone(), bind });
                     self.stats.upload_s += t_up.elapsed().as_secs_f64();
-                    self.stats.uploaded_texels += (layer.image.width * layer.image.height) as u64;
+                    let planes = if glass.is_some() { 2 } else { 1 };
+                    self.stats.uploaded_texels += planes * (w * h) as u64;
                 }
                 used.insert(key);
                 let c = layer.corners.map(clip);
+                let from_eye = layer.corners.map(|p| (p - cam.eye).as_vec3().to_array());
                 let uv = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
                 for i in [0, 1, 2, 0, 2, 3] {
-                    vertices.push(Vertex { clip: c[i], uv: uv[i], opacity: layer.opacity });
+                    vertices.push(Vertex { clip: c[i], uv: uv[i], opacity: layer.opacity, from_eye: from_eye[i] });
                 }
                 draws.push(key);
             }
@@ -394,9 +431,10 @@ impl Compositor {
             pass.set_bind_group(0, &self.sky_bind, &[]);
             pass.draw(0..3, 0..1);
             pass.set_pipeline(&self.quad_pipeline);
+            pass.set_bind_group(0, &self.sky_bind, &[]);
             pass.set_vertex_buffer(0, vertex_buffer.slice(..));
             for (i, key) in draws.iter().enumerate() {
-                pass.set_bind_group(0, &self.textures[key].bind, &[]);
+                pass.set_bind_group(1, &self.textures[key].bind, &[]);
                 let first = (6 * i) as u32;
                 pass.draw(first..first + 6, 0..1);
             }
@@ -427,7 +465,7 @@ impl Compositor {
         self.stats.frames += 1;
         self.stats.layers_drawn += draws.len();
         self.stats.draw_s += t0.elapsed().as_secs_f64();
-        Ok(Image { width: self.width, height: self.height, rgba })
+        Ok(Image { width: self.width, height: self.height, rgba, reflectance: None })
     }
 }
 
@@ -464,13 +502,13 @@ fn upload(device: &wgpu::Device, queue: &wgpu::Queue, width: u32, height: u32, l
     t
 }
 
-/// The mip chain WebGL's generateMipmap makes (each level half the last,
-/// rounded down, to 1x1): every texel a bilinear sample of the level above
-/// at its centre, which is the 2x2 box average where sizes are even (what
-/// a linear-filtered blit does).
-pub fn mipmaps(img: &Image) -> Vec<Vec<u8>> {
-    let mut levels = vec![img.rgba.clone()];
-    let (mut w, mut h) = (img.width, img.height);
+/// The mip chain WebGL's generateMipmap makes of RGBA8 texels `rgba`
+/// (each level half the last, rounded down, to 1x1): every texel a
+/// bilinear sample of the level above at its centre, which is the 2x2 box
+/// average where sizes are even (what a linear-filtered blit does).
+pub fn mipmaps(width: u32, height: u32, rgba: &[u8]) -> Vec<Vec<u8>> {
+    let mut levels = vec![rgba.to_vec()];
+    let (mut w, mut h) = (width, height);
     while w > 1 || h > 1 {
         let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
         let src = levels.last().unwrap();
@@ -528,6 +566,10 @@ pub struct ExportedQuad {
     pub order: ExportedOrder,
     pub weight: f32,
     pub rgba: String,
+    /// Base64 glass reflectance (ImpostorUpdate.reflectance's layout), where
+    /// the impostor shows glass.
+    #[serde(default)]
+    pub reflectance: Option<String>,
 }
 
 #[derive(Debug, serde::Deserialize)]
@@ -557,10 +599,15 @@ impl ExportedFrame {
         self.quads
             .iter()
             .map(|q| {
-                let rgba = base64::engine::general_purpose::STANDARD.decode(&q.rgba).with_context(|| format!("object {}: texels are not base64", q.object_id))?;
-                anyhow::ensure!(rgba.len() == (q.width * q.height * 4) as usize, "object {}: {} bytes of texels for {}x{} RGBA", q.object_id, rgba.len(), q.width, q.height);
+                let decode = |what: &str, b64: &str| -> Result<Vec<u8>> {
+                    let texels = base64::engine::general_purpose::STANDARD.decode(b64).with_context(|| format!("object {}: {what} is not base64", q.object_id))?;
+                    anyhow::ensure!(texels.len() == (q.width * q.height * 4) as usize, "object {}: {} bytes of {what} for {}x{} RGBA", q.object_id, texels.len(), q.width, q.height);
+                    Ok(texels)
+                };
+                let rgba = decode("rgba", &q.rgba)?;
+                let reflectance = q.reflectance.as_deref().map(|r| decode("reflectance", r)).transpose()?;
                 let order = DrawOrder { tile: q.order.tile, layer: q.order.layer, anchor: q.order.anchor, tiles: q.order.tiles.clone() };
-                let current = Layer { corners: q.corners.map(DVec3::from), image: Arc::new(Image { width: q.width, height: q.height, rgba }), opacity: q.weight };
+                let current = Layer { corners: q.corners.map(DVec3::from), image: Arc::new(Image { width: q.width, height: q.height, rgba, reflectance }), opacity: q.weight };
                 Ok(Quad { object: q.object_id, order, current, outgoing: None })
             })
             .collect()
@@ -575,5 +622,5 @@ pub fn read_png(file: &std::path::Path) -> Result<Image> {
     let info = reader.next_frame(&mut buf).with_context(|| format!("decoding {}", file.display()))?;
     anyhow::ensure!(info.color_type == png::ColorType::Rgba && info.bit_depth == png::BitDepth::Eight, "{}: {:?} {:?}, not 8-bit RGBA", file.display(), info.color_type, info.bit_depth);
     buf.truncate(info.buffer_size());
-    Ok(Image { width: info.width, height: info.height, rgba: buf })
+    Ok(Image { width: info.width, height: info.height, rgba: buf, reflectance: None })
 }

@@ -186,7 +186,9 @@ impl<'a> Bench<'a> {
                     return r.clone();
                 }
                 let img = self.renderer.render_impostor(j.object, &j.plane).expect("an impostor the director planned renders");
-                let r = Rendered { bytes: wire_bytes(&img.rgba), image: Some(Arc::new(img)) };
+                // The glass reflectance travels with the texels where there is glass.
+                let bytes = wire_bytes(&img.rgba) + img.reflectance.as_deref().map_or(0, wire_bytes);
+                let r = Rendered { bytes, image: Some(Arc::new(img)) };
                 self.impostors.lock().unwrap().insert(key, r.clone());
                 r
             })

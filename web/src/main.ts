@@ -31,7 +31,7 @@ export interface MotionCapture extends Capture {
   ms: number;
 }
 
-/** One impostor as the compositor draws it: its quad (float32 corners, as drawn), order and texels. */
+/** One impostor as the compositor draws it: its quad (float32 corners, as drawn), order, texels and glass. */
 export interface ExportedQuad {
   objectId: number;
   corners: number[][];
@@ -41,6 +41,8 @@ export interface ExportedQuad {
   weight: number;
   /** Base64 premultiplied RGBA8, rows top to bottom. */
   rgba: string;
+  /** Base64 glass reflectance (ImpostorUpdate.reflectance's layout), where the impostor shows glass. */
+  reflectance?: string;
 }
 
 /** What `trompe bench composite` needs to draw the page's frame natively. */
@@ -476,6 +478,7 @@ function start(): void {
       for (const e of cache.entries()) {
         const pos = e.quad.geometry.getAttribute("position");
         const img = e.texture.image as { data: Uint8Array; width: number; height: number };
+        const glass = e.reflectance?.image as { data: Uint8Array } | undefined;
         quads.push({
           objectId: e.objectId,
           corners: [0, 1, 2, 3].map((k) => [pos.getX(k), pos.getY(k), pos.getZ(k)]),
@@ -484,6 +487,7 @@ function start(): void {
           order: { tile: e.order.tile, layer: e.order.layer, anchor: e.order.anchor ? v(e.order.anchor) : undefined, tiles: [...(e.order.tiles ?? [])] },
           weight: e.weight,
           rgba: toBase64(img.data),
+          reflectance: glass ? toBase64(glass.data) : undefined,
         });
       }
       const { width, height } = compositor.size;
