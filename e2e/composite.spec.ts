@@ -26,11 +26,17 @@ const HEIGHT = 480;
  * same quads in the same order with the same blending and the same window
  * reflection; what differs is the two rasterizers' texture filtering and
  * mip chains (SwiftShader against lavapipe). Measured with Chromium on
- * SwiftShader and lavapipe (LLVM 15): MEASURED_RMS.
+ * SwiftShader and lavapipe (LLVM 15): 0.029 at the start of the walk, 0.142
+ * halfway, 0.084 at its end, 0.027 along the windows; the bound leaves a
+ * margin of 3.5 times the largest.
  */
 const MAX_RMS = 0.5;
-/** The windows view drawn natively without its reflectance: MEASURED_NO_GLASS. */
-const MIN_RMS_NO_GLASS = 1.0;
+/**
+ * The same frames drawn natively without the reflectance, measured alike:
+ * 0.486, 0.537 and 0.466 on the walk, 3.062 along the windows (22 of 261
+ * impostors with glass); the bound is half the last, 3 times MAX_RMS.
+ */
+const MIN_RMS_NO_GLASS = 1.5;
 
 interface StoredPath {
   fov_y_deg: number;
