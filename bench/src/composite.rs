@@ -624,3 +624,49 @@ pub fn read_png(file: &std::path::Path) -> Result<Image> {
     buf.truncate(info.buffer_size());
     Ok(Image { width: info.width, height: info.height, rgba: buf, reflectance: None })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trompe_cluster::render::reflection;
+    use trompe_cluster::scene::synthetic;
+
+    /// An opaque black quad over the whole view, all glass of one normal:
+    /// every pixel is the reference renderer's reflection along its ray
+    /// (`trompe render` per sample), and nothing without the reflectance.
+    /// Measured on lavapipe: at most 0.503 of 255 off, the output's rounding.
+    #[test]
+    fn glass_reflects_the_sky_map_as_the_reference_renderer_does() {
+        let scene = synthetic::generate(&synthetic::Params { size: 320.0, tiles: 2, buildings: 0, trees: 0, ..Default::default() });
+        let (w, h) = (64, 48);
+        let mut c = Compositor::new(w, h, &scene.sky, scene.tiles).unwrap();
+        let cam = Camera::look(DVec3::new(0.0, 0.0, 10.0), DVec3::new(1.0, 0.3, -0.2), DVec3::Z, 60.0, w, h).unwrap();
+        // Facing back at the viewer and tilted up, so the mirror rays see the sky, at grazing and near head-on angles.
+        let encoded = [255u8, 40, 110, 200];
+        let n = (DVec3::new(encoded[1] as f64, encoded[2] as f64, encoded[3] as f64) / 255.0 * 2.0 - 1.0).normalize().as_vec3();
+        let (tw, th) = (8, 8);
+        let quad = |reflectance: Option<Vec<u8>>| {
+            let p = |x: f64, y: f64| cam.eye + 5.0 * cam.ray_dir(x, y);
+            let image = Image { width: tw, height: th, rgba: [0, 0, 0, 255].repeat((tw * th) as usize), reflectance };
+            let layer = Layer { corners: [p(-10.0, -10.0), p(w as f64 + 10.0, -10.0), p(w as f64 + 10.0, h as f64 + 10.0), p(-10.0, h as f64 + 10.0)], image: Arc::new(image), opacity: 1.0 };
+            vec![Quad { object: 1, order: DrawOrder { tile: 0, layer: 0, anchor: None, tiles: Vec::new() }, current: layer, outgoing: None }]
+        };
+        let img = c.draw(&cam, &quad(Some(encoded.repeat((tw * th) as usize)))).unwrap();
+        let mut worst: f32 = 0.0;
+        for y in 0..h {
+            for x in 0..w {
+                let d = cam.ray_dir(x as f64 + 0.5, y as f64 + 0.5).normalize();
+                let want = reflection(&scene, d, n);
+                for k in 0..3 {
+                    worst = worst.max((img.rgba[((y * w + x) * 4) as usize + k] as f32 - 255.0 * want[k]).abs());
+                }
+            }
+        }
+        assert!(worst <= 1.0, "off by {worst} of 255 from the reference's reflection");
+        let bright = img.rgba.chunks(4).filter(|p| p[..3].iter().any(|v| *v >= 4)).count();
+        assert!(bright > (w * h / 2) as usize, "the reflection shows: {bright} pixels");
+
+        let plain = c.draw(&cam, &quad(None)).unwrap();
+        assert!(plain.rgba.chunks(4).all(|p| p[..3] == [0, 0, 0]), "no reflectance, no reflection");
+    }
+}

@@ -21,7 +21,7 @@
 pub mod embree;
 mod shade;
 
-pub use shade::GLASS_F0;
+pub use shade::{reflection, GLASS_F0};
 
 use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
