@@ -31,7 +31,7 @@ mod shade;
 pub mod skylight;
 pub mod terrain_lod;
 
-pub use shade::GLASS_F0;
+pub use shade::{reflection, GLASS_F0};
 
 use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
