@@ -10,7 +10,7 @@ use std::fmt;
 use std::str::FromStr;
 use trompe_proto::v1 as pb;
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Camera {
     pub eye: DVec3,
     pub forward: DVec3,

@@ -49,7 +49,7 @@ impl Default for Resolution {
 }
 
 /// A rectangle in a plane's (u, v) coordinates.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Rect {
     lo: [f64; 2],
     hi: [f64; 2],
@@ -77,7 +77,7 @@ impl Rect {
 }
 
 /// The plane an impostor lies in, seen from the eye that rendered it.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Plane {
     eye: DVec3,
     /// Unit normal, pointing away from the eye.
@@ -200,7 +200,7 @@ fn screen_extent(points: &[DVec3], cam: &Camera) -> Option<(f64, f64)> {
 }
 
 /// Where an impostor's image lies and how many texels it has.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ImpostorPlane {
     plane: Plane,
     /// The camera it was planned for: texel (i, j) covers that camera's

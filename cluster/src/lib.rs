@@ -23,6 +23,7 @@ pub mod geometry;
 pub mod import;
 pub mod impostor;
 pub mod queue;
+pub mod redis_queue;
 pub mod render;
 pub mod scene;
 pub mod sky;

@@ -1,6 +1,7 @@
 //! The job queue between directors and render workers. [`JobQueue`] is the
 //! boundary: this file holds the in-process implementation used by the
-//! embedded one-process server; a Redis one serves clusters of machines.
+//! embedded one-process server; [`crate::redis_queue`] serves clusters of
+//! processes and machines.
 //!
 //! Jobs are keyed by (session, object). Submitting a job whose key is
 //! already queued replaces it (the newer request supersedes the older), and
@@ -11,14 +12,14 @@ use std::collections::{BinaryHeap, HashMap};
 use std::sync::{Condvar, Mutex};
 use std::time::Duration;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 pub struct JobKey {
     pub session: u64,
     pub object: u32,
 }
 
 /// One impostor to render.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Job {
     pub key: JobKey,
     /// Newer requests for the same object have higher generations.
@@ -36,11 +37,18 @@ pub struct QueueStats {
     pub submitted: u64,
     pub superseded: u64,
     pub cancelled: u64,
+    /// Jobs put back after their worker died (a cluster queue's leases).
+    pub requeued: u64,
 }
 
 pub trait JobQueue: Send + Sync {
     /// Queues a job, replacing any queued job with the same key.
     fn submit(&self, job: Job);
+    /// Queues the jobs of one viewpoint (one session); a queue across the
+    /// network sends them in one round trip.
+    fn submit_all(&self, jobs: Vec<Job>) {
+        jobs.into_iter().for_each(|j| self.submit(j));
+    }
     /// Drops a queued job; false if it was not queued (taken or never there).
     fn cancel(&self, key: &JobKey) -> bool;
     /// Changes a queued job's priority; false if it is not queued.
