@@ -6,8 +6,10 @@
 //!
 //! The socket loop in [`server`] only moves bytes; admission ([`auth`]),
 //! sessions and compression ([`codec`]) are plain types tested alone.
+//! [`cluster`] puts the gateway and separate worker processes on one Redis.
 
 pub mod auth;
+pub mod cluster;
 pub mod codec;
 pub mod hub;
 pub mod server;

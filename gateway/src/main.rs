@@ -1,6 +1,8 @@
 //! `trompe`: the one command a user runs.
 //!
 //!   trompe serve                      the campus at http://127.0.0.1:8080/?token=...
+//!   trompe serve --redis URL          the same, rendered by `trompe worker`s through Redis
+//!   trompe worker --redis URL         a render worker process of a cluster
 //!   trompe render --camera ... --out  a full-frame reference render
 //!   trompe bench throughput           impostor render throughput
 //!   trompe sun --time ... --lat --lon where the sun is (NREL SPA)
@@ -22,6 +24,9 @@ use trompe_cluster::scene::{build, synthetic, NodeKind, Scene};
 use trompe_cluster::sky::sun::{sun_position_with, Weather};
 use trompe_cluster::sky::{SkyConditions, UtcTime};
 use trompe_gateway::auth::Token;
+use trompe_cluster::redis_queue::RedisQueue;
+use trompe_cluster::worker::WorkerPool;
+use trompe_gateway::cluster::{self, SceneSpec};
 use trompe_gateway::{codec, server};
 use trompe_proto::v1::Codec;
 
@@ -36,6 +41,8 @@ struct Cli {
 enum Command {
     /// Serve the campus to browsers: web client and WebSocket on one port.
     Serve(ServeArgs),
+    /// Render jobs from a cluster's Redis queue for the gateways that share it.
+    Worker(WorkerArgs),
     /// Render one full reference frame of the scene from a camera.
     Render(RenderArgs),
     /// Measure the cluster.
@@ -131,7 +138,31 @@ struct SceneArgs {
     turbidity: f64,
 }
 
+/// The scene arguments alone, as a worker parses a gateway's [`SceneSpec`].
+#[derive(Parser)]
+struct SceneOnly {
+    #[command(flatten)]
+    scene: SceneArgs,
+}
+
 impl SceneArgs {
+    /// These arguments as a command line, a scene file by its absolute path.
+    fn to_args(&self) -> Result<Vec<String>> {
+        let mut args = vec!["--seed".into(), self.seed.to_string(), "--strata".into(), self.strata.to_string(), "--turbidity".into(), self.turbidity.to_string()];
+        if let Some(path) = &self.scene {
+            let abs = std::fs::canonicalize(path).with_context(|| format!("--scene {}", path.display()))?;
+            args.extend(["--scene".into(), abs.display().to_string()]);
+        }
+        if let Some(t) = self.time {
+            args.extend(["--time".into(), t.to_string()]);
+        }
+        Ok(args)
+    }
+
+    fn spec(&self) -> Result<SceneSpec> {
+        Ok(SceneSpec::new(self.to_args()?, self.scene.as_deref())?)
+    }
+
     fn sky(&self) -> SkyConditions {
         let mut sky = SkyConditions { turbidity: self.turbidity, ..SkyConditions::default() };
         if let Some(t) = self.time {
@@ -194,8 +225,12 @@ struct ServeArgs {
     #[arg(long, default_value = "web/dist")]
     web_dir: PathBuf,
     /// Render worker threads (default: one per core).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "redis")]
     workers: Option<usize>,
+    /// Leave rendering to `trompe worker` processes sharing this Redis
+    /// (redis://host:port, unix:///path) instead of in-process threads.
+    #[arg(long)]
+    redis: Option<String>,
     /// Access token (default: a random one, printed in the URL).
     #[arg(long, env = "TROMPE_TOKEN")]
     token: Option<String>,
@@ -207,6 +242,20 @@ struct ServeArgs {
     threshold: f64,
     #[command(flatten)]
     scene: SceneArgs,
+}
+
+#[derive(Args)]
+struct WorkerArgs {
+    /// The cluster's Redis (redis://host:port, unix:///path).
+    #[arg(long)]
+    redis: String,
+    /// Render threads (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Which scene to serve where gateways serve several (the namespace
+    /// the gateway logs).
+    #[arg(long)]
+    scene_key: Option<String>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -279,6 +328,7 @@ fn main() -> Result<()> {
         .init();
     match Cli::parse().command {
         Command::Serve(a) => serve(a),
+        Command::Worker(a) => worker(a),
         Command::Render(a) => render(a),
         Command::Bench(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
         Command::Bench(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, out_dir, scene }) => {
@@ -348,28 +398,62 @@ fn sky(a: SkyArgs) -> Result<()> {
 
 fn serve(a: ServeArgs) -> Result<()> {
     anyhow::ensure!(a.threshold > 0.0 && a.threshold.is_finite(), "--threshold must be a positive number of pixels, not {}", a.threshold);
-    let renderer = a.scene.load()?;
-    let scene: Arc<Scene> = renderer.scene().clone();
-    let workers = a.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     let token = a.token.map(Token::new).unwrap_or_else(Token::random);
     let settings = Settings { threshold_px: a.threshold, ..Settings::default() };
     let codec = match a.codec {
         WireCodec::Zlib => Codec::ZlibRgba,
         WireCodec::Raw => Codec::RawRgba,
     };
-    let (shared, _pool) = server::embedded(renderer, workers, token.clone(), settings, codec);
+    // What must live as long as the server: the render threads, or the Redis result reader.
+    let (shared, _keep, rendered_by): (_, Box<dyn std::any::Any>, String) = match &a.redis {
+        None => {
+            let renderer = a.scene.load()?;
+            let workers = a.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+            let (shared, pool) = server::embedded(renderer, workers, token.clone(), settings, codec);
+            (shared, Box::new(pool), format!("with {workers} render workers"))
+        }
+        Some(url) => {
+            let spec = a.scene.spec()?;
+            let scene = Arc::new(a.scene.scene()?);
+            let (shared, _queue, reader) = cluster::gateway(scene, url, &spec, token.clone(), settings, codec)?;
+            (shared, Box::new(reader), format!("through Redis at {url} (scene key {})", spec.namespace()))
+        }
+    };
+    let scene = shared.scene.clone();
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         let listener = server::bind(&a.host, a.port).await?;
         let addr = listener.local_addr()?;
         let mut out = std::io::stdout().lock();
-        writeln!(out, "Trompe is serving \"{}\" with {workers} render workers.", scene.name)?;
+        writeln!(out, "Trompe is serving \"{}\" {rendered_by}.", scene.name)?;
         writeln!(out, "Open http://{addr}/?token={}", token.as_str())?;
         out.flush()?;
         drop(out);
         server::serve(listener, a.web_dir, shared).await?;
         Ok(())
     })
+}
+
+/// A render worker process: loads the scene a gateway published, then
+/// renders that scene's jobs until it is stopped.
+fn worker(a: WorkerArgs) -> Result<()> {
+    let (namespace, spec) = cluster::wait_for_scene(&a.redis, a.scene_key.as_deref())?;
+    let args = SceneOnly::try_parse_from(std::iter::once("trompe".to_owned()).chain(spec.args.iter().cloned()))
+        .with_context(|| format!("the scene arguments the gateway published: {:?}", spec.args))?
+        .scene;
+    spec.check_file(args.scene.as_deref())?;
+    let renderer = args.load()?;
+    let queue = RedisQueue::connect(&a.redis, &namespace)?;
+    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).max(1);
+    let _heartbeat = queue.heartbeat(threads);
+    let _pool = WorkerPool::start(threads, queue.clone(), renderer.clone(), queue.clone());
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "Trompe worker {} renders \"{}\" (scene key {namespace}) with {threads} threads for {}.", queue.holder(), renderer.scene().name, a.redis)?;
+    out.flush()?;
+    drop(out);
+    loop {
+        std::thread::park();
+    }
 }
 
 fn render(a: RenderArgs) -> Result<()> {

@@ -55,6 +55,12 @@ impl Shared {
     pub fn new(scene: Arc<Scene>, queue: Arc<dyn JobQueue>, hub: Arc<ResultHub>, token: Token, settings: Settings) -> Self {
         Shared { scene, queue, hub, token, settings, codec: pb::Codec::ZlibRgba, next_session: AtomicU64::new(1) }
     }
+
+    /// Session ids start after `base`: gateways sharing one cluster queue
+    /// each take their own range.
+    pub fn sessions_after(self, base: u64) -> Self {
+        Shared { next_session: AtomicU64::new(base + 1), ..self }
+    }
 }
 
 /// The embedded one-process cluster: an in-process queue and `workers`
@@ -174,15 +180,16 @@ where
                 Ok(Some(ClientMessage { body: Some(client_message::Body::Viewpoint(vp)) })) => {
                     match session.viewpoint(&vp) {
                         Ok(work) => {
-                            for key in &work.cancel {
-                                shared.queue.cancel(key);
-                            }
-                            for (key, priority) in &work.reprioritize {
-                                shared.queue.reprioritize(key, *priority);
-                            }
-                            for job in work.submit {
-                                shared.queue.submit(job);
-                            }
+                            // A cluster queue answers over the network: let the runtime's other tasks run meanwhile.
+                            tokio::task::block_in_place(|| {
+                                for key in &work.cancel {
+                                    shared.queue.cancel(key);
+                                }
+                                for (key, priority) in &work.reprioritize {
+                                    shared.queue.reprioritize(key, *priority);
+                                }
+                                shared.queue.submit_all(work.submit);
+                            });
                             if !work.retire.is_empty() {
                                 let retire = server_message::Body::Retire(pb::ImpostorRetire { object_ids: work.retire });
                                 if tx.send(server_message(retire)).await.is_err() {
@@ -236,6 +243,6 @@ where
         let _ = tx.send(close(refusal)).await;
     }
     shared.hub.remove(id);
-    let dropped = shared.queue.cancel_session(id);
+    let dropped = tokio::task::block_in_place(|| shared.queue.cancel_session(id));
     tracing::info!(session = id, dropped, "session closed");
 }

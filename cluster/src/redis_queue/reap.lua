@@ -9,7 +9,9 @@ local function gateway_alive(s)
   return redis.call('EXISTS', P .. 'gateway:' .. math.floor(tonumber(s) / 4294967296)) == 1
 end
 local requeued = 0
-for _, lease in ipairs(redis.call('ZRANGEBYSCORE', P .. 'inflight', '-inf', now, 'LIMIT', 0, 256)) do
+local expired = redis.call('ZRANGEBYSCORE', P .. 'inflight', '-inf', now, 'LIMIT', 0, 256)
+if #expired > 0 then redis.call('HINCRBY', P .. 'stats', 'expired', #expired) end
+for _, lease in ipairs(expired) do
   local s, o = string.match(lease, '^(%d+):(%d+):')
   local payload = redis.call('HGET', P .. 'held', lease)
   local prio = redis.call('HGET', P .. 'heldprio', lease)
