@@ -1,18 +1,31 @@
-# A local Trompe cluster. Today: the gateway with its embedded in-process
-# render workers, and the Redis broker the multi-machine cluster will use.
-#   docker compose up --build      then open the URL the gateway prints
+# A local Trompe cluster: Redis, one gateway (`trompe serve --redis`) and
+# render workers (`trompe worker`), each its own container.
+#   docker compose up --build                  then open http://127.0.0.1:8080/?token=change-me
+#   docker compose up --build --scale worker=4 more workers; they join and leave at any time
+# Without a registry (podman, offline): scripts/compose-e2e.sh builds the
+# images from the local build and sets TROMPE_IMAGE and TROMPE_REDIS_IMAGE.
 services:
   redis:
-    image: redis:7-bookworm
-    command: ["redis-server", "--save", "", "--appendonly", "no"]
+    image: ${TROMPE_REDIS_IMAGE:-redis:7-bookworm}
+    command: ["redis-server", "--save", "", "--appendonly", "no", "--protected-mode", "no"]
   gateway:
     build: .
-    image: trompe:latest
-    command: ["serve", "--host", "0.0.0.0", "--port", "8080", "--web-dir", "/srv/trompe/web"]
+    image: ${TROMPE_IMAGE:-trompe:latest}
+    command: ["serve", "--redis", "redis://redis:6379", "--host", "0.0.0.0", "--port", "8080", "--web-dir", "/srv/trompe/web"]
     environment:
       TROMPE_TOKEN: ${TROMPE_TOKEN:-change-me}
       RUST_LOG: info
     ports:
-      - "8080:8080"
+      - "${TROMPE_PORT:-8080}:8080"
     depends_on:
       - redis
+  worker:
+    image: ${TROMPE_IMAGE:-trompe:latest}
+    command: ["worker", "--redis", "redis://redis:6379"]
+    environment:
+      RUST_LOG: info
+    deploy:
+      replicas: 2
+    depends_on:
+      - redis
+      - gateway

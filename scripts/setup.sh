@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Installs what a fresh Debian machine lacks and builds Trompe.
 #   scripts/setup.sh          what serving needs (Embree, protoc, npm modules), then builds
-#   scripts/setup.sh --test   also what the tests need (Chromium; the Python oracles, pyproj and pvlib, and the fixture tools in .venv)
+#   scripts/setup.sh --test   also what the tests need (Chromium; redis-server for the cluster tests; the Python oracles, pyproj and pvlib, and the fixture tools in .venv)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(libembree-dev protobuf-compiler pkg-config)
-[ "${1:-}" = "--test" ] && packages+=(chromium python3-venv)
+[ "${1:-}" = "--test" ] && packages+=(chromium python3-venv redis-server)
 
 missing=()
 for p in "${packages[@]}"; do

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up what is missing and runs every test: Rust (unit and integration),
 # the sun against pvlib, web unit tests, and the end-to-end frame tests in
-# Chromium.
+# Chromium, and the docker-compose file's validity.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --test
@@ -11,6 +11,8 @@ echo "==> the sun against pvlib (NREL SPA)"
 .venv/bin/python cluster/tests/oracles/sun_pvlib.py --bin "$PWD/target/release/trompe"
 echo "==> web unit tests"
 npm run test:web --silent
+echo "==> docker-compose.yml (docker compose config)"
+scripts/compose-check.sh
 echo "==> end-to-end tests"
 TROMPE_BIN="$PWD/target/release/trompe" npm run test:e2e --silent
 echo "==> all tests passed"

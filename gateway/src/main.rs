@@ -5,8 +5,11 @@
 //!   trompe worker --redis URL         a render worker process of a cluster
 //!   trompe render --camera ... --out  a full-frame reference render
 //!   trompe bench throughput           impostor render throughput
+//!   trompe bench cluster              the same through Redis and worker processes
 //!   trompe sun --time ... --lat --lon where the sun is (NREL SPA)
 //!   trompe import --elevation ... --out  real data (GeoTIFF, OSM) into a scene file
+
+mod bench_cluster;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -307,6 +310,20 @@ enum BenchCommand {
         #[command(flatten)]
         scene: SceneArgs,
     },
+    /// The in-process queue and threads against Redis and worker processes,
+    /// side by side: jobs/s and Mpix/s for 1..N workers, queue cost per job,
+    /// and a killed worker's time to requeue. Needs redis-server.
+    Cluster {
+        /// Largest worker count to measure.
+        #[arg(long, default_value_t = 2)]
+        workers: usize,
+        #[arg(long, default_value_t = 1024)]
+        width: u32,
+        #[arg(long, default_value_t = 768)]
+        height: u32,
+        #[command(flatten)]
+        scene: SceneArgs,
+    },
     /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
     Throughput {
         /// Largest worker count to measure.
@@ -331,6 +348,12 @@ fn main() -> Result<()> {
         Command::Worker(a) => worker(a),
         Command::Render(a) => render(a),
         Command::Bench(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
+        Command::Bench(BenchCommand::Cluster { workers, width, height, scene }) => {
+            let spec = scene.spec()?;
+            let renderer = scene.load()?;
+            let jobs = trompe_bench::jobs_from(&renderer, &trompe_bench::default_poses(&renderer), width, height);
+            bench_cluster::bench(&renderer, &jobs, workers.max(1), &spec.namespace(), &serde_json::to_string(&spec)?)
+        }
         Command::Bench(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, out_dir, scene }) => {
             bench_path(&path, workers, ms_per_mtexel, threshold, &out_dir, scene)
         }

@@ -293,3 +293,18 @@ async fn a_client_resynchronises_with_a_restarted_gateway() {
     assert_eq!(c.shown, shown, "the same impostors as before the restart");
     assert_eq!(c.applied_twice(), []);
 }
+
+/// Run by scripts/compose-e2e.sh once `docker compose up` has started
+/// docker-compose.yml (through podman): the gateway's published port is in
+/// TROMPE_GATEWAY_PORT, its token is this file's.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs the compose cluster that scripts/compose-e2e.sh starts"]
+async fn a_compose_cluster_serves_impostors() {
+    let port = std::env::var("TROMPE_GATEWAY_PORT").expect("TROMPE_GATEWAY_PORT names the gateway's port").parse().unwrap();
+    let mut c = Client::connect(port).await;
+    c.look(1, 0.0).await;
+    c.settle(1, Duration::from_secs(180)).await;
+    assert!(c.arrivals.len() >= 10, "only {} impostors", c.arrivals.len());
+    assert_eq!(c.applied_twice(), []);
+    println!("{} impostors from the compose cluster", c.arrivals.len());
+}

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Validates docker-compose.yml with `docker compose config --quiet`, which
+# needs no engine. The compose plugin is built once from the Go module proxy
+# (about 4 minutes on 2 cores) and cached at ~/.docker/cli-plugins/docker-compose;
+# later runs only validate (about a second).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+version=v2.40.3
+plugin="$HOME/.docker/cli-plugins/docker-compose"
+if [ ! -x "$plugin" ]; then
+  command -v go >/dev/null || { echo "error: go is needed to build docker compose $version (or install the compose plugin at $plugin)" >&2; exit 1; }
+  echo "==> building docker compose $version into $plugin (once)"
+  dir=$(go mod download -json "github.com/docker/compose/v2@$version" | sed -n 's/^\s*"Dir": "\(.*\)",\?$/\1/p')
+  [ -d "$dir" ] || { echo "error: go mod download gave no module folder for compose $version" >&2; exit 1; }
+  mkdir -p "$(dirname "$plugin")"
+  (cd "$dir" && go build -o "$plugin.partial" ./cmd) && mv "$plugin.partial" "$plugin"
+fi
+# The plugin binary also runs on its own, so no docker client is needed.
+"$plugin" compose -f docker-compose.yml config --quiet
+echo "docker-compose.yml is valid"
