@@ -1,9 +1,13 @@
 // Starts and stops a real `trompe serve` for the end-to-end tests (a worker
 // fixture: one server per test worker) and runs `trompe render` for the
-// reference images the frame tests compare against.
+// reference images the frame tests compare against. TROMPE_CLUSTER=N starts
+// the multi-process topology instead: redis-server, N `trompe worker`
+// processes and `trompe serve --redis`, so the same tests see impostors
+// rendered by separate processes through Redis.
 import { test as base } from "@playwright/test";
 import { execFile, spawn, type ChildProcess } from "node:child_process";
-import { createWriteStream, mkdirSync } from "node:fs";
+import { createWriteStream, mkdirSync, type WriteStream } from "node:fs";
+import { createServer } from "node:net";
 import path from "node:path";
 import { promisify } from "node:util";
 import { REPO_ROOT, TROMPE_BIN, WEB_DIST } from "./paths";
@@ -22,11 +26,52 @@ export interface Server {
   logPath: string;
 }
 
+/** Worker processes of the cluster topology; 0: the embedded default. */
+const CLUSTER_WORKERS = Number(process.env.TROMPE_CLUSTER ?? 0);
+
+function freePort(): Promise<number> {
+  return new Promise((resolve, reject) => {
+    const s = createServer();
+    s.once("error", reject);
+    s.listen(0, "127.0.0.1", () => {
+      const port = (s.address() as { port: number }).port;
+      s.close(() => resolve(port));
+    });
+  });
+}
+
+/** A child whose output goes to `log`, killed by the returned function. */
+function startChild(bin: string, args: string[], log: WriteStream): () => Promise<void> {
+  const child = spawn(bin, args, { cwd: REPO_ROOT, stdio: ["ignore", "pipe", "pipe"] });
+  child.stdout!.pipe(log, { end: false });
+  child.stderr!.pipe(log, { end: false });
+  const exited = new Promise<void>((resolve) => child.once("exit", () => resolve()));
+  return async () => {
+    if (child.exitCode === null && child.signalCode === null) {
+      child.kill("SIGKILL");
+      await exited;
+    }
+  };
+}
+
+/** redis-server and the worker processes of the cluster topology: its URL and how to stop them. */
+async function startCluster(log: WriteStream): Promise<{ url: string; stop: () => Promise<void> }> {
+  const port = await freePort();
+  const stops = [startChild("redis-server", ["--port", String(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"], log)];
+  const url = `redis://127.0.0.1:${port}`;
+  for (let i = 0; i < CLUSTER_WORKERS; i++) {
+    stops.push(startChild(TROMPE_BIN, ["worker", "--redis", url, "--threads", "1"], log));
+  }
+  return { url, stop: async () => void (await Promise.all(stops.map((s) => s()))) };
+}
+
 export async function startServer(logDir: string): Promise<{ server: Server; stop: () => Promise<void> }> {
   mkdirSync(logDir, { recursive: true });
   const logPath = path.join(logDir, `trompe-serve-${process.pid}.log`);
   const log = createWriteStream(logPath);
-  const child: ChildProcess = spawn(TROMPE_BIN, ["serve", "--port", "0", "--web-dir", WEB_DIST], {
+  const cluster = CLUSTER_WORKERS > 0 ? await startCluster(log) : undefined;
+  const args = ["serve", "--port", "0", "--web-dir", WEB_DIST, ...(cluster ? ["--redis", cluster.url] : [])];
+  const child: ChildProcess = spawn(TROMPE_BIN, args, {
     cwd: REPO_ROOT,
     stdio: ["ignore", "pipe", "pipe"],
     env: { ...process.env, RUST_BACKTRACE: "1" },
@@ -34,7 +79,7 @@ export async function startServer(logDir: string): Promise<{ server: Server; sto
   child.stderr!.pipe(log, { end: false });
   const exited = new Promise<number | null>((resolve) => child.once("exit", (code) => resolve(code)));
 
-  const server = await new Promise<Server>((resolve, reject) => {
+  const started = new Promise<Server>((resolve, reject) => {
     let buffered = "";
     const timer = setTimeout(() => {
       reject(new Error(`trompe serve printed no URL within ${START_TIMEOUT_MS} ms; see ${logPath}`));
@@ -66,6 +111,11 @@ export async function startServer(logDir: string): Promise<{ server: Server; sto
     });
   });
 
+  const server = await started.catch(async (e: unknown) => {
+    await cluster?.stop();
+    throw e;
+  });
+
   const stop = async () => {
     if (child.exitCode === null && child.signalCode === null) {
       child.kill("SIGTERM");
@@ -73,6 +123,7 @@ export async function startServer(logDir: string): Promise<{ server: Server; sto
       await exited;
       clearTimeout(killer);
     }
+    await cluster?.stop();
     log.end();
   };
   return { server, stop };

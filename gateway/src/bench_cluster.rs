@@ -103,15 +103,15 @@ fn wait_for_workers(queue: &RedisQueue, n: usize) -> Result<()> {
     Ok(())
 }
 
-/// Submit, pop and deliver of `n` jobs with a 1x1 image, no rendering: the
-/// queue's own cost per job, in microseconds.
-fn queue_cost(queue: Arc<dyn JobQueue>, sink: Arc<dyn ResultSink>, results: &Receiver<JobResult>, plane: ImpostorPlane, base: u64, n: usize) -> Result<f64> {
+/// Submit (through `queue`), pop and deliver (through `worker`, which
+/// `sink` is the result side of) of `n` jobs with a 1x1 image, no
+/// rendering: the queue's own cost per job, in microseconds.
+fn queue_cost(queue: Arc<dyn JobQueue>, worker: Arc<dyn JobQueue>, sink: Arc<dyn ResultSink>, results: &Receiver<JobResult>, plane: ImpostorPlane, base: u64, n: usize) -> Result<f64> {
     let jobs: Vec<Job> = (0..n).map(|i| Job { key: JobKey { session: base + 1, object: i as u32 }, generation: 1, plane, priority: 1.0, viewpoint_seq: 1 }).collect();
     let t0 = Instant::now();
-    let q = queue.clone();
     let popper = std::thread::spawn(move || {
         for _ in 0..n {
-            let Some(j) = q.pop(Duration::from_secs(10)) else { return };
+            let Some(j) = worker.pop(Duration::from_secs(10)) else { return };
             sink.deliver(JobResult { key: j.key, generation: j.generation, plane: j.plane, viewpoint_seq: j.viewpoint_seq, image: Ok(Image { width: 1, height: 1, rgba: vec![0; 4] }), render_ms: 0.0 });
         }
     });
@@ -164,20 +164,20 @@ pub fn bench(renderer: &Arc<Renderer>, jobs: &[(u32, ImpostorPlane)], max_worker
         }
     }
 
+    // The worker processes sleep while the queues are timed alone.
+    procs.iter().for_each(|p| p.signal("-STOP"));
     let n = 2000;
     let plane = jobs[0].1;
     let (local_sink, local_results) = channel_sink();
-    let local_us = queue_cost(Arc::new(InProcessQueue::new()), local_sink, &local_results, plane, 0, n)?;
+    let local = Arc::new(InProcessQueue::new());
+    let local_us = queue_cost(local.clone(), local, local_sink, &local_results, plane, 0, n)?;
     let worker_side = RedisQueue::connect(&url, namespace)?;
-    let redis_us = queue_cost(gateway.clone(), worker_side.clone(), &results, plane, base + 1000, n)?;
+    let redis_us = queue_cost(gateway.clone(), worker_side.clone(), worker_side, &results, plane, base + 1000, n)?;
     println!("queue cost per job, no rendering ({n} jobs): in-process {local_us:.1} us, redis {redis_us:.1} us, overhead {:.1} us", redis_us - local_us);
 
     // A worker's death: SIGKILL while it holds a lease, then wait for the requeue.
     let before = gateway.stats().requeued;
-    run(&*gateway, &results, &cluster_jobs[..1])?;
-    for p in &procs[1..] {
-        p.signal("-STOP");
-    }
+    procs[0].signal("-CONT");
     let holder_key = format!("trompe:{namespace}:holder");
     let mut c = redis::Client::open(url.as_str())?.get_connection()?;
     gateway.submit_all(cluster_jobs.iter().filter(|j| j.key.session == base + 1).cloned().collect());

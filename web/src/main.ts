@@ -217,6 +217,9 @@ function start(): void {
   };
 
   const onScene = (s: SceneInfo): void => {
+    // A SceneInfo after the first comes from a new session (a reconnect):
+    // it sends every impostor afresh, with generations of its own.
+    if (scene) cache.clear();
     scene = s;
     compositor.setSky(s.skyMap, s.sunDirection);
     compositor.setGrid(s.tiles);

@@ -1,9 +1,12 @@
 // The network worker: owns the WebSocket to the gateway (/ws), sends Hello
 // and throttled Viewpoints, decodes ServerMessages and impostor payloads off
-// the main thread, and posts them to main.ts in arrival order.
+// the main thread, and posts them to main.ts in arrival order. A lost
+// connection (a gateway restarting) is retried with backoff; the new
+// session starts with the SceneInfo and the latest pose.
 import { create, fromBinary, toBinary } from "@bufbuild/protobuf";
 import {
   ClientMessageSchema,
+  CloseCode,
   Protocol,
   ServerMessageSchema,
   type ClientMessage,
@@ -17,7 +20,14 @@ const MIN_SEND_INTERVAL_MS = 50;
 
 const scope = self as unknown as DedicatedWorkerGlobalScope;
 
+/** Reconnect delays: from 250 ms, doubling to 5 s. */
+const RECONNECT_MIN_MS = 250;
+const RECONNECT_MAX_MS = 5000;
+/** Refusals: retrying would be refused again. */
+const FINAL_CLOSE_CODES = new Set<number>([CloseCode.UNAUTHORIZED, CloseCode.UNSUPPORTED_VERSION, CloseCode.BAD_MESSAGE]);
+
 let socket: WebSocket | undefined;
+let reconnectMs = RECONNECT_MIN_MS;
 let latest: { version: number; pose: PoseMessage } | undefined;
 let sentVersion = -1;
 let lastSendAt = -Infinity;
@@ -43,6 +53,7 @@ function connect(url: string, token: string, clientName: string): void {
   ws.binaryType = "arraybuffer";
   socket = ws;
   ws.onopen = () => {
+    reconnectMs = RECONNECT_MIN_MS;
     send(
       create(ClientMessageSchema, {
         body: { case: "hello", value: { protocolVersion: Protocol.VERSION, token, clientName } },
@@ -79,6 +90,13 @@ function connect(url: string, token: string, clientName: string): void {
     socket = undefined;
     if (sendTimer !== undefined) clearTimeout(sendTimer);
     post({ type: "status", state: "closed", code: ev.code, reason: ev.reason });
+    if (FINAL_CLOSE_CODES.has(ev.code)) return;
+    // The new session knows nothing yet: send the latest pose again once open.
+    sentVersion = -1;
+    setTimeout(() => {
+      if (!socket) connect(url, token, clientName);
+    }, reconnectMs);
+    reconnectMs = Math.min(2 * reconnectMs, RECONNECT_MAX_MS);
   };
 }
 
