@@ -25,6 +25,14 @@ impl ResultSink for Channel {
     }
 }
 
+/// A new gateway on `q` reading its results: a session id of it, its results.
+fn reading(q: &Arc<RedisQueue>) -> (u64, mpsc::Receiver<JobResult>, JoinHandle<()>) {
+    let g = q.claim_gateway().unwrap();
+    let (tx, rx) = mpsc::channel();
+    let reader = q.serve_results(g, ("test".into(), "{}".into()), Arc::new(Channel(Mutex::new(tx))));
+    (RedisQueue::session_base(g) + 1, rx, reader)
+}
+
 fn result(job: &Job, width: u32, height: u32) -> JobResult {
     let rgba = (0..width * height * 4).map(|i| (i % 251) as u8).collect();
     JobResult { key: job.key, generation: job.generation, plane: job.plane, viewpoint_seq: job.viewpoint_seq, image: Ok(Image { width, height, rgba }), render_ms: 2.5 }
@@ -94,13 +102,8 @@ fn a_blocked_worker_wakes_for_a_submit_from_another_process() {
 fn results_reach_the_gateway_that_asked_in_chunks_and_once() {
     let server = RedisServer::start().unwrap();
     let (gateway, other, worker) = (queue(&server), queue(&server), queue(&server));
-    let g = gateway.claim_gateway().unwrap();
-    let s = RedisQueue::session_base(g) + 1;
-    let (tx, rx) = mpsc::channel();
-    let _reader = gateway.serve_results(g, ("test".into(), "{}".into()), Arc::new(Channel(Mutex::new(tx))));
-    let (tx2, rx2) = mpsc::channel();
-    let g2 = other.claim_gateway().unwrap();
-    let _other_reader = other.serve_results(g2, ("test".into(), "{}".into()), Arc::new(Channel(Mutex::new(tx2))));
+    let (s, rx, _reader) = reading(&gateway);
+    let (_, rx2, _other_reader) = reading(&other);
     gateway.submit(job(s, 1, 1, 1.0));
     let j = worker.pop(Duration::from_secs(1)).unwrap();
     // 600x400 RGBA is 960000 bytes: four chunks.
@@ -123,10 +126,7 @@ fn results_reach_the_gateway_that_asked_in_chunks_and_once() {
 fn a_dead_workers_job_is_requeued_and_its_late_result_dropped() {
     let server = RedisServer::start().unwrap();
     let (gateway, dead, alive) = (queue(&server), queue(&server), queue(&server));
-    let g = gateway.claim_gateway().unwrap();
-    let s = RedisQueue::session_base(g) + 1;
-    let (tx, rx) = mpsc::channel();
-    let _reader = gateway.serve_results(g, ("test".into(), "{}".into()), Arc::new(Channel(Mutex::new(tx))));
+    let (s, rx, _reader) = reading(&gateway);
     gateway.submit(job(s, 5, 1, 1.0));
     let taken = dead.pop(Duration::from_secs(1)).unwrap();
     // No heartbeat: the lease runs out and the gateway's reaper requeues it.
@@ -148,10 +148,7 @@ fn a_dead_workers_job_is_requeued_and_its_late_result_dropped() {
 fn a_heartbeat_keeps_a_long_job_leased() {
     let server = RedisServer::start().unwrap();
     let (gateway, worker, other) = (queue(&server), queue(&server), queue(&server));
-    let g = gateway.claim_gateway().unwrap();
-    let s = RedisQueue::session_base(g) + 1;
-    let (tx, _rx) = mpsc::channel();
-    let _reader = gateway.serve_results(g, ("test".into(), "{}".into()), Arc::new(Channel(Mutex::new(tx))));
+    let (s, _rx, _reader) = reading(&gateway);
     let _beat = worker.heartbeat(1);
     gateway.submit(job(s, 5, 1, 1.0));
     assert!(worker.pop(Duration::from_secs(1)).is_some());
@@ -165,10 +162,7 @@ fn a_heartbeat_keeps_a_long_job_leased() {
 fn after_a_redis_restart_the_gateway_submits_its_outstanding_jobs_again() {
     let mut server = RedisServer::start().unwrap();
     let (gateway, worker) = (queue(&server), queue(&server));
-    let g = gateway.claim_gateway().unwrap();
-    let s = RedisQueue::session_base(g) + 1;
-    let (tx, rx) = mpsc::channel();
-    let _reader = gateway.serve_results(g, ("test".into(), "{}".into()), Arc::new(Channel(Mutex::new(tx))));
+    let (s, rx, _reader) = reading(&gateway);
     gateway.submit_all((0..3).map(|o| job(s, o, 1, o as f64)).collect());
     server.restart(Duration::from_millis(300)).unwrap();
     // Submitted while Redis was away or after it came back empty: all of them come back.
