@@ -471,7 +471,7 @@ fn worker(a: WorkerArgs) -> Result<()> {
     let _heartbeat = queue.heartbeat(threads);
     let _pool = WorkerPool::start(threads, queue.clone(), renderer.clone(), queue.clone());
     let mut out = std::io::stdout().lock();
-    writeln!(out, "Trompe worker {} renders \"{}\" (scene key {namespace}) with {threads} threads for {}.", queue.holder(), renderer.scene().name, a.redis)?;
+    writeln!(out, "Trompe worker {} renders \"{}\" (scene key {namespace}) for {} (render threads: {threads}).", queue.holder(), renderer.scene().name, a.redis)?;
     out.flush()?;
     drop(out);
     loop {

@@ -52,6 +52,10 @@ impl Proc {
         Proc { child, lines }
     }
 
+    fn signal(&self, sig: &str) {
+        assert!(Command::new("kill").args([sig, &self.child.id().to_string()]).status().unwrap().success());
+    }
+
     /// SIGKILL: no chance to hand anything back.
     fn kill(&mut self) {
         let _ = self.child.kill();
@@ -226,11 +230,19 @@ async fn worker_processes_render_for_a_client_and_a_killed_worker_loses_nothing(
     let (mut doomed, _survivor) = (cluster.worker(), cluster.worker());
     let mut c = Client::connect(port).await;
     c.look(1, 0.0).await;
-    // Kill one worker while it renders a job of the path's first viewpoint.
+    // Kill one worker while it renders a job of the path's first viewpoint:
+    // stopped, it cannot finish the job between the look and the kill.
     let t0 = Instant::now();
-    while !cluster.holds_lease(&gateway, &doomed) {
+    loop {
         assert!(t0.elapsed() < Duration::from_secs(30), "the worker takes a job");
         c.receive_for(Duration::from_millis(2)).await;
+        doomed.signal("-STOP");
+        // Anything it sent before stopping has been served by now.
+        std::thread::sleep(Duration::from_millis(50));
+        if cluster.holds_lease(&gateway, &doomed) {
+            break;
+        }
+        doomed.signal("-CONT");
     }
     doomed.kill();
     // Hold still past the lease, so its job comes back rather than being superseded.
