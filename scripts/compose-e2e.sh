@@ -29,7 +29,7 @@ echo "==> packing the local build into images (podman import)"
 root="$work/rootfs"
 mkdir -p "$root/usr/local/bin" "$root/srv/trompe/web" "$root/tmp" "$root/etc"
 cp target/release/trompe "$(command -v redis-server)" "$root/usr/local/bin/"
-for lib in $(ldd target/release/trompe "$(command -v redis-server)" | awk '/=>/ { print $3 } /^\s*\/.*ld-linux/ { print $1 }' | sort -u); do
+for lib in $(ldd target/release/trompe "$(command -v redis-server)" | awk '/=>/ { print $3 } /ld-linux/ && !/=>/ { print $1 }' | sort -u); do
   mkdir -p "$root$(dirname "$lib")"
   cp -L "$lib" "$root$lib"
 done
