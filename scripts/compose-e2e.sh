@@ -4,14 +4,16 @@
 # web/dist) is packed into images with `podman import`, compose talks to
 # podman's Docker API socket, and the headless client of
 # gateway/tests/cluster.rs receives impostors from the containers.
-# Needs root, podman and runc (apt-get install podman runc); not part of
-# scripts/test.sh (CI has no container runtime).
+# Needs root, podman, runc, and netavark with aardvark-dns so containers find
+# each other by service name (apt-get install podman runc netavark
+# aardvark-dns); not part of scripts/test.sh (CI has no container runtime).
 #   scripts/compose-e2e.sh [--keep]     --keep leaves the cluster running
 set -euo pipefail
 cd "$(dirname "$0")/.."
-for c in podman runc redis-server docker; do
+for c in podman runc redis-server; do
   command -v "$c" >/dev/null || { echo "error: $c is not installed" >&2; exit 1; }
 done
+[ -x /usr/lib/podman/netavark ] && [ -x /usr/lib/podman/aardvark-dns ] || { echo "error: netavark and aardvark-dns are not installed" >&2; exit 1; }
 scripts/compose-check.sh
 [ -x target/release/trompe ] && [ -f web/dist/index.html ] || TROMPE_SKIP_SETUP= scripts/setup.sh
 compose="$HOME/.docker/cli-plugins/docker-compose"
@@ -23,6 +25,8 @@ cat >"$CONTAINERS_CONF" <<'CONF'
 default_ulimits = ["nofile=20000:20000","nproc=4096:4096"]
 [engine]
 runtime = "runc"
+[network]
+network_backend = "netavark"
 CONF
 
 echo "==> packing the local build into images (podman import)"
