@@ -16,5 +16,5 @@ if [ ! -x "$plugin" ]; then
   (cd "$dir" && go build -o "$plugin.partial" ./cmd) && mv "$plugin.partial" "$plugin"
 fi
 # The plugin binary also runs on its own, so no docker client is needed.
-"$plugin" compose -f docker-compose.yml config --quiet
+"$plugin" -f docker-compose.yml config --quiet
 echo "docker-compose.yml is valid"
