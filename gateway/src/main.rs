@@ -452,9 +452,22 @@ fn serve(a: ServeArgs) -> Result<()> {
         writeln!(out, "Open http://{addr}/?token={}", token.as_str())?;
         out.flush()?;
         drop(out);
-        server::serve(listener, a.web_dir, shared).await?;
+        tokio::select! {
+            served = server::serve(listener, a.web_dir, shared) => served?,
+            _ = terminated() => tracing::info!("stopping on a signal"),
+        }
         Ok(())
     })
+}
+
+/// SIGTERM or SIGINT. Handled, they also stop the process where it is a
+/// container's PID 1, which has no default action for them.
+async fn terminated() {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).expect("a SIGTERM handler");
+    tokio::select! {
+        _ = term.recv() => {}
+        _ = tokio::signal::ctrl_c() => {}
+    }
 }
 
 /// A render worker process: loads the scene a gateway published, then
@@ -474,9 +487,9 @@ fn worker(a: WorkerArgs) -> Result<()> {
     writeln!(out, "Trompe worker {} renders \"{}\" (scene key {namespace}) for {} (render threads: {threads}).", queue.holder(), renderer.scene().name, a.redis)?;
     out.flush()?;
     drop(out);
-    loop {
-        std::thread::park();
-    }
+    tokio::runtime::Builder::new_current_thread().enable_all().build()?.block_on(terminated());
+    // Dropping the pool closes the queue and lets each thread deliver the job in hand.
+    Ok(())
 }
 
 fn render(a: RenderArgs) -> Result<()> {
