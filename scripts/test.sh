@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up what is missing and runs every test: Rust (unit and integration),
-# the sun against pvlib, the blur's matrix root against scipy, web unit tests, and the end-to-end frame tests in
-# Chromium.
+# the sun against pvlib, the blur's matrix root against scipy, the bench's smoke run, web unit tests,
+# the end-to-end frame tests in Chromium, and the docker-compose file's validity.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --test
@@ -17,6 +17,8 @@ target/release/trompe bench --smoke --out target/bench/smoke
 python3 bench/check-summary.py target/bench/smoke
 echo "==> web unit tests"
 npm run test:web --silent
+echo "==> docker-compose.yml (docker compose config)"
+scripts/compose-check.sh
 echo "==> end-to-end tests"
 TROMPE_BIN="$PWD/target/release/trompe" npm run test:e2e --silent
 echo "==> all tests passed"

@@ -25,6 +25,7 @@ pub mod import;
 pub mod impostor;
 pub mod nearfield;
 pub mod queue;
+pub mod redis_queue;
 pub mod render;
 pub mod scene;
 pub mod sky;

@@ -41,7 +41,7 @@ const LEAVE_FRAMES: f64 = 30.0;
 const DISPLAY_HZ: f64 = 60.0;
 
 /// What kind of image a render makes of its object.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Projection {
     /// An impostor: the object seen from the plane's eye.
     #[default]

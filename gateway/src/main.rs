@@ -1,14 +1,19 @@
 //! `trompe`: the one command a user runs.
 //!
 //!   trompe serve                      the campus at http://127.0.0.1:8080/?token=...
+//!   trompe serve --redis URL          the same, rendered by `trompe worker`s through Redis
+//!   trompe worker --redis URL         a render worker process of a cluster
 //!   trompe render --camera ... --out  a full-frame reference render
 //!   trompe bench --quick --out DIR    run time against error, against screen shipping
 //!   trompe bench throughput           impostor render throughput
 //!   trompe bench light                penumbra limit map and sky-light grid build times
 //!   trompe bench terrain              tile impostors: simplified terrain against the full grid
 //!   trompe bench gpu                  eq. 1's GPU model fitted (appendix A)
+//!   trompe bench cluster              the same through Redis and worker processes
 //!   trompe sun --time ... --lat --lon where the sun is (NREL SPA)
 //!   trompe import --elevation ... --out  real data (GeoTIFF, OSM) into a scene file
+
+mod bench_cluster;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -26,6 +31,9 @@ use trompe_cluster::scene::{build, synthetic, NodeKind, Scene};
 use trompe_cluster::sky::sun::{sun_position_with, Weather};
 use trompe_cluster::sky::{SkyConditions, UtcTime};
 use trompe_gateway::auth::Token;
+use trompe_cluster::redis_queue::RedisQueue;
+use trompe_cluster::worker::WorkerPool;
+use trompe_gateway::cluster::{self, SceneSpec};
 use trompe_gateway::{codec, server};
 use trompe_proto::v1::Codec;
 
@@ -40,6 +48,8 @@ struct Cli {
 enum Command {
     /// Serve the campus to browsers: web client and WebSocket on one port.
     Serve(ServeArgs),
+    /// Render jobs from a cluster's Redis queue for the gateways that share it.
+    Worker(WorkerArgs),
     /// Render one full reference frame of the scene from a camera.
     Render(RenderArgs),
     /// Measure: `--quick` or `--full` runs the whole suite (run time
@@ -136,7 +146,31 @@ struct SceneArgs {
     turbidity: f64,
 }
 
+/// The scene arguments alone, as a worker parses a gateway's [`SceneSpec`].
+#[derive(Parser)]
+struct SceneOnly {
+    #[command(flatten)]
+    scene: SceneArgs,
+}
+
 impl SceneArgs {
+    /// These arguments as a command line, a scene file by its absolute path.
+    fn to_args(&self) -> Result<Vec<String>> {
+        let mut args = vec!["--seed".into(), self.seed.to_string(), "--strata".into(), self.strata.to_string(), "--turbidity".into(), self.turbidity.to_string()];
+        if let Some(path) = &self.scene {
+            let abs = std::fs::canonicalize(path).with_context(|| format!("--scene {}", path.display()))?;
+            args.extend(["--scene".into(), abs.display().to_string()]);
+        }
+        if let Some(t) = self.time {
+            args.extend(["--time".into(), t.to_string()]);
+        }
+        Ok(args)
+    }
+
+    fn spec(&self) -> Result<SceneSpec> {
+        Ok(SceneSpec::new(self.to_args()?, self.scene.as_deref())?)
+    }
+
     fn sky(&self) -> SkyConditions {
         let mut sky = SkyConditions { turbidity: self.turbidity, ..SkyConditions::default() };
         if let Some(t) = self.time {
@@ -199,8 +233,12 @@ struct ServeArgs {
     #[arg(long, default_value = "web/dist")]
     web_dir: PathBuf,
     /// Render worker threads (default: one per core).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "redis")]
     workers: Option<usize>,
+    /// Leave rendering to `trompe worker` processes sharing this Redis
+    /// (redis://host:port, unix:///path) instead of in-process threads.
+    #[arg(long)]
+    redis: Option<String>,
     /// Access token (default: a random one, printed in the URL).
     #[arg(long, env = "TROMPE_TOKEN")]
     token: Option<String>,
@@ -212,6 +250,20 @@ struct ServeArgs {
     threshold: f64,
     #[command(flatten)]
     scene: SceneArgs,
+}
+
+#[derive(Args)]
+struct WorkerArgs {
+    /// The cluster's Redis (redis://host:port, unix:///path).
+    #[arg(long)]
+    redis: String,
+    /// Render threads (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Which scene to serve where gateways serve several (the namespace
+    /// the gateway logs).
+    #[arg(long)]
+    scene_key: Option<String>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -342,6 +394,20 @@ enum BenchCommand {
         #[command(flatten)]
         scene: SceneArgs,
     },
+    /// The in-process queue and threads against Redis and worker processes,
+    /// side by side: jobs/s and Mpix/s for 1..N workers, queue cost per job,
+    /// and a killed worker's time to requeue. Needs redis-server.
+    Cluster {
+        /// Largest worker count to measure.
+        #[arg(long, default_value_t = 2)]
+        workers: usize,
+        #[arg(long, default_value_t = 1024)]
+        width: u32,
+        #[arg(long, default_value_t = 768)]
+        height: u32,
+        #[command(flatten)]
+        scene: SceneArgs,
+    },
     /// The GPU model of eq. 1 and appendix A: triangle and fill rate of right
     /// triangles 1 to 256 px, alpha and beta of the max and additive models,
     /// per-pixel and texture upload costs, natively through wgpu.
@@ -380,6 +446,7 @@ fn main() -> Result<()> {
         .init();
     match Cli::parse().command {
         Command::Serve(a) => serve(a),
+        Command::Worker(a) => worker(a),
         Command::Render(a) => render(a),
         Command::Bench(b) => match b.command {
             Some(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
@@ -390,6 +457,12 @@ fn main() -> Result<()> {
             Some(BenchCommand::Light { size, texel, runs, scene }) => bench_light(size, texel, runs, scene),
             Some(BenchCommand::Composite { frame, out, against, scene }) => bench_composite(&frame, &out, against.as_deref(), scene),
             Some(BenchCommand::Gpu { quick, out, browser, skip_native }) => bench_gpu(&trompe_bench::gpu::Options { quick, out_dir: out, browser, skip_native }),
+            Some(BenchCommand::Cluster { workers, width, height, scene }) => {
+                let spec = scene.spec()?;
+                let renderer = scene.load()?;
+                let jobs = trompe_bench::jobs_from(&renderer, &trompe_bench::default_poses(&renderer), width, height);
+                bench_cluster::bench(&renderer, &jobs, workers.max(1), &spec.namespace(), &serde_json::to_string(&spec)?)
+            }
             None => bench_suite(b),
         },
         Command::Sun(a) => sun(a),
@@ -456,28 +529,75 @@ fn sky(a: SkyArgs) -> Result<()> {
 
 fn serve(a: ServeArgs) -> Result<()> {
     anyhow::ensure!(a.threshold > 0.0 && a.threshold.is_finite(), "--threshold must be a positive number of pixels, not {}", a.threshold);
-    let renderer = a.scene.load()?;
-    let scene: Arc<Scene> = renderer.scene().clone();
-    let workers = a.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     let token = a.token.map(Token::new).unwrap_or_else(Token::random);
     let settings = Settings { threshold_px: a.threshold, ..Settings::default() };
     let codec = match a.codec {
         WireCodec::Zlib => Codec::ZlibRgba,
         WireCodec::Raw => Codec::RawRgba,
     };
-    let (shared, _pool) = server::embedded(renderer, workers, token.clone(), settings, codec);
+    // What must live as long as the server: the render threads, or the Redis result reader.
+    let (shared, _keep, rendered_by): (_, Box<dyn std::any::Any>, String) = match &a.redis {
+        None => {
+            let renderer = a.scene.load()?;
+            let workers = a.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+            let (shared, pool) = server::embedded(renderer, workers, token.clone(), settings, codec);
+            (shared, Box::new(pool), format!("with {workers} render workers"))
+        }
+        Some(url) => {
+            let spec = a.scene.spec()?;
+            let scene = Arc::new(a.scene.scene()?);
+            let (shared, _queue, reader) = cluster::gateway(scene, url, &spec, token.clone(), settings, codec)?;
+            (shared, Box::new(reader), format!("through Redis at {url} (scene key {})", spec.namespace()))
+        }
+    };
+    let scene = shared.scene.clone();
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         let listener = server::bind(&a.host, a.port).await?;
         let addr = listener.local_addr()?;
         let mut out = std::io::stdout().lock();
-        writeln!(out, "Trompe is serving \"{}\" with {workers} render workers.", scene.name)?;
+        writeln!(out, "Trompe is serving \"{}\" {rendered_by}.", scene.name)?;
         writeln!(out, "Open http://{addr}/?token={}", token.as_str())?;
         out.flush()?;
         drop(out);
-        server::serve(listener, a.web_dir, shared).await?;
+        tokio::select! {
+            served = server::serve(listener, a.web_dir, shared) => served?,
+            _ = terminated() => tracing::info!("stopping on a signal"),
+        }
         Ok(())
     })
+}
+
+/// SIGTERM or SIGINT. Handled, they also stop the process where it is a
+/// container's PID 1, which has no default action for them.
+async fn terminated() {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).expect("a SIGTERM handler");
+    tokio::select! {
+        _ = term.recv() => {}
+        _ = tokio::signal::ctrl_c() => {}
+    }
+}
+
+/// A render worker process: loads the scene a gateway published, then
+/// renders that scene's jobs until it is stopped.
+fn worker(a: WorkerArgs) -> Result<()> {
+    let (namespace, spec) = cluster::wait_for_scene(&a.redis, a.scene_key.as_deref())?;
+    let args = SceneOnly::try_parse_from(std::iter::once("trompe".to_owned()).chain(spec.args.iter().cloned()))
+        .with_context(|| format!("the scene arguments the gateway published: {:?}", spec.args))?
+        .scene;
+    spec.check_file(args.scene.as_deref())?;
+    let renderer = args.load()?;
+    let queue = RedisQueue::connect(&a.redis, &namespace)?;
+    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).max(1);
+    let _heartbeat = queue.heartbeat(threads);
+    let _pool = WorkerPool::start(threads, queue.clone(), renderer.clone(), queue.clone());
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "Trompe worker {} renders \"{}\" (scene key {namespace}) for {} (render threads: {threads}).", queue.holder(), renderer.scene().name, a.redis)?;
+    out.flush()?;
+    drop(out);
+    tokio::runtime::Builder::new_current_thread().enable_all().build()?.block_on(terminated());
+    // Dropping the pool closes the queue and lets each thread deliver the job in hand.
+    Ok(())
 }
 
 fn render(a: RenderArgs) -> Result<()> {

@@ -55,6 +55,12 @@ impl Shared {
     pub fn new(scene: Arc<Scene>, queue: Arc<dyn JobQueue>, hub: Arc<ResultHub>, token: Token, settings: Settings) -> Self {
         Shared { scene, queue, hub, token, settings, codec: pb::Codec::ZlibRgba, next_session: AtomicU64::new(1) }
     }
+
+    /// Session ids start after `base`: gateways sharing one cluster queue
+    /// each take their own range.
+    pub fn sessions_after(self, base: u64) -> Self {
+        Shared { next_session: AtomicU64::new(base + 1), ..self }
+    }
 }
 
 /// The embedded one-process cluster: an in-process queue and `workers`
@@ -146,15 +152,16 @@ async fn dispatch<T>(work: Work, queue: &dyn JobQueue, tx: &mut T) -> bool
 where
     T: futures_util::Sink<Message> + Unpin,
 {
-    for key in &work.cancel {
-        queue.cancel(key);
-    }
-    for (key, priority) in &work.reprioritize {
-        queue.reprioritize(key, *priority);
-    }
-    for job in work.submit {
-        queue.submit(job);
-    }
+    // A cluster queue answers over the network: let the runtime's other tasks run meanwhile.
+    tokio::task::block_in_place(|| {
+        for key in &work.cancel {
+            queue.cancel(key);
+        }
+        for (key, priority) in &work.reprioritize {
+            queue.reprioritize(key, *priority);
+        }
+        queue.submit_all(work.submit);
+    });
     match work.swap {
         Some(swap) => tx.send(server_message(server_message::Body::Swap(swap))).await.is_ok(),
         None => true,
@@ -247,6 +254,6 @@ where
         let _ = tx.send(close(refusal)).await;
     }
     shared.hub.remove(id);
-    let dropped = shared.queue.cancel_session(id);
+    let dropped = tokio::task::block_in_place(|| shared.queue.cancel_session(id));
     tracing::info!(session = id, dropped, "session closed");
 }

@@ -274,7 +274,7 @@ mod tests {
             latitude_deg: 40.107,
             longitude_deg: -88.227,
             elevation: Elevation { min: DVec2::splat(-160.0), spacing: 5.0, nx: 65, ny: 65, heights: vec![0.0; 65 * 65] },
-            buildings: vec![Building { name: "block".into(), footprint: rect(-10.0, -6.0, 10.0, 6.0), height: 15.0, roof: RoofShape::Flat }],
+            buildings: vec![Building { name: "block".into(), footprint: rect(-10.0, -6.0, 10.0, 6.0), height: 15.0, roof: RoofShape::Flat, holes: Vec::new() }],
             trees: vec![Tree { position: DVec2::new(0.0, 50.0), species: Species::Broadleaf, height: 14.0, seed: 3 }],
             ground: vec![],
             ways: vec![],
