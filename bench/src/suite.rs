@@ -412,7 +412,7 @@ fn markdown(s: &serde_json::Value, runs: &[Run], headline: &Run) -> String {
     for r in runs {
         let _ = writeln!(m, "| {} | {:.3} | {:.3} | {:.3} | {} | {} |", label(r), r.mean_rms, r.max_rms, r.render_s, r.bytes, r.renders);
     }
-    let _ = writeln!(m, "\nPlots: `pareto.svg` (error against server render time), `bytes.svg` (error against bytes), `error-over-time.svg`. Per-run CSVs in `runs/`, all runs in `runs.csv`.\n\n`gpu_model`: {}.", if s["gpu_model"].is_null() { "not measured in this build".to_string() } else { s["gpu_model"].to_string() });
+    let _ = writeln!(m, "\nPlots: `pareto.svg` (error against server render time), `bytes.svg` (error against bytes), `error-over-time.svg`. Per-run CSVs in `runs/`, all runs in `runs.csv`.\n\nThe GPU model (eq. 1, appendix A): the table with both models' alpha and beta per device, and the fill-rate plots, are in `gpu/gpu_model.md` and `gpu/*.svg`.");
     m
 }
 
