@@ -17,6 +17,11 @@ import { writePng } from "./images";
 import { REPO_ROOT, TROMPE_BIN } from "./paths";
 import { expect, test } from "./server";
 
+// The native compositor draws impostor quads only, not the browser's draped
+// near-field ground patches, so this server draws every tile as an impostor
+// (as `trompe bench` measures).
+test.use({ serveArgs: ["--no-near-field"] });
+
 const WIDTH = 640;
 const HEIGHT = 480;
 

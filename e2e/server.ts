@@ -65,12 +65,12 @@ async function startCluster(log: WriteStream): Promise<{ url: string; stop: () =
   return { url, stop: async () => void (await Promise.all(stops.map((s) => s()))) };
 }
 
-export async function startServer(logDir: string): Promise<{ server: Server; stop: () => Promise<void> }> {
+export async function startServer(logDir: string, extraArgs: string[] = []): Promise<{ server: Server; stop: () => Promise<void> }> {
   mkdirSync(logDir, { recursive: true });
   const logPath = path.join(logDir, `trompe-serve-${process.pid}.log`);
   const log = createWriteStream(logPath);
   const cluster = CLUSTER_WORKERS > 0 ? await startCluster(log) : undefined;
-  const args = ["serve", "--port", "0", "--web-dir", WEB_DIST, ...(cluster ? ["--redis", cluster.url] : [])];
+  const args = ["serve", "--port", "0", "--web-dir", WEB_DIST, ...(cluster ? ["--redis", cluster.url] : []), ...extraArgs];
   const child: ChildProcess = spawn(TROMPE_BIN, args, {
     cwd: REPO_ROOT,
     stdio: ["ignore", "pipe", "pipe"],
@@ -154,10 +154,12 @@ export async function renderReference(
   );
 }
 
-export const test = base.extend<object, { server: Server }>({
+export const test = base.extend<object, { server: Server; serveArgs: string[] }>({
+  /** More `trompe serve` arguments for a file's server (`test.use({ serveArgs })`). */
+  serveArgs: [[], { scope: "worker", option: true }],
   server: [
-    async ({}, use, workerInfo) => {
-      const { server, stop } = await startServer(path.join(workerInfo.project.outputDir, "server-logs"));
+    async ({ serveArgs }, use, workerInfo) => {
+      const { server, stop } = await startServer(path.join(workerInfo.project.outputDir, "server-logs"), serveArgs);
       try {
         await use(server);
       } finally {

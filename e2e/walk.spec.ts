@@ -36,16 +36,17 @@ const SAMPLED = [0, 4, 7];
  * Upper bounds, measured with Chromium on SwiftShader (bit-exact run to run)
  * against `trompe serve` defaults (seed 1, 2x2 strata, zlib, threshold 1 px,
  * crossfade on, near field on) on the synthetic campus, at eye height:
- * RMS over RGB (0..255): pose 0 2.572, pose 4 3.875, pose 7 5.266 (before
- * the near field, when the ground under the walker was an impostor too:
- * 2.532, 4.276, 5.988). The ground under the walker is its draped ground
+ * RMS over RGB (0..255): pose 0 2.615, pose 4 3.983, pose 7 5.429 (before
+ * the near field, when the ground under the walker was an impostor too, and
+ * before the penumbra limit maps, sky-light grids, window reflections,
+ * simplified terrain and occlusion culling: 2.532, 4.276, 5.988). The ground under the walker is its draped ground
  * patch, exact in parallax and only softened at the feet (a patch texel is
  * 12.5 cm); what grows along the walk is reuse under the 1 px threshold of
  * the other impostors, resampled and shifted by up to a pixel, nearly all of
  * it on the fine leaf texture of the canopies along the horizon (the diff
  * images show it). The bound is the largest measured figure plus 20%, for
  * arrival timing on a slower machine changing what is reused.
- * Pixels off by more than HOLE_DIFF in some channel: 63, 232, 584 (133, 426,
+ * Pixels off by more than HOLE_DIFF in some channel: 71, 243, 624 (133, 426,
  * 986 before), all of them single leaf texels scattered over canopies; a
  * missing terrain tile or a late impostor in this view leaves a solid patch
  * of tens of thousands. Pixels at the clear colour where the reference has

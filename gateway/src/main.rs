@@ -248,6 +248,10 @@ struct ServeArgs {
     /// Re-render an impostor when its key-point error passes this many pixels.
     #[arg(long, default_value_t = 1.0)]
     threshold: f64,
+    /// Draw every terrain tile as an impostor, without near-field ground
+    /// patches (what `trompe bench` composites natively).
+    #[arg(long)]
+    no_near_field: bool,
     #[command(flatten)]
     scene: SceneArgs,
 }
@@ -530,7 +534,7 @@ fn sky(a: SkyArgs) -> Result<()> {
 fn serve(a: ServeArgs) -> Result<()> {
     anyhow::ensure!(a.threshold > 0.0 && a.threshold.is_finite(), "--threshold must be a positive number of pixels, not {}", a.threshold);
     let token = a.token.map(Token::new).unwrap_or_else(Token::random);
-    let settings = Settings { threshold_px: a.threshold, ..Settings::default() };
+    let settings = Settings { threshold_px: a.threshold, near_field: !a.no_near_field, ..Settings::default() };
     let codec = match a.codec {
         WireCodec::Zlib => Codec::ZlibRgba,
         WireCodec::Raw => Codec::RawRgba,

@@ -25,7 +25,6 @@
 use super::embree::Bvh;
 use crate::geometry::Aabb;
 use glam::DVec3;
-use rayon::prelude::*;
 
 /// A surface counts as ending where the depth beyond it grows faster
 /// than this per metre sideways (a face closer to parallel with the light
@@ -157,7 +156,10 @@ impl PenumbraLimitMap {
         let outer = window.grown(margin);
         let dir = (-frame.sun).as_vec3();
         let mut depth = vec![f32::INFINITY; outer.nu * outer.nv];
-        depth.par_chunks_mut(outer.nu).enumerate().for_each(|(j, row)| {
+        // Sequential, as is every build done on first need: maps are made
+        // inside a OnceLock, often from a rayon task, and a parallel build
+        // there could steal a task that waits on that very lock.
+        depth.chunks_mut(outer.nu).enumerate().for_each(|(j, row)| {
             let v = outer.v0 + (j as f64 + 0.5) * h;
             for (i, d) in row.iter_mut().enumerate() {
                 let u = outer.u0 + (i as f64 + 0.5) * h;
@@ -171,7 +173,7 @@ impl PenumbraLimitMap {
         let r = margin as isize;
         let inv_tan = 1.0 / frame.tan_radius;
         let mut limits = vec![Limits::NONE; nu * window.nv];
-        limits.par_chunks_mut(nu).enumerate().for_each(|(j, row)| {
+        limits.chunks_mut(nu).enumerate().for_each(|(j, row)| {
             for (i, out) in row.iter_mut().enumerate() {
                 let (oi, oj) = ((i + margin) as isize, (j + margin) as isize);
                 let at = |di: isize, dj: isize| depth[((oj + dj) as usize) * outer.nu + (oi + di) as usize] as f64;

@@ -21,7 +21,6 @@
 //! the open sky's, down to just below the ground.
 
 use glam::{DVec3, Vec3};
-use rayon::prelude::*;
 
 /// Lateral variance of the spread per metre of depth (m^2 per m). Under
 /// the middle of a tree crown 8 m across whose lowest leaves are 4 m up,
@@ -89,9 +88,11 @@ impl Voxels {
     pub fn rasterize(spec: GridSpec, column: impl Fn(f64, f64) -> Vec<ColumnHit> + Sync) -> Voxels {
         let GridSpec { nx, ny, nz, .. } = spec;
         let weight = 1.0 / (SUBSAMPLES * SUBSAMPLES) as f32;
-        // Column-major while rasterizing, one column per task.
+        // Column-major while rasterizing. Sequential: grids are built inside
+        // a OnceLock on first need, often from a rayon task, where a parallel
+        // build could steal a task that waits on that very lock.
         let columns: Vec<(Vec<f32>, Vec<Vec3>, usize)> = (0..nx * ny)
-            .into_par_iter()
+            .into_iter()
             .map(|c| {
                 let (i, j) = (c % nx, c / nx);
                 let mut alpha = vec![0f32; nz];
