@@ -247,7 +247,9 @@ impl Renderer {
         if cos <= 0.0 || self.world.occluded((p + n.as_dvec3() * 0.02).as_vec3(), sun, 0.0, f32::INFINITY) {
             return Vec3::ZERO;
         }
-        let albedo = surface.albedo.unwrap_or_else(|| super::shade::albedo(&self.scene, surface.material, p, n));
+        // A grid cell gathers the light of its whole area: detail averaged
+        // out (an unbounded footprint).
+        let albedo = surface.albedo.unwrap_or_else(|| super::shade::albedo(&self.scene, surface.material, p, n, f64::INFINITY));
         // Lambertian: of what it reflects, (1 - n.z) / 2 goes downwards;
         // per horizontal area its area is 1 / |n.z| times larger.
         albedo * self.scene.sky.sunlight * cos * (0.5 * (1.0 - n.z)) / n.z.abs().max(0.25)

@@ -25,6 +25,7 @@
 //! the full grid.
 
 pub mod embree;
+mod ground_albedo;
 mod light;
 pub mod penumbra;
 mod shade;

@@ -7,47 +7,29 @@
 //! samples are averaged and impostors composited.
 
 use crate::geometry::Material;
-use crate::scene::source::GroundClass;
 use crate::scene::build::FOUNDATION_DEPTH;
 use crate::scene::Scene;
+use super::ground_albedo;
 use crate::sky::{srgb_decode, srgb_encode};
 use glam::{DVec3, Vec3};
-use noise::{NoiseFn, Perlin};
 use std::f32::consts::PI;
-use std::sync::OnceLock;
 
-fn perlin() -> &'static Perlin {
-    static P: OnceLock<Perlin> = OnceLock::new();
-    P.get_or_init(|| Perlin::new(7))
-}
-
-/// Linear albedo of a material at point `p` with unit normal `n`.
-pub(super) fn albedo(scene: &Scene, material: Material, p: DVec3, n: Vec3) -> Vec3 {
+/// Linear albedo of a material at point `p` with unit normal `n`, seen with
+/// a pixel `footprint` (metres) over which detail is averaged.
+pub(super) fn albedo(scene: &Scene, material: Material, p: DVec3, n: Vec3, footprint: f64) -> Vec3 {
     match material {
         Material::Terrain => {
-            // A stationary texture model (slow patches of colour) times a
-            // per-class base (sec. 5.4).
-            let patch = (0.5 + 0.5 * perlin().get([p.x / 45.0, p.y / 45.0])) as f32;
-            let fine = 1.0 + 0.08 * perlin().get([p.x / 3.1, p.y / 3.1]) as f32;
+            let class = scene.ground.class_at(p.x, p.y);
             // An orthophoto, where there is one, is the albedo source: its
-            // display colour taken as reflectance, with the detail on top.
-            // (Its baked-in sun and shadows stay in it for now.)
-            if let Some(c) = scene.orthophoto.as_ref().and_then(|o| o.sample(p.x, p.y)) {
-                return Vec3::new(srgb_decode(c[0]), srgb_decode(c[1]), srgb_decode(c[2])) * 0.8 * fine;
-            }
-            let base = match scene.ground.class_at(p.x, p.y) {
-                GroundClass::Grass | GroundClass::Footprint => {
-                    let grass = Vec3::new(0.10, 0.20, 0.05);
-                    let dry = Vec3::new(0.22, 0.23, 0.09);
-                    let rock = Vec3::new(0.26, 0.24, 0.21);
-                    let steep = ((0.93 - n.z) / 0.12).clamp(0.0, 1.0);
-                    grass.lerp(dry, (patch * 1.4 - 0.3).clamp(0.0, 1.0)).lerp(rock, steep)
+            // display colour taken as reflectance, with the class's detail
+            // texture on top. (Its baked-in sun and shadows stay in it for
+            // now.)
+            match scene.orthophoto.as_ref().and_then(|o| o.sample(p.x, p.y)) {
+                Some(c) => {
+                    Vec3::new(srgb_decode(c[0]), srgb_decode(c[1]), srgb_decode(c[2])) * 0.8 * ground_albedo::detail(class, p.truncate(), footprint)
                 }
-                GroundClass::Sidewalk => Vec3::new(0.30, 0.29, 0.27) * (0.92 + 0.08 * patch),
-                GroundClass::Road => Vec3::new(0.07, 0.07, 0.075) * (0.9 + 0.2 * patch),
-                GroundClass::Parking => Vec3::new(0.11, 0.11, 0.115) * (0.9 + 0.2 * patch),
-            };
-            base * fine
+                None => ground_albedo::albedo(class, p.truncate(), n, footprint),
+            }
         }
         Material::Brick => Vec3::new(0.24, 0.075, 0.045), // brick() does the pattern
         Material::Roof => Vec3::new(0.16, 0.16, 0.18),
@@ -138,15 +120,15 @@ pub fn shade(scene: &Scene, light: &super::Renderer, eye: DVec3, d: DVec3, t: f3
     let p = eye + d * t as f64;
     let n = facing(ng, d);
     let material = surface.material;
+    let footprint = t as f64 * surface.pixel_angle;
     let a = match (surface.albedo, material) {
         (Some(a), _) => a,
-        (None, Material::Brick) => brick(p, n, surface.wall_z, t as f64 * surface.pixel_angle),
-        (None, _) => albedo(scene, material, p, n),
+        (None, Material::Brick) => brick(p, n, surface.wall_z, footprint),
+        (None, _) => albedo(scene, material, p, n, footprint),
     };
     let sun = scene.sun.as_vec3();
     let cos = n.dot(sun);
     // No shadow work where the sun is down or behind the surface.
-    let footprint = t as f64 * surface.pixel_angle;
     let direct = if scene.sun.z > 0.0 && cos > 0.0 {
         scene.sky.sunlight * cos * light.sun_visible(p, n, footprint)
     } else {
