@@ -25,20 +25,6 @@ const JOINT: Vec3 = Vec3::new(0.16, 0.155, 0.145);
 const SLAB_SIZE: f64 = 0.6;
 const JOINT_WIDTH: f64 = 0.008;
 
-/// The average albedo of a class over a large flat area: what a far view
-/// converges to.
-pub fn mean(class: GroundClass) -> Vec3 {
-    match class {
-        GroundClass::Grass | GroundClass::Footprint => GRASS,
-        GroundClass::Sidewalk => {
-            let slab = (1.0 - JOINT_WIDTH / SLAB_SIZE).powi(2) as f32;
-            JOINT.lerp(SLAB, slab)
-        }
-        GroundClass::Road => ROAD,
-        GroundClass::Parking => PARKING,
-    }
-}
-
 /// Linear albedo of ground of `class` at `p` (metres), unit normal `n`
 /// (steep grass turns to rock), seen with a pixel `footprint` (metres).
 pub fn albedo(class: GroundClass, p: DVec2, n: Vec3, footprint: f64) -> Vec3 {
@@ -155,6 +141,20 @@ mod tests {
 
     const CLASSES: [GroundClass; 4] = [GroundClass::Grass, GroundClass::Sidewalk, GroundClass::Road, GroundClass::Parking];
     const UP: Vec3 = Vec3::Z;
+
+    /// The average albedo of a class over a large flat area: what a far view
+    /// converges to.
+    fn mean(class: GroundClass) -> Vec3 {
+        match class {
+            GroundClass::Grass | GroundClass::Footprint => GRASS,
+            GroundClass::Sidewalk => {
+                let slab = (1.0 - JOINT_WIDTH / SLAB_SIZE).powi(2) as f32;
+                JOINT.lerp(SLAB, slab)
+            }
+            GroundClass::Road => ROAD,
+            GroundClass::Parking => PARKING,
+        }
+    }
 
     /// Luminance-like brightness: the channel sum.
     fn level(c: Vec3) -> f64 {
