@@ -18,15 +18,15 @@ const FOV_DEG = 60;
  * composite and the reference render. Measured with Chromium 156 on
  * SwiftShader (bit-exact run to run) against `trompe serve` defaults
  * (seed 1, 2x2 strata, zlib, threshold 1 px) on the synthetic campus:
- * camera A 1.973 (2.116 before the penumbra limit maps, sky-light grids,
- * window reflections, simplified terrain in tile impostors and occlusion
- * culling) — every impostor fresh, texels on the screen's pixel grid,
+ * camera A 1.948 (2.116 before the penumbra limit maps, sky-light grids,
+ * window reflections, simplified terrain in tile impostors, occlusion
+ * culling and the 10 cm ground albedo) — every impostor fresh, texels on the screen's pixel grid,
  * so what remains is where antialiased edges of two impostors meet (a
  * building's foot on the ground, the horizon) and where part-transparent
  * tree canopies overlap: impostors composite per object, the reference per
  * sample (1.230 before the campus had trees; the distant trees merge into
  * one impostor per tile, whose own trees the ray tracer orders exactly);
- * camera B 4.797 (4.890 before) — after the move, impostors still under the
+ * camera B 4.704 (4.890 before) — after the move, impostors still under the
  * 1 px threshold are reused, so their texels are resampled and shifted by up
  * to a pixel;
  * on the fine leaf texture of distant woods that costs the most.

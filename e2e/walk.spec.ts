@@ -36,7 +36,9 @@ const SAMPLED = [0, 4, 7];
  * Upper bounds, measured with Chromium on SwiftShader (bit-exact run to run)
  * against `trompe serve` defaults (seed 1, 2x2 strata, zlib, threshold 1 px,
  * crossfade on, near field on) on the synthetic campus, at eye height:
- * RMS over RGB (0..255): pose 0 2.615, pose 4 3.983, pose 7 5.429 (before
+ * RMS over RGB (0..255): pose 0 3.695, pose 4 4.513, pose 7 5.814 (2.615,
+ * 3.983, 5.429 before the 10 cm ground albedo, whose finest texture the
+ * 12.5 cm ground patch softens at the feet; before
  * the near field, when the ground under the walker was an impostor too, and
  * before the penumbra limit maps, sky-light grids, window reflections,
  * simplified terrain and occlusion culling: 2.532, 4.276, 5.988). The ground under the walker is its draped ground
@@ -46,13 +48,13 @@ const SAMPLED = [0, 4, 7];
  * it on the fine leaf texture of the canopies along the horizon (the diff
  * images show it). The bound is the largest measured figure plus 20%, for
  * arrival timing on a slower machine changing what is reused.
- * Pixels off by more than HOLE_DIFF in some channel: 71, 243, 624 (133, 426,
+ * Pixels off by more than HOLE_DIFF in some channel: 69, 240, 620 (133, 426,
  * 986 before), all of them single leaf texels scattered over canopies; a
  * missing terrain tile or a late impostor in this view leaves a solid patch
  * of tens of thousands. Pixels at the clear colour where the reference has
  * something: 0, 0, 0.
  */
-const MAX_RMS = 6.3;
+const MAX_RMS = 7.0;
 const HOLE_DIFF = 60;
 const MAX_HOLE_PIXELS = 900;
 
