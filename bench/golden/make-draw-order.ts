@@ -3,17 +3,7 @@
 // (bench/src/order.rs) must reproduce. Run: npm run golden:order
 import { writeFileSync } from "node:fs";
 import { backToFront, tileOrder, type DrawOrderLike, type TileGridLike } from "../../web/src/order";
-
-function rng(seed: number): () => number {
-  let a = seed >>> 0;
-  return () => {
-    a = (a + 0x6d2b79f5) >>> 0;
-    let t = a;
-    t = Math.imul(t ^ (t >>> 15), t | 1);
-    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
-    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
-  };
-}
+import { rng } from "../../web/src/rng";
 
 const cases: Array<{ name: string; grid: TileGridLike; eye: [number, number, number]; yawDeg: number; seed: number }> = [
   { name: "campus grid, eye inside", grid: { minX: -1280, minY: -1280, tileSize: 160, nx: 16, ny: 16 }, eye: [-60, -140, 230], yawDeg: 60, seed: 1 },

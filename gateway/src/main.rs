@@ -327,6 +327,15 @@ struct BenchArgs {
     scene: SceneArgs,
 }
 
+/// The image size the bench's impostor jobs are planned for.
+#[derive(Args)]
+struct ViewSize {
+    #[arg(long, default_value_t = 1024)]
+    width: u32,
+    #[arg(long, default_value_t = 768)]
+    height: u32,
+}
+
 #[derive(Subcommand)]
 enum BenchCommand {
     /// Replay the stored camera paths against the director under a simulated
@@ -391,10 +400,8 @@ enum BenchCommand {
     /// Tile impostors of the bench poses with simplified terrain and with
     /// the full grid, side by side: triangles, render time and RMS.
     Terrain {
-        #[arg(long, default_value_t = 1024)]
-        width: u32,
-        #[arg(long, default_value_t = 768)]
-        height: u32,
+        #[command(flatten)]
+        size: ViewSize,
         #[command(flatten)]
         scene: SceneArgs,
     },
@@ -405,10 +412,8 @@ enum BenchCommand {
         /// Largest worker count to measure.
         #[arg(long, default_value_t = 2)]
         workers: usize,
-        #[arg(long, default_value_t = 1024)]
-        width: u32,
-        #[arg(long, default_value_t = 768)]
-        height: u32,
+        #[command(flatten)]
+        size: ViewSize,
         #[command(flatten)]
         scene: SceneArgs,
     },
@@ -434,10 +439,8 @@ enum BenchCommand {
         /// Largest worker count to measure.
         #[arg(long, default_value_t = 2)]
         workers: usize,
-        #[arg(long, default_value_t = 1024)]
-        width: u32,
-        #[arg(long, default_value_t = 768)]
-        height: u32,
+        #[command(flatten)]
+        size: ViewSize,
         #[command(flatten)]
         scene: SceneArgs,
     },
@@ -453,18 +456,18 @@ fn main() -> Result<()> {
         Command::Worker(a) => worker(a),
         Command::Render(a) => render(a),
         Command::Bench(b) => match b.command {
-            Some(BenchCommand::Throughput { workers, width, height, scene }) => bench_throughput(workers, width, height, scene),
+            Some(BenchCommand::Throughput { workers, size, scene }) => bench_throughput(workers, size.width, size.height, scene),
             Some(BenchCommand::Path { path, workers, ms_per_mtexel, threshold, paths, store, no_occlusion, out_dir, scene }) => {
                 bench_path(&path, workers, ms_per_mtexel, threshold, &paths, store, !no_occlusion, &out_dir, scene)
             }
-            Some(BenchCommand::Terrain { width, height, scene }) => bench_terrain(width, height, scene),
+            Some(BenchCommand::Terrain { size, scene }) => bench_terrain(size.width, size.height, scene),
             Some(BenchCommand::Light { size, texel, runs, scene }) => bench_light(size, texel, runs, scene),
             Some(BenchCommand::Composite { frame, out, against, scene }) => bench_composite(&frame, &out, against.as_deref(), scene),
             Some(BenchCommand::Gpu { quick, out, browser, skip_native }) => bench_gpu(&trompe_bench::gpu::Options { quick, out_dir: out, browser, skip_native }),
-            Some(BenchCommand::Cluster { workers, width, height, scene }) => {
+            Some(BenchCommand::Cluster { workers, size, scene }) => {
                 let spec = scene.spec()?;
                 let renderer = scene.load()?;
-                let jobs = trompe_bench::jobs_from(&renderer, &trompe_bench::default_poses(&renderer), width, height);
+                let jobs = trompe_bench::jobs_from(&renderer, &trompe_bench::default_poses(&renderer), size.width, size.height);
                 bench_cluster::bench(&renderer, &jobs, workers.max(1), &spec.namespace(), &serde_json::to_string(&spec)?)
             }
             None => bench_suite(b),
