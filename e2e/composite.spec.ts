@@ -3,8 +3,9 @@
 // reflect.spec.ts), the page settles, its frame is captured (gl.readPixels)
 // and its impostors exported with their texels and glass reflectance
 // (window.trompe.exportFrame), and `trompe bench composite` draws exactly
-// that set natively (wgpu); the two images must agree within MAX_RMS, so the
-// bench's error figures speak for what the browser shows. The same frame
+// that set natively (wgpu), quads and draped near-field ground patches alike;
+// the two images must agree within MAX_RMS, so the bench's error figures
+// speak for what the browser shows. The same frame
 // drawn natively without the reflectance must not: along the windows it
 // differs by more than MIN_RMS_NO_GLASS, so the bound checks the reflection.
 import { execFile } from "node:child_process";
@@ -17,29 +18,27 @@ import { writePng } from "./images";
 import { REPO_ROOT, TROMPE_BIN } from "./paths";
 import { expect, test } from "./server";
 
-// The native compositor draws impostor quads only, not the browser's draped
-// near-field ground patches, so this server draws every tile as an impostor
-// (as `trompe bench` measures).
-test.use({ serveArgs: ["--no-near-field"] });
-
 const WIDTH = 640;
 const HEIGHT = 480;
 
 /**
  * RMS over RGB (0..255) between the browser's frame and the native
- * composite of the same impostors. Both draw the same sky lookup and the
- * same quads in the same order with the same blending and the same window
- * reflection; what differs is the two rasterizers' texture filtering and
- * mip chains (SwiftShader against lavapipe). Measured with Chromium on
- * SwiftShader and lavapipe (LLVM 15): 0.029 at the start of the walk, 0.142
- * halfway, 0.084 at its end, 0.027 along the windows; the bound leaves a
- * margin of 3.5 times the largest.
+ * composite of the same impostors. Both draw the same sky lookup, the same
+ * quads and draped ground patches in the same order with the same blending
+ * and the same window reflection; what differs is the two rasterizers'
+ * texture filtering and mip chains (SwiftShader against lavapipe), most of
+ * it on the ground patch under the walker, magnified some 20 times.
+ * Measured with Chromium on SwiftShader and lavapipe (LLVM 15): 0.382 at the
+ * start of the walk, 0.494 halfway, 0.496 at its end (each with one or two
+ * ground patches), 0.280 along the windows; the bound is twice the largest.
+ * (Without patches, every tile an impostor, the walk's frames agreed to
+ * 0.03 to 0.14.)
  */
-const MAX_RMS = 0.5;
+const MAX_RMS = 1.0;
 /**
  * The same frames drawn natively without the reflectance, measured alike:
- * 0.486, 0.537 and 0.466 on the walk, 3.062 along the windows (22 of 261
- * impostors with glass); the bound is half the last, 3 times MAX_RMS.
+ * 0.617, 0.714 and 0.675 on the walk, 3.075 along the windows (13 of 118
+ * impostors with glass); the bound is half the last.
  */
 const MIN_RMS_NO_GLASS = 1.5;
 
@@ -50,12 +49,14 @@ interface StoredPath {
 
 /** The part of an exported frame (web/src/main.ts ExportedFrame) this test reads. */
 interface Exported {
-  quads: Array<{ reflectance?: string }>;
+  quads: Array<{ reflectance?: string; drape?: unknown }>;
 }
 
 interface Compared {
   quads: number;
   glassQuads: number;
+  /** Of the quads, ground patches draped over their tile. */
+  patches: number;
   rms: number;
   /** RMS of the native frame drawn without the impostors' reflectance. */
   rmsNoGlass: number;
@@ -92,8 +93,8 @@ async function compare(page: Page, testInfo: TestInfo, name: string): Promise<Co
   const r = await native(files.frame, files.native, files.browser);
   const off = await native(files.noGlass, files.nativeNoGlass, files.browser);
   for (const f of [files.browser, files.native, files.nativeNoGlass]) await testInfo.attach(path.basename(f), { path: f, contentType: "image/png" });
-  const c = { quads: r.quads, glassQuads: frame.quads.filter((q) => q.reflectance).length, rms: r.rms, rmsNoGlass: off.rms, adapter: r.adapter };
-  const line = `${name}: ${c.quads} quads (${c.glassQuads} with glass), browser against native RMS ${c.rms.toFixed(3)} (bound ${MAX_RMS}), without the native reflection ${c.rmsNoGlass.toFixed(3)} (${c.adapter})`;
+  const c = { quads: r.quads, glassQuads: frame.quads.filter((q) => q.reflectance).length, patches: frame.quads.filter((q) => q.drape).length, rms: r.rms, rmsNoGlass: off.rms, adapter: r.adapter };
+  const line = `${name}: ${c.quads} quads (${c.glassQuads} with glass, ${c.patches} ground patches), browser against native RMS ${c.rms.toFixed(3)} (bound ${MAX_RMS}), without the native reflection ${c.rmsNoGlass.toFixed(3)} (${c.adapter})`;
   console.log(line);
   testInfo.annotations.push({ type: "rms", description: line });
   expect(c.quads).toBeGreaterThan(10);
@@ -109,12 +110,14 @@ test("the native compositor draws the browser's frame from the same impostors", 
   const context = await browser.newContext({ viewport: { width: WIDTH, height: HEIGHT }, deviceScaleFactor: 1 });
   const page = await context.newPage();
   await page.goto(`${server.url}&camera=${pose(SAMPLED[0][1])}&fov=${walk.fov_y_deg}`);
+  let patches = 0;
   for (const [t, p] of SAMPLED) {
     const before = await page.evaluate(() => window.trompe.stats.client.impostorsReceived);
     await page.evaluate((c) => window.trompe.setCamera(c), pose(p));
     await waitSettled(page, t === SAMPLED[0][0] ? 0 : before);
-    await compare(page, testInfo, `walk-${t}s`);
+    patches += (await compare(page, testInfo, `walk-${t}s`)).patches;
   }
+  expect(patches, "the ground under the walker is drawn from its near-field patches").toBeGreaterThan(0);
   await context.close();
 });
 

@@ -3,9 +3,16 @@
 //! what a viewer would see. The sky map is looked up per pixel exactly as
 //! the renderer and the browser look it up; then one textured quad per
 //! impostor, back to front ([`crate::order`]), premultiplied RGBA blended
-//! with (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha, no depth test, no
-//! colour-space conversion, trilinear filtering over box-filtered mipmaps;
-//! an object in a crossfade draws its outgoing image, then its new one.
+//! with (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha, no colour-space
+//! conversion, trilinear filtering over box-filtered mipmaps; an object in
+//! a crossfade draws its outgoing image, then its new one. A near-field
+//! ground patch is drawn as the browser draws it (`web/src/nearfield.ts`):
+//! its texture draped over the tile's height grid, each cell split along
+//! the diagonal whose end heights differ less (the browser cuts these
+//! triangles into smaller pieces in their own planes, for its software
+//! rasterizer's sake: the same surface), and patches alone test and write
+//! depth, so a patch's own rises hide what lies behind them; quads neither
+//! test nor write it.
 //! Where an impostor shows window glass ([`Image::reflectance`]) the quad
 //! adds the sky map's reflection per fragment with the view of the frame,
 //! by Schlick's Fresnel term of f0 [`GLASS_F0`] (what SceneInfo.glass_f0
@@ -20,6 +27,7 @@ use trompe_cluster::camera::Camera;
 use trompe_cluster::render::{Image, GLASS_F0};
 use trompe_cluster::scene::TileGrid;
 use trompe_cluster::sky::SkyMap;
+use trompe_proto::v1::HeightGrid;
 
 /// The browser's near and far planes (web/src/compositor.ts).
 pub const NEAR: f64 = 0.05;
@@ -35,6 +43,10 @@ pub struct Layer {
     pub image: Arc<Image>,
     /// Scales all four channels (the crossfade).
     pub opacity: f32,
+    /// A ground patch's height grid (ImpostorUpdate.drape): the image is
+    /// draped over it, `corners` giving its texture coordinates, instead of
+    /// put on the quad.
+    pub drape: Option<Arc<HeightGrid>>,
 }
 
 /// What the client has for one object this frame.
@@ -186,11 +198,14 @@ pub struct Compositor {
     sky_bind: wgpu::BindGroup,
     sky_pipeline: wgpu::RenderPipeline,
     quad_pipeline: wgpu::RenderPipeline,
+    /// The quad pipeline with the depth test and write, for ground patches.
+    ground_pipeline: wgpu::RenderPipeline,
     quad_layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
     /// The reflectance of an image without glass: one zero texel.
     no_glass: wgpu::TextureView,
     target: wgpu::Texture,
+    depth_target: wgpu::Texture,
     readback: wgpu::Buffer,
     padded_row: u32,
     /// Uploaded impostor images, by the address of the image.
@@ -203,6 +218,7 @@ pub struct Compositor {
 }
 
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 impl Compositor {
     pub fn new(width: u32, height: u32, sky: &SkyMap, grid: TileGrid) -> Result<Self> {
@@ -265,14 +281,22 @@ impl Compositor {
                 texture_entry(2, true),
             ],
         });
-        let pipeline = |name: &str, layouts: &[Option<&wgpu::BindGroupLayout>], vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], blend: Option<wgpu::BlendState>| {
+        // Only ground patches test and write depth (nearfield.ts).
+        let depth = |ground: bool| wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(ground),
+            depth_compare: Some(if ground { wgpu::CompareFunction::Less } else { wgpu::CompareFunction::Always }),
+            stencil: Default::default(),
+            bias: Default::default(),
+        };
+        let pipeline = |name: &str, layouts: &[Option<&wgpu::BindGroupLayout>], vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], blend: Option<wgpu::BlendState>, ground: bool| {
             let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: layouts, immediate_size: 0 });
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(name),
                 layout: Some(&pl),
                 vertex: wgpu::VertexState { module: &module, entry_point: Some(vs), compilation_options: Default::default(), buffers },
                 primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-                depth_stencil: None,
+                depth_stencil: Some(depth(ground)),
                 multisample: wgpu::MultisampleState::default(),
                 fragment: Some(wgpu::FragmentState {
                     module: &module,
@@ -284,14 +308,26 @@ impl Compositor {
                 cache: None,
             })
         };
-        let sky_pipeline = pipeline("sky", &[Some(&sky_layout)], "sky_vs", "sky_fs", &[], None);
+        let sky_pipeline = pipeline("sky", &[Some(&sky_layout)], "sky_vs", "sky_fs", &[], None, false);
         let premultiplied = wgpu::BlendComponent { src_factor: wgpu::BlendFactor::One, dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha, operation: wgpu::BlendOperation::Add };
         let vertex_layout = wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<Vertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &wgpu::vertex_attr_array![0 => Float32x4, 1 => Float32x2, 2 => Float32, 3 => Float32x3],
         };
-        let quad_pipeline = pipeline("impostor", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "quad_fs", &[Some(vertex_layout)], Some(wgpu::BlendState { color: premultiplied, alpha: premultiplied }));
+        let blend = Some(wgpu::BlendState { color: premultiplied, alpha: premultiplied });
+        let quad_pipeline = pipeline("impostor", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "quad_fs", &[Some(vertex_layout.clone())], blend, false);
+        let ground_pipeline = pipeline("ground patch", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "quad_fs", &[Some(vertex_layout)], blend, true);
+        let depth_target = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("depth"),
+            size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: DEPTH_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        });
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("trilinear"),
             address_mode_u: wgpu::AddressMode::ClampToEdge,
@@ -313,10 +349,12 @@ impl Compositor {
             sky_bind,
             sky_pipeline,
             quad_pipeline,
+            ground_pipeline,
             quad_layout,
             sampler,
             no_glass,
             target,
+            depth_target,
             readback,
             padded_row,
             textures: HashMap::new(),
@@ -364,7 +402,8 @@ impl Compositor {
             [(x / (tan * aspect)) as f32, (y / tan) as f32, ((z - NEAR) * FAR / (FAR - NEAR)) as f32, z as f32]
         };
         let mut vertices: Vec<Vertex> = Vec::new();
-        let mut draws: Vec<usize> = Vec::new();
+        // Per draw: its texture, its vertices, and whether it is a ground patch.
+        let mut draws: Vec<(usize, std::ops::Range<u32>, bool)> = Vec::new();
         let mut used = std::collections::HashSet::new();
         for k in sorted {
             let q = &quads[k];
@@ -394,13 +433,16 @@ impl Compositor {
                     self.stats.uploaded_texels += planes * (w * h) as u64;
                 }
                 used.insert(key);
-                let c = layer.corners.map(clip);
-                let from_eye = layer.corners.map(|p| (p - cam.eye).as_vec3().to_array());
-                let uv = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
-                for i in [0, 1, 2, 0, 2, 3] {
-                    vertices.push(Vertex { clip: c[i], uv: uv[i], opacity: layer.opacity, from_eye: from_eye[i] });
+                let first = vertices.len() as u32;
+                let vertex = |p: DVec3, uv: [f32; 2]| Vertex { clip: clip(p), uv, opacity: layer.opacity, from_eye: (p - cam.eye).as_vec3().to_array() };
+                match &layer.drape {
+                    None => {
+                        let uv = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+                        vertices.extend([0, 1, 2, 0, 2, 3].map(|i| vertex(layer.corners[i], uv[i])));
+                    }
+                    Some(grid) => vertices.extend(drape_triangles(grid, &layer.corners)?.into_iter().map(|(p, uv)| vertex(p, uv))),
                 }
-                draws.push(key);
+                draws.push((key, first..vertices.len() as u32, layer.drape.is_some()));
             }
         }
         let vertex_buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
@@ -412,6 +454,7 @@ impl Compositor {
         self.queue.write_buffer(&vertex_buffer, 0, bytemuck::cast_slice(&vertices));
 
         let view = self.target.create_view(&Default::default());
+        let depth_view = self.depth_target.create_view(&Default::default());
         let mut enc = self.device.create_command_encoder(&Default::default());
         {
             let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -422,7 +465,11 @@ impl Compositor {
                     resolve_target: None,
                     ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
                 })],
-                depth_stencil_attachment: None,
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
+                    stencil_ops: None,
+                }),
                 timestamp_writes: None,
                 occlusion_query_set: None,
                 multiview_mask: None,
@@ -430,13 +477,12 @@ impl Compositor {
             pass.set_pipeline(&self.sky_pipeline);
             pass.set_bind_group(0, &self.sky_bind, &[]);
             pass.draw(0..3, 0..1);
-            pass.set_pipeline(&self.quad_pipeline);
             pass.set_bind_group(0, &self.sky_bind, &[]);
             pass.set_vertex_buffer(0, vertex_buffer.slice(..));
-            for (i, key) in draws.iter().enumerate() {
+            for (key, range, ground) in &draws {
+                pass.set_pipeline(if *ground { &self.ground_pipeline } else { &self.quad_pipeline });
                 pass.set_bind_group(1, &self.textures[key].bind, &[]);
-                let first = (6 * i) as u32;
-                pass.draw(first..first + 6, 0..1);
+                pass.draw(range.clone(), 0..1);
             }
         }
         enc.copy_texture_to_buffer(
@@ -467,6 +513,39 @@ impl Compositor {
         self.stats.draw_s += t0.elapsed().as_secs_f64();
         Ok(Image { width: self.width, height: self.height, rgba, reflectance: None })
     }
+}
+
+/// A ground patch's triangles as `web/src/nearfield.ts` makeDrapeGeometry
+/// makes them: the grid's cells, each split along the diagonal whose end
+/// heights differ less, with texture coordinates from the xy of the
+/// corners TL, TR, BR, BL, (s, t) at TL + s (TR - TL) + t (BL - TL).
+pub fn drape_triangles(grid: &HeightGrid, corners: &[DVec3; 4]) -> Result<Vec<(DVec3, [f32; 2])>> {
+    let (nx, ny) = (grid.nx as usize, grid.ny as usize);
+    anyhow::ensure!(
+        nx >= 2 && ny >= 2 && grid.spacing > 0.0 && grid.heights.len() == nx * ny,
+        "a ground patch's height grid is malformed: {nx} x {ny} at {} m with {} heights",
+        grid.spacing,
+        grid.heights.len()
+    );
+    let [tl, tr, _, bl] = *corners;
+    let (sx, ty) = (tr.x - tl.x, bl.y - tl.y);
+    anyhow::ensure!(sx != 0.0 && ty != 0.0, "a ground patch's corners span no area");
+    let point = |k: usize| {
+        let (i, j) = (k % nx, k / nx);
+        let p = DVec3::new(grid.min_x + i as f64 * grid.spacing, grid.min_y + j as f64 * grid.spacing, grid.heights[k] as f64);
+        (p, [((p.x - tl.x) / sx) as f32, ((p.y - tl.y) / ty) as f32])
+    };
+    let h = |k: usize| grid.heights[k] as f64;
+    let mut out = Vec::with_capacity(6 * (nx - 1) * (ny - 1));
+    for j in 0..ny - 1 {
+        for i in 0..nx - 1 {
+            let a = j * nx + i;
+            let (b, c, d) = (a + 1, a + nx + 1, a + nx);
+            let cell = if (h(a) - h(c)).abs() <= (h(b) - h(d)).abs() { [a, b, c, a, c, d] } else { [a, b, d, b, c, d] };
+            out.extend(cell.map(point));
+        }
+    }
+    Ok(out)
 }
 
 fn texture_entry(binding: u32, filterable: bool) -> wgpu::BindGroupLayoutEntry {
@@ -570,6 +649,20 @@ pub struct ExportedQuad {
     /// the impostor shows glass.
     #[serde(default)]
     pub reflectance: Option<String>,
+    /// A ground patch's height grid, where the image is draped over it.
+    #[serde(default)]
+    pub drape: Option<ExportedGrid>,
+}
+
+#[derive(Debug, serde::Deserialize)]
+#[serde(rename_all = "camelCase")]
+pub struct ExportedGrid {
+    pub min_x: f64,
+    pub min_y: f64,
+    pub spacing: f64,
+    pub nx: u32,
+    pub ny: u32,
+    pub heights: Vec<f32>,
 }
 
 #[derive(Debug, serde::Deserialize)]
@@ -607,7 +700,8 @@ impl ExportedFrame {
                 let rgba = decode("rgba", &q.rgba)?;
                 let reflectance = q.reflectance.as_deref().map(|r| decode("reflectance", r)).transpose()?;
                 let order = DrawOrder { tile: q.order.tile, layer: q.order.layer, anchor: q.order.anchor, tiles: q.order.tiles.clone() };
-                let current = Layer { corners: q.corners.map(DVec3::from), image: Arc::new(Image { width: q.width, height: q.height, rgba, reflectance }), opacity: q.weight };
+                let drape = q.drape.as_ref().map(|g| Arc::new(HeightGrid { min_x: g.min_x, min_y: g.min_y, spacing: g.spacing, nx: g.nx, ny: g.ny, heights: g.heights.clone() }));
+                let current = Layer { corners: q.corners.map(DVec3::from), image: Arc::new(Image { width: q.width, height: q.height, rgba, reflectance }), opacity: q.weight, drape };
                 Ok(Quad { object: q.object_id, order, current, outgoing: None })
             })
             .collect()
@@ -648,7 +742,7 @@ mod tests {
         let quad = |reflectance: Option<Vec<u8>>| {
             let p = |x: f64, y: f64| cam.eye + 5.0 * cam.ray_dir(x, y);
             let image = Image { width: tw, height: th, rgba: [0, 0, 0, 255].repeat((tw * th) as usize), reflectance };
-            let layer = Layer { corners: [p(-10.0, -10.0), p(w as f64 + 10.0, -10.0), p(w as f64 + 10.0, h as f64 + 10.0), p(-10.0, h as f64 + 10.0)], image: Arc::new(image), opacity: 1.0 };
+            let layer = Layer { corners: [p(-10.0, -10.0), p(w as f64 + 10.0, -10.0), p(w as f64 + 10.0, h as f64 + 10.0), p(-10.0, h as f64 + 10.0)], image: Arc::new(image), opacity: 1.0, drape: None };
             vec![Quad { object: 1, order: DrawOrder { tile: 0, layer: 0, anchor: None, tiles: Vec::new() }, current: layer, outgoing: None }]
         };
         let img = c.draw(&cam, &quad(Some(encoded.repeat((tw * th) as usize)))).unwrap();
@@ -668,5 +762,54 @@ mod tests {
 
         let plain = c.draw(&cam, &quad(None)).unwrap();
         assert!(plain.rgba.chunks(4).all(|p| p[..3] == [0, 0, 0]), "no reflectance, no reflection");
+    }
+
+    fn patch(corners: [DVec3; 4], image: Image, drape: Option<HeightGrid>) -> Vec<Quad> {
+        let current = Layer { corners, image: Arc::new(image), opacity: 1.0, drape: drape.map(Arc::new) };
+        vec![Quad { object: 1, order: DrawOrder { tile: 0, layer: 0, anchor: None, tiles: Vec::new() }, current, outgoing: None }]
+    }
+
+    /// Rows top (north, +y) to bottom: `north` over the upper half, `south` below.
+    fn halves(side: u32, north: [u8; 4], south: [u8; 4]) -> Image {
+        let rgba = (0..side).flat_map(|j| if j < side / 2 { north } else { south }.repeat(side as usize)).collect();
+        Image { width: side, height: side, rgba, reflectance: None }
+    }
+
+    /// A flat ground patch draped over its grid is the quad of its corners:
+    /// the same plane, the same texture coordinates.
+    #[test]
+    fn a_flat_drape_draws_as_its_quad() {
+        let scene = synthetic::generate(&synthetic::Params { size: 320.0, tiles: 2, buildings: 0, trees: 0, ..Default::default() });
+        let (w, h) = (96, 72);
+        let mut c = Compositor::new(w, h, &scene.sky, scene.tiles).unwrap();
+        let cam = Camera::look(DVec3::new(-3.0, -25.0, 12.0), DVec3::new(0.1, 1.0, -0.6), DVec3::Z, 60.0, w, h).unwrap();
+        let corners = [DVec3::new(-20.0, 20.0, 0.0), DVec3::new(20.0, 20.0, 0.0), DVec3::new(20.0, -20.0, 0.0), DVec3::new(-20.0, -20.0, 0.0)];
+        let grid = HeightGrid { min_x: -20.0, min_y: -20.0, spacing: 5.0, nx: 9, ny: 9, heights: vec![0.0; 81] };
+        let image = || halves(16, [20, 40, 200, 255], [200, 30, 30, 255]);
+        let quad = c.draw(&cam, &patch(corners, image(), None)).unwrap();
+        let draped = c.draw(&cam, &patch(corners, image(), Some(grid))).unwrap();
+        let e = crate::measure::rms(&quad, &draped);
+        assert!(e < 0.5, "draped against quad: RMS {e}");
+    }
+
+    /// A patch's own rise hides what lies behind it: seen from low down, a
+    /// ridge's near face (the image's southern half) covers its far slope
+    /// (the northern half), though the far slope's cells are drawn later.
+    #[test]
+    fn a_ground_patch_hides_what_lies_behind_its_own_rise() {
+        let scene = synthetic::generate(&synthetic::Params { size: 320.0, tiles: 2, buildings: 0, trees: 0, ..Default::default() });
+        let (w, h) = (64, 48);
+        let mut c = Compositor::new(w, h, &scene.sky, scene.tiles).unwrap();
+        let cam = Camera::look(DVec3::new(0.0, -30.0, 1.0), DVec3::new(0.0, 30.0, 1.5), DVec3::Z, 60.0, w, h).unwrap();
+        let corners = [DVec3::new(-10.0, 10.0, 0.0), DVec3::new(10.0, 10.0, 0.0), DVec3::new(10.0, -10.0, 0.0), DVec3::new(-10.0, -10.0, 0.0)];
+        let ridge = HeightGrid { min_x: -10.0, min_y: -10.0, spacing: 10.0, nx: 3, ny: 3, heights: vec![0.0, 0.0, 0.0, 5.0, 5.0, 5.0, 0.0, 0.0, 0.0] };
+        let img = c.draw(&cam, &patch(corners, halves(16, [0, 0, 255, 255], [255, 0, 0, 255]), Some(ridge))).unwrap();
+        let px = |x: u32, y: u32| &img.rgba[((y * w + x) * 4) as usize..][..3];
+        // The centre ray meets the near face at y = -5.6, z = 2.2; it would
+        // pass through the far slope at y = 4.5 without the depth test.
+        let centre = px(w / 2, h / 2);
+        assert!(centre[0] > 200 && centre[2] < 40, "the near face shows at the centre: {centre:?}");
+        let top = px(w / 2, 0);
+        assert!(top[0] < 200, "the sky shows above the ridge: {top:?}");
     }
 }

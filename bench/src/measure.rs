@@ -19,7 +19,8 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 use trompe_cluster::director::Settings;
-use trompe_cluster::impostor::{screen_area, ImpostorPlane};
+use trompe_cluster::impostor::screen_area;
+use trompe_cluster::nearfield::{GroundPatch, Projection};
 use trompe_cluster::render::{Image, Renderer};
 use trompe_cluster::scene::Scene;
 
@@ -66,22 +67,26 @@ pub struct Bench<'a> {
     pub real_render_s: f64,
 }
 
+/// A render's identity: an impostor by its plane; a ground patch, which
+/// is the same image whenever it is asked for, by its tile alone.
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
-struct PlaneKey {
-    object: u32,
-    corners: [u64; 12],
-    size: (u32, u32),
+enum PlaneKey {
+    Impostor { object: u32, corners: [u64; 12], size: (u32, u32) },
+    Ground(u32),
 }
 
 impl PlaneKey {
-    fn new(object: u32, p: &ImpostorPlane) -> Self {
+    fn new(j: &Job) -> Self {
+        if j.projection == Projection::TopDown {
+            return PlaneKey::Ground(j.object);
+        }
         let mut corners = [0u64; 12];
-        for (k, c) in p.corners.iter().enumerate() {
+        for (k, c) in j.plane.corners.iter().enumerate() {
             corners[3 * k] = c.x.to_bits();
             corners[3 * k + 1] = c.y.to_bits();
             corners[3 * k + 2] = c.z.to_bits();
         }
-        PlaneKey { object, corners, size: (p.width, p.height) }
+        PlaneKey::Impostor { object: j.object, corners, size: (j.plane.width, j.plane.height) }
     }
 }
 
@@ -181,11 +186,14 @@ impl<'a> Bench<'a> {
     fn render(&self, jobs: &[Job]) -> Vec<Rendered> {
         jobs.par_iter()
             .map(|j| {
-                let key = PlaneKey::new(j.object, &j.plane);
+                let key = PlaneKey::new(j);
                 if let Some(r) = self.impostors.lock().unwrap().get(&key) {
                     return r.clone();
                 }
-                let img = self.renderer.render_impostor(j.object, &j.plane).expect("an impostor the director planned renders");
+                let img = match j.projection {
+                    Projection::Perspective => self.renderer.render_impostor(j.object, &j.plane).expect("an impostor the director planned renders"),
+                    Projection::TopDown => self.renderer.render_ground(&GroundPatch::of(self.renderer.scene(), j.object).expect("the director asks ground patches of tiles only")),
+                };
                 // The glass reflectance travels with the texels where there is glass.
                 let bytes = wire_bytes(&img.rgba) + img.reflectance.as_deref().map_or(0, wire_bytes);
                 let r = Rendered { bytes, image: Some(Arc::new(img)) };
@@ -197,9 +205,6 @@ impl<'a> Bench<'a> {
 
     /// The impostor pipeline on `path`.
     pub fn impostors(&mut self, path: &CameraPath, settings: Settings, server: Server, network: Network, priority: Priority) -> Result<Run> {
-        // Every tile as an impostor: the native compositor draws quads
-        // only, not the browser's near-field ground patches (nearfield.ts).
-        let settings = Settings { near_field: false, ..settings };
         let scene = self.renderer.scene().clone();
         let mut sim = Simulation::new(&scene, path, settings, server, network, priority);
         let samples = self.samples(path);
@@ -393,14 +398,23 @@ impl Run {
 /// The quads the client draws at `t`: every object's image (and the one it
 /// is replacing, while the crossfade runs) with its place in the order.
 pub fn client_quads(scene: &Scene, client: &HashMap<u32, ClientEntry>, t: f64) -> Vec<Quad> {
-    let layer = |s: &crate::sim::Shown, opacity: f32| s.image.as_ref().map(|image| Layer { corners: s.plane.corners, image: image.clone(), opacity });
+    let layer = |id: u32, s: &crate::sim::Shown, opacity: f32| {
+        let image = s.image.clone()?;
+        Some(match s.projection {
+            Projection::Perspective => Layer { corners: s.plane.corners, image, opacity, drape: None },
+            Projection::TopDown => {
+                let patch = GroundPatch::of(scene, id)?;
+                Layer { corners: patch.corners(scene), image, opacity, drape: Some(Arc::new(patch.drape(scene))) }
+            }
+        })
+    };
     let mut quads: Vec<Quad> = client
         .iter()
         .filter_map(|(id, e)| {
             let (w_out, w_cur) = e.weights(t);
             let o = &scene.objects[*id as usize];
             let order = DrawOrder::from_wire(&o.draw_order());
-            Some(Quad { object: *id, order, current: layer(&e.current, w_cur)?, outgoing: e.outgoing.as_ref().and_then(|s| layer(s, w_out)) })
+            Some(Quad { object: *id, order, current: layer(*id, &e.current, w_cur)?, outgoing: e.outgoing.as_ref().and_then(|s| layer(*id, s, w_out)) })
         })
         .collect();
     // Map order is arbitrary; the draw order's tie-break wants a fixed input.

@@ -3,6 +3,7 @@
 // crossfade from a replaced image to its replacement (weights and lifecycle).
 import * as THREE from "three";
 import { describe, expect, it, vi } from "vitest";
+import { MAX_PIECE_M } from "./nearfield";
 import {
   DEFAULT_FADE_MS,
   fadeWeights,
@@ -270,7 +271,10 @@ describe("ImpostorCache held updates and swaps", () => {
     cache.put({ objectId: 5, generation: 1n, corners: patchCorners, width: 2, height: 1, drape: grid }, pixels());
     const e = cache.get(5)!;
     expect(kinds).toEqual(["ground"]);
-    expect(e.quad.geometry.index!.count).toBe(2 * 2 * 6);
+    // 4 cells of 2 triangles, each cut into pieces of at most MAX_PIECE_M.
+    const n = Math.ceil(5 / MAX_PIECE_M);
+    expect(e.quad.geometry.getAttribute("position").count).toBe(4 * 2 * n * n * 3);
+    expect(e.drape?.grid).toBe(grid);
     expect(e.bounds.max.z).toBe(4);
     cache.put(update(6, 1n), pixels());
     expect(kinds).toEqual(["ground", "quad"]);

@@ -38,6 +38,8 @@ export interface ImpostorLayer {
   /** The textured quad, in scene coordinates. */
   readonly quad: THREE.Mesh;
   readonly bounds: THREE.Box3;
+  /** A ground patch's height grid and the corners its texture spans, where the image is draped. */
+  readonly drape?: { readonly grid: HeightGridLike; readonly corners: readonly V3[] };
 }
 
 /** A replaced image still on screen while the new one fades in over it. */
@@ -259,6 +261,7 @@ export class ImpostorCache {
       reflectance,
       quad,
       bounds: geometry.boundingBox!.clone(),
+      drape: update.drape ? { grid: update.drape, corners: update.corners } : undefined,
       order: {
         tile: o?.tile ?? 0,
         layer: o?.layer ?? 0,
@@ -289,6 +292,7 @@ export class ImpostorCache {
             reflectance: old.reflectance,
             quad: old.quad,
             bounds: old.bounds,
+            drape: old.drape,
           },
           startMs: nowMs,
         };

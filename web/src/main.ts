@@ -43,6 +43,8 @@ export interface ExportedQuad {
   rgba: string;
   /** Base64 glass reflectance (ImpostorUpdate.reflectance's layout), where the impostor shows glass. */
   reflectance?: string;
+  /** A ground patch's height grid (ImpostorUpdate.drape), where the image is draped over it; `corners` are then the texture's. */
+  drape?: { minX: number; minY: number; spacing: number; nx: number; ny: number; heights: number[] };
 }
 
 /** What `trompe bench composite` needs to draw the page's frame natively. */
@@ -499,15 +501,17 @@ function start(): void {
         const pos = e.quad.geometry.getAttribute("position");
         const img = e.texture.image as { data: Uint8Array; width: number; height: number };
         const glass = e.reflectance?.image as { data: Uint8Array } | undefined;
+        const g = e.drape?.grid;
         quads.push({
           objectId: e.objectId,
-          corners: [0, 1, 2, 3].map((k) => [pos.getX(k), pos.getY(k), pos.getZ(k)]),
+          corners: e.drape ? e.drape.corners.map(v) : [0, 1, 2, 3].map((k) => [pos.getX(k), pos.getY(k), pos.getZ(k)]),
           width: img.width,
           height: img.height,
           order: { tile: e.order.tile, layer: e.order.layer, anchor: e.order.anchor ? v(e.order.anchor) : undefined, tiles: [...(e.order.tiles ?? [])] },
           weight: e.weight,
           rgba: toBase64(img.data),
           reflectance: glass ? toBase64(glass.data) : undefined,
+          drape: g ? { minX: g.minX, minY: g.minY, spacing: g.spacing, nx: g.nx, ny: g.ny, heights: Array.from(g.heights) } : undefined,
         });
       }
       const { width, height } = compositor.size;

@@ -9,10 +9,24 @@ import type { HeightGridLike } from "./ground";
 import type { V3 } from "./pose";
 
 /**
+ * The longest leg, in metres, of the right triangles a patch's cells are
+ * cut into. Chromium's software rasterizer (SwiftShader) interpolates texture
+ * coordinates wrongly, constant over the whole triangle, on a large
+ * triangle that reaches far behind the eye, which every near-field patch
+ * has under the walker; on the campus's 5 m grid the ground under the eye
+ * showed one flat colour. Cut into pieces of at most this size (each in
+ * its own triangle's plane, so the surface is unchanged) it draws right:
+ * the bench's native compositor and the browser then agree to RMS 0.1
+ * (e2e/composite.spec.ts).
+ */
+export const MAX_PIECE_M = 1.25;
+
+/**
  * The grid's cells as triangles, each split along the diagonal whose end
  * heights differ less (the renderer's tile mesh does the same), with texture
  * coordinates from the xy of the corners TL, TR, BR, BL: (s, t) at TL + s (TR
- * - TL) + t (BL - TL).
+ * - TL) + t (BL - TL); each triangle cut into pieces of at most
+ * MAX_PIECE_M in its own plane.
  */
 export function makeDrapeGeometry(grid: HeightGridLike, corners: V3[]): THREE.BufferGeometry {
   const { nx, ny, spacing } = grid;
@@ -24,33 +38,46 @@ export function makeDrapeGeometry(grid: HeightGridLike, corners: V3[]): THREE.Bu
   const sx = tr.x - tl.x;
   const ty = bl.y - tl.y;
   if (sx === 0 || ty === 0) throw new Error("a ground patch's corners span no area");
-  const position = new Float32Array(nx * ny * 3);
-  const uv = new Float32Array(nx * ny * 2);
-  for (let j = 0; j < ny; j++) {
-    for (let i = 0; i < nx; i++) {
-      const k = j * nx + i;
-      const x = grid.minX + i * spacing;
-      const y = grid.minY + j * spacing;
-      position.set([x, y, grid.heights[k]], 3 * k);
-      uv.set([(x - tl.x) / sx, (y - tl.y) / ty], 2 * k);
-    }
-  }
-  const index: number[] = [];
-  const h = (k: number) => grid.heights[k];
+  // Each cell's two triangles, each cut into n^2 pieces in its own plane.
+  const n = Math.max(1, Math.ceil(spacing / MAX_PIECE_M - 1e-9));
+  const h = (i: number, j: number) => grid.heights[j * nx + i];
+  const position: number[] = [];
+  const uv: number[] = [];
+  const vertex = (x: number, y: number, z: number) => {
+    position.push(x, y, z);
+    uv.push((x - tl.x) / sx, (y - tl.y) / ty);
+  };
   for (let j = 0; j + 1 < ny; j++) {
     for (let i = 0; i + 1 < nx; i++) {
-      const a = j * nx + i;
-      const b = a + 1;
-      const c = a + nx + 1;
-      const d = a + nx;
-      if (Math.abs(h(a) - h(c)) <= Math.abs(h(b) - h(d))) index.push(a, b, c, a, c, d);
-      else index.push(a, b, d, b, c, d);
+      const x0 = grid.minX + i * spacing;
+      const y0 = grid.minY + j * spacing;
+      const c = [
+        [x0, y0, h(i, j)],
+        [x0 + spacing, y0, h(i + 1, j)],
+        [x0 + spacing, y0 + spacing, h(i + 1, j + 1)],
+        [x0, y0 + spacing, h(i, j + 1)],
+      ];
+      const tris = Math.abs(c[0][2] - c[2][2]) <= Math.abs(c[1][2] - c[3][2]) ? [[0, 1, 2], [0, 2, 3]] : [[0, 1, 3], [1, 2, 3]];
+      for (const [p, q, r] of tris) {
+        const at = (s: number, t: number) => vertex(...([0, 1, 2].map((k) => c[p][k] + (s / n) * (c[q][k] - c[p][k]) + (t / n) * (c[r][k] - c[p][k])) as [number, number, number]));
+        for (let t = 0; t < n; t++) {
+          for (let s = 0; s + t < n; s++) {
+            at(s, t);
+            at(s + 1, t);
+            at(s, t + 1);
+            if (s + t + 1 < n) {
+              at(s + 1, t);
+              at(s + 1, t + 1);
+              at(s, t + 1);
+            }
+          }
+        }
+      }
     }
   }
   const g = new THREE.BufferGeometry();
-  g.setAttribute("position", new THREE.BufferAttribute(position, 3));
-  g.setAttribute("uv", new THREE.BufferAttribute(uv, 2));
-  g.setIndex(index);
+  g.setAttribute("position", new THREE.Float32BufferAttribute(position, 3));
+  g.setAttribute("uv", new THREE.Float32BufferAttribute(uv, 2));
   g.computeBoundingBox();
   g.computeBoundingSphere();
   return g;
