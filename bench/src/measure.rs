@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex};
 use trompe_cluster::director::Settings;
 use trompe_cluster::impostor::screen_area;
 use trompe_cluster::nearfield::{GroundPatch, Projection};
-use trompe_cluster::render::{Image, Renderer};
+use trompe_cluster::render::{Image, Quality, Renderer};
 use trompe_cluster::scene::Scene;
 
 /// The longest a run waits at its first pose for everything to arrive.
@@ -59,6 +59,9 @@ pub struct Bench<'a> {
     pub compositor: Compositor,
     /// Every `sample_every`-th frame is composited and compared.
     pub sample_every: usize,
+    /// The quality of the reference frames (more samples than the
+    /// renderer's own, which impostors and shipped frames get).
+    pub reference_quality: Quality,
     references: HashMap<(String, usize), Arc<Image>>,
     /// Frames rendered from a camera at an instant (screen shipping).
     shipped: HashMap<(String, u64), Arc<Image>>,
@@ -139,13 +142,14 @@ pub struct Run {
 }
 
 impl<'a> Bench<'a> {
-    pub fn new(renderer: &'a Renderer, width: u32, height: u32, sample_every: usize) -> Result<Self> {
+    pub fn new(renderer: &'a Renderer, width: u32, height: u32, sample_every: usize, reference_quality: Quality) -> Result<Self> {
         let scene = renderer.scene();
         let compositor = Compositor::new(width, height, &scene.sky, scene.tiles)?;
         Ok(Bench {
             renderer,
             compositor,
             sample_every: sample_every.max(1),
+            reference_quality,
             references: HashMap::new(),
             shipped: HashMap::new(),
             impostors: Mutex::new(HashMap::new()),
@@ -158,18 +162,22 @@ impl<'a> Bench<'a> {
         (0..path.frames()).step_by(self.sample_every).collect()
     }
 
-    /// The full render of `path` at frame `f`.
+    /// The reference render of `path` at frame `f`, at the reference
+    /// quality.
     pub fn reference(&mut self, path: &CameraPath, f: usize) -> Arc<Image> {
         let key = (path.name.clone(), f);
         if let Some(r) = self.references.get(&key) {
             return r.clone();
         }
-        let img = self.frame_at(path, f as f64 / DISPLAY_HZ);
+        let t0 = std::time::Instant::now();
+        let img = Arc::new(self.renderer.render_frame_at(&path.camera_at(f as f64 / DISPLAY_HZ), self.reference_quality));
+        self.real_render_s += t0.elapsed().as_secs_f64();
         self.references.insert(key, img.clone());
         img
     }
 
-    /// The full render of `path`'s camera at time `t`.
+    /// The full render of `path`'s camera at time `t`, at the renderer's
+    /// quality (a shipped frame).
     fn frame_at(&mut self, path: &CameraPath, t: f64) -> Arc<Image> {
         let key = (path.name.clone(), t.to_bits());
         if let Some(r) = self.shipped.get(&key) {
@@ -337,15 +345,23 @@ impl<'a> Bench<'a> {
         ))
     }
 
-    /// A full render of every displayed frame, shown at once: zero error
-    /// by definition, the most server time.
+    /// A full render of every displayed frame, shown at once: the most
+    /// server time, and the least error any method rendering at the
+    /// renderer's quality can show (its sampling noise against the
+    /// converged reference).
     pub fn full_rerender(&mut self, path: &CameraPath, server: Server) -> Run {
         let texels = (path.width * path.height) as f64;
         let frames = path.frames();
-        let reference = self.reference(path, 0);
-        let frame_bytes = wire_bytes(&reference.rgba);
+        let frame_bytes = wire_bytes(&self.frame_at(path, 0.0).rgba);
         let cost = server.cost().estimate_ms(texels) * 1e-3;
-        let rows = self.samples(path).into_iter().map(|f| FrameRow { frame: f, t_s: f as f64 / DISPLAY_HZ, rms: 0.0, psnr_db: psnr(0.0), shown: 1, render_s: (f + 1) as f64 * cost, bytes: (f + 1) as u64 * frame_bytes }).collect();
+        let rows = self
+            .samples(path)
+            .into_iter()
+            .map(|f| {
+                let e = rms(&self.frame_at(path, f as f64 / DISPLAY_HZ), &self.reference(path, f));
+                FrameRow { frame: f, t_s: f as f64 / DISPLAY_HZ, rms: e, psnr_db: psnr(e), shown: 1, render_s: (f + 1) as f64 * cost, bytes: (f + 1) as u64 * frame_bytes }
+            })
+            .collect();
         finish(
             Run {
                 method: "full-rerender".into(),
@@ -436,7 +452,6 @@ fn finish(mut run: Run, rows: Vec<FrameRow>) -> Run {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use trompe_cluster::render::Quality;
     use trompe_cluster::scene::synthetic;
 
     fn small() -> Renderer {
@@ -455,7 +470,7 @@ mod tests {
     #[test]
     fn a_settled_still_view_composites_to_its_reference() {
         let r = small();
-        let mut bench = Bench::new(&r, 160, 120, 30).unwrap();
+        let mut bench = Bench::new(&r, 160, 120, 30, r.quality()).unwrap();
         let path = still_path(&r, 2.0);
         let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
         let run = bench.impostors(&path, Settings::default(), server, Network::default(), Priority::Director).unwrap();
@@ -467,11 +482,12 @@ mod tests {
         assert_eq!(run.renders, 0, "a still camera needs nothing more once settled");
     }
 
-    /// Screen shipping of a still view is the reference itself.
+    /// Screen shipping of a still view is the reference itself when the
+    /// reference is rendered as the frames are.
     #[test]
     fn screen_shipping_of_a_still_view_is_exact() {
         let r = small();
-        let mut bench = Bench::new(&r, 160, 120, 30).unwrap();
+        let mut bench = Bench::new(&r, 160, 120, 30, r.quality()).unwrap();
         let path = still_path(&r, 2.0);
         let server = Server { workers: 4, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
         let run = bench.screen_shipping(&path, server, Network::default()).unwrap();
@@ -479,5 +495,19 @@ mod tests {
         let full = bench.full_rerender(&path, server);
         assert!(full.render_s >= run.render_s, "{} vs {}", full.render_s, run.render_s);
         assert_eq!(full.mean_rms, 0.0);
+    }
+
+    /// Against a converged reference, a full render of every frame shows
+    /// its sampling noise, and a still view's shipped frames show the same.
+    #[test]
+    fn a_converged_reference_counts_the_sampling_noise() {
+        let r = small();
+        let mut bench = Bench::new(&r, 160, 120, 30, Quality { strata: 6 }).unwrap();
+        let path = still_path(&r, 1.0);
+        let server = Server { workers: 4, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
+        let full = bench.full_rerender(&path, server);
+        assert!(full.mean_rms > 0.1, "one sample per pixel against 36: RMS {}", full.mean_rms);
+        let shipped = bench.screen_shipping(&path, server, Network::default()).unwrap();
+        assert!((shipped.mean_rms - full.mean_rms).abs() < 1e-9, "{} against {}", shipped.mean_rms, full.mean_rms);
     }
 }

@@ -16,7 +16,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use trompe_cluster::director::Settings;
-use trompe_cluster::render::Renderer;
+use trompe_cluster::render::{Quality, Renderer};
 
 pub struct Options {
     pub profile: Profile,
@@ -44,6 +44,8 @@ pub struct Profile {
     pub shipping_workers: Vec<usize>,
     /// Impostor jobs timed for the cost model.
     pub calibration_jobs: usize,
+    /// Reference frames take `reference_strata^2` samples per pixel.
+    pub reference_strata: u32,
 }
 
 impl Profile {
@@ -62,6 +64,7 @@ impl Profile {
             mbit_s: vec![10.0, 100.0, 1000.0],
             shipping_workers: vec![1, 2, 4, 8, 16, 32, 64],
             calibration_jobs: 12,
+            reference_strata: 8,
         }
     }
 
@@ -79,6 +82,7 @@ impl Profile {
             mbit_s: vec![100.0],
             shipping_workers: vec![1, 8, 64],
             calibration_jobs: 4,
+            reference_strata: 4,
         }
     }
 
@@ -95,6 +99,7 @@ impl Profile {
             mbit_s: vec![10.0, 100.0, 1000.0],
             shipping_workers: vec![1, 2, 4, 8, 16, 32, 64],
             calibration_jobs: 32,
+            reference_strata: 8,
         }
     }
 }
@@ -135,7 +140,8 @@ pub fn calibrate(renderer: &Renderer, width: u32, height: u32, jobs: usize) -> S
 
 /// Where screen shipping's error-against-cost curve reaches `error`:
 /// (render s, bytes, whether `error` lies on the curve). The curve is the
-/// shipping runs by budget, closed by full re-render at zero error;
+/// shipping runs by budget, closed by full re-render (the least error a
+/// render per frame shows: its sampling noise);
 /// between points, cost is interpolated on a log scale.
 pub fn equal_error(curve: &[(f64, f64, f64)], error: f64) -> Option<(f64, f64, bool)> {
     let first = curve.first()?;
@@ -227,7 +233,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
             plan.push((k, Settings { predict, ..base }, server(p0), net, Priority::Director));
         }
     }
-    let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every)?;
+    let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every, Quality { strata: profile.reference_strata })?;
     let steps = plan.len() + profile.shipping_workers.len() + 2 * paths.len();
     let bar = indicatif::ProgressBar::new(steps as u64).with_style(
         indicatif::ProgressStyle::with_template("{msg:48} [{bar:32}] {pos}/{len} {elapsed}").expect("a valid template").progress_chars("=> "),
@@ -269,7 +275,8 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
     let mut curve: Vec<(f64, f64, f64)> = runs.iter().filter(|r| r.method == "screen-shipping" && r.path == "walk").map(|r| (r.render_s, r.bytes as f64, r.mean_rms)).collect();
     curve.sort_by(|a, b| a.0.total_cmp(&b.0));
     let full_walk = runs.iter().find(|r| r.method == "full-rerender" && r.path == "walk").context("full re-render of the walk")?;
-    curve.push((full_walk.render_s, full_walk.bytes as f64, 0.0));
+    let full_walk_rms = full_walk.mean_rms;
+    curve.push((full_walk.render_s, full_walk.bytes as f64, full_walk.mean_rms));
     let (ship_s, ship_bytes, on_curve) = equal_error(&curve, headline.mean_rms).context("no screen shipping runs")?;
     let time_ratio = ship_s / headline.render_s.max(1e-12);
     let bytes_ratio = ship_bytes / (headline.bytes as f64).max(1.0);
@@ -302,6 +309,9 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
         "network": net,
         "cost_model": {"fixed_ms": cost.fixed_ms, "ms_per_mtexel": cost.ms_per_mtexel},
         "compositor_adapter": bench.compositor.adapter(),
+        "samples_per_pixel": renderer.quality().strata.pow(2),
+        "reference_samples_per_pixel": profile.reference_strata.pow(2),
+        "full_rerender_walk_rms": full_walk_rms,
         "sampled_frames_per_path": samples,
         "render_time_ratio_vs_screen_shipping": time_ratio,
         "bytes_ratio_vs_screen_shipping": bytes_ratio,
@@ -389,9 +399,9 @@ fn markdown(s: &serde_json::Value, runs: &[Run], headline: &Run) -> String {
     let _ = writeln!(m, "| impostor server render time, bytes | {:.2} worker-s, {} bytes | |", headline.render_s, headline.bytes);
     let _ = writeln!(m, "| screen shipping at that error (interpolated) | {:.2} worker-s, {:.0} bytes | |\n", f(&s["screen_shipping_at_equal_error"]["render_s"]), f(&s["screen_shipping_at_equal_error"]["bytes"]));
     if s["equal_error_on_screen_shipping_curve"] != true {
-        let _ = writeln!(m, "The impostors' mean RMS lies outside screen shipping's measured curve (closed by full re-render at zero error), so the ratios compare with the curve's nearest end and are bounds, not equal-error figures.\n");
+        let _ = writeln!(m, "The impostors' mean RMS lies outside screen shipping's measured curve (closed by full re-render, whose error is the sampling noise of one render per frame: RMS {:.3}), so the ratios compare with the curve's nearest end and are bounds, not equal-error figures.\n", f(&s["full_rerender_walk_rms"]));
     }
-    let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} spp); screen shipping frames cost the same per texel. Bytes are the gateway's codec (zlib of RGBA) for impostors and frames alike. Composited with wgpu on `{}`.\n", f(&s["cost_model"]["fixed_ms"]), f(&s["cost_model"]["ms_per_mtexel"]), 4, s["compositor_adapter"].as_str().unwrap_or(""));
+    let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} samples per pixel); screen shipping frames cost the same per texel. Every frame is compared with a reference rendered at {} samples per pixel, so the errors include each method's sampling noise. Bytes are the gateway's codec (zlib of RGBA) for impostors and frames alike. Composited with wgpu on `{}`.\n", f(&s["cost_model"]["fixed_ms"]), f(&s["cost_model"]["ms_per_mtexel"]), s["samples_per_pixel"], s["reference_samples_per_pixel"], s["compositor_adapter"].as_str().unwrap_or(""));
     let _ = writeln!(m, "## The paper's model\n");
     let _ = writeln!(m, "- `tables_1_2_match`: **{}** (eq. 3 and 4 of the director against Tables 1 and 2, cell by cell).", s["tables_1_2_match"]);
     let _ = writeln!(m, "- Achieved reuse against eq. 4's bound (1 px, P = {}):\n", s["workers"]);

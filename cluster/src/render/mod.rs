@@ -329,11 +329,18 @@ impl Renderer {
         Image { width: w, height: patch.height, rgba, reflectance: None }
     }
 
-    /// A full frame of the whole scene from `cam`: the ground truth a
-    /// composite of impostors is compared with.
+    /// A full frame of the whole scene from `cam` at the renderer's
+    /// quality: what screen shipping would send.
     pub fn render_frame(&self, cam: &Camera) -> Image {
+        self.render_frame_at(cam, self.quality)
+    }
+
+    /// A full frame at `quality`: with more samples than impostors get, the
+    /// converged ground truth a composite is compared with, so that the
+    /// comparison counts the sampling noise of what is shown.
+    pub fn render_frame_at(&self, cam: &Camera, quality: Quality) -> Image {
         let (w, h) = (cam.width, cam.height);
-        let n = self.quality.strata;
+        let n = quality.strata;
         let inv = 1.0 / (n * n) as f32;
         let sky = &self.scene.sky;
         let mut rgba = vec![0u8; (w * h * 4) as usize];
