@@ -456,7 +456,7 @@ mod tests {
 
     fn small() -> Renderer {
         let scene = synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 6, trees: 40, ..Default::default() });
-        Renderer::new(Arc::new(scene), Quality { strata: 1 }).unwrap()
+        Renderer::new(Arc::new(scene), Quality::uniform(1)).unwrap()
     }
 
     fn still_path(r: &Renderer, seconds: f64) -> CameraPath {
@@ -502,7 +502,7 @@ mod tests {
     #[test]
     fn a_converged_reference_counts_the_sampling_noise() {
         let r = small();
-        let mut bench = Bench::new(&r, 160, 120, 30, Quality { strata: 6 }).unwrap();
+        let mut bench = Bench::new(&r, 160, 120, 30, Quality::uniform(6)).unwrap();
         let path = still_path(&r, 1.0);
         let server = Server { workers: 4, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
         let full = bench.full_rerender(&path, server);

@@ -233,7 +233,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
             plan.push((k, Settings { predict, ..base }, server(p0), net, Priority::Director));
         }
     }
-    let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every, Quality { strata: profile.reference_strata })?;
+    let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every, Quality::uniform(profile.reference_strata))?;
     let steps = plan.len() + profile.shipping_workers.len() + 2 * paths.len();
     let bar = indicatif::ProgressBar::new(steps as u64).with_style(
         indicatif::ProgressStyle::with_template("{msg:48} [{bar:32}] {pos}/{len} {elapsed}").expect("a valid template").progress_chars("=> "),

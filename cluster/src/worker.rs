@@ -107,7 +107,7 @@ mod tests {
     #[test]
     fn workers_render_every_queued_job() {
         let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 2, ..Default::default() }));
-        let renderer = Arc::new(Renderer::new(scene.clone(), Quality { strata: 1 }).unwrap());
+        let renderer = Arc::new(Renderer::new(scene.clone(), Quality::uniform(1)).unwrap());
         let queue = Arc::new(InProcessQueue::new());
         let (tx, rx) = mpsc::channel();
         let pool = WorkerPool::start(2, queue.clone(), renderer, Arc::new(Channel(Mutex::new(tx))));

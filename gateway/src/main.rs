@@ -138,6 +138,10 @@ struct SceneArgs {
     /// Samples per pixel are strata x strata (stratified, jittered).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=8))]
     strata: u32,
+    /// Exactly strata x strata samples in every pixel, not (2 strata)^2
+    /// more where they disagree (edges, foliage).
+    #[arg(long)]
+    no_refine: bool,
     /// UTC time of the sun and sky (default: a June afternoon, 2025-06-21T21:30:00Z).
     #[arg(long)]
     time: Option<UtcTime>,
@@ -163,6 +167,9 @@ impl SceneArgs {
         }
         if let Some(t) = self.time {
             args.extend(["--time".into(), t.to_string()]);
+        }
+        if self.no_refine {
+            args.push("--no-refine".into());
         }
         Ok(args)
     }
@@ -207,7 +214,7 @@ impl SceneArgs {
     fn load(&self) -> Result<Arc<Renderer>> {
         let t0 = Instant::now();
         let scene = Arc::new(self.scene()?);
-        let renderer = Renderer::new(scene.clone(), Quality { strata: self.strata }).context("starting the Embree renderer")?;
+        let renderer = Renderer::new(scene.clone(), Quality { strata: self.strata, refine: !self.no_refine }).context("starting the Embree renderer")?;
         tracing::info!(
             "scene {} ready: {} nodes ({} buildings, {} trees, {} terrain tiles), {} triangles, in {:.2} s",
             scene.id,

@@ -32,7 +32,7 @@ impl Drop for TempDir {
 
 async fn start() -> Running {
     let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 4, ..Default::default() }));
-    let renderer = Arc::new(Renderer::new(scene.clone(), Quality { strata: 1 }).unwrap());
+    let renderer = Arc::new(Renderer::new(scene.clone(), Quality::uniform(1)).unwrap());
     let (shared, pool) = server::embedded(renderer, 2, Token::new("sesame"), Settings::default(), pb::Codec::ZlibRgba);
     let dir = std::env::temp_dir().join(format!("trompe-web-{}-{}", std::process::id(), rand_suffix()));
     std::fs::create_dir_all(&dir).unwrap();

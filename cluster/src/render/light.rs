@@ -283,7 +283,7 @@ mod tests {
             orthophoto: None,
         };
         let scene = Arc::new(from_source(&src, &BuildParams { tree_variants: 1, ..Default::default() }).unwrap());
-        Renderer::new(scene, Quality { strata: 1 }).unwrap()
+        Renderer::new(scene, Quality::uniform(1)).unwrap()
     }
 
     /// Many-sample area-light reference: the fraction of `n x n` stratified

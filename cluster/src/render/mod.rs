@@ -68,12 +68,62 @@ enum Primary<'a> {
 pub struct Quality {
     /// Stratified samples per pixel are `strata * strata`.
     pub strata: u32,
+    /// Where those samples disagree by more than [`REFINE_SPREAD`] on a
+    /// channel (an edge, foliage against the sky), `(2 strata)^2` more are
+    /// taken and all are averaged: the noise goes where it shows, and flat
+    /// pixels cost no more.
+    pub refine: bool,
+}
+
+impl Quality {
+    /// `strata * strata` samples per pixel, refined where they disagree.
+    pub fn new(strata: u32) -> Self {
+        Quality { strata, refine: true }
+    }
+
+    /// Exactly `strata * strata` samples per pixel.
+    pub fn uniform(strata: u32) -> Self {
+        Quality { strata, refine: false }
+    }
 }
 
 impl Default for Quality {
     fn default() -> Self {
-        Quality { strata: 2 }
+        Quality::new(2)
     }
+}
+
+/// The spread (largest less smallest, 0..1) of a channel over a pixel's
+/// first samples past which [`Quality::refine`] takes more: a tenth of the
+/// range, about 25 of 255.
+pub const REFINE_SPREAD: f32 = 0.05;
+
+/// The mean of `sample` over a pixel's stratified samples (see
+/// [`Quality::refine`]); the first `judged` channels decide refinement.
+fn pixel_mean<const K: usize>(q: Quality, seed: u64, judged: usize, mut sample: impl FnMut(f64, f64) -> [f32; K]) -> [f32; K] {
+    let mut acc = [0f32; K];
+    let (mut lo, mut hi) = ([f32::INFINITY; K], [f32::NEG_INFINITY; K]);
+    let mut count = 0u32;
+    for (sx, sy) in stratified(q.strata, seed) {
+        let v = sample(sx, sy);
+        for k in 0..K {
+            acc[k] += v[k];
+            lo[k] = lo[k].min(v[k]);
+            hi[k] = hi[k].max(v[k]);
+        }
+        count += 1;
+    }
+    if q.refine && (0..judged.min(K)).any(|k| hi[k] - lo[k] > REFINE_SPREAD) {
+        for (sx, sy) in stratified(2 * q.strata, seed ^ 0x5851_f42d_4c95_7f2d) {
+            let v = sample(sx, sy);
+            for k in 0..K {
+                acc[k] += v[k];
+            }
+            count += 1;
+        }
+    }
+    let inv = 1.0 / count as f32;
+    acc.map(|a| a * inv)
 }
 
 /// An RGBA8 image, rows top to bottom.
@@ -282,26 +332,19 @@ impl Renderer {
     /// where rays miss. With it, where any sample shows window glass, the
     /// texel's reflectance (ImpostorUpdate.reflectance's layout).
     fn texel(&self, primary: Primary, seed: u64, pixel_angle: f64, ray: impl Fn(f64, f64) -> (DVec3, DVec3)) -> ([u8; 4], Option<[u8; 4]>) {
-        let n = self.quality.strata;
-        let mut acc = [0f32; 4];
-        let (mut glass, mut normal) = (0f32, glam::Vec3::ZERO);
-        for (sx, sy) in stratified(n, seed) {
+        // Premultiplied colour and coverage, then glass and glass times its normal.
+        let m = pixel_mean(self.quality, seed, 4, |sx, sy| {
             let (from, dir) = ray(sx, sy);
-            if let Some(s) = self.trace(primary, from, dir, pixel_angle) {
-                acc[0] += s.color[0];
-                acc[1] += s.color[1];
-                acc[2] += s.color[2];
-                acc[3] += 1.0;
-                glass += s.glass;
-                normal += s.glass * s.normal;
+            match self.trace(primary, from, dir, pixel_angle) {
+                Some(s) => [s.color[0], s.color[1], s.color[2], 1.0, s.glass, s.glass * s.normal.x, s.glass * s.normal.y, s.glass * s.normal.z],
+                None => [0.0; 8],
             }
-        }
-        let inv = 1.0 / (n * n) as f32;
-        let reflectance = (glass > 0.0).then(|| {
-            let (g, n) = (glass * inv, normal.normalize_or_zero());
+        });
+        let reflectance = (m[4] > 0.0).then(|| {
+            let (g, n) = (m[4], glam::Vec3::new(m[5], m[6], m[7]).normalize_or_zero());
             [to_u8(g), to_u8(g * (n.x * 0.5 + 0.5)), to_u8(g * (n.y * 0.5 + 0.5)), to_u8(g * (n.z * 0.5 + 0.5))]
         });
-        (acc.map(|a| to_u8(a * inv)), reflectance)
+        ([m[0], m[1], m[2], m[3]].map(to_u8), reflectance)
     }
 
     /// The ground patch of a terrain tile: its lit ground seen from
@@ -340,31 +383,23 @@ impl Renderer {
     /// comparison counts the sampling noise of what is shown.
     pub fn render_frame_at(&self, cam: &Camera, quality: Quality) -> Image {
         let (w, h) = (cam.width, cam.height);
-        let n = quality.strata;
-        let inv = 1.0 / (n * n) as f32;
         let sky = &self.scene.sky;
         let mut rgba = vec![0u8; (w * h * 4) as usize];
         rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
             for i in 0..w {
-                let mut acc = [0f32; 3];
-                for (sx, sy) in stratified(n, seed(u32::MAX, i, j as u32)) {
+                let c = pixel_mean(quality, seed(u32::MAX, i, j as u32), 3, |sx, sy| {
                     let dir = cam.ray_dir(i as f64 + sx, j as f64 + sy);
-                    let c = match self.trace(Primary::World, cam.eye, dir, 1.0 / cam.focal_px()) {
+                    match self.trace(Primary::World, cam.eye, dir, 1.0 / cam.focal_px()) {
                         Some(s) if s.glass > 0.0 => {
                             let r = shade::reflection(&self.scene, dir.normalize(), s.normal);
                             [0, 1, 2].map(|k| s.color[k] + s.glass * r[k])
                         }
                         Some(s) => s.color,
                         None => sky.color(dir.normalize()),
-                    };
-                    for k in 0..3 {
-                        acc[k] += c[k];
                     }
-                }
+                });
                 let px = &mut row[(i * 4) as usize..][..4];
-                for k in 0..3 {
-                    px[k] = to_u8(acc[k] * inv);
-                }
+                px[..3].copy_from_slice(&c.map(to_u8));
                 px[3] = 255;
             }
         });
@@ -500,6 +535,27 @@ mod tests {
 
     fn small_scene() -> Arc<Scene> {
         Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 6, ..Default::default() }))
+    }
+
+    #[test]
+    fn pixels_whose_samples_disagree_take_more() {
+        let calls = |q: Quality, f: fn(f64, f64) -> [f32; 2]| {
+            let mut n = 0;
+            let m = pixel_mean(q, 7, 1, |x, y| {
+                n += 1;
+                f(x, y)
+            });
+            (n, m)
+        };
+        // Flat: the first 2x2 only.
+        assert_eq!(calls(Quality::new(2), |_, _| [0.5, 0.0]).0, 4);
+        // An edge through the pixel: 4 + 16 samples, averaged alike.
+        let (n, m) = calls(Quality::new(2), |x, _| [if x < 0.5 { 1.0 } else { 0.0 }, 0.0]);
+        assert_eq!(n, 20);
+        assert!((m[0] - 0.5).abs() < 1e-6, "half covered: {}", m[0]);
+        // Only the judged channels decide; uniform quality never refines.
+        assert_eq!(calls(Quality::new(2), |x, _| [0.5, x as f32]).0, 4);
+        assert_eq!(calls(Quality::uniform(2), |x, _| [if x < 0.5 { 1.0 } else { 0.0 }, 0.0]).0, 4);
     }
 
     #[test]
@@ -728,7 +784,7 @@ mod tests {
             orthophoto: Some(Orthophoto { min_x: -80.0, max_y: 80.0, pixel_size: 80.0, width: 2, height: 2, rgb: vec![200, 30, 30, 30, 30, 200, 200, 30, 30, 30, 30, 200] }),
         };
         let scene = Arc::new(from_source(&src, &BuildParams { tree_variants: 1, ..Default::default() }).unwrap());
-        let r = Renderer::new(scene, Quality { strata: 1 }).unwrap();
+        let r = Renderer::new(scene, Quality::uniform(1)).unwrap();
         let cam = Camera::look(DVec3::new(0.0, 0.0, 60.0), DVec3::new(0.0, 0.001, -1.0), DVec3::Y, 60.0, 40, 30).unwrap();
         let img = r.render_frame(&cam);
         let px = |i: u32, j: u32| &img.rgba[((j * 40 + i) * 4) as usize..][..3];
