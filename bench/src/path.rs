@@ -1,7 +1,7 @@
 //! Stored camera paths (`bench/paths/*.path.json`), and the pixel-free
 //! replay of one against the director ([`crate::sim`]): per frame, what
 //! the display shows and how wrong that is by the key-point error of every
-//! impostor on screen, area weighted, so runs with prediction on and off,
+//! impostor on screen, area weighted, whatever cut it belongs to, so runs with prediction on and off,
 //! or other thresholds, compare side by side in seconds.
 
 use crate::sim::{Job, Network, Priority, Rendered, Server, Simulation};
@@ -130,9 +130,11 @@ pub struct PathStats {
     pub mean_error_px: f64,
     /// Fraction of on-screen area whose impostor was over the threshold.
     pub stale_fraction: f64,
-    /// The part of `stale_fraction` that is terrain tiles.
+    /// The part of `stale_fraction` that is terrain tiles and blocks.
     pub stale_tile_fraction: f64,
-    /// Fraction of visible objects with nothing to show yet.
+    /// Fraction of visible tiles and objects on them with nothing on the
+    /// display for them yet (neither themselves, nor what they merge or
+    /// split into).
     pub missing_fraction: f64,
     pub cancelled: usize,
     /// Objects culled per viewpoint: out of view, or hidden.
@@ -141,6 +143,26 @@ pub struct PathStats {
     pub occluded_per_frame: f64,
     pub mean_lifetime_s: f64,
     pub mean_expected_lifetime_s: f64,
+}
+
+/// Whether the display has something for node `id`: itself, a group it
+/// belongs to, or any of its parts.
+fn covered(scene: &Scene, id: u32, has: impl Fn(u32) -> bool) -> bool {
+    let mut up = Some(id);
+    while let Some(n) = up {
+        if has(n) {
+            return true;
+        }
+        up = scene.objects[n as usize].parent;
+    }
+    let mut below = scene.objects[id as usize].children.clone();
+    while let Some(n) = below.pop() {
+        if has(n) {
+            return true;
+        }
+        below.extend_from_slice(&scene.objects[n as usize].children);
+    }
+    false
 }
 
 /// Replays `path` against the director with `settings` on `server`, no
@@ -158,29 +180,35 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
         // What the display shows this frame, and how wrong it is; what
         // the ground hides is painted over, whatever its impostor.
         let hidden = if settings.occlusion_culling { trompe_cluster::cull::Occlusion::new(scene, cam.eye) } else { None };
-        for id in &scene.cut {
+        let seen = |o: &trompe_cluster::scene::SceneObject| cam.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds));
+        let mut shown: Vec<(&u32, &crate::sim::ClientEntry)> = sim.client.iter().collect();
+        shown.sort_by_key(|(id, _)| **id);
+        for (id, entry) in shown {
             let o = &scene.objects[*id as usize];
-            if !cam.may_see(&o.bounds, 1.0) || hidden.as_ref().is_some_and(|h| h.hides(&o.bounds)) {
+            if !seen(o) {
                 continue;
             }
-            visible += 1;
-            match sim.cache.shown(o.id) {
-                None => missing += 1,
-                Some(c) => {
-                    let a = screen_area(&c.plane, &cam);
-                    let e = c.error_px(&o.bounds, &cam);
-                    // An uncovered or far-off impostor counts as 100 px, so
-                    // a few near-degenerate ones do not swamp the mean.
-                    let e = e.min(100.0);
-                    err_area += a * e;
-                    area += a;
-                    if e > settings.threshold_px {
-                        stale_area += a;
-                        if o.kind == NodeKind::Tile {
-                            stale_tiles += a;
-                        }
-                    }
+            let a = screen_area(&entry.current.plane, &cam);
+            let e = sim.cache.shown(o.id).map_or(f64::INFINITY, |c| c.error_px(&o.bounds, &cam));
+            // An uncovered or far-off impostor counts as 100 px, so a few
+            // near-degenerate ones do not swamp the mean.
+            let e = e.min(100.0);
+            err_area += a * e;
+            area += a;
+            if e > settings.threshold_px {
+                stale_area += a;
+                if matches!(o.kind, NodeKind::Tile) {
+                    stale_tiles += a;
                 }
+            }
+        }
+        // Missing: a tile or what stands on it in view with nothing on the
+        // display for it, neither itself nor what it merges into or splits
+        // into.
+        for o in scene.cut.iter().map(|id| &scene.objects[*id as usize]).filter(|o| seen(o)) {
+            visible += 1;
+            if !covered(scene, o.id, |n| sim.client.contains_key(&n)) {
+                missing += 1;
             }
         }
     }
