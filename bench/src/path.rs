@@ -197,7 +197,7 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
             area += a;
             if e > settings.threshold_px {
                 stale_area += a;
-                if matches!(o.kind, NodeKind::Tile) {
+                if matches!(o.kind, NodeKind::Tile | NodeKind::Block) {
                     stale_tiles += a;
                 }
             }

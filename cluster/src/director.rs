@@ -16,7 +16,7 @@
 use crate::camera::Camera;
 use crate::impostor::{screen_area, ImpostorPlane, Resolution};
 use crate::nearfield::{self, Projection};
-use crate::scene::Scene;
+use crate::scene::{NodeKind, Scene, SceneObject};
 use glam::DVec3;
 use std::collections::HashMap;
 
@@ -292,7 +292,7 @@ pub struct Decision {
     /// Impostors the client should drop: the other side of a split or
     /// merge, once its replacement is showing.
     pub retired: Vec<u32>,
-    /// Groves shown as their trees this view.
+    /// Groves and blocks shown as their parts this view.
     pub split: usize,
     pub visible: usize,
     /// Out of view or hidden: no jobs made.
@@ -346,9 +346,10 @@ fn plan_ahead(bounds: &crate::geometry::Aabb, view: &View, lifetime: f64, settin
     ImpostorPlane::plan(bounds, cam, &settings.resolution).map(|p| (p, false))
 }
 
-/// A grove splits into its trees when eq. 3's allowed motion for it, at the
-/// camera's speed (or a walker's, when slower), would last less than this.
-const MIN_GROVE_REUSE_S: f64 = 4.0;
+/// A grove or block shows as its parts when eq. 3's allowed motion for it,
+/// at the camera's speed (or a walker's, when slower), would last less than
+/// this.
+const MIN_MERGE_REUSE_S: f64 = 4.0;
 /// The speed a still camera is assumed to start moving at, m/s.
 pub const REFERENCE_SPEED: f64 = 1.5;
 
@@ -367,48 +368,89 @@ pub fn allowed_motion_of(cam: &Camera, bounds: &crate::geometry::Aabb, threshold
     allowed_motion(z, depth, threshold_px, cam.focal_px())
 }
 
-/// Whether a grove should show as its trees (sec. 4.4.1: nearby geometry
-/// split so each impostor is thin, distant geometry merged into few large
-/// ones).
-fn splits(o: &crate::scene::SceneObject, view: &View, threshold_px: f64) -> bool {
+/// Whether a grove or block shows as one impostor (sec. 4.4.1: nearby
+/// geometry split so each impostor is thin, distant geometry merged into
+/// few large ones). A block the eye stands over always splits, so the
+/// tiles around the eye (and their near-field ground patches) stay apart.
+fn merges(o: &SceneObject, view: &View, threshold_px: f64) -> bool {
+    let eye = view.camera.eye;
+    let over = (o.bounds.min.x..=o.bounds.max.x).contains(&eye.x) && (o.bounds.min.y..=o.bounds.max.y).contains(&eye.y);
+    if o.kind == NodeKind::Block && over {
+        return false;
+    }
     let speed = view.velocity.length().max(REFERENCE_SPEED);
-    allowed_motion_of(&view.camera, &o.bounds, threshold_px) / speed < MIN_GROVE_REUSE_S
+    allowed_motion_of(&view.camera, &o.bounds, threshold_px) / speed >= MIN_MERGE_REUSE_S
 }
 
-/// This view's cut through the scene graph: the scene's default cut, with
-/// groves replaced by their trees where they split. Every leaf is covered
-/// once by what it returns; the other side of a change stays on the client
-/// until its replacement shows (so no hole opens), then is retired.
-fn cut_for(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Settings, d: &mut Decision) -> Vec<u32> {
+/// What a view's cut is judged against: what the client has, what can be
+/// seen, and where the merge and split decisions go.
+struct Descent<'a> {
+    scene: &'a Scene,
+    view: &'a View,
+    cache: &'a ImpostorCache,
+    settings: &'a Settings,
+    hidden: Option<&'a crate::cull::Occlusion>,
+}
+
+impl Descent<'_> {
+    fn shown(&self, n: u32) -> bool {
+        self.cache.shown.contains_key(&n)
+    }
+
+    /// Whether a node of the cut needs nothing drawn: out of view, or
+    /// certainly hidden.
+    fn unseen(&self, n: u32) -> bool {
+        let b = &self.scene.objects[n as usize].bounds;
+        !self.view.camera.may_see(b, 1.0) || self.hidden.is_some_and(|h| h.hides(b))
+    }
+
+    /// Adds the cut under `id` to `nodes`: a group that merges is one
+    /// node, else its parts' cuts. The other side of a change stays on the
+    /// client until its replacement shows (so no hole opens), then is
+    /// retired; renders queued for it are cancelled.
+    fn descend(&self, id: u32, nodes: &mut Vec<u32>, d: &mut Decision) {
+        let o = &self.scene.objects[id as usize];
+        if !matches!(o.kind, NodeKind::Grove | NodeKind::Block) {
+            nodes.push(id);
+            return;
+        }
+        if merges(o, self.view, self.settings.threshold_px) {
+            nodes.push(id);
+            let mut below = o.children.clone();
+            while let Some(n) = below.pop() {
+                if self.cache.pending.contains_key(&n) {
+                    d.cancelled.push(n);
+                }
+                if self.shown(id) && self.shown(n) {
+                    d.retired.push(n);
+                }
+                below.extend_from_slice(&self.scene.objects[n as usize].children);
+            }
+            return;
+        }
+        d.split += 1;
+        let first = nodes.len();
+        for c in &o.children {
+            self.descend(*c, nodes, d);
+        }
+        if self.cache.pending.contains_key(&id) {
+            d.cancelled.push(id);
+        }
+        if self.shown(id) && nodes[first..].iter().all(|n| self.shown(*n) || self.unseen(*n)) {
+            d.retired.push(id);
+        }
+    }
+}
+
+/// This view's cut through the scene graph: from the top of the graph down
+/// through blocks, tile contents and groves to trees, each group shown as
+/// one impostor where it [`merges`]. Every leaf is covered once by what it
+/// returns.
+fn cut_for(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Settings, hidden: Option<&crate::cull::Occlusion>, d: &mut Decision) -> Vec<u32> {
+    let descent = Descent { scene, view, cache, settings, hidden };
     let mut nodes = Vec::with_capacity(scene.cut.len());
-    for &id in &scene.cut {
-        let o = &scene.objects[id as usize];
-        if o.kind != crate::scene::NodeKind::Grove {
-            nodes.push(id);
-            continue;
-        }
-        let shown = |n: u32| cache.shown.contains_key(&n);
-        let in_view = |n: u32| view.camera.may_see(&scene.objects[n as usize].bounds, 1.0);
-        if splits(o, view, settings.threshold_px) {
-            d.split += 1;
-            nodes.extend_from_slice(&o.children);
-            if cache.pending.contains_key(&id) {
-                d.cancelled.push(id);
-            }
-            if shown(id) && o.children.iter().all(|c| shown(*c) || !in_view(*c)) {
-                d.retired.push(id);
-            }
-        } else {
-            nodes.push(id);
-            for c in &o.children {
-                if cache.pending.contains_key(c) {
-                    d.cancelled.push(*c);
-                }
-                if shown(id) && shown(*c) {
-                    d.retired.push(*c);
-                }
-            }
-        }
+    for &id in &scene.roots {
+        descent.descend(id, &mut nodes, d);
     }
     nodes
 }
@@ -416,15 +458,15 @@ fn cut_for(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Setting
 /// This view's cut through the scene graph (which nodes get impostors),
 /// whatever the client has.
 pub fn view_cut(scene: &Scene, view: &View, settings: &Settings) -> Vec<u32> {
-    cut_for(scene, view, &ImpostorCache::default(), settings, &mut Decision::default())
+    cut_for(scene, view, &ImpostorCache::default(), settings, None, &mut Decision::default())
 }
 
 /// Which impostors `view` needs rendered, given what the session has.
 pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Settings) -> Decision {
     let cam = &view.camera;
     let mut d = Decision::default();
-    let nodes = cut_for(scene, view, cache, settings, &mut d);
     let occlusion = if settings.occlusion_culling { crate::cull::Occlusion::new(scene, cam.eye) } else { None };
+    let nodes = cut_for(scene, view, cache, settings, occlusion.as_ref(), &mut d);
     for o in nodes.into_iter().map(|id| &scene.objects[id as usize]) {
         let in_view = cam.may_see(&o.bounds, 1.0);
         if !in_view || occlusion.as_ref().is_some_and(|h| h.hides(&o.bounds)) {
@@ -741,30 +783,129 @@ mod tests {
         }
     }
 
-    /// The other side of a merge is dropped only once its replacement shows.
+    /// Whether `group` is `n` or lies above it in the scene graph.
+    fn above(s: &Scene, group: u32, n: u32) -> bool {
+        std::iter::successors(Some(n), |m| s.objects[*m as usize].parent).any(|m| m == group)
+    }
+
+    fn far() -> Camera {
+        Camera::from_pose(&Pose { eye: glam::DVec3::new(0.0, -1100.0, 300.0), yaw_deg: 90.0, pitch_deg: -15.0 }, 60.0, 1024, 768).unwrap()
+    }
+
+    /// The other side of a merge is dropped only once its replacement
+    /// shows: trees once their grove does, tiles and what stands on them
+    /// once their block does.
     #[test]
-    fn a_merge_retires_the_trees_only_after_the_grove_arrives() {
+    fn a_merge_retires_the_parts_only_after_the_whole_arrives() {
         let s = scene();
         let near = cam(&s, 0.0, -140.0, 90.0);
         let mut cache = ImpostorCache::default();
         let d = decide(&s, &still(&near), &cache, &Settings::default());
         apply(&mut cache, &d);
-        // Fly far away: the groves merge again.
-        let far = Camera::from_pose(&Pose { eye: glam::DVec3::new(0.0, -1100.0, 300.0), yaw_deg: 90.0, pitch_deg: -15.0 }, 60.0, 1024, 768).unwrap();
+        // Fly far away: groves and blocks merge.
+        let far = far();
         let d1 = decide(&s, &still(&far), &cache, &Settings::default());
-        assert!(d1.retired.is_empty(), "nothing retires before the groves are rendered");
-        let groves: Vec<&Request> = d1.requests.iter().filter(|r| s.objects[r.object as usize].kind == crate::scene::NodeKind::Grove).collect();
-        assert!(!groves.is_empty());
-        for r in &groves {
+        assert!(d1.retired.is_empty(), "nothing retires before the groups are rendered");
+        let groups: Vec<&Request> = d1.requests.iter().filter(|r| matches!(s.objects[r.object as usize].kind, NodeKind::Grove | NodeKind::Block)).collect();
+        assert!(groups.iter().any(|r| s.objects[r.object as usize].kind == NodeKind::Block), "far blocks merge");
+        assert!(groups.iter().any(|r| s.objects[r.object as usize].kind == NodeKind::Grove), "far groves off the merged blocks merge");
+        for r in &groups {
             let g = cache.request(r, 1.0);
             cache.deliver(r.object, g, r.plane, r.projection);
         }
         let d2 = decide(&s, &still(&far), &cache, &Settings::default());
-        assert!(!d2.retired.is_empty());
-        for t in &d2.retired {
-            let tree = &s.objects[*t as usize];
-            assert_eq!(tree.kind, crate::scene::NodeKind::Tree);
-            assert!(cache.shown(tree.parent.unwrap()).is_some(), "a tree retires only when its grove shows");
+        assert!(d2.retired.iter().any(|n| s.objects[*n as usize].kind == NodeKind::Tree));
+        assert!(d2.retired.iter().any(|n| s.objects[*n as usize].kind == NodeKind::Tile));
+        for n in &d2.retired {
+            assert!(groups.iter().any(|g| g.object != *n && above(&s, g.object, *n)), "node {n} retires only when a group over it shows");
+        }
+    }
+
+    /// The block the eye stands over always splits, down to its tiles;
+    /// blocks far off merge, so most tiles of a far view are in blocks.
+    #[test]
+    fn far_blocks_merge_and_the_block_under_the_eye_splits() {
+        let s = scene();
+        for c in [cam(&s, 0.0, -140.0, 90.0), cam(&s, 700.0, 500.0, 200.0), far()] {
+            let cut = view_cut(&s, &still(&c), &Settings::default());
+            let under = s.tiles.tile_at(c.eye.x, c.eye.y).unwrap();
+            for n in &cut {
+                let o = &s.objects[*n as usize];
+                assert!(o.kind != NodeKind::Block || !o.tiles.contains(&under), "{} merged under the eye", o.name);
+            }
+        }
+        let c = far();
+        let cut = view_cut(&s, &still(&c), &Settings::default());
+        let blocks: Vec<&SceneObject> = cut.iter().map(|n| &s.objects[*n as usize]).filter(|o| o.kind == NodeKind::Block).collect();
+        assert!(blocks.iter().any(|b| b.tiles.len() >= 16), "a 4x4 block far off merges");
+        let tiles = cut.iter().filter(|n| s.objects[**n as usize].kind == NodeKind::Tile).count();
+        assert!(tiles * 3 < (s.tiles.nx * s.tiles.ny) as usize, "{tiles} tiles stay apart");
+        // Nearer than far: the blocks merged are smaller.
+        let nearest = |b: &&SceneObject| b.bounds.center().distance(c.eye);
+        let (n, f) = (blocks.iter().min_by(|a, b| nearest(a).total_cmp(&nearest(b))).unwrap(), blocks.iter().max_by(|a, b| nearest(a).total_cmp(&nearest(b))).unwrap());
+        assert!(n.tiles.len() < f.tiles.len(), "{} nearest, {} farthest", n.name, f.name);
+    }
+
+    /// Renders queued for the parts of a group that merges are cancelled,
+    /// and so is a queued render of a group that splits.
+    #[test]
+    fn a_merge_cancels_the_queued_renders_of_its_parts() {
+        let s = scene();
+        let near = cam(&s, 0.0, -140.0, 90.0);
+        let mut cache = ImpostorCache::default();
+        let d = decide(&s, &still(&near), &cache, &Settings::default());
+        for r in &d.requests {
+            cache.request(r, 0.0);
+        }
+        let d1 = decide(&s, &still(&far()), &cache, &Settings::default());
+        let cut = view_cut(&s, &still(&far()), &Settings::default());
+        let merged: Vec<u32> = cut.iter().copied().filter(|n| s.objects[*n as usize].kind == NodeKind::Block).collect();
+        let by_merge: Vec<u32> = d1.cancelled.iter().copied().filter(|n| merged.iter().any(|b| b != n && above(&s, *b, *n))).collect();
+        assert!(!by_merge.is_empty(), "queued renders under a merged block are cancelled");
+        for n in &d1.cancelled {
+            assert!(d.requests.iter().any(|r| r.object == *n), "only queued renders are cancelled");
+            assert!(!d1.requests.iter().any(|r| r.object == *n), "{n} cancelled and asked for");
+        }
+        for r in &d.requests {
+            if merged.iter().any(|b| above(&s, *b, r.object) && *b != r.object) {
+                assert!(d1.cancelled.contains(&r.object), "a queued render under a merged block stays queued: {}", r.object);
+            }
+        }
+        // Back down: the queued block renders are cancelled by the split.
+        for r in d1.requests.iter().filter(|r| merged.contains(&r.object)) {
+            cache.request(r, 1.0);
+        }
+        let d2 = decide(&s, &still(&near), &cache, &Settings::default());
+        let near_cut = view_cut(&s, &still(&near), &Settings::default());
+        let split: Vec<&u32> = merged.iter().filter(|b| !near_cut.contains(b)).collect();
+        assert!(!split.is_empty());
+        for b in split {
+            assert!(d2.cancelled.contains(b), "block {b} split with its render queued");
+        }
+    }
+
+    /// Every node of the scene graph's blocks: the BSP rectangles over the
+    /// tile grid, each node in the smallest one holding all its tiles.
+    #[test]
+    fn blocks_hold_each_node_in_the_smallest_rectangle_around_it() {
+        let s = scene();
+        assert_eq!(s.roots.len(), 1);
+        let root = &s.objects[s.roots[0] as usize];
+        assert_eq!(root.tiles.len() as u32, s.tiles.nx * s.tiles.ny);
+        let mut leaves: Vec<u32> = s.leaves(root.id);
+        leaves.sort();
+        let mut want: Vec<u32> = s.cut.iter().flat_map(|c| s.leaves(*c)).collect();
+        want.sort();
+        assert_eq!(leaves, want, "the root block covers every leaf once");
+        for b in s.objects.iter().filter(|o| o.kind == NodeKind::Block) {
+            let sub: Vec<&SceneObject> = b.children.iter().map(|c| &s.objects[*c as usize]).filter(|c| c.kind == NodeKind::Block).collect();
+            for c in b.children.iter().map(|c| &s.objects[*c as usize]) {
+                let tiles: Vec<u32> = std::iter::once(c.tile).chain(c.tiles.iter().copied()).collect();
+                assert!(tiles.iter().all(|t| b.tiles.contains(t)), "{} holds {}", b.name, c.name);
+                if c.kind != NodeKind::Block {
+                    assert!(!sub.iter().any(|q| tiles.iter().all(|t| q.tiles.contains(t))), "{} belongs in a smaller block than {}", c.name, b.name);
+                }
+            }
         }
     }
 }

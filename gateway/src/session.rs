@@ -202,29 +202,31 @@ impl Session {
         if objects.is_empty() {
             return None;
         }
-        let mut reveal = Vec::new();
         for &object in objects {
             self.cache.retire(object);
             self.held.remove(&object);
-            for other in self.other_side(object) {
-                if !objects.contains(&other) && self.held.remove(&other) {
-                    reveal.push(other);
-                }
-            }
         }
+        // What was held for them shows once nothing of its other side does.
+        let mut reveal: Vec<u32> = objects.iter().flat_map(|o| self.other_side(*o)).filter(|o| self.held.contains(o) && !self.must_hold(*o)).collect();
         reveal.sort_unstable();
+        reveal.dedup();
+        for o in &reveal {
+            self.held.remove(o);
+        }
         Some(pb::ImpostorSwap { reveal, retire: objects.to_vec() })
     }
 
-    /// The other side of a split or merge `object` takes part in: a grove's
-    /// trees, or a tree's grove.
+    /// The other side of every split or merge `object` takes part in:
+    /// the groups above it (its grove, its blocks) and the parts below it.
     fn other_side(&self, object: u32) -> Vec<u32> {
         let Some(o) = self.scene.object(object) else { return Vec::new() };
-        match o.kind {
-            NodeKind::Grove => o.children.clone(),
-            NodeKind::Tree => o.parent.into_iter().collect(),
-            _ => Vec::new(),
+        let mut side: Vec<u32> = std::iter::successors(o.parent, |p| self.scene.objects[*p as usize].parent).collect();
+        let mut below = o.children.clone();
+        while let Some(n) = below.pop() {
+            side.push(n);
+            below.extend_from_slice(&self.scene.objects[n as usize].children);
         }
+        side
     }
 
     /// Whether an update for `object` must wait for a swap: the other side

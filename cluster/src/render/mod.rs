@@ -22,7 +22,9 @@
 //!
 //! Tile impostors trace the terrain simplified as far as their view allows
 //! ([`terrain_lod`]); the holdout, shadow rays and reference frames keep
-//! the full grid.
+//! the full grid. A block's impostor is its tiles' and what stands on
+//! them in one: the terrain as for a tile over the block's rectangle, and
+//! in front of it the block's other leaves.
 
 pub mod embree;
 mod ground_albedo;
@@ -37,7 +39,7 @@ pub use shade::{reflection, GLASS_F0};
 use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
 use crate::nearfield::GroundPatch;
-use crate::scene::Scene;
+use crate::scene::{NodeKind, Scene};
 use embree::{Bvh, BuildQuality, Device, SceneBuilder, SceneError, SceneHit};
 pub use light::{Lighting, SUN_DIAMETER_DEG};
 use glam::DVec3;
@@ -59,8 +61,10 @@ enum Primary<'a> {
     /// One terrain tile and a seam of `reach` metres per metre of distance
     /// around its xy rectangle, traced in `terrain` (the full grid, or a
     /// simplified level whose hits are shaded as the full grid under them
-    /// when `simplified`).
-    Tile { id: u32, terrain: &'a Bvh, simplified: bool, lo: [f64; 2], hi: [f64; 2], reach: f64 },
+    /// when `simplified`). For a block (`id` no tile's), its tiles'
+    /// rectangle, and `standing` (a BVH of what stands on them, as in
+    /// `Object`) where the ray meets it before the terrain.
+    Tile { id: u32, terrain: &'a Bvh, simplified: bool, lo: [f64; 2], hi: [f64; 2], reach: f64, standing: Option<(&'a Bvh, &'a [u32])> },
 }
 
 /// Render quality shared by impostors and reference frames.
@@ -203,7 +207,7 @@ impl Renderer {
     /// full grid), by [`terrain_lod::level_for`].
     pub fn tile_level(&self, id: u32, plane: &ImpostorPlane) -> usize {
         let o = &self.scene.objects[id as usize];
-        if !self.terrain_lod || o.kind != crate::scene::NodeKind::Tile || self.scene.terrain_tree().is_none() {
+        if !self.terrain_lod || !matches!(o.kind, NodeKind::Tile | NodeKind::Block) || self.scene.terrain_tree().is_none() {
             return 0;
         }
         terrain_lod::level_for(&o.bounds, plane.eye(), plane.texel_angle())
@@ -231,12 +235,15 @@ impl Renderer {
         self.objects.iter().filter(|o| o.get().is_some()).count()
     }
 
+    /// The BVH of the leaves under `id` that stand on the terrain (a tile
+    /// is traced in the renderer's terrain instead).
     fn object_bvh(&self, id: u32) -> Result<&(Bvh, Vec<u32>), SceneError> {
         let cell = &self.objects[id as usize];
         if let Some(b) = cell.get() {
             return Ok(b);
         }
-        let leaves: Vec<u32> = self.scene.leaves(id).into_iter().filter(|l| self.scene.has_geometry(*l)).collect();
+        let standing = |l: &u32| self.scene.has_geometry(*l) && self.scene.objects[*l as usize].kind != NodeKind::Tile;
+        let leaves: Vec<u32> = self.scene.leaves(id).into_iter().filter(standing).collect();
         let bvh = build_nodes(&self.device, &self.scene, &self.prototypes, &leaves, BuildQuality::High)?;
         Ok(cell.get_or_init(|| (bvh, leaves)))
     }
@@ -245,11 +252,15 @@ impl Renderer {
     /// transparent where the object is not.
     pub fn render_impostor(&self, id: u32, plane: &ImpostorPlane) -> Result<Image, SceneError> {
         let object = &self.scene.objects[id as usize];
-        let primary = if object.kind == crate::scene::NodeKind::Tile {
-            let b = object.bounds;
+        let primary = if matches!(object.kind, NodeKind::Tile | NodeKind::Block) {
+            let (lo, hi) = self.ground_rect(object);
             let level = self.lod_level(self.tile_level(id, plane))?;
             let terrain = level.map_or(&self.terrain, |l| &l.bvh);
-            Primary::Tile { id, terrain, simplified: level.is_some(), lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: SEAM_TEXELS * plane.texel_angle() }
+            let standing = match object.kind {
+                NodeKind::Block => Some(self.object_bvh(id)?).filter(|(_, ids)| !ids.is_empty()).map(|(bvh, ids)| (bvh, &ids[..])),
+                _ => None,
+            };
+            Primary::Tile { id, terrain, simplified: level.is_some(), lo, hi, reach: SEAM_TEXELS * plane.texel_angle(), standing }
         } else {
             let (bvh, ids) = self.object_bvh(id)?;
             Primary::Object { bvh, ids, holdout: Some(&self.terrain) }
@@ -312,7 +323,7 @@ impl Renderer {
     /// does not depend on where it is seen from.
     pub fn render_ground(&self, patch: &GroundPatch) -> Image {
         let b = self.scene.objects[patch.object as usize].bounds;
-        let primary = Primary::Tile { id: patch.object, terrain: &self.terrain, simplified: false, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: 1e-6 };
+        let primary = Primary::Tile { id: patch.object, terrain: &self.terrain, simplified: false, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: 1e-6, standing: None };
         let above = b.max.z + 10.0;
         let pixel_angle = patch.texel_x.max(patch.texel_y) / (above - b.min.z);
         let w = patch.width;
@@ -385,8 +396,13 @@ impl Renderer {
                 }
                 (hit, ids[top(&hit)])
             }
-            Primary::Tile { id, terrain, simplified, lo, hi, reach } => {
-                let mut hit = terrain.trace(o, dv, 0.0, f32::INFINITY)?;
+            Primary::Tile { id, terrain, simplified, lo, hi, reach, standing } => {
+                let ground = terrain.trace(o, dv, 0.0, f32::INFINITY);
+                let before = ground.as_ref().map_or(f32::INFINITY, |g| g.t);
+                if let Some(hit) = standing.and_then(|(bvh, ids)| bvh.trace(o, dv, 0.0, before).map(|h| (h, ids[top(&h)]))) {
+                    return self.sample(hit, d, eye, pixel_angle);
+                }
+                let mut hit = ground?;
                 let mut p = eye + d * hit.t as f64;
                 if simplified {
                     let (q, n) = full_grid_hit(&self.scene.terrain, eye, d, hit.t as f64);
@@ -405,6 +421,12 @@ impl Renderer {
                 (hit, owner)
             }
         };
+        self.sample((hit, id), d, shading_eye, pixel_angle)
+    }
+
+    /// The shaded sample of a hit on node `id`, seen along `d` from
+    /// `shading_eye`.
+    fn sample(&self, (hit, id): (SceneHit, u32), d: DVec3, shading_eye: DVec3, pixel_angle: f64) -> Option<Sample> {
         let surface = self.surface(&hit, id, pixel_angle);
         let normal = shade::facing(hit.ng, d);
         Some(Sample {
@@ -412,6 +434,22 @@ impl Renderer {
             glass: shade::glass(shading_eye, d, hit.t, normal, surface),
             normal,
         })
+    }
+
+    /// The xy rectangle a tile's or block's terrain is kept within: its
+    /// tiles' squares (a block's bounds also hold what overhangs them).
+    fn ground_rect(&self, o: &crate::scene::SceneObject) -> ([f64; 2], [f64; 2]) {
+        if o.kind == NodeKind::Tile {
+            return ([o.bounds.min.x, o.bounds.min.y], [o.bounds.max.x, o.bounds.max.y]);
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        // The terrain's geometries are the tiles in tile order.
+        for t in &o.tiles {
+            let tile = &self.scene.objects[self.terrain_ids[*t as usize] as usize].bounds;
+            lo = [lo[0].min(tile.min.x), lo[1].min(tile.min.y)];
+            hi = [hi[0].max(tile.max.x), hi[1].max(tile.max.y)];
+        }
+        (lo, hi)
     }
 
     /// What a hit on node `id` is made of.

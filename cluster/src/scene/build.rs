@@ -151,6 +151,7 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         objects.push(g);
         cut.push(id);
     }
+    let roots = super::blocks::add_blocks(&mut objects, &tiles, &cut);
     let mut bounds = Aabb::EMPTY;
     for o in &objects {
         bounds.grow(o.bounds.min);
@@ -172,6 +173,7 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         tiles,
         objects,
         cut,
+        roots,
         ground,
         orthophoto: src.orthophoto.clone(),
         trees: std::sync::Arc::new(prototypes),
@@ -408,9 +410,10 @@ mod tests {
             assert_eq!(child.parent, Some(group.id));
             assert!(group.bounds.contains(child.bounds.min) && group.bounds.contains(child.bounds.max));
         }
-        // The cut holds the tiles and the building, not its parts.
+        // The cut holds the tiles and the building, not its parts; blocks
+        // hold the cut.
         assert!(s.cut.contains(&group.id));
-        assert!(!s.cut.iter().any(|c| s.objects[*c as usize].parent.is_some()));
+        assert!(s.cut.iter().all(|c| s.objects[*c as usize].parent.is_some_and(|p| s.objects[p as usize].kind == NodeKind::Block)));
         // Walls sink below the ground; the hipped roof rises above the eaves.
         assert!(group.bounds.min.z < 1.0 && group.bounds.max.z > 13.0 + 2.0);
         assert_eq!(s.origin, DVec3::new(500_000.0, 4_400_000.0, 200.0));

@@ -1,10 +1,12 @@
 //! The scene: everything the director can make an impostor of. A scene is a
 //! graph of nodes over a heightfield terrain cut into square tiles: tiles,
-//! buildings (whose children are their walls and roof), and so on; plus the
+//! buildings (whose children are their walls and roof), groves of trees,
+//! and blocks of tiles over all of them, and so on; plus the
 //! classified ground, a sun and a sky map. Positions are metres relative to
 //! `origin`. Scenes are built from a [`source::SceneSource`] by
 //! [`build::from_source`].
 
+pub mod blocks;
 pub mod build;
 pub mod file;
 pub mod ground;
@@ -28,6 +30,9 @@ pub enum NodeKind {
     /// The trees standing on one tile, as one node: what distant trees
     /// merge into (sec. 4.4.1, 5.4).
     Grove,
+    /// A square set of tiles and everything on them, as one node: what
+    /// distant terrain merges into ([`blocks`]).
+    Block,
 }
 
 /// A node of the scene graph: something the director can make an impostor
@@ -175,8 +180,13 @@ pub struct Scene {
     /// The scene graph's nodes, indexed by id.
     pub objects: Vec<SceneObject>,
     /// The nodes that get impostors by default (a cut through the graph:
-    /// every leaf below it is covered exactly once).
+    /// every leaf below it is covered exactly once): the tiles and what
+    /// stands on them.
     pub cut: Vec<u32>,
+    /// The top of the graph, which a view's cut descends from: the block
+    /// over the whole tile grid ([`blocks`]), or `cut` where there is one
+    /// tile.
+    pub roots: Vec<u32>,
     pub ground: ground::GroundMap,
     /// An aerial photo the terrain takes its albedo from, where it covers.
     pub orthophoto: Option<source::Orthophoto>,
