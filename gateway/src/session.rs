@@ -14,7 +14,7 @@ use trompe_cluster::director::{decide, ImpostorCache, Settings, View};
 use trompe_cluster::nearfield::{GroundPatch, Projection};
 use trompe_cluster::queue::{Job, JobKey};
 use trompe_cluster::render::Image;
-use trompe_cluster::scene::{NodeKind, Scene};
+use trompe_cluster::scene::Scene;
 use trompe_cluster::worker::JobResult;
 use trompe_proto::v1 as pb;
 
@@ -287,6 +287,7 @@ impl Session {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use trompe_cluster::scene::NodeKind;
     use trompe_cluster::scene::synthetic;
 
     fn session() -> Session {
@@ -371,45 +372,113 @@ mod tests {
         sent
     }
 
-    /// A split reaches the client as one change: the trees arrive held
-    /// while their grove shows, and one swap reveals them and retires the
-    /// grove; nothing else is ever held.
+    /// The group among `groups` that `object` lies under, if any.
+    fn group_of(s: &Session, groups: &[u32], object: u32) -> Option<u32> {
+        std::iter::successors(s.scene.objects[object as usize].parent, |p| s.scene.objects[*p as usize].parent).find(|p| groups.contains(p))
+    }
+
+    /// A split reaches the client as one change: the parts (tiles, groves,
+    /// trees) arrive held while their block or grove shows, and one swap
+    /// reveals them and retires it; nothing else is ever held.
     #[test]
-    fn a_split_is_one_swap_of_held_trees_for_their_grove() {
+    fn a_split_is_one_swap_of_held_parts_for_their_group() {
         let mut s = session();
         let far = Camera::from_pose(&"0,-900,400,90,-25".parse().unwrap(), 60.0, 320, 240).unwrap();
         let first = s.viewpoint(&far.to_viewpoint(1)).unwrap();
         let sent = deliver_all(&mut s, &first.submit);
         assert!(sent.iter().all(|u| !u.held), "nothing is held while nothing is replaced");
-        let groves: Vec<u32> = sent.iter().map(|u| u.object_id).filter(|o| s.scene.objects[*o as usize].kind == NodeKind::Grove).collect();
-        assert!(!groves.is_empty());
-        // Down among the trees: groves split.
+        let groups: Vec<u32> = sent.iter().map(|u| u.object_id).filter(|o| matches!(s.scene.objects[*o as usize].kind, NodeKind::Grove | NodeKind::Block)).collect();
+        assert!(groups.iter().any(|g| s.scene.objects[*g as usize].kind == NodeKind::Block), "far blocks merge");
+        // Down among the trees: blocks and groves split.
         let z = s.scene.terrain.sample(0.0, -200.0) + 1.7;
         let near = Camera::from_pose(&format!("0,-200,{z},90,0").parse().unwrap(), 60.0, 320, 240).unwrap();
         let work = s.viewpoint(&near.to_viewpoint(2)).unwrap();
-        // Groves whose trees are all out of view may go at once; nothing is
+        // Groups whose parts are all out of view may go at once; nothing is
         // held yet, so nothing is revealed.
         let early = work.swap.unwrap_or_default();
         assert!(early.reveal.is_empty());
-        let trees = deliver_all(&mut s, &work.submit);
-        let split: Vec<&pb::ImpostorUpdate> = trees
-            .iter()
-            .filter(|u| s.scene.objects[u.object_id as usize].parent.is_some_and(|p| groves.contains(&p) && !early.retire.contains(&p)))
-            .collect();
-        assert!(!split.is_empty(), "trees of a shown grove were rendered");
-        assert!(split.iter().all(|u| u.held), "trees of a grove still shown arrive held");
-        assert!(trees.iter().filter(|u| u.held).all(|u| split.iter().any(|t| t.object_id == u.object_id)));
-        let swap = s.redecide().swap.expect("the trees are all there: the grove goes");
+        let parts = deliver_all(&mut s, &work.submit);
+        let split: Vec<&pb::ImpostorUpdate> = parts.iter().filter(|u| group_of(&s, &groups, u.object_id).is_some_and(|g| !early.retire.contains(&g))).collect();
+        assert!(!split.is_empty(), "parts of a shown group were rendered");
+        assert!(split.iter().all(|u| u.held), "parts of a group still shown arrive held");
+        assert!(parts.iter().filter(|u| u.held).all(|u| split.iter().any(|t| t.object_id == u.object_id)));
+        let swap = s.redecide().swap.expect("the parts are all there: the group goes");
         for g in &swap.retire {
-            assert_eq!(s.scene.objects[*g as usize].kind, NodeKind::Grove);
-            // Every held tree of a retired grove is revealed in the same swap.
-            for t in split.iter().filter(|t| s.scene.objects[t.object_id as usize].parent == Some(*g)) {
-                assert!(swap.reveal.contains(&t.object_id), "tree {} of grove {g} not revealed", t.object_id);
+            assert!(groups.contains(g), "{g} retired is no group that showed");
+            // Every held part of a retired group is revealed in the same swap.
+            for t in split.iter().filter(|t| group_of(&s, &groups, t.object_id) == Some(*g)) {
+                assert!(swap.reveal.contains(&t.object_id), "part {} of group {g} not revealed", t.object_id);
             }
         }
-        assert!(swap.reveal.iter().all(|t| swap.retire.contains(&s.scene.objects[*t as usize].parent.unwrap())));
-        // Revealed trees are no longer held: a newer image of one is sent as is.
+        assert!(swap.reveal.iter().all(|t| group_of(&s, &swap.retire, *t).is_some()));
+        // Revealed parts are no longer held: a newer image of one is sent as is.
         assert!(!s.held.iter().any(|t| swap.reveal.contains(t)));
+    }
+
+    /// Flying in over the blocks and out again, everything delivered at
+    /// each step: the client never draws a leaf twice (no double image),
+    /// and once a step's renders are in, every leaf in view is drawn.
+    #[test]
+    fn merges_and_splits_never_draw_a_leaf_twice_or_leave_a_hole() {
+        let mut s = session();
+        let mut drawn: HashSet<u32> = HashSet::new();
+        let mut held: HashSet<u32> = HashSet::new();
+        let mut revealed = 0;
+        let mut apply = |s: &Session, swap: Option<pb::ImpostorSwap>, drawn: &mut HashSet<u32>, held: &mut HashSet<u32>| {
+            let Some(w) = swap else { return };
+            revealed += w.reveal.len();
+            for r in &w.retire {
+                drawn.remove(r);
+                held.remove(r);
+            }
+            for r in &w.reveal {
+                assert!(held.remove(r), "{r} revealed but not held");
+                drawn.insert(*r);
+            }
+            let mut leaves: Vec<u32> = drawn.iter().flat_map(|d| s.scene.leaves(*d)).collect();
+            let n = leaves.len();
+            leaves.sort();
+            leaves.dedup();
+            assert_eq!(leaves.len(), n, "a leaf is drawn twice");
+        };
+        let heights = [600.0, 300.0, 120.0, 40.0, 8.0, 40.0, 300.0, 600.0];
+        let mut kinds = Vec::new();
+        for (k, h) in heights.iter().enumerate() {
+            let y = -900.0 + 100.0 * k as f64;
+            let ground = s.scene.terrain.sample(0.0, y);
+            let cam = Camera::from_pose(&format!("0,{y},{},90,-20", ground + h).parse().unwrap(), 60.0, 320, 240).unwrap();
+            let mut work = s.viewpoint(&cam.to_viewpoint(k as u64 + 1)).unwrap();
+            loop {
+                apply(&s, work.swap.take(), &mut drawn, &mut held);
+                if work.submit.is_empty() {
+                    break;
+                }
+                for u in deliver_all(&mut s, &work.submit) {
+                    if u.held {
+                        held.insert(u.object_id);
+                    } else {
+                        drawn.insert(u.object_id);
+                    }
+                    let mut leaves: Vec<u32> = drawn.iter().flat_map(|d| s.scene.leaves(*d)).collect();
+                    let n = leaves.len();
+                    leaves.sort();
+                    leaves.dedup();
+                    assert_eq!(leaves.len(), n, "step {k}: {} drawn over what it replaces", u.object_id);
+                }
+                work = s.redecide();
+            }
+            kinds.extend(drawn.iter().map(|d| s.scene.objects[*d as usize].kind));
+            let cut = trompe_cluster::director::view_cut(&s.scene, &View::still(cam), &s.settings);
+            let hidden = trompe_cluster::cull::Occlusion::new(&s.scene, cam.eye);
+            for n in cut {
+                let o = &s.scene.objects[n as usize];
+                if cam.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds)) {
+                    assert!(drawn.contains(&n) || held.is_empty() && s.scene.leaves(n).iter().all(|l| drawn.iter().any(|d| s.scene.leaves(*d).contains(l))), "step {k}: {} in view and not drawn", o.name);
+                }
+            }
+        }
+        assert!(kinds.contains(&NodeKind::Block) && kinds.contains(&NodeKind::Tree), "the flight shows blocks and trees: {kinds:?}");
+        assert!(revealed > 0, "some parts waited held for their swap");
     }
 
     #[test]

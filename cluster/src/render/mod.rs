@@ -564,6 +564,42 @@ mod tests {
         assert_eq!(r.built_objects(), 1, "only the rendered node's BVH is built");
     }
 
+    /// A block's impostor is its parts' impostors on the same plane laid
+    /// over one another back to front (tiles, then what stands on them,
+    /// farthest first), built from one BVH of what stands on its tiles.
+    #[test]
+    fn a_block_renders_as_its_parts_composited() {
+        let scene = small_scene();
+        let mut r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        r.set_terrain_lod(false);
+        let block = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Block && o.tiles.len() == 4).unwrap();
+        let c = block.bounds.center();
+        let eye = c + DVec3::new(-500.0, -400.0, 300.0);
+        let cam = Camera::look(eye, c - eye, DVec3::Z, 60.0, 320, 240).unwrap();
+        let plane = ImpostorPlane::plan(&block.bounds, &cam, &Resolution::default()).unwrap();
+        let img = r.render_impostor(block.id, &plane).unwrap();
+        assert_eq!(r.built_objects(), 1, "one BVH for the block, none for its parts");
+        assert!(img.covered() * 3 > (img.width * img.height) as usize, "the block's ground covers its impostor");
+        let mut parts: Vec<u32> = block.children.clone();
+        parts.sort_by(|a, b| {
+            let (a, b) = (&scene.objects[*a as usize], &scene.objects[*b as usize]);
+            a.layer.cmp(&b.layer).then(b.bounds.center().distance(eye).total_cmp(&a.bounds.center().distance(eye)))
+        });
+        let mut over = vec![0f32; img.rgba.len()];
+        for p in parts {
+            let part = r.render_impostor(p, &plane).unwrap();
+            for (dst, src) in over.chunks_exact_mut(4).zip(part.rgba.chunks_exact(4)) {
+                let a = src[3] as f32 / 255.0;
+                for k in 0..4 {
+                    dst[k] = src[k] as f32 + dst[k] * (1.0 - a);
+                }
+            }
+        }
+        let composite = Image { width: img.width, height: img.height, rgba: over.iter().map(|v| v.round() as u8).collect(), reflectance: None };
+        let e = rms(&img, &composite);
+        assert!(e < 4.0, "block against its parts: RMS {e:.2}");
+    }
+
     #[test]
     fn building_impostors_carry_their_windows_glass_and_tiles_none() {
         let scene = small_scene();
