@@ -13,6 +13,22 @@ const cases: Array<{ name: string; grid: TileGridLike; eye: [number, number, num
   { name: "eye on a split line", grid: { minX: 0, minY: 0, tileSize: 10, nx: 8, ny: 8 }, eye: [40, 40, 5], yawDeg: 135, seed: 5 },
 ];
 
+/** The BSP rectangles of more than one tile (the scene's blocks), as tile lists. */
+function blocks(grid: TileGridLike): number[][] {
+  const out: number[][] = [];
+  const halves = (a0: number, a1: number): Array<[number, number]> =>
+    a1 - a0 <= 1 ? [[a0, a1]] : [[a0, a0 + Math.floor((a1 - a0) / 2)], [a0 + Math.floor((a1 - a0) / 2), a1]];
+  const visit = (x0: number, x1: number, y0: number, y1: number): void => {
+    if (x1 - x0 === 1 && y1 - y0 === 1) return;
+    const tiles: number[] = [];
+    for (let y = y0; y < y1; y++) for (let x = x0; x < x1; x++) tiles.push(y * grid.nx + x);
+    out.push(tiles);
+    for (const [ya, yb] of halves(y0, y1)) for (const [xa, xb] of halves(x0, x1)) visit(xa, xb, ya, yb);
+  };
+  visit(0, grid.nx, 0, grid.ny);
+  return out;
+}
+
 const vectors = cases.map(({ name, grid, eye, yawDeg, seed }) => {
   const r = rng(seed);
   const n = grid.nx * grid.ny;
@@ -27,6 +43,14 @@ const vectors = cases.map(({ name, grid, eye, yawDeg, seed }) => {
     const anchor: [number, number, number] = id % 11 === 5 && items.length > 0 ? items[items.length - 1].order.anchor : [x, y, r() * 20];
     const tiles = id % 5 === 2 ? [tile, Math.floor(r() * n), Math.floor(r() * n)] : [];
     items.push({ id: 1000 - id * 7, order: { tile, layer, anchor, tiles } });
+  }
+  // Blocks: a whole BSP rectangle's tiles, drawn where the last of them is.
+  const bsp = blocks(grid);
+  for (let k = 0; k < 6 && bsp.length > 0; k++) {
+    const tiles = bsp[Math.floor(r() * bsp.length)];
+    const x = grid.minX + ((tiles[0] % grid.nx) + 1) * grid.tileSize;
+    const y = grid.minY + (Math.floor(tiles[0] / grid.nx) + 1) * grid.tileSize;
+    items.push({ id: 2000 + k, order: { tile: tiles[0], layer: 0, anchor: [x, y, r() * 20], tiles } });
   }
   const yaw = (yawDeg * Math.PI) / 180;
   const forward = { x: Math.cos(yaw) * Math.cos(-0.1), y: Math.sin(yaw) * Math.cos(-0.1), z: Math.sin(-0.1) };

@@ -2,7 +2,8 @@
 //! browser's (`web/src/order.ts`): terrain tiles by quadtree BSP over the
 //! tile grid, far side of every split first; objects on a tile follow it,
 //! farthest along the view first. `bench/golden/draw-order.json` holds
-//! shared vectors that this module and the browser's both reproduce.
+//! shared vectors that this module and the browser's both reproduce, blocks
+//! of tiles (`trompe_cluster::scene::blocks`) among them.
 
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -106,6 +107,8 @@ pub fn back_to_front(items: &[(&DrawOrder, u32)], eye: DVec3, forward: DVec3, gr
 #[cfg(test)]
 mod tests {
     use super::*;
+    use trompe_cluster::scene::blocks::TileRect;
+    use trompe_cluster::scene::NodeKind;
 
     #[derive(Deserialize)]
     struct Grid {
@@ -136,6 +139,47 @@ mod tests {
         items: Vec<Item>,
         /// Item ids, back to front.
         sorted: Vec<u32>,
+    }
+
+    /// Every BSP rectangle over the grid (the scene's blocks), as tile lists.
+    fn rects(r: TileRect, nx: u32, out: &mut Vec<Vec<u32>>) {
+        if r.x1 - r.x0 == 1 && r.y1 - r.y0 == 1 {
+            return;
+        }
+        out.push(r.tiles(nx));
+        for h in r.halves() {
+            rects(h, nx, out);
+        }
+    }
+
+    /// A block's tiles follow one another in every eye's order, so its one
+    /// impostor, drawn where the last of them is, takes exactly their place;
+    /// and the scene's block nodes are those rectangles.
+    #[test]
+    fn every_blocks_tiles_are_contiguous_in_every_eyes_order() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        for (nx, ny) in [(16, 16), (7, 5), (9, 1), (13, 6), (2, 2)] {
+            let g = TileGrid { min_x: -50.0, min_y: 20.0, tile_size: 10.0, nx, ny };
+            let mut blocks = Vec::new();
+            rects(TileRect { x0: 0, x1: nx, y0: 0, y1: ny }, nx, &mut blocks);
+            for _ in 0..50 {
+                let eye = (g.min_x + rng.gen_range(-1.0..2.0) * nx as f64 * 10.0, g.min_y + rng.gen_range(-1.0..2.0) * ny as f64 * 10.0);
+                let order = tile_order(eye, &g);
+                for b in &blocks {
+                    let ranks: Vec<usize> = b.iter().map(|t| order.iter().position(|o| o == t).unwrap()).collect();
+                    let (lo, hi) = (ranks.iter().min().unwrap(), ranks.iter().max().unwrap());
+                    assert_eq!(hi - lo + 1, b.len(), "{nx}x{ny} from {eye:?}: block {b:?} is interleaved");
+                }
+            }
+        }
+        let scene = trompe_cluster::scene::synthetic::generate(&trompe_cluster::scene::synthetic::Params { size: 640.0, tiles: 4, buildings: 4, trees: 50, ..Default::default() });
+        let mut blocks = Vec::new();
+        rects(TileRect { x0: 0, x1: 4, y0: 0, y1: 4 }, 4, &mut blocks);
+        let mut nodes: Vec<Vec<u32>> = scene.objects.iter().filter(|o| o.kind == NodeKind::Block).map(|o| o.tiles.clone()).collect();
+        nodes.sort();
+        blocks.sort();
+        assert_eq!(nodes, blocks);
     }
 
     /// The browser's order (web/src/order.test.ts checks the same file).

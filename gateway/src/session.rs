@@ -58,6 +58,7 @@ pub struct Session {
     visible: usize,
     valid: usize,
     culled_total: u64,
+    occluded_total: u64,
     superseded: u64,
     cancelled: u64,
     empty: u64,
@@ -92,6 +93,7 @@ impl Session {
             visible: 0,
             valid: 0,
             culled_total: 0,
+            occluded_total: 0,
             superseded: 0,
             cancelled: 0,
             empty: 0,
@@ -131,6 +133,7 @@ impl Session {
         self.visible = d.visible;
         self.valid = d.valid;
         self.culled_total += d.culled as u64;
+        self.occluded_total += d.occluded as u64;
         let session = self.id;
         let key = |object| JobKey { session, object };
         let mut work = Work::default();
@@ -274,6 +277,7 @@ impl Session {
             bytes_sent: self.bytes,
             jobs_superseded: self.superseded,
             objects_culled: self.culled_total,
+            objects_occluded: self.occluded_total,
             jobs_cancelled: self.cancelled,
             jobs_requested: self.requested,
             mean_lifetime_s: if reuse.replaced > 0 { reuse.achieved_s / reuse.replaced as f64 } else { 0.0 },

@@ -224,6 +224,7 @@ const server: Array<[string, ServerInit]> = [
           bytesSent: U64_MAX,
           jobsSuperseded: 42n,
           objectsCulled: 1n,
+          objectsOccluded: 2n ** 40n + 3n,
         },
       },
     },

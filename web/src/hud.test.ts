@@ -1,5 +1,5 @@
 // Tests for the HUD's text (hud.ts hudLines): the reuse, lifetime, skipped
-// work and prediction lines from the server's Stats, and the client's counts.
+// work, prediction and occlusion lines from the server's Stats, and the client's counts.
 import { describe, expect, it } from "vitest";
 import { formatSeconds, hudLines, type HudState } from "./hud";
 
@@ -37,7 +37,7 @@ describe("hudLines", () => {
     expect(hudLines({ ...base, blur: undefined })[0]).toBe("60 fps  fly  blur off");
   });
 
-  it("shows reuse, lifetimes against eq. 4, skipped work and predicted renders", () => {
+  it("shows reuse, lifetimes against eq. 4, skipped work, predicted renders and occluded objects", () => {
     const lines = hudLines({
       ...base,
       server: {
@@ -52,6 +52,7 @@ describe("hudLines", () => {
         meanExpectedLifetimeS: 12.5,
         jobsPredicted: 44n,
         impostorsEmpty: 17n,
+        objectsOccluded: 96n,
       },
       error: "ignored fov",
     });
@@ -59,6 +60,7 @@ describe("hudLines", () => {
       "reuse 141/150 valid  life 4.24 s (eq.4 12.5 s)",
       "skipped 812 culled  9 cancelled  5 superseded  17 empty",
       "renders 640 asked  44 predicted",
+      "occluded 96 in view behind terrain or buildings",
       "open",
       "ignored fov",
     ]);

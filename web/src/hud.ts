@@ -1,7 +1,8 @@
 // The heads-up display: a small text overlay in the page corner with frame
 // rate, motion blur samples (and the blur's on/off toggle), impostors drawn,
 // held and skipped outside the view, crossfades, bandwidth, and the server's
-// Stats (reuse, lifetimes against eq. 4, work skipped or predicted), whether
+// Stats (reuse, lifetimes against eq. 4, work skipped or predicted, objects
+// occlusion culling hid), whether
 // the view has settled, and the connection.
 
 /** The Stats fields the HUD shows (a subset of the generated Stats message). */
@@ -17,6 +18,8 @@ export interface ServerStatsLike {
   meanExpectedLifetimeS: number;
   jobsPredicted: bigint;
   impostorsEmpty: bigint;
+  /** Of objectsCulled, those in view but hidden by terrain or buildings. */
+  objectsOccluded: bigint;
 }
 
 export interface HudState {
@@ -75,6 +78,7 @@ export function hudLines(s: HudState): string[] {
         ` (eq.4 ${formatSeconds(v.meanExpectedLifetimeS)})`,
       `skipped ${v.objectsCulled} culled  ${v.jobsCancelled} cancelled  ${v.jobsSuperseded} superseded  ${v.impostorsEmpty} empty`,
       `renders ${v.jobsRequested} asked  ${v.jobsPredicted} predicted`,
+      `occluded ${v.objectsOccluded} in view behind terrain or buildings`,
     );
   }
   lines.push(s.connection);
