@@ -884,10 +884,10 @@ mod tests {
         }
     }
 
-    /// Every node of the scene graph's blocks: the BSP rectangles over the
-    /// tile grid, each node in the smallest one holding all its tiles.
+    /// The scene graph's blocks: the BSP rectangles over the tile grid, each
+    /// node in the smallest one holding the tile it stands on.
     #[test]
-    fn blocks_hold_each_node_in_the_smallest_rectangle_around_it() {
+    fn blocks_hold_each_node_in_the_smallest_rectangle_around_its_tile() {
         let s = scene();
         assert_eq!(s.roots.len(), 1);
         let root = &s.objects[s.roots[0] as usize];
@@ -900,10 +900,9 @@ mod tests {
         for b in s.objects.iter().filter(|o| o.kind == NodeKind::Block) {
             let sub: Vec<&SceneObject> = b.children.iter().map(|c| &s.objects[*c as usize]).filter(|c| c.kind == NodeKind::Block).collect();
             for c in b.children.iter().map(|c| &s.objects[*c as usize]) {
-                let tiles: Vec<u32> = std::iter::once(c.tile).chain(c.tiles.iter().copied()).collect();
-                assert!(tiles.iter().all(|t| b.tiles.contains(t)), "{} holds {}", b.name, c.name);
+                assert!(b.tiles.contains(&c.tile), "{} holds {}", b.name, c.name);
                 if c.kind != NodeKind::Block {
-                    assert!(!sub.iter().any(|q| tiles.iter().all(|t| q.tiles.contains(t))), "{} belongs in a smaller block than {}", c.name, b.name);
+                    assert!(!sub.iter().any(|q| q.tiles.contains(&c.tile)), "{} belongs in a smaller block than {}", c.name, b.name);
                 }
             }
         }

@@ -62,8 +62,8 @@ enum Primary<'a> {
     /// around its xy rectangle, traced in `terrain` (the full grid, or a
     /// simplified level whose hits are shaded as the full grid under them
     /// when `simplified`). For a block (`id` no tile's), its tiles'
-    /// rectangle, and `standing` (a BVH of what stands on them, as in
-    /// `Object`) where the ray meets it before the terrain.
+    /// rectangle, and in front of it `standing` (a BVH of what stands on
+    /// them, held out by the full grid as in `Object`).
     Tile { id: u32, terrain: &'a Bvh, simplified: bool, lo: [f64; 2], hi: [f64; 2], reach: f64, standing: Option<(&'a Bvh, &'a [u32])> },
 }
 
@@ -397,12 +397,14 @@ impl Renderer {
                 (hit, ids[top(&hit)])
             }
             Primary::Tile { id, terrain, simplified, lo, hi, reach, standing } => {
-                let ground = terrain.trace(o, dv, 0.0, f32::INFINITY);
-                let before = ground.as_ref().map_or(f32::INFINITY, |g| g.t);
-                if let Some(hit) = standing.and_then(|(bvh, ids)| bvh.trace(o, dv, 0.0, before).map(|h| (h, ids[top(&h)]))) {
+                // What stands on a block is held out by the full grid, as
+                // an object's impostor is: simplified terrain a little
+                // above it would swallow the trees of a grazing view.
+                let over = standing.and_then(|(bvh, ids)| bvh.trace(o, dv, 0.0, f32::INFINITY).map(|h| (h, ids[top(&h)])));
+                if let Some(hit) = over.filter(|(h, _)| !self.terrain.occluded(o, dv, 0.0, h.t * 0.9999)) {
                     return self.sample(hit, d, eye, pixel_angle);
                 }
-                let mut hit = ground?;
+                let mut hit = terrain.trace(o, dv, 0.0, f32::INFINITY)?;
                 let mut p = eye + d * hit.t as f64;
                 if simplified {
                     let (q, n) = full_grid_hit(&self.scene.terrain, eye, d, hit.t as f64);

@@ -7,6 +7,15 @@
 //! block's tiles are contiguous in every eye's back-to-front order and one
 //! impostor drawn where its last tile would be is as correct as its tiles
 //! drawn one by one.
+//!
+//! A node belongs to the blocks over the tile it stands on, even where it
+//! overhangs a neighbour in another block. Were it put in the smallest
+//! block holding every tile it touches, it would show as its own impostor
+//! beside a merged block holding the tile it stands on, drawn where the
+//! last of its tiles is, which may come before the block's last tile, whose
+//! ground then paints over it (whole groves along block edges vanished from
+//! far views so). In the block, only the part over the neighbour can be
+//! painted over, and only where the neighbour is drawn after the block.
 
 use super::{NodeKind, SceneObject, TileGrid};
 use crate::geometry::Aabb;
@@ -44,15 +53,9 @@ impl TileRect {
     }
 }
 
-/// Every tile a cut node stands on or overhangs (a tile: itself).
-fn tiles_of(o: &SceneObject) -> impl Iterator<Item = u32> + '_ {
-    std::iter::once(o.tile).chain(o.tiles.iter().copied())
-}
-
 /// Adds a block node for every BSP rectangle of more than one tile over
 /// `cut` (the tiles and what stands on them) and returns the top of the
-/// graph: the whole grid's block, or `cut` itself for a one-tile grid. A
-/// node belongs to the smallest block holding all its tiles.
+/// graph: the whole grid's block, or `cut` itself for a one-tile grid.
 pub fn add_blocks(objects: &mut Vec<SceneObject>, grid: &TileGrid, cut: &[u32]) -> Vec<u32> {
     let whole = TileRect { x0: 0, x1: grid.nx, y0: 0, y1: grid.ny };
     if grid.nx == 0 || grid.ny == 0 || whole.single() {
@@ -65,15 +68,14 @@ fn add_block(objects: &mut Vec<SceneObject>, grid: &TileGrid, rect: TileRect, me
     let mut children = Vec::new();
     let mut rest = members;
     for sub in rect.halves() {
-        let (inside, outside): (Vec<u32>, Vec<u32>) = rest.into_iter().partition(|m| tiles_of(&objects[*m as usize]).all(|t| sub.holds(t, grid.nx)));
+        let (inside, outside): (Vec<u32>, Vec<u32>) = rest.into_iter().partition(|m| sub.holds(objects[*m as usize].tile, grid.nx));
         rest = outside;
         if sub.single() {
             children.extend(inside);
-        } else if !inside.is_empty() {
+        } else {
             children.push(add_block(objects, grid, sub, inside));
         }
     }
-    children.extend(rest);
     let id = objects.len() as u32;
     let tiles = rect.tiles(grid.nx);
     let mut block = SceneObject::group(id, format!("block {},{} to {},{}", rect.x0, rect.y0, rect.x1 - 1, rect.y1 - 1), NodeKind::Block, tiles[0], 0);
