@@ -22,7 +22,9 @@
 //!
 //! Tile impostors trace the terrain simplified as far as their view allows
 //! ([`terrain_lod`]); the holdout, shadow rays and reference frames keep
-//! the full grid.
+//! the full grid. A block's impostor is its tiles' and what stands on
+//! them in one: the terrain as for a tile over the block's rectangle, and
+//! in front of it the block's other leaves.
 
 pub mod embree;
 mod ground_albedo;
@@ -37,7 +39,7 @@ pub use shade::{reflection, GLASS_F0};
 use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
 use crate::nearfield::GroundPatch;
-use crate::scene::Scene;
+use crate::scene::{NodeKind, Scene};
 use embree::{Bvh, BuildQuality, Device, SceneBuilder, SceneError, SceneHit};
 pub use light::{Lighting, SUN_DIAMETER_DEG};
 use glam::DVec3;
@@ -59,8 +61,10 @@ enum Primary<'a> {
     /// One terrain tile and a seam of `reach` metres per metre of distance
     /// around its xy rectangle, traced in `terrain` (the full grid, or a
     /// simplified level whose hits are shaded as the full grid under them
-    /// when `simplified`).
-    Tile { id: u32, terrain: &'a Bvh, simplified: bool, lo: [f64; 2], hi: [f64; 2], reach: f64 },
+    /// when `simplified`). For a block (`id` no tile's), its tiles'
+    /// rectangle, and in front of it `standing` (a BVH of what stands on
+    /// them, held out by the full grid as in `Object`).
+    Tile { id: u32, terrain: &'a Bvh, simplified: bool, lo: [f64; 2], hi: [f64; 2], reach: f64, standing: Option<(&'a Bvh, &'a [u32])> },
 }
 
 /// Render quality shared by impostors and reference frames.
@@ -253,7 +257,7 @@ impl Renderer {
     /// full grid), by [`terrain_lod::level_for`].
     pub fn tile_level(&self, id: u32, plane: &ImpostorPlane) -> usize {
         let o = &self.scene.objects[id as usize];
-        if !self.terrain_lod || o.kind != crate::scene::NodeKind::Tile || self.scene.terrain_tree().is_none() {
+        if !self.terrain_lod || !matches!(o.kind, NodeKind::Tile | NodeKind::Block) || self.scene.terrain_tree().is_none() {
             return 0;
         }
         terrain_lod::level_for(&o.bounds, plane.eye(), plane.texel_angle())
@@ -281,12 +285,15 @@ impl Renderer {
         self.objects.iter().filter(|o| o.get().is_some()).count()
     }
 
+    /// The BVH of the leaves under `id` that stand on the terrain (a tile
+    /// is traced in the renderer's terrain instead).
     fn object_bvh(&self, id: u32) -> Result<&(Bvh, Vec<u32>), SceneError> {
         let cell = &self.objects[id as usize];
         if let Some(b) = cell.get() {
             return Ok(b);
         }
-        let leaves: Vec<u32> = self.scene.leaves(id).into_iter().filter(|l| self.scene.has_geometry(*l)).collect();
+        let standing = |l: &u32| self.scene.has_geometry(*l) && self.scene.objects[*l as usize].kind != NodeKind::Tile;
+        let leaves: Vec<u32> = self.scene.leaves(id).into_iter().filter(standing).collect();
         let bvh = build_nodes(&self.device, &self.scene, &self.prototypes, &leaves, BuildQuality::High)?;
         Ok(cell.get_or_init(|| (bvh, leaves)))
     }
@@ -295,11 +302,15 @@ impl Renderer {
     /// transparent where the object is not.
     pub fn render_impostor(&self, id: u32, plane: &ImpostorPlane) -> Result<Image, SceneError> {
         let object = &self.scene.objects[id as usize];
-        let primary = if object.kind == crate::scene::NodeKind::Tile {
-            let b = object.bounds;
+        let primary = if matches!(object.kind, NodeKind::Tile | NodeKind::Block) {
+            let (lo, hi) = self.ground_rect(object);
             let level = self.lod_level(self.tile_level(id, plane))?;
             let terrain = level.map_or(&self.terrain, |l| &l.bvh);
-            Primary::Tile { id, terrain, simplified: level.is_some(), lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: SEAM_TEXELS * plane.texel_angle() }
+            let standing = match object.kind {
+                NodeKind::Block => Some(self.object_bvh(id)?).filter(|(_, ids)| !ids.is_empty()).map(|(bvh, ids)| (bvh, &ids[..])),
+                _ => None,
+            };
+            Primary::Tile { id, terrain, simplified: level.is_some(), lo, hi, reach: SEAM_TEXELS * plane.texel_angle(), standing }
         } else {
             let (bvh, ids) = self.object_bvh(id)?;
             Primary::Object { bvh, ids, holdout: Some(&self.terrain) }
@@ -355,7 +366,7 @@ impl Renderer {
     /// does not depend on where it is seen from.
     pub fn render_ground(&self, patch: &GroundPatch) -> Image {
         let b = self.scene.objects[patch.object as usize].bounds;
-        let primary = Primary::Tile { id: patch.object, terrain: &self.terrain, simplified: false, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: 1e-6 };
+        let primary = Primary::Tile { id: patch.object, terrain: &self.terrain, simplified: false, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: 1e-6, standing: None };
         let above = b.max.z + 10.0;
         let pixel_angle = patch.texel_x.max(patch.texel_y) / (above - b.min.z);
         let w = patch.width;
@@ -427,7 +438,14 @@ impl Renderer {
                 }
                 (hit, ids[top(&hit)])
             }
-            Primary::Tile { id, terrain, simplified, lo, hi, reach } => {
+            Primary::Tile { id, terrain, simplified, lo, hi, reach, standing } => {
+                // What stands on a block is held out by the full grid, as
+                // an object's impostor is: simplified terrain a little
+                // above it would swallow the trees of a grazing view.
+                let over = standing.and_then(|(bvh, ids)| bvh.trace(o, dv, 0.0, f32::INFINITY).map(|h| (h, ids[top(&h)])));
+                if let Some(hit) = over.filter(|(h, _)| !self.terrain.occluded(o, dv, 0.0, h.t * 0.9999)) {
+                    return self.sample(hit, d, eye, pixel_angle);
+                }
                 let mut hit = terrain.trace(o, dv, 0.0, f32::INFINITY)?;
                 let mut p = eye + d * hit.t as f64;
                 if simplified {
@@ -447,6 +465,12 @@ impl Renderer {
                 (hit, owner)
             }
         };
+        self.sample((hit, id), d, shading_eye, pixel_angle)
+    }
+
+    /// The shaded sample of a hit on node `id`, seen along `d` from
+    /// `shading_eye`.
+    fn sample(&self, (hit, id): (SceneHit, u32), d: DVec3, shading_eye: DVec3, pixel_angle: f64) -> Option<Sample> {
         let surface = self.surface(&hit, id, pixel_angle);
         let normal = shade::facing(hit.ng, d);
         Some(Sample {
@@ -454,6 +478,22 @@ impl Renderer {
             glass: shade::glass(shading_eye, d, hit.t, normal, surface),
             normal,
         })
+    }
+
+    /// The xy rectangle a tile's or block's terrain is kept within: its
+    /// tiles' squares (a block's bounds also hold what overhangs them).
+    fn ground_rect(&self, o: &crate::scene::SceneObject) -> ([f64; 2], [f64; 2]) {
+        if o.kind == NodeKind::Tile {
+            return ([o.bounds.min.x, o.bounds.min.y], [o.bounds.max.x, o.bounds.max.y]);
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        // The terrain's geometries are the tiles in tile order.
+        for t in &o.tiles {
+            let tile = &self.scene.objects[self.terrain_ids[*t as usize] as usize].bounds;
+            lo = [lo[0].min(tile.min.x), lo[1].min(tile.min.y)];
+            hi = [hi[0].max(tile.max.x), hi[1].max(tile.max.y)];
+        }
+        (lo, hi)
     }
 
     /// What a hit on node `id` is made of.
@@ -587,6 +627,42 @@ mod tests {
         // Antialiased edges: some texels are partly covered.
         assert!(img.rgba.chunks_exact(4).any(|p| p[3] > 0 && p[3] < 255));
         assert_eq!(r.built_objects(), 1, "only the rendered node's BVH is built");
+    }
+
+    /// A block's impostor is its parts' impostors on the same plane laid
+    /// over one another back to front (tiles, then what stands on them,
+    /// farthest first), built from one BVH of what stands on its tiles.
+    #[test]
+    fn a_block_renders_as_its_parts_composited() {
+        let scene = small_scene();
+        let mut r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        r.set_terrain_lod(false);
+        let block = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Block && o.tiles.len() == 4).unwrap();
+        let c = block.bounds.center();
+        let eye = c + DVec3::new(-500.0, -400.0, 300.0);
+        let cam = Camera::look(eye, c - eye, DVec3::Z, 60.0, 320, 240).unwrap();
+        let plane = ImpostorPlane::plan(&block.bounds, &cam, &Resolution::default()).unwrap();
+        let img = r.render_impostor(block.id, &plane).unwrap();
+        assert_eq!(r.built_objects(), 1, "one BVH for the block, none for its parts");
+        assert!(img.covered() * 3 > (img.width * img.height) as usize, "the block's ground covers its impostor");
+        let mut parts: Vec<u32> = block.children.clone();
+        parts.sort_by(|a, b| {
+            let (a, b) = (&scene.objects[*a as usize], &scene.objects[*b as usize]);
+            a.layer.cmp(&b.layer).then(b.bounds.center().distance(eye).total_cmp(&a.bounds.center().distance(eye)))
+        });
+        let mut over = vec![0f32; img.rgba.len()];
+        for p in parts {
+            let part = r.render_impostor(p, &plane).unwrap();
+            for (dst, src) in over.chunks_exact_mut(4).zip(part.rgba.chunks_exact(4)) {
+                let a = src[3] as f32 / 255.0;
+                for k in 0..4 {
+                    dst[k] = src[k] as f32 + dst[k] * (1.0 - a);
+                }
+            }
+        }
+        let composite = Image { width: img.width, height: img.height, rgba: over.iter().map(|v| v.round() as u8).collect(), reflectance: None };
+        let e = rms(&img, &composite);
+        assert!(e < 4.0, "block against its parts: RMS {e:.2}");
     }
 
     #[test]
