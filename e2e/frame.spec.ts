@@ -17,22 +17,20 @@ const FOV_DEG = 60;
  * Upper bounds on the RMS difference (RGB, 0..255) between a settled
  * composite and the reference render. Measured with Chromium 156 on
  * SwiftShader (bit-exact run to run) against `trompe serve` defaults
- * (seed 1, 2x2 strata, zlib, threshold 1 px) on the synthetic campus:
- * camera A 1.948 (2.116 before the penumbra limit maps, sky-light grids,
- * window reflections, simplified terrain in tile impostors, occlusion
- * culling and the 10 cm ground albedo) — every impostor fresh, texels on the screen's pixel grid,
- * so what remains is where antialiased edges of two impostors meet (a
- * building's foot on the ground, the horizon) and where part-transparent
- * tree canopies overlap: impostors composite per object, the reference per
- * sample (1.230 before the campus had trees; the distant trees merge into
- * one impostor per tile, whose own trees the ray tracer orders exactly);
- * camera B 4.704 (4.890 before) — after the move, impostors still under the
- * 1 px threshold are reused, so their texels are resampled and shifted by up
- * to a pixel;
- * on the fine leaf texture of distant woods that costs the most.
+ * (seed 1, 2x2 strata refined where they disagree, zlib, threshold 1 px) on
+ * the synthetic campus: camera A 1.109 (1.948 before the adaptive sampling
+ * and the distant blocks) — every impostor fresh, texels on the screen's
+ * pixel grid, so what remains is where antialiased edges of two impostors
+ * meet (a building's foot on the ground, the horizon) and where
+ * part-transparent tree canopies overlap: impostors composite per object,
+ * the reference per sample; camera B 2.644 (4.704 before) — after the move,
+ * impostors still under the 1 px threshold are reused, so their texels are
+ * resampled and shifted by up to a pixel; on the fine leaf texture of
+ * distant woods that costs the most. The bounds are the figures plus about
+ * 80% and 50%, the second for arrival timing changing what is reused.
  */
-const MAX_RMS_START = 3.0;
-const MAX_RMS_MOVED = 6.5;
+const MAX_RMS_START = 2.0;
+const MAX_RMS_MOVED = 4.0;
 
 /** South-west of the campus, 70 m up, looking north-east and a little down at the buildings. */
 const CAMERA_A = { x: -220, y: -300, z: 70, yaw: 55, pitch: -12 };

@@ -22,15 +22,14 @@ const CAMERA = "145,-110,6,60,4";
 /**
  * Bounds, measured with Chromium on SwiftShader (bit-exact run to run)
  * against `trompe serve` defaults on the synthetic campus: RMS over RGB
- * (0..255) against the reference 1.622 with reflections, 3.381 without
- * (0.716 and 3.006 before the ground patches, the light maps and the 10 cm
- * ground albedo, whose finest texture a 12.5 cm ground patch softens near
- * the eye); over the 16235 window pixels alone (where the two captures
- * differ by more than GLASS_DIFF) 0.863 with reflections, 12.765 without.
- * What remains on the windows is resampling, and the reflection evaluated
- * once per texel (from the texel's mean glass fraction and normal) where the
- * reference evaluates it per sample. 13 of 118 impostors carried a
- * reflectance. MAX_RMS is the measured figure plus 25%.
+ * (0..255) against the reference 1.598 with reflections, 3.379 without
+ * (1.622 and 3.381 before the adaptive sampling and the distant blocks);
+ * over the 16242 window pixels alone (where the two captures differ by more
+ * than GLASS_DIFF) 0.872 with reflections, 12.815 without. What remains on
+ * the windows is resampling, and the reflection evaluated once per texel
+ * (from the texel's mean glass fraction and normal) where the reference
+ * evaluates it per sample. 14 of 89 impostors carried a reflectance.
+ * MAX_RMS is the measured figure plus 25%.
  */
 const MAX_RMS = 2.0;
 const MAX_RMS_GLASS = 2.0;

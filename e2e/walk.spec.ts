@@ -34,27 +34,26 @@ const SAMPLED = [0, 4, 7];
 
 /**
  * Upper bounds, measured with Chromium on SwiftShader (bit-exact run to run)
- * against `trompe serve` defaults (seed 1, 2x2 strata, zlib, threshold 1 px,
- * crossfade on, near field on) on the synthetic campus, at eye height:
- * RMS over RGB (0..255): pose 0 3.695, pose 4 4.513, pose 7 5.814 (2.615,
- * 3.983, 5.429 before the 10 cm ground albedo, whose finest texture the
- * 12.5 cm ground patch softens at the feet; before
- * the near field, when the ground under the walker was an impostor too, and
- * before the penumbra limit maps, sky-light grids, window reflections,
- * simplified terrain and occlusion culling: 2.532, 4.276, 5.988). The ground under the walker is its draped ground
- * patch, exact in parallax and only softened at the feet (a patch texel is
- * 12.5 cm); what grows along the walk is reuse under the 1 px threshold of
- * the other impostors, resampled and shifted by up to a pixel, nearly all of
- * it on the fine leaf texture of the canopies along the horizon (the diff
+ * against `trompe serve` defaults (seed 1, 2x2 strata refined to 4x4 more
+ * where they disagree, zlib, threshold 1 px, crossfade on, near field on,
+ * distant blocks merged) on the synthetic campus, at eye height: RMS over
+ * RGB (0..255): pose 0 2.874, pose 4 3.647, pose 7 4.643 (3.695, 4.513,
+ * 5.814 before the adaptive sampling, the distant blocks and the cut of the
+ * ground patch into small triangles, without which SwiftShader drew the
+ * ground at the walker's feet in one flat colour). The ground under the
+ * walker is its draped ground patch, exact in parallax and only softened at
+ * the feet (a patch texel is 12.5 cm, the ground's albedo varies over 10
+ * cm); what grows along the walk is reuse under the 1 px threshold of the
+ * other impostors, resampled and shifted by up to a pixel, nearly all of it
+ * on the fine leaf texture of the canopies along the horizon (the diff
  * images show it). The bound is the largest measured figure plus 20%, for
  * arrival timing on a slower machine changing what is reused.
- * Pixels off by more than HOLE_DIFF in some channel: 69, 240, 620 (133, 426,
- * 986 before), all of them single leaf texels scattered over canopies; a
- * missing terrain tile or a late impostor in this view leaves a solid patch
- * of tens of thousands. Pixels at the clear colour where the reference has
- * something: 0, 0, 0.
+ * Pixels off by more than HOLE_DIFF in some channel: 57, 117, 269, all of
+ * them single leaf texels scattered over canopies; a missing terrain tile or
+ * a late impostor in this view leaves a solid patch of tens of thousands.
+ * Pixels at the clear colour where the reference has something: 0, 0, 0.
  */
-const MAX_RMS = 7.0;
+const MAX_RMS = 5.6;
 const HOLE_DIFF = 60;
 const MAX_HOLE_PIXELS = 900;
 
