@@ -225,16 +225,20 @@ impl Compositor {
         let (adapter, device, queue) = crate::wgpu_device::headless()?;
         let adapter_name = adapter.get_info().name;
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("compositor"), source: wgpu::ShaderSource::Wgsl(SHADER.into()) });
-        let target = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("frame"),
-            size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
+        // A viewport-sized render target.
+        let attachment = |label: &str, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | usage,
+                view_formats: &[],
+            })
+        };
+        let target = attachment("frame", FORMAT, wgpu::TextureUsages::COPY_SRC);
         let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let readback = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
@@ -318,16 +322,7 @@ impl Compositor {
         let blend = Some(wgpu::BlendState { color: premultiplied, alpha: premultiplied });
         let quad_pipeline = pipeline("impostor", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "quad_fs", &[Some(vertex_layout.clone())], blend, false);
         let ground_pipeline = pipeline("ground patch", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "quad_fs", &[Some(vertex_layout)], blend, true);
-        let depth_target = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("depth"),
-            size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: DEPTH_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            view_formats: &[],
-        });
+        let depth_target = attachment("depth", DEPTH_FORMAT, wgpu::TextureUsages::empty());
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("trilinear"),
             address_mode_u: wgpu::AddressMode::ClampToEdge,

@@ -301,6 +301,9 @@ pub struct Decision {
     pub occluded: usize,
     /// Visible objects whose impostor (shown or on its way) is good enough.
     pub valid: usize,
+    /// Visible objects past the threshold whose render is on its way and
+    /// cannot have finished yet: not asked for again.
+    pub in_flight: usize,
 }
 
 /// Eq. 4's lifetime in seconds of an impostor of `bounds` on a plane at
@@ -502,6 +505,20 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
             }
             continue;
         }
+        // A render on its way that cannot have finished yet is not asked
+        // for again, however stale its plane has become: a second render
+        // would only race the first (a started job runs to its end), and
+        // the first, once it arrives, is judged like any other.
+        if let Some(p) = cache.pending.get(&o.id).filter(|p| p.projection == Projection::Perspective) {
+            let texels = (p.plane.width * p.plane.height) as f64;
+            if view.time_s - p.requested_s < cache.cost.estimate_ms(texels) * 1e-3 {
+                d.visible += 1;
+                d.in_flight += 1;
+                let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
+                d.reprioritized.push((o.id, screen_area(&p.plane, cam) * rank_error(shown) * boost / cache.cost.estimate_ms(texels)));
+                continue;
+            }
+        }
         let Some((plane, predicted)) = plan_ahead(&o.bounds, view, lifetime, settings) else {
             d.culled += 1;
             if cache.pending.contains_key(&o.id) {
@@ -625,9 +642,15 @@ mod tests {
         let g1 = cache.request(r, 0.0);
         // Same camera again: the pending request is good enough.
         assert!(!decide(&s, &still(&c0), &cache, &Settings::default()).requests.iter().any(|q| q.object == r.object));
-        // A big move asks again; the first render is then superseded.
+        // A big move while the render cannot have finished yet does not
+        // ask again: a second render would only race the first.
         let c1 = cam(&s, 3.0, -295.0, 90.0);
-        let d1 = decide(&s, &still(&c1), &cache, &Settings::default());
+        let busy_s = cache.cost.estimate_ms((r.plane.width * r.plane.height) as f64) * 1e-3;
+        let early = decide(&s, &View { time_s: 0.5 * busy_s, ..still(&c1) }, &cache, &Settings::default());
+        assert!(!early.requests.iter().any(|q| q.object == r.object));
+        assert!(early.in_flight >= 1 && early.reprioritized.iter().any(|(o, _)| *o == r.object));
+        // Once it could have: the first render is then superseded.
+        let d1 = decide(&s, &View { time_s: 1.5 * busy_s, ..still(&c1) }, &cache, &Settings::default());
         let r1 = d1.requests.iter().find(|q| q.object == r.object).expect("the nearest object is asked for again");
         let g2 = cache.request(r1, 0.1);
         assert!(g2 > g1);

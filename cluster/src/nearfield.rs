@@ -125,13 +125,13 @@ impl GroundPatch {
 }
 
 /// Whether terrain tile `o` is drawn from its ground patch for `view`:
-/// no impostor of it would last one display frame of motion at the
-/// camera's speed (a still camera is taken to start walking sideways). Eq.
-/// 4 decides where it says so; where it promises more, the key points of a
-/// fresh impostor, one frame of motion later, have the last word (eq. 4's
-/// thin bar at the box's centre is optimistic for a tile whose near edge is
-/// far closer than its centre). A tile already drawn from its patch keeps it
-/// until eq. 4 promises [`LEAVE_FRAMES`].
+/// no impostor of it would last [`ENTER_FRAMES`] display frames of motion
+/// at the camera's speed (a still camera is taken to start walking
+/// sideways). Eq. 4 decides where it says so; where it promises more, the
+/// key points of a fresh impostor, that much motion later, have the last
+/// word (eq. 4's thin bar at the box's centre is optimistic for a tile
+/// whose near edge is far closer than its centre). A tile already drawn
+/// from its patch keeps it until both promise [`LEAVE_FRAMES`].
 pub fn is_near(o: &SceneObject, view: &View, settings: &Settings, patch_shown: bool) -> bool {
     if o.kind != NodeKind::Tile {
         return false;
@@ -139,13 +139,11 @@ pub fn is_near(o: &SceneObject, view: &View, settings: &Settings, patch_shown: b
     let cam = &view.camera;
     let speed = view.velocity.length().max(REFERENCE_SPEED);
     let frames = allowed_motion_of(cam, &o.bounds, settings.threshold_px) * DISPLAY_HZ / speed;
-    if patch_shown {
-        return frames < LEAVE_FRAMES;
-    }
-    if frames < ENTER_FRAMES {
+    let needed = if patch_shown { LEAVE_FRAMES } else { ENTER_FRAMES };
+    if frames < needed {
         return true;
     }
-    let step = if view.velocity.length() > 1e-3 { view.velocity / DISPLAY_HZ } else { cam.right * (REFERENCE_SPEED / DISPLAY_HZ) };
+    let step = needed / DISPLAY_HZ * if view.velocity.length() > 1e-3 { view.velocity } else { cam.right * REFERENCE_SPEED };
     let mut next = *cam;
     next.eye += step;
     ImpostorPlane::plan(&o.bounds, cam, &settings.resolution).is_some_and(|p| p.staleness(&o.bounds, &next).error_px() > settings.threshold_px)

@@ -341,7 +341,10 @@ mod tests {
     fn a_superseded_result_shows_only_until_something_newer_has() {
         let mut s = session();
         let first = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
-        let second = s.viewpoint(&vp(2, 60.0)).unwrap().submit;
+        // Ten seconds on, when the first renders could have finished (until
+        // then the director does not ask again).
+        let later = pb::Viewpoint { client_time_ms: 10_000.0, ..vp(2, 60.0) };
+        let second = s.viewpoint(&later).unwrap().submit;
         let again: Vec<u32> = second.iter().map(|j| j.key.object).collect();
         let stale = first.iter().find(|j| again.contains(&j.key.object)).expect("a big move renews something");
         let newest = second.iter().find(|j| j.key.object == stale.key.object).unwrap();
