@@ -637,7 +637,7 @@ pub struct ExportedQuad {
     pub corners: [[f64; 3]; 4],
     pub width: u32,
     pub height: u32,
-    pub order: ExportedOrder,
+    pub order: DrawOrder,
     pub weight: f32,
     pub rgba: String,
     /// Base64 glass reflectance (ImpostorUpdate.reflectance's layout), where
@@ -658,16 +658,6 @@ pub struct ExportedGrid {
     pub nx: u32,
     pub ny: u32,
     pub heights: Vec<f32>,
-}
-
-#[derive(Debug, serde::Deserialize)]
-pub struct ExportedOrder {
-    pub tile: i64,
-    pub layer: i64,
-    #[serde(default)]
-    pub anchor: Option<[f64; 3]>,
-    #[serde(default)]
-    pub tiles: Vec<i64>,
 }
 
 impl ExportedFrame {
@@ -694,10 +684,9 @@ impl ExportedFrame {
                 };
                 let rgba = decode("rgba", &q.rgba)?;
                 let reflectance = q.reflectance.as_deref().map(|r| decode("reflectance", r)).transpose()?;
-                let order = DrawOrder { tile: q.order.tile, layer: q.order.layer, anchor: q.order.anchor, tiles: q.order.tiles.clone() };
                 let drape = q.drape.as_ref().map(|g| Arc::new(HeightGrid { min_x: g.min_x, min_y: g.min_y, spacing: g.spacing, nx: g.nx, ny: g.ny, heights: g.heights.clone() }));
                 let current = Layer { corners: q.corners.map(DVec3::from), image: Arc::new(Image { width: q.width, height: q.height, rgba, reflectance }), opacity: q.weight, drape };
-                Ok(Quad { object: q.object_id, order, current, outgoing: None })
+                Ok(Quad { object: q.object_id, order: q.order.clone(), current, outgoing: None })
             })
             .collect()
     }

@@ -510,12 +510,12 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         // would only race the first (a started job runs to its end), and
         // the first, once it arrives, is judged like any other.
         if let Some(p) = cache.pending.get(&o.id).filter(|p| p.projection == Projection::Perspective) {
-            let texels = (p.plane.width * p.plane.height) as f64;
-            if view.time_s - p.requested_s < cache.cost.estimate_ms(texels) * 1e-3 {
+            let busy_ms = cache.cost.estimate_ms((p.plane.width * p.plane.height) as f64);
+            if view.time_s - p.requested_s < busy_ms * 1e-3 {
                 d.visible += 1;
                 d.in_flight += 1;
                 let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
-                d.reprioritized.push((o.id, screen_area(&p.plane, cam) * rank_error(shown) * boost / cache.cost.estimate_ms(texels)));
+                d.reprioritized.push((o.id, screen_area(&p.plane, cam) * rank_error(shown) * boost / busy_ms));
                 continue;
             }
         }
