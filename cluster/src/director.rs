@@ -712,25 +712,86 @@ mod tests {
         assert_eq!(again.reprioritized.len(), d.requests.len());
     }
 
+    /// A render that has waited a second (two doubling times) ranks three
+    /// times as high as the same render asked for afresh.
     #[test]
-    fn priority_grows_with_area_error_and_waiting() {
+    fn waiting_raises_priority_by_one_for_each_doubling_time() {
         let s = scene();
         let c = cam(&s, 0.0, -300.0, 90.0);
-        // The priority terms alone, over every object in view.
         let all = Settings { occlusion_culling: false, ..Settings::default() };
         let d = decide(&s, &still(&c), &ImpostorCache::default(), &all);
-        let (big, small) = (&d.requests[0], d.requests.last().unwrap());
-        assert!(screen_area(&big.plane, &c) >= screen_area(&small.plane, &c) || big.error_px > small.error_px);
-        // The same request waiting a second ranks higher.
+        let small = d.requests.last().unwrap();
         let mut cache = ImpostorCache::default();
-        let r = d.requests.iter().find(|r| r.object == small.object).unwrap();
-        cache.request(r, 0.0);
-        cache.abandon(r.object);
-        cache.due_since.insert(r.object, 0.0);
-        let later = View { time_s: 1.0, ..still(&c) };
-        let d2 = decide(&s, &later, &cache, &all);
-        let r2 = d2.requests.iter().find(|q| q.object == small.object).unwrap();
-        assert!(r2.priority > 2.5 * small.priority, "{} vs {}", r2.priority, small.priority);
+        cache.request(small, 0.0);
+        cache.abandon(small.object);
+        cache.due_since.insert(small.object, 0.0);
+        for (t, factor) in [(0.25, 1.5), (1.0, 3.0)] {
+            let later = View { time_s: t, ..still(&c) };
+            let d2 = decide(&s, &later, &cache, &all);
+            let r2 = d2.requests.iter().find(|q| q.object == small.object).unwrap();
+            assert!((r2.priority / small.priority - factor).abs() < 1e-9, "after {t} s: {} vs {}", r2.priority, small.priority);
+        }
+    }
+
+    /// Priority's factors apart from area and error (sec. 4.4.4: area x
+    /// error x importance / render time): what a request's priority is
+    /// divided by to leave area x error.
+    fn area_times_error(s: &Scene, r: &Request, cam: &Camera, cache: &ImpostorCache, time_s: f64) -> f64 {
+        let texels = match r.projection {
+            Projection::Perspective => r.plane.width * r.plane.height,
+            Projection::TopDown => crate::nearfield::GroundPatch::of(s, r.object).unwrap().texels(),
+        };
+        let cost = cache.cost.estimate_ms(texels as f64);
+        let age = cache.due_since.get(&r.object).map_or(0.0, |t| (time_s - t).max(0.0));
+        let importance = (1.0 + age / AGE_DOUBLING_S) * reuse_weight(r.expected_lifetime_s);
+        r.priority * cost / importance / screen_area(&r.plane, cam)
+    }
+
+    /// With nothing shown yet every error is the same: priority, less
+    /// cost and importance, is then the screen area alone, over objects
+    /// whose areas span orders of magnitude.
+    #[test]
+    fn priority_scales_with_screen_area_alone() {
+        let s = scene();
+        let c = cam(&s, 0.0, -300.0, 90.0);
+        let all = Settings { occlusion_culling: false, ..Settings::default() };
+        let cache = ImpostorCache::default();
+        let d = decide(&s, &still(&c), &cache, &all);
+        let areas: Vec<f64> = d.requests.iter().map(|r| screen_area(&r.plane, &c)).collect();
+        let (lo, hi) = areas.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), a| (lo.min(*a), hi.max(*a)));
+        assert!(hi > 100.0 * lo, "areas from {lo} to {hi} px");
+        for r in &d.requests {
+            let k = area_times_error(&s, r, &c, &cache, 0.0);
+            assert!((k / MISSING_ERROR_PX - 1.0).abs() < 1e-9, "object {}: priority / area = {k}", r.object);
+        }
+    }
+
+    /// With every impostor shown and the camera moved, priority, less
+    /// area, cost and importance, is the error of what the client shows:
+    /// the stale ones rank by how stale.
+    #[test]
+    fn priority_scales_with_the_shown_error_alone() {
+        let s = scene();
+        let c = cam(&s, 0.0, -300.0, 90.0);
+        let all = Settings { occlusion_culling: false, predict: false, ..Settings::default() };
+        let mut cache = ImpostorCache::default();
+        let first = decide(&s, &still(&c), &cache, &all);
+        apply(&mut cache, &first);
+        let moved = cam(&s, 3.0, -296.0, 97.0);
+        let d = decide(&s, &still(&moved), &cache, &all);
+        let mut errors = Vec::new();
+        for r in &d.requests {
+            let shown = cache.shown(r.object).map(|c| c.error_px(&s.objects[r.object as usize].bounds, &moved));
+            let want = rank_error(shown);
+            let k = area_times_error(&s, r, &moved, &cache, 0.0);
+            assert!((k / want - 1.0).abs() < 1e-9, "object {}: priority / area = {k} for error {want}", r.object);
+            if want > all.threshold_px && want < UNCOVERED_ERROR_PX {
+                errors.push(want);
+            }
+        }
+        assert!(errors.len() > 10, "{} renewals of stale impostors", errors.len());
+        let (lo, hi) = errors.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), e| (lo.min(*e), hi.max(*e)));
+        assert!(hi > 3.0 * lo, "errors from {lo} to {hi} px");
     }
 
     #[test]

@@ -231,8 +231,27 @@ mod tests {
         // High above, nothing is near; a patch already shown is kept a while.
         let high = walker(&s, 0.0, -140.0, 600.0);
         assert!(!is_near(under, &high, &st, false));
-        let low = walker(&s, 0.0, -140.0, 150.0);
-        assert!(!is_near(under, &low, &st, false) || is_near(under, &low, &st, true));
+    }
+
+    /// Hysteresis: rising straight up from the walker, a tile already drawn
+    /// from its patch keeps it well above the height where a tile not yet
+    /// drawn so would enter the near field (eq. 4's 30 frames against 1),
+    /// and both give it up high enough.
+    #[test]
+    fn a_shown_patch_is_kept_above_the_height_where_a_tile_enters() {
+        let s = synthetic::generate(&synthetic::Params { trees: 0, ..Default::default() });
+        let st = Settings::default();
+        let under = &s.objects[s.tiles.tile_at(0.0, -140.0).unwrap() as usize];
+        let highest = |shown: bool| (0..1200).map(|k| 1.7 + 0.5 * k as f64).filter(|z| is_near(under, &walker(&s, 0.0, -140.0, *z), &st, shown)).fold(0.0, f64::max);
+        let (enter, leave) = (highest(false), highest(true));
+        println!("near up to {enter} m for a tile entering, {leave} m for one whose patch is shown");
+        assert!(enter >= 1.7, "the tile under a walker enters the near field");
+        // Measured 93.7 and 172.2 m on the campus: the band is 1.8 times
+        // the entering height; without hysteresis it would be empty.
+        assert!(leave > 1.5 * enter, "entering up to {enter} m, leaving above {leave} m");
+        assert!(leave < 600.0, "kept up to {leave} m");
+        let between = walker(&s, 0.0, -140.0, 130.0);
+        assert!(!is_near(under, &between, &st, false) && is_near(under, &between, &st, true), "130 m up: a patch is kept, not begun");
     }
 
     /// A walking camera asks for the patch of the tile under it once, and

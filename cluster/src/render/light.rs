@@ -301,12 +301,14 @@ mod tests {
     }
 
     /// RMS difference between the map and the reference on the ground
-    /// around `at` and downwind of it along the shadow, and the number of
-    /// samples in penumbra.
-    fn shadow_rms(r: &Renderer, at: DVec2, size: f64) -> (f64, usize) {
+    /// around `at` and downwind of it along the shadow: over every sample,
+    /// and over the samples in penumbra alone (where the reference, taken
+    /// again with 48 x 48 rays, is strictly between dark and lit), with the
+    /// number of those.
+    fn shadow_rms(r: &Renderer, at: DVec2, size: f64) -> (f64, f64, usize) {
         let sun = r.scene.sun;
         let away = -DVec2::new(sun.x, sun.y).normalize();
-        let (mut sum, mut n, mut soft) = (0.0, 0, 0);
+        let (mut sum, mut n, mut soft_sum, mut soft) = (0.0, 0, 0.0, 0);
         let step = 0.25;
         let steps = (2.0 * size / step) as i32;
         for j in 0..steps {
@@ -316,28 +318,46 @@ mod tests {
                 if r.scene.objects.iter().any(|o| o.kind == NodeKind::Wall && o.bounds.contains(p + DVec3::Z * 0.5)) {
                     continue; // inside the building
                 }
-                let want = reference(r, p, 12);
+                let mut want = reference(r, p, 12);
                 let got = r.sun_visible(p, Vec3::Z, 0.01) as f64;
-                soft += (want > 0.02 && want < 0.98) as usize;
+                if want > 0.0 && want < 1.0 {
+                    want = reference(r, p, 48);
+                    if want > 0.02 && want < 0.98 {
+                        soft_sum += (got - want) * (got - want);
+                        soft += 1;
+                    }
+                }
                 sum += (got - want) * (got - want);
                 n += 1;
             }
         }
-        ((sum / n as f64).sqrt(), soft)
+        ((sum / n as f64).sqrt(), (soft_sum / soft.max(1) as f64).sqrt(), soft)
     }
 
     #[test]
     fn soft_shadows_match_an_area_light_reference() {
         let r = renderer();
         assert!(r.scene.sun.z > 0.5, "a high sun: {}", r.scene.sun);
-        let (building, soft_b) = shadow_rms(&r, DVec2::new(0.0, 0.0), 20.0);
-        let (tree, soft_t) = shadow_rms(&r, DVec2::new(0.0, 50.0), 12.0);
-        println!("penumbra limit map vs 144-ray area light: building RMS {building:.4} ({soft_b} samples in penumbra), tree RMS {tree:.4} ({soft_t})");
+        let (building, building_soft, soft_b) = shadow_rms(&r, DVec2::new(0.0, 0.0), 20.0);
+        let (tree, tree_soft, soft_t) = shadow_rms(&r, DVec2::new(0.0, 50.0), 12.0);
+        println!(
+            "penumbra limit map vs area-light reference: building RMS {building:.4}, in penumbra {building_soft:.4} ({soft_b} samples); \
+             tree RMS {tree:.4}, in penumbra {tree_soft:.4} ({soft_t})"
+        );
         assert!(soft_b > 50 && soft_t > 50, "penumbrae were sampled");
-        // Measured 0.0169 and 0.0490 (the tree's leaves overlap in depth,
-        // which one or two limits per ray only approximate); 50% margin.
-        assert!(building < 0.025, "building RMS {building}");
-        assert!(tree < 0.075, "tree RMS {tree}");
+        // Measured (deterministic: Embree's rays and the stratified
+        // reference repeat exactly): building 0.0169, in penumbra 0.0694;
+        // tree 0.0487, in penumbra 0.1067 (the leaves overlap in depth,
+        // which one or two limits per ray only approximate). The paper's
+        // straight-line profile 0.5 + 0.5 s in place of the disk's gives
+        // 0.0187 and 0.0548, in the tree's penumbra 0.1241; the building's
+        // penumbra, a texel or two wide, cannot tell them apart (0.0686).
+        // The bounds sit 6-9% above the measured figures, under the wrong
+        // profile's.
+        assert!(building < 0.018, "building RMS {building}");
+        assert!(tree < 0.052, "tree RMS {tree}");
+        assert!(building_soft < 0.075, "building penumbra RMS {building_soft}");
+        assert!(tree_soft < 0.116, "tree penumbra RMS {tree_soft}");
     }
 
     #[test]

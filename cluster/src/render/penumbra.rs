@@ -285,12 +285,38 @@ mod tests {
         m.push_quad(corners.map(|c| c.as_vec3()), Material::Roof);
     }
 
+    /// The lit fraction of a unit disk whose centre lies `s` radii on the
+    /// lit side of a straight edge, by midpoint quadrature of the disk's
+    /// chord lengths: an oracle that shares no formula with
+    /// [`disk_fraction`].
+    fn disk_fraction_by_quadrature(s: f64) -> f64 {
+        let n = 100_000;
+        let (lo, hi) = (-1.0, s.clamp(-1.0, 1.0));
+        let h = (hi - lo) / n as f64;
+        let chords: f64 = (0..n).map(|k| lo + (k as f64 + 0.5) * h).map(|x| 2.0 * (1.0 - x * x).max(0.0).sqrt()).sum();
+        chords * h / std::f64::consts::PI
+    }
+
     #[test]
     fn the_disk_fraction_runs_from_dark_to_lit() {
         assert_eq!(disk_fraction(-1.0), 0.0);
+        assert_eq!(disk_fraction(-3.0), 0.0);
         assert!((disk_fraction(0.0) - 0.5).abs() < 1e-12);
         assert!((disk_fraction(1.0) - 1.0).abs() < 1e-12);
+        assert!((disk_fraction(3.0) - 1.0).abs() < 1e-12);
         assert!((disk_fraction(0.3) + disk_fraction(-0.3) - 1.0).abs() < 1e-12);
+    }
+
+    /// The round sun's profile, not the paper's uniform-edge line
+    /// 0.5 + 0.5 s: a quarter of a radius into the disk already shows
+    /// 0.6575 of it, half a radius 0.8045 (the line gives 0.625 and 0.75).
+    #[test]
+    fn the_disk_fraction_is_the_area_of_a_circular_segment() {
+        for (s, want) in [(0.25, 0.657_481), (0.5, 0.804_499), (-0.5, 0.195_501), (0.9, 0.981_307)] {
+            assert!((disk_fraction(s) - want).abs() < 1e-6, "s = {s}: {} against {want}", disk_fraction(s));
+        }
+        let worst = (-60..=60).map(|k| k as f64 / 50.0).map(|s| (disk_fraction(s) - disk_fraction_by_quadrature(s)).abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-6, "worst difference from quadrature {worst}");
     }
 
     /// A half-infinite plane perpendicular to the light, over a receiver
@@ -325,7 +351,7 @@ mod tests {
             // occluder's plane and `uc` beside its edge.
             let uc = window.u0 + (i as f64 + 0.5) * h;
             let x = u * uc + v * vc + s * zd;
-            let want = disk_fraction(uc / ((z0 - c0).abs() * frame.tan_radius));
+            let want = disk_fraction_by_quadrature(uc / ((z0 - c0).abs() * frame.tan_radius));
             let got = map.visible(x, 0.01);
             if want > 0.0 && want < 1.0 {
                 penumbra += 1;

@@ -552,19 +552,31 @@ mod tests {
 mod preetham {
     use super::*;
 
-    /// Sky.js's fragment colour before tone mapping, z up.
+    // Sky.js's constants and uniform defaults, as its source spells them
+    // ([`the_port_carries_three_js_sky_constants`] reads them there).
+    const RAYLEIGH: f64 = 1.0;
+    const MIE_COEFFICIENT: f64 = 0.005;
+    const MIE_DIRECTIONAL_G: f64 = 0.8;
+    const TOTAL_RAYLEIGH: [f64; 3] = [5.804542996261093e-6, 1.3562911419845635e-5, 3.0265902468824876e-5];
+    const MIE_CONST: [f64; 3] = [1.8399918514433978e14, 2.7798023919660528e14, 4.0790479543861094e14];
+    const CUTOFF_ANGLE: f64 = 1.6110731556870734;
+    const STEEPNESS: f64 = 1.5;
+    const EE: f64 = 1000.0;
+    const RAYLEIGH_ZENITH_LENGTH: f64 = 8.4e3;
+    const MIE_ZENITH_LENGTH: f64 = 1.25e3;
+
+    /// A port of Sky.js's fragment colour before tone mapping, z up.
     fn sky_js(d: DVec3, sun: DVec3, turbidity: f64) -> [f64; 3] {
-        let (rayleigh, mie_coefficient, g) = (1.0, 0.005, 0.8);
-        let total_rayleigh = [5.804542996261093e-6, 1.3562911419845635e-5, 3.0265902468824876e-5];
-        let mie_const = [1.8399918514433978e14, 2.7798023919660528e14, 4.0790479543861094e14];
-        let (cutoff, steepness, ee) = (1.6110731556870734, 1.5, 1000.0);
+        let (rayleigh, mie_coefficient, g) = (RAYLEIGH, MIE_COEFFICIENT, MIE_DIRECTIONAL_G);
+        let (total_rayleigh, mie_const) = (TOTAL_RAYLEIGH, MIE_CONST);
+        let (cutoff, steepness, ee) = (CUTOFF_ANGLE, STEEPNESS, EE);
         let sun_e = ee * (1.0 - (-(cutoff - sun.z.clamp(-1.0, 1.0).acos()) / steepness).exp()).max(0.0);
         let beta_r = total_rayleigh.map(|b| b * rayleigh);
         let c = 0.2 * turbidity * 10e-18;
         let beta_m = mie_const.map(|m| 0.434 * c * m * mie_coefficient);
         let zenith = d.z.max(0.0).acos();
         let inverse = 1.0 / (zenith.cos() + 0.15 * (93.885 - zenith.to_degrees()).powf(-1.253));
-        let (sr, sm) = (8.4e3 * inverse, 1.25e3 * inverse);
+        let (sr, sm) = (RAYLEIGH_ZENITH_LENGTH * inverse, MIE_ZENITH_LENGTH * inverse);
         let cos_theta = d.dot(sun);
         let r_phase = 3.0 / (16.0 * PI) * (1.0 + (cos_theta * 0.5 + 0.5).powi(2));
         let hg = 1.0 / (4.0 * PI) * (1.0 - g * g) / (1.0 - 2.0 * g * cos_theta + g * g).powf(1.5);
@@ -589,8 +601,44 @@ mod preetham {
         0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
     }
 
+    /// The port's numbers are three.js's: every constant and uniform
+    /// default above, and the shader's fixed terms, appear in the Sky.js
+    /// that the web client ships (node_modules, installed by
+    /// scripts/setup.sh).
     #[test]
-    fn hues_and_ratios_against_three_js_sky() {
+    fn the_port_carries_three_js_sky_constants() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../node_modules/three/examples/jsm/objects/Sky.js");
+        let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e} (scripts/setup.sh installs the npm modules)"));
+        let src: String = src.split_whitespace().collect::<Vec<_>>().join(" ");
+        // The numbers after the first `key` in the source, up to `;` or `}`.
+        let numbers = |key: &str| -> Vec<f64> {
+            let at = src.find(key).unwrap_or_else(|| panic!("{path} has no {key:?}")) + key.len();
+            let text = &src[at..at + src[at..].find([';', '}']).unwrap()];
+            text.split(|c: char| !(c.is_ascii_alphanumeric() || c == '.' || c == '-')).filter_map(|t| t.parse().ok()).collect()
+        };
+        let checks: [(&str, Vec<f64>); 10] = [
+            ("'rayleigh': { value:", vec![RAYLEIGH]),
+            ("'mieCoefficient': { value:", vec![MIE_COEFFICIENT]),
+            ("'mieDirectionalG': { value:", vec![MIE_DIRECTIONAL_G]),
+            ("vec3 totalRayleigh =", TOTAL_RAYLEIGH.to_vec()),
+            ("vec3 MieConst =", MIE_CONST.to_vec()),
+            ("float cutoffAngle =", vec![CUTOFF_ANGLE]),
+            ("float steepness =", vec![STEEPNESS]),
+            ("float EE =", vec![EE]),
+            ("float rayleighZenithLength =", vec![RAYLEIGH_ZENITH_LENGTH]),
+            ("float mieZenithLength =", vec![MIE_ZENITH_LENGTH]),
+        ];
+        for (key, want) in checks {
+            assert_eq!(numbers(key), want, "{path}: {key}");
+        }
+        // The shader's fixed terms the port spells out.
+        for term in ["( 1.0 - Fex ), vec3( 1.5 ) )", "vec3( 0.1 ) * Fex", "( Lin + L0 ) * 0.04 + sundiscColor + vec3( 0.0, 0.0003, 0.00075 )"] {
+            assert!(src.contains(term), "{path} does not say {term:?}");
+        }
+    }
+
+    #[test]
+    fn hues_and_ratios_against_a_port_of_three_js_sky() {
         let ours = Atmosphere::earth(2.0);
         println!("| quantity | sun 45: ours | Sky.js | sun 4: ours | Sky.js |");
         let mut rows: Vec<(&str, [f64; 4])> = Vec::new();
