@@ -189,6 +189,61 @@ describe("ImpostorCache", () => {
   });
 });
 
+describe("ImpostorCache entries", () => {
+  const basic = () => new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }));
+
+  it("marks a new image's texels for upload", () => {
+    const cache = basic();
+    cache.put(update(1, 1n), pixels(), 0, pixels());
+    // A texture whose version is 0 is never sent to the GPU: the quad would draw blank.
+    expect(cache.get(1)!.texture.version).toBeGreaterThan(0);
+    expect(cache.get(1)!.reflectance!.version).toBeGreaterThan(0);
+  });
+
+  it("keeps the draw order and viewpoint the image was sent with, and defaults them", () => {
+    const cache = basic();
+    const order = { tile: 7, layer: 2, anchor: { x: 1, y: -2, z: 3 }, tiles: [7, 8] };
+    cache.put({ ...update(1, 1n), order, viewpointSeq: 42n }, pixels());
+    expect(cache.get(1)!.order).toEqual(order);
+    expect(cache.get(1)!.viewpointSeq).toBe(42n);
+    cache.put({ ...update(2, 1n), order: undefined }, pixels());
+    expect(cache.get(2)!.order).toEqual({ tile: 0, layer: 0, anchor: undefined, tiles: undefined });
+    expect(cache.get(2)!.viewpointSeq).toBe(0n);
+  });
+
+  it("frees a retired image's material along with its texture and quad", () => {
+    const cache = basic();
+    cache.put(update(1, 1n), pixels());
+    const material = cache.get(1)!.quad.material as THREE.Material;
+    const disposed = vi.fn();
+    material.addEventListener("dispose", disposed);
+    cache.retire([1]);
+    expect(disposed).toHaveBeenCalledTimes(1);
+  });
+
+  it("clear frees every image: shown, fading out, held and retired by a swap", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 100 });
+    cache.put(update(1, 1n), pixels(), 0);
+    cache.put(update(2, 1n), pixels(), 0);
+    const replaced = cache.get(2)!.texture;
+    cache.put(update(2, 2n), pixels(), 10);
+    cache.put({ ...update(3, 1n), held: true }, pixels(), 10);
+    cache.put(update(4, 1n), pixels(), 10);
+    const departing = cache.get(4)!.texture;
+    cache.swap([], [4], 10);
+    const textures = [cache.get(1)!.texture, replaced, cache.get(2)!.texture, departing];
+    const counts = textures.map((t) => {
+      const f = vi.fn();
+      t.addEventListener("dispose", f);
+      return f;
+    });
+    expect(cache.held).toBe(1);
+    cache.clear();
+    expect(counts.map((f) => f.mock.calls.length)).toEqual([1, 1, 1, 1]);
+    expect([cache.size, cache.held, cache.fading, [...cache.entries()].length]).toEqual([0, 0, 0, 0]);
+  });
+});
+
 describe("ImpostorCache held updates and swaps", () => {
   const held = (objectId: number, generation: bigint): ImpostorUpdateLike => ({ ...update(objectId, generation), held: true });
 
@@ -253,6 +308,115 @@ describe("ImpostorCache held updates and swaps", () => {
     expect(cache.swap([2], [2])).toEqual({ revealed: 0, retired: 0 });
     expect(cache.held).toBe(0);
     expect(cache.get(2)).toBeUndefined();
+  });
+
+  it("drops a held image no newer than the one shown or the one already held", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }));
+    cache.put(update(1, 5n), pixels());
+    expect(cache.put(held(1, 5n), pixels())).toBe("dropped");
+    expect(cache.put(held(1, 4n), pixels())).toBe("dropped");
+    expect(cache.held).toBe(0);
+    expect(cache.put(held(2, 3n), pixels())).toBe("held");
+    expect(cache.put(held(2, 3n), pixels())).toBe("dropped");
+    expect(cache.held).toBe(1);
+    // The one held first is still the one a swap shows.
+    expect(cache.swap([2], [])).toEqual({ revealed: 1, retired: 0 });
+    expect(cache.get(2)!.generation).toBe(3n);
+  });
+
+  it("frees a held image that a newer held one replaces", () => {
+    // Held entries are not reachable through get(): catch each texture as its material is made.
+    const made: THREE.Texture[] = [];
+    const cache = new ImpostorCache((map) => {
+      made.push(map);
+      return new THREE.MeshBasicMaterial({ map });
+    });
+    cache.put(held(3, 1n), pixels());
+    const disposed = vi.fn();
+    made[0].addEventListener("dispose", disposed);
+    expect(cache.put(held(3, 2n), pixels())).toBe("held");
+    expect(disposed).toHaveBeenCalledTimes(1);
+    expect(cache.held).toBe(1);
+  });
+
+  it("revealing a held image of a shown object crossfades from the shown one, as a replacement does", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 100 });
+    cache.put(update(1, 1n), pixels(), 0);
+    cache.put(held(1, 2n), pixels(), 0);
+    expect(cache.swap([1], [], 1000)).toEqual({ revealed: 1, retired: 0 });
+    const e = cache.get(1)!;
+    expect(e.generation).toBe(2n);
+    expect(e.outgoing?.layer.generation).toBe(1n);
+    // One crossfade, not a replacement and a fade-in on top of it.
+    expect(cache.fading).toBe(1);
+    expect([e.outgoingWeight, e.weight]).toEqual([1, 0]);
+    cache.advance(1025);
+    expect([e.outgoingWeight, e.weight]).toEqual([1, 0.5]);
+    expect(cache.advance(1100)).toBe(0);
+  });
+
+  it("a replacement during a reveal's fade-in takes over with its own crossfade", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 100 });
+    cache.put(held(1, 1n), pixels(), 0);
+    cache.swap([1], [], 1000);
+    cache.advance(1040);
+    expect(cache.get(1)!.weight).toBe(fadeWeights(0.4).incoming);
+    expect(cache.put(update(1, 2n), pixels(), 1040)).toBe("replaced");
+    const e = cache.get(1)!;
+    // 10 ms into the replacement's 100 ms crossfade, half way through the reveal's.
+    cache.advance(1050);
+    expect([e.outgoingWeight, e.weight]).toEqual([1, fadeWeights(0.1).incoming]);
+    expect(cache.fading).toBe(1);
+    cache.advance(1080);
+    expect([e.outgoingWeight, e.weight]).toEqual([fadeWeights(0.4).outgoing, fadeWeights(0.4).incoming]);
+  });
+
+  it("a revealed image no frame drew during its fade-in shows at full opacity on the next", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 100 });
+    cache.put(held(1, 1n), pixels(), 0);
+    cache.swap([1], [], 1000);
+    expect(cache.get(1)!.weight).toBe(0);
+    // The tab was hidden: the first frame after the swap comes after the fade.
+    expect(cache.advance(1500)).toBe(0);
+    expect(cache.get(1)!.weight).toBe(1);
+  });
+
+  it("a swap that retires an object mid-crossfade frees the image it was fading from at once", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 100 });
+    cache.put(update(1, 1n), pixels(), 0);
+    const old = vi.fn();
+    cache.get(1)!.texture.addEventListener("dispose", old);
+    cache.put(update(1, 2n), pixels(), 10);
+    const current = vi.fn();
+    cache.get(1)!.texture.addEventListener("dispose", current);
+    expect(cache.swap([], [1], 20)).toEqual({ revealed: 0, retired: 1 });
+    expect(old).toHaveBeenCalledTimes(1);
+    // The image on top fades out under what replaced it, then goes.
+    expect([...cache.entries()].map((e) => [e.objectId, e.generation, e.outgoing])).toEqual([[1, 2n, undefined]]);
+    expect(current).not.toHaveBeenCalled();
+    expect(cache.advance(120)).toBe(0);
+    expect(current).toHaveBeenCalledTimes(1);
+    expect(old).toHaveBeenCalledTimes(1);
+  });
+
+  it("with fading turned off, the next frame ends every running fade", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 100 });
+    cache.put(update(1, 1n), pixels(), 1000);
+    cache.put(update(1, 2n), pixels(), 1000);
+    cache.put(update(2, 1n), pixels(), 1000);
+    cache.put(held(3, 1n), pixels(), 1000);
+    cache.swap([3], [2], 1000);
+    const retired = vi.fn();
+    [...cache.entries()].find((e) => e.objectId === 2)!.texture.addEventListener("dispose", retired);
+    expect(cache.fading).toBe(3);
+    cache.fadeMs = 0;
+    // In the same millisecond the fades began: none may be left half done.
+    expect(cache.advance(1000)).toBe(0);
+    expect([...cache.entries()].map((e) => [e.objectId, e.weight, e.outgoing])).toEqual([
+      [1, 1, undefined],
+      [3, 1, undefined],
+    ]);
+    expect(retired).toHaveBeenCalledTimes(1);
   });
 
   it("builds a ground patch as a draped heightfield with a ground material", () => {

@@ -4,12 +4,74 @@
 // fractional_matrix_power checks the same code from outside
 // (cluster/tests/oracles/matrix_root_scipy.py).
 import { describe, expect, it } from "vitest";
-import { compose, distance, hasNoRealRoot, IDENTITY, invert, power, rootAffine, sqrtAffine, type Affine2 } from "./matrix-root";
+import {
+  apply,
+  compose,
+  distance,
+  hasNoRealRoot,
+  IDENTITY,
+  invert,
+  isPowerOfTwo,
+  power,
+  rootAffine,
+  sqrtAffine,
+  type Affine2,
+} from "./matrix-root";
 
 const rotation = (deg: number, e = 0, f = 0): Affine2 => {
   const t = (deg * Math.PI) / 180;
   return { a: Math.cos(t), b: -Math.sin(t), c: Math.sin(t), d: Math.cos(t), e, f };
 };
+
+describe("affine maps", () => {
+  it("apply moves known points: a quarter turn about (10, 20), then a shift", () => {
+    // x' = 10 - (y - 20) + 3, y' = 20 + (x - 10) - 4.
+    const m = rotation(90, 10 + 20 + 3, 20 - 10 - 4);
+    const p = apply(m, 15, 22);
+    expect(p.x).toBeCloseTo(11, 12);
+    expect(p.y).toBeCloseTo(21, 12);
+    const q = apply({ a: 2, b: 3, c: 5, d: 7, e: 11, f: 13 }, 1, 10);
+    expect(q).toEqual({ x: 2 + 30 + 11, y: 5 + 70 + 13 });
+  });
+
+  it("compose applies the right-hand map first, and invert undoes a map", () => {
+    const p = rotation(35, 4, -9);
+    const q = { a: 1.2, b: 0.4, c: -0.3, d: 0.9, e: 7, f: 2 };
+    for (const [x, y] of [
+      [0, 0],
+      [13, -4],
+      [-250, 1e3],
+    ]) {
+      const viaBoth = apply(compose(p, q), x, y);
+      const inner = apply(q, x, y);
+      const stepwise = apply(p, inner.x, inner.y);
+      expect(Math.hypot(viaBoth.x - stepwise.x, viaBoth.y - stepwise.y)).toBeLessThan(1e-9);
+      const back = apply(invert(q)!, inner.x, inner.y);
+      expect(Math.hypot(back.x - x, back.y - y)).toBeLessThan(1e-9);
+    }
+    expect(distance(compose(q, invert(q)!), IDENTITY)).toBeLessThan(1e-12);
+  });
+
+  it("has no inverse for a collapse or a map with infinite coefficients", () => {
+    expect(invert({ a: 1, b: 2, c: 2, d: 4, e: 1, f: 1 })).toBeUndefined();
+    expect(invert({ ...IDENTITY, d: 0 })).toBeUndefined();
+    expect(invert({ ...IDENTITY, a: Infinity })).toBeUndefined();
+    expect(invert({ ...IDENTITY, a: Number.NaN })).toBeUndefined();
+  });
+
+  it("measures distance as the largest coefficient difference", () => {
+    const p = { a: 1, b: 0.5, c: -2, d: 1, e: 300, f: -4 };
+    expect(distance(p, p)).toBe(0);
+    expect(distance(p, { ...p, e: 303 })).toBe(3);
+    expect(distance(p, { ...p, b: 0.25, f: -10 })).toBe(6);
+    expect(distance({ ...p, c: -1 }, p)).toBe(1);
+  });
+
+  it("knows the powers of two", () => {
+    for (const n of [1, 2, 4, 64, 1024, 2 ** 30]) expect(isPowerOfTwo(n), `${n}`).toBe(true);
+    for (const n of [0, 3, 6, 12, -2, -4, 0.5, 2.5, 4.000001, Number.NaN, Infinity]) expect(isPowerOfTwo(n), `${n}`).toBe(false);
+  });
+});
 
 describe("rootAffine", () => {
   it("divides a translation by n", () => {
@@ -46,6 +108,17 @@ describe("rootAffine", () => {
 
   it("rejects n that is not a power of two", () => {
     expect(() => rootAffine(IDENTITY, 12)).toThrow(/power of two, got 12/);
+    expect(() => rootAffine(IDENTITY, 0)).toThrow(/power of two, got 0/);
+  });
+
+  it("finds the root of a nearly singular map, whose eigenvalues are 2 and 5e-9", () => {
+    // A root exists (both eigenvalues positive); the iteration must not give up on it.
+    const m = { a: 1, b: 1, c: 1, d: 1 + 1e-8, e: 1, f: 2 };
+    for (const n of [2, 16]) {
+      const r = rootAffine(m, n);
+      expect(r, `n = ${n}`).toBeDefined();
+      expect(distance(power(r!, n), m), `n = ${n}`).toBeLessThan(1e-9);
+    }
   });
 });
 

@@ -90,6 +90,17 @@ describe("tileOrder", () => {
   it("handles an empty grid", () => {
     expect(tileOrder({ x: 0, y: 0 }, { minX: 0, minY: 0, tileSize: 1, nx: 0, ny: 3 }).length).toBe(0);
   });
+
+  it("gives no order for a grid without rows or without a tile size, as the native compositor does", () => {
+    const eye = { x: 5, y: 5 };
+    expect(tileOrder(eye, { minX: 0, minY: 0, tileSize: 1, nx: 3, ny: 0 }).length).toBe(0);
+    for (const tileSize of [0, -2, Number.NaN]) {
+      const g = { minX: 0, minY: 0, tileSize, nx: 3, ny: 2 };
+      expect(tileOrder(eye, g).length, `tile size ${tileSize}`).toBe(0);
+      // Every tile then ranks alike: nothing is drawn before another for its tile.
+      expect(Array.from(tileRanks(eye, g))).toEqual([0, 0, 0, 0, 0, 0]);
+    }
+  });
 });
 
 describe("backToFront", () => {
@@ -112,23 +123,27 @@ describe("backToFront", () => {
     { id: 7, tile: 99, layer: 1, ax: 10 },
     { id: 8, tile: 1, layer: 1, ax: 15 },
   ];
-  const sorted = backToFront(
-    items,
-    (i) => ({ tile: i.tile, layer: i.layer, anchor: { x: i.ax, y: 5, z: 0 } }),
-    (i) => i.id,
-    eye,
-    forward,
-    g,
-  ).map((i) => i.id);
+  // Sorted inside each test, not while the suite is collected: an error there
+  // would fail no test (mutation testing counts it as a missed bug).
+  const sortItems = () =>
+    backToFront(
+      items,
+      (i) => ({ tile: i.tile, layer: i.layer, anchor: { x: i.ax, y: 5, z: 0 } }),
+      (i) => i.id,
+      eye,
+      forward,
+      g,
+    ).map((i) => i.id);
 
   it("orders tiles far to near, layer 0 before layer 1, farthest object first", () => {
+    const sorted = sortItems();
     // Tile 0 is farthest: its ground (3), then objects at x=2 (farther) and x=8.
     expect(sorted.slice(0, 3)).toEqual([3, 2, 4]);
     expect(sorted.slice(3, 6)).toEqual([8, 6, 1]);
   });
 
   it("puts objects outside the grid after all tiles, farthest first", () => {
-    expect(sorted.slice(6)).toEqual([7, 5]);
+    expect(sortItems().slice(6)).toEqual([7, 5]);
   });
 
   it("draws an object spanning several tiles after the last of them", () => {
@@ -148,6 +163,86 @@ describe("backToFront", () => {
       g,
     ).map((i) => i.id);
     expect(spanning).toEqual([1, 4, 2, 3]);
+  });
+
+  it("ignores tiles outside the grid in an object's tile list", () => {
+    // Ground of tiles 0..3 (drawn 0, 1, 2, 3 from this eye) and an object on
+    // tile 1 whose list also names tiles that do not exist.
+    const ground = [0, 1, 2, 3].map((t) => ({ id: 10 + t, tile: t, layer: 0, tiles: [] as number[] }));
+    const sortWith = (tiles: number[]) =>
+      backToFront(
+        [...ground, { id: 1, tile: 1, layer: 1, tiles }],
+        (i) => ({ tile: i.tile, layer: i.layer, tiles: i.tiles }),
+        (i) => i.id,
+        eye,
+        forward,
+        g,
+      ).map((i) => i.id);
+    expect(sortWith([1])).toEqual([10, 11, 1, 12, 13]);
+    expect(sortWith([1, 99, -1, 2.5, 4])).toEqual([10, 11, 1, 12, 13]);
+  });
+
+  it("draws objects off the grid or without an order after every tile, by layer then distance", () => {
+    // Off the grid: a negative, a fractional and a past-the-end tile, and no
+    // order at all (layer 0, no anchor: distance 0). Each is drawn after the
+    // layer-1 objects on the grid although its own layer is 0.
+    const all: Array<{ id: number; order?: { tile: number; layer: number; anchor: { x: number; y: number; z: number } } }> = [
+      { id: 1, order: { tile: 3, layer: 1, anchor: { x: 35, y: 5, z: 0 } } },
+      { id: 2, order: { tile: -1, layer: 0, anchor: { x: -50, y: 5, z: 0 } } },
+      { id: 3 },
+      { id: 4, order: { tile: 1.5, layer: 0, anchor: { x: 0, y: 5, z: 0 } } },
+      { id: 5, order: { tile: 4, layer: 0, anchor: { x: 20, y: 5, z: 0 } } },
+      { id: 6, order: { tile: 0, layer: 1, anchor: { x: 2, y: 5, z: 0 } } },
+    ];
+    const sorted = backToFront(all, (i) => i.order, (i) => i.id, eye, forward, g).map((i) => i.id);
+    // On the grid: tile 0 (farthest) then tile 3. Off it, along -x from x = 45:
+    // x = -50 is 95 m away, x = 0 45 m, x = 20 25 m, no anchor 0 m.
+    expect(sorted).toEqual([6, 1, 2, 4, 5, 3]);
+  });
+
+  it("sorts along any view direction, an object without an anchor as if at the eye", () => {
+    const from = { x: 30, y: -40, z: 30 };
+    const len = Math.hypot(0.3, 0.5, -0.8);
+    const ahead = { x: 0.3 / len, y: 0.5 / len, z: -0.8 / len };
+    // Anchors d metres along the view, moved sideways by k (0.5, -0.3, 0), which is across it.
+    const at = (d: number, k: number) => ({
+      x: from.x + d * ahead.x + 0.5 * k,
+      y: from.y + d * ahead.y - 0.3 * k,
+      z: from.z + d * ahead.z,
+    });
+    const objects = [
+      { id: 1, anchor: at(20, 40) },
+      { id: 2, anchor: undefined },
+      { id: 3, anchor: at(-5, -7) },
+      { id: 4, anchor: at(50, -90) },
+    ];
+    const sorted = backToFront(objects, (i) => ({ tile: 0, layer: 1, anchor: i.anchor }), (i) => i.id, from, ahead, undefined);
+    expect(sorted.map((i) => i.id)).toEqual([4, 1, 2, 3]);
+  });
+
+  it("breaks ties by the tie-break key, ascending", () => {
+    const same = [5, 2, 9, 1, 7].map((id) => ({ id }));
+    const order = { tile: 2, layer: 1, anchor: { x: 25, y: 5, z: 0 } };
+    expect(backToFront(same, () => order, (i) => i.id, eye, forward, g).map((i) => i.id)).toEqual([1, 2, 5, 7, 9]);
+  });
+
+  it("orders by distance alone over a grid without a tile size, as over no grid", () => {
+    // The native compositor ranks every tile of such a grid alike; the eye is
+    // off the grid's -x side, looking +x.
+    const flat: TileGridLike = { ...g, tileSize: 0 };
+    const from = { x: -5, y: 5, z: 2 };
+    const ahead = { x: 1, y: 0, z: 0 };
+    const objects = [
+      { id: 1, tile: 0, ax: 30 },
+      { id: 2, tile: 3, ax: 2 },
+      { id: 3, tile: 1, ax: 20 },
+    ];
+    const sortOver = (grid: TileGridLike | undefined) =>
+      backToFront(objects, (i) => ({ tile: i.tile, layer: 1, anchor: { x: i.ax, y: 5, z: 0 } }), (i) => i.id, from, ahead, grid).map(
+        (i) => i.id,
+      );
+    expect(sortOver(flat)).toEqual([1, 3, 2]);
+    expect(sortOver(undefined)).toEqual([1, 3, 2]);
   });
 });
 

@@ -31,8 +31,9 @@ interface XY {
  */
 export function tileOrder(eye: XY, grid: TileGridLike): Uint32Array {
   const { nx, ny } = grid;
-  const out = new Uint32Array(Math.max(0, nx * ny));
-  if (nx <= 0 || ny <= 0 || !(grid.tileSize > 0)) return out;
+  // An empty or sizeless grid has no order, as in the native compositor (bench/src/order.rs).
+  if (nx <= 0 || ny <= 0 || !(grid.tileSize > 0)) return new Uint32Array(0);
+  const out = new Uint32Array(nx * ny);
   const ex = (eye.x - grid.minX) / grid.tileSize;
   const ey = (eye.y - grid.minY) / grid.tileSize;
   let k = 0;
@@ -63,11 +64,10 @@ export function tileOrder(eye: XY, grid: TileGridLike): Uint32Array {
   return out;
 }
 
-/** rank[tile] = the tile's position in tileOrder. */
+/** rank[tile] = the tile's position in tileOrder, for each of the nx * ny tiles (all 0 where the grid has no order). */
 export function tileRanks(eye: XY, grid: TileGridLike): Uint32Array {
-  const order = tileOrder(eye, grid);
-  const rank = new Uint32Array(order.length);
-  for (let i = 0; i < order.length; i++) rank[order[i]] = i;
+  const rank = new Uint32Array(Math.max(0, grid.nx * grid.ny));
+  tileOrder(eye, grid).forEach((tile, i) => (rank[tile] = i));
   return rank;
 }
 
@@ -84,8 +84,8 @@ export function backToFront<T>(
   forward: { x: number; y: number; z: number },
   grid: TileGridLike | undefined,
 ): T[] {
-  const nTiles = grid ? Math.max(0, grid.nx * grid.ny) : 0;
   const rank = grid ? tileRanks(eye, grid) : new Uint32Array(0);
+  const nTiles = rank.length;
   const keyed = items.map((item) => {
     const o = orderOf(item);
     const inGrid = (t: number) => Number.isInteger(t) && t >= 0 && t < nTiles;
