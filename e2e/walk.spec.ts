@@ -3,14 +3,15 @@
 // the settled composite is compared with `trompe render` of that pose (RMS
 // over RGB) and checked for holes, and new impostors must arrive as it walks.
 // Then one more step, watched frame by frame while it settles, checks for
-// pops: no change between displayed frames may approach the change the step
-// itself makes between the two poses' reference renders.
+// pops: no tile of the display may change between consecutive frames by
+// nearly as much as the step itself changes its most-changed tile between
+// the two poses' reference renders.
 import type { TestInfo } from "@playwright/test";
 import { mkdirSync, mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
 import path from "node:path";
 import { groundHeight, type HeightGridLike } from "../web/src/ground";
-import { diffImage, readPng, rmsRgb, writePng, type Rgba } from "./images";
+import { blobs, diffImage, type Blob, farMask, largestTile, readPng, rmsRgb, tileRms, writePng, type Rgba } from "./images";
 import { capture, SETTLE_TIMEOUT_MS, waitSettled } from "./hooks";
 import { expect, renderReference, test } from "./server";
 
@@ -48,49 +49,77 @@ const SAMPLED = [0, 4, 7];
  * on the fine leaf texture of the canopies along the horizon (the diff
  * images show it). The bound is the largest measured figure plus 20%, for
  * arrival timing on a slower machine changing what is reused.
- * Pixels off by more than HOLE_DIFF in some channel: 57, 117, 269, all of
- * them single leaf texels scattered over canopies; a missing terrain tile or
- * a late impostor in this view leaves a solid patch of tens of thousands.
  * Pixels at the clear colour where the reference has something: 0, 0, 0.
  */
 const MAX_RMS = 5.6;
+
+/**
+ * Holes: pixels off by more than HOLE_DIFF in some channel, in 8-connected
+ * blobs. Measured in five runs: 57, 117, 269 (once 276) such pixels at
+ * poses 0, 4, 7, all of them leaf texels scattered over canopies or short
+ * runs one pixel high along the skyline, where a reused impostor's edge
+ * sits a pixel off; the largest blob 12, 7 and 25 pixels (that run: 25 x 1
+ * px on the horizon at pose 7). A missing object or a late impostor leaves
+ * one solid blob: up to 400 pixels for an object 20 px across, tens of
+ * thousands for a terrain tile. MAX_HOLE_BLOB is twice the longest run,
+ * since a run's length follows how much of one skyline a reused impostor
+ * shifts, which arrival timing changes; it is still an eighth of a 20 x 20
+ * px hole. MAX_HOLE_PIXELS is the largest total plus 50%, the same reuse
+ * scattering more texels.
+ */
 const HOLE_DIFF = 60;
-const MAX_HOLE_PIXELS = 900;
+const MAX_HOLE_BLOB = 50;
+const MAX_HOLE_PIXELS = 420;
 
 /** Most frames captured, back to back, while the watched step settles. */
 const POP_FRAMES = 40;
 /**
- * A pop is a frame-to-frame change of the display that the camera did not
- * make: after the step's own frame, every change between consecutive
- * captures must stay under POP_FRACTION of the RMS between the two poses'
- * reference renders (an impostor appearing at once, a hole opening, a grove
- * and its trees shown together or neither, all change far more than a
- * crossfade's slice does between two captures). Measured: the step's
- * reference change 13.469; displayed changes 11.222 (the step's own frame,
- * old impostors seen from the new pose), then 3.239 and 2.988 as its
- * impostors arrived, crossfaded in.
+ * A pop is a change of the display that the camera did not make, and it is
+ * local: an impostor appearing at once, a hole opening, a grove and its
+ * trees shown together or neither. A whole-frame RMS dilutes it: a 60 x 60
+ * px block of sky pasted into pose 7's reference is a whole-frame change of
+ * 6.97, under half the step's own 14.35. So the check is per tile of
+ * POP_TILE px: after the step's own frame, the largest tile change between
+ * consecutive captures must stay under POP_FRACTION of the largest tile
+ * change between the two poses' reference renders, the most any part of the
+ * view has to change for the step. 16 px: a tile lies wholly inside any
+ * block of 2 * 16 - 1 = 31 px or more, so a 32 x 32 px pop fills at least
+ * one tile wherever it falls (with 32 px tiles it may cover only a quarter
+ * of each of four); smaller tiles would score single leaf texels. Measured
+ * in four runs (16 px tiles): the step's largest tile change 83.08 (the near
+ * trees on the left, shifting against the sky); displayed largest tile
+ * changes 69.26 to 76.01 for the step's own frame (old impostors seen from
+ * the new pose), then, as its impostors arrived and crossfaded in, 18.55 to
+ * 32.45, ratios 0.223 to 0.391, all on those trees. A 60 or a 32 px block of
+ * sky pasted anywhere on the lawn scores at least 0.70. POP_FRACTION is the
+ * largest ratio plus 40%, for arrival timing bringing more of the step's
+ * impostors between two captures on a slower machine, and still under that
+ * 0.70.
  */
-const POP_FRACTION = 0.5;
+const POP_TILE = 16;
+const POP_FRACTION = 0.55;
 
 /**
  * Pixels that show a hole: the clear colour (opaque black, which neither the
  * sky nor any lit surface of the campus is) where the reference is not black,
  * or a difference over `threshold` in any channel (a missing impostor shows
- * sky where the reference has terrain, far more than resampling moves a pixel).
+ * sky where the reference has terrain, far more than resampling moves a
+ * pixel); and the largest 8-connected blob of the latter, which tells one
+ * hole from the same number of texels scattered by resampling.
  */
-function holePixels(actual: Rgba, reference: Rgba, threshold: number): { clear: number; far: number } {
+function holePixels(actual: Rgba, reference: Rgba, threshold: number): { clear: number; far: number; blob: Blob } {
   let clear = 0;
-  let far = 0;
   const a = actual.data;
   const r = reference.data;
   for (let i = 0; i < a.length; i += 4) {
     const isClear = a[i] === 0 && a[i + 1] === 0 && a[i + 2] === 0;
     const refBlack = r[i] === 0 && r[i + 1] === 0 && r[i + 2] === 0;
     if (isClear && !refBlack) clear++;
-    const d = Math.max(Math.abs(a[i] - r[i]), Math.abs(a[i + 1] - r[i + 1]), Math.abs(a[i + 2] - r[i + 2]));
-    if (d > threshold) far++;
   }
-  return { clear, far };
+  const mask = farMask(actual, reference, threshold);
+  const far = mask.reduce((n, m) => n + m, 0);
+  const blob = blobs(mask, actual.width)[0] ?? { pixels: 0, x0: 0, y0: 0, x1: -1, y1: -1 };
+  return { clear, far, blob };
 }
 
 async function compare(testInfo: TestInfo, name: string, actual: Rgba, camera: string) {
@@ -110,8 +139,15 @@ async function compare(testInfo: TestInfo, name: string, actual: Rgba, camera: s
   for (const [k, p] of Object.entries(files)) await testInfo.attach(`${name} ${k}`, { path: p, contentType: "image/png" });
   const rms = rmsRgb(actual, reference);
   const holes = holePixels(actual, reference, HOLE_DIFF);
-  console.log(`${name}: camera ${camera}: RMS ${rms.toFixed(3)}, clear ${holes.clear}, off by >${HOLE_DIFF}: ${holes.far}`);
-  testInfo.annotations.push({ type: name, description: `RMS ${rms.toFixed(3)} clear ${holes.clear} far ${holes.far}` });
+  const b = holes.blob;
+  const blob = `${b.pixels} px in ${b.x0}..${b.x1} x ${b.y0}..${b.y1}`;
+  console.log(
+    `${name}: camera ${camera}: RMS ${rms.toFixed(3)}, clear ${holes.clear}, off by >${HOLE_DIFF}: ${holes.far}, largest blob ${blob}`,
+  );
+  testInfo.annotations.push({
+    type: name,
+    description: `RMS ${rms.toFixed(3)} clear ${holes.clear} far ${holes.far} largest blob ${blob}`,
+  });
   return { rms, holes, dir };
 }
 
@@ -146,7 +182,7 @@ test("walking north across the quad: sampled poses match the reference, no holes
 
     const received: number[] = [];
     let last: Rgba | undefined;
-    const results: Array<{ pose: number; rms: number; clear: number; far: number }> = [];
+    const results: Array<{ pose: number; rms: number; clear: number; far: number; blob: Blob }> = [];
     for (let i = 0; i < POSES; i++) {
       const before = await page.evaluate(() => window.trompe.stats.client.impostorsReceived);
       await page.evaluate((c) => window.trompe.setCamera(c), path_[i]);
@@ -158,7 +194,7 @@ test("walking north across the quad: sampled poses match the reference, no holes
         expect(fading, "settled means no crossfade is running").toBe(0);
         const r = await compare(testInfo, `pose-${i}`, shot, path_[i]);
         await page.screenshot({ path: path.join(r.dir, "page.png") });
-        results.push({ pose: i, rms: r.rms, clear: r.holes.clear, far: r.holes.far });
+        results.push({ pose: i, rms: r.rms, ...r.holes });
         last = shot;
       } else {
         await page.waitForTimeout(WALK_STEP_MS);
@@ -168,11 +204,11 @@ test("walking north across the quad: sampled poses match the reference, no holes
     // The watched step: frames captured as the new pose's impostors arrive.
     const before = await page.evaluate(() => window.trompe.stats.client.impostorsReceived);
     await page.evaluate((c) => window.trompe.setCamera(c), path_[POP_POSE]);
-    const changes: number[] = [];
+    const changes: Array<{ value: number; x: number; y: number }> = [];
     let prev = last!;
     for (let k = 0; k < POP_FRAMES; k++) {
       const frame = await capture(page);
-      changes.push(rmsRgb(frame, prev));
+      changes.push(largestTile(tileRms(frame, prev, POP_TILE)));
       prev = frame;
       const done = await page.evaluate((min) => window.trompe.settled && window.trompe.stats.client.impostorsReceived > min, before);
       if (done) break;
@@ -184,10 +220,11 @@ test("walking north across the quad: sampled poses match the reference, no holes
         return readPng(file);
       }),
     );
-    const stepChange = rmsRgb(refs[0], refs[1]);
+    const step = largestTile(tileRms(refs[0], refs[1], POP_TILE));
     const later = changes.slice(1);
+    const at = (c: { value: number; x: number; y: number }) => `${c.value.toFixed(2)} at (${c.x}, ${c.y})`;
     console.log(
-      `pop check: reference change for the step ${stepChange.toFixed(3)}; displayed changes ${changes.map((c) => c.toFixed(3)).join(" ")}`,
+      `pop check, ${POP_TILE} px tiles: the step's largest tile change ${at(step)}; displayed largest tile changes ${changes.map(at).join(", ")}; ratios ${later.map((c) => (c.value / step.value).toFixed(3)).join(" ")}`,
     );
     const { groundPatches: patches, revealed } = await page.evaluate(() => window.trompe.stats.client);
     console.log(`impostors received after each pose: ${received.join(" ")}`);
@@ -199,6 +236,11 @@ test("walking north across the quad: sampled poses match the reference, no holes
     for (const r of results) {
       expect(r.rms, `pose ${r.pose}: RMS over RGB vs reference`).toBeLessThan(MAX_RMS);
       expect(r.clear, `pose ${r.pose}: pixels left at the clear colour`).toBe(0);
+      const b = r.blob;
+      expect(
+        b.pixels,
+        `pose ${r.pose}: largest 8-connected blob of pixels off by more than ${HOLE_DIFF} (a hole), in ${b.x0}..${b.x1} x ${b.y0}..${b.y1}`,
+      ).toBeLessThanOrEqual(MAX_HOLE_BLOB);
       expect(r.far, `pose ${r.pose}: pixels off by more than ${HOLE_DIFF}`).toBeLessThan(MAX_HOLE_PIXELS);
     }
     // Each stretch between sampled poses brought new impostors: the walk is
@@ -215,7 +257,10 @@ test("walking north across the quad: sampled poses match the reference, no holes
     expect(patches, "ground patches for the near field").toBeGreaterThan(0);
     expect(later.length, "frames captured while the step settled").toBeGreaterThan(0);
     for (const [k, c] of later.entries()) {
-      expect(c, `frame ${k + 2} after the step: change against the one before (a pop)`).toBeLessThan(POP_FRACTION * stepChange);
+      expect(
+        c.value / step.value,
+        `frame ${k + 2} after the step: largest ${POP_TILE} px tile change against the frame before, at (${c.x}, ${c.y}), over the step's largest (a pop)`,
+      ).toBeLessThan(POP_FRACTION);
     }
     expect(pageErrors).toEqual([]);
   } finally {
