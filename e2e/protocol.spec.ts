@@ -1,6 +1,7 @@
 // Protocol tests with a raw WebSocket client against the gateway's /ws: a bad
 // or missing token, or a Viewpoint before Hello, closes with 4001 and nothing
-// sent; version 999 closes with 4002; a good Hello gets SceneInfo first.
+// sent (no binary frame and no text frame); version 999 closes with 4002 and
+// nothing sent; a good Hello gets SceneInfo first.
 import { create, fromBinary, toBinary, type MessageInitShape } from "@bufbuild/protobuf";
 import WebSocket from "ws";
 import {
@@ -31,7 +32,11 @@ function probe(wsUrl: string, first: Uint8Array): Promise<Outcome> {
     const out: Outcome = { code: 0, reason: "", binary: [], text: [] };
     const timer = setTimeout(() => {
       ws.terminate();
-      reject(new Error(`server did not close within ${PROBE_TIMEOUT_MS} ms; got ${out.binary.length} binary messages`));
+      reject(
+        new Error(
+          `server did not close within ${PROBE_TIMEOUT_MS} ms; got ${out.binary.length} binary and ${out.text.length} text messages`,
+        ),
+      );
     }, PROBE_TIMEOUT_MS);
     ws.on("open", () => ws.send(first));
     ws.on("message", (data, isBinary) => {
@@ -52,6 +57,16 @@ function probe(wsUrl: string, first: Uint8Array): Promise<Outcome> {
   });
 }
 
+/**
+ * A refused connection got nothing before its close frame: no binary frame
+ * (a ServerMessage) and no text frame (the protocol has none, so any is a
+ * leak, such as an error page or a debug line written to the socket).
+ */
+function expectNothingSent(o: Outcome): void {
+  expect(o.binary.map((b) => b.toString("hex")), "binary frames before the close").toEqual([]);
+  expect(o.text, "text frames before the close").toEqual([]);
+}
+
 test.describe("handshake", () => {
   test("a wrong token is refused with 4001 and nothing sent", async ({ server }) => {
     const bad = server.token.length > 1 ? server.token.slice(0, -1) + (server.token.endsWith("x") ? "y" : "x") : "wrong";
@@ -59,7 +74,7 @@ test.describe("handshake", () => {
       server.wsUrl,
       encode({ body: { case: "hello", value: { protocolVersion: Protocol.VERSION, token: bad, clientName: "e2e" } } }),
     );
-    expect(o.binary).toHaveLength(0);
+    expectNothingSent(o);
     expect(o.code).toBe(CloseCode.UNAUTHORIZED);
     expect(o.reason).toMatch(/token/i);
   });
@@ -69,7 +84,7 @@ test.describe("handshake", () => {
       server.wsUrl,
       encode({ body: { case: "hello", value: { protocolVersion: Protocol.VERSION, clientName: "e2e" } } }),
     );
-    expect(o.binary).toHaveLength(0);
+    expectNothingSent(o);
     expect(o.code).toBe(CloseCode.UNAUTHORIZED);
     expect(o.reason).toMatch(/token/i);
   });
@@ -92,7 +107,7 @@ test.describe("handshake", () => {
         },
       }),
     );
-    expect(o.binary).toHaveLength(0);
+    expectNothingSent(o);
     expect(o.code).toBe(CloseCode.UNAUTHORIZED);
     expect(o.reason).toMatch(/token/i);
   });
@@ -102,7 +117,7 @@ test.describe("handshake", () => {
       server.wsUrl,
       encode({ body: { case: "hello", value: { protocolVersion: 999, token: server.token, clientName: "e2e" } } }),
     );
-    expect(o.binary).toHaveLength(0);
+    expectNothingSent(o);
     expect(o.code).toBe(CloseCode.UNSUPPORTED_VERSION);
     expect(o.reason).toMatch(/\b999\b/);
     expect(o.reason).toMatch(new RegExp(`\\b${Protocol.VERSION}\\b`));
