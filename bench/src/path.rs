@@ -260,6 +260,11 @@ mod tests {
         assert_eq!(s.renders, first, "nothing more after the first viewpoint's renders");
         assert!(s.mean_error_px < 1e-6);
         assert_eq!(s.stale_fraction, 0.0);
-        assert!(s.missing_fraction < 0.5, "{s:?}");
+        println!("still camera: missing {:.4} of the visible objects' frames until they arrive", s.missing_fraction);
+        // Nothing shows before its first render arrives, so some frames
+        // miss objects; the simulation is deterministic and measured
+        // 0.0288: the bound is a quarter over it (a slower first settle,
+        // or objects never rendered, go past it).
+        assert!(s.missing_fraction > 0.0 && s.missing_fraction < 0.036, "{s:?}");
     }
 }
