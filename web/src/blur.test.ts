@@ -61,7 +61,7 @@ describe("passSchedule", () => {
 
   it("is undefined for a half turn (drawn unblurred) and rejects n that is not a power of two", () => {
     expect(passSchedule({ a: -1, b: 0, c: 0, d: -1, e: 0, f: 0 }, 8)).toBeUndefined();
-    expect(() => passSchedule(pan, 6)).toThrow(/power of two, got 6/);
+    expect(() => passSchedule(pan, 6)).toThrow(/^blur: samples must be a power of two, got 6$/);
   });
 
   it("walks a translation in equal steps", () => {
@@ -153,6 +153,13 @@ class PictureGpu {
     if (this.autoClear) this.clear();
     const quad = scene.children[0] as THREE.Mesh;
     const material = quad.material as THREE.RawShaderMaterial;
+    // What it takes on trust, it checks as far as it can: the vertex program
+    // places the quad, the fragment program writes its colour from the inputs
+    // the pass sets.
+    if (!/gl_Position\s*=.*\bposition\b/.test(material.vertexShader)) throw new Error("the vertex program does not place the quad");
+    for (const name of ["fragColor", "uSrc", "uShift", "uViewport"]) {
+      if (!new RegExp(`\\b${name}\\b`).test(material.fragmentShader)) throw new Error(`the fragment program does not use ${name}`);
+    }
     const u = material.uniforms;
     const src = [...this.pictures.keys()].find((t) => t?.texture === u.uSrc.value);
     if (src === undefined) throw new Error("the pass samples a texture that holds no picture");
