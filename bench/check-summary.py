@@ -1,18 +1,129 @@
-"""Checks a `trompe bench` output folder: the summary's keys and files."""
+"""Checks a `trompe bench` output folder: what its summary must show, not
+only that it has its keys.
+
+    python3 bench/check-summary.py DIR [--profile smoke|quick|full]
+
+The figures bounded here are the smoke profile's (256x192, the first
+second of each path, P = 2), as `trompe bench --smoke` gives them today;
+each bound names the figure it was set from and why its margin is what it
+is. On another profile only the checks that hold for any profile run.
+"""
+import argparse
 import json
+import math
 import pathlib
 import sys
 
-out = pathlib.Path(sys.argv[1])
-s = json.loads((out / "summary.json").read_text())
-keys = ["render_time_ratio_vs_screen_shipping", "bytes_ratio_vs_screen_shipping", "mean_rms_walk_1px", "tables_1_2_match", "gpu_model"]
-missing = [k for k in keys if k not in s]
-assert not missing, f"{out}/summary.json lacks {missing}"
-assert s["tables_1_2_match"] is True, f"eq. 3 and 4 against Tables 1 and 2: {s['tables_1_2_mismatches']}"
-assert s["render_time_ratio_vs_screen_shipping"] > 0, s["render_time_ratio_vs_screen_shipping"]
-assert 0 <= s["mean_rms_walk_1px"] < 255, s["mean_rms_walk_1px"]
-for f in ["summary.md", "runs.csv", "pareto.svg", "bytes.svg", "error-over-time.svg"]:
-    assert (out / f).stat().st_size > 0, f"{out}/{f} is empty"
-runs = list((out / "runs").glob("*.csv"))
-assert len(runs) >= 5, f"{out}/runs holds {len(runs)} CSVs"
-print(f"{out}: summary.json has {', '.join(keys)}; {len(runs)} run CSVs, plots and summary.md")
+# Smoke profile, measured on a 2-core machine (two runs, with other work
+# sharing the cores): mean per-frame RMS of the walk at 1 px 3.8012 both
+# times (full re-render: 3.157), render-time ratio 0.81 and 0.67, bytes
+# ratio 0.72 and 0.65. The walk is one second long, so reuse has no time
+# to pay: the ratios are near 1 and bound a regression, not the 20x goal.
+SMOKE_RMS = 3.80
+# The cost model is calibrated by timing renders on a busy machine and
+# steers the simulated schedule; the two runs above differed 3.5x in its
+# fixed cost and 1.7x in its per-texel cost and gave the same RMS to four
+# digits. Ten per cent over today's is a regression (a missing 20x20 px
+# object at 256x192 alone adds more); twenty per cent under it means the
+# reference or the comparison changed, and the figure here must be renewed.
+SMOKE_RMS_RANGE = (0.8, 1.1)
+# Screen shipping over impostors at equal error, which the calibration
+# moves by a fifth run to run. Under 0.4 the impostors cost well over
+# twice what they did; over 50 a one-second walk cannot have reused that
+# much, so something was not rendered at all.
+SMOKE_RATIO_RANGE = (0.4, 50.0)
+# The GPU model's fit (eq. 1) of the wgpu compositor: relative RMS of the
+# fit to the measured draw times, 0.24 (additive) and 0.30 (max) today on
+# lavapipe, whose timings a busy CPU makes noisy; past 0.75 the model
+# explains little of what it fits.
+GPU_FIT_RMS_RELATIVE = 0.75
+
+
+def fail(msg):
+    print(f"check-summary: {msg}", file=sys.stderr)
+    sys.exit(1)
+
+
+def check(ok, msg):
+    if not ok:
+        fail(msg)
+
+
+def finite(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out", type=pathlib.Path)
+    ap.add_argument("--profile", default=None, help="the profile's name (default: read from summary.json)")
+    args = ap.parse_args()
+    out = args.out
+    s = json.loads((out / "summary.json").read_text())
+    keys = [
+        "render_time_ratio_vs_screen_shipping",
+        "bytes_ratio_vs_screen_shipping",
+        "mean_rms_walk_1px",
+        "full_rerender_walk_rms",
+        "equal_error_on_screen_shipping_curve",
+        "walk_1px",
+        "screen_shipping_at_equal_error",
+        "tables_1_2_match",
+        "gpu_model",
+    ]
+    missing = [k for k in keys if k not in s]
+    check(not missing, f"{out}/summary.json lacks {missing}")
+    profile = args.profile or s.get("profile", {}).get("name")
+
+    # Eq. 3 and 4 against the paper's tables, digit for digit.
+    check(s["tables_1_2_match"] is True, f"eq. 3 and 4 against Tables 1 and 2: {s.get('tables_1_2_mismatches')}")
+
+    # The headline ratios are what the summary's own figures say they are.
+    walk, ship = s["walk_1px"], s["screen_shipping_at_equal_error"]
+    for name, x in [("walk_1px.render_s", walk["render_s"]), ("walk_1px.bytes", walk["bytes"]), ("screen_shipping_at_equal_error.render_s", ship["render_s"]), ("screen_shipping_at_equal_error.bytes", ship["bytes"])]:
+        check(finite(x) and x > 0, f"{name} is {x}")
+    time_ratio, bytes_ratio = s["render_time_ratio_vs_screen_shipping"], s["bytes_ratio_vs_screen_shipping"]
+    check(math.isclose(time_ratio, ship["render_s"] / walk["render_s"], rel_tol=1e-9), f"render-time ratio {time_ratio} is not {ship['render_s']} / {walk['render_s']}")
+    check(math.isclose(bytes_ratio, ship["bytes"] / walk["bytes"], rel_tol=1e-9), f"bytes ratio {bytes_ratio} is not {ship['bytes']} / {walk['bytes']}")
+
+    # The equal-error point is interpolated on screen shipping's curve, not
+    # taken from its nearest end.
+    check(s["equal_error_on_screen_shipping_curve"] is True, f"the walk's RMS {s['mean_rms_walk_1px']} lies off screen shipping's curve")
+
+    rms, floor = s["mean_rms_walk_1px"], s["full_rerender_walk_rms"]
+    check(finite(rms) and finite(floor) and floor > 0, f"walk RMS {rms}, full re-render {floor}")
+    # Full re-render renders every frame once at the impostors' sampling
+    # rate: its error is the sampling noise every method shares, so no
+    # method's error is far below it.
+    check(rms > 0.5 * floor, f"walk RMS {rms} is below half the sampling noise {floor}")
+
+    # The GPU model: a fit with positive coefficients that explains the
+    # measured draw times, for each device measured.
+    devices = s["gpu_model"].get("devices") or []
+    check(devices, "gpu_model measured no device")
+    for d in devices:
+        for m in ["additive_model", "max_model"]:
+            fit = d.get(m) or {}
+            a, b, r = fit.get("alpha_s"), fit.get("beta_s"), fit.get("rms_relative")
+            check(finite(a) and a > 0 and finite(b) and b > 0, f"{d.get('device')}: {m} alpha {a}, beta {b}")
+            check(finite(r) and r < GPU_FIT_RMS_RELATIVE, f"{d.get('device')}: {m} fits with relative RMS {r}")
+
+    if profile == "smoke":
+        lo, hi = SMOKE_RATIO_RANGE
+        check(lo <= time_ratio <= hi, f"render-time ratio {time_ratio:.3f} outside [{lo}, {hi}]")
+        check(lo <= bytes_ratio <= hi, f"bytes ratio {bytes_ratio:.3f} outside [{lo}, {hi}]")
+        lo, hi = SMOKE_RMS_RANGE
+        check(lo * SMOKE_RMS <= rms <= hi * SMOKE_RMS, f"walk RMS {rms:.3f} outside [{lo}, {hi}] x today's {SMOKE_RMS}")
+
+    for f in ["summary.md", "runs.csv", "pareto.svg", "bytes.svg", "error-over-time.svg"]:
+        check((out / f).stat().st_size > 0, f"{out}/{f} is empty")
+    runs = list((out / "runs").glob("*.csv"))
+    check(len(runs) >= 5, f"{out}/runs holds {len(runs)} CSVs")
+    print(
+        f"{out}: walk RMS {rms:.3f} (sampling noise {floor:.3f}), render-time ratio {time_ratio:.2f}, bytes ratio {bytes_ratio:.2f}, "
+        f"on the curve, Tables 1-2 match, GPU model fitted on {len(devices)} device(s); {len(runs)} run CSVs"
+    )
+
+
+if __name__ == "__main__":
+    main()
