@@ -245,8 +245,13 @@ async fn worker_processes_render_for_a_client_and_a_killed_worker_loses_nothing(
         doomed.signal("-CONT");
     }
     doomed.kill();
-    // Hold still past the lease, so its job comes back rather than being superseded.
-    c.receive_for(Duration::from_millis(1500)).await;
+    // Hold still until the reaper has requeued its job (rather than a new
+    // viewpoint superseding it).
+    let t0 = Instant::now();
+    while cluster.queue_counter(&gateway, "requeued") == 0 {
+        assert!(t0.elapsed() < Duration::from_secs(60), "the dead worker's job is requeued within 60 s");
+        c.receive_for(Duration::from_millis(100)).await;
+    }
     for seq in 2..=6 {
         c.look(seq, 4.0 * seq as f64).await;
         c.receive_for(Duration::from_millis(150)).await;

@@ -62,14 +62,15 @@ async fn connect(port: u16) -> Ws {
     tokio_tungstenite::connect_async(format!("ws://127.0.0.1:{port}/ws")).await.unwrap().0
 }
 
-/// Everything the server sends until it closes: (binary messages, close code, reason).
+/// What the server sends until it closes: (data messages, binary or
+/// text, close code, reason).
 async fn until_close(ws: &mut Ws) -> (usize, u16, String) {
-    let mut binary = 0;
+    let mut data = 0;
     loop {
         match tokio::time::timeout(Duration::from_secs(15), ws.next()).await.expect("the server answers") {
-            Some(Ok(Message::Binary(_))) => binary += 1,
-            Some(Ok(Message::Close(Some(f)))) => return (binary, f.code.into(), f.reason.to_string()),
-            Some(Ok(Message::Close(None))) | None => return (binary, 0, String::new()),
+            Some(Ok(Message::Binary(_) | Message::Text(_))) => data += 1,
+            Some(Ok(Message::Close(Some(f)))) => return (data, f.code.into(), f.reason.to_string()),
+            Some(Ok(Message::Close(None))) | None => return (data, 0, String::new()),
             Some(Ok(_)) => {}
             Some(Err(e)) => panic!("{e}"),
         }
@@ -93,15 +94,15 @@ async fn clients_without_the_token_get_no_bytes_and_a_reason() {
     for first in [hello("wrong", PROTOCOL_VERSION), hello("", PROTOCOL_VERSION), client(client_message::Body::Viewpoint(pb::Viewpoint::default()))] {
         let mut ws = connect(r.port).await;
         ws.send(first).await.unwrap();
-        let (binary, code, reason) = until_close(&mut ws).await;
-        assert_eq!(binary, 0, "no scene or impostor bytes before admission");
+        let (data, code, reason) = until_close(&mut ws).await;
+        assert_eq!(data, 0, "no message of any kind before admission");
         assert_eq!(code, pb::CloseCode::Unauthorized as i32 as u16);
         assert!(reason.contains("token"), "{reason}");
     }
     let mut ws = connect(r.port).await;
     ws.send(hello("sesame", 999)).await.unwrap();
-    let (binary, code, reason) = until_close(&mut ws).await;
-    assert_eq!((binary, code), (0, pb::CloseCode::UnsupportedVersion as i32 as u16));
+    let (data, code, reason) = until_close(&mut ws).await;
+    assert_eq!((data, code), (0, pb::CloseCode::UnsupportedVersion as i32 as u16));
     assert!(reason.contains("999") && reason.contains(&PROTOCOL_VERSION.to_string()), "{reason}");
 }
 

@@ -3,7 +3,10 @@
 local P, s = ARGV[1], ARGV[2]
 local q = P .. 'q:' .. s
 local objects = redis.call('ZRANGE', q, 0, -1)
-for _, o in ipairs(objects) do redis.call('HDEL', P .. 'job', s .. ':' .. o) end
+for _, o in ipairs(objects) do
+  redis.call('HDEL', P .. 'job', s .. ':' .. o)
+  redis.call('HDEL', P .. 'jobgen', s .. ':' .. o)
+end
 redis.call('DEL', q)
 redis.call('SREM', P .. 'live', s)
 redis.call('SREM', P .. 'ringset', s)

@@ -7,6 +7,9 @@ if redis.call('ZREM', P .. 'inflight', lease) == 0 then return 0 end
 redis.call('HDEL', P .. 'held', lease)
 redis.call('HDEL', P .. 'heldprio', lease)
 redis.call('HDEL', P .. 'holder', lease)
+redis.call('HDEL', P .. 'leasedgen', lease)
+local id = string.match(lease, '^(%d+:%d+):')
+if redis.call('HGET', P .. 'leased', id) == lease then redis.call('HDEL', P .. 'leased', id) end
 redis.call('XADD', stream, '*', 'lease', lease, 'chunks', #ARGV - 5, 'head', ARGV[5])
 for i = 6, #ARGV do
   redis.call('XADD', stream, '*', 'lease', lease, 'chunk', ARGV[i])

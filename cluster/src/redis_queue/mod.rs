@@ -144,6 +144,10 @@ pub struct RedisQueue {
     /// Gateway side: jobs submitted and not yet finished, and which of them
     /// Redis may not have.
     outstanding: Mutex<HashMap<JobKey, Job>>,
+    /// Gateway side: the generation last handed to the sink per job key, so
+    /// that a job resubmitted after a restart, and so rendered twice, is
+    /// still delivered once.
+    delivered: Mutex<HashMap<JobKey, u64>>,
     unsent: Mutex<HashSet<JobKey>>,
 }
 
@@ -172,6 +176,7 @@ impl RedisQueue {
             held: Mutex::new(HashMap::new()),
             report: Mutex::new(WorkerReport::default()),
             outstanding: Mutex::new(HashMap::new()),
+            delivered: Mutex::new(HashMap::new()),
             unsent: Mutex::new(HashSet::new()),
         };
         let c = q.open().map_err(err)?;
@@ -280,7 +285,7 @@ impl RedisQueue {
         let mut inv = self.scripts.submit.prepare_invoke();
         inv.arg(&self.prefix).arg(session).arg(GATEWAY_LEASE.as_millis() as u64);
         for j in jobs {
-            inv.arg(j.key.object).arg(j.priority).arg(serde_json::to_vec(j).expect("a job serializes"));
+            inv.arg(j.key.object).arg(j.priority).arg(j.generation).arg(serde_json::to_vec(j).expect("a job serializes"));
         }
         self.with(|c| inv.invoke::<i64>(c)).map(|_| ())
     }
@@ -377,6 +382,10 @@ impl RedisQueue {
                         out.remove(&result.key);
                     }
                     drop(out);
+                    if self.delivered.lock().unwrap().insert(result.key, result.generation) == Some(result.generation) {
+                        tracing::debug!(session = result.key.session, object = result.key.object, generation = result.generation, "a second render of a delivered job is dropped");
+                        continue;
+                    }
                     sink.deliver(result);
                 }
             }
@@ -540,6 +549,7 @@ impl JobQueue for RedisQueue {
     fn cancel_session(&self, session: u64) -> usize {
         self.outstanding.lock().unwrap().retain(|k, _| k.session != session);
         self.unsent.lock().unwrap().retain(|k| k.session != session);
+        self.delivered.lock().unwrap().retain(|k, _| k.session != session);
         let n = self.with(|c| self.scripts.cancel_session.arg(&self.prefix).arg(session).invoke::<usize>(c));
         lua_ok(n, "cancel_session").unwrap_or(0)
     }

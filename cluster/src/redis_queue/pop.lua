@@ -16,6 +16,8 @@ for _ = 1, redis.call('LLEN', ring) do
     local id = s .. ':' .. top[1]
     local payload = redis.call('HGET', P .. 'job', id)
     redis.call('HDEL', P .. 'job', id)
+    local generation = redis.call('HGET', P .. 'jobgen', id)
+    redis.call('HDEL', P .. 'jobgen', id)
     if payload then
       local lease = id .. ':' .. redis.call('INCR', P .. 'leases')
       local t = redis.call('TIME')
@@ -24,6 +26,8 @@ for _ = 1, redis.call('LLEN', ring) do
       redis.call('HSET', P .. 'held', lease, payload)
       redis.call('HSET', P .. 'heldprio', lease, top[2])
       redis.call('HSET', P .. 'holder', lease, worker)
+      redis.call('HSET', P .. 'leased', id, lease)
+      if generation then redis.call('HSET', P .. 'leasedgen', lease, generation) end
       return {lease, payload}
     end
   end

@@ -15,6 +15,9 @@ for _, lease in ipairs(expired) do
   local s, o = string.match(lease, '^(%d+):(%d+):')
   local payload = redis.call('HGET', P .. 'held', lease)
   local prio = redis.call('HGET', P .. 'heldprio', lease)
+  local generation = redis.call('HGET', P .. 'leasedgen', lease)
+  redis.call('HDEL', P .. 'leasedgen', lease)
+  if redis.call('HGET', P .. 'leased', s .. ':' .. o) == lease then redis.call('HDEL', P .. 'leased', s .. ':' .. o) end
   redis.call('ZREM', P .. 'inflight', lease)
   redis.call('HDEL', P .. 'held', lease)
   redis.call('HDEL', P .. 'heldprio', lease)
@@ -23,6 +26,7 @@ for _, lease in ipairs(expired) do
   if payload and redis.call('SISMEMBER', P .. 'live', s) == 1 and gateway_alive(s) and not redis.call('ZSCORE', q, o) then
     redis.call('ZADD', q, prio, o)
     redis.call('HSET', P .. 'job', s .. ':' .. o, payload)
+    if generation then redis.call('HSET', P .. 'jobgen', s .. ':' .. o, generation) end
     if redis.call('SADD', P .. 'ringset', s) == 1 then redis.call('RPUSH', P .. 'ring', s) end
     redis.call('LPUSH', P .. 'wake', 1)
     requeued = requeued + 1
@@ -35,7 +39,10 @@ end
 for _, s in ipairs(redis.call('SMEMBERS', P .. 'live')) do
   if not gateway_alive(s) then
     local q = P .. 'q:' .. s
-    for _, o in ipairs(redis.call('ZRANGE', q, 0, -1)) do redis.call('HDEL', P .. 'job', s .. ':' .. o) end
+    for _, o in ipairs(redis.call('ZRANGE', q, 0, -1)) do
+      redis.call('HDEL', P .. 'job', s .. ':' .. o)
+      redis.call('HDEL', P .. 'jobgen', s .. ':' .. o)
+    end
     redis.call('DEL', q)
     redis.call('SREM', P .. 'live', s)
     redis.call('SREM', P .. 'ringset', s)

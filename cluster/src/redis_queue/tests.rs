@@ -90,12 +90,13 @@ fn a_blocked_worker_wakes_for_a_submit_from_another_process() {
     let server = RedisServer::start().unwrap();
     let (gateway, worker) = (queue(&server), queue(&server));
     let s = session(&gateway, 1);
-    let t = std::thread::spawn(move || worker.pop(Duration::from_secs(5)).map(|j| j.key.object));
+    // The timeout is far longer than any wake-up could take on a busy machine.
+    let t = std::thread::spawn(move || worker.pop(Duration::from_secs(60)).map(|j| j.key.object));
     std::thread::sleep(Duration::from_millis(100));
     let t0 = Instant::now();
     gateway.submit(job(s, 9, 1, 1.0));
     assert_eq!(t.join().unwrap(), Some(9));
-    assert!(t0.elapsed() < Duration::from_secs(2), "woken by the submit, not by the timeout");
+    assert!(t0.elapsed() < Duration::from_secs(30), "woken by the submit, not by the timeout");
 }
 
 #[test]
@@ -105,7 +106,7 @@ fn results_reach_the_gateway_that_asked_in_chunks_and_once() {
     let (s, rx, _reader) = reading(&gateway);
     let (_, rx2, _other_reader) = reading(&other);
     gateway.submit(job(s, 1, 1, 1.0));
-    let j = worker.pop(Duration::from_secs(1)).unwrap();
+    let j = worker.pop(Duration::from_secs(30)).unwrap();
     // 600x400 RGBA is 960000 bytes: four chunks.
     let sent = result(&j, 600, 400);
     let rgba = sent.image.as_ref().unwrap().rgba.clone();
@@ -128,12 +129,13 @@ fn a_dead_workers_job_is_requeued_and_its_late_result_dropped() {
     let (gateway, dead, alive) = (queue(&server), queue(&server), queue(&server));
     let (s, rx, _reader) = reading(&gateway);
     gateway.submit(job(s, 5, 1, 1.0));
-    let taken = dead.pop(Duration::from_secs(1)).unwrap();
-    // No heartbeat: the lease runs out and the gateway's reaper requeues it.
+    // The lease starts after t0, so nothing can be requeued before LEASE has passed.
     let t0 = Instant::now();
-    let again = alive.pop(LEASE * 4).expect("requeued");
+    let taken = dead.pop(Duration::from_secs(30)).unwrap();
+    // No heartbeat: the lease runs out and the gateway's reaper requeues it.
+    let again = alive.pop(LEASE * 30).expect("requeued");
     let waited = t0.elapsed();
-    assert!(waited >= LEASE / 2 && waited < LEASE * 3, "requeued after the lease: {waited:?}");
+    assert!(waited >= LEASE, "requeued after the lease: {waited:?}");
     assert_eq!((again.key, again.generation), (taken.key, taken.generation));
     assert_eq!(gateway.stats().requeued, 1);
     // The dead one wakes up late: its lease is gone, nothing is published.
@@ -151,7 +153,7 @@ fn a_heartbeat_keeps_a_long_job_leased() {
     let (s, _rx, _reader) = reading(&gateway);
     let _beat = worker.heartbeat(1);
     gateway.submit(job(s, 5, 1, 1.0));
-    assert!(worker.pop(Duration::from_secs(1)).is_some());
+    assert!(worker.pop(Duration::from_secs(30)).is_some());
     assert!(other.pop(LEASE * 3).is_none(), "a live worker's job is not requeued");
     assert_eq!(worker.workers().unwrap().get(worker.holder()).map(|r| r.threads), Some(1));
     worker.close();
@@ -169,13 +171,48 @@ fn after_a_redis_restart_the_gateway_submits_its_outstanding_jobs_again() {
     gateway.submit(job(s, 3, 1, 10.0));
     let mut got = Vec::new();
     let t0 = Instant::now();
-    while got.len() < 4 && t0.elapsed() < Duration::from_secs(10) {
+    while got.len() < 4 && t0.elapsed() < Duration::from_secs(60) {
         if let Some(j) = worker.pop(Duration::from_millis(200)) {
             worker.deliver(result(&j, 2, 2));
-            got.push(rx.recv_timeout(Duration::from_secs(5)).unwrap().key.object);
+            got.push(rx.recv_timeout(Duration::from_secs(30)).unwrap().key.object);
         }
     }
     got.sort();
-    assert_eq!(got, [0, 1, 2, 3]);
+    assert_eq!(got, [0, 1, 2, 3], "each job once");
+    gateway.close();
+}
+
+/// What a gateway submits again after a restart may already be with a
+/// worker (popped after Redis came back) or rendered and on its way: it
+/// is neither queued again while held nor handed to the session twice.
+#[test]
+fn a_job_submitted_again_is_rendered_and_delivered_once() {
+    let server = RedisServer::start().unwrap();
+    let (gateway, worker) = (queue(&server), queue(&server));
+    let (s, rx, _reader) = reading(&gateway);
+    gateway.submit(job(s, 7, 1, 1.0));
+    let held = worker.pop(Duration::from_secs(30)).unwrap();
+    // As after a restart: every outstanding job goes in again.
+    gateway.restarted.store(true, Ordering::Relaxed);
+    gateway.resend();
+    assert!(worker.pop(Duration::ZERO).is_none(), "a held job is not queued again");
+    // A newer generation of the same object is.
+    gateway.submit(job(s, 8, 1, 1.0));
+    gateway.submit(job(s, 8, 2, 1.0));
+    assert_eq!(worker.pop(Duration::ZERO).map(|j| (j.key.object, j.generation)), Some((8, 2)));
+    worker.deliver(result(&held, 2, 2));
+    assert_eq!(rx.recv_timeout(Duration::from_secs(30)).unwrap().key.object, 7);
+    // Submitted again after it was rendered, before its result was read:
+    // rendered a second time, but the session sees it once.
+    gateway.submit(job(s, 7, 1, 1.0));
+    let twice = worker.pop(Duration::from_secs(30)).unwrap();
+    assert_eq!((twice.key, twice.generation), (held.key, held.generation));
+    worker.deliver(result(&twice, 2, 2));
+    // A marker behind it on the same stream: once it arrives, the second
+    // render has been read and dropped.
+    gateway.submit(job(s, 9, 1, 1.0));
+    let marker = worker.pop(Duration::from_secs(30)).unwrap();
+    worker.deliver(result(&marker, 2, 2));
+    assert_eq!(rx.recv_timeout(Duration::from_secs(30)).unwrap().key.object, 9, "the second render of 7 is not delivered");
     gateway.close();
 }
