@@ -36,6 +36,14 @@ pub(crate) fn rank_error(e: Option<f64>) -> f64 {
         Some(e) => e.min(MISSING_ERROR_PX),
     }
 }
+
+/// A render's priority (sec. 4.4.4): screen area times the error of what
+/// the client shows now (`shown`; none: nothing shown) times importance,
+/// over the estimated render time, so the most perceived quality per
+/// second of rendering goes first.
+pub(crate) fn priority(area_px: f64, shown: Option<f64>, importance: f64, cost_ms: f64) -> f64 {
+    area_px * rank_error(shown) * importance / cost_ms
+}
 /// An impostor waiting this long has its priority doubled.
 const AGE_DOUBLING_S: f64 = 0.5;
 /// Frames of expected reuse (eq. 4 at the display's 60 Hz) below which a
@@ -501,7 +509,7 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
             if let Some(p) = cache.pending.get(&o.id) {
                 let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
                 let cost = cache.cost.estimate_ms((p.plane.width * p.plane.height) as f64);
-                d.reprioritized.push((o.id, screen_area(&p.plane, cam) * rank_error(shown) * boost / cost));
+                d.reprioritized.push((o.id, priority(screen_area(&p.plane, cam), shown, boost, cost)));
             }
             continue;
         }
@@ -515,7 +523,7 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
                 d.visible += 1;
                 d.in_flight += 1;
                 let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
-                d.reprioritized.push((o.id, screen_area(&p.plane, cam) * rank_error(shown) * boost / busy_ms));
+                d.reprioritized.push((o.id, priority(screen_area(&p.plane, cam), shown, boost, busy_ms)));
                 continue;
             }
         }
@@ -529,7 +537,7 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         d.visible += 1;
         let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
         let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
-        let priority = screen_area(&plane, cam) * rank_error(shown) * boost / cost;
+        let priority = priority(screen_area(&plane, cam), shown, boost, cost);
         d.requests.push(Request { object: o.id, plane, priority, error_px, expected_lifetime_s: lifetime, predicted, projection: Projection::Perspective });
     }
     d.requests.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.object.cmp(&b.object)));

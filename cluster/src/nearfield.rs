@@ -159,7 +159,7 @@ pub(crate) fn decide_patch(scene: &Scene, o: &SceneObject, cam: &Camera, cache: 
     d.visible += 1;
     let cost = cache.cost.estimate_ms(patch.texels() as f64);
     let shown_error = cache.shown(o.id).map(|c| c.error_px(&o.bounds, cam));
-    let priority = screen_area(&plane, cam) * crate::director::rank_error(shown_error) * boost / cost;
+    let priority = crate::director::priority(screen_area(&plane, cam), shown_error, boost, cost);
     match cache.current(o.id) {
         Some(c) if c.projection == Projection::TopDown => {
             d.valid += 1;
