@@ -86,15 +86,16 @@ const POP_FRAMES = 40;
  * block of 2 * 16 - 1 = 31 px or more, so a 32 x 32 px pop fills at least
  * one tile wherever it falls (with 32 px tiles it may cover only a quarter
  * of each of four); smaller tiles would score single leaf texels. Measured
- * in four runs (16 px tiles): the step's largest tile change 83.08 (the near
+ * in five runs (16 px tiles): the step's largest tile change 83.08 (the near
  * trees on the left, shifting against the sky); displayed largest tile
  * changes 69.26 to 76.01 for the step's own frame (old impostors seen from
  * the new pose), then, as its impostors arrived and crossfaded in, 18.55 to
- * 32.45, ratios 0.223 to 0.391, all on those trees. A 60 or a 32 px block of
- * sky pasted anywhere on the lawn scores at least 0.70. POP_FRACTION is the
- * largest ratio plus 40%, for arrival timing bringing more of the step's
- * impostors between two captures on a slower machine, and still under that
- * 0.70.
+ * 35.32, ratios 0.223 to 0.425, all on those trees. 0.425 came when every
+ * new impostor arrived between two captures: it is the whole change of that
+ * tile from the step's own frame to the settled one, the most arrival timing
+ * can put into one capture while each impostor is replaced once.
+ * POP_FRACTION is that plus 30%; a 60 or a 32 px block of sky pasted
+ * anywhere on the lawn scores at least 0.70.
  */
 const POP_TILE = 16;
 const POP_FRACTION = 0.55;
