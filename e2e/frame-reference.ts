@@ -1,6 +1,7 @@
 // The frame tests' cameras and bounds, and their comparison of a settled
-// composite with `trompe render` of the same camera (RMS over RGB, 0..255),
-// for the frame tests of more than one file.
+// composite with `trompe render` of the same camera (RMS over RGB, 0..255):
+// shared by frame.spec.ts (the embedded server) and cluster.spec.ts (the
+// same start camera through Redis and worker processes).
 import type { TestInfo } from "@playwright/test";
 import { mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
@@ -26,7 +27,8 @@ export const FOV_DEG = 60;
  * impostors still under the 1 px threshold are reused, so their texels are
  * resampled and shifted by up to a pixel; on the fine leaf texture of
  * distant woods that costs the most. Both figures came out the same in
- * every run, idle or with one of the two cores kept busy. The bounds are the figures
+ * every run, idle or with one of the two cores kept busy, and camera A's
+ * the same through the cluster (cluster.spec.ts). The bounds are the figures
  * plus about 20%, as the walk's: for a Chromium or SwiftShader build that
  * rasterizes antialiased edges a little differently, and for camera B
  * arrival timing on a slower machine changing what is reused.

@@ -1,9 +1,11 @@
 // Starts and stops a real `trompe serve` for the end-to-end tests (a worker
 // fixture: one server per test worker) and runs `trompe render` for the
-// reference images the frame tests compare against. TROMPE_CLUSTER=N starts
-// the multi-process topology instead: redis-server, N `trompe worker`
-// processes and `trompe serve --redis`, so the same tests see impostors
-// rendered by separate processes through Redis.
+// reference images the frame tests compare against. A file's or project's
+// `clusterWorkers: N` option (default: the TROMPE_CLUSTER environment
+// variable, else 0) starts the multi-process topology instead:
+// redis-server, N `trompe worker` processes and `trompe serve --redis`, so
+// the tests see impostors rendered by separate processes through Redis; the
+// workers' own reports in Redis say what each of them rendered.
 import { test as base } from "@playwright/test";
 import { execFile, spawn, type ChildProcess } from "node:child_process";
 import { createWriteStream, mkdirSync, type WriteStream } from "node:fs";
@@ -24,10 +26,24 @@ export interface Server {
   wsUrl: string;
   /** The server's stdout and stderr go here. */
   logPath: string;
+  /** What the server said it serves, and how ("... with 2 render workers.", "... through Redis at ..."). */
+  banner: string;
+  /** The cluster topology's Redis and the scene's key prefix there; absent for the embedded server. */
+  cluster?: { redisUrl: string; sceneKey: string; workers: number };
 }
 
-/** Worker processes of the cluster topology; 0: the embedded default. */
+/** What a `trompe worker` reports in Redis with each heartbeat (cluster/src/redis_queue WorkerReport). */
+export interface WorkerReport {
+  threads: number;
+  /** Renders delivered so far. */
+  jobs: number;
+  render_ms: number;
+}
+
+/** Worker processes of the cluster topology by default; 0: the embedded server. */
 const CLUSTER_WORKERS = Number(process.env.TROMPE_CLUSTER ?? 0);
+const BANNER_PATTERN = /^Trompe is serving .*$/m;
+const SCENE_KEY_PATTERN = /\(scene key ([0-9a-f]+)\)/;
 
 function freePort(): Promise<number> {
   return new Promise((resolve, reject) => {
@@ -54,22 +70,40 @@ function startChild(bin: string, args: string[], log: WriteStream): () => Promis
   };
 }
 
-/** redis-server and the worker processes of the cluster topology: its URL and how to stop them. */
-async function startCluster(log: WriteStream): Promise<{ url: string; stop: () => Promise<void> }> {
+/** redis-server and `workers` worker processes of the cluster topology: its URL and how to stop them. */
+async function startCluster(log: WriteStream, workers: number): Promise<{ url: string; stop: () => Promise<void> }> {
   const port = await freePort();
   const stops = [startChild("redis-server", ["--port", String(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"], log)];
   const url = `redis://127.0.0.1:${port}`;
-  for (let i = 0; i < CLUSTER_WORKERS; i++) {
+  for (let i = 0; i < workers; i++) {
     stops.push(startChild(TROMPE_BIN, ["worker", "--redis", url, "--threads", "1"], log));
   }
   return { url, stop: async () => void (await Promise.all(stops.map((s) => s()))) };
 }
 
-export async function startServer(logDir: string, extraArgs: string[] = []): Promise<{ server: Server; stop: () => Promise<void> }> {
+/** The reports of the cluster's workers, by worker (Redis hash `trompe:<scene key>:workers`). */
+export async function workerReports(server: Server): Promise<Map<string, WorkerReport>> {
+  if (!server.cluster) throw new Error("the embedded server has no worker processes");
+  const { stdout } = await promisify(execFile)(
+    "redis-cli",
+    ["-u", server.cluster.redisUrl, "--raw", "HGETALL", `trompe:${server.cluster.sceneKey}:workers`],
+    { timeout: 10_000 },
+  );
+  const lines = stdout.split("\n").filter((l) => l.length > 0);
+  const reports = new Map<string, WorkerReport>();
+  for (let i = 0; i + 1 < lines.length; i += 2) reports.set(lines[i], JSON.parse(lines[i + 1]) as WorkerReport);
+  return reports;
+}
+
+export async function startServer(
+  logDir: string,
+  extraArgs: string[] = [],
+  clusterWorkers = CLUSTER_WORKERS,
+): Promise<{ server: Server; stop: () => Promise<void> }> {
   mkdirSync(logDir, { recursive: true });
-  const logPath = path.join(logDir, `trompe-serve-${process.pid}.log`);
+  const logPath = path.join(logDir, `trompe-serve-${process.pid}${clusterWorkers > 0 ? `-cluster${clusterWorkers}` : ""}.log`);
   const log = createWriteStream(logPath);
-  const cluster = CLUSTER_WORKERS > 0 ? await startCluster(log) : undefined;
+  const cluster = clusterWorkers > 0 ? await startCluster(log, clusterWorkers) : undefined;
   const args = ["serve", "--port", "0", "--web-dir", WEB_DIST, ...(cluster ? ["--redis", cluster.url] : []), ...extraArgs];
   const child: ChildProcess = spawn(TROMPE_BIN, args, {
     cwd: REPO_ROOT,
@@ -91,12 +125,20 @@ export async function startServer(logDir: string, extraArgs: string[] = []): Pro
       if (m) {
         clearTimeout(timer);
         const port = Number(m[1]);
+        const banner = BANNER_PATTERN.exec(buffered)?.[0] ?? "";
+        const sceneKey = SCENE_KEY_PATTERN.exec(banner)?.[1];
+        if (cluster && !sceneKey) {
+          reject(new Error(`trompe serve --redis named no scene key: ${JSON.stringify(banner)}`));
+          return;
+        }
         resolve({
           url: m[0],
           port,
           token: decodeURIComponent(m[2]),
           wsUrl: `ws://127.0.0.1:${port}/ws`,
           logPath,
+          banner,
+          cluster: cluster && sceneKey ? { redisUrl: cluster.url, sceneKey, workers: clusterWorkers } : undefined,
         });
         buffered = "";
       }
@@ -111,11 +153,6 @@ export async function startServer(logDir: string, extraArgs: string[] = []): Pro
     });
   });
 
-  const server = await started.catch(async (e: unknown) => {
-    await cluster?.stop();
-    throw e;
-  });
-
   const stop = async () => {
     if (child.exitCode === null && child.signalCode === null) {
       child.kill("SIGTERM");
@@ -126,7 +163,29 @@ export async function startServer(logDir: string, extraArgs: string[] = []): Pro
     await cluster?.stop();
     log.end();
   };
+  const server = await started.then(async (s) => {
+    // Every worker has loaded the scene and reported in before a test
+    // starts, so all of them take jobs from the first viewpoint on.
+    if (s.cluster) await waitForWorkers(s, s.cluster.workers);
+    return s;
+  }).catch(async (e: unknown) => {
+    await stop();
+    throw e;
+  });
   return { server, stop };
+}
+
+/** Waits until `n` workers have reported in Redis. */
+async function waitForWorkers(server: Server, n: number): Promise<void> {
+  const deadline = Date.now() + START_TIMEOUT_MS;
+  for (;;) {
+    const reports = await workerReports(server);
+    if (reports.size >= n) return;
+    if (Date.now() > deadline) {
+      throw new Error(`${reports.size} of ${n} trompe workers reported in Redis within ${START_TIMEOUT_MS} ms; see ${server.logPath}`);
+    }
+    await new Promise((r) => setTimeout(r, 250));
+  }
 }
 
 /** Renders the reference image for a camera with `trompe render`. */
@@ -154,19 +213,25 @@ export async function renderReference(
   );
 }
 
-export const test = base.extend<object, { server: Server; serveArgs: string[] }>({
+export const test = base.extend<object, { server: Server; serveArgs: string[]; clusterWorkers: number }>({
   /** More `trompe serve` arguments for a file's server (`test.use({ serveArgs })`). */
   serveArgs: [[], { scope: "worker", option: true }],
+  /** Worker processes behind Redis for a file's or project's server; 0: the embedded server. */
+  clusterWorkers: [CLUSTER_WORKERS, { scope: "worker", option: true }],
   server: [
-    async ({ serveArgs }, use, workerInfo) => {
-      const { server, stop } = await startServer(path.join(workerInfo.project.outputDir, "server-logs"), serveArgs);
+    async ({ serveArgs, clusterWorkers }, use, workerInfo) => {
+      const { server, stop } = await startServer(
+        path.join(workerInfo.project.outputDir, "server-logs"),
+        serveArgs,
+        clusterWorkers,
+      );
       try {
         await use(server);
       } finally {
         await stop();
       }
     },
-    { scope: "worker", timeout: START_TIMEOUT_MS + 30_000 },
+    { scope: "worker", timeout: 2 * START_TIMEOUT_MS + 30_000 },
   ],
 });
 
