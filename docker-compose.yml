@@ -2,6 +2,7 @@
 # render workers (`trompe worker`), each its own container.
 #   docker compose up --build                  then open http://127.0.0.1:8080/?token=change-me
 #   docker compose up --build --scale worker=4 more workers; they join and leave at any time
+# The gateway is published on 127.0.0.1 only; TROMPE_BIND=0.0.0.0 serves other machines too.
 # Without a registry (podman, offline): scripts/compose-e2e.sh builds the
 # images from the local build and sets TROMPE_IMAGE and TROMPE_REDIS_IMAGE.
 services:
@@ -16,7 +17,7 @@ services:
       TROMPE_TOKEN: ${TROMPE_TOKEN:-change-me}
       RUST_LOG: info
     ports:
-      - "${TROMPE_PORT:-8080}:8080"
+      - "${TROMPE_BIND:-127.0.0.1}:${TROMPE_PORT:-8080}:8080"
     depends_on:
       - redis
   worker:

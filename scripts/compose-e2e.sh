@@ -6,7 +6,7 @@
 # gateway/tests/cluster.rs receives impostors from the containers.
 # Needs root, podman, runc, and netavark with aardvark-dns so containers find
 # each other by service name (apt-get install podman runc netavark
-# aardvark-dns); not part of scripts/test.sh (CI has no container runtime).
+# aardvark-dns, which scripts/setup.sh --test installs); scripts/test.sh runs it.
 #   scripts/compose-e2e.sh [--keep]     --keep leaves the cluster running
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # Installs what a fresh Debian machine lacks and builds Trompe.
 #   scripts/setup.sh          what serving needs (Embree, protoc, npm modules), then builds
-#   scripts/setup.sh --test   also what the tests need (Chromium; redis-server for the cluster tests; the Python oracles, pyproj, pvlib and scipy, and the fixture tools in .venv)
+#   scripts/setup.sh --test   also what the tests need (Chromium; redis-server for the cluster tests; podman, runc, netavark,
+#                             aardvark-dns and iptables for the compose cluster test; the Python oracles, pyproj, pvlib and scipy,
+#                             and the fixture tools in .venv)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # mesa-vulkan-drivers and libvulkan1: lavapipe, the Vulkan device `trompe bench` composites with where there is no GPU.
 packages=(libembree-dev protobuf-compiler pkg-config mesa-vulkan-drivers libvulkan1)
-[ "${1:-}" = "--test" ] && packages+=(chromium python3-venv redis-server)
+[ "${1:-}" = "--test" ] && packages+=(chromium python3-venv redis-server podman runc netavark aardvark-dns iptables)
 
 missing=()
 for p in "${packages[@]}"; do

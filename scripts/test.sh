@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up what is missing and runs every test: Rust (unit and integration),
 # the sun against pvlib, the blur's matrix root against scipy, the bench's smoke run, web unit tests,
-# the end-to-end frame tests in Chromium, and the docker-compose file's validity.
+# the end-to-end frame tests in Chromium, and docker-compose.yml, validated and brought up for real
+# through podman with a headless client.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --test
@@ -17,8 +18,8 @@ target/release/trompe bench --smoke --out target/bench/smoke
 python3 bench/check-summary.py target/bench/smoke
 echo "==> web unit tests"
 npm run test:web --silent
-echo "==> docker-compose.yml (docker compose config)"
-scripts/compose-check.sh
+echo "==> docker-compose.yml up through podman, a headless client against its gateway"
+scripts/compose-e2e.sh
 echo "==> end-to-end tests"
 TROMPE_BIN="$PWD/target/release/trompe" npm run test:e2e --silent
 echo "==> all tests passed"
