@@ -741,6 +741,20 @@ mod tests {
         }
     }
 
+    /// What ranks a render: the error of what the client shows, capped at
+    /// nothing shown at all; an impostor that no longer covers the view
+    /// ranks below one missing altogether and below a finite stale one.
+    #[test]
+    fn nothing_shown_ranks_first_and_an_uncovered_impostor_below_it() {
+        assert_eq!(rank_error(None), MISSING_ERROR_PX);
+        assert_eq!(rank_error(Some(f64::INFINITY)), UNCOVERED_ERROR_PX);
+        assert!(UNCOVERED_ERROR_PX < MISSING_ERROR_PX);
+        for e in [0.0, 1.5, 40.0, 999.0] {
+            assert_eq!(rank_error(Some(e)), e);
+        }
+        assert_eq!(rank_error(Some(5000.0)), MISSING_ERROR_PX);
+    }
+
     /// Priority's factors apart from area and error (sec. 4.4.4: area x
     /// error x importance / render time): what a request's priority is
     /// divided by to leave area x error.

@@ -237,8 +237,9 @@ async fn worker_processes_render_for_a_client_and_a_killed_worker_loses_nothing(
         assert!(t0.elapsed() < Duration::from_secs(30), "the worker takes a job");
         c.receive_for(Duration::from_millis(2)).await;
         doomed.signal("-STOP");
-        // Anything it sent before stopping has been served by now.
-        std::thread::sleep(Duration::from_millis(50));
+        // What it sent before stopping already waits in Redis's socket;
+        // holds_lease asks on a new connection, whose command Redis runs in
+        // a later turn of its event loop, after those bytes.
         if cluster.holds_lease(&gateway, &doomed) {
             break;
         }
