@@ -148,21 +148,7 @@ pub struct PathStats {
 /// Whether the display has something for node `id`: itself, a group it
 /// belongs to, or any of its parts.
 fn covered(scene: &Scene, id: u32, has: impl Fn(u32) -> bool) -> bool {
-    let mut up = Some(id);
-    while let Some(n) = up {
-        if has(n) {
-            return true;
-        }
-        up = scene.objects[n as usize].parent;
-    }
-    let mut below = scene.objects[id as usize].children.clone();
-    while let Some(n) = below.pop() {
-        if has(n) {
-            return true;
-        }
-        below.extend_from_slice(&scene.objects[n as usize].children);
-    }
-    false
+    std::iter::once(id).chain(scene.ancestors(id)).chain(scene.descendants(id)).any(has)
 }
 
 /// Replays `path` against the director with `settings` on `server`, no

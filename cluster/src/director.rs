@@ -314,21 +314,27 @@ pub struct Decision {
     pub in_flight: usize,
 }
 
+/// Eq. 3's terms for `bounds` seen from `cam`: the distance `z` to its
+/// centre, the unit line of sight, and the depth `d` of its content in
+/// front of a plane through the centre (half the box's extent along the
+/// line of sight).
+fn line_of_sight(cam: &Camera, bounds: &crate::geometry::Aabb) -> (f64, DVec3, f64) {
+    let to = bounds.center() - cam.eye;
+    let z = to.length().max(1e-6);
+    let los = to / z;
+    let s = bounds.size();
+    (z, los, 0.5 * (s.x * los.x.abs() + s.y * los.y.abs() + s.z * los.z.abs()))
+}
+
 /// Eq. 4's lifetime in seconds of an impostor of `bounds` on a plane at
 /// depth `z` when the camera moves at `velocity`: only motion across the
 /// line of sight makes parallax.
 fn expected_lifetime_s(cam: &Camera, bounds: &crate::geometry::Aabb, velocity: DVec3, threshold_px: f64) -> f64 {
-    let to = bounds.center() - cam.eye;
-    let z = to.length().max(1e-6);
-    let los = to / z;
+    let (z, los, d) = line_of_sight(cam, bounds);
     let across = (velocity - los * velocity.dot(los)).length();
     if across < 1e-3 {
         return f64::INFINITY;
     }
-    // Depth of the content in front of its plane: half the box's extent
-    // along the line of sight.
-    let s = bounds.size();
-    let d = 0.5 * (s.x * los.x.abs() + s.y * los.y.abs() + s.z * los.z.abs());
     allowed_motion(z, d, threshold_px, cam.focal_px()) / across
 }
 
@@ -371,12 +377,8 @@ pub fn allowed_motion_of(cam: &Camera, bounds: &crate::geometry::Aabb, threshold
     if bounds.contains(cam.eye) {
         return 0.0;
     }
-    let to = bounds.center() - cam.eye;
-    let z = to.length().max(1e-6);
-    let los = to / z;
-    let s = bounds.size();
-    let depth = 0.5 * (s.x * los.x.abs() + s.y * los.y.abs() + s.z * los.z.abs());
-    allowed_motion(z, depth, threshold_px, cam.focal_px())
+    let (z, _, d) = line_of_sight(cam, bounds);
+    allowed_motion(z, d, threshold_px, cam.focal_px())
 }
 
 /// Whether a grove or block shows as one impostor (sec. 4.4.1: nearby
@@ -427,15 +429,13 @@ impl Descent<'_> {
         }
         if merges(o, self.view, self.settings.threshold_px) {
             nodes.push(id);
-            let mut below = o.children.clone();
-            while let Some(n) = below.pop() {
+            for n in self.scene.descendants(id) {
                 if self.cache.pending.contains_key(&n) {
                     d.cancelled.push(n);
                 }
                 if self.shown(id) && self.shown(n) {
                     d.retired.push(n);
                 }
-                below.extend_from_slice(&self.scene.objects[n as usize].children);
             }
             return;
         }

@@ -222,14 +222,10 @@ impl Session {
     /// The other side of every split or merge `object` takes part in:
     /// the groups above it (its grove, its blocks) and the parts below it.
     fn other_side(&self, object: u32) -> Vec<u32> {
-        let Some(o) = self.scene.object(object) else { return Vec::new() };
-        let mut side: Vec<u32> = std::iter::successors(o.parent, |p| self.scene.objects[*p as usize].parent).collect();
-        let mut below = o.children.clone();
-        while let Some(n) = below.pop() {
-            side.push(n);
-            below.extend_from_slice(&self.scene.objects[n as usize].children);
+        if self.scene.object(object).is_none() {
+            return Vec::new();
         }
-        side
+        self.scene.ancestors(object).chain(self.scene.descendants(object)).collect()
     }
 
     /// Whether an update for `object` must wait for a swap: the other side

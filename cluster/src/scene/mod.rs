@@ -229,6 +229,22 @@ impl Scene {
         out
     }
 
+    /// Every node under `id`, not `id` itself: its parts, their parts and
+    /// so on.
+    pub fn descendants(&self, id: u32) -> impl Iterator<Item = u32> + '_ {
+        let mut stack = self.objects[id as usize].children.clone();
+        std::iter::from_fn(move || {
+            let n = stack.pop()?;
+            stack.extend_from_slice(&self.objects[n as usize].children);
+            Some(n)
+        })
+    }
+
+    /// The groups above `id`, nearest first.
+    pub fn ancestors(&self, id: u32) -> impl Iterator<Item = u32> + '_ {
+        std::iter::successors(self.objects[id as usize].parent, |p| self.objects[*p as usize].parent)
+    }
+
     /// Triangles stored: meshes, plus each tree model once.
     pub fn triangle_count(&self) -> usize {
         self.objects.iter().map(|o| o.mesh.triangles.len()).sum::<usize>() + self.trees.triangles()
