@@ -28,10 +28,14 @@ SMOKE_RMS = 3.80
 # reference or the comparison changed, and the figure here must be renewed.
 SMOKE_RMS_RANGE = (0.8, 1.1)
 # Screen shipping over impostors at equal error, which the calibration
-# moves by a fifth run to run. Under 0.4 the impostors cost well over
-# twice what they did; over 50 a one-second walk cannot have reused that
-# much, so something was not rendered at all.
-SMOKE_RATIO_RANGE = (0.4, 50.0)
+# moves: render time 0.81, 0.67 and 0.47, bytes 0.72, 0.65 and 0.38 over
+# three runs, the last with three builds sharing the 2 cores (the cost
+# model measured 10.5 s per Mtexel, five times the idle figure, and the
+# simulated schedule follows it; the RMS stayed 3.8012). Under 0.2 the
+# impostors cost twice what they did on the busiest run; over 50 a
+# one-second walk cannot have reused that much, so something was not
+# rendered at all.
+SMOKE_RATIO_RANGE = (0.2, 50.0)
 # The GPU model's fit (eq. 1) of the wgpu compositor: relative RMS of the
 # fit to the measured draw times, 0.24 (additive) and 0.30 (max) today on
 # lavapipe, whose timings a busy CPU makes noisy; past 0.75 the model
