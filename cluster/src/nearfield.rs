@@ -254,6 +254,33 @@ mod tests {
         assert!(!is_near(under, &between, &st, false) && is_near(under, &between, &st, true), "130 m up: a patch is kept, not begun");
     }
 
+    /// A still camera is judged as if it started walking sideways at the
+    /// reference speed, and a moving one by its own motion: where eq. 4
+    /// alone would keep a tile an impostor, the key points of a fresh
+    /// impostor after that motion decide.
+    #[test]
+    fn a_still_camera_is_judged_as_if_it_walked_sideways() {
+        let s = synthetic::generate(&synthetic::Params { trees: 0, ..Default::default() });
+        let st = Settings::default();
+        let tiles: Vec<&SceneObject> = s.objects.iter().filter(|o| o.kind == NodeKind::Tile).collect();
+        let mut by_key_points = 0;
+        for (x, y) in [(0.0, -140.0), (0.0, -161.0), (79.0, -140.0), (-2.0, 2.0)] {
+            for z in [1.7, 6.0, 25.0] {
+                let still = walker(&s, x, y, z);
+                let cam = still.camera;
+                let sideways = View { velocity: cam.right * REFERENCE_SPEED, ..still };
+                for o in &tiles {
+                    let near = is_near(o, &still, &st, false);
+                    assert_eq!(near, is_near(o, &sideways, &st, false), "tile {} from ({x}, {y}, {z})", o.id);
+                    let eq4_frames = allowed_motion_of(&cam, &o.bounds, st.threshold_px) * DISPLAY_HZ / REFERENCE_SPEED;
+                    by_key_points += (near && eq4_frames >= ENTER_FRAMES) as usize;
+                }
+            }
+        }
+        assert!(by_key_points > 0, "no tile was near by its key points alone");
+        println!("{by_key_points} tiles near by their key points alone");
+    }
+
     /// A walking camera asks for the patch of the tile under it once, and
     /// then never again while it walks; the tile's impostor is not asked
     /// for; flying away brings the impostor back.
