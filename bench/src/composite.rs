@@ -224,7 +224,10 @@ impl Compositor {
     pub fn new(width: u32, height: u32, sky: &SkyMap, grid: TileGrid) -> Result<Self> {
         let (adapter, device, queue) = crate::wgpu_device::headless()?;
         let adapter_name = adapter.get_info().name;
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("compositor"), source: wgpu::ShaderSource::Wgsl(SHADER.into()) });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("compositor"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
         // A viewport-sized render target.
         let attachment = |label: &str, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
             device.create_texture(&wgpu::TextureDescriptor {
@@ -263,7 +266,11 @@ impl Compositor {
                 wgpu::BindGroupLayoutEntry {
                     binding: 0,
                     visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
                     count: None,
                 },
                 texture_entry(1, false),
@@ -274,14 +281,22 @@ impl Compositor {
             layout: &sky_layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: sky_uniform.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&sky_texture.create_view(&Default::default())) },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&sky_texture.create_view(&Default::default())),
+                },
             ],
         });
         let quad_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("impostor"),
             entries: &[
                 texture_entry(0, true),
-                wgpu::BindGroupLayoutEntry { binding: 1, visibility: wgpu::ShaderStages::FRAGMENT, ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering), count: None },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
                 texture_entry(2, true),
             ],
         });
@@ -293,8 +308,18 @@ impl Compositor {
             stencil: Default::default(),
             bias: Default::default(),
         };
-        let pipeline = |name: &str, layouts: &[Option<&wgpu::BindGroupLayout>], vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], blend: Option<wgpu::BlendState>, ground: bool| {
-            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(name), bind_group_layouts: layouts, immediate_size: 0 });
+        let pipeline = |name: &str,
+                        layouts: &[Option<&wgpu::BindGroupLayout>],
+                        vs: &str,
+                        fs: &str,
+                        buffers: &[Option<wgpu::VertexBufferLayout>],
+                        blend: Option<wgpu::BlendState>,
+                        ground: bool| {
+            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(name),
+                bind_group_layouts: layouts,
+                immediate_size: 0,
+            });
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(name),
                 layout: Some(&pl),
@@ -313,15 +338,28 @@ impl Compositor {
             })
         };
         let sky_pipeline = pipeline("sky", &[Some(&sky_layout)], "sky_vs", "sky_fs", &[], None, false);
-        let premultiplied = wgpu::BlendComponent { src_factor: wgpu::BlendFactor::One, dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha, operation: wgpu::BlendOperation::Add };
+        let premultiplied = wgpu::BlendComponent {
+            src_factor: wgpu::BlendFactor::One,
+            dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
+            operation: wgpu::BlendOperation::Add,
+        };
         let vertex_layout = wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<Vertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &wgpu::vertex_attr_array![0 => Float32x4, 1 => Float32x2, 2 => Float32, 3 => Float32x3],
         };
         let blend = Some(wgpu::BlendState { color: premultiplied, alpha: premultiplied });
-        let quad_pipeline = pipeline("impostor", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "quad_fs", &[Some(vertex_layout.clone())], blend, false);
-        let ground_pipeline = pipeline("ground patch", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "quad_fs", &[Some(vertex_layout)], blend, true);
+        let quad_pipeline = pipeline(
+            "impostor",
+            &[Some(&sky_layout), Some(&quad_layout)],
+            "quad_vs",
+            "quad_fs",
+            &[Some(vertex_layout.clone())],
+            blend,
+            false,
+        );
+        let ground_pipeline =
+            pipeline("ground patch", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "quad_fs", &[Some(vertex_layout)], blend, true);
         let depth_target = attachment("depth", DEPTH_FORMAT, wgpu::TextureUsages::empty());
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("trilinear"),
@@ -379,12 +417,20 @@ impl Compositor {
     /// compositor's): the sky, then every quad back to front.
     pub fn draw(&mut self, cam: &Camera, quads: &[Quad]) -> Result<Image> {
         let t0 = std::time::Instant::now();
-        anyhow::ensure!((cam.width, cam.height) == (self.width, self.height), "camera viewport {}x{} is not the compositor's {}x{}", cam.width, cam.height, self.width, self.height);
+        anyhow::ensure!(
+            (cam.width, cam.height) == (self.width, self.height),
+            "camera viewport {}x{} is not the compositor's {}x{}",
+            cam.width,
+            cam.height,
+            self.width,
+            self.height
+        );
         let tan = (0.5 * cam.fov_y_deg.to_radians()).tan();
         let aspect = self.width as f64 / self.height as f64;
         let v4 = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32, 0.0];
         let view = [self.width as f32, self.height as f32, tan as f32, aspect as f32];
-        let uniform: [[f32; 4]; 7] = [v4(cam.forward), v4(cam.right), v4(cam.up), self.sun, self.sun_color, view, [GLASS_F0, 0.0, 0.0, 0.0]];
+        let uniform: [[f32; 4]; 7] =
+            [v4(cam.forward), v4(cam.right), v4(cam.up), self.sun, self.sun_color, view, [GLASS_F0, 0.0, 0.0, 0.0]];
         self.queue.write_buffer(&self.sky_uniform, 0, bytemuck::cast_slice(&uniform));
 
         let keyed: Vec<(&DrawOrder, u32)> = quads.iter().map(|q| (&q.order, q.object)).collect();
@@ -412,14 +458,24 @@ impl Compositor {
                     let (w, h) = (layer.image.width, layer.image.height);
                     let t = upload(&self.device, &self.queue, w, h, &mipmaps(w, h, &layer.image.rgba));
                     // The same mip chain and filtering as the image, as the browser has it.
-                    let glass = layer.image.reflectance.as_ref().map(|r| upload(&self.device, &self.queue, w, h, &mipmaps(w, h, r)).create_view(&Default::default()));
+                    let glass = layer
+                        .image
+                        .reflectance
+                        .as_ref()
+                        .map(|r| upload(&self.device, &self.queue, w, h, &mipmaps(w, h, r)).create_view(&Default::default()));
                     let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
                         label: None,
                         layout: &self.quad_layout,
                         entries: &[
-                            wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&t.create_view(&Default::default())) },
+                            wgpu::BindGroupEntry {
+                                binding: 0,
+                                resource: wgpu::BindingResource::TextureView(&t.create_view(&Default::default())),
+                            },
                             wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.sampler) },
-                            wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(glass.as_ref().unwrap_or(&self.no_glass)) },
+                            wgpu::BindGroupEntry {
+                                binding: 2,
+                                resource: wgpu::BindingResource::TextureView(glass.as_ref().unwrap_or(&self.no_glass)),
+                            },
                         ],
                     });
                     self.textures.insert(key, Texture { _image: layer.image.clone(), bind });
@@ -429,7 +485,12 @@ impl Compositor {
                 }
                 used.insert(key);
                 let first = vertices.len() as u32;
-                let vertex = |p: DVec3, uv: [f32; 2]| Vertex { clip: clip(p), uv, opacity: layer.opacity, from_eye: (p - cam.eye).as_vec3().to_array() };
+                let vertex = |p: DVec3, uv: [f32; 2]| Vertex {
+                    clip: clip(p),
+                    uv,
+                    opacity: layer.opacity,
+                    from_eye: (p - cam.eye).as_vec3().to_array(),
+                };
                 match &layer.drape {
                     None => {
                         let uv = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
@@ -481,8 +542,16 @@ impl Compositor {
             }
         }
         enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: &self.target, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            wgpu::TexelCopyBufferInfo { buffer: &self.readback, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(self.padded_row), rows_per_image: None } },
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.target,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(self.padded_row), rows_per_image: None },
+            },
             wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
         );
         self.queue.submit([enc.finish()]);
@@ -547,7 +616,11 @@ fn texture_entry(binding: u32, filterable: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::FRAGMENT,
-        ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable }, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false },
+        ty: wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Float { filterable },
+            view_dimension: wgpu::TextureViewDimension::D2,
+            multisampled: false,
+        },
         count: None,
     }
 }
@@ -567,7 +640,12 @@ fn upload(device: &wgpu::Device, queue: &wgpu::Queue, width: u32, height: u32, l
     for (level, data) in levels.iter().enumerate() {
         let (w, h) = ((width >> level).max(1), (height >> level).max(1));
         queue.write_texture(
-            wgpu::TexelCopyTextureInfo { texture: &t, mip_level: level as u32, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyTextureInfo {
+                texture: &t,
+                mip_level: level as u32,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
             data,
             wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(h) },
             wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
@@ -678,14 +756,37 @@ impl ExportedFrame {
             .iter()
             .map(|q| {
                 let decode = |what: &str, b64: &str| -> Result<Vec<u8>> {
-                    let texels = base64::engine::general_purpose::STANDARD.decode(b64).with_context(|| format!("object {}: {what} is not base64", q.object_id))?;
-                    anyhow::ensure!(texels.len() == (q.width * q.height * 4) as usize, "object {}: {} bytes of {what} for {}x{} RGBA", q.object_id, texels.len(), q.width, q.height);
+                    let texels = base64::engine::general_purpose::STANDARD
+                        .decode(b64)
+                        .with_context(|| format!("object {}: {what} is not base64", q.object_id))?;
+                    anyhow::ensure!(
+                        texels.len() == (q.width * q.height * 4) as usize,
+                        "object {}: {} bytes of {what} for {}x{} RGBA",
+                        q.object_id,
+                        texels.len(),
+                        q.width,
+                        q.height
+                    );
                     Ok(texels)
                 };
                 let rgba = decode("rgba", &q.rgba)?;
                 let reflectance = q.reflectance.as_deref().map(|r| decode("reflectance", r)).transpose()?;
-                let drape = q.drape.as_ref().map(|g| Arc::new(HeightGrid { min_x: g.min_x, min_y: g.min_y, spacing: g.spacing, nx: g.nx, ny: g.ny, heights: g.heights.clone() }));
-                let current = Layer { corners: q.corners.map(DVec3::from), image: Arc::new(Image { width: q.width, height: q.height, rgba, reflectance }), opacity: q.weight, drape };
+                let drape = q.drape.as_ref().map(|g| {
+                    Arc::new(HeightGrid {
+                        min_x: g.min_x,
+                        min_y: g.min_y,
+                        spacing: g.spacing,
+                        nx: g.nx,
+                        ny: g.ny,
+                        heights: g.heights.clone(),
+                    })
+                });
+                let current = Layer {
+                    corners: q.corners.map(DVec3::from),
+                    image: Arc::new(Image { width: q.width, height: q.height, rgba, reflectance }),
+                    opacity: q.weight,
+                    drape,
+                };
                 Ok(Quad { object: q.object_id, order: q.order.clone(), current, outgoing: None })
             })
             .collect()
@@ -694,11 +795,18 @@ impl ExportedFrame {
 
 /// An RGBA8 PNG (what the browser's frame capture is saved as).
 pub fn read_png(file: &std::path::Path) -> Result<Image> {
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(file).with_context(|| format!("opening {}", file.display()))?));
+    let decoder =
+        png::Decoder::new(std::io::BufReader::new(std::fs::File::open(file).with_context(|| format!("opening {}", file.display()))?));
     let mut reader = decoder.read_info().with_context(|| format!("{}: not a PNG", file.display()))?;
     let mut buf = vec![0; reader.output_buffer_size()];
     let info = reader.next_frame(&mut buf).with_context(|| format!("decoding {}", file.display()))?;
-    anyhow::ensure!(info.color_type == png::ColorType::Rgba && info.bit_depth == png::BitDepth::Eight, "{}: {:?} {:?}, not 8-bit RGBA", file.display(), info.color_type, info.bit_depth);
+    anyhow::ensure!(
+        info.color_type == png::ColorType::Rgba && info.bit_depth == png::BitDepth::Eight,
+        "{}: {:?} {:?}, not 8-bit RGBA",
+        file.display(),
+        info.color_type,
+        info.bit_depth
+    );
     buf.truncate(info.buffer_size());
     Ok(Image { width: info.width, height: info.height, rgba: buf, reflectance: None })
 }
@@ -726,8 +834,18 @@ mod tests {
         let quad = |reflectance: Option<Vec<u8>>| {
             let p = |x: f64, y: f64| cam.eye + 5.0 * cam.ray_dir(x, y);
             let image = Image { width: tw, height: th, rgba: [0, 0, 0, 255].repeat((tw * th) as usize), reflectance };
-            let layer = Layer { corners: [p(-10.0, -10.0), p(w as f64 + 10.0, -10.0), p(w as f64 + 10.0, h as f64 + 10.0), p(-10.0, h as f64 + 10.0)], image: Arc::new(image), opacity: 1.0, drape: None };
-            vec![Quad { object: 1, order: DrawOrder { tile: 0, layer: 0, anchor: None, tiles: Vec::new() }, current: layer, outgoing: None }]
+            let layer = Layer {
+                corners: [p(-10.0, -10.0), p(w as f64 + 10.0, -10.0), p(w as f64 + 10.0, h as f64 + 10.0), p(-10.0, h as f64 + 10.0)],
+                image: Arc::new(image),
+                opacity: 1.0,
+                drape: None,
+            };
+            vec![Quad {
+                object: 1,
+                order: DrawOrder { tile: 0, layer: 0, anchor: None, tiles: Vec::new() },
+                current: layer,
+                outgoing: None,
+            }]
         };
         let img = c.draw(&cam, &quad(Some(encoded.repeat((tw * th) as usize)))).unwrap();
         let mut worst: f32 = 0.0;
@@ -767,7 +885,8 @@ mod tests {
         let (w, h) = (96, 72);
         let mut c = Compositor::new(w, h, &scene.sky, scene.tiles).unwrap();
         let cam = Camera::look(DVec3::new(-3.0, -25.0, 12.0), DVec3::new(0.1, 1.0, -0.6), DVec3::Z, 60.0, w, h).unwrap();
-        let corners = [DVec3::new(-20.0, 20.0, 0.0), DVec3::new(20.0, 20.0, 0.0), DVec3::new(20.0, -20.0, 0.0), DVec3::new(-20.0, -20.0, 0.0)];
+        let corners =
+            [DVec3::new(-20.0, 20.0, 0.0), DVec3::new(20.0, 20.0, 0.0), DVec3::new(20.0, -20.0, 0.0), DVec3::new(-20.0, -20.0, 0.0)];
         let grid = HeightGrid { min_x: -20.0, min_y: -20.0, spacing: 5.0, nx: 9, ny: 9, heights: vec![0.0; 81] };
         let image = || halves(16, [20, 40, 200, 255], [200, 30, 30, 255]);
         let quad = c.draw(&cam, &patch(corners, image(), None)).unwrap();
@@ -785,8 +904,16 @@ mod tests {
         let (w, h) = (64, 48);
         let mut c = Compositor::new(w, h, &scene.sky, scene.tiles).unwrap();
         let cam = Camera::look(DVec3::new(0.0, -30.0, 1.0), DVec3::new(0.0, 30.0, 1.5), DVec3::Z, 60.0, w, h).unwrap();
-        let corners = [DVec3::new(-10.0, 10.0, 0.0), DVec3::new(10.0, 10.0, 0.0), DVec3::new(10.0, -10.0, 0.0), DVec3::new(-10.0, -10.0, 0.0)];
-        let ridge = HeightGrid { min_x: -10.0, min_y: -10.0, spacing: 10.0, nx: 3, ny: 3, heights: vec![0.0, 0.0, 0.0, 5.0, 5.0, 5.0, 0.0, 0.0, 0.0] };
+        let corners =
+            [DVec3::new(-10.0, 10.0, 0.0), DVec3::new(10.0, 10.0, 0.0), DVec3::new(10.0, -10.0, 0.0), DVec3::new(-10.0, -10.0, 0.0)];
+        let ridge = HeightGrid {
+            min_x: -10.0,
+            min_y: -10.0,
+            spacing: 10.0,
+            nx: 3,
+            ny: 3,
+            heights: vec![0.0, 0.0, 0.0, 5.0, 5.0, 5.0, 0.0, 0.0, 0.0],
+        };
         let img = c.draw(&cam, &patch(corners, halves(16, [0, 0, 255, 255], [255, 0, 0, 255]), Some(ridge))).unwrap();
         let px = |x: u32, y: u32| &img.rgba[((y * w + x) * 4) as usize..][..3];
         // The centre ray meets the near face at y = -5.6, z = 2.2; it would

@@ -119,7 +119,8 @@ pub fn terrain_lod(renderer: &mut Renderer, jobs: &[(u32, ImpostorPlane)]) -> Te
     let scene = renderer.scene().clone();
     let tiles: Vec<&(u32, ImpostorPlane)> =
         jobs.iter().filter(|(id, _)| scene.objects[*id as usize].kind == trompe_cluster::scene::NodeKind::Tile).collect();
-    let mut r = TerrainLodReport { tiles: tiles.len(), per_level: vec![0; trompe_cluster::render::terrain_lod::LEVELS + 1], ..Default::default() };
+    let mut r =
+        TerrainLodReport { tiles: tiles.len(), per_level: vec![0; trompe_cluster::render::terrain_lod::LEVELS + 1], ..Default::default() };
     renderer.set_terrain_lod(true);
     for (id, plane) in &tiles {
         r.simplified.triangles += renderer.tile_triangles(*id, plane).expect("a tile");

@@ -30,7 +30,12 @@ pub const SETTLE_MAX_S: f64 = 60.0;
 /// RMS difference of the colour channels, 0..255.
 pub fn rms(a: &Image, b: &Image) -> f64 {
     assert_eq!((a.width, a.height), (b.width, b.height), "images of different sizes");
-    let sum: f64 = a.rgba.chunks_exact(4).zip(b.rgba.chunks_exact(4)).map(|(p, q)| (0..3).map(|c| (p[c] as f64 - q[c] as f64).powi(2)).sum::<f64>()).sum();
+    let sum: f64 = a
+        .rgba
+        .chunks_exact(4)
+        .zip(b.rgba.chunks_exact(4))
+        .map(|(p, q)| (0..3).map(|c| (p[c] as f64 - q[c] as f64).powi(2)).sum::<f64>())
+        .sum();
     (sum / (3.0 * (a.width * a.height) as f64)).sqrt()
 }
 
@@ -199,8 +204,12 @@ impl<'a> Bench<'a> {
                     return r.clone();
                 }
                 let img = match j.projection {
-                    Projection::Perspective => self.renderer.render_impostor(j.object, &j.plane).expect("an impostor the director planned renders"),
-                    Projection::TopDown => self.renderer.render_ground(&GroundPatch::of(self.renderer.scene(), j.object).expect("the director asks ground patches of tiles only")),
+                    Projection::Perspective => {
+                        self.renderer.render_impostor(j.object, &j.plane).expect("an impostor the director planned renders")
+                    }
+                    Projection::TopDown => self.renderer.render_ground(
+                        &GroundPatch::of(self.renderer.scene(), j.object).expect("the director asks ground patches of tiles only"),
+                    ),
                 };
                 // The glass reflectance travels with the texels where there is glass.
                 let bytes = wire_bytes(&img.rgba) + img.reflectance.as_deref().map_or(0, wire_bytes);
@@ -212,7 +221,14 @@ impl<'a> Bench<'a> {
     }
 
     /// The impostor pipeline on `path`.
-    pub fn impostors(&mut self, path: &CameraPath, settings: Settings, server: Server, network: Network, priority: Priority) -> Result<Run> {
+    pub fn impostors(
+        &mut self,
+        path: &CameraPath,
+        settings: Settings,
+        server: Server,
+        network: Network,
+        priority: Priority,
+    ) -> Result<Run> {
         let scene = self.renderer.scene().clone();
         let mut sim = Simulation::new(&scene, path, settings, server, network, priority);
         let samples = self.samples(path);
@@ -238,7 +254,15 @@ impl<'a> Bench<'a> {
             let shown = self.compositor.draw(&cam, &quads)?;
             let reference = self.reference(path, f);
             let e = rms(&shown, &reference);
-            rows.push(FrameRow { frame: f, t_s: f as f64 / DISPLAY_HZ, rms: e, psnr_db: psnr(e), shown: quads.len(), render_s: totals.render_s, bytes: totals.bytes });
+            rows.push(FrameRow {
+                frame: f,
+                t_s: f as f64 / DISPLAY_HZ,
+                rms: e,
+                psnr_db: psnr(e),
+                shown: quads.len(),
+                render_s: totals.render_s,
+                bytes: totals.bytes,
+            });
         }
         self.real_render_s += t_real.elapsed().as_secs_f64();
         let r = sim.cache.reuse;
@@ -321,7 +345,15 @@ impl<'a> Bench<'a> {
                     }
                 };
                 let sent = arrivals.iter().filter(|a| **a <= t).count();
-                rows.push(FrameRow { frame: f, t_s: t, rms: e, psnr_db: psnr(e), shown: latest.map_or(0, |_| 1), render_s: sent as f64 * frame_cost_s, bytes: sent as u64 * frame_bytes });
+                rows.push(FrameRow {
+                    frame: f,
+                    t_s: t,
+                    rms: e,
+                    psnr_db: psnr(e),
+                    shown: latest.map_or(0, |_| 1),
+                    render_s: sent as f64 * frame_cost_s,
+                    bytes: sent as u64 * frame_bytes,
+                });
             }
         }
         let frame_bytes = bytes_of(&measured);
@@ -359,7 +391,15 @@ impl<'a> Bench<'a> {
             .into_iter()
             .map(|f| {
                 let e = rms(&self.frame_at(path, f as f64 / DISPLAY_HZ), &self.reference(path, f));
-                FrameRow { frame: f, t_s: f as f64 / DISPLAY_HZ, rms: e, psnr_db: psnr(e), shown: 1, render_s: (f + 1) as f64 * cost, bytes: (f + 1) as u64 * frame_bytes }
+                FrameRow {
+                    frame: f,
+                    t_s: f as f64 / DISPLAY_HZ,
+                    rms: e,
+                    psnr_db: psnr(e),
+                    shown: 1,
+                    render_s: (f + 1) as f64 * cost,
+                    bytes: (f + 1) as u64 * frame_bytes,
+                }
             })
             .collect();
         finish(
@@ -430,7 +470,12 @@ pub fn client_quads(scene: &Scene, client: &HashMap<u32, ClientEntry>, t: f64) -
             let (w_out, w_cur) = e.weights(t);
             let o = &scene.objects[*id as usize];
             let order = DrawOrder::from_wire(&o.draw_order());
-            Some(Quad { object: *id, order, current: layer(*id, &e.current, w_cur)?, outgoing: e.outgoing.as_ref().and_then(|s| layer(*id, s, w_out)) })
+            Some(Quad {
+                object: *id,
+                order,
+                current: layer(*id, &e.current, w_cur)?,
+                outgoing: e.outgoing.as_ref().and_then(|s| layer(*id, s, w_out)),
+            })
         })
         .collect();
     // Map order is arbitrary; the draw order's tie-break wants a fixed input.
@@ -448,7 +493,6 @@ fn finish(mut run: Run, rows: Vec<FrameRow>) -> Run {
     run
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -462,7 +506,13 @@ mod tests {
     fn still_path(r: &Renderer, seconds: f64) -> CameraPath {
         let s = r.scene();
         let z = s.terrain.sample(-150.0, -150.0) + 30.0;
-        CameraPath { name: "still".into(), fov_y_deg: 60.0, width: 160, height: 120, keys: vec![(0.0, [-150.0, -150.0, z, 45.0, -10.0]), (seconds, [-150.0, -150.0, z, 45.0, -10.0])] }
+        CameraPath {
+            name: "still".into(),
+            fov_y_deg: 60.0,
+            width: 160,
+            height: 120,
+            keys: vec![(0.0, [-150.0, -150.0, z, 45.0, -10.0]), (seconds, [-150.0, -150.0, z, 45.0, -10.0])],
+        }
     }
 
     /// Once every impostor has arrived, a still view's composite is its

@@ -9,7 +9,8 @@ use trompe_cluster::director::{allowed_motion, reuse_frames};
 /// Table 1 of the paper: allowed camera motion f in metres, for 1024x768
 /// at a 90 degree horizontal field of view (k = 512) and 1 px; rows
 /// z = 1, 5, 25, 100 m, columns d = 0.05, 0.25, 1, 5 m; "-" where z <= d.
-const TABLE_1: [[&str; 4]; 4] = [["0.04", "0.01", "-", "-"], ["0.97", "0.19", "0.04", "-"], ["24.37", "4.83", "1.17", "0.2"], ["390.4", "77.93", "19.34", "3.71"]];
+const TABLE_1: [[&str; 4]; 4] =
+    [["0.04", "0.01", "-", "-"], ["0.97", "0.19", "0.04", "-"], ["24.37", "4.83", "1.17", "0.2"], ["390.4", "77.93", "19.34", "3.71"]];
 /// Table 2: frames of reuse R at V = 20 km/h, H = 60 Hz.
 const TABLE_2: [[i64; 4]; 4] = [[1, 1, 1, 1], [10, 2, 1, 1], [263, 52, 12, 2], [4216, 841, 208, 40]];
 const ZS: [f64; 4] = [1.0, 5.0, 25.0, 100.0];
@@ -74,7 +75,12 @@ pub struct Pipeline {
 
 impl Pipeline {
     pub fn new(b_r: f64, workers: usize, r: f64, b_n_c_n: f64, b_u_c_u: f64, b_c: f64, d: f64) -> Self {
-        let terms = vec![("B_R P R".to_string(), b_r * workers as f64 * r), ("B_N C_N R".into(), b_n_c_n * r), ("B_U C_U R".into(), b_u_c_u * r), ("B_C".into(), b_c)];
+        let terms = vec![
+            ("B_R P R".to_string(), b_r * workers as f64 * r),
+            ("B_N C_N R".into(), b_n_c_n * r),
+            ("B_U C_U R".into(), b_u_c_u * r),
+            ("B_C".into(), b_c),
+        ];
         let (name, min) = terms.iter().fold(("".to_string(), f64::INFINITY), |a, t| if t.1 < a.1 { (t.0.clone(), t.1) } else { a });
         Pipeline { b_r, workers, r, b_n_c_n, b_u_c_u, b_c, d, terms, b: min / d.max(1e-9), bottleneck: name }
     }

@@ -173,7 +173,13 @@ mod tests {
                 }
             }
         }
-        let scene = trompe_cluster::scene::synthetic::generate(&trompe_cluster::scene::synthetic::Params { size: 640.0, tiles: 4, buildings: 4, trees: 50, ..Default::default() });
+        let scene = trompe_cluster::scene::synthetic::generate(&trompe_cluster::scene::synthetic::Params {
+            size: 640.0,
+            tiles: 4,
+            buildings: 4,
+            trees: 50,
+            ..Default::default()
+        });
         let mut blocks = Vec::new();
         rects(TileRect { x0: 0, x1: 4, y0: 0, y1: 4 }, 4, &mut blocks);
         let mut nodes: Vec<Vec<u32>> = scene.objects.iter().filter(|o| o.kind == NodeKind::Block).map(|o| o.tiles.clone()).collect();
@@ -192,7 +198,8 @@ mod tests {
             let g = TileGrid { min_x: v.grid.min_x, min_y: v.grid.min_y, tile_size: v.grid.tile_size, nx: v.grid.nx, ny: v.grid.ny };
             assert_eq!(tile_order((v.eye[0], v.eye[1]), &g), v.tile_order, "{}: tile order", v.name);
             let items: Vec<(&DrawOrder, u32)> = v.items.iter().map(|i| (&i.order, i.id)).collect();
-            let sorted: Vec<u32> = back_to_front(&items, DVec3::from(v.eye), DVec3::from(v.forward), Some(&g)).into_iter().map(|k| v.items[k].id).collect();
+            let sorted: Vec<u32> =
+                back_to_front(&items, DVec3::from(v.eye), DVec3::from(v.forward), Some(&g)).into_iter().map(|k| v.items[k].id).collect();
             assert_eq!(sorted, v.sorted, "{}: back to front", v.name);
         }
     }

@@ -158,7 +158,14 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
     let network = Network { mbit_s: f64::INFINITY, latency_s };
     let mut sim = Simulation::new(scene, path, *settings, *server, network, Priority::Director);
     let frames = sim.frames();
-    let mut st = PathStats { path: path.name.clone(), near_field: settings.near_field, predict: settings.predict, threshold_px: settings.threshold_px, frames, ..Default::default() };
+    let mut st = PathStats {
+        path: path.name.clone(),
+        near_field: settings.near_field,
+        predict: settings.predict,
+        threshold_px: settings.threshold_px,
+        frames,
+        ..Default::default()
+    };
     let (mut err_area, mut area, mut stale_area, mut stale_tiles, mut missing, mut visible) = (0.0, 0.0, 0.0, 0.0, 0usize, 0usize);
     let mut no_pixels = |jobs: &[Job]| jobs.iter().map(|_| Rendered { image: None, bytes: 0 }).collect();
     for f in 0..frames {
@@ -166,7 +173,8 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
         // What the display shows this frame, and how wrong it is; what
         // the ground hides is painted over, whatever its impostor.
         let hidden = if settings.occlusion_culling { trompe_cluster::cull::Occlusion::new(scene, cam.eye) } else { None };
-        let seen = |o: &trompe_cluster::scene::SceneObject| cam.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds));
+        let seen =
+            |o: &trompe_cluster::scene::SceneObject| cam.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds));
         let mut shown: Vec<(&u32, &crate::sim::ClientEntry)> = sim.client.iter().collect();
         shown.sort_by_key(|(id, _)| **id);
         for (id, entry) in shown {
@@ -238,7 +246,13 @@ mod tests {
     fn a_still_camera_settles_and_then_renders_nothing() {
         let scene = synthetic::generate(&synthetic::Params { trees: 200, ..Default::default() });
         let z = scene.terrain.sample(0.0, -140.0) + 1.7;
-        let still = CameraPath { name: "still".into(), fov_y_deg: 60.0, width: 320, height: 240, keys: vec![(0.0, [0.0, -140.0, z, 90.0, 0.0]), (3.0, [0.0, -140.0, z, 90.0, 0.0])] };
+        let still = CameraPath {
+            name: "still".into(),
+            fov_y_deg: 60.0,
+            width: 320,
+            height: 240,
+            keys: vec![(0.0, [0.0, -140.0, z, 90.0, 0.0]), (3.0, [0.0, -140.0, z, 90.0, 0.0])],
+        };
         let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
         let s = run(&scene, &still, &Settings::default(), &server, 0.03);
         let cam = Camera::from_pose(&still.pose_at(0.0), 60.0, 320, 240).unwrap();

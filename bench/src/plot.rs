@@ -13,7 +13,14 @@ pub struct Series {
     pub line: bool,
 }
 
-const COLORS: [RGBColor; 6] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189), RGBColor(255, 127, 14), RGBColor(23, 190, 207)];
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
 
 /// A chart of `series`, x on a log scale when `log_x`.
 pub fn chart(file: &Path, title: &str, x_label: &str, y_label: &str, log_x: bool, series: &[Series]) -> Result<()> {
@@ -37,15 +44,30 @@ pub fn chart(file: &Path, title: &str, x_label: &str, y_label: &str, log_x: bool
             chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw().map_err(err)?;
             for (k, s) in series.iter().enumerate() {
                 let c = COLORS[k % COLORS.len()];
-                let p: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite() && (!log_x || p.0 > 0.0)).collect();
+                let p: Vec<(f64, f64)> =
+                    s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite() && (!log_x || p.0 > 0.0)).collect();
                 if s.line {
-                    chart.draw_series(LineSeries::new(p.clone(), c.stroke_width(2))).map_err(err)?.label(s.name.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+                    chart
+                        .draw_series(LineSeries::new(p.clone(), c.stroke_width(2)))
+                        .map_err(err)?
+                        .label(s.name.clone())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
                     chart.draw_series(p.iter().map(|q| Circle::new(*q, 3, c.filled()))).map_err(err)?;
                 } else {
-                    chart.draw_series(p.iter().map(|q| Circle::new(*q, 4, c.filled()))).map_err(err)?.label(s.name.clone()).legend(move |(x, y)| Circle::new((x + 8, y), 4, c.filled()));
+                    chart
+                        .draw_series(p.iter().map(|q| Circle::new(*q, 4, c.filled())))
+                        .map_err(err)?
+                        .label(s.name.clone())
+                        .legend(move |(x, y)| Circle::new((x + 8, y), 4, c.filled()));
                 }
             }
-            chart.configure_series_labels().position(SeriesLabelPosition::LowerLeft).background_style(WHITE.mix(0.85)).border_style(BLACK).draw().map_err(err)?;
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerLeft)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(err)?;
         }};
     }
     if log_x {

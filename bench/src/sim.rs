@@ -263,7 +263,8 @@ impl<'a> Simulation<'a> {
             let j = self.in_flight.pop().unwrap();
             if self.cache.deliver(j.object, j.generation, j.plane, j.projection).show() {
                 self.totals.delivered += 1;
-                let shown = Shown { generation: j.generation, plane: j.plane, projection: j.projection, image: j.image, arrived_s: j.arrive_s };
+                let shown =
+                    Shown { generation: j.generation, plane: j.plane, projection: j.projection, image: j.image, arrived_s: j.arrive_s };
                 match self.client.get_mut(&j.object) {
                     Some(e) if e.current.generation < j.generation => {
                         let old = std::mem::replace(&mut e.current, shown);
@@ -318,7 +319,14 @@ impl<'a> Simulation<'a> {
                 let send = self.link_free.max(done) + r.bytes as f64 * 8.0 / (self.network.mbit_s * 1e6);
                 self.link_free = send;
                 self.totals.bytes += r.bytes;
-                self.in_flight.push(InFlight { arrive_s: send + self.network.latency_s, object: job.object, generation, plane: job.plane, projection: job.projection, image: r.image.clone() });
+                self.in_flight.push(InFlight {
+                    arrive_s: send + self.network.latency_s,
+                    object: job.object,
+                    generation,
+                    plane: job.plane,
+                    projection: job.projection,
+                    image: r.image.clone(),
+                });
             }
         }
         cam
@@ -349,7 +357,14 @@ impl<'a> Simulation<'a> {
             let generation = self.cache.request(r, t);
             self.queue.retain(|q| q.object != r.object);
             self.seq += 1;
-            self.queue.push(Queued { priority: r.priority, seq: self.seq, object: r.object, generation, plane: r.plane, projection: r.projection });
+            self.queue.push(Queued {
+                priority: r.priority,
+                seq: self.seq,
+                object: r.object,
+                generation,
+                plane: r.plane,
+                projection: r.projection,
+            });
         }
         match self.priority {
             Priority::Director => self.queue.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.seq.cmp(&b.seq))),

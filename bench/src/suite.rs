@@ -161,7 +161,15 @@ pub fn equal_error(curve: &[(f64, f64, f64)], error: f64) -> Option<(f64, f64, b
 
 fn label(r: &Run) -> String {
     match r.method.as_str() {
-        "impostors" => format!("impostors-{}-t{}-{}-{}-p{}-{}mbit", r.path, r.threshold_px, if r.predict { "predict" } else { "nopredict" }, r.priority, r.workers, r.mbit_s),
+        "impostors" => format!(
+            "impostors-{}-t{}-{}-{}-p{}-{}mbit",
+            r.path,
+            r.threshold_px,
+            if r.predict { "predict" } else { "nopredict" },
+            r.priority,
+            r.workers,
+            r.mbit_s
+        ),
         "screen-shipping" => format!("screen-shipping-{}-p{}-{}mbit", r.path, r.workers, r.mbit_s),
         m => format!("{m}-{}", r.path),
     }
@@ -176,7 +184,27 @@ fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
         writeln!(
             all,
             "{l},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.3},{:.4},{},{},{:.4},{:.2},{:.4},{:.4},{:.3}",
-            r.method, r.path, r.threshold_px, r.predict, r.priority, r.workers, r.mbit_s, r.latency_s, r.frames, r.sampled, r.mean_rms, r.max_rms, r.mean_psnr_db, r.render_s, r.bytes, r.renders, r.mtexels, r.reuse_frames, r.mean_lifetime_s, r.mean_expected_lifetime_s, r.depth_complexity
+            r.method,
+            r.path,
+            r.threshold_px,
+            r.predict,
+            r.priority,
+            r.workers,
+            r.mbit_s,
+            r.latency_s,
+            r.frames,
+            r.sampled,
+            r.mean_rms,
+            r.max_rms,
+            r.mean_psnr_db,
+            r.render_s,
+            r.bytes,
+            r.renders,
+            r.mtexels,
+            r.reuse_frames,
+            r.mean_lifetime_s,
+            r.mean_expected_lifetime_s,
+            r.depth_complexity
         )?;
         let mut csv = String::from("frame,t_s,rms,psnr_db,shown,render_s,bytes\n");
         for f in &r.rows {
@@ -192,7 +220,12 @@ fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
 /// The GPU model's fit (eq. 1, Appendix A) for the summary: the native
 /// device's, and the browser's where its measurements are given.
 fn gpu_model(opts: &Options) -> Result<serde_json::Value> {
-    let gpu = crate::gpu::Options { quick: opts.profile.name != "full", out_dir: opts.out_dir.join("gpu"), browser: opts.gpu_browser.clone(), skip_native: false };
+    let gpu = crate::gpu::Options {
+        quick: opts.profile.name != "full",
+        out_dir: opts.out_dir.join("gpu"),
+        browser: opts.gpu_browser.clone(),
+        skip_native: false,
+    };
     Ok(serde_json::to_value(crate::gpu::run(&gpu)?)?)
 }
 
@@ -202,10 +235,13 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
     let profile = opts.profile.clone();
     std::fs::create_dir_all(&opts.out_dir).with_context(|| format!("creating {}", opts.out_dir.display()))?;
     let stored = CameraPath::read_dir(&opts.paths_dir, &PATHS)?;
-    let paths: Vec<CameraPath> = stored.iter().map(|p| match profile.seconds {
-        Some(s) => p.shortened(s, profile.width, profile.height),
-        None => CameraPath { width: profile.width, height: profile.height, ..p.clone() },
-    }).collect();
+    let paths: Vec<CameraPath> = stored
+        .iter()
+        .map(|p| match profile.seconds {
+            Some(s) => p.shortened(s, profile.width, profile.height),
+            None => CameraPath { width: profile.width, height: profile.height, ..p.clone() },
+        })
+        .collect();
     let walk = &paths[0];
 
     eprintln!("measuring the render cost ({} jobs)...", profile.calibration_jobs);
@@ -236,7 +272,9 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
     let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every, Quality::uniform(profile.reference_strata))?;
     let steps = plan.len() + profile.shipping_workers.len() + 2 * paths.len();
     let bar = indicatif::ProgressBar::new(steps as u64).with_style(
-        indicatif::ProgressStyle::with_template("{msg:48} [{bar:32}] {pos}/{len} {elapsed}").expect("a valid template").progress_chars("=> "),
+        indicatif::ProgressStyle::with_template("{msg:48} [{bar:32}] {pos}/{len} {elapsed}")
+            .expect("a valid template")
+            .progress_chars("=> "),
     );
     bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     // Off a terminal the bar hides itself; say each step on a line instead.
@@ -270,9 +308,21 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
     write_csvs(&opts.out_dir, &runs)?;
 
     // The headline: the walk at 1 px, P0, default network and priority.
-    let is = |r: &Run, path: &str, t: f64| r.method == "impostors" && r.path == path && r.threshold_px == t && r.predict && r.priority == "director" && r.workers == p0 && r.mbit_s == net.mbit_s;
+    let is = |r: &Run, path: &str, t: f64| {
+        r.method == "impostors"
+            && r.path == path
+            && r.threshold_px == t
+            && r.predict
+            && r.priority == "director"
+            && r.workers == p0
+            && r.mbit_s == net.mbit_s
+    };
     let headline = runs.iter().find(|r| is(r, "walk", 1.0)).context("the headline run")?.clone();
-    let mut curve: Vec<(f64, f64, f64)> = runs.iter().filter(|r| r.method == "screen-shipping" && r.path == "walk").map(|r| (r.render_s, r.bytes as f64, r.mean_rms)).collect();
+    let mut curve: Vec<(f64, f64, f64)> = runs
+        .iter()
+        .filter(|r| r.method == "screen-shipping" && r.path == "walk")
+        .map(|r| (r.render_s, r.bytes as f64, r.mean_rms))
+        .collect();
     curve.sort_by(|a, b| a.0.total_cmp(&b.0));
     let full_walk = runs.iter().find(|r| r.method == "full-rerender" && r.path == "walk").context("full re-render of the walk")?;
     let full_walk_rms = full_walk.mean_rms;
@@ -339,10 +389,20 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
 
 fn plots(dir: &Path, runs: &[Run], p0: usize, headline: &Run) -> Result<()> {
     let walk = |r: &&Run| r.path == "walk";
-    let thresholds: Vec<&Run> = runs.iter().filter(walk).filter(|r| r.method == "impostors" && r.predict && r.priority == "director" && r.workers == p0 && r.mbit_s == headline.mbit_s).collect();
+    let thresholds: Vec<&Run> = runs
+        .iter()
+        .filter(walk)
+        .filter(|r| r.method == "impostors" && r.predict && r.priority == "director" && r.workers == p0 && r.mbit_s == headline.mbit_s)
+        .collect();
     let shipping: Vec<&Run> = runs.iter().filter(walk).filter(|r| r.method == "screen-shipping").collect();
     let full: Vec<&Run> = runs.iter().filter(walk).filter(|r| r.method == "full-rerender").collect();
-    let workers: Vec<&Run> = runs.iter().filter(walk).filter(|r| r.method == "impostors" && r.threshold_px == 1.0 && r.predict && r.priority == "director" && r.mbit_s == headline.mbit_s).collect();
+    let workers: Vec<&Run> = runs
+        .iter()
+        .filter(walk)
+        .filter(|r| {
+            r.method == "impostors" && r.threshold_px == 1.0 && r.predict && r.priority == "director" && r.mbit_s == headline.mbit_s
+        })
+        .collect();
     let series = |pick: &dyn Fn(&Run) -> f64| {
         let line = |name: &str, rs: &[&Run]| {
             let mut p: Vec<(f64, f64)> = rs.iter().map(|r| (pick(r), r.mean_rms)).collect();
@@ -356,8 +416,22 @@ fn plots(dir: &Path, runs: &[Run], p0: usize, headline: &Run) -> Result<()> {
             Series { name: "full re-render".into(), points: full.iter().map(|r| (pick(r), r.mean_rms)).collect(), line: false },
         ]
     };
-    chart(&dir.join("pareto.svg"), "Walk: error against server render time", "server render time, worker-seconds (log)", "mean RMS error (0..255)", true, &series(&|r| r.render_s))?;
-    chart(&dir.join("bytes.svg"), "Walk: error against bytes on the wire", "bytes sent (log)", "mean RMS error (0..255)", true, &series(&|r| r.bytes as f64))?;
+    chart(
+        &dir.join("pareto.svg"),
+        "Walk: error against server render time",
+        "server render time, worker-seconds (log)",
+        "mean RMS error (0..255)",
+        true,
+        &series(&|r| r.render_s),
+    )?;
+    chart(
+        &dir.join("bytes.svg"),
+        "Walk: error against bytes on the wire",
+        "bytes sent (log)",
+        "mean RMS error (0..255)",
+        true,
+        &series(&|r| r.bytes as f64),
+    )?;
     let over_time = |r: &Run, name: String| Series { name, points: r.rows.iter().map(|f| (f.t_s, f.rms)).collect(), line: true };
     let mut lines = vec![over_time(headline, format!("impostors, 1 px, P = {p0}"))];
     if let Some(s) = shipping.iter().find(|r| r.workers == p0) {
@@ -392,23 +466,48 @@ fn markdown(s: &serde_json::Value, runs: &[Run], headline: &Run) -> String {
     }
     let _ = writeln!(m, "## Headline (walk, 1 px)\n");
     let _ = writeln!(m, "| measure | value | target |\n|---|---|---|");
-    let _ = writeln!(m, "| server render time, screen shipping / impostors at equal mean RMS | {:.2}x | at least 20x |", f(&s["render_time_ratio_vs_screen_shipping"]));
-    let _ = writeln!(m, "| bytes, screen shipping / impostors at equal mean RMS | {:.2}x | at least 20x |", f(&s["bytes_ratio_vs_screen_shipping"]));
+    let _ = writeln!(
+        m,
+        "| server render time, screen shipping / impostors at equal mean RMS | {:.2}x | at least 20x |",
+        f(&s["render_time_ratio_vs_screen_shipping"])
+    );
+    let _ = writeln!(
+        m,
+        "| bytes, screen shipping / impostors at equal mean RMS | {:.2}x | at least 20x |",
+        f(&s["bytes_ratio_vs_screen_shipping"])
+    );
     let _ = writeln!(m, "| mean per-frame RMS, impostors (0..255) | {:.3} | at most 2 |", f(&s["mean_rms_walk_1px"]));
     let _ = writeln!(m, "| mean PSNR | {:.2} dB | |", headline.mean_psnr_db);
     let _ = writeln!(m, "| impostor server render time, bytes | {:.2} worker-s, {} bytes | |", headline.render_s, headline.bytes);
-    let _ = writeln!(m, "| screen shipping at that error (interpolated) | {:.2} worker-s, {:.0} bytes | |\n", f(&s["screen_shipping_at_equal_error"]["render_s"]), f(&s["screen_shipping_at_equal_error"]["bytes"]));
+    let _ = writeln!(
+        m,
+        "| screen shipping at that error (interpolated) | {:.2} worker-s, {:.0} bytes | |\n",
+        f(&s["screen_shipping_at_equal_error"]["render_s"]),
+        f(&s["screen_shipping_at_equal_error"]["bytes"])
+    );
     if s["equal_error_on_screen_shipping_curve"] != true {
         let _ = writeln!(m, "The impostors' mean RMS lies outside screen shipping's measured curve (closed by full re-render, whose error is the sampling noise of one render per frame: RMS {:.3}), so the ratios compare with the curve's nearest end and are bounds, not equal-error figures.\n", f(&s["full_rerender_walk_rms"]));
     }
     let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} samples per pixel); screen shipping frames cost the same per texel. Every frame is compared with a reference rendered at {} samples per pixel, so the errors include each method's sampling noise. Bytes are the gateway's codec (zlib of RGBA) for impostors and frames alike. Composited with wgpu on `{}`.\n", f(&s["cost_model"]["fixed_ms"]), f(&s["cost_model"]["ms_per_mtexel"]), s["samples_per_pixel"], s["reference_samples_per_pixel"], s["compositor_adapter"].as_str().unwrap_or(""));
     let _ = writeln!(m, "## The paper's model\n");
-    let _ = writeln!(m, "- `tables_1_2_match`: **{}** (eq. 3 and 4 of the director against Tables 1 and 2, cell by cell).", s["tables_1_2_match"]);
+    let _ = writeln!(
+        m,
+        "- `tables_1_2_match`: **{}** (eq. 3 and 4 of the director against Tables 1 and 2, cell by cell).",
+        s["tables_1_2_match"]
+    );
     let _ = writeln!(m, "- Achieved reuse against eq. 4's bound (1 px, P = {}):\n", s["workers"]);
     let _ = writeln!(m, "| path | mean lifetime s | eq. 4 lifetime s | achieved / bound | frames of reuse per render | mean RMS |\n|---|---|---|---|---|---|");
     for r in s["reuse_against_eq4"].as_array().into_iter().flatten() {
         let ratio = r["achieved_over_bound"].as_f64().map_or("-".to_string(), |x| format!("{x:.2}"));
-        let _ = writeln!(m, "| {} | {:.3} | {:.3} | {ratio} | {:.1} | {:.3} |", r["path"].as_str().unwrap_or(""), f(&r["mean_lifetime_s"]), f(&r["eq4_expected_lifetime_s"]), f(&r["reuse_frames"]), f(&r["mean_rms"]));
+        let _ = writeln!(
+            m,
+            "| {} | {:.3} | {:.3} | {ratio} | {:.1} | {:.3} |",
+            r["path"].as_str().unwrap_or(""),
+            f(&r["mean_lifetime_s"]),
+            f(&r["eq4_expected_lifetime_s"]),
+            f(&r["reuse_frames"]),
+            f(&r["mean_rms"])
+        );
     }
     let e = &s["eq5"];
     let _ = writeln!(m, "\n- Eq. 5 on this machine (walk, 1 px): B = min(B_R P R, B_N C_N R, B_U C_U R, B_C) / D, in pixels per second:\n");

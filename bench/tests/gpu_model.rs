@@ -9,7 +9,8 @@ use trompe_bench::gpu::{run, Options};
 fn quick_native_run_fits_both_models_and_writes_the_appendix_table() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().to_path_buf();
-    let report = run(&Options { quick: true, out_dir: out.clone(), ..Default::default() }).expect("a Vulkan adapter (lavapipe: mesa-vulkan-drivers, libvulkan1)");
+    let report = run(&Options { quick: true, out_dir: out.clone(), ..Default::default() })
+        .expect("a Vulkan adapter (lavapipe: mesa-vulkan-drivers, libvulkan1)");
     assert_eq!(report.devices.len(), 1);
     let d = &report.devices[0];
     for f in [&d.max_model, &d.additive_model] {
@@ -31,13 +32,9 @@ fn quick_native_run_fits_both_models_and_writes_the_appendix_table() {
         assert!(svg.starts_with("<svg") && svg.contains("max model"), "{plot}");
     }
 
-    let again = run(&Options {
-        out_dir: out.join("refit"),
-        browser: Some(out.join("gpu_wgpu.json")),
-        skip_native: true,
-        ..Default::default()
-    })
-    .unwrap();
+    let again =
+        run(&Options { out_dir: out.join("refit"), browser: Some(out.join("gpu_wgpu.json")), skip_native: true, ..Default::default() })
+            .unwrap();
     let e = &again.devices[0];
     assert_eq!((e.max_model.alpha_s, e.additive_model.beta_s), (d.max_model.alpha_s, d.additive_model.beta_s));
 }

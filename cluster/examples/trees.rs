@@ -65,7 +65,13 @@ impl World<'_> {
         let (a, leaf) = self.albedo(&hit, p);
         let cos = n.dot(self.sun);
         // Leaves also pass a little of the sun through when lit from behind.
-        let (side, gain) = if cos > 0.0 { (n, cos) } else if leaf { (-n, -0.4 * cos) } else { (n, 0.0) };
+        let (side, gain) = if cos > 0.0 {
+            (n, cos)
+        } else if leaf {
+            (-n, -0.4 * cos)
+        } else {
+            (n, 0.0)
+        };
         let direct = if gain > 0.0 && !self.bvh.occluded(p + side * 0.01, self.sun, 0.0, f32::INFINITY) { SUN * gain } else { 0.0 };
         let sky = Vec3::new(0.45, 0.6, 0.85);
         let ambient = sky * (SKY * 0.5 * (0.55 + 0.45 * n.z));
@@ -145,12 +151,7 @@ fn main() -> anyhow::Result<()> {
     let t0 = Instant::now();
     let bvhs: Vec<Arc<Bvh>> =
         protos.models.iter().map(|m| SceneBuilder::single(&device, &m.mesh, BuildQuality::High).map(Arc::new)).collect::<Result<_, _>>()?;
-    println!(
-        "prototype BVHs (High): {} models, {} triangles, {:.1} ms",
-        bvhs.len(),
-        protos.triangles(),
-        t0.elapsed().as_secs_f64() * 1e3
-    );
+    println!("prototype BVHs (High): {} models, {} triangles, {:.1} ms", bvhs.len(), protos.triangles(), t0.elapsed().as_secs_f64() * 1e3);
 
     // One tree of each species on a lawn.
     let sun = DVec3::new(-0.45, -0.6, 0.66).normalize().as_vec3();
@@ -230,7 +231,10 @@ fn main() -> anyhow::Result<()> {
     let world = World { bvh: &forest, protos: &protos, placements: &placements, first_instance: first.unwrap(), sun };
     let views = [
         ("walker, level", Camera::look(DVec3::new(0.0, 0.0, ground + 1.7), DVec3::new(1.0, 0.3, 0.0), DVec3::Z, 60.0, 512, 384)?),
-        ("above, looking down 25°", Camera::look(DVec3::new(-600.0, -600.0, ground + 250.0), DVec3::new(1.0, 1.0, -0.66), DVec3::Z, 60.0, 512, 384)?),
+        (
+            "above, looking down 25°",
+            Camera::look(DVec3::new(-600.0, -600.0, ground + 250.0), DVec3::new(1.0, 1.0, -0.66), DVec3::Z, 60.0, 512, 384)?,
+        ),
     ];
     for (name, cam) in &views {
         // Side by side, twice, so neither scene has a warm-cache advantage.

@@ -152,11 +152,8 @@ pub struct Pose {
 impl FromStr for Pose {
     type Err = CameraError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let parts: Vec<f64> = s
-            .split(',')
-            .map(|p| p.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| CameraError::Syntax(s.to_string()))?;
+        let parts: Vec<f64> =
+            s.split(',').map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| CameraError::Syntax(s.to_string()))?;
         let [x, y, z, yaw, pitch] = parts[..] else { return Err(CameraError::Syntax(s.to_string())) };
         for (field, value) in [("x", x), ("y", y), ("z", z), ("yaw", yaw), ("pitch", pitch)] {
             if !value.is_finite() {

@@ -174,7 +174,10 @@ fn building_columns(scene: &Scene, eye: DVec3) -> Vec<Column> {
         }
         let centre = walls.iter().map(|w| w[0]).sum::<DVec2>() / walls.len() as f64;
         // Inside: an odd number of edges cross the ray to +x.
-        let crossings = walls.iter().filter(|[p, q]| (p.y > centre.y) != (q.y > centre.y) && centre.x < p.x + (centre.y - p.y) / (q.y - p.y) * (q.x - p.x)).count();
+        let crossings = walls
+            .iter()
+            .filter(|[p, q]| (p.y > centre.y) != (q.y > centre.y) && centre.x < p.x + (centre.y - p.y) / (q.y - p.y) * (q.x - p.x))
+            .count();
         if crossings % 2 == 0 {
             continue;
         }
@@ -293,7 +296,8 @@ mod tests {
                 }
                 culled += 1;
                 for _ in 0..40 {
-                    let p = DVec3::new(rng.gen_range(b.min.x..=b.max.x), rng.gen_range(b.min.y..=b.max.y), rng.gen_range(b.min.z..=b.max.z));
+                    let p =
+                        DVec3::new(rng.gen_range(b.min.x..=b.max.x), rng.gen_range(b.min.y..=b.max.y), rng.gen_range(b.min.z..=b.max.z));
                     let to = p - eye;
                     let dist = to.length();
                     rays += 1;

@@ -74,7 +74,14 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { threshold_px: 1.0, resolution: Resolution::default(), predict: true, max_prediction_s: 1.0, near_field: true, occlusion_culling: true }
+        Settings {
+            threshold_px: 1.0,
+            resolution: Resolution::default(),
+            predict: true,
+            max_prediction_s: 1.0,
+            near_field: true,
+            occlusion_culling: true,
+        }
     }
 }
 
@@ -202,7 +209,10 @@ impl ImpostorCache {
             }
         }
         self.due_since.entry(r.object).or_insert(now_s);
-        self.pending.insert(r.object, Cached { plane: r.plane, projection: r.projection, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s });
+        self.pending.insert(
+            r.object,
+            Cached { plane: r.plane, projection: r.projection, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s },
+        );
         generation
     }
 
@@ -457,7 +467,14 @@ impl Descent<'_> {
 /// through blocks, tile contents and groves to trees, each group shown as
 /// one impostor where it [`merges`]. Every leaf is covered once by what it
 /// returns.
-fn cut_for(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Settings, hidden: Option<&crate::cull::Occlusion>, d: &mut Decision) -> Vec<u32> {
+fn cut_for(
+    scene: &Scene,
+    view: &View,
+    cache: &ImpostorCache,
+    settings: &Settings,
+    hidden: Option<&crate::cull::Occlusion>,
+    d: &mut Decision,
+) -> Vec<u32> {
     let descent = Descent { scene, view, cache, settings, hidden };
     let mut nodes = Vec::with_capacity(scene.cut.len());
     for &id in &scene.roots {
@@ -538,7 +555,15 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
         let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
         let priority = priority(screen_area(&plane, cam), shown, boost, cost);
-        d.requests.push(Request { object: o.id, plane, priority, error_px, expected_lifetime_s: lifetime, predicted, projection: Projection::Perspective });
+        d.requests.push(Request {
+            object: o.id,
+            plane,
+            priority,
+            error_px,
+            expected_lifetime_s: lifetime,
+            predicted,
+            projection: Projection::Perspective,
+        });
     }
     d.requests.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.object.cmp(&b.object)));
     d
@@ -676,7 +701,12 @@ mod tests {
         let (k, ds, v, h) = (512.0, 1.0, 20.0 / 3.6, 60.0);
         let zs = [1.0, 5.0, 25.0, 100.0];
         let ds_ = [0.05, 0.25, 1.0, 5.0];
-        let table1 = [["0.04", "0.01", "-", "-"], ["0.97", "0.19", "0.04", "-"], ["24.37", "4.83", "1.17", "0.2"], ["390.4", "77.93", "19.34", "3.71"]];
+        let table1 = [
+            ["0.04", "0.01", "-", "-"],
+            ["0.97", "0.19", "0.04", "-"],
+            ["24.37", "4.83", "1.17", "0.2"],
+            ["390.4", "77.93", "19.34", "3.71"],
+        ];
         let table2 = [[1, 1, 1, 1], [10, 2, 1, 1], [263, 52, 12, 2], [4216, 841, 208, 40]];
         for (i, z) in zs.iter().enumerate() {
             for (j, d) in ds_.iter().enumerate() {
@@ -870,9 +900,11 @@ mod tests {
     fn every_cut_covers_every_leaf_exactly_once() {
         let s = scene();
         let leaves: usize = s.cut.iter().map(|c| s.leaves(*c).len()).sum();
-        for (x, y, z, yaw) in [(0.0, -140.0, 1.7, 90.0), (-900.0, 900.0, 40.0, -45.0), (0.0, 0.0, 400.0, 10.0), (600.0, -100.0, 2.0, 180.0)] {
+        for (x, y, z, yaw) in [(0.0, -140.0, 1.7, 90.0), (-900.0, 900.0, 40.0, -45.0), (0.0, 0.0, 400.0, 10.0), (600.0, -100.0, 2.0, 180.0)]
+        {
             let ground = s.terrain.sample(x, y);
-            let c = Camera::from_pose(&Pose { eye: glam::DVec3::new(x, y, ground + z), yaw_deg: yaw, pitch_deg: -5.0 }, 60.0, 1024, 768).unwrap();
+            let c = Camera::from_pose(&Pose { eye: glam::DVec3::new(x, y, ground + z), yaw_deg: yaw, pitch_deg: -5.0 }, 60.0, 1024, 768)
+                .unwrap();
             let cut = view_cut(&s, &still(&c), &Settings::default());
             let mut covered: Vec<u32> = cut.iter().flat_map(|n| s.leaves(*n)).collect();
             covered.sort();
@@ -912,7 +944,8 @@ mod tests {
         let far = far();
         let d1 = decide(&s, &still(&far), &cache, &Settings::default());
         assert!(d1.retired.is_empty(), "nothing retires before the groups are rendered");
-        let groups: Vec<&Request> = d1.requests.iter().filter(|r| matches!(s.objects[r.object as usize].kind, NodeKind::Grove | NodeKind::Block)).collect();
+        let groups: Vec<&Request> =
+            d1.requests.iter().filter(|r| matches!(s.objects[r.object as usize].kind, NodeKind::Grove | NodeKind::Block)).collect();
         assert!(groups.iter().any(|r| s.objects[r.object as usize].kind == NodeKind::Block), "far blocks merge");
         assert!(groups.iter().any(|r| s.objects[r.object as usize].kind == NodeKind::Grove), "far groves off the merged blocks merge");
         for r in &groups {
@@ -948,7 +981,10 @@ mod tests {
         assert!(tiles * 3 < (s.tiles.nx * s.tiles.ny) as usize, "{tiles} tiles stay apart");
         // Nearer than far: the blocks merged are smaller.
         let nearest = |b: &&SceneObject| b.bounds.center().distance(c.eye);
-        let (n, f) = (blocks.iter().min_by(|a, b| nearest(a).total_cmp(&nearest(b))).unwrap(), blocks.iter().max_by(|a, b| nearest(a).total_cmp(&nearest(b))).unwrap());
+        let (n, f) = (
+            blocks.iter().min_by(|a, b| nearest(a).total_cmp(&nearest(b))).unwrap(),
+            blocks.iter().max_by(|a, b| nearest(a).total_cmp(&nearest(b))).unwrap(),
+        );
         assert!(n.tiles.len() < f.tiles.len(), "{} nearest, {} farthest", n.name, f.name);
     }
 

@@ -241,14 +241,26 @@ impl ImpostorPlane {
         let y1 = (cy - rect.lo[1] * k).ceil() as i64 + e;
         let (w_px, h_px) = ((x1 - x0) as f64, (y1 - y0) as f64);
         let mut step = 1u32;
-        while w_px / step as f64 > res.max_side as f64 || h_px / step as f64 > res.max_side as f64 || (w_px / step as f64) * (h_px / step as f64) > res.max_texels as f64 {
+        while w_px / step as f64 > res.max_side as f64
+            || h_px / step as f64 > res.max_side as f64
+            || (w_px / step as f64) * (h_px / step as f64) > res.max_texels as f64
+        {
             step += 1;
         }
         let width = (w_px / step as f64).ceil() as u32;
         let height = (h_px / step as f64).ceil() as u32;
         let (x1, y1) = (x0 + (width * step) as i64, y0 + (height * step) as i64);
         let rect = Rect { lo: [(x0 as f64 - cx) / k, (cy - y1 as f64) / k], hi: [(x1 as f64 - cx) / k, (cy - y0 as f64) / k] };
-        Some(ImpostorPlane { plane, camera: *cam, pixel_origin: (x0, y0), texel_px: step, rect, corners: plane.corners(&rect), width, height })
+        Some(ImpostorPlane {
+            plane,
+            camera: *cam,
+            pixel_origin: (x0, y0),
+            texel_px: step,
+            rect,
+            corners: plane.corners(&rect),
+            width,
+            height,
+        })
     }
 
     /// The direction of the render camera's ray through texel (i, j) at
@@ -287,10 +299,7 @@ impl ImpostorPlane {
 
     /// How stale this impostor is for `cam`.
     pub fn staleness(&self, bounds: &Aabb, cam: &Camera) -> Staleness {
-        let texel = [
-            (self.rect.hi[0] - self.rect.lo[0]) / self.width as f64,
-            (self.rect.hi[1] - self.rect.lo[1]) / self.height as f64,
-        ];
+        let texel = [(self.rect.hi[0] - self.rect.lo[0]) / self.width as f64, (self.rect.hi[1] - self.rect.lo[1]) / self.height as f64];
         // Coverage: the part of the object the camera can now see must lie
         // inside the quad.
         let covered = match self.plane.object_rect(bounds) {

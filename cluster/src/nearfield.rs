@@ -146,13 +146,22 @@ pub fn is_near(o: &SceneObject, view: &View, settings: &Settings, patch_shown: b
     let step = needed / DISPLAY_HZ * if view.velocity.length() > 1e-3 { view.velocity } else { cam.right * REFERENCE_SPEED };
     let mut next = *cam;
     next.eye += step;
-    ImpostorPlane::plan(&o.bounds, cam, &settings.resolution).is_some_and(|p| p.staleness(&o.bounds, &next).error_px() > settings.threshold_px)
+    ImpostorPlane::plan(&o.bounds, cam, &settings.resolution)
+        .is_some_and(|p| p.staleness(&o.bounds, &next).error_px() > settings.threshold_px)
 }
 
 /// The decision for a near-field tile in view: its patch, asked for once.
 /// Returns false (nothing decided) when no impostor plane can be planned
 /// for the tile, i.e. it is not in view after all.
-pub(crate) fn decide_patch(scene: &Scene, o: &SceneObject, cam: &Camera, cache: &ImpostorCache, settings: &Settings, boost: f64, d: &mut Decision) -> bool {
+pub(crate) fn decide_patch(
+    scene: &Scene,
+    o: &SceneObject,
+    cam: &Camera,
+    cache: &ImpostorCache,
+    settings: &Settings,
+    boost: f64,
+    d: &mut Decision,
+) -> bool {
     // The plane stands in for the patch's screen footprint in the priority.
     let Some(plane) = ImpostorPlane::plan(&o.bounds, cam, &settings.resolution) else { return false };
     let Some(patch) = GroundPatch::of(scene, o.id) else { return false };
@@ -203,7 +212,8 @@ mod tests {
         let s = synthetic::generate(&synthetic::Params { trees: 0, buildings: 0, ..Default::default() });
         let tile = &s.objects[s.tiles.tile_at(0.0, -140.0).unwrap() as usize];
         let p = GroundPatch::of(&s, tile.id).unwrap();
-        assert!(GroundPatch::of(&s, s.cut.iter().copied().find(|id| s.objects[*id as usize].kind != NodeKind::Tile).unwrap_or(u32::MAX)).is_none());
+        assert!(GroundPatch::of(&s, s.cut.iter().copied().find(|id| s.objects[*id as usize].kind != NodeKind::Tile).unwrap_or(u32::MAX))
+            .is_none());
         assert!(p.texel_x <= PATCH_TEXEL_M && p.texel_y <= PATCH_TEXEL_M);
         let c = p.corners(&s);
         assert_eq!((c[0].x, c[0].y, c[2].x, c[2].y), (tile.bounds.min.x, tile.bounds.max.y, tile.bounds.max.x, tile.bounds.min.y));
@@ -242,7 +252,9 @@ mod tests {
         let s = synthetic::generate(&synthetic::Params { trees: 0, ..Default::default() });
         let st = Settings::default();
         let under = &s.objects[s.tiles.tile_at(0.0, -140.0).unwrap() as usize];
-        let highest = |shown: bool| (0..1200).map(|k| 1.7 + 0.5 * k as f64).filter(|z| is_near(under, &walker(&s, 0.0, -140.0, *z), &st, shown)).fold(0.0, f64::max);
+        let highest = |shown: bool| {
+            (0..1200).map(|k| 1.7 + 0.5 * k as f64).filter(|z| is_near(under, &walker(&s, 0.0, -140.0, *z), &st, shown)).fold(0.0, f64::max)
+        };
         let (enter, leave) = (highest(false), highest(true));
         println!("near up to {enter} m for a tile entering, {leave} m for one whose patch is shown");
         assert!(enter >= 1.7, "the tile under a walker enters the near field");

@@ -115,7 +115,14 @@ mod tests {
         let mut expected = Vec::new();
         for o in scene.cut.iter().map(|id| &scene.objects[*id as usize]) {
             if let Some(plane) = crate::impostor::ImpostorPlane::plan(&o.bounds, &cam, &Resolution::default()) {
-                queue.submit(Job { key: JobKey { session: 1, object: o.id }, generation: 1, plane, projection: Projection::Perspective, priority: 1.0, viewpoint_seq: 3 });
+                queue.submit(Job {
+                    key: JobKey { session: 1, object: o.id },
+                    generation: 1,
+                    plane,
+                    projection: Projection::Perspective,
+                    priority: 1.0,
+                    viewpoint_seq: 3,
+                });
                 expected.push(o.id);
             }
         }

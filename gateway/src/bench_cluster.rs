@@ -39,7 +39,14 @@ fn keyed(jobs: &[(u32, ImpostorPlane)], base: u64) -> Vec<Job> {
         .map(|(i, (object, plane))| {
             let k = seen.entry(*object).or_default();
             *k += 1;
-            Job { key: JobKey { session: base + *k, object: *object }, generation: 1, plane: *plane, projection: Default::default(), priority: -(i as f64), viewpoint_seq: 1 }
+            Job {
+                key: JobKey { session: base + *k, object: *object },
+                generation: 1,
+                plane: *plane,
+                projection: Default::default(),
+                priority: -(i as f64),
+                viewpoint_seq: 1,
+            }
         })
         .collect()
 }
@@ -106,13 +113,38 @@ fn wait_for_workers(queue: &RedisQueue, n: usize) -> Result<()> {
 /// Submit (through `queue`), pop and deliver (through `worker`, which
 /// `sink` is the result side of) of `n` jobs with a 1x1 image, no
 /// rendering: the queue's own cost per job, in microseconds.
-fn queue_cost(queue: Arc<dyn JobQueue>, worker: Arc<dyn JobQueue>, sink: Arc<dyn ResultSink>, results: &Receiver<JobResult>, plane: ImpostorPlane, base: u64, n: usize) -> Result<f64> {
-    let jobs: Vec<Job> = (0..n).map(|i| Job { key: JobKey { session: base + 1, object: i as u32 }, generation: 1, plane, projection: Default::default(), priority: 1.0, viewpoint_seq: 1 }).collect();
+fn queue_cost(
+    queue: Arc<dyn JobQueue>,
+    worker: Arc<dyn JobQueue>,
+    sink: Arc<dyn ResultSink>,
+    results: &Receiver<JobResult>,
+    plane: ImpostorPlane,
+    base: u64,
+    n: usize,
+) -> Result<f64> {
+    let jobs: Vec<Job> = (0..n)
+        .map(|i| Job {
+            key: JobKey { session: base + 1, object: i as u32 },
+            generation: 1,
+            plane,
+            projection: Default::default(),
+            priority: 1.0,
+            viewpoint_seq: 1,
+        })
+        .collect();
     let t0 = Instant::now();
     let popper = std::thread::spawn(move || {
         for _ in 0..n {
             let Some(j) = worker.pop(Duration::from_secs(10)) else { return };
-            sink.deliver(JobResult { key: j.key, generation: j.generation, plane: j.plane, projection: j.projection, viewpoint_seq: j.viewpoint_seq, image: Ok(Image { width: 1, height: 1, rgba: vec![0; 4], reflectance: None }), render_ms: 0.0 });
+            sink.deliver(JobResult {
+                key: j.key,
+                generation: j.generation,
+                plane: j.plane,
+                projection: j.projection,
+                viewpoint_seq: j.viewpoint_seq,
+                image: Ok(Image { width: 1, height: 1, rgba: vec![0; 4], reflectance: None }),
+                render_ms: 0.0,
+            });
         }
     });
     for batch in jobs.chunks(50) {
@@ -138,7 +170,12 @@ pub fn bench(renderer: &Arc<Renderer>, jobs: &[(u32, ImpostorPlane)], max_worker
     let cluster_jobs = keyed(jobs, base);
     let local_jobs = keyed(jobs, 0);
 
-    println!("{} jobs, {} Mpix; redis-server {}", jobs.len(), cluster_jobs.iter().map(|j| (j.plane.width * j.plane.height) as f64).sum::<f64>() / 1e6, url);
+    println!(
+        "{} jobs, {} Mpix; redis-server {}",
+        jobs.len(),
+        cluster_jobs.iter().map(|j| (j.plane.width * j.plane.height) as f64).sum::<f64>() / 1e6,
+        url
+    );
     println!("workers  queue                jobs/s   Mpix/s  efficiency  seconds");
     let mut procs: Vec<WorkerProc> = Vec::new();
     let (mut local_base, mut cluster_base) = (None, None);
@@ -160,7 +197,13 @@ pub fn bench(renderer: &Arc<Renderer>, jobs: &[(u32, ImpostorPlane)], max_worker
         for (name, r, base) in [("in-process", &l, &mut local_base), ("redis + processes", &c, &mut cluster_base)] {
             let mpix = r.texels as f64 / r.seconds / 1e6;
             let b = *base.get_or_insert(mpix);
-            println!("{k:>7}  {name:<18} {:>8.1} {:>8.3} {:>10.0}% {:>8.2}", r.jobs as f64 / r.seconds, mpix, 100.0 * mpix / (b * k as f64), r.seconds);
+            println!(
+                "{k:>7}  {name:<18} {:>8.1} {:>8.3} {:>10.0}% {:>8.2}",
+                r.jobs as f64 / r.seconds,
+                mpix,
+                100.0 * mpix / (b * k as f64),
+                r.seconds
+            );
         }
     }
 
@@ -173,7 +216,10 @@ pub fn bench(renderer: &Arc<Renderer>, jobs: &[(u32, ImpostorPlane)], max_worker
     let local_us = queue_cost(local.clone(), local, local_sink, &local_results, plane, 0, n)?;
     let worker_side = RedisQueue::connect(&url, namespace)?;
     let redis_us = queue_cost(gateway.clone(), worker_side.clone(), worker_side, &results, plane, base + 1000, n)?;
-    println!("queue cost per job, no rendering ({n} jobs): in-process {local_us:.1} us, redis {redis_us:.1} us, overhead {:.1} us", redis_us - local_us);
+    println!(
+        "queue cost per job, no rendering ({n} jobs): in-process {local_us:.1} us, redis {redis_us:.1} us, overhead {:.1} us",
+        redis_us - local_us
+    );
 
     // A worker's death: SIGKILL while it holds a lease, then wait for the requeue.
     let before = gateway.stats().requeued;
@@ -192,7 +238,12 @@ pub fn bench(renderer: &Arc<Renderer>, jobs: &[(u32, ImpostorPlane)], max_worker
         anyhow::ensure!(killed.elapsed() < Duration::from_secs(30), "no requeue within 30 s");
         std::thread::sleep(Duration::from_millis(2));
     }
-    println!("worker SIGKILL to requeue of its job: {:.0} ms (lease {} ms, heartbeat {} ms)", killed.elapsed().as_secs_f64() * 1e3, trompe_cluster::redis_queue::LEASE.as_millis(), trompe_cluster::redis_queue::HEARTBEAT.as_millis());
+    println!(
+        "worker SIGKILL to requeue of its job: {:.0} ms (lease {} ms, heartbeat {} ms)",
+        killed.elapsed().as_secs_f64() * 1e3,
+        trompe_cluster::redis_queue::LEASE.as_millis(),
+        trompe_cluster::redis_queue::HEARTBEAT.as_millis()
+    );
     gateway.close();
     Ok(())
 }

@@ -97,7 +97,8 @@ pub fn gateway(
     let hub = Arc::new(ResultHub::default());
     let reader = queue.serve_results(id, (namespace.clone(), spec_json), hub.clone());
     tracing::info!(gateway = id, namespace, "gateway joined the cluster at {url}");
-    let mut shared = Shared::new(scene, queue.clone() as Arc<dyn JobQueue>, hub, token, settings).sessions_after(RedisQueue::session_base(id));
+    let mut shared =
+        Shared::new(scene, queue.clone() as Arc<dyn JobQueue>, hub, token, settings).sessions_after(RedisQueue::session_base(id));
     shared.codec = codec;
     Ok((Arc::new(shared), queue, reader))
 }
@@ -110,8 +111,13 @@ fn live_scenes(url: &str) -> redis::RedisResult<HashMap<String, String>> {
     for (namespace, spec) in all {
         let mut cursor = 0u64;
         loop {
-            let (next, gateways): (u64, Vec<String>) =
-                redis::cmd("SCAN").arg(cursor).arg("MATCH").arg(format!("trompe:{namespace}:gateway:*")).arg("COUNT").arg(1000).query(&mut c)?;
+            let (next, gateways): (u64, Vec<String>) = redis::cmd("SCAN")
+                .arg(cursor)
+                .arg("MATCH")
+                .arg(format!("trompe:{namespace}:gateway:*"))
+                .arg("COUNT")
+                .arg(1000)
+                .query(&mut c)?;
             if !gateways.is_empty() {
                 live.insert(namespace, spec);
                 break;
@@ -146,7 +152,10 @@ pub fn wait_for_scene(url: &str, namespace: Option<&str>) -> Result<(String, Sce
                     let spec = serde_json::from_str(spec).map_err(|source| SpecError::Unreadable { namespace: n.clone(), source })?;
                     return Ok((n.clone(), spec));
                 }
-                tracing::info!("waiting for a gateway to publish {} at {url}", namespace.map_or("a scene".into(), |n| format!("scene {n}")));
+                tracing::info!(
+                    "waiting for a gateway to publish {} at {url}",
+                    namespace.map_or("a scene".into(), |n| format!("scene {n}"))
+                );
             }
         }
         std::thread::sleep(backoff);

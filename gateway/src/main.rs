@@ -24,15 +24,15 @@ use std::sync::Arc;
 use std::time::Instant;
 use trompe_cluster::camera::{Camera, Pose};
 use trompe_cluster::director::Settings;
-use trompe_cluster::render::{Quality, Renderer};
 use trompe_cluster::import::{self as importer, Inputs};
+use trompe_cluster::redis_queue::RedisQueue;
+use trompe_cluster::render::{Quality, Renderer};
 use trompe_cluster::scene::source::SceneSource;
 use trompe_cluster::scene::{build, synthetic, NodeKind, Scene};
 use trompe_cluster::sky::sun::{sun_position_with, Weather};
 use trompe_cluster::sky::{SkyConditions, UtcTime};
-use trompe_gateway::auth::Token;
-use trompe_cluster::redis_queue::RedisQueue;
 use trompe_cluster::worker::WorkerPool;
+use trompe_gateway::auth::Token;
 use trompe_gateway::cluster::{self, SceneSpec};
 use trompe_gateway::{codec, server};
 use trompe_proto::v1::Codec;
@@ -160,7 +160,14 @@ struct SceneOnly {
 impl SceneArgs {
     /// These arguments as a command line, a scene file by its absolute path.
     fn to_args(&self) -> Result<Vec<String>> {
-        let mut args = vec!["--seed".into(), self.seed.to_string(), "--strata".into(), self.strata.to_string(), "--turbidity".into(), self.turbidity.to_string()];
+        let mut args = vec![
+            "--seed".into(),
+            self.seed.to_string(),
+            "--strata".into(),
+            self.strata.to_string(),
+            "--turbidity".into(),
+            self.turbidity.to_string(),
+        ];
         if let Some(path) = &self.scene {
             let abs = std::fs::canonicalize(path).with_context(|| format!("--scene {}", path.display()))?;
             args.extend(["--scene".into(), abs.display().to_string()]);
@@ -205,7 +212,8 @@ impl SceneArgs {
                 let params = build::BuildParams { sky: self.sky(), ..build::BuildParams::default() };
                 build::from_source(&source, &params).with_context(|| format!("{}: building the scene", path.display()))?
             }
-            None => synthetic::try_generate(&synthetic::Params { seed: self.seed, sky: self.sky(), ..Default::default() }).context("the synthetic campus")?,
+            None => synthetic::try_generate(&synthetic::Params { seed: self.seed, sky: self.sky(), ..Default::default() })
+                .context("the synthetic campus")?,
         };
         tracing::info!("scene built with its sky in {:.2} s", t0.elapsed().as_secs_f64());
         Ok(scene)
@@ -214,7 +222,8 @@ impl SceneArgs {
     fn load(&self) -> Result<Arc<Renderer>> {
         let t0 = Instant::now();
         let scene = Arc::new(self.scene()?);
-        let renderer = Renderer::new(scene.clone(), Quality { strata: self.strata, refine: !self.no_refine }).context("starting the Embree renderer")?;
+        let renderer = Renderer::new(scene.clone(), Quality { strata: self.strata, refine: !self.no_refine })
+            .context("starting the Embree renderer")?;
         tracing::info!(
             "scene {} ready: {} nodes ({} buildings, {} trees, {} terrain tiles), {} triangles, in {:.2} s",
             scene.id,
@@ -470,7 +479,9 @@ fn main() -> Result<()> {
             Some(BenchCommand::Terrain { size, scene }) => bench_terrain(size.width, size.height, scene),
             Some(BenchCommand::Light { size, texel, runs, scene }) => bench_light(size, texel, runs, scene),
             Some(BenchCommand::Composite { frame, out, against, scene }) => bench_composite(&frame, &out, against.as_deref(), scene),
-            Some(BenchCommand::Gpu { quick, out, browser, skip_native }) => bench_gpu(&trompe_bench::gpu::Options { quick, out_dir: out, browser, skip_native }),
+            Some(BenchCommand::Gpu { quick, out, browser, skip_native }) => {
+                bench_gpu(&trompe_bench::gpu::Options { quick, out_dir: out, browser, skip_native })
+            }
             Some(BenchCommand::Cluster { workers, size, scene }) => {
                 let spec = scene.spec()?;
                 let renderer = scene.load()?;
@@ -606,7 +617,13 @@ fn worker(a: WorkerArgs) -> Result<()> {
     let _heartbeat = queue.heartbeat(threads);
     let _pool = WorkerPool::start(threads, queue.clone(), renderer.clone(), queue.clone());
     let mut out = std::io::stdout().lock();
-    writeln!(out, "Trompe worker {} renders \"{}\" (scene key {namespace}) for {} (render threads: {threads}).", queue.holder(), renderer.scene().name, a.redis)?;
+    writeln!(
+        out,
+        "Trompe worker {} renders \"{}\" (scene key {namespace}) for {} (render threads: {threads}).",
+        queue.holder(),
+        renderer.scene().name,
+        a.redis
+    )?;
     out.flush()?;
     drop(out);
     tokio::runtime::Builder::new_current_thread().enable_all().build()?.block_on(terminated());
@@ -672,7 +689,11 @@ fn bench_light(size: usize, texel: f64, runs: usize, scene: SceneArgs) -> Result
     // The tallest thing on the campus, seen along the light.
     let top = scene.objects.iter().filter(|o| o.kind != NodeKind::Tile).map(|o| o.bounds.max.z).fold(0.0, f64::max);
     let reach = top / scene.sun.z.max(0.05);
-    println!("penumbra limit map {size} x {size}, {texel} m texels, sun at {:.1} degrees elevation, {:.2} degrees across", scene.sun.z.asin().to_degrees(), trompe_cluster::render::SUN_DIAMETER_DEG);
+    println!(
+        "penumbra limit map {size} x {size}, {texel} m texels, sun at {:.1} degrees elevation, {:.2} degrees across",
+        scene.sun.z.asin().to_degrees(),
+        trompe_cluster::render::SUN_DIAMETER_DEG
+    );
     for run in 1..=runs.max(1) {
         let t0 = Instant::now();
         renderer.penumbra_map(window, reach).context("the sun is down")?;
@@ -684,7 +705,11 @@ fn bench_light(size: usize, texel: f64, runs: usize, scene: SceneArgs) -> Result
         let t0 = Instant::now();
         let grid = renderer.sky_light_grid(tile);
         let s = t0.elapsed().as_secs_f64();
-        println!("  sky-light grid of tile {tile} (2 m voxels), run {run}: {:.3} s, {} planes kept", s, grid.map_or(0, |g| g.stored_planes()));
+        println!(
+            "  sky-light grid of tile {tile} (2 m voxels), run {run}: {:.3} s, {} planes kept",
+            s,
+            grid.map_or(0, |g| g.stored_planes())
+        );
     }
     Ok(())
 }
@@ -692,12 +717,20 @@ fn bench_light(size: usize, texel: f64, runs: usize, scene: SceneArgs) -> Result
 fn bench_terrain(width: u32, height: u32, scene: SceneArgs) -> Result<()> {
     let mut renderer = Arc::into_inner(scene.load()?).expect("a renderer just made has one owner");
     let t0 = Instant::now();
-    anyhow::ensure!(renderer.scene().terrain_tree().is_some(), "this scene's height map is not a (2^k+1)-square grid tiled as the scene: no terrain quadtree");
+    anyhow::ensure!(
+        renderer.scene().terrain_tree().is_some(),
+        "this scene's height map is not a (2^k+1)-square grid tiled as the scene: no terrain quadtree"
+    );
     println!("terrain quadtree preprocessed in {:.2} s", t0.elapsed().as_secs_f64());
     let poses = trompe_bench::default_poses(&renderer);
     let jobs = trompe_bench::jobs_from(&renderer, &poses, width, height);
     let r = trompe_bench::terrain_lod(&mut renderer, &jobs);
-    println!("{} tile impostors from {} poses at {width}x{height}; jobs per level (0 = full grid): {:?}", r.tiles, poses.len(), r.per_level);
+    println!(
+        "{} tile impostors from {} poses at {width}x{height}; jobs per level (0 = full grid): {:?}",
+        r.tiles,
+        poses.len(),
+        r.per_level
+    );
     println!("{:<12} {:>10} {:>9}", "terrain", "triangles", "seconds");
     for (name, s) in [("full grid", r.full), ("simplified", r.simplified)] {
         println!("{:<12} {:>10} {:>9.3}", name, s.triangles, s.seconds);
@@ -720,7 +753,9 @@ impl importer::Progress for Bars {
     fn begin(&self, step: &str, total: Option<u64>) {
         let bar = match total {
             Some(n) => indicatif::ProgressBar::new(n).with_style(
-                indicatif::ProgressStyle::with_template("{msg:28} [{bar:40}] {pos}/{len} {elapsed}").expect("a valid template").progress_chars("=> "),
+                indicatif::ProgressStyle::with_template("{msg:28} [{bar:40}] {pos}/{len} {elapsed}")
+                    .expect("a valid template")
+                    .progress_chars("=> "),
             ),
             None => indicatif::ProgressBar::new_spinner()
                 .with_style(indicatif::ProgressStyle::with_template("{spinner} {msg:28} {pos} {elapsed}").expect("a valid template")),
@@ -754,7 +789,16 @@ fn import(a: ImportArgs) -> Result<()> {
     let e = &s.elevation;
     let (w, h) = ((e.nx - 1) as f64 * e.spacing, (e.ny - 1) as f64 * e.spacing);
     println!("{}: \"{}\"", a.out.display(), s.name);
-    println!("  UTM zone {} (EPSG:{}), origin {:.0} E {:.0} N {:.0} m, at {:.6}, {:.6}", im.zone(), s.epsg, s.origin.x, s.origin.y, s.origin.z, s.latitude_deg, s.longitude_deg);
+    println!(
+        "  UTM zone {} (EPSG:{}), origin {:.0} E {:.0} N {:.0} m, at {:.6}, {:.6}",
+        im.zone(),
+        s.epsg,
+        s.origin.x,
+        s.origin.y,
+        s.origin.z,
+        s.latitude_deg,
+        s.longitude_deg
+    );
     println!(
         "  elevation {}x{} samples of {} m ({:.0} m x {:.0} m){}{}",
         e.nx,
@@ -765,7 +809,14 @@ fn import(a: ImportArgs) -> Result<()> {
         if im.resampled { ", resampled" } else { "" },
         if im.filled > 0 { format!(", {} nodata filled", im.filled) } else { String::new() }
     );
-    println!("  {} buildings, {} trees, {} ways, {} ground areas ({} features off the elevation left out)", s.buildings.len(), s.trees.len(), s.ways.len(), s.ground.len(), im.outside);
+    println!(
+        "  {} buildings, {} trees, {} ways, {} ground areas ({} features off the elevation left out)",
+        s.buildings.len(),
+        s.trees.len(),
+        s.ways.len(),
+        s.ground.len(),
+        im.outside
+    );
     if let Some(o) = &s.orthophoto {
         println!("  orthophoto {}x{} pixels of {} m", o.width, o.height, o.pixel_size);
     }
@@ -777,12 +828,21 @@ fn import(a: ImportArgs) -> Result<()> {
 
 fn bench_gpu(opts: &trompe_bench::gpu::Options) -> Result<()> {
     let report = trompe_bench::gpu::run(opts)?;
-    println!("{:<40} {:>8} {:>12} {:>8} {:>8} {:>12} {:>8}", "device", "max α ns", "max β ns/px", "max RMS", "add α ns", "add β ns/px", "add RMS");
+    println!(
+        "{:<40} {:>8} {:>12} {:>8} {:>8} {:>12} {:>8}",
+        "device", "max α ns", "max β ns/px", "max RMS", "add α ns", "add β ns/px", "add RMS"
+    );
     for d in &report.devices {
         let (m, a) = (&d.max_model, &d.additive_model);
         println!(
             "{:<40} {:>8.1} {:>12.3} {:>7.1}% {:>8.1} {:>12.3} {:>7.1}%",
-            d.device, m.alpha_s * 1e9, m.beta_s * 1e9, 100.0 * m.rms_relative, a.alpha_s * 1e9, a.beta_s * 1e9, 100.0 * a.rms_relative
+            d.device,
+            m.alpha_s * 1e9,
+            m.beta_s * 1e9,
+            100.0 * m.rms_relative,
+            a.alpha_s * 1e9,
+            a.beta_s * 1e9,
+            100.0 * a.rms_relative
         );
     }
     println!("wrote {}", opts.out_dir.join("gpu_model.md").display());
@@ -801,7 +861,15 @@ fn bench_composite(frame: &std::path::Path, out: &std::path::Path, against: Opti
     let rms = match against {
         Some(p) => {
             let b = read_png(p)?;
-            anyhow::ensure!((b.width, b.height) == (img.width, img.height), "{}: {}x{}, the frame is {}x{}", p.display(), b.width, b.height, img.width, img.height);
+            anyhow::ensure!(
+                (b.width, b.height) == (img.width, img.height),
+                "{}: {}x{}, the frame is {}x{}",
+                p.display(),
+                b.width,
+                b.height,
+                img.width,
+                img.height
+            );
             Some(trompe_bench::measure::rms(&img, &b))
         }
         None => None,
@@ -820,7 +888,13 @@ fn bench_suite(b: BenchArgs) -> Result<()> {
     };
     anyhow::ensure!(b.workers >= 1, "--workers must be at least 1");
     let renderer = b.scene.load()?;
-    let opts = trompe_bench::suite::Options { profile, out_dir: b.out.clone(), paths_dir: b.paths, workers: b.workers, gpu_browser: b.gpu_browser };
+    let opts = trompe_bench::suite::Options {
+        profile,
+        out_dir: b.out.clone(),
+        paths_dir: b.paths,
+        workers: b.workers,
+        gpu_browser: b.gpu_browser,
+    };
     let s = trompe_bench::suite::run(&renderer, &opts)?;
     println!(
         "walk at 1 px: mean RMS {:.3}; screen shipping needs {:.1}x the server render time and {:.1}x the bytes at equal error; tables 1 and 2 match: {}",
@@ -863,7 +937,22 @@ fn bench_path(
     let mut csv = String::from("path,near_field,predict,threshold_px,frames,renders,patches,renders_per_frame,mpix_rendered,mean_error_px,stale_fraction,stale_tile_fraction,missing_fraction,cancelled,culled_per_frame,occluded_per_frame,mean_lifetime_s,mean_expected_lifetime_s\n");
     println!(
         "{:<6} {:>5} {:>7} {:>8} {:>7} {:>9} {:>8} {:>10} {:>7} {:>7} {:>8} {:>9} {:>10} {:>10} {:>8} {:>8}",
-        "path", "near", "predict", "renders", "patches", "/frame", "Mpix", "error px", "stale", "tiles", "missing", "cancelled", "life s", "eq.4 s", "culled", "hidden"
+        "path",
+        "near",
+        "predict",
+        "renders",
+        "patches",
+        "/frame",
+        "Mpix",
+        "error px",
+        "stale",
+        "tiles",
+        "missing",
+        "cancelled",
+        "life s",
+        "eq.4 s",
+        "culled",
+        "hidden"
     );
     for p in &paths {
         // The near field off first: the same director drawing every tile as an impostor.

@@ -31,8 +31,8 @@ use trompe_cluster::camera::Camera;
 use trompe_cluster::director::Settings;
 use trompe_cluster::queue::{InProcessQueue, JobQueue};
 use trompe_cluster::render::Renderer;
-use trompe_cluster::worker::WorkerPool;
 use trompe_cluster::scene::Scene;
+use trompe_cluster::worker::WorkerPool;
 use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, CloseCode, ServerMessage};
 
 /// How long a new connection may take to say Hello.
@@ -91,10 +91,7 @@ pub async fn serve(listener: TcpListener, web_dir: PathBuf, shared: Arc<Shared>)
     if !web_dir.join("index.html").is_file() {
         return Err(ServeError::NoWebClient(web_dir));
     }
-    let app = Router::new()
-        .route("/ws", get(upgrade))
-        .fallback_service(ServeDir::new(web_dir))
-        .with_state(shared);
+    let app = Router::new().route("/ws", get(upgrade)).fallback_service(ServeDir::new(web_dir)).with_state(shared);
     axum::serve(listener, app.into_make_service_with_connect_info::<SocketAddr>())
         .await
         .map_err(|source| ServeError::Bind { addr: "the listening socket".into(), source })
@@ -139,7 +136,9 @@ fn decode(msg: Option<Result<Message, tokio_tungstenite::tungstenite::Error>>) -
     match msg {
         None | Some(Ok(Message::Close(_))) => Ok(None),
         Some(Err(e)) => Err(format!("connection error: {e}")),
-        Some(Ok(Message::Binary(b))) if b.len() > MAX_CLIENT_MESSAGE => Err(format!("message of {} bytes is over the {MAX_CLIENT_MESSAGE}-byte limit", b.len())),
+        Some(Ok(Message::Binary(b))) if b.len() > MAX_CLIENT_MESSAGE => {
+            Err(format!("message of {} bytes is over the {MAX_CLIENT_MESSAGE}-byte limit", b.len()))
+        }
         Some(Ok(Message::Binary(b))) => ClientMessage::decode(b.as_ref()).map(Some).map_err(|e| format!("not a ClientMessage: {e}")),
         Some(Ok(Message::Text(_))) => Err("expected a binary protobuf ClientMessage, got text".into()),
         Some(Ok(_)) => Ok(Some(ClientMessage { body: None })),

@@ -210,7 +210,8 @@ impl Session {
             self.held.remove(&object);
         }
         // What was held for them shows once nothing of its other side does.
-        let mut reveal: Vec<u32> = objects.iter().flat_map(|o| self.other_side(*o)).filter(|o| self.held.contains(o) && !self.must_hold(*o)).collect();
+        let mut reveal: Vec<u32> =
+            objects.iter().flat_map(|o| self.other_side(*o)).filter(|o| self.held.contains(o) && !self.must_hold(*o)).collect();
         reveal.sort_unstable();
         reveal.dedup();
         for o in &reveal {
@@ -287,8 +288,8 @@ impl Session {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use trompe_cluster::scene::NodeKind;
     use trompe_cluster::scene::synthetic;
+    use trompe_cluster::scene::NodeKind;
 
     fn session() -> Session {
         let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 4, ..Default::default() }));
@@ -307,7 +308,12 @@ mod tests {
             plane: job.plane,
             projection: job.projection,
             viewpoint_seq: job.viewpoint_seq,
-            image: Ok(Image { width: job.plane.width, height: job.plane.height, rgba: vec![255; (job.plane.width * job.plane.height * 4) as usize], reflectance: None }),
+            image: Ok(Image {
+                width: job.plane.width,
+                height: job.plane.height,
+                rgba: vec![255; (job.plane.width * job.plane.height * 4) as usize],
+                reflectance: None,
+            }),
             render_ms: 1.0,
         }
     }
@@ -390,7 +396,11 @@ mod tests {
         let first = s.viewpoint(&far.to_viewpoint(1)).unwrap();
         let sent = deliver_all(&mut s, &first.submit);
         assert!(sent.iter().all(|u| !u.held), "nothing is held while nothing is replaced");
-        let groups: Vec<u32> = sent.iter().map(|u| u.object_id).filter(|o| matches!(s.scene.objects[*o as usize].kind, NodeKind::Grove | NodeKind::Block)).collect();
+        let groups: Vec<u32> = sent
+            .iter()
+            .map(|u| u.object_id)
+            .filter(|o| matches!(s.scene.objects[*o as usize].kind, NodeKind::Grove | NodeKind::Block))
+            .collect();
         assert!(groups.iter().any(|g| s.scene.objects[*g as usize].kind == NodeKind::Block), "far blocks merge");
         // Down among the trees: blocks and groves split.
         let z = s.scene.terrain.sample(0.0, -200.0) + 1.7;
@@ -401,7 +411,8 @@ mod tests {
         let early = work.swap.unwrap_or_default();
         assert!(early.reveal.is_empty());
         let parts = deliver_all(&mut s, &work.submit);
-        let split: Vec<&pb::ImpostorUpdate> = parts.iter().filter(|u| group_of(&s, &groups, u.object_id).is_some_and(|g| !early.retire.contains(&g))).collect();
+        let split: Vec<&pb::ImpostorUpdate> =
+            parts.iter().filter(|u| group_of(&s, &groups, u.object_id).is_some_and(|g| !early.retire.contains(&g))).collect();
         assert!(!split.is_empty(), "parts of a shown group were rendered");
         assert!(split.iter().all(|u| u.held), "parts of a group still shown arrive held");
         assert!(parts.iter().filter(|u| u.held).all(|u| split.iter().any(|t| t.object_id == u.object_id)));
@@ -476,7 +487,12 @@ mod tests {
             for n in cut {
                 let o = &s.scene.objects[n as usize];
                 if cam.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds)) {
-                    assert!(drawn.contains(&n) || held.is_empty() && s.scene.leaves(n).iter().all(|l| drawn.iter().any(|d| s.scene.leaves(*d).contains(l))), "step {k}: {} in view and not drawn", o.name);
+                    assert!(
+                        drawn.contains(&n)
+                            || held.is_empty() && s.scene.leaves(n).iter().all(|l| drawn.iter().any(|d| s.scene.leaves(*d).contains(l))),
+                        "step {k}: {} in view and not drawn",
+                        o.name
+                    );
                 }
             }
         }

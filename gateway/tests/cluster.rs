@@ -89,9 +89,13 @@ impl Cluster {
     fn gateway(&self, port: u16) -> (Proc, u16) {
         let url = self.redis.url();
         let web = self.web.path().to_str().unwrap().to_owned();
-        let p = Proc::start(&["serve", "--redis", &url, "--port", &port.to_string(), "--token", TOKEN, "--web-dir", &web, "--strata", "1"], "Open http://");
+        let p = Proc::start(
+            &["serve", "--redis", &url, "--port", &port.to_string(), "--token", TOKEN, "--web-dir", &web, "--strata", "1"],
+            "Open http://",
+        );
         let open = p.lines.last().unwrap();
-        let port = open.split("127.0.0.1:").nth(1).and_then(|s| s.split('/').next()).and_then(|s| s.parse().ok()).expect("a port in the URL line");
+        let port =
+            open.split("127.0.0.1:").nth(1).and_then(|s| s.split('/').next()).and_then(|s| s.parse().ok()).expect("a port in the URL line");
         (p, port)
     }
 
@@ -101,7 +105,12 @@ impl Cluster {
 
     /// A key of the scene's job queue in Redis: `trompe:{scene key}:{name}`.
     fn key(gateway: &Proc, name: &str) -> String {
-        let scene = gateway.lines.iter().find_map(|l| l.split("scene key ").nth(1)).and_then(|s| s.split(')').next()).expect("the gateway names its scene key");
+        let scene = gateway
+            .lines
+            .iter()
+            .find_map(|l| l.split("scene key ").nth(1))
+            .and_then(|s| s.split(')').next())
+            .expect("the gateway names its scene key");
         format!("trompe:{scene}:{name}")
     }
 
@@ -154,7 +163,8 @@ impl Client {
         };
         let hello = pb::Hello { protocol_version: PROTOCOL_VERSION, token: TOKEN.into(), client_name: "cluster test".into() };
         ws.send(client_message(client_message::Body::Hello(hello))).await.unwrap();
-        let mut c = Client { ws, start: pb::Viewpoint::default(), arrivals: HashMap::new(), shown: HashSet::new(), stats: pb::Stats::default() };
+        let mut c =
+            Client { ws, start: pb::Viewpoint::default(), arrivals: HashMap::new(), shown: HashSet::new(), stats: pb::Stats::default() };
         match c.next().await {
             Some(server_message::Body::SceneInfo(info)) => c.start = info.initial_viewpoint.unwrap(),
             other => panic!("SceneInfo comes first, got {other:?}"),

@@ -91,7 +91,9 @@ async fn next_server_message(ws: &mut Ws) -> server_message::Body {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn clients_without_the_token_get_no_bytes_and_a_reason() {
     let r = start().await;
-    for first in [hello("wrong", PROTOCOL_VERSION), hello("", PROTOCOL_VERSION), client(client_message::Body::Viewpoint(pb::Viewpoint::default()))] {
+    for first in
+        [hello("wrong", PROTOCOL_VERSION), hello("", PROTOCOL_VERSION), client(client_message::Body::Viewpoint(pb::Viewpoint::default()))]
+    {
         let mut ws = connect(r.port).await;
         ws.send(first).await.unwrap();
         let (data, code, reason) = until_close(&mut ws).await;

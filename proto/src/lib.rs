@@ -54,15 +54,13 @@ mod golden {
             let again = match v["type"].as_str().unwrap() {
                 "trompe.v1.ClientMessage" => {
                     client += 1;
-                    let m = ClientMessage::decode(bytes.as_slice())
-                        .unwrap_or_else(|e| panic!("vector {name}: {e}"));
+                    let m = ClientMessage::decode(bytes.as_slice()).unwrap_or_else(|e| panic!("vector {name}: {e}"));
                     assert!(m.body.is_some(), "vector {name} has no body");
                     m.encode_to_vec()
                 }
                 "trompe.v1.ServerMessage" => {
                     server += 1;
-                    let m = ServerMessage::decode(bytes.as_slice())
-                        .unwrap_or_else(|e| panic!("vector {name}: {e}"));
+                    let m = ServerMessage::decode(bytes.as_slice()).unwrap_or_else(|e| panic!("vector {name}: {e}"));
                     assert!(m.body.is_some(), "vector {name} has no body");
                     m.encode_to_vec()
                 }

@@ -102,7 +102,11 @@ fn fit_max(points: &[(f64, f64)]) -> Result<(f64, f64)> {
     // Minimising Σ (c y / t − 1)² over c gives c = Σ (y/t) / Σ (y/t)².
     let scale = |ys: &mut dyn Iterator<Item = (f64, f64)>| {
         let (num, den) = ys.fold((0.0, 0.0), |(n, d), (y, t)| (n + y / t, d + (y / t) * (y / t)));
-        if den > 0.0 { num / den } else { 0.0 }
+        if den > 0.0 {
+            num / den
+        } else {
+            0.0
+        }
     };
     let cost = |a: f64, b: f64| pts.iter().map(|&(x, t)| ((a.max(b * x) - t) / t).powi(2)).sum::<f64>();
     let mut best = (f64::INFINITY, 0.0, 0.0);

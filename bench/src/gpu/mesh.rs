@@ -25,9 +25,7 @@ impl Mesh {
 pub fn right_triangles(side: u32, target: u32) -> Mesh {
     let cols = (target / side).max(1);
     let rows = cols.min((MAX_TRIANGLES / (2 * cols)).max(1));
-    let vertices = (0..=rows)
-        .flat_map(|j| (0..=cols).map(move |i| [(i * side) as f32, (j * side) as f32]))
-        .collect();
+    let vertices = (0..=rows).flat_map(|j| (0..=cols).map(move |i| [(i * side) as f32, (j * side) as f32])).collect();
     let mut indices = Vec::with_capacity((rows * cols * 6) as usize);
     for j in 0..rows {
         for i in 0..cols {

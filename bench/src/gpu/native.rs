@@ -122,18 +122,7 @@ impl Bench {
         let pattern = texture(&device, PATTERN);
         queue.write_texture(pattern.as_image_copy(), &texels(PATTERN), copy_layout(PATTERN), extent(PATTERN));
         let pattern = bind_texture(&device, &texture_layout, &sampler, &pattern);
-        Ok(Bench {
-            adapter: adapter.get_info(),
-            pattern,
-            device,
-            queue,
-            target,
-            view,
-            globals,
-            texture_layout,
-            sampler,
-            pipelines,
-        })
+        Ok(Bench { adapter: adapter.get_info(), pattern, device, queue, target, view, globals, texture_layout, sampler, pipelines })
     }
 
     /// Runs the whole plan.
@@ -269,9 +258,8 @@ impl Bench {
     }
 
     fn upload_mesh(&self, m: &Mesh) -> GpuMesh {
-        let buffer = |contents: &[u8], usage| {
-            self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents, usage })
-        };
+        let buffer =
+            |contents: &[u8], usage| self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: None, contents, usage });
         GpuMesh {
             vertices: buffer(bytemuck::cast_slice(&m.vertices), wgpu::BufferUsages::VERTEX),
             indices: buffer(bytemuck::cast_slice(&m.indices), wgpu::BufferUsages::INDEX),
@@ -357,7 +345,12 @@ fn texture(device: &wgpu::Device, size: u32) -> wgpu::Texture {
     })
 }
 
-fn bind_texture(device: &wgpu::Device, layout: &wgpu::BindGroupLayout, sampler: &wgpu::Sampler, texture: &wgpu::Texture) -> wgpu::BindGroup {
+fn bind_texture(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    sampler: &wgpu::Sampler,
+    texture: &wgpu::Texture,
+) -> wgpu::BindGroup {
     let view = texture.create_view(&Default::default());
     device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: None,

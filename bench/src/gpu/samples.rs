@@ -118,8 +118,7 @@ impl Measurements {
     /// Reads measurements written by the WebGL2 page (or by an earlier native run).
     pub fn read(path: &Path) -> Result<Measurements> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading GPU measurements {}", path.display()))?;
-        let m: Measurements =
-            serde_json::from_str(&text).with_context(|| format!("parsing GPU measurements {}", path.display()))?;
+        let m: Measurements = serde_json::from_str(&text).with_context(|| format!("parsing GPU measurements {}", path.display()))?;
         m.check().with_context(|| format!("GPU measurements {}", path.display()))?;
         Ok(m)
     }

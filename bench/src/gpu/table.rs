@@ -139,13 +139,7 @@ fn upload(d: &DeviceModel, mipmaps: bool) -> String {
         return if measured { "not resolved (below the timing noise)" } else { "not measured" }.into();
     };
     let sizes: Vec<_> = c.sizes_px.iter().map(u32::to_string).collect();
-    format!(
-        "{:.3} us + {:.3} ns/pixel ({:.0} MB/s; {} px)",
-        c.overhead_s * 1e6,
-        c.pixel_s * 1e9,
-        c.bytes_per_s / 1e6,
-        sizes.join(", ")
-    )
+    format!("{:.3} us + {:.3} ns/pixel ({:.0} MB/s; {} px)", c.overhead_s * 1e6, c.pixel_s * 1e9, c.bytes_per_s / 1e6, sizes.join(", "))
 }
 
 fn model(f: &Fit) -> String {

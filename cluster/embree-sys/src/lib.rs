@@ -145,8 +145,7 @@ pub struct RTCBounds {
     pub align1: f32,
 }
 
-pub type RTCErrorFunction =
-    Option<unsafe extern "C" fn(user_ptr: *mut c_void, code: c_int, message: *const c_char)>;
+pub type RTCErrorFunction = Option<unsafe extern "C" fn(user_ptr: *mut c_void, code: c_int, message: *const c_char)>;
 
 extern "C" {
     pub fn rtcNewDevice(config: *const c_char) -> RTCDevice;

@@ -103,7 +103,10 @@ pub fn read(path: &Path, want: Want) -> Result<GeoRaster, ImportError> {
     let scale = dec.find_tag(Tag::ModelPixelScaleTag).map_err(tiff_err)?;
     let tie = dec.find_tag(Tag::ModelTiepointTag).map_err(tiff_err)?;
     let (Some(scale), Some(tie)) = (scale, tie) else {
-        return Err(bad(path, "no ModelTiepoint and ModelPixelScale tags: not a GeoTIFF, or one placed by a ModelTransformation, which is not supported"));
+        return Err(bad(
+            path,
+            "no ModelTiepoint and ModelPixelScale tags: not a GeoTIFF, or one placed by a ModelTransformation, which is not supported",
+        ));
     };
     let scale = scale.into_f64_vec().map_err(tiff_err)?;
     let tie = tie.into_f64_vec().map_err(tiff_err)?;
@@ -147,7 +150,9 @@ pub fn read(path: &Path, want: Want) -> Result<GeoRaster, ImportError> {
             }
             match Crs::from_epsg(code as u32) {
                 Some(c @ Crs::Utm { .. }) => c,
-                _ => return Err(bad(path, format!("unsupported ProjectedCSType EPSG:{code} (supported: EPSG:326zz and 327zz, WGS84 UTM)"))),
+                _ => {
+                    return Err(bad(path, format!("unsupported ProjectedCSType EPSG:{code} (supported: EPSG:326zz and 327zz, WGS84 UTM)")))
+                }
             }
         }
         Some(t) => return Err(bad(path, format!("unsupported GTModelType {t}"))),
@@ -186,7 +191,10 @@ pub fn read(path: &Path, want: Want) -> Result<GeoRaster, ImportError> {
                 other => {
                     return Err(bad(
                         path,
-                        format!("unsupported sample format {} (elevation needs int16, uint16, int32, float32 or float64)", sample_format_name(&other)),
+                        format!(
+                            "unsupported sample format {} (elevation needs int16, uint16, int32, float32 or float64)",
+                            sample_format_name(&other)
+                        ),
                     ))
                 }
             };

@@ -124,7 +124,10 @@ pub fn import(inputs: &Inputs, progress: &dyn Progress) -> Result<Imported, Impo
     let low = g.values.iter().copied().fold(f64::INFINITY, f64::min);
     let origin = DVec3::new(centre.x.round(), centre.y.round(), low.floor());
     let o2 = origin.truncate();
-    let ll = utm.inverse(o2).ok_or_else(|| ImportError::Raster { path: dem_path.clone(), reason: "its centre cannot be projected back to latitude and longitude".into() })?;
+    let ll = utm.inverse(o2).ok_or_else(|| ImportError::Raster {
+        path: dem_path.clone(),
+        reason: "its centre cannot be projected back to latitude and longitude".into(),
+    })?;
     let elevation = Elevation {
         min: g.min - o2,
         spacing: g.spacing,

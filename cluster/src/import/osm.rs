@@ -154,8 +154,7 @@ enum Open {
 }
 
 fn read_xml(path: &Path, progress: &dyn Progress) -> Result<OsmData, ImportError> {
-    let mut reader =
-        quick_xml::Reader::from_file(path).map_err(|e| ImportError::Xml { path: path.to_owned(), reason: e.to_string() })?;
+    let mut reader = quick_xml::Reader::from_file(path).map_err(|e| ImportError::Xml { path: path.to_owned(), reason: e.to_string() })?;
     let mut d = OsmData::default();
     let mut open = Open::None;
     let mut node_tags: Tags = Vec::new();
@@ -196,10 +195,7 @@ fn read_xml(path: &Path, progress: &dyn Progress) -> Result<OsmData, ImportError
         };
         let coord = |key: &str, range: f64| -> Result<f64, ImportError> {
             let v = get(key).ok_or_else(|| xml_err(format!("<node> without {key}")))?;
-            v.parse::<f64>()
-                .ok()
-                .filter(|x| x.abs() <= range)
-                .ok_or_else(|| xml_err(format!("<node> has {key}=\"{v}\", not a coordinate")))
+            v.parse::<f64>().ok().filter(|x| x.abs() <= range).ok_or_else(|| xml_err(format!("<node> has {key}=\"{v}\", not a coordinate")))
         };
         match e.name().as_ref() {
             "node" => {

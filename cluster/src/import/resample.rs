@@ -182,7 +182,9 @@ pub struct ElevationOut {
 
 /// The elevation model on the scene's UTM grid.
 pub fn elevation(path: &Path, mut r: GeoRaster, target: &Utm, progress: &dyn Progress) -> Result<ElevationOut, ImportError> {
-    let Samples::Gray(mut v) = std::mem::replace(&mut r.samples, Samples::Gray(Vec::new())) else { unreachable!("geotiff::read(Want::Elevation) gives gray samples") };
+    let Samples::Gray(mut v) = std::mem::replace(&mut r.samples, Samples::Gray(Vec::new())) else {
+        unreachable!("geotiff::read(Want::Elevation) gives gray samples")
+    };
     if r.width < 2 || r.height < 2 {
         return Err(ImportError::Raster { path: path.to_owned(), reason: format!("{}x{} samples; need at least 2x2", r.width, r.height) });
     }
@@ -232,7 +234,9 @@ pub fn orthophoto(
     keep: (DVec2, DVec2),
     progress: &dyn Progress,
 ) -> Result<(UtmGrid<[u8; 3]>, bool), ImportError> {
-    let Samples::Rgb8(v) = std::mem::replace(&mut r.samples, Samples::Rgb8(Vec::new())) else { unreachable!("geotiff::read(Want::Rgb) gives RGB samples") };
+    let Samples::Rgb8(v) = std::mem::replace(&mut r.samples, Samples::Rgb8(Vec::new())) else {
+        unreachable!("geotiff::read(Want::Rgb) gives RGB samples")
+    };
     let no_overlap = || ImportError::Raster { path: path.to_owned(), reason: "it does not overlap the elevation model".into() };
     let map = ToSource::new(target, r.crs);
     if map.is_identity() && (r.scale.x - r.scale.y).abs() <= 1e-9 * r.scale.x {

@@ -245,7 +245,15 @@ impl RedisQueue {
         for _ in 0..64 {
             let id = rand::random::<u32>() % (GATEWAY_IDS - 1) + 1;
             let claimed: Option<String> = self
-                .with(|c| redis::cmd("SET").arg(format!("{}gateway:{id}", self.prefix)).arg(1).arg("NX").arg("PX").arg(GATEWAY_LEASE.as_millis() as u64).query(c))
+                .with(|c| {
+                    redis::cmd("SET")
+                        .arg(format!("{}gateway:{id}", self.prefix))
+                        .arg(1)
+                        .arg("NX")
+                        .arg("PX")
+                        .arg(GATEWAY_LEASE.as_millis() as u64)
+                        .query(c)
+                })
                 .map_err(err)?;
             if claimed.is_some() {
                 return Ok(id);
@@ -359,7 +367,15 @@ impl RedisQueue {
                 let _ = self.reap();
             }
             let read: RedisResult<Value> = self.with(|c| {
-                redis::cmd("XREAD").arg("COUNT").arg(256).arg("BLOCK").arg(HEARTBEAT.as_millis() as u64).arg("STREAMS").arg(&stream).arg(&last_id).query(c)
+                redis::cmd("XREAD")
+                    .arg("COUNT")
+                    .arg(256)
+                    .arg("BLOCK")
+                    .arg(HEARTBEAT.as_millis() as u64)
+                    .arg("STREAMS")
+                    .arg(&stream)
+                    .arg(&last_id)
+                    .query(c)
             });
             let entries = match read {
                 Ok(v) => stream_entries(v),
@@ -383,7 +399,12 @@ impl RedisQueue {
                     }
                     drop(out);
                     if self.delivered.lock().unwrap().insert(result.key, result.generation) == Some(result.generation) {
-                        tracing::debug!(session = result.key.session, object = result.key.object, generation = result.generation, "a second render of a delivered job is dropped");
+                        tracing::debug!(
+                            session = result.key.session,
+                            object = result.key.object,
+                            generation = result.generation,
+                            "a second render of a delivered job is dropped"
+                        );
                         continue;
                     }
                     sink.deliver(result);
@@ -423,7 +444,15 @@ impl RedisQueue {
             Ok((width, height)) => Err(format!("result {lease}: {} bytes for a {width}x{height} image", rgba.len())),
             Err(e) => Err(e),
         };
-        Some(JobResult { key: head.key, generation: head.generation, plane: head.plane, projection: head.projection, viewpoint_seq: head.viewpoint_seq, image, render_ms: head.render_ms })
+        Some(JobResult {
+            key: head.key,
+            generation: head.generation,
+            plane: head.plane,
+            projection: head.projection,
+            viewpoint_seq: head.viewpoint_seq,
+            image,
+            render_ms: head.render_ms,
+        })
     }
 
     /// Worker side: extends this process's leases and reports it alive
@@ -454,7 +483,8 @@ impl RedisQueue {
 
     /// One pop attempt: a leased job, or none queued.
     fn try_pop(&self) -> RedisResult<Option<Job>> {
-        let got: Option<(String, Vec<u8>)> = self.with(|c| self.scripts.pop.arg(&self.prefix).arg(&self.holder).arg(LEASE.as_millis() as u64).invoke(c))?;
+        let got: Option<(String, Vec<u8>)> =
+            self.with(|c| self.scripts.pop.arg(&self.prefix).arg(&self.holder).arg(LEASE.as_millis() as u64).invoke(c))?;
         let Some((lease, payload)) = got else { return Ok(None) };
         match serde_json::from_slice::<Job>(&payload) {
             Ok(job) => {
@@ -499,10 +529,7 @@ fn stream_entries(v: Value) -> Vec<(String, HashMap<String, Vec<u8>>)> {
         for e in entries {
             let Value::Array(e) = e else { continue };
             let (Some(id), Some(Value::Array(f))) = (e.first().and_then(bytes), e.get(1)) else { continue };
-            let fields = f
-                .chunks(2)
-                .filter_map(|p| Some((String::from_utf8(bytes(p.first()?)?).ok()?, bytes(p.get(1)?)?)))
-                .collect();
+            let fields = f.chunks(2).filter_map(|p| Some((String::from_utf8(bytes(p.first()?)?).ok()?, bytes(p.get(1)?)?))).collect();
             out.push((String::from_utf8_lossy(&id).into_owned(), fields));
         }
     }
@@ -620,7 +647,16 @@ impl ResultSink for RedisQueue {
             }
             Err(e) => (Err(e), Vec::new(), false),
         };
-        let head = ResultHead { key: r.key, generation: r.generation, plane: r.plane, projection: r.projection, viewpoint_seq: r.viewpoint_seq, render_ms: r.render_ms, image: size, glass };
+        let head = ResultHead {
+            key: r.key,
+            generation: r.generation,
+            plane: r.plane,
+            projection: r.projection,
+            viewpoint_seq: r.viewpoint_seq,
+            render_ms: r.render_ms,
+            image: size,
+            glass,
+        };
         let mut inv = self.scripts.finish.prepare_invoke();
         inv.arg(&self.prefix)
             .arg(&lease)

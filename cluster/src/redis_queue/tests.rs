@@ -35,7 +35,15 @@ fn reading(q: &Arc<RedisQueue>) -> (u64, mpsc::Receiver<JobResult>, JoinHandle<(
 
 fn result(job: &Job, width: u32, height: u32) -> JobResult {
     let rgba = (0..width * height * 4).map(|i| (i % 251) as u8).collect();
-    JobResult { key: job.key, generation: job.generation, plane: job.plane, projection: job.projection, viewpoint_seq: job.viewpoint_seq, image: Ok(Image { width, height, rgba, reflectance: None }), render_ms: 2.5 }
+    JobResult {
+        key: job.key,
+        generation: job.generation,
+        plane: job.plane,
+        projection: job.projection,
+        viewpoint_seq: job.viewpoint_seq,
+        image: Ok(Image { width, height, rgba, reflectance: None }),
+        render_ms: 2.5,
+    }
 }
 
 #[test]

@@ -67,8 +67,9 @@ impl Device {
                 let g = sys::rtcNewGeometry(dev, sys::RTC_GEOMETRY_TYPE_TRIANGLE);
                 sys::rtcSetGeometryBuildQuality(g, quality as c_int);
                 // Embree may read 16 bytes at the last vertex: one spare slot.
-                let vb = sys::rtcSetNewGeometryBuffer(g, sys::RTC_BUFFER_TYPE_VERTEX, 0, sys::RTC_FORMAT_FLOAT3, 12, mesh.vertices.len() + 1)
-                    as *mut [f32; 3];
+                let vb =
+                    sys::rtcSetNewGeometryBuffer(g, sys::RTC_BUFFER_TYPE_VERTEX, 0, sys::RTC_FORMAT_FLOAT3, 12, mesh.vertices.len() + 1)
+                        as *mut [f32; 3];
                 let ib = sys::rtcSetNewGeometryBuffer(g, sys::RTC_BUFFER_TYPE_INDEX, 0, sys::RTC_FORMAT_UINT3, 12, mesh.triangles.len())
                     as *mut [u32; 3];
                 if vb.is_null() || ib.is_null() {

@@ -93,7 +93,11 @@ impl Octaves {
     /// faded out as the footprint grows; 0 once it is gone.
     fn noise(&self, wavelength: f64, seed: u64) -> f32 {
         let w = fade(self.footprint, wavelength);
-        if w == 0.0 { 0.0 } else { w * value_noise(self.p / wavelength, seed) }
+        if w == 0.0 {
+            0.0
+        } else {
+            w * value_noise(self.p / wavelength, seed)
+        }
     }
 
     /// As [`Octaves::noise`], for noise put through a sharpening transfer:
@@ -101,7 +105,11 @@ impl Octaves {
     /// out sooner.
     fn noise_sharp(&self, wavelength: f64, seed: u64) -> f32 {
         let w = fade(self.footprint, wavelength / 4.0);
-        if w == 0.0 { 0.0 } else { w * value_noise(self.p / wavelength, seed) }
+        if w == 0.0 {
+            0.0
+        } else {
+            w * value_noise(self.p / wavelength, seed)
+        }
     }
 }
 
@@ -128,7 +136,9 @@ fn value_noise(q: DVec2, seed: u64) -> f32 {
 
 /// A lattice point's value in [-1, 1] (splitmix64 finaliser).
 fn signed_hash(i: i64, j: i64, seed: u64) -> f32 {
-    let mut h = (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ (j as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f) ^ seed.wrapping_mul(0x1656_67b1_9e37_79f9);
+    let mut h = (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        ^ (j as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f)
+        ^ seed.wrapping_mul(0x1656_67b1_9e37_79f9);
     h = (h ^ (h >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     h = (h ^ (h >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     h ^= h >> 31;

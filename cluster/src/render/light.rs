@@ -140,13 +140,17 @@ impl Renderer {
         let column = &self.light.columns[tile];
         let side = self.scene.tiles.tile_size / (1u32 << split) as f64;
         let last = (1usize << split) - 1;
-        let (si, sj) = (((p.x - column.min.x) / side).clamp(0.0, last as f64) as usize, ((p.y - column.min.y) / side).clamp(0.0, last as f64) as usize);
+        let (si, sj) = (
+            ((p.x - column.min.x) / side).clamp(0.0, last as f64) as usize,
+            ((p.y - column.min.y) / side).clamp(0.0, last as f64) as usize,
+        );
         let map = self.light.maps[level][((tile << split) + sj) << split | si].get_or_init(|| {
             // The region, from the ground up to the top of what stands
             // over it.
             let (x0, y0) = (column.min.x + si as f64 * side, column.min.y + sj as f64 * side);
             let mut region = Aabb::new(DVec3::new(x0, y0, column.min.z), DVec3::new(x0 + side, y0 + side, self.light.ground_top[tile]));
-            for b in self.light.standing[tile].iter().filter(|b| b.max.x > x0 && b.min.x < x0 + side && b.max.y > y0 && b.min.y < y0 + side) {
+            for b in self.light.standing[tile].iter().filter(|b| b.max.x > x0 && b.min.x < x0 + side && b.max.y > y0 && b.min.y < y0 + side)
+            {
                 region.max.z = region.max.z.max(b.max.z);
             }
             let (lo, hi) = frame.footprint(&region);
@@ -156,7 +160,12 @@ impl Renderer {
             let reach = (region.max.z - region.min.z) / frame.sun.z.max(0.05);
             let t0 = std::time::Instant::now();
             let map = PenumbraLimitMap::build(&self.world, frame, Window::covering(lo, hi, texel), reach);
-            tracing::debug!("penumbra limit map: tile {tile} level {level}, {}x{} texels, {:.1} ms", map.window.nu, map.window.nv, t0.elapsed().as_secs_f64() * 1e3);
+            tracing::debug!(
+                "penumbra limit map: tile {tile} level {level}, {}x{} texels, {:.1} ms",
+                map.window.nu,
+                map.window.nv,
+                t0.elapsed().as_secs_f64() * 1e3
+            );
             map
         });
         let h = map.window.texel;
@@ -190,7 +199,10 @@ impl Renderer {
         let cells = (t.tile_size / cell).ceil() as usize + 2 * margin;
         let (x1, y1) = (x0 + cells as f64 * cell, y0 + cells as f64 * cell);
         let over = |c: &Aabb| c.max.x > x0 && c.min.x < x1 && c.max.y > y0 && c.min.y < y1;
-        let standing = scene.objects.iter().filter(|o| o.kind != NodeKind::Tile && o.children.is_empty() && scene.has_geometry(o.id) && over(&o.bounds));
+        let standing = scene
+            .objects
+            .iter()
+            .filter(|o| o.kind != NodeKind::Tile && o.children.is_empty() && scene.has_geometry(o.id) && over(&o.bounds));
         let top = standing.map(|o| o.bounds.max.z).fold(f64::NEG_INFINITY, f64::max);
         if !top.is_finite() {
             return None;
@@ -201,7 +213,14 @@ impl Renderer {
         let t0 = std::time::Instant::now();
         let voxels = Voxels::rasterize(spec, |x, y| self.column_hits(x, y, z_top));
         let grid = SkyLightGrid::build(&voxels, self.light.sky_top, margin);
-        tracing::debug!("sky-light grid: tile {tile}, {}x{}x{} voxels, {} planes kept, {:.1} ms", spec.nx, spec.ny, spec.nz, grid.stored_planes(), t0.elapsed().as_secs_f64() * 1e3);
+        tracing::debug!(
+            "sky-light grid: tile {tile}, {}x{}x{} voxels, {} planes kept, {:.1} ms",
+            spec.nx,
+            spec.ny,
+            spec.nz,
+            grid.stored_planes(),
+            t0.elapsed().as_secs_f64() * 1e3
+        );
         Some(grid)
     }
 
@@ -268,7 +287,8 @@ mod tests {
     /// Flat ground with one 15 m building and one 14 m tree, under the
     /// default June afternoon sun.
     fn renderer() -> Renderer {
-        let rect = |x0: f64, y0: f64, x1: f64, y1: f64| vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x1, y1), DVec2::new(x0, y1)];
+        let rect =
+            |x0: f64, y0: f64, x1: f64, y1: f64| vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x1, y1), DVec2::new(x0, y1)];
         let src = SceneSource {
             name: "light".into(),
             origin: DVec3::ZERO,
@@ -276,7 +296,13 @@ mod tests {
             latitude_deg: 40.107,
             longitude_deg: -88.227,
             elevation: Elevation { min: DVec2::splat(-160.0), spacing: 5.0, nx: 65, ny: 65, heights: vec![0.0; 65 * 65] },
-            buildings: vec![Building { name: "block".into(), footprint: rect(-10.0, -6.0, 10.0, 6.0), height: 15.0, roof: RoofShape::Flat, holes: Vec::new() }],
+            buildings: vec![Building {
+                name: "block".into(),
+                footprint: rect(-10.0, -6.0, 10.0, 6.0),
+                height: 15.0,
+                roof: RoofShape::Flat,
+                holes: Vec::new(),
+            }],
             trees: vec![Tree { position: DVec2::new(0.0, 50.0), species: Species::Broadleaf, height: 14.0, seed: 3 }],
             ground: vec![],
             ways: vec![],

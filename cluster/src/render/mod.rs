@@ -40,9 +40,9 @@ use crate::camera::Camera;
 use crate::impostor::ImpostorPlane;
 use crate::nearfield::GroundPatch;
 use crate::scene::{NodeKind, Scene};
-use embree::{Bvh, BuildQuality, Device, SceneBuilder, SceneError, SceneHit};
-pub use light::{Lighting, SUN_DIAMETER_DEG};
+use embree::{BuildQuality, Bvh, Device, SceneBuilder, SceneError, SceneHit};
 use glam::DVec3;
+pub use light::{Lighting, SUN_DIAMETER_DEG};
 use rayon::prelude::*;
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
@@ -224,7 +224,8 @@ impl Renderer {
             .iter()
             .map(|m| SceneBuilder::single(&device, &m.mesh, BuildQuality::High).map(Arc::new))
             .collect::<Result<Vec<_>, _>>()?;
-        let world_ids: Vec<u32> = scene.objects.iter().filter(|o| o.children.is_empty() && scene.has_geometry(o.id)).map(|o| o.id).collect();
+        let world_ids: Vec<u32> =
+            scene.objects.iter().filter(|o| o.children.is_empty() && scene.has_geometry(o.id)).map(|o| o.id).collect();
         let world = build_nodes(&device, &scene, &prototypes, &world_ids, BuildQuality::Medium)?;
         let tiles: Vec<_> = scene.objects.iter().filter(|o| o.kind == crate::scene::NodeKind::Tile).collect();
         let terrain = device.build(tiles.iter().map(|o| &o.mesh), BuildQuality::Medium)?;
@@ -326,7 +327,8 @@ impl Renderer {
                 // Seeded by the screen pixel, so a fresh impostor's texel
                 // takes the very samples a full frame takes for that pixel.
                 let (px, py) = plane.pixel(i, j);
-                let (texel, glass) = self.texel(primary, seed(u32::MAX, px as u32, py as u32), pixel_angle, |sx, sy| (eye, plane.sample(i, j, sx, sy)));
+                let (texel, glass) =
+                    self.texel(primary, seed(u32::MAX, px as u32, py as u32), pixel_angle, |sx, sy| (eye, plane.sample(i, j, sx, sy)));
                 let k = ((j * w + i) * 4) as usize;
                 rgba[k..k + 4].copy_from_slice(&texel);
                 if let Some(g) = glass {
@@ -347,7 +349,9 @@ impl Renderer {
         let m = pixel_mean(self.quality, seed, 4, |sx, sy| {
             let (from, dir) = ray(sx, sy);
             match self.trace(primary, from, dir, pixel_angle) {
-                Some(s) => [s.color[0], s.color[1], s.color[2], 1.0, s.glass, s.glass * s.normal.x, s.glass * s.normal.y, s.glass * s.normal.z],
+                Some(s) => {
+                    [s.color[0], s.color[1], s.color[2], 1.0, s.glass, s.glass * s.normal.x, s.glass * s.normal.y, s.glass * s.normal.z]
+                }
                 None => [0.0; 8],
             }
         });
@@ -366,7 +370,15 @@ impl Renderer {
     /// does not depend on where it is seen from.
     pub fn render_ground(&self, patch: &GroundPatch) -> Image {
         let b = self.scene.objects[patch.object as usize].bounds;
-        let primary = Primary::Tile { id: patch.object, terrain: &self.terrain, simplified: false, lo: [b.min.x, b.min.y], hi: [b.max.x, b.max.y], reach: 1e-6, standing: None };
+        let primary = Primary::Tile {
+            id: patch.object,
+            terrain: &self.terrain,
+            simplified: false,
+            lo: [b.min.x, b.min.y],
+            hi: [b.max.x, b.max.y],
+            reach: 1e-6,
+            standing: None,
+        };
         let above = b.max.z + 10.0;
         let pixel_angle = patch.texel_x.max(patch.texel_y) / (above - b.min.z);
         let w = patch.width;
@@ -503,7 +515,12 @@ impl Renderer {
         match &node.instance {
             Some(p) => {
                 let m = &self.scene.trees.models[p.prototype];
-                shade::Surface { material: m.mesh.materials[hit.prim as usize], albedo: Some(m.albedo[hit.prim as usize]), wall_z, pixel_angle }
+                shade::Surface {
+                    material: m.mesh.materials[hit.prim as usize],
+                    albedo: Some(m.albedo[hit.prim as usize]),
+                    wall_z,
+                    pixel_angle,
+                }
             }
             None => shade::Surface { material: node.mesh.materials[hit.prim as usize], albedo: None, wall_z, pixel_angle },
         }
@@ -613,7 +630,8 @@ mod tests {
         let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
         let b = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Building).unwrap();
         let c = b.bounds.center();
-        let cam = Camera::look(c + DVec3::new(-80.0, -60.0, 30.0), c - (c + DVec3::new(-80.0, -60.0, 30.0)), DVec3::Z, 60.0, 320, 240).unwrap();
+        let cam =
+            Camera::look(c + DVec3::new(-80.0, -60.0, 30.0), c - (c + DVec3::new(-80.0, -60.0, 30.0)), DVec3::Z, 60.0, 320, 240).unwrap();
         let plane = ImpostorPlane::plan(&b.bounds, &cam, &Resolution::default()).unwrap();
         let img = r.render_impostor(b.id, &plane).unwrap();
         assert_eq!(img.rgba.len(), (img.width * img.height * 4) as usize);
@@ -660,7 +678,8 @@ mod tests {
                 }
             }
         }
-        let composite = Image { width: img.width, height: img.height, rgba: over.iter().map(|v| v.round() as u8).collect(), reflectance: None };
+        let composite =
+            Image { width: img.width, height: img.height, rgba: over.iter().map(|v| v.round() as u8).collect(), reflectance: None };
         let e = rms(&img, &composite);
         assert!(e < 4.0, "block against its parts: RMS {e:.2}");
     }
@@ -688,7 +707,9 @@ mod tests {
             }
         }
         let tile = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Tile).unwrap();
-        let cam = Camera::look(tile.bounds.center() + DVec3::new(0.0, -200.0, 150.0), DVec3::new(0.0, 200.0, -150.0), DVec3::Z, 60.0, 160, 120).unwrap();
+        let cam =
+            Camera::look(tile.bounds.center() + DVec3::new(0.0, -200.0, 150.0), DVec3::new(0.0, 200.0, -150.0), DVec3::Z, 60.0, 160, 120)
+                .unwrap();
         let plane = ImpostorPlane::plan(&tile.bounds, &cam, &Resolution::default()).unwrap();
         assert_eq!(r.render_impostor(tile.id, &plane).unwrap().reflectance, None, "no glass, no channel");
     }
@@ -752,7 +773,8 @@ mod tests {
 
     #[test]
     fn simplified_tiles_look_like_the_full_grid_with_fewer_triangles() {
-        let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 0, trees: 0, ..Default::default() }));
+        let scene =
+            Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 0, trees: 0, ..Default::default() }));
         let mut r = Renderer::new(scene.clone(), Quality::default()).unwrap();
         let (x, y) = (-300.0, -300.0);
         let pose: Pose = format!("{x},{y},{},45,-6", scene.terrain.sample(x, y) + 25.0).parse().unwrap();
@@ -809,7 +831,8 @@ mod tests {
     #[test]
     fn a_ground_patch_is_the_ground_the_reference_frame_sees() {
         // Bare ground: the frame sees nothing the patch leaves out.
-        let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 0, trees: 0, ..Default::default() }));
+        let scene =
+            Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 0, trees: 0, ..Default::default() }));
         let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
         let tile = scene.objects.iter().find(|o| o.kind == crate::scene::NodeKind::Tile && o.tile == 5).unwrap();
         let patch = GroundPatch::of(&scene, tile.id).unwrap();
@@ -857,7 +880,14 @@ mod tests {
             trees: vec![],
             ground: vec![],
             ways: vec![],
-            orthophoto: Some(Orthophoto { min_x: -80.0, max_y: 80.0, pixel_size: 80.0, width: 2, height: 2, rgb: vec![200, 30, 30, 30, 30, 200, 200, 30, 30, 30, 30, 200] }),
+            orthophoto: Some(Orthophoto {
+                min_x: -80.0,
+                max_y: 80.0,
+                pixel_size: 80.0,
+                width: 2,
+                height: 2,
+                rgb: vec![200, 30, 30, 30, 30, 200, 200, 30, 30, 30, 30, 200],
+            }),
         };
         let scene = Arc::new(from_source(&src, &BuildParams { tree_variants: 1, ..Default::default() }).unwrap());
         let r = Renderer::new(scene, Quality::uniform(1)).unwrap();

@@ -260,7 +260,11 @@ impl PenumbraLimitMap {
             // and so p, is linear across them.
             let mix = |f: fn(&Limits) -> f32| {
                 let v: f64 = texels.iter().zip(weights).map(|(t, w)| w * f(t) as f64).sum();
-                if v.is_finite() { v as f32 } else { f32::INFINITY }
+                if v.is_finite() {
+                    v as f32
+                } else {
+                    f32::INFINITY
+                }
             };
             let l = Limits { c: mix(|t| t.c), p: mix(|t| t.p), c2: mix(|t| t.c2), p2: mix(|t| t.p2) };
             return l.fraction(q.z, bias);
@@ -315,7 +319,8 @@ mod tests {
         for (s, want) in [(0.25, 0.657_481), (0.5, 0.804_499), (-0.5, 0.195_501), (0.9, 0.981_307)] {
             assert!((disk_fraction(s) - want).abs() < 1e-6, "s = {s}: {} against {want}", disk_fraction(s));
         }
-        let worst = (-60..=60).map(|k| k as f64 / 50.0).map(|s| (disk_fraction(s) - disk_fraction_by_quadrature(s)).abs()).fold(0.0, f64::max);
+        let worst =
+            (-60..=60).map(|k| k as f64 / 50.0).map(|s| (disk_fraction(s) - disk_fraction_by_quadrature(s)).abs()).fold(0.0, f64::max);
         assert!(worst < 1e-6, "worst difference from quadrature {worst}");
     }
 

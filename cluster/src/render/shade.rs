@@ -6,10 +6,10 @@
 //! exposure. The result is display-encoded (sRGB curve), the space in which
 //! samples are averaged and impostors composited.
 
+use super::ground_albedo;
 use crate::geometry::Material;
 use crate::scene::build::FOUNDATION_DEPTH;
 use crate::scene::Scene;
-use super::ground_albedo;
 use crate::sky::{srgb_decode, srgb_encode};
 use glam::{DVec3, Vec3};
 use std::f32::consts::PI;
@@ -26,7 +26,9 @@ pub(super) fn albedo(scene: &Scene, material: Material, p: DVec3, n: Vec3, footp
             // now.)
             match scene.orthophoto.as_ref().and_then(|o| o.sample(p.x, p.y)) {
                 Some(c) => {
-                    Vec3::new(srgb_decode(c[0]), srgb_decode(c[1]), srgb_decode(c[2])) * 0.8 * ground_albedo::detail(class, p.truncate(), footprint)
+                    Vec3::new(srgb_decode(c[0]), srgb_decode(c[1]), srgb_decode(c[2]))
+                        * 0.8
+                        * ground_albedo::detail(class, p.truncate(), footprint)
                 }
                 None => ground_albedo::albedo(class, p.truncate(), n, footprint),
             }
@@ -107,7 +109,11 @@ fn window(p: DVec3, n: Vec3, wall_z: (f64, f64), footprint: f64) -> f32 {
     if !in_rows {
         0.0
     } else if footprint < 0.3 {
-        if (0.9..2.3).contains(&wx) && (1.0..2.6).contains(&wz) { 1.0 } else { 0.0 }
+        if (0.9..2.3).contains(&wx) && (1.0..2.6).contains(&wz) {
+            1.0
+        } else {
+            0.0
+        }
     } else {
         ((1.4 * 1.6) / (bay * floor)) as f32
     }
@@ -129,11 +135,7 @@ pub fn shade(scene: &Scene, light: &super::Renderer, eye: DVec3, d: DVec3, t: f3
     let sun = scene.sun.as_vec3();
     let cos = n.dot(sun);
     // No shadow work where the sun is down or behind the surface.
-    let direct = if scene.sun.z > 0.0 && cos > 0.0 {
-        scene.sky.sunlight * cos * light.sun_visible(p, n, footprint)
-    } else {
-        Vec3::ZERO
-    };
+    let direct = if scene.sun.z > 0.0 && cos > 0.0 { scene.sky.sunlight * cos * light.sun_visible(p, n, footprint) } else { Vec3::ZERO };
     let lin = a / PI * (direct + scene.sky.irradiance(n) * light.sky_visible(p, n, footprint));
     [srgb_encode(lin.x), srgb_encode(lin.y), srgb_encode(lin.z)]
 }
@@ -189,7 +191,11 @@ mod tests {
 /// side facing a ray along `d`.
 pub fn facing(ng: Vec3, d: DVec3) -> Vec3 {
     let n = ng.normalize_or_zero();
-    if n.dot(d.as_vec3()) > 0.0 { -n } else { n }
+    if n.dot(d.as_vec3()) > 0.0 {
+        -n
+    } else {
+        n
+    }
 }
 
 /// Fresnel reflectance of window glass at normal incidence, ((1.5 - 1) /

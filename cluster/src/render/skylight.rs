@@ -124,7 +124,8 @@ impl Voxels {
                 (alpha, emission, ground)
             })
             .collect();
-        let mut v = Voxels { spec, alpha: vec![0.0; nx * ny * nz], emission: vec![Vec3::ZERO; nx * ny * nz], ground: Vec::with_capacity(nx * ny) };
+        let mut v =
+            Voxels { spec, alpha: vec![0.0; nx * ny * nz], emission: vec![Vec3::ZERO; nx * ny * nz], ground: Vec::with_capacity(nx * ny) };
         for (c, (alpha, emission, ground)) in columns.into_iter().enumerate() {
             for k in 0..nz {
                 v.alpha[k * nx * ny + c] = alpha[k].min(1.0);
@@ -149,7 +150,13 @@ pub struct Budget {
 /// Index `t` mirrored back into 0..n (half-sample symmetric).
 fn reflect(t: isize, n: usize) -> usize {
     let n = n as isize;
-    let t = if t < 0 { -t - 1 } else if t >= n { 2 * n - t - 1 } else { t };
+    let t = if t < 0 {
+        -t - 1
+    } else if t >= n {
+        2 * n - t - 1
+    } else {
+        t
+    };
     t.clamp(0, n - 1) as usize
 }
 

@@ -78,7 +78,8 @@ fn add_block(objects: &mut Vec<SceneObject>, grid: &TileGrid, rect: TileRect, me
     }
     let id = objects.len() as u32;
     let tiles = rect.tiles(grid.nx);
-    let mut block = SceneObject::group(id, format!("block {},{} to {},{}", rect.x0, rect.y0, rect.x1 - 1, rect.y1 - 1), NodeKind::Block, tiles[0], 0);
+    let mut block =
+        SceneObject::group(id, format!("block {},{} to {},{}", rect.x0, rect.y0, rect.x1 - 1, rect.y1 - 1), NodeKind::Block, tiles[0], 0);
     let mut b = Aabb::EMPTY;
     for c in &children {
         let o = &mut objects[*c as usize];

@@ -33,13 +33,7 @@ pub struct BuildParams {
 
 impl Default for BuildParams {
     fn default() -> Self {
-        BuildParams {
-            tree_variants: 6,
-            cells_per_tile: 32,
-            foundation_depth: FOUNDATION_DEPTH,
-            sky: SkyConditions::default(),
-            start: None,
-        }
+        BuildParams { tree_variants: 6, cells_per_tile: 32, foundation_depth: FOUNDATION_DEPTH, sky: SkyConditions::default(), start: None }
     }
 }
 
@@ -91,7 +85,14 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
             let (i0, j0) = (tx * c, ty * c);
             let mesh = tile_mesh(&terrain, i0, j0, c.min(cells_x - i0), c.min(cells_y - j0));
             let id = objects.len() as u32;
-            objects.push(SceneObject::leaf(id, format!("terrain tile {tx},{ty}"), NodeKind::Tile, (ty * tiles.nx as usize + tx) as u32, 0, mesh));
+            objects.push(SceneObject::leaf(
+                id,
+                format!("terrain tile {tx},{ty}"),
+                NodeKind::Tile,
+                (ty * tiles.nx as usize + tx) as u32,
+                0,
+                mesh,
+            ));
         }
     }
     let mut cut: Vec<u32> = (0..objects.len() as u32).collect();
@@ -229,7 +230,13 @@ fn clean_ring(ring: &[DVec2]) -> Vec<DVec2> {
 
 /// Adds a building group node and its wall and roof nodes; returns the
 /// group's id.
-fn add_building(objects: &mut Vec<SceneObject>, terrain: &HeightField, tiles: &TileGrid, b: &Building, foundation: f64) -> Result<u32, BuildError> {
+fn add_building(
+    objects: &mut Vec<SceneObject>,
+    terrain: &HeightField,
+    tiles: &TileGrid,
+    b: &Building,
+    foundation: f64,
+) -> Result<u32, BuildError> {
     let err = |reason: String| BuildError::Building { name: b.name.clone(), reason };
     let mut fp = clean_ring(&b.footprint);
     if fp.len() < 3 {
@@ -379,7 +386,11 @@ mod tests {
             elevation: Elevation { min: DVec2::new(-100.0, -100.0), spacing: 5.0, nx: 41, ny: 41, heights: vec![1.0; 41 * 41] },
             buildings,
             trees: vec![],
-            ground: vec![GroundArea { class: GroundClass::Road, polygon: vec![DVec2::new(-10.0, -100.0), DVec2::new(10.0, -100.0), DVec2::new(10.0, 100.0), DVec2::new(-10.0, 100.0)], holes: vec![] }],
+            ground: vec![GroundArea {
+                class: GroundClass::Road,
+                polygon: vec![DVec2::new(-10.0, -100.0), DVec2::new(10.0, -100.0), DVec2::new(10.0, 100.0), DVec2::new(-10.0, 100.0)],
+                holes: vec![],
+            }],
             ways: vec![],
             orthophoto: None,
         }
@@ -397,7 +408,11 @@ mod tests {
 
     #[test]
     fn a_building_becomes_a_group_of_walls_and_a_roof() {
-        let s = from_source(&flat_source(vec![rect("Hall", 20.0, 20.0, 50.0, 35.0, RoofShape::Hipped)]), &BuildParams { cells_per_tile: 16, ..Default::default() }).unwrap();
+        let s = from_source(
+            &flat_source(vec![rect("Hall", 20.0, 20.0, 50.0, 35.0, RoofShape::Hipped)]),
+            &BuildParams { cells_per_tile: 16, ..Default::default() },
+        )
+        .unwrap();
         // 40 cells / 16 per tile: 3 x 3 tiles, the last ones partial.
         assert_eq!((s.tiles.nx, s.tiles.ny), (3, 3));
         let group = s.objects.iter().find(|o| o.kind == NodeKind::Building).unwrap();
@@ -428,7 +443,11 @@ mod tests {
 
     #[test]
     fn a_building_across_tiles_lists_every_tile_it_stands_on() {
-        let s = from_source(&flat_source(vec![rect("Long", -30.0, 10.0, 30.0, 30.0, RoofShape::Flat)]), &BuildParams { cells_per_tile: 16, ..Default::default() }).unwrap();
+        let s = from_source(
+            &flat_source(vec![rect("Long", -30.0, 10.0, 30.0, 30.0, RoofShape::Flat)]),
+            &BuildParams { cells_per_tile: 16, ..Default::default() },
+        )
+        .unwrap();
         let g = s.objects.iter().find(|o| o.kind == NodeKind::Building).unwrap();
         assert!(g.tiles.len() >= 2, "{:?}", g.tiles);
         assert!(g.draw_order().tiles.len() >= 2);
@@ -473,10 +492,15 @@ mod tests {
         let walls: Vec<_> = group.children.iter().map(|c| &s.objects[*c as usize]).filter(|o| o.kind == NodeKind::Wall).collect();
         assert_eq!(walls.len(), 8, "four outside, four round the courtyard");
         let roof = s.objects.iter().find(|o| o.kind == NodeKind::Roof).unwrap();
-        let area: f32 = roof.mesh.triangles.iter().map(|t| {
-            let [a, b, c] = t.map(|i| roof.mesh.vertices[i as usize]);
-            0.5 * (b - a).cross(c - a).length()
-        }).sum();
+        let area: f32 = roof
+            .mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| roof.mesh.vertices[i as usize]);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .sum();
         assert!((area - (1200.0 - 150.0)).abs() < 0.1, "roof area {area}");
         assert_eq!(s.ground.class_at(25.0, 25.0), crate::scene::source::GroundClass::Footprint);
         assert_eq!(s.ground.class_at(40.0, 35.0), crate::scene::source::GroundClass::Grass, "open to the sky");
@@ -489,7 +513,10 @@ mod tests {
     fn an_l_shaped_footprint_gets_a_flat_roof_over_its_whole_area() {
         let l = Building {
             name: "L".into(),
-            footprint: [(0.0, 0.0), (30.0, 0.0), (30.0, 10.0), (10.0, 10.0), (10.0, 30.0), (0.0, 30.0)].iter().map(|(x, y)| DVec2::new(*x, *y)).collect(),
+            footprint: [(0.0, 0.0), (30.0, 0.0), (30.0, 10.0), (10.0, 10.0), (10.0, 30.0), (0.0, 30.0)]
+                .iter()
+                .map(|(x, y)| DVec2::new(*x, *y))
+                .collect(),
             holes: vec![],
             height: 9.0,
             roof: RoofShape::Hipped,

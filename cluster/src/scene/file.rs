@@ -163,7 +163,11 @@ fn to_proto(s: &SceneSource) -> pb::SceneSource {
         ground: s
             .ground
             .iter()
-            .map(|g| pb::GroundArea { class: class_to_proto(g.class) as i32, polygon: Some(polyline(&g.polygon)), holes: g.holes.iter().map(|h| polyline(h)).collect() })
+            .map(|g| pb::GroundArea {
+                class: class_to_proto(g.class) as i32,
+                polygon: Some(polyline(&g.polygon)),
+                holes: g.holes.iter().map(|h| polyline(h)).collect(),
+            })
             .collect(),
         ways: s
             .ways
@@ -259,7 +263,11 @@ fn from_proto(m: pb::SceneSource) -> Result<SceneSource, DecodeError> {
     }
     let mut ways = Vec::with_capacity(m.ways.len());
     for (i, w) in m.ways.into_iter().enumerate() {
-        ways.push(Way { class: class_from_proto(w.class, format!("ways[{i}].class"))?, points: points(w.points, format!("ways[{i}].points"))?, width: w.width });
+        ways.push(Way {
+            class: class_from_proto(w.class, format!("ways[{i}].class"))?,
+            points: points(w.points, format!("ways[{i}].points"))?,
+            width: w.width,
+        });
     }
     let orthophoto = match m.orthophoto {
         None => None,
@@ -297,7 +305,13 @@ mod tests {
             epsg: 32616,
             latitude_deg: 42.0,
             longitude_deg: -87.0,
-            elevation: Elevation { min: DVec2::new(-10.0, -20.0), spacing: 2.5, nx: 3, ny: 2, heights: vec![0.0, 1.5, 2.0, -3.0, 4.25, 5.0] },
+            elevation: Elevation {
+                min: DVec2::new(-10.0, -20.0),
+                spacing: 2.5,
+                nx: 3,
+                ny: 2,
+                heights: vec![0.0, 1.5, 2.0, -3.0, 4.25, 5.0],
+            },
             buildings: vec![Building {
                 name: "Hall".into(),
                 footprint: vec![DVec2::new(0.0, 0.0), DVec2::new(10.0, 0.0), DVec2::new(10.0, 5.0)],

@@ -136,7 +136,8 @@ mod tests {
 
     #[test]
     fn classes_follow_polygons_holes_ways_and_painting_order() {
-        let square = |x0: f64, y0: f64, s: f64| vec![DVec2::new(x0, y0), DVec2::new(x0 + s, y0), DVec2::new(x0 + s, y0 + s), DVec2::new(x0, y0 + s)];
+        let square =
+            |x0: f64, y0: f64, s: f64| vec![DVec2::new(x0, y0), DVec2::new(x0 + s, y0), DVec2::new(x0 + s, y0 + s), DVec2::new(x0, y0 + s)];
         let src = SceneSource {
             name: "t".into(),
             origin: DVec3::ZERO,
@@ -144,7 +145,13 @@ mod tests {
             latitude_deg: 0.0,
             longitude_deg: 0.0,
             elevation: Elevation { min: DVec2::ZERO, spacing: 1.0, nx: 2, ny: 2, heights: vec![0.0; 4] },
-            buildings: vec![Building { name: "Court".into(), footprint: square(60.0, 10.0, 30.0), holes: vec![square(70.0, 20.0, 10.0)], height: 9.0, roof: RoofShape::Flat }],
+            buildings: vec![Building {
+                name: "Court".into(),
+                footprint: square(60.0, 10.0, 30.0),
+                holes: vec![square(70.0, 20.0, 10.0)],
+                height: 9.0,
+                roof: RoofShape::Flat,
+            }],
             trees: vec![],
             ground: vec![
                 GroundArea { class: GroundClass::Parking, polygon: square(10.0, 10.0, 30.0), holes: vec![square(30.0, 30.0, 5.0)] },

@@ -63,7 +63,19 @@ impl SceneObject {
     }
 
     pub fn group(id: u32, name: String, kind: NodeKind, tile: u32, layer: u32) -> Self {
-        SceneObject { id, name, kind, bounds: Aabb::EMPTY, tile, tiles: Vec::new(), layer, parent: None, children: Vec::new(), mesh: Mesh::default(), instance: None }
+        SceneObject {
+            id,
+            name,
+            kind,
+            bounds: Aabb::EMPTY,
+            tile,
+            tiles: Vec::new(),
+            layer,
+            parent: None,
+            children: Vec::new(),
+            mesh: Mesh::default(),
+            instance: None,
+        }
     }
 
     pub fn draw_order(&self) -> pb::DrawOrder {
@@ -136,14 +148,7 @@ impl HeightField {
                 heights.push(self.at(i * step, j * step));
             }
         }
-        pb::HeightGrid {
-            min_x: self.min_x,
-            min_y: self.min_y,
-            spacing: self.spacing * step as f64,
-            nx: nx as u32,
-            ny: ny as u32,
-            heights,
-        }
+        pb::HeightGrid { min_x: self.min_x, min_y: self.min_y, spacing: self.spacing * step as f64, nx: nx as u32, ny: ny as u32, heights }
     }
 }
 

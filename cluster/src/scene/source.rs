@@ -130,13 +130,17 @@ impl Orthophoto {
     pub fn sample(&self, x: f64, y: f64) -> Option<[f32; 3]> {
         let fx = (x - self.min_x) / self.pixel_size - 0.5;
         let fy = (self.max_y - y) / self.pixel_size - 0.5;
-        if !(fx >= -0.5 && fy >= -0.5 && fx <= self.width as f64 - 0.5 && fy <= self.height as f64 - 0.5) || self.width == 0 || self.height == 0 {
+        if !(fx >= -0.5 && fy >= -0.5 && fx <= self.width as f64 - 0.5 && fy <= self.height as f64 - 0.5)
+            || self.width == 0
+            || self.height == 0
+        {
             return None;
         }
         let (fx, fy) = (fx.clamp(0.0, (self.width - 1) as f64), fy.clamp(0.0, (self.height - 1) as f64));
         let (i, j) = ((fx as usize).min(self.width.saturating_sub(2)), (fy as usize).min(self.height.saturating_sub(2)));
         let (tx, ty) = ((fx - i as f64) as f32, (fy - j as f64) as f32);
-        let px = |i: usize, j: usize, c: usize| self.rgb[(j.min(self.height - 1) * self.width + i.min(self.width - 1)) * 3 + c] as f32 / 255.0;
+        let px =
+            |i: usize, j: usize, c: usize| self.rgb[(j.min(self.height - 1) * self.width + i.min(self.width - 1)) * 3 + c] as f32 / 255.0;
         Some([0, 1, 2].map(|c| {
             let top = px(i, j, c) * (1.0 - tx) + px(i + 1, j, c) * tx;
             let bottom = px(i, j + 1, c) * (1.0 - tx) + px(i + 1, j + 1, c) * tx;

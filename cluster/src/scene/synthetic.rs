@@ -91,7 +91,11 @@ pub fn layout(p: &Params) -> SceneSource {
     let c = q - 8.0;
     ways.push(path(DVec2::new(-c, -c), DVec2::new(c, c)));
     ways.push(path(DVec2::new(-c, c), DVec2::new(c, -c)));
-    ways.push(Way { class: GroundClass::Sidewalk, points: vec![DVec2::new(-c, -c), DVec2::new(c, -c), DVec2::new(c, c), DVec2::new(-c, c), DVec2::new(-c, -c)], width: 4.0 });
+    ways.push(Way {
+        class: GroundClass::Sidewalk,
+        points: vec![DVec2::new(-c, -c), DVec2::new(c, -c), DVec2::new(c, c), DVec2::new(-c, c), DVec2::new(-c, -c)],
+        width: 4.0,
+    });
     // Trees along the diagonals and the lawn's edge.
     for k in 1..24 {
         let t = k as f64 / 24.0;
@@ -130,7 +134,11 @@ pub fn layout(p: &Params) -> SceneSource {
                 let (hx, hy) = (hx.min(0.5 * tile - margin), hy.min(0.5 * tile - margin));
                 candidates.push(rect(cx - hx, cy - hy, cx + hx, cy + hy));
                 // A second row behind the first, where the block is deep enough.
-                let behind = if along_x { DVec2::new(0.0, if y0 >= q { 1.0 } else { -1.0 }) } else { DVec2::new(if x0 >= q { 1.0 } else { -1.0 }, 0.0) };
+                let behind = if along_x {
+                    DVec2::new(0.0, if y0 >= q { 1.0 } else { -1.0 })
+                } else {
+                    DVec2::new(if x0 >= q { 1.0 } else { -1.0 }, 0.0)
+                };
                 let off = behind * (2.0 * if along_x { hy } else { hx } + 14.0);
                 let back: Vec<DVec2> = rect(cx - hx, cy - hy, cx + hx, cy + hy).iter().map(|v| *v + off).collect();
                 let inside = back.iter().all(|v| v.x > x0 + margin && v.x < x1 - margin && v.y > y0 + margin && v.y < y1 - margin);
@@ -182,7 +190,14 @@ pub fn layout(p: &Params) -> SceneSource {
                 let (ax, ay) = (cx - 0.5 * w, cy - 0.5 * d);
                 let (bx2, by2) = (cx + 0.5 * w, cy + 0.5 * d);
                 let (mx, my) = (ax + 0.45 * w, ay + 0.45 * d);
-                candidates.push(vec![DVec2::new(ax, ay), DVec2::new(bx2, ay), DVec2::new(bx2, my), DVec2::new(mx, my), DVec2::new(mx, by2), DVec2::new(ax, by2)]);
+                candidates.push(vec![
+                    DVec2::new(ax, ay),
+                    DVec2::new(bx2, ay),
+                    DVec2::new(bx2, my),
+                    DVec2::new(mx, my),
+                    DVec2::new(mx, by2),
+                    DVec2::new(ax, by2),
+                ]);
             } else {
                 candidates.push(rect(cx - 0.5 * w, cy - 0.5 * d, cx + 0.5 * w, cy + 0.5 * d));
             }
@@ -203,9 +218,13 @@ pub fn layout(p: &Params) -> SceneSource {
     // Woods beyond the town and groves inside it: rejection-sample places
     // clear of buildings, roads and the quad's paths.
     let clear = |v: DVec2, buildings: &[Building]| {
-        let on_road = lines.iter().any(|l| (v.x - l).abs() < 10.0 || (v.y - l).abs() < 10.0) && v.x.abs() < town + 10.0 && v.y.abs() < town + 10.0;
+        let on_road =
+            lines.iter().any(|l| (v.x - l).abs() < 10.0 || (v.y - l).abs() < 10.0) && v.x.abs() < town + 10.0 && v.y.abs() < town + 10.0;
         let in_building = buildings.iter().any(|b| {
-            let (lo, hi) = b.footprint.iter().fold((DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+            let (lo, hi) = b
+                .footprint
+                .iter()
+                .fold((DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
             v.x > lo.x - 6.0 && v.x < hi.x + 6.0 && v.y > lo.y - 6.0 && v.y < hi.y + 6.0
         });
         !on_road && !in_building && v.x.abs() < extent - 10.0 && v.y.abs() < extent - 10.0 && !(v.x.abs() < q && v.y.abs() < q)
@@ -216,7 +235,13 @@ pub fn layout(p: &Params) -> SceneSource {
         let v = DVec2::new(rng.gen_range(-half..half), rng.gen_range(-half..half));
         let r = v.length();
         // Dense woods past the town, sparse groves inside it.
-        let density = if r > town + 60.0 { 1.0 } else if r > ring { 0.04 } else { 0.0 };
+        let density = if r > town + 60.0 {
+            1.0
+        } else if r > ring {
+            0.04
+        } else {
+            0.0
+        };
         if rng.gen::<f64>() < density && clear(v, &buildings) {
             let species = if rng.gen_bool(0.35) { Species::Conifer } else { Species::Broadleaf };
             trees.push((v, species));

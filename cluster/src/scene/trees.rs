@@ -314,10 +314,8 @@ fn ifs_bound(maps: &[Similarity], radius: f64) -> Sphere {
     let mut c = DVec3::new(0.0, 0.0, 1.0);
     let mut best = r(c);
     let mut step = 0.5;
-    let dirs: Vec<DVec3> = (0..27)
-        .filter(|&k| k != 13)
-        .map(|k| DVec3::new((k % 3) as f64 - 1.0, ((k / 3) % 3) as f64 - 1.0, (k / 9) as f64 - 1.0))
-        .collect();
+    let dirs: Vec<DVec3> =
+        (0..27).filter(|&k| k != 13).map(|k| DVec3::new((k % 3) as f64 - 1.0, ((k / 3) % 3) as f64 - 1.0, (k / 9) as f64 - 1.0)).collect();
     while step > 1e-4 {
         let mut moved = false;
         for d in &dirs {
@@ -412,15 +410,7 @@ impl Grower<'_> {
             bounds = Aabb::new(bounds.min.max(pb.min), bounds.max.min(pb.max));
         }
         let first = self.mesh.triangles.len() as u32;
-        self.nodes.push(TreeNode {
-            parent,
-            children: Vec::new(),
-            depth,
-            sphere,
-            bounds,
-            triangles: first..first,
-            clusters: 0,
-        });
+        self.nodes.push(TreeNode { parent, children: Vec::new(), depth, sphere, bounds, triangles: first..first, clusters: 0 });
         self.bark(&frame);
         for (j, m) in self.maps.iter().enumerate() {
             let child = frame.then_after(m);
@@ -823,4 +813,3 @@ mod tests {
         }
     }
 }
-

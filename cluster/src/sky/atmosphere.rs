@@ -632,7 +632,9 @@ mod preetham {
             assert_eq!(numbers(key), want, "{path}: {key}");
         }
         // The shader's fixed terms the port spells out.
-        for term in ["( 1.0 - Fex ), vec3( 1.5 ) )", "vec3( 0.1 ) * Fex", "( Lin + L0 ) * 0.04 + sundiscColor + vec3( 0.0, 0.0003, 0.00075 )"] {
+        for term in
+            ["( 1.0 - Fex ), vec3( 1.5 ) )", "vec3( 0.1 ) * Fex", "( Lin + L0 ) * 0.04 + sundiscColor + vec3( 0.0, 0.0003, 0.00075 )"]
+        {
             assert!(src.contains(term), "{path} does not say {term:?}");
         }
     }
@@ -652,9 +654,18 @@ mod preetham {
             println!("| {name} | {:.2} | {:.2} | {:.2} | {:.2} |", v[0], v[1], v[2], v[3]);
             rows.push((name, v));
         };
-        table("zenith blue / red", &|m, s| { let c = m(DVec3::Z, s); c[2] / c[0] });
-        table("horizon (2 deg) opposite the sun, blue / red", &|m, s| { let c = m(dir(180.0, 2.0), s); c[2] / c[0] });
-        table("horizon (2 deg) towards the sun, blue / red", &|m, s| { let c = m(dir(0.0, 2.0), s); c[2] / c[0] });
+        table("zenith blue / red", &|m, s| {
+            let c = m(DVec3::Z, s);
+            c[2] / c[0]
+        });
+        table("horizon (2 deg) opposite the sun, blue / red", &|m, s| {
+            let c = m(dir(180.0, 2.0), s);
+            c[2] / c[0]
+        });
+        table("horizon (2 deg) towards the sun, blue / red", &|m, s| {
+            let c = m(dir(0.0, 2.0), s);
+            c[2] / c[0]
+        });
         table("horizon opposite / sky 45 deg up opposite, luminance", &|m, s| lum(m(dir(180.0, 2.0), s)) / lum(m(dir(180.0, 45.0), s)));
         table("5 deg from the sun / 90 deg from it, luminance", &|m, s| {
             let near = dir(0.0, s.z.asin().to_degrees() + 5.0);

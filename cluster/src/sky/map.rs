@@ -325,14 +325,19 @@ mod tests {
         let a = Atmosphere::earth(2.5);
         let t0 = std::time::Instant::now();
         let _ = SkyMap::build(&a, dir_deg(200.0, 45.0), &s);
-        println!("building a {}x{} map: {:.0} ms ({} threads)", s.width, s.height, t0.elapsed().as_secs_f64() * 1e3, rayon::current_num_threads());
+        println!(
+            "building a {}x{} map: {:.0} ms ({} threads)",
+            s.width,
+            s.height,
+            t0.elapsed().as_secs_f64() * 1e3,
+            rayon::current_num_threads()
+        );
         let t0 = std::time::Instant::now();
         let _ = Atmosphere::earth(2.5);
         println!("the multiple-scattering table: {:.0} ms", t0.elapsed().as_secs_f64() * 1e3);
-        for (a, sun, what) in [
-            (Atmosphere::earth(2.5), dir_deg(200.0, 45.0), "afternoon"),
-            (Atmosphere::earth(2.5), dir_deg(280.0, 3.0), "sunset"),
-        ] {
+        for (a, sun, what) in
+            [(Atmosphere::earth(2.5), dir_deg(200.0, 45.0), "afternoon"), (Atmosphere::earth(2.5), dir_deg(280.0, 3.0), "sunset")]
+        {
             let (max, rms, far) = interpolation_error(&s, &a, sun, 4000);
             println!("{what}: {}x{} interpolation error (0..255, with the 8-bit rounding): max {max:.2} (beyond 20 deg of the sun {far:.2}), rms {rms:.3}", s.width, s.height);
             assert!(rms < 0.75, "{what}: rms {rms}");

@@ -331,10 +331,7 @@ mod tests {
         let mut m = Mesh::default();
         // In the plane x = 0, facing -x; s along y, t along z.
         let h = 0.5 * size;
-        m.push_quad(
-            [Vec3::new(0.0, -h, -h), Vec3::new(0.0, h, -h), Vec3::new(0.0, h, h), Vec3::new(0.0, -h, h)],
-            Material::Leaf,
-        );
+        m.push_quad([Vec3::new(0.0, -h, -h), Vec3::new(0.0, h, -h), Vec3::new(0.0, h, h), Vec3::new(0.0, -h, h)], Material::Leaf);
         m
     }
 
