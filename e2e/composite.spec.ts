@@ -47,7 +47,7 @@ interface StoredPath {
   keys: Array<[number, [number, number, number, number, number]]>;
 }
 
-/** The part of an exported frame (web/src/main.ts ExportedFrame) this test reads. */
+/** The part of an exported frame (web/src/test-hooks.ts ExportedFrame) this test reads. */
 interface Exported {
   quads: Array<{ reflectance?: string; drape?: unknown }>;
 }

@@ -1,5 +1,5 @@
 // The page's window.trompe test hooks as the end-to-end tests see them (the
-// client's main.ts defines them): one declaration shared by every spec file,
+// client's test-hooks.ts defines them): one declaration shared by every spec file,
 // since a global can be declared only once; and the page helpers built on
 // them (waiting for settled, capturing a frame).
 import type { Page } from "@playwright/test";
@@ -35,7 +35,7 @@ export interface Hooks {
     method: "fast" | "image" | "poses",
     samples?: number,
   ): Promise<{ width: number; height: number; data: string; samples: number; ms: number }>;
-  /** The camera and every impostor with its texels (web/src/main.ts ExportedFrame). */
+  /** The camera and every impostor with its texels (web/src/test-hooks.ts ExportedFrame). */
   exportFrame(): unknown;
 }
 

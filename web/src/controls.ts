@@ -1,5 +1,5 @@
 // Camera controls: drag to look, WASD/arrows to move, Q/E or Space/C up and
-// down, Shift to run, Ctrl x10, F walk (eye 1.7 m above ground) or fly. main.ts
+// down, Shift to run, Ctrl x10, F walk (eye 1.7 m above ground) or fly. viewer.ts
 // reads a Pose and an estimated velocity from here every frame.
 import { groundHeight, type HeightGridLike } from "./ground";
 import { basisFromYawPitch, cross, normalize, v3, yawPitchFromForward, type Pose, type V3 } from "./pose";

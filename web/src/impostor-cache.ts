@@ -1,5 +1,5 @@
 // The client's impostor store, object_id -> {generation, texture, quad, order}:
-// main.ts puts decoded updates, retires and swaps in, the compositor draws its
+// net-link.ts puts decoded updates, retires and swaps in, the compositor draws its
 // entries. Higher generations replace (crossfading from the old image, paper
 // 3.3), lower ones drop; replaced resources are disposed once their fade ends.
 // Held updates (one side of a split or merge) wait undrawn until a swap shows

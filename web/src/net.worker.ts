@@ -1,6 +1,6 @@
 // The network worker: owns the WebSocket to the gateway (/ws), sends Hello
 // and throttled Viewpoints, decodes ServerMessages and impostor payloads off
-// the main thread, and posts them to main.ts in arrival order. A lost
+// the main thread, and posts them to net-link.ts in arrival order. A lost
 // connection (a gateway restarting) is retried with backoff; the new
 // session starts with the SceneInfo and the latest pose.
 import { create, fromBinary, toBinary } from "@bufbuild/protobuf";

@@ -1,6 +1,6 @@
 // Camera poses in the scene frame (x east, y north, z up): the `x,y,z,yaw,pitch`
 // camera string used by page URLs, tests and `trompe render --camera`, and the
-// yaw/pitch <-> forward/up conversions that controls and main.ts share.
+// yaw/pitch <-> forward/up conversions that controls, the viewer and the test hooks share.
 
 export interface V3 {
   x: number;
