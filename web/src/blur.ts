@@ -7,6 +7,9 @@
 // poses between the two frames) are here too, for tests and the bench.
 import * as THREE from "three";
 import { compose, IDENTITY, isPowerOfTwo, power, rootAffine, type Affine2 } from "./matrix-root";
+import PAIR_FRAGMENT from "./shaders/blur-pair.frag.glsl?raw";
+import TERM_FRAGMENT from "./shaders/blur-term.frag.glsl?raw";
+import PASS_VERTEX from "./shaders/fullscreen.vert.glsl?raw";
 
 /** Blur streaks shorter than this (pixels) are not drawn: the camera is still. */
 export const STILL_PX = 0.5;
@@ -50,38 +53,6 @@ export function bruteSamples(motion: Affine2, samples: number): Affine2[] | unde
   const u = rootAffine(motion, samples);
   return u ? Array.from({ length: samples }, (_, i) => (i === 0 ? IDENTITY : power(u, i))) : undefined;
 }
-
-const PASS_VERTEX = /* glsl */ `
-in vec3 position;
-void main() {
-  gl_Position = vec4(position.xy, 0.0, 1.0);
-}`;
-
-// One fast-exponentiation pass: the mean of the image here and at uShift.
-const PAIR_FRAGMENT = /* glsl */ `
-precision highp float;
-uniform sampler2D uSrc;
-uniform vec2 uViewport;
-uniform mat3 uShift;
-out vec4 fragColor;
-void main() {
-  vec2 p = gl_FragCoord.xy;
-  vec2 q = (uShift * vec3(p, 1.0)).xy;
-  fragColor = 0.5 * (texture(uSrc, p / uViewport) + texture(uSrc, q / uViewport));
-}`;
-
-// One term of a brute-force average, added into the target.
-const TERM_FRAGMENT = /* glsl */ `
-precision highp float;
-uniform sampler2D uSrc;
-uniform vec2 uViewport;
-uniform mat3 uShift;
-uniform float uWeight;
-out vec4 fragColor;
-void main() {
-  vec2 q = (uShift * vec3(gl_FragCoord.xy, 1.0)).xy;
-  fragColor = uWeight * texture(uSrc, q / uViewport);
-}`;
 
 function mat3(m: Affine2): THREE.Matrix3 {
   return new THREE.Matrix3().set(m.a, m.b, m.e, m.c, m.d, m.f, 0, 0, 1);
@@ -138,6 +109,9 @@ export class MotionBlur {
         depthWrite: false,
         blending,
       });
+    // One fast-exponentiation pass (shaders/blur-pair.frag.glsl): the mean
+    // of the image here and at uShift. One term of a brute-force average
+    // (shaders/blur-term.frag.glsl), added into the target.
     this.pair = material(PAIR_FRAGMENT, THREE.NoBlending);
     this.term = material(TERM_FRAGMENT, THREE.CustomBlending);
     Object.assign(this.term, {

@@ -16,6 +16,12 @@ import type { ImpostorEntry, LayerKind } from "./impostor-cache";
 import { cameraAxes, interpolatePose, motionLength, screenMotion } from "./motion";
 import { backToFront, type TileGridLike } from "./order";
 import { normalize, posesEqual, type Pose } from "./pose";
+import SKY_VERTEX from "./shaders/fullscreen.vert.glsl?raw";
+import QUAD_FRAGMENT from "./shaders/quad.frag.glsl?raw";
+import QUAD_VERTEX from "./shaders/quad.vert.glsl?raw";
+import REFLECTING_BODY from "./shaders/reflecting.frag.glsl?raw";
+import SKY_MAP from "./shaders/sky-map.glsl?raw";
+import SKY_BODY from "./shaders/sky.frag.glsl?raw";
 
 export interface SkyMapLike {
   width: number;
@@ -39,117 +45,26 @@ const AZIMUTH_SQRT_ELEVATION = 1;
 export const NEAR = 0.05;
 export const FAR = 100000;
 
-const SKY_VERTEX = /* glsl */ `
-in vec3 position;
-void main() {
-  gl_Position = vec4(position.xy, 0.0, 1.0);
-}`;
-
 // The sky map looked up as SKY_MAPPING_AZIMUTH_SQRT_ELEVATION defines
 // (proto/trompe.proto) and as the renderer does (cluster/src/sky/map.rs):
 // bilinear by hand between texelFetch'ed texels, so no texture filtering
-// precision enters.
-const SKY_MAP = /* glsl */ `
-precision highp float;
-precision highp int;
-precision highp sampler2D;
-uniform sampler2D uSkyMap;
-uniform vec2 uMapSize;
-const float PI = 3.141592653589793;
-vec3 texel(int i, int j) {
-  return texelFetch(uSkyMap, ivec2(i, j), 0).rgb;
-}
-vec3 skyMap(vec3 d) {
-  float w = uMapSize.x;
-  float h = uMapSize.y;
-  float u = atan(d.y, d.x) / (2.0 * PI);
-  u -= floor(u);
-  float s = u * w - 0.5;
-  float t = clamp(sqrt(asin(clamp(d.z, 0.0, 1.0)) / (0.5 * PI)) * h - 0.5, 0.0, h - 1.0);
-  float fs = floor(s);
-  float ft = floor(t);
-  float fx = s - fs;
-  float fy = t - ft;
-  int iw = int(w);
-  int ih = int(h);
-  int i0 = int(mod(fs, w));
-  int i1 = (i0 + 1) % iw;
-  int j0 = min(int(ft), ih - 1);
-  int j1 = min(j0 + 1, ih - 1);
-  return mix(mix(texel(i0, j0), texel(i1, j0), fx), mix(texel(i0, j1), texel(i1, j1), fx), fy);
-}`;
+// precision enters (shaders/sky-map.glsl, skyMap(), which the two programs
+// that read the sky map begin with).
+//
+// The sky (shaders/sky.frag.glsl): pixel centre -> NDC -> view direction,
+// exactly as the Viewpoint defines it; then the sun's disk, or the sky map.
+const SKY_FRAGMENT = SKY_MAP + SKY_BODY;
 
-// Pixel centre -> NDC -> view direction, exactly as the Viewpoint defines it;
-// then the sun's disk, or the sky map.
-const SKY_FRAGMENT = /* glsl */ `${SKY_MAP}
-uniform vec2 uViewport;
-uniform vec3 uForward;
-uniform vec3 uRight;
-uniform vec3 uUp;
-uniform float uTanHalfY;
-uniform float uAspect;
-uniform vec3 uSunDirection;
-uniform float uSunCos;
-uniform float uSunDisk;
-uniform vec3 uSunColor;
-out vec4 fragColor;
-void main() {
-  vec2 ndc = gl_FragCoord.xy / uViewport * 2.0 - 1.0;
-  vec3 d = normalize(uForward + (ndc.x * uTanHalfY * uAspect) * uRight + (ndc.y * uTanHalfY) * uUp);
-  vec3 c = (uSunDisk > 0.5 && dot(d, uSunDirection) >= uSunCos) ? uSunColor : skyMap(d);
-  fragColor = vec4(c, 1.0);
-}`;
-
-const QUAD_VERTEX = /* glsl */ `
-in vec3 position;
-in vec2 uv;
-uniform mat4 modelViewMatrix;
-uniform mat4 projectionMatrix;
-out vec2 vUv;
-out vec3 vWorld;
-void main() {
-  vUv = uv;
-  // Quads are placed in scene coordinates: the model matrix is the identity.
-  vWorld = position;
-  gl_Position = projectionMatrix * modelViewMatrix * vec4(position, 1.0);
-}`;
-
-// The texel as is: it is already premultiplied and display-encoded. The
-// crossfade opacity scales all four channels, which is what fading a
-// premultiplied colour means (scaling only alpha would brighten it).
-const QUAD_FRAGMENT = /* glsl */ `
-precision highp float;
-uniform sampler2D map;
-uniform float uOpacity;
-in vec2 vUv;
-out vec4 fragColor;
-void main() {
-  fragColor = texture(map, vUv) * uOpacity;
-}`;
-
-// The same, plus the glass's reflection of the sky map along the mirror
-// direction, by Schlick's Fresnel term (SceneInfo.glass_f0): uReflectance
-// holds the glass fraction g and g (n * 0.5 + 0.5) for its normal n.
-const REFLECTING_FRAGMENT = /* glsl */ `${SKY_MAP}
-uniform sampler2D map;
-uniform sampler2D uReflectance;
-uniform float uOpacity;
-uniform vec3 uEye;
-uniform float uGlassF0;
-in vec2 vUv;
-in vec3 vWorld;
-out vec4 fragColor;
-void main() {
-  vec4 c = texture(map, vUv);
-  vec4 r = texture(uReflectance, vUv);
-  if (r.r > 0.0 && uGlassF0 > 0.0) {
-    vec3 n = normalize(r.gba / r.r * 2.0 - 1.0);
-    vec3 d = normalize(vWorld - uEye);
-    float f = uGlassF0 + (1.0 - uGlassF0) * pow(1.0 - clamp(-dot(d, n), 0.0, 1.0), 5.0);
-    c.rgb += r.r * f * skyMap(d - 2.0 * dot(d, n) * n);
-  }
-  fragColor = c * uOpacity;
-}`;
+// An impostor (shaders/quad.frag.glsl): the texel as is: it is already
+// premultiplied and display-encoded. The crossfade opacity scales all four
+// channels, which is what fading a premultiplied colour means (scaling only
+// alpha would brighten it).
+//
+// A glass impostor (shaders/reflecting.frag.glsl): the same, plus the glass's
+// reflection of the sky map along the mirror direction, by Schlick's Fresnel
+// term (SceneInfo.glass_f0): uReflectance holds the glass fraction g and
+// g (n * 0.5 + 0.5) for its normal n.
+const REFLECTING_FRAGMENT = SKY_MAP + REFLECTING_BODY;
 
 export interface FrameResult {
   /** Impostors drawn (inside the view frustum). */
