@@ -126,7 +126,9 @@ test("a pan is blurred like the brute-force average of its n samples; a still ca
       `ms fast ${fast.ms.toFixed(1)}, copies ${image.ms.toFixed(1)}, composites ${poses.ms.toFixed(1)}`;
     console.log(line);
     testInfo.annotations.push({ type: "blur", description: line });
-    expect(rms.image, `fast vs brute-force shifted copies; images in ${path.dirname(testInfo.outputPath("x"))}`).toBeLessThan(MAX_RMS_IMAGE);
+    expect(rms.image, `fast vs brute-force shifted copies; images in ${path.dirname(testInfo.outputPath("x"))}`).toBeLessThan(
+      MAX_RMS_IMAGE,
+    );
     expect(rms.poses, "fast vs brute-force composites at the poses between").toBeLessThan(MAX_RMS_POSES);
     expect(rms.posesInner, "the same inside the margin").toBeLessThan(MAX_RMS_POSES_INNER);
     expect(rms.still, "the blur shows").toBeGreaterThan(MIN_RMS_STILL);

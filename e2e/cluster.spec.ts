@@ -6,15 +6,7 @@
 // workers' own reports in Redis must account for every impostor the page
 // received: the gateway has no renderer in this topology, but a fixture that
 // quietly started the embedded server would pass a frame check alone.
-import {
-  CAMERA_A,
-  cameraString,
-  compareWithReference,
-  FOV_DEG,
-  HEIGHT,
-  MAX_RMS_START,
-  WIDTH,
-} from "./frame-reference";
+import { CAMERA_A, cameraString, compareWithReference, FOV_DEG, HEIGHT, MAX_RMS_START, WIDTH } from "./frame-reference";
 import { capture, waitSettled } from "./hooks";
 import { expect, test, workerReports } from "./server";
 

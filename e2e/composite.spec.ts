@@ -72,7 +72,11 @@ const WINDOWS = { camera: "145,-110,6,60,4", fovDeg: 60 };
 const run = promisify(execFile);
 
 async function native(frame: string, out: string, against: string): Promise<{ rms: number; quads: number; adapter: string }> {
-  const { stdout } = await run(TROMPE_BIN, ["bench", "composite", "--frame", frame, "--out", out, "--against", against], { cwd: REPO_ROOT, timeout: 120_000, maxBuffer: 16 << 20 });
+  const { stdout } = await run(TROMPE_BIN, ["bench", "composite", "--frame", frame, "--out", out, "--against", against], {
+    cwd: REPO_ROOT,
+    timeout: 120_000,
+    maxBuffer: 16 << 20,
+  });
   return JSON.parse(stdout.trim().split("\n").pop() ?? "{}");
 }
 
@@ -92,8 +96,16 @@ async function compare(page: Page, testInfo: TestInfo, name: string): Promise<Co
   writePng(files.browser, shot);
   const r = await native(files.frame, files.native, files.browser);
   const off = await native(files.noGlass, files.nativeNoGlass, files.browser);
-  for (const f of [files.browser, files.native, files.nativeNoGlass]) await testInfo.attach(path.basename(f), { path: f, contentType: "image/png" });
-  const c = { quads: r.quads, glassQuads: frame.quads.filter((q) => q.reflectance).length, patches: frame.quads.filter((q) => q.drape).length, rms: r.rms, rmsNoGlass: off.rms, adapter: r.adapter };
+  for (const f of [files.browser, files.native, files.nativeNoGlass])
+    await testInfo.attach(path.basename(f), { path: f, contentType: "image/png" });
+  const c = {
+    quads: r.quads,
+    glassQuads: frame.quads.filter((q) => q.reflectance).length,
+    patches: frame.quads.filter((q) => q.drape).length,
+    rms: r.rms,
+    rmsNoGlass: off.rms,
+    adapter: r.adapter,
+  };
   const line = `${name}: ${c.quads} quads (${c.glassQuads} with glass, ${c.patches} ground patches), browser against native RMS ${c.rms.toFixed(3)} (bound ${MAX_RMS}), without the native reflection ${c.rmsNoGlass.toFixed(3)} (${c.adapter})`;
   console.log(line);
   testInfo.annotations.push({ type: "rms", description: line });

@@ -51,8 +51,7 @@ export const CAMERA_B = (() => {
   };
 })();
 
-export const cameraString = (c: typeof CAMERA_A) =>
-  [c.x, c.y, c.z, c.yaw, c.pitch].map((v) => Number(v.toFixed(4))).join(",");
+export const cameraString = (c: typeof CAMERA_A) => [c.x, c.y, c.z, c.yaw, c.pitch].map((v) => Number(v.toFixed(4))).join(",");
 
 /** Compares a capture with the reference for `camera`, saving actual, reference and diff PNGs. */
 export async function compareWithReference(testInfo: TestInfo, actual: Rgba, camera: string, bound: number): Promise<void> {

@@ -10,9 +10,7 @@ export default function globalSetup(): void {
   try {
     accessSync(TROMPE_BIN, constants.X_OK);
   } catch {
-    missing.push(
-      `server binary ${TROMPE_BIN} (build it with \`cargo build --release -p trompe-gateway\`, or set TROMPE_BIN)`,
-    );
+    missing.push(`server binary ${TROMPE_BIN} (build it with \`cargo build --release -p trompe-gateway\`, or set TROMPE_BIN)`);
   }
   if (!existsSync(path.join(WEB_DIST, "index.html"))) {
     missing.push(`web client ${WEB_DIST}/index.html (build it with \`npm run build:web\`)`);

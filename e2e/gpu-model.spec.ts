@@ -32,7 +32,7 @@ test("the GPU-model page measures WebGL2 rates that the model fitter reads", asy
   const rate = (count: number, seconds: number[]) => count / median(seconds);
   for (const d of [...m.triangles, ...m.pixels]) {
     const triPerS = rate(d.triangles, d.seconds);
-    const pixPerS = triPerS * (d.side_px * d.side_px) / 2;
+    const pixPerS = (triPerS * (d.side_px * d.side_px)) / 2;
     expect(Number.isFinite(triPerS) && triPerS > 0, `${d.side_px} px: ${triPerS} triangles/s`).toBe(true);
     expect(Number.isFinite(pixPerS) && pixPerS > 0).toBe(true);
   }

@@ -100,11 +100,7 @@ export function largestTile(grid: TileGrid): { value: number; x: number; y: numb
 export function farMask(a: Rgba, b: Rgba, threshold: number): Uint8Array {
   const mask = new Uint8Array(a.width * a.height);
   for (let p = 0, i = 0; p < mask.length; p++, i += 4) {
-    const d = Math.max(
-      Math.abs(a.data[i] - b.data[i]),
-      Math.abs(a.data[i + 1] - b.data[i + 1]),
-      Math.abs(a.data[i + 2] - b.data[i + 2]),
-    );
+    const d = Math.max(Math.abs(a.data[i] - b.data[i]), Math.abs(a.data[i + 1] - b.data[i + 1]), Math.abs(a.data[i + 2] - b.data[i + 2]));
     if (d > threshold) mask[p] = 1;
   }
   return mask;

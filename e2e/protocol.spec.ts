@@ -4,12 +4,7 @@
 // nothing sent; a good Hello gets SceneInfo first.
 import { create, fromBinary, toBinary, type MessageInitShape } from "@bufbuild/protobuf";
 import WebSocket from "ws";
-import {
-  ClientMessageSchema,
-  CloseCode,
-  Protocol,
-  ServerMessageSchema,
-} from "../web/src/gen/trompe_pb";
+import { ClientMessageSchema, CloseCode, Protocol, ServerMessageSchema } from "../web/src/gen/trompe_pb";
 import { expect, test } from "./server";
 
 const PROBE_TIMEOUT_MS = 15_000;
@@ -63,7 +58,10 @@ function probe(wsUrl: string, first: Uint8Array): Promise<Outcome> {
  * leak, such as an error page or a debug line written to the socket).
  */
 function expectNothingSent(o: Outcome): void {
-  expect(o.binary.map((b) => b.toString("hex")), "binary frames before the close").toEqual([]);
+  expect(
+    o.binary.map((b) => b.toString("hex")),
+    "binary frames before the close",
+  ).toEqual([]);
   expect(o.text, "text frames before the close").toEqual([]);
 }
 

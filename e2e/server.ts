@@ -163,15 +163,17 @@ export async function startServer(
     await cluster?.stop();
     log.end();
   };
-  const server = await started.then(async (s) => {
-    // Every worker has loaded the scene and reported in before a test
-    // starts, so all of them take jobs from the first viewpoint on.
-    if (s.cluster) await waitForWorkers(s, s.cluster.workers);
-    return s;
-  }).catch(async (e: unknown) => {
-    await stop();
-    throw e;
-  });
+  const server = await started
+    .then(async (s) => {
+      // Every worker has loaded the scene and reported in before a test
+      // starts, so all of them take jobs from the first viewpoint on.
+      if (s.cluster) await waitForWorkers(s, s.cluster.workers);
+      return s;
+    })
+    .catch(async (e: unknown) => {
+      await stop();
+      throw e;
+    });
   return { server, stop };
 }
 
@@ -189,11 +191,7 @@ async function waitForWorkers(server: Server, n: number): Promise<void> {
 }
 
 /** Renders the reference image for a camera with `trompe render`. */
-export async function renderReference(
-  camera: string,
-  out: string,
-  opts: { width: number; height: number; fovDeg: number },
-): Promise<void> {
+export async function renderReference(camera: string, out: string, opts: { width: number; height: number; fovDeg: number }): Promise<void> {
   await promisify(execFile)(
     TROMPE_BIN,
     [
@@ -220,11 +218,7 @@ export const test = base.extend<object, { server: Server; serveArgs: string[]; c
   clusterWorkers: [CLUSTER_WORKERS, { scope: "worker", option: true }],
   server: [
     async ({ serveArgs, clusterWorkers }, use, workerInfo) => {
-      const { server, stop } = await startServer(
-        path.join(workerInfo.project.outputDir, "server-logs"),
-        serveArgs,
-        clusterWorkers,
-      );
+      const { server, stop } = await startServer(path.join(workerInfo.project.outputDir, "server-logs"), serveArgs, clusterWorkers);
       try {
         await use(server);
       } finally {

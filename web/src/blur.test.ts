@@ -248,10 +248,16 @@ describe("MotionBlur", () => {
     const before = gpu.clearState;
     const samples = bruteSamples(pan, 8)!;
     blur.bruteImage(draw, samples);
-    expectMean(gpu.picture(null), samples.map((m) => ({ m, frame: 0 })));
+    expectMean(
+      gpu.picture(null),
+      samples.map((m) => ({ m, frame: 0 })),
+    );
     // Again: the sum starts from nothing each time, not from the last one.
     blur.bruteImage(draw, samples);
-    expectMean(gpu.picture(null), samples.map((m) => ({ m, frame: 0 })));
+    expectMean(
+      gpu.picture(null),
+      samples.map((m) => ({ m, frame: 0 })),
+    );
     expect(gpu.autoClear).toBe(true);
     expect(gpu.clearState).toBe(before);
   });

@@ -75,10 +75,7 @@ export class MotionBlur {
     // Half floats keep lg n halvings (and n brute-force terms) from rounding
     // to 8 bits at every step; 8-bit targets where the context cannot render to them.
     const ext = renderer.extensions;
-    const type =
-      ext.has("EXT_color_buffer_float") || ext.has("EXT_color_buffer_half_float")
-        ? THREE.HalfFloatType
-        : THREE.UnsignedByteType;
+    const type = ext.has("EXT_color_buffer_float") || ext.has("EXT_color_buffer_half_float") ? THREE.HalfFloatType : THREE.UnsignedByteType;
     this.targets = [0, 1].map(
       () =>
         new THREE.WebGLRenderTarget(1, 1, {

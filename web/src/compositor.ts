@@ -318,7 +318,14 @@ export class Compositor {
       const cur = place(e.quad, e.bounds, e.weight);
       if (out || cur) inView.push(e);
     }
-    const sorted = backToFront(inView, (e) => e.order, (e) => e.objectId, pose.position, pose.forward, this.grid);
+    const sorted = backToFront(
+      inView,
+      (e) => e.order,
+      (e) => e.objectId,
+      pose.position,
+      pose.forward,
+      this.grid,
+    );
     // Two slots per object: the outgoing image first, the new one over it.
     sorted.forEach((e, i) => {
       if (e.outgoing) e.outgoing.layer.quad.renderOrder = 2 * i;

@@ -45,11 +45,7 @@ export class Controls {
   private readonly removers: Array<() => void> = [];
 
   constructor(target: HTMLElement) {
-    const on = <K extends keyof WindowEventMap>(
-      where: Window | HTMLElement,
-      type: K,
-      fn: (e: WindowEventMap[K]) => void,
-    ) => {
+    const on = <K extends keyof WindowEventMap>(where: Window | HTMLElement, type: K, fn: (e: WindowEventMap[K]) => void) => {
       where.addEventListener(type, fn as EventListener);
       this.removers.push(() => where.removeEventListener(type, fn as EventListener));
     };
@@ -128,7 +124,7 @@ export class Controls {
         const p = this.position;
         p.x += (ahead.x * fwd + right.x * side) * step;
         p.y += (ahead.y * fwd + right.y * side) * step;
-        p.z += (ahead.z * fwd) * step + lift * step;
+        p.z += ahead.z * fwd * step + lift * step;
         this.snapToGround();
       }
     }
@@ -146,7 +142,7 @@ export class Controls {
   private look(dx: number, dy: number): void {
     if (!this.enabled || (dx === 0 && dy === 0)) return;
     this.exact = undefined;
-    this.yawDeg = (((this.yawDeg - dx * LOOK_DEG_PER_PX) % 360) + 540) % 360 - 180;
+    this.yawDeg = ((((this.yawDeg - dx * LOOK_DEG_PER_PX) % 360) + 540) % 360) - 180;
     this.pitchDeg = Math.max(-MAX_PITCH_DEG, Math.min(MAX_PITCH_DEG, this.pitchDeg - dy * LOOK_DEG_PER_PX));
   }
 

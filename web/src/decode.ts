@@ -6,12 +6,7 @@ import { Codec } from "./gen/trompe_pb";
 export class PayloadError extends Error {}
 
 /** Returns a fresh ArrayBuffer (safe to transfer) holding the RGBA8 texels. */
-export async function decodePayload(
-  codec: Codec,
-  payload: Uint8Array,
-  width: number,
-  height: number,
-): Promise<ArrayBuffer> {
+export async function decodePayload(codec: Codec, payload: Uint8Array, width: number, height: number): Promise<ArrayBuffer> {
   const expected = width * height * 4;
   let bytes: ArrayBuffer;
   switch (codec) {
@@ -19,9 +14,7 @@ export async function decodePayload(
       bytes = payload.slice().buffer as ArrayBuffer;
       break;
     case Codec.ZLIB_RGBA: {
-      const stream = new Blob([payload as Uint8Array<ArrayBuffer>])
-        .stream()
-        .pipeThrough(new DecompressionStream("deflate"));
+      const stream = new Blob([payload as Uint8Array<ArrayBuffer>]).stream().pipeThrough(new DecompressionStream("deflate"));
       bytes = await new Response(stream).arrayBuffer();
       break;
     }
@@ -29,9 +22,7 @@ export async function decodePayload(
       throw new PayloadError(`unknown codec ${codec}`);
   }
   if (bytes.byteLength !== expected) {
-    throw new PayloadError(
-      `payload is ${bytes.byteLength} bytes, expected ${width}x${height}x4 = ${expected}`,
-    );
+    throw new PayloadError(`payload is ${bytes.byteLength} bytes, expected ${width}x${height}x4 = ${expected}`);
   }
   return bytes;
 }

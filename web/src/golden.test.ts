@@ -13,9 +13,7 @@ interface Vector {
   json: JsonValue;
 }
 
-const vectors: Vector[] = JSON.parse(
-  readFileSync(new URL("../../proto/golden/vectors.json", import.meta.url), "utf8"),
-);
+const vectors: Vector[] = JSON.parse(readFileSync(new URL("../../proto/golden/vectors.json", import.meta.url), "utf8"));
 
 const schemas: Record<string, DescMessage> = {
   [ClientMessageSchema.typeName]: ClientMessageSchema,

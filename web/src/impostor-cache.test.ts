@@ -4,13 +4,7 @@
 import * as THREE from "three";
 import { describe, expect, it, vi } from "vitest";
 import { MAX_PIECE_M } from "./nearfield";
-import {
-  DEFAULT_FADE_MS,
-  fadeWeights,
-  ImpostorCache,
-  makeQuadGeometry,
-  type ImpostorUpdateLike,
-} from "./impostor-cache";
+import { DEFAULT_FADE_MS, fadeWeights, ImpostorCache, makeQuadGeometry, type ImpostorUpdateLike } from "./impostor-cache";
 
 const corners = [
   { x: 0, y: 0, z: 2 },

@@ -112,7 +112,10 @@ export function makeQuadGeometry(corners: V3[]): THREE.BufferGeometry {
   const g = new THREE.BufferGeometry();
   g.setAttribute(
     "position",
-    new THREE.Float32BufferAttribute(corners.flatMap((c) => [c.x, c.y, c.z]), 3),
+    new THREE.Float32BufferAttribute(
+      corners.flatMap((c) => [c.x, c.y, c.z]),
+      3,
+    ),
   );
   g.setAttribute("uv", new THREE.Float32BufferAttribute([0, 0, 1, 0, 1, 1, 0, 1], 2));
   g.setIndex([0, 1, 2, 0, 2, 3]);

@@ -18,7 +18,8 @@ function triangles(g: ReturnType<typeof makeDrapeGeometry>): number[][][] {
   const uv = g.getAttribute("uv");
   const out: number[][][] = [];
   // (+ 0 turns -0 into 0.)
-  for (let k = 0; k < p.count; k += 3) out.push([0, 1, 2].map((v) => [p.getX(k + v), p.getY(k + v), p.getZ(k + v), uv.getX(k + v), uv.getY(k + v)].map((c) => c + 0)));
+  for (let k = 0; k < p.count; k += 3)
+    out.push([0, 1, 2].map((v) => [p.getX(k + v), p.getY(k + v), p.getZ(k + v), uv.getX(k + v), uv.getY(k + v)].map((c) => c + 0)));
   return out;
 }
 
@@ -66,21 +67,44 @@ describe("makeDrapeGeometry", () => {
   });
 
   it("splits each cell along the diagonal whose ends differ less in height", () => {
-    const cell = (heights: number[]) => triangles(makeDrapeGeometry({ minX: 100, minY: 0, spacing: 1, nx: 2, ny: 2, heights }, corners)).map((t) => t.map((v) => [v[0] - 100, v[1]]));
+    const cell = (heights: number[]) =>
+      triangles(makeDrapeGeometry({ minX: 100, minY: 0, spacing: 1, nx: 2, ny: 2, heights }, corners)).map((t) =>
+        t.map((v) => [v[0] - 100, v[1]]),
+      );
     // a (0,0) = 0, b (1,0) = 0, c (1,1) = 0, d (0,1) = 5: a-c is flat, so a-b-c and a-c-d.
     expect(cell([0, 0, 5, 0])).toEqual([
-      [[0, 0], [1, 0], [1, 1]],
-      [[0, 0], [1, 1], [0, 1]],
+      [
+        [0, 0],
+        [1, 0],
+        [1, 1],
+      ],
+      [
+        [0, 0],
+        [1, 1],
+        [0, 1],
+      ],
     ]);
     // c (1,1) = 5: b-d is now the flatter diagonal, so a-b-d and b-c-d.
     expect(cell([0, 0, 0, 5])).toEqual([
-      [[0, 0], [1, 0], [0, 1]],
-      [[1, 0], [1, 1], [0, 1]],
+      [
+        [0, 0],
+        [1, 0],
+        [0, 1],
+      ],
+      [
+        [1, 0],
+        [1, 1],
+        [0, 1],
+      ],
     ]);
   });
 
   it("names what is wrong with a malformed grid", () => {
-    expect(() => makeDrapeGeometry({ minX: 0, minY: 0, spacing: 1, nx: 2, ny: 2, heights: [0, 0, 0] }, corners)).toThrow(/2 x 2 .* 3 heights/);
-    expect(() => makeDrapeGeometry({ minX: 0, minY: 0, spacing: 1, nx: 2, ny: 2, heights: [0, 0, 0, 0] }, corners.slice(0, 3))).toThrow(/4 corners/);
+    expect(() => makeDrapeGeometry({ minX: 0, minY: 0, spacing: 1, nx: 2, ny: 2, heights: [0, 0, 0] }, corners)).toThrow(
+      /2 x 2 .* 3 heights/,
+    );
+    expect(() => makeDrapeGeometry({ minX: 0, minY: 0, spacing: 1, nx: 2, ny: 2, heights: [0, 0, 0, 0] }, corners.slice(0, 3))).toThrow(
+      /4 corners/,
+    );
   });
 });

@@ -57,9 +57,21 @@ export function makeDrapeGeometry(grid: HeightGridLike, corners: V3[]): THREE.Bu
         [x0 + spacing, y0 + spacing, h(i + 1, j + 1)],
         [x0, y0 + spacing, h(i, j + 1)],
       ];
-      const tris = Math.abs(c[0][2] - c[2][2]) <= Math.abs(c[1][2] - c[3][2]) ? [[0, 1, 2], [0, 2, 3]] : [[0, 1, 3], [1, 2, 3]];
+      const tris =
+        Math.abs(c[0][2] - c[2][2]) <= Math.abs(c[1][2] - c[3][2])
+          ? [
+              [0, 1, 2],
+              [0, 2, 3],
+            ]
+          : [
+              [0, 1, 3],
+              [1, 2, 3],
+            ];
       for (const [p, q, r] of tris) {
-        const at = (s: number, t: number) => vertex(...([0, 1, 2].map((k) => c[p][k] + (s / n) * (c[q][k] - c[p][k]) + (t / n) * (c[r][k] - c[p][k])) as [number, number, number]));
+        const at = (s: number, t: number) =>
+          vertex(
+            ...([0, 1, 2].map((k) => c[p][k] + (s / n) * (c[q][k] - c[p][k]) + (t / n) * (c[r][k] - c[p][k])) as [number, number, number]),
+          );
         for (let t = 0; t < n; t++) {
           for (let s = 0; s + t < n; s++) {
             at(s, t);

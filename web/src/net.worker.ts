@@ -4,14 +4,7 @@
 // connection (a gateway restarting) is retried with backoff; the new
 // session starts with the SceneInfo and the latest pose.
 import { create, fromBinary, toBinary } from "@bufbuild/protobuf";
-import {
-  ClientMessageSchema,
-  CloseCode,
-  Protocol,
-  ServerMessageSchema,
-  type ClientMessage,
-  type ServerMessage,
-} from "./gen/trompe_pb";
+import { ClientMessageSchema, CloseCode, Protocol, ServerMessageSchema, type ClientMessage, type ServerMessage } from "./gen/trompe_pb";
 import { decodePayload } from "./decode";
 import type { FromWorker, PoseMessage, ToWorker } from "./net-messages";
 
@@ -101,9 +94,7 @@ function connect(url: string, token: string, clientName: string): void {
 }
 
 /** Decodes one frame into the message for the main thread (undefined: nothing to post). */
-async function handleFrame(
-  frame: Uint8Array,
-): Promise<{ msg: FromWorker; transfer: Transferable[] } | undefined> {
+async function handleFrame(frame: Uint8Array): Promise<{ msg: FromWorker; transfer: Transferable[] } | undefined> {
   const msg: ServerMessage = fromBinary(ServerMessageSchema, frame);
   const body = msg.body;
   switch (body.case) {

@@ -67,9 +67,7 @@ describe("tileOrder", () => {
               if (a === b) continue;
               // a lies between the eye and b: b must be drawn first.
               if (!(rank[a] > rank[b])) {
-                throw new Error(
-                  `grid ${g.nx}x${g.ny} eye (${eye.x}, ${eye.y}): tile ${a} hides ${b} but ranks ${rank[a]} <= ${rank[b]}`,
-                );
+                throw new Error(`grid ${g.nx}x${g.ny} eye (${eye.x}, ${eye.y}): tile ${a} hides ${b} but ranks ${rank[a]} <= ${rank[b]}`);
               }
               checked++;
             }
@@ -194,7 +192,14 @@ describe("backToFront", () => {
       { id: 5, order: { tile: 4, layer: 0, anchor: { x: 20, y: 5, z: 0 } } },
       { id: 6, order: { tile: 0, layer: 1, anchor: { x: 2, y: 5, z: 0 } } },
     ];
-    const sorted = backToFront(all, (i) => i.order, (i) => i.id, eye, forward, g).map((i) => i.id);
+    const sorted = backToFront(
+      all,
+      (i) => i.order,
+      (i) => i.id,
+      eye,
+      forward,
+      g,
+    ).map((i) => i.id);
     // On the grid: tile 0 (farthest) then tile 3. Off it, along -x from x = 45:
     // x = -50 is 95 m away, x = 0 45 m, x = 20 25 m, no anchor 0 m.
     expect(sorted).toEqual([6, 1, 2, 4, 5, 3]);
@@ -216,14 +221,30 @@ describe("backToFront", () => {
       { id: 3, anchor: at(-5, -7) },
       { id: 4, anchor: at(50, -90) },
     ];
-    const sorted = backToFront(objects, (i) => ({ tile: 0, layer: 1, anchor: i.anchor }), (i) => i.id, from, ahead, undefined);
+    const sorted = backToFront(
+      objects,
+      (i) => ({ tile: 0, layer: 1, anchor: i.anchor }),
+      (i) => i.id,
+      from,
+      ahead,
+      undefined,
+    );
     expect(sorted.map((i) => i.id)).toEqual([4, 1, 2, 3]);
   });
 
   it("breaks ties by the tie-break key, ascending", () => {
     const same = [5, 2, 9, 1, 7].map((id) => ({ id }));
     const order = { tile: 2, layer: 1, anchor: { x: 25, y: 5, z: 0 } };
-    expect(backToFront(same, () => order, (i) => i.id, eye, forward, g).map((i) => i.id)).toEqual([1, 2, 5, 7, 9]);
+    expect(
+      backToFront(
+        same,
+        () => order,
+        (i) => i.id,
+        eye,
+        forward,
+        g,
+      ).map((i) => i.id),
+    ).toEqual([1, 2, 5, 7, 9]);
   });
 
   it("orders by distance alone over a grid without a tile size, as over no grid", () => {
@@ -238,9 +259,14 @@ describe("backToFront", () => {
       { id: 3, tile: 1, ax: 20 },
     ];
     const sortOver = (grid: TileGridLike | undefined) =>
-      backToFront(objects, (i) => ({ tile: i.tile, layer: 1, anchor: { x: i.ax, y: 5, z: 0 } }), (i) => i.id, from, ahead, grid).map(
+      backToFront(
+        objects,
+        (i) => ({ tile: i.tile, layer: 1, anchor: { x: i.ax, y: 5, z: 0 } }),
         (i) => i.id,
-      );
+        from,
+        ahead,
+        grid,
+      ).map((i) => i.id);
     expect(sortOver(flat)).toEqual([1, 3, 2]);
     expect(sortOver(undefined)).toEqual([1, 3, 2]);
   });

@@ -43,7 +43,11 @@ describe("URL parameters", () => {
 
   it("ignores a bad value, keeps its default and names it", () => {
     expect(readParams("?fade=-1")).toMatchObject({ fadeMs: DEFAULT_FADE_MS, error: 'ignored fade "-1"' });
-    expect(readParams("?blur=3")).toMatchObject({ blur: true, maxBlurSamples: DEFAULT_MAX_SAMPLES, error: 'ignored blur "3" (0, or a power of two from 2)' });
+    expect(readParams("?blur=3")).toMatchObject({
+      blur: true,
+      maxBlurSamples: DEFAULT_MAX_SAMPLES,
+      error: 'ignored blur "3" (0, or a power of two from 2)',
+    });
     expect(readParams("?blur=1").error).toBe('ignored blur "1" (0, or a power of two from 2)');
     expect(readParams("?reflect=yes")).toMatchObject({ reflections: true, error: 'ignored reflect "yes" (0 or 1)' });
     expect(readParams("?fov=180")).toMatchObject({ fovDeg: DEFAULT_FOV_DEG, fovGiven: true, error: 'ignored fov "180"' });

@@ -87,7 +87,5 @@ export function poseFromYawPitch(c: YawPitchCamera, fovYDeg: number): Pose {
 
 export function posesEqual(a: Pose, b: Pose): boolean {
   const eq = (p: V3, q: V3) => p.x === q.x && p.y === q.y && p.z === q.z;
-  return (
-    eq(a.position, b.position) && eq(a.forward, b.forward) && eq(a.up, b.up) && a.fovYDeg === b.fovYDeg
-  );
+  return eq(a.position, b.position) && eq(a.forward, b.forward) && eq(a.up, b.up) && a.fovYDeg === b.fovYDeg;
 }

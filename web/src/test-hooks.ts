@@ -93,7 +93,12 @@ function exportQuad(e: ImpostorEntry): ExportedQuad {
     corners: e.drape ? e.drape.corners.map(xyz) : [0, 1, 2, 3].map((k) => [pos.getX(k), pos.getY(k), pos.getZ(k)]),
     width: img.width,
     height: img.height,
-    order: { tile: e.order.tile, layer: e.order.layer, anchor: e.order.anchor ? xyz(e.order.anchor) : undefined, tiles: [...(e.order.tiles ?? [])] },
+    order: {
+      tile: e.order.tile,
+      layer: e.order.layer,
+      anchor: e.order.anchor ? xyz(e.order.anchor) : undefined,
+      tiles: [...(e.order.tiles ?? [])],
+    },
     weight: e.weight,
     rgba: toBase64(img.data),
     reflectance: glass ? toBase64(glass.data) : undefined,
@@ -105,7 +110,12 @@ function exportFrame(viewer: Viewer): ExportedFrame {
   const pose = viewer.controls.pose();
   const quads = [...viewer.cache.entries()].map(exportQuad);
   const { width, height } = viewer.compositor.size;
-  return { width, height, pose: { position: xyz(pose.position), forward: xyz(pose.forward), up: xyz(pose.up), fovYDeg: pose.fovYDeg }, quads };
+  return {
+    width,
+    height,
+    pose: { position: xyz(pose.position), forward: xyz(pose.forward), up: xyz(pose.up), fovYDeg: pose.fovYDeg },
+    quads,
+  };
 }
 
 /** The hooks of a running client. */
