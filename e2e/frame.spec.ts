@@ -36,6 +36,7 @@ test.afterAll(async () => {
   await page?.context().close();
 });
 
+// eslint-disable-next-line no-empty-pattern -- Playwright reads a hook's fixtures from its first parameter, which must be a destructuring pattern, even an empty one
 test.afterEach(async ({}, testInfo) => {
   if (pageErrors.length) await testInfo.attach("page-errors", { body: pageErrors.join("\n") });
 });

@@ -58,7 +58,7 @@ export async function waitSettled(page: Page, minReceived = 0): Promise<void> {
     );
   } catch (e) {
     const stats = await page.evaluate(() => window.trompe?.stats).catch(() => undefined);
-    throw new Error(`not settled within ${SETTLE_TIMEOUT_MS} ms; stats ${JSON.stringify(stats)}\n${e}`);
+    throw new Error(`not settled within ${SETTLE_TIMEOUT_MS} ms; stats ${JSON.stringify(stats)}\n${e}`, { cause: e });
   }
 }
 
