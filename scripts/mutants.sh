@@ -27,17 +27,19 @@ web_mutants() {
 # impostor planes and key points, the penumbra profile and sky light, the sky
 # model. Each mutant is one function body or operator changed.
 RUST_FILES=(
-  cluster/src/director.rs
-  cluster/src/nearfield.rs
-  cluster/src/impostor.rs
-  cluster/src/render/penumbra.rs
-  cluster/src/render/skylight.rs
-  cluster/src/sky/atmosphere.rs
+  cluster/director/src/lib.rs
+  cluster/director/src/nearfield.rs
+  cluster/core/src/impostor.rs
+  cluster/render/src/penumbra.rs
+  cluster/render/src/skylight.rs
+  cluster/core/src/sky/atmosphere.rs
 )
+# The crates those files are in, whose library unit tests judge the mutants.
+RUST_PACKAGES=(trompe-core trompe-render trompe-director)
 
 # cargo-mutants on a commit (MUTANTS_REV, default HEAD), in a disposable
 # clone under target/mutants (its build is kept there, so later runs rebuild
-# only what a mutant touches), running the trompe-cluster library's unit
+# only what a mutant touches), running those crates' library unit
 # tests in the release profile whose names match MUTANTS_TESTS (default: all
 # of them). Extra arguments go to cargo-mutants, e.g.
 #   MUTANTS_TESTS="director nearfield penumbra light" scripts/mutants.sh rust --re '(disk_fraction|is_near)( ->|$)'
@@ -52,9 +54,10 @@ rust_mutants() {
   echo "    at $(git -C "$tree" log --oneline -1)"
   # The Sky.js port's test reads three.js from node_modules.
   [ -e "$tree/node_modules" ] || ln -s "$PWD/node_modules" "$tree/node_modules"
-  local files=()
+  local files=() packages=()
   for f in "${RUST_FILES[@]}"; do files+=(--file "$f"); done
-  (cd "$tree" && cargo mutants --in-place --package trompe-cluster "${files[@]}" \
+  for p in "${RUST_PACKAGES[@]}"; do packages+=(--package "$p"); done
+  (cd "$tree" && cargo mutants --in-place "${packages[@]}" "${files[@]}" \
       --profile release --timeout-multiplier 4 --minimum-test-timeout 120 --output "$outdir" "$@" \
       -- --lib -- ${MUTANTS_TESTS:-}) || true
   local out=target/mutants/mutants.out

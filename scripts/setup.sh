@@ -45,5 +45,5 @@ fi
 
 echo "==> building the web client"
 npm run build:web --silent
-echo "==> building trompe (release)"
-cargo build --release --locked -p trompe-gateway
+echo "==> building trompe and trompe-bench (release)"
+cargo build --release --locked -p trompe-gateway -p trompe-bench

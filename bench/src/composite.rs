@@ -23,11 +23,11 @@ use anyhow::{Context, Result};
 use glam::DVec3;
 use std::collections::HashMap;
 use std::sync::Arc;
-use trompe_cluster::camera::Camera;
-use trompe_cluster::render::{Image, GLASS_F0};
-use trompe_cluster::scene::TileGrid;
-use trompe_cluster::sky::SkyMap;
+use trompe_core::camera::Camera;
+use trompe_core::scene::TileGrid;
+use trompe_core::sky::SkyMap;
 use trompe_proto::v1::HeightGrid;
+use trompe_render::{Image, GLASS_F0};
 
 /// The browser's near and far planes (web/src/compositor.ts).
 pub const NEAR: f64 = 0.05;
@@ -94,7 +94,7 @@ fn texel(i: i32, j: i32) -> vec3<f32> {
 }
 
 // SKY_MAPPING_AZIMUTH_SQRT_ELEVATION, bilinear by hand as the browser's
-// shader and cluster/src/sky/map.rs do.
+// shader and cluster/core/src/sky/map.rs do.
 fn sky_lookup(d: vec3<f32>) -> vec3<f32> {
   let size = vec2<f32>(textureDimensions(sky_map));
   let w = size.x;
@@ -814,8 +814,8 @@ pub fn read_png(file: &std::path::Path) -> Result<Image> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use trompe_cluster::render::reflection;
-    use trompe_cluster::scene::synthetic;
+    use trompe_core::scene::synthetic;
+    use trompe_render::reflection;
 
     /// An opaque black quad over the whole view, all glass of one normal:
     /// every pixel is the reference renderer's reflection along its ray

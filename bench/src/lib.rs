@@ -22,10 +22,10 @@ pub mod wgpu_device;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
-use trompe_cluster::camera::{Camera, Pose};
-use trompe_cluster::director::{decide, ImpostorCache, Settings, View};
-use trompe_cluster::impostor::ImpostorPlane;
-use trompe_cluster::render::{Image, Renderer};
+use trompe_core::camera::{Camera, Pose};
+use trompe_core::impostor::ImpostorPlane;
+use trompe_director::{decide, ImpostorCache, Settings, View};
+use trompe_render::{Image, Renderer};
 
 /// A set of impostor jobs: what a new client at each pose would request.
 pub fn jobs_from(renderer: &Renderer, poses: &[Pose], width: u32, height: u32) -> Vec<(u32, ImpostorPlane)> {
@@ -118,9 +118,8 @@ pub struct TerrainLodReport {
 pub fn terrain_lod(renderer: &mut Renderer, jobs: &[(u32, ImpostorPlane)]) -> TerrainLodReport {
     let scene = renderer.scene().clone();
     let tiles: Vec<&(u32, ImpostorPlane)> =
-        jobs.iter().filter(|(id, _)| scene.objects[*id as usize].kind == trompe_cluster::scene::NodeKind::Tile).collect();
-    let mut r =
-        TerrainLodReport { tiles: tiles.len(), per_level: vec![0; trompe_cluster::render::terrain_lod::LEVELS + 1], ..Default::default() };
+        jobs.iter().filter(|(id, _)| scene.objects[*id as usize].kind == trompe_core::scene::NodeKind::Tile).collect();
+    let mut r = TerrainLodReport { tiles: tiles.len(), per_level: vec![0; trompe_render::terrain_lod::LEVELS + 1], ..Default::default() };
     renderer.set_terrain_lod(true);
     for (id, plane) in &tiles {
         r.simplified.triangles += renderer.tile_triangles(*id, plane).expect("a tile");

@@ -18,11 +18,11 @@ use serde::Serialize;
 use std::collections::HashMap;
 use std::io::Write;
 use std::sync::{Arc, Mutex};
-use trompe_cluster::director::Settings;
-use trompe_cluster::impostor::screen_area;
-use trompe_cluster::nearfield::{GroundPatch, Projection};
-use trompe_cluster::render::{Image, Quality, Renderer};
-use trompe_cluster::scene::Scene;
+use trompe_core::impostor::screen_area;
+use trompe_core::scene::Scene;
+use trompe_core::target::{GroundPatch, Projection};
+use trompe_director::Settings;
+use trompe_render::{Image, Quality, Renderer};
 
 /// The longest a run waits at its first pose for everything to arrive.
 pub const SETTLE_MAX_S: f64 = 60.0;
@@ -496,7 +496,7 @@ fn finish(mut run: Run, rows: Vec<FrameRow>) -> Run {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use trompe_cluster::scene::synthetic;
+    use trompe_core::scene::synthetic;
 
     fn small() -> Renderer {
         let scene = synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 6, trees: 40, ..Default::default() });

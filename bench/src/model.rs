@@ -4,7 +4,7 @@
 //! measured on this machine.
 
 use serde::Serialize;
-use trompe_cluster::director::{allowed_motion, reuse_frames};
+use trompe_director::{allowed_motion, reuse_frames};
 
 /// Table 1 of the paper: allowed camera motion f in metres, for 1024x768
 /// at a 90 degree horizontal field of view (k = 512) and 1 px; rows

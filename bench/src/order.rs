@@ -3,11 +3,11 @@
 //! tile grid, far side of every split first; objects on a tile follow it,
 //! farthest along the view first. `bench/golden/draw-order.json` holds
 //! shared vectors that this module and the browser's both reproduce, blocks
-//! of tiles (`trompe_cluster::scene::blocks`) among them.
+//! of tiles (`trompe_core::scene::blocks`) among them.
 
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
-use trompe_cluster::scene::TileGrid;
+use trompe_core::scene::TileGrid;
 
 /// What an impostor tells the compositor about its place in the order
 /// (the wire's `DrawOrder`).
@@ -107,8 +107,8 @@ pub fn back_to_front(items: &[(&DrawOrder, u32)], eye: DVec3, forward: DVec3, gr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use trompe_cluster::scene::blocks::TileRect;
-    use trompe_cluster::scene::NodeKind;
+    use trompe_core::scene::blocks::TileRect;
+    use trompe_core::scene::NodeKind;
 
     #[derive(Deserialize)]
     struct Grid {
@@ -173,7 +173,7 @@ mod tests {
                 }
             }
         }
-        let scene = trompe_cluster::scene::synthetic::generate(&trompe_cluster::scene::synthetic::Params {
+        let scene = trompe_core::scene::synthetic::generate(&trompe_core::scene::synthetic::Params {
             size: 640.0,
             tiles: 4,
             buildings: 4,

@@ -9,10 +9,10 @@ use anyhow::{Context, Result};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use trompe_cluster::camera::{Camera, Pose};
-use trompe_cluster::director::Settings;
-use trompe_cluster::impostor::screen_area;
-use trompe_cluster::scene::{NodeKind, Scene};
+use trompe_core::camera::{Camera, Pose};
+use trompe_core::impostor::screen_area;
+use trompe_core::scene::{NodeKind, Scene};
+use trompe_director::Settings;
 
 /// A stored camera path: poses at fixed times, linearly interpolated.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -139,7 +139,7 @@ pub struct PathStats {
     pub cancelled: usize,
     /// Objects culled per viewpoint: out of view, or hidden.
     pub culled_per_frame: f64,
-    /// Of those, hidden by terrain or buildings ([`trompe_cluster::cull`]).
+    /// Of those, hidden by terrain or buildings ([`trompe_director::cull`]).
     pub occluded_per_frame: f64,
     pub mean_lifetime_s: f64,
     pub mean_expected_lifetime_s: f64,
@@ -172,9 +172,9 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
         let cam = sim.step(f as i64, &mut no_pixels);
         // What the display shows this frame, and how wrong it is; what
         // the ground hides is painted over, whatever its impostor.
-        let hidden = if settings.occlusion_culling { trompe_cluster::cull::Occlusion::new(scene, cam.eye) } else { None };
+        let hidden = if settings.occlusion_culling { trompe_director::cull::Occlusion::new(scene, cam.eye) } else { None };
         let seen =
-            |o: &trompe_cluster::scene::SceneObject| cam.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds));
+            |o: &trompe_core::scene::SceneObject| cam.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds));
         let mut shown: Vec<(&u32, &crate::sim::ClientEntry)> = sim.client.iter().collect();
         shown.sort_by_key(|(id, _)| **id);
         for (id, entry) in shown {
@@ -227,8 +227,8 @@ pub fn run(scene: &Scene, path: &CameraPath, settings: &Settings, server: &Serve
 #[cfg(test)]
 mod tests {
     use super::*;
-    use trompe_cluster::director::{decide, ImpostorCache, View};
-    use trompe_cluster::scene::synthetic;
+    use trompe_core::scene::synthetic;
+    use trompe_director::{decide, ImpostorCache, View};
 
     #[test]
     fn paths_interpolate_their_keys_and_round_trip_as_json() {

@@ -14,12 +14,12 @@ use glam::DVec3;
 use serde::Serialize;
 use std::collections::{BinaryHeap, HashMap};
 use std::sync::Arc;
-use trompe_cluster::camera::Camera;
-use trompe_cluster::director::{decide, CostModel, ImpostorCache, Settings, View};
-use trompe_cluster::impostor::ImpostorPlane;
-use trompe_cluster::nearfield::{GroundPatch, Projection};
-use trompe_cluster::render::Image;
-use trompe_cluster::scene::Scene;
+use trompe_core::camera::Camera;
+use trompe_core::impostor::ImpostorPlane;
+use trompe_core::scene::Scene;
+use trompe_core::target::{GroundPatch, Projection};
+use trompe_director::{decide, CostModel, ImpostorCache, Settings, View};
+use trompe_render::Image;
 
 use crate::path::CameraPath;
 

@@ -15,8 +15,8 @@ use serde_json::json;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use trompe_cluster::director::Settings;
-use trompe_cluster::render::{Quality, Renderer};
+use trompe_director::Settings;
+use trompe_render::{Quality, Renderer};
 
 pub struct Options {
     pub profile: Profile,

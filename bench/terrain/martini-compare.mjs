@@ -1,4 +1,4 @@
-// Triangle counts of Trompe's terrain quadtree (cluster/src/terrain) beside
+// Triangle counts of Trompe's terrain quadtree (cluster/core/src/terrain) beside
 // @mapbox/martini on the same height grids, at equal maximum vertical error.
 // Runs the Rust side (bench/src/bin/terrain_counts.rs), which writes its
 // counts and the grids as JSON, then meshes the grids with martini and

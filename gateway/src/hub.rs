@@ -3,7 +3,7 @@
 use std::collections::HashMap;
 use std::sync::Mutex;
 use tokio::sync::mpsc::UnboundedSender;
-use trompe_cluster::worker::{JobResult, ResultSink};
+use trompe_queue::{JobResult, ResultSink};
 
 #[derive(Default)]
 pub struct ResultHub {

@@ -6,7 +6,6 @@
 use crate::auth::{admit, Refusal, Token};
 use crate::codec;
 use crate::hub::ResultHub;
-use crate::session::{Outcome, Session, Work};
 use axum::extract::{Request, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -27,13 +26,14 @@ use tokio_tungstenite::tungstenite::protocol::Role;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::WebSocketStream;
 use tower_http::services::ServeDir;
-use trompe_cluster::camera::Camera;
-use trompe_cluster::director::Settings;
-use trompe_cluster::queue::{InProcessQueue, JobQueue};
-use trompe_cluster::render::Renderer;
-use trompe_cluster::scene::Scene;
-use trompe_cluster::worker::WorkerPool;
+use trompe_core::camera::Camera;
+use trompe_core::scene::Scene;
+use trompe_director::session::{Outcome, Session, Work};
+use trompe_director::Settings;
 use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, CloseCode, ServerMessage};
+use trompe_queue::worker::WorkerPool;
+use trompe_queue::{InProcessQueue, JobQueue};
+use trompe_render::Renderer;
 
 /// How long a new connection may take to say Hello.
 const HELLO_TIMEOUT: Duration = Duration::from_secs(10);

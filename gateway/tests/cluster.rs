@@ -12,9 +12,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::Message;
-use trompe_cluster::redis_queue::server::RedisServer;
 use trompe_gateway::codec;
 use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, ServerMessage, PROTOCOL_VERSION};
+use trompe_queue::redis_queue::server::RedisServer;
 
 /// The clusters of these tests share two cores: one at a time.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -103,7 +103,7 @@ impl Cluster {
         Proc::start(&["worker", "--redis", &self.redis.url(), "--threads", "1"], "Trompe worker")
     }
 
-    /// A key of the scene's job queue in Redis: `trompe:{scene key}:{name}`.
+    /// A key of the scene's job queue in Redis, under the prefix of the scene key the gateway logs.
     fn key(gateway: &Proc, name: &str) -> String {
         let scene = gateway
             .lines
@@ -111,7 +111,7 @@ impl Cluster {
             .find_map(|l| l.split("scene key ").nth(1))
             .and_then(|s| s.split(')').next())
             .expect("the gateway names its scene key");
-        format!("trompe:{scene}:{name}")
+        format!("{}{name}", trompe_queue::redis_queue::key_prefix(scene))
     }
 
     fn redis(&self) -> redis::Connection {

@@ -4,10 +4,10 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use trompe_cluster::scene::source::SceneSource;
+use trompe_core::scene::source::SceneSource;
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../cluster/tests/fixtures").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../cluster/import/tests/fixtures").join(name)
 }
 
 #[test]

@@ -8,19 +8,19 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio_tungstenite::tungstenite::Message;
-use trompe_cluster::camera::Camera;
-use trompe_cluster::director::Settings;
-use trompe_cluster::render::{Quality, Renderer};
-use trompe_cluster::scene::synthetic;
+use trompe_core::camera::Camera;
+use trompe_core::scene::synthetic;
+use trompe_director::Settings;
 use trompe_gateway::auth::Token;
 use trompe_gateway::{codec, server};
 use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, ServerMessage, PROTOCOL_VERSION};
+use trompe_render::{Quality, Renderer};
 
 struct Running {
     port: u16,
-    _pool: trompe_cluster::worker::WorkerPool,
+    _pool: trompe_queue::worker::WorkerPool,
     _dir: TempDir,
-    scene: Arc<trompe_cluster::scene::Scene>,
+    scene: Arc<trompe_core::scene::Scene>,
 }
 
 struct TempDir(std::path::PathBuf);

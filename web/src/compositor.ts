@@ -7,7 +7,7 @@
 // and test depth, so a patch's own hills hide what lies behind them.
 // Impostors that show window glass add the sky map's reflection per fragment
 // (paper 6.2), with the view of the moment, as SceneInfo.glass_f0 defines and
-// the reference renderer does (cluster/src/render/shade.rs, reflection).
+// the reference renderer does (cluster/render/src/shade.rs, reflection).
 // While the camera moves, the frame goes through the motion blur (blur.ts) on
 // its way out.
 import * as THREE from "three";
@@ -46,7 +46,7 @@ export const NEAR = 0.05;
 export const FAR = 100000;
 
 // The sky map looked up as SKY_MAPPING_AZIMUTH_SQRT_ELEVATION defines
-// (proto/trompe.proto) and as the renderer does (cluster/src/sky/map.rs):
+// (proto/trompe.proto) and as the renderer does (cluster/core/src/sky/map.rs):
 // bilinear by hand between texelFetch'ed texels, so no texture filtering
 // precision enters (shaders/sky-map.glsl, skyMap(), which the two programs
 // that read the sky map begin with).

@@ -1,5 +1,5 @@
 // The near field's geometry: a terrain tile's ground patch (an ImpostorUpdate
-// with a `drape` height grid, cluster/src/nearfield.rs) is drawn as the
+// with a `drape` height grid, cluster/director/src/nearfield.rs) is drawn as the
 // heightfield it is, its top-down texture draped over it, instead of a quad.
 // The cache builds it in place of the quad; the compositor draws it with a
 // depth test against itself only (no other layer writes depth), so a rise in

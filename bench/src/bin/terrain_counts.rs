@@ -1,4 +1,4 @@
-//! Triangle counts of the terrain quadtree (`trompe_cluster::terrain`) at
+//! Triangle counts of the terrain quadtree (`trompe_core::terrain`) at
 //! fixed vertical errors, as JSON on stdout, with the height grids they came
 //! from; `bench/terrain/martini-compare.mjs` reads it and sets @mapbox/martini
 //! beside it on the same grids.
@@ -7,9 +7,9 @@
 
 use serde_json::{json, Value};
 use std::time::Instant;
-use trompe_cluster::camera::Camera;
-use trompe_cluster::scene::{synthetic, HeightField};
-use trompe_cluster::terrain::{cone_in_plane, Diagonals, Refinement, TerrainTree};
+use trompe_core::camera::Camera;
+use trompe_core::scene::{synthetic, HeightField};
+use trompe_core::terrain::{cone_in_plane, Diagonals, Refinement, TerrainTree};
 
 /// Maximum vertical errors compared, metres.
 const ERRORS_M: [f64; 5] = [0.1, 0.5, 1.0, 2.0, 5.0];
@@ -66,7 +66,7 @@ fn main() {
     // Fig. 6: the campus from its start pose, all tiles, at 16, 4, 1, 0 px,
     // and the time to make every tile's mesh (`tile_mesh`, culled to view).
     let t0 = Instant::now();
-    let tree = TerrainTree::for_scene(&scene).expect("the campus tiles fit the grid");
+    let tree = TerrainTree::for_tiles(&scene.terrain, &scene.tiles).expect("the campus tiles fit the grid");
     let preprocess_s = t0.elapsed().as_secs_f64();
     let cam = Camera::from_pose(&scene.start, 60.0, 1024, 768).expect("start pose");
     let tiles = tree.tiles_per_side() * tree.tiles_per_side();

@@ -1,7 +1,7 @@
 //! Raw FFI bindings to the part of Embree 3.13 that Trompe's renderer uses:
 //! devices, scenes, triangle geometry, instances, filter functions and
 //! single-ray intersect/occluded queries. The safe wrapper lives in
-//! `trompe_cluster::render::embree`.
+//! `trompe_render::embree`.
 //!
 //! Layouts follow `embree3/rtcore_*.h` as built by Debian
 //! (`RTC_MAX_INSTANCE_LEVEL_COUNT == 1`, `RTC_MIN_WIDTH == 0`); the tests

@@ -1,0 +1,41 @@
+//! A render job (one render target of one object, keyed by session and
+//! object) and its result: what passes from a session through a queue to a
+//! worker and back.
+
+use crate::image::Image;
+use crate::impostor::ImpostorPlane;
+use crate::target::Projection;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+pub struct JobKey {
+    pub session: u64,
+    pub object: u32,
+}
+
+/// One impostor to render.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Job {
+    pub key: JobKey,
+    /// Newer requests for the same object have higher generations.
+    pub generation: u64,
+    pub plane: ImpostorPlane,
+    /// An impostor on `plane`, or the object's ground patch.
+    pub projection: Projection,
+    /// Larger runs first.
+    pub priority: f64,
+    /// The viewpoint that asked for it.
+    pub viewpoint_seq: u64,
+}
+
+/// A finished job.
+#[derive(Debug)]
+pub struct JobResult {
+    pub key: JobKey,
+    pub generation: u64,
+    pub plane: ImpostorPlane,
+    pub projection: Projection,
+    pub viewpoint_seq: u64,
+    /// The image, or why it could not be made.
+    pub image: Result<Image, String>,
+    pub render_ms: f64,
+}

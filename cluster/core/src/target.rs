@@ -1,0 +1,98 @@
+//! What a render makes: an impostor of an object seen from its plane's eye,
+//! or the top-down ground patch of a near-field terrain tile.
+
+use crate::scene::{NodeKind, Scene};
+use glam::DVec3;
+use trompe_proto::v1 as pb;
+
+/// Ground size of a patch texel, metres: about a screen pixel at 1024x768
+/// and 60 degrees from 70 m up, and a few pixels at a walker's feet, where
+/// the ground's own detail is smooth (only class edges and shadow edges
+/// soften).
+pub const PATCH_TEXEL_M: f64 = 0.125;
+/// Longest side of a patch texture.
+const MAX_PATCH_SIDE: u32 = 2048;
+
+/// What kind of image a render makes of its object.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum Projection {
+    /// An impostor: the object seen from the plane's eye.
+    #[default]
+    Perspective,
+    /// A terrain tile's ground seen from straight above ([`GroundPatch`]).
+    TopDown,
+}
+
+/// The top-down image of one terrain tile: texel (i, j) covers
+/// x in `min_x + [i, i + 1) * texel`, y in `max_y - [j + 1, j) * texel`
+/// (rows from north to south, as the wire's rows go top to bottom).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GroundPatch {
+    pub object: u32,
+    pub min_x: f64,
+    pub max_y: f64,
+    pub texel_x: f64,
+    pub texel_y: f64,
+    pub width: u32,
+    pub height: u32,
+    /// The tile's grid of terrain samples: first column and row, and count.
+    grid: (usize, usize, usize, usize),
+}
+
+impl GroundPatch {
+    /// The patch of terrain tile `object`; `None` for anything else.
+    pub fn of(scene: &Scene, object: u32) -> Option<GroundPatch> {
+        let o = scene.object(object).filter(|o| o.kind == NodeKind::Tile)?;
+        let t = &scene.terrain;
+        let (lo, hi) = (o.bounds.min, o.bounds.max);
+        let i0 = ((lo.x - t.min_x) / t.spacing).round() as usize;
+        let j0 = ((lo.y - t.min_y) / t.spacing).round() as usize;
+        let nx = ((hi.x - lo.x) / t.spacing).round() as usize + 1;
+        let ny = ((hi.y - lo.y) / t.spacing).round() as usize + 1;
+        let side = |len: f64| ((len / PATCH_TEXEL_M).ceil() as u32).clamp(1, MAX_PATCH_SIDE);
+        let (width, height) = (side(hi.x - lo.x), side(hi.y - lo.y));
+        Some(GroundPatch {
+            object,
+            min_x: lo.x,
+            max_y: hi.y,
+            texel_x: (hi.x - lo.x) / width as f64,
+            texel_y: (hi.y - lo.y) / height as f64,
+            width,
+            height,
+            grid: (i0, j0, nx, ny),
+        })
+    }
+
+    pub fn texels(&self) -> u32 {
+        self.width * self.height
+    }
+
+    /// The ground point (x, y) of offset (sx, sy) in [0, 1)^2 within texel (i, j).
+    pub fn sample(&self, i: u32, j: u32, sx: f64, sy: f64) -> (f64, f64) {
+        (self.min_x + (i as f64 + sx) * self.texel_x, self.max_y - (j as f64 + sy) * self.texel_y)
+    }
+
+    /// The texture's corners on the ground, TL, TR, BR, BL (the wire order),
+    /// at the terrain's height there.
+    pub fn corners(&self, scene: &Scene) -> [DVec3; 4] {
+        let (x0, x1) = (self.min_x, self.min_x + self.width as f64 * self.texel_x);
+        let (y0, y1) = (self.max_y - self.height as f64 * self.texel_y, self.max_y);
+        [(x0, y1), (x1, y1), (x1, y0), (x0, y0)].map(|(x, y)| DVec3::new(x, y, scene.terrain.sample(x, y)))
+    }
+
+    /// The tile's terrain samples, which the client drapes the image over
+    /// (the same vertices the renderer's tile mesh has).
+    pub fn drape(&self, scene: &Scene) -> pb::HeightGrid {
+        let t = &scene.terrain;
+        let (i0, j0, nx, ny) = self.grid;
+        let heights = (0..ny).flat_map(|j| (0..nx).map(move |i| t.at(i0 + i, j0 + j))).collect();
+        pb::HeightGrid {
+            min_x: t.min_x + i0 as f64 * t.spacing,
+            min_y: t.min_y + j0 as f64 * t.spacing,
+            spacing: t.spacing,
+            nx: nx as u32,
+            ny: ny as u32,
+            heights,
+        }
+    }
+}

@@ -1,0 +1,1056 @@
+//! The director: for one session's viewpoint, which objects are in view,
+//! which of their impostors are still good, which must be rendered again and
+//! in what order, and which queued renders are no longer wanted.
+//! [`decide`] is a pure function of the scene, the [`View`] (camera,
+//! velocity, time) and the session's [`ImpostorCache`]; no clock, network or
+//! renderer.
+//!
+//! Priority (sec. 4.4.4) is screen area x error x importance / estimated
+//! render time, raised by the time an impostor has waited and lowered for
+//! impostors that eq. 4 says will not last half a second at the current
+//! speed. Renders are
+//! planned from the camera predicted halfway through the impostor's expected
+//! lifetime (eq. 4: R = f H / V, f = z (z - d) Δs / (k d)), so a moving
+//! camera meets a fresh image rather than leaving one behind.
+
+pub mod cull;
+pub mod nearfield;
+pub mod session;
+
+use crate::nearfield::Projection;
+use glam::DVec3;
+use std::collections::HashMap;
+use trompe_core::camera::Camera;
+use trompe_core::impostor::{screen_area, ImpostorPlane, Resolution};
+use trompe_core::scene::{NodeKind, Scene, SceneObject};
+
+/// Error assigned to an object that has no impostor yet, for priority.
+const MISSING_ERROR_PX: f64 = 1000.0;
+/// Error assigned, for priority, to an impostor that no longer covers the
+/// view or is magnified too far: bad, but better than nothing shown, so
+/// objects with no impostor at all come first.
+const UNCOVERED_ERROR_PX: f64 = 32.0;
+
+/// The error that ranks a render: what the client shows now, with nothing
+/// shown worst of all.
+pub(crate) fn rank_error(e: Option<f64>) -> f64 {
+    match e {
+        None => MISSING_ERROR_PX,
+        Some(e) if e.is_infinite() => UNCOVERED_ERROR_PX,
+        Some(e) => e.min(MISSING_ERROR_PX),
+    }
+}
+
+/// A render's priority (sec. 4.4.4): screen area times the error of what
+/// the client shows now (`shown`; none: nothing shown) times importance,
+/// over the estimated render time, so the most perceived quality per
+/// second of rendering goes first.
+pub(crate) fn priority(area_px: f64, shown: Option<f64>, importance: f64, cost_ms: f64) -> f64 {
+    area_px * rank_error(shown) * importance / cost_ms
+}
+/// An impostor waiting this long has its priority doubled.
+const AGE_DOUBLING_S: f64 = 0.5;
+/// Frames of expected reuse (eq. 4 at the display's 60 Hz) below which a
+/// render ranks proportionally lower: an image stale before it arrives
+/// should not starve ones that will last.
+const FULL_PRIORITY_REUSE_FRAMES: f64 = 30.0;
+
+/// The reuse factor of priority: 1 for impostors that will last, down to
+/// 1/20 for those eq. 4 says are stale within a frame.
+fn reuse_weight(lifetime_s: f64) -> f64 {
+    (lifetime_s * 60.0 / FULL_PRIORITY_REUSE_FRAMES).clamp(0.05, 1.0)
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Settings {
+    /// Re-render an impostor whose key-point error passes this, in pixels.
+    pub threshold_px: f64,
+    pub resolution: Resolution,
+    /// Plan renders from the predicted camera.
+    pub predict: bool,
+    /// Never predict further ahead than this.
+    pub max_prediction_s: f64,
+    /// Draw near-field tiles from ground patches ([`nearfield`]).
+    pub near_field: bool,
+    /// Cull objects the terrain or a building certainly hides ([`crate::cull`]).
+    pub occlusion_culling: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            threshold_px: 1.0,
+            resolution: Resolution::default(),
+            predict: true,
+            max_prediction_s: 1.0,
+            near_field: true,
+            occlusion_culling: true,
+        }
+    }
+}
+
+/// The camera at one instant, as the director sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    pub camera: Camera,
+    /// Metres per second.
+    pub velocity: DVec3,
+    /// Seconds on the client's clock.
+    pub time_s: f64,
+}
+
+impl View {
+    pub fn still(camera: Camera) -> Self {
+        View { camera, velocity: DVec3::ZERO, time_s: 0.0 }
+    }
+}
+
+/// Eq. 3: how far the camera may move sideways before an impostor at
+/// distance `z` whose content reaches `d` in front of its plane shows `ds`
+/// pixels of parallax, with `k` pixels of focal length. Unbounded for flat
+/// content; zero when the content reaches the eye.
+pub fn allowed_motion(z: f64, d: f64, ds: f64, k: f64) -> f64 {
+    if d <= 0.0 {
+        f64::INFINITY
+    } else if z <= d {
+        0.0
+    } else {
+        z * (z - d) * ds / (k * d)
+    }
+}
+
+/// Eq. 4: frames of guaranteed reuse at `h` frames per second for a camera
+/// moving sideways at `v` metres per second.
+pub fn reuse_frames(f: f64, h: f64, v: f64) -> f64 {
+    f * h / v
+}
+
+/// Render time in milliseconds as `fixed + per_mtexel x Mtexels`, its rate
+/// fitted from measured jobs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CostModel {
+    pub fixed_ms: f64,
+    pub ms_per_mtexel: f64,
+}
+
+impl Default for CostModel {
+    fn default() -> Self {
+        // About 1 Mtexel/s per core with 4 samples per texel.
+        CostModel { fixed_ms: 0.2, ms_per_mtexel: 1000.0 }
+    }
+}
+
+impl CostModel {
+    pub fn estimate_ms(&self, texels: f64) -> f64 {
+        self.fixed_ms + self.ms_per_mtexel * texels * 1e-6
+    }
+
+    /// Folds in one measured job (exponential moving average of the rate).
+    pub fn observe(&mut self, texels: f64, ms: f64) {
+        if texels >= 1000.0 && ms.is_finite() && ms > 0.0 {
+            let rate = (ms - self.fixed_ms).max(0.0) / (texels * 1e-6);
+            self.ms_per_mtexel = 0.9 * self.ms_per_mtexel + 0.1 * rate;
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cached {
+    pub plane: ImpostorPlane,
+    pub projection: Projection,
+    pub generation: u64,
+    /// When it was asked for, and how long eq. 4 said it would last.
+    pub requested_s: f64,
+    pub expected_lifetime_s: f64,
+}
+
+impl Cached {
+    /// The key-point error it shows to `cam`, in pixels; none for a ground
+    /// patch, which has no parallax.
+    pub fn error_px(&self, bounds: &trompe_core::geometry::Aabb, cam: &Camera) -> f64 {
+        match self.projection {
+            Projection::Perspective => self.plane.staleness(bounds, cam).error_px(),
+            Projection::TopDown => 0.0,
+        }
+    }
+}
+
+/// Achieved against expected lifetimes of impostors that were replaced.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Reuse {
+    pub replaced: u64,
+    pub achieved_s: f64,
+    /// Sum of eq. 4 lifetimes, over replacements whose bound was finite.
+    pub expected_s: f64,
+    pub bounded: u64,
+}
+
+/// What one session's client has, and what it has been promised.
+#[derive(Clone, Debug, Default)]
+pub struct ImpostorCache {
+    /// Impostors sent to the client.
+    shown: HashMap<u32, Cached>,
+    /// Requested and not yet delivered: the newest request per object.
+    pending: HashMap<u32, Cached>,
+    /// When each pending object first became due.
+    due_since: HashMap<u32, f64>,
+    next_generation: u64,
+    pub cost: CostModel,
+    pub reuse: Reuse,
+}
+
+impl ImpostorCache {
+    /// Records a request; returns its generation.
+    pub fn request(&mut self, r: &Request, now_s: f64) -> u64 {
+        self.next_generation += 1;
+        let generation = self.next_generation;
+        if let Some(old) = self.shown.get(&r.object) {
+            self.reuse.replaced += 1;
+            self.reuse.achieved_s += (now_s - old.requested_s).max(0.0);
+            if old.expected_lifetime_s.is_finite() {
+                self.reuse.expected_s += old.expected_lifetime_s;
+                self.reuse.bounded += 1;
+            }
+        }
+        self.due_since.entry(r.object).or_insert(now_s);
+        self.pending.insert(
+            r.object,
+            Cached { plane: r.plane, projection: r.projection, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s },
+        );
+        generation
+    }
+
+    /// Records a finished render. [`Delivery::Newest`] when it is the
+    /// newest request for its object; [`Delivery::Interim`] when a newer one
+    /// is on its way but this is still newer than what the client shows (an
+    /// older image beats none, and a render superseded while in flight must
+    /// not leave the object blank forever); [`Delivery::Stale`] otherwise.
+    pub fn deliver(&mut self, object: u32, generation: u64, plane: ImpostorPlane, projection: Projection) -> Delivery {
+        match self.pending.get(&object) {
+            Some(p) if p.generation == generation => {
+                let p = self.pending.remove(&object).unwrap();
+                self.due_since.remove(&object);
+                self.shown.insert(object, p);
+                Delivery::Newest
+            }
+            _ if self.shown.get(&object).is_none_or(|s| s.generation < generation) => {
+                let requested_s = self.pending.get(&object).map_or(0.0, |p| p.requested_s);
+                self.shown.insert(object, Cached { plane, projection, generation, requested_s, expected_lifetime_s: f64::INFINITY });
+                Delivery::Interim
+            }
+            _ => Delivery::Stale,
+        }
+    }
+
+    /// Forgets an impostor the client has been told to drop.
+    pub fn retire(&mut self, object: u32) {
+        self.shown.remove(&object);
+    }
+
+    /// Forgets a request that will not be delivered (cancelled or failed).
+    pub fn abandon(&mut self, object: u32) -> Option<u64> {
+        self.due_since.remove(&object);
+        self.pending.remove(&object).map(|p| p.generation)
+    }
+
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    pub fn pending_generation(&self, object: u32) -> Option<u64> {
+        self.pending.get(&object).map(|p| p.generation)
+    }
+
+    pub fn shown(&self, object: u32) -> Option<&Cached> {
+        self.shown.get(&object)
+    }
+
+    /// The impostor a decision should judge: the one on its way if any,
+    /// else the one shown.
+    pub(crate) fn current(&self, object: u32) -> Option<&Cached> {
+        self.pending.get(&object).or_else(|| self.shown.get(&object))
+    }
+}
+
+/// What a finished render is to the client.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Delivery {
+    Newest,
+    Interim,
+    Stale,
+}
+
+impl Delivery {
+    /// Whether the client should get it.
+    pub fn show(self) -> bool {
+        self != Delivery::Stale
+    }
+}
+
+/// A render the director wants.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Request {
+    pub object: u32,
+    pub plane: ImpostorPlane,
+    pub priority: f64,
+    pub error_px: f64,
+    /// Eq. 4 at the current speed, in seconds (infinite when still).
+    pub expected_lifetime_s: f64,
+    /// Planned from the predicted camera.
+    pub predicted: bool,
+    /// An impostor, or a near-field tile's ground patch.
+    pub projection: Projection,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Decision {
+    /// New renders, highest priority first.
+    pub requests: Vec<Request>,
+    /// Renders already queued and still wanted, with their new priority.
+    pub reprioritized: Vec<(u32, f64)>,
+    /// Renders queued for objects that have left the view, or that a split
+    /// or merge no longer needs.
+    pub cancelled: Vec<u32>,
+    /// Impostors the client should drop: the other side of a split or
+    /// merge, once its replacement is showing.
+    pub retired: Vec<u32>,
+    /// Groves and blocks shown as their parts this view.
+    pub split: usize,
+    pub visible: usize,
+    /// Out of view or hidden: no jobs made.
+    pub culled: usize,
+    /// Of those culled, the ones in view but hidden by terrain or buildings.
+    pub occluded: usize,
+    /// Visible objects whose impostor (shown or on its way) is good enough.
+    pub valid: usize,
+    /// Visible objects past the threshold whose render is on its way and
+    /// cannot have finished yet: not asked for again.
+    pub in_flight: usize,
+}
+
+/// Eq. 3's terms for `bounds` seen from `cam`: the distance `z` to its
+/// centre, the unit line of sight, and the depth `d` of its content in
+/// front of a plane through the centre (half the box's extent along the
+/// line of sight).
+fn line_of_sight(cam: &Camera, bounds: &trompe_core::geometry::Aabb) -> (f64, DVec3, f64) {
+    let to = bounds.center() - cam.eye;
+    let z = to.length().max(1e-6);
+    let los = to / z;
+    let s = bounds.size();
+    (z, los, 0.5 * (s.x * los.x.abs() + s.y * los.y.abs() + s.z * los.z.abs()))
+}
+
+/// Eq. 4's lifetime in seconds of an impostor of `bounds` on a plane at
+/// depth `z` when the camera moves at `velocity`: only motion across the
+/// line of sight makes parallax.
+fn expected_lifetime_s(cam: &Camera, bounds: &trompe_core::geometry::Aabb, velocity: DVec3, threshold_px: f64) -> f64 {
+    let (z, los, d) = line_of_sight(cam, bounds);
+    let across = (velocity - los * velocity.dot(los)).length();
+    if across < 1e-3 {
+        return f64::INFINITY;
+    }
+    allowed_motion(z, d, threshold_px, cam.focal_px()) / across
+}
+
+/// Prediction: the impostor planned from where the camera will be halfway
+/// through its expected life, stepping back towards the present while that
+/// would show more than half the threshold right now (eq. 4's thin-bar
+/// model can be optimistic for wide objects; the key points decide).
+fn plan_ahead(bounds: &trompe_core::geometry::Aabb, view: &View, lifetime: f64, settings: &Settings) -> Option<(ImpostorPlane, bool)> {
+    let cam = &view.camera;
+    if settings.predict && lifetime.is_finite() {
+        let mut dt = (0.5 * lifetime).min(settings.max_prediction_s);
+        for _ in 0..4 {
+            if dt < 1e-3 {
+                break;
+            }
+            let mut ahead = *cam;
+            ahead.eye += view.velocity * dt;
+            if let Some(p) = ImpostorPlane::plan(bounds, &ahead, &settings.resolution) {
+                if p.staleness(bounds, cam).error_px() <= 0.5 * settings.threshold_px {
+                    return Some((p, true));
+                }
+            }
+            dt *= 0.5;
+        }
+    }
+    ImpostorPlane::plan(bounds, cam, &settings.resolution).map(|p| (p, false))
+}
+
+/// A grove or block shows as its parts when eq. 3's allowed motion for it,
+/// at the camera's speed (or a walker's, when slower), would last less than
+/// this.
+const MIN_MERGE_REUSE_S: f64 = 4.0;
+/// The speed a still camera is assumed to start moving at, m/s.
+pub const REFERENCE_SPEED: f64 = 1.5;
+
+/// Eq. 3 for an object with `bounds` seen from `cam`, moving in any
+/// direction: its content reaches half the box's extent along the line of
+/// sight in front of its plane; zero when the eye is inside the box.
+pub fn allowed_motion_of(cam: &Camera, bounds: &trompe_core::geometry::Aabb, threshold_px: f64) -> f64 {
+    if bounds.contains(cam.eye) {
+        return 0.0;
+    }
+    let (z, _, d) = line_of_sight(cam, bounds);
+    allowed_motion(z, d, threshold_px, cam.focal_px())
+}
+
+/// Whether a grove or block shows as one impostor (sec. 4.4.1: nearby
+/// geometry split so each impostor is thin, distant geometry merged into
+/// few large ones). A block the eye stands over always splits, so the
+/// tiles around the eye (and their near-field ground patches) stay apart.
+fn merges(o: &SceneObject, view: &View, threshold_px: f64) -> bool {
+    let eye = view.camera.eye;
+    let over = (o.bounds.min.x..=o.bounds.max.x).contains(&eye.x) && (o.bounds.min.y..=o.bounds.max.y).contains(&eye.y);
+    if o.kind == NodeKind::Block && over {
+        return false;
+    }
+    let speed = view.velocity.length().max(REFERENCE_SPEED);
+    allowed_motion_of(&view.camera, &o.bounds, threshold_px) / speed >= MIN_MERGE_REUSE_S
+}
+
+/// What a view's cut is judged against: what the client has, what can be
+/// seen, and where the merge and split decisions go.
+struct Descent<'a> {
+    scene: &'a Scene,
+    view: &'a View,
+    cache: &'a ImpostorCache,
+    settings: &'a Settings,
+    hidden: Option<&'a crate::cull::Occlusion>,
+}
+
+impl Descent<'_> {
+    fn shown(&self, n: u32) -> bool {
+        self.cache.shown.contains_key(&n)
+    }
+
+    /// Whether a node of the cut needs nothing drawn: out of view, or
+    /// certainly hidden.
+    fn unseen(&self, n: u32) -> bool {
+        let b = &self.scene.objects[n as usize].bounds;
+        !self.view.camera.may_see(b, 1.0) || self.hidden.is_some_and(|h| h.hides(b))
+    }
+
+    /// Adds the cut under `id` to `nodes`: a group that merges is one
+    /// node, else its parts' cuts. The other side of a change stays on the
+    /// client until its replacement shows (so no hole opens), then is
+    /// retired; renders queued for it are cancelled.
+    fn descend(&self, id: u32, nodes: &mut Vec<u32>, d: &mut Decision) {
+        let o = &self.scene.objects[id as usize];
+        if !matches!(o.kind, NodeKind::Grove | NodeKind::Block) {
+            nodes.push(id);
+            return;
+        }
+        if merges(o, self.view, self.settings.threshold_px) {
+            nodes.push(id);
+            for n in self.scene.descendants(id) {
+                if self.cache.pending.contains_key(&n) {
+                    d.cancelled.push(n);
+                }
+                if self.shown(id) && self.shown(n) {
+                    d.retired.push(n);
+                }
+            }
+            return;
+        }
+        d.split += 1;
+        let first = nodes.len();
+        for c in &o.children {
+            self.descend(*c, nodes, d);
+        }
+        if self.cache.pending.contains_key(&id) {
+            d.cancelled.push(id);
+        }
+        if self.shown(id) && nodes[first..].iter().all(|n| self.shown(*n) || self.unseen(*n)) {
+            d.retired.push(id);
+        }
+    }
+}
+
+/// This view's cut through the scene graph: from the top of the graph down
+/// through blocks, tile contents and groves to trees, each group shown as
+/// one impostor where it [`merges`]. Every leaf is covered once by what it
+/// returns.
+fn cut_for(
+    scene: &Scene,
+    view: &View,
+    cache: &ImpostorCache,
+    settings: &Settings,
+    hidden: Option<&crate::cull::Occlusion>,
+    d: &mut Decision,
+) -> Vec<u32> {
+    let descent = Descent { scene, view, cache, settings, hidden };
+    let mut nodes = Vec::with_capacity(scene.cut.len());
+    for &id in &scene.roots {
+        descent.descend(id, &mut nodes, d);
+    }
+    nodes
+}
+
+/// This view's cut through the scene graph (which nodes get impostors),
+/// whatever the client has.
+pub fn view_cut(scene: &Scene, view: &View, settings: &Settings) -> Vec<u32> {
+    cut_for(scene, view, &ImpostorCache::default(), settings, None, &mut Decision::default())
+}
+
+/// Which impostors `view` needs rendered, given what the session has.
+pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Settings) -> Decision {
+    let cam = &view.camera;
+    let mut d = Decision::default();
+    let occlusion = if settings.occlusion_culling { crate::cull::Occlusion::new(scene, cam.eye) } else { None };
+    let nodes = cut_for(scene, view, cache, settings, occlusion.as_ref(), &mut d);
+    for o in nodes.into_iter().map(|id| &scene.objects[id as usize]) {
+        let in_view = cam.may_see(&o.bounds, 1.0);
+        if !in_view || occlusion.as_ref().is_some_and(|h| h.hides(&o.bounds)) {
+            d.culled += 1;
+            d.occluded += in_view as usize;
+            if cache.pending.contains_key(&o.id) {
+                d.cancelled.push(o.id);
+            }
+            continue;
+        }
+        let lifetime = expected_lifetime_s(cam, &o.bounds, view.velocity, settings.threshold_px);
+        let age = cache.due_since.get(&o.id).map_or(0.0, |t| (view.time_s - t).max(0.0));
+        let boost = (1.0 + age / AGE_DOUBLING_S) * reuse_weight(lifetime);
+        let patch_shown = cache.current(o.id).is_some_and(|c| c.projection == Projection::TopDown);
+        if settings.near_field && nearfield::is_near(o, view, settings, patch_shown) {
+            if !nearfield::decide_patch(scene, o, cam, cache, settings, 1.0 + age / AGE_DOUBLING_S, &mut d) {
+                d.culled += 1;
+            }
+            continue;
+        }
+        // A tile that has left the near field goes back to an impostor.
+        let current = cache.current(o.id).filter(|_| !patch_shown).map(|c| c.error_px(&o.bounds, cam));
+        let error_px = current.unwrap_or(f64::INFINITY);
+        if error_px <= settings.threshold_px {
+            d.visible += 1;
+            d.valid += 1;
+            // On its way and still good: re-rank it for this view by the
+            // error of what the client shows meanwhile.
+            if let Some(p) = cache.pending.get(&o.id) {
+                let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
+                let cost = cache.cost.estimate_ms((p.plane.width * p.plane.height) as f64);
+                d.reprioritized.push((o.id, priority(screen_area(&p.plane, cam), shown, boost, cost)));
+            }
+            continue;
+        }
+        // A render on its way that cannot have finished yet is not asked
+        // for again, however stale its plane has become: a second render
+        // would only race the first (a started job runs to its end), and
+        // the first, once it arrives, is judged like any other.
+        if let Some(p) = cache.pending.get(&o.id).filter(|p| p.projection == Projection::Perspective) {
+            let busy_ms = cache.cost.estimate_ms((p.plane.width * p.plane.height) as f64);
+            if view.time_s - p.requested_s < busy_ms * 1e-3 {
+                d.visible += 1;
+                d.in_flight += 1;
+                let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
+                d.reprioritized.push((o.id, priority(screen_area(&p.plane, cam), shown, boost, busy_ms)));
+                continue;
+            }
+        }
+        let Some((plane, predicted)) = plan_ahead(&o.bounds, view, lifetime, settings) else {
+            d.culled += 1;
+            if cache.pending.contains_key(&o.id) {
+                d.cancelled.push(o.id);
+            }
+            continue;
+        };
+        d.visible += 1;
+        let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
+        let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
+        let priority = priority(screen_area(&plane, cam), shown, boost, cost);
+        d.requests.push(Request {
+            object: o.id,
+            plane,
+            priority,
+            error_px,
+            expected_lifetime_s: lifetime,
+            predicted,
+            projection: Projection::Perspective,
+        });
+    }
+    d.requests.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.object.cmp(&b.object)));
+    d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trompe_core::camera::Pose;
+    use trompe_core::scene::synthetic;
+
+    fn scene() -> Scene {
+        synthetic::generate(&synthetic::Params::default())
+    }
+
+    fn cam(s: &Scene, x: f64, y: f64, yaw: f64) -> Camera {
+        let z = s.terrain.sample(x, y) + 1.7;
+        Camera::from_pose(&Pose { eye: glam::DVec3::new(x, y, z), yaw_deg: yaw, pitch_deg: 0.0 }, 60.0, 1024, 768).unwrap()
+    }
+
+    fn apply(cache: &mut ImpostorCache, d: &Decision) {
+        for r in &d.requests {
+            let g = cache.request(r, 0.0);
+            assert_eq!(cache.deliver(r.object, g, r.plane, r.projection), Delivery::Newest);
+        }
+    }
+
+    fn still(c: &Camera) -> View {
+        View::still(*c)
+    }
+
+    /// What the client must show well from `c`: objects in view and not
+    /// hidden.
+    fn seen(s: &Scene, c: &Camera) -> impl Fn(&trompe_core::scene::SceneObject) -> bool {
+        let (c, hidden) = (*c, crate::cull::Occlusion::new(s, c.eye));
+        move |o| c.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds))
+    }
+
+    #[test]
+    fn a_new_session_requests_every_visible_object_once() {
+        let s = scene();
+        let c = cam(&s, 0.0, -300.0, 90.0);
+        let d = decide(&s, &still(&c), &ImpostorCache::default(), &Settings::default());
+        let cut = view_cut(&s, &still(&c), &Settings::default());
+        assert_eq!(d.visible + d.culled, cut.len());
+        assert_eq!(d.requests.len(), d.visible);
+        assert!(d.split > 0, "groves near the eye show as trees");
+        assert!(d.culled > cut.len() / 3, "looking one way culls what is behind: {} culled", d.culled);
+        let mut ids: Vec<u32> = d.requests.iter().map(|r| r.object).collect();
+        ids.sort();
+        ids.dedup();
+        assert_eq!(ids.len(), d.requests.len());
+        for w in d.requests.windows(2) {
+            assert!(w[0].priority >= w[1].priority);
+        }
+    }
+
+    #[test]
+    fn an_unmoved_camera_needs_nothing_more() {
+        let s = scene();
+        let c = cam(&s, 0.0, -300.0, 90.0);
+        let mut cache = ImpostorCache::default();
+        let d = decide(&s, &still(&c), &cache, &Settings::default());
+        apply(&mut cache, &d);
+        let again = decide(&s, &still(&c), &cache, &Settings::default());
+        assert!(again.requests.is_empty(), "{:?}", again.requests.iter().map(|r| (r.object, r.error_px)).collect::<Vec<_>>());
+        assert_eq!(again.valid, again.visible);
+    }
+
+    #[test]
+    fn a_small_step_renews_only_what_moved_past_the_threshold() {
+        let s = scene();
+        let mut cache = ImpostorCache::default();
+        let c0 = cam(&s, 0.0, -300.0, 90.0);
+        let first = decide(&s, &still(&c0), &cache, &Settings::default());
+        apply(&mut cache, &first);
+        let c1 = cam(&s, 0.5, -299.0, 90.0);
+        let d = decide(&s, &still(&c1), &cache, &Settings::default());
+        assert!(!d.requests.is_empty(), "nearby impostors go stale");
+        assert!(d.requests.len() * 3 < first.requests.len(), "{} of {} re-rendered", d.requests.len(), first.requests.len());
+        // What is renewed is over the threshold; what is kept is under it.
+        for r in &d.requests {
+            assert!(r.error_px > 1.0);
+        }
+        let seen = seen(&s, &c1);
+        for o in view_cut(&s, &still(&c1), &Settings::default()).iter().map(|id| &s.objects[*id as usize]) {
+            if seen(o) && !d.requests.iter().any(|r| r.object == o.id) {
+                let e = cache.shown(o.id).unwrap().error_px(&o.bounds, &c1);
+                assert!(e <= 1.0, "object {} kept with error {e}", o.id);
+            }
+        }
+        // A looser threshold renews fewer of what the client has (it also
+        // merges more groves, which are new requests).
+        let loose = decide(&s, &still(&c1), &cache, &Settings { threshold_px: 8.0, ..Settings::default() });
+        let renewed = loose.requests.iter().filter(|r| cache.shown(r.object).is_some()).count();
+        assert!(renewed < d.requests.len(), "{renewed} vs {}", d.requests.len());
+    }
+
+    #[test]
+    fn a_pending_request_is_not_asked_for_twice_and_only_the_newest_is_delivered() {
+        let s = scene();
+        let mut cache = ImpostorCache::default();
+        let c0 = cam(&s, 0.0, -300.0, 90.0);
+        let d0 = decide(&s, &still(&c0), &cache, &Settings::default());
+        // The nearest impostor (the ground under the eye is a patch, which
+        // no step makes stale).
+        let dist = |r: &&Request| s.objects[r.object as usize].bounds.center().distance(c0.eye);
+        let r = d0.requests.iter().filter(|r| r.projection == Projection::Perspective).min_by(|a, b| dist(a).total_cmp(&dist(b))).unwrap();
+        let g1 = cache.request(r, 0.0);
+        // Same camera again: the pending request is good enough.
+        assert!(!decide(&s, &still(&c0), &cache, &Settings::default()).requests.iter().any(|q| q.object == r.object));
+        // A big move while the render cannot have finished yet does not
+        // ask again: a second render would only race the first.
+        let c1 = cam(&s, 3.0, -295.0, 90.0);
+        let busy_s = cache.cost.estimate_ms((r.plane.width * r.plane.height) as f64) * 1e-3;
+        let early = decide(&s, &View { time_s: 0.5 * busy_s, ..still(&c1) }, &cache, &Settings::default());
+        assert!(!early.requests.iter().any(|q| q.object == r.object));
+        assert!(early.in_flight >= 1 && early.reprioritized.iter().any(|(o, _)| *o == r.object));
+        // Once it could have: the first render is then superseded.
+        let d1 = decide(&s, &View { time_s: 1.5 * busy_s, ..still(&c1) }, &cache, &Settings::default());
+        let r1 = d1.requests.iter().find(|q| q.object == r.object).expect("the nearest object is asked for again");
+        let g2 = cache.request(r1, 0.1);
+        assert!(g2 > g1);
+        // The superseded render still shows until the newest arrives.
+        assert_eq!(cache.deliver(r.object, g1, r.plane, r.projection), Delivery::Interim);
+        assert_eq!(cache.deliver(r.object, g2, r1.plane, r1.projection), Delivery::Newest);
+        assert_eq!(cache.deliver(r.object, g1, r.plane, r.projection), Delivery::Stale, "late and older than what is shown");
+        assert_eq!(cache.pending(), 0);
+    }
+
+    /// Tables 1 and 2 of the paper, digit for digit: 1024x768 at a 90
+    /// degree horizontal field of view (k = 512), 1 px, V = 20 km/h, 60 Hz.
+    #[test]
+    fn equations_3_and_4_reproduce_tables_1_and_2() {
+        let (k, ds, v, h) = (512.0, 1.0, 20.0 / 3.6, 60.0);
+        let zs = [1.0, 5.0, 25.0, 100.0];
+        let ds_ = [0.05, 0.25, 1.0, 5.0];
+        let table1 = [
+            ["0.04", "0.01", "-", "-"],
+            ["0.97", "0.19", "0.04", "-"],
+            ["24.37", "4.83", "1.17", "0.2"],
+            ["390.4", "77.93", "19.34", "3.71"],
+        ];
+        let table2 = [[1, 1, 1, 1], [10, 2, 1, 1], [263, 52, 12, 2], [4216, 841, 208, 40]];
+        for (i, z) in zs.iter().enumerate() {
+            for (j, d) in ds_.iter().enumerate() {
+                let f = allowed_motion(*z, *d, ds, k);
+                let printed = if z <= d {
+                    "-".to_string()
+                } else {
+                    // The paper prints two decimals, dropping trailing zeros
+                    // and, for 390.4, the last digit.
+                    let t = format!("{f:.2}");
+                    let t = if f >= 100.0 { format!("{f:.1}") } else { t };
+                    t.trim_end_matches('0').trim_end_matches('.').to_string()
+                };
+                assert_eq!(printed, table1[i][j], "Table 1, z = {z}, d = {d}: f = {f}");
+                // Table 2 rounds R up to whole frames, and at least one.
+                let r = if z <= d { 1.0 } else { reuse_frames(f, h, v).floor().max(1.0) };
+                assert_eq!(r as i64, table2[i][j], "Table 2, z = {z}, d = {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn renders_for_objects_that_leave_the_view_are_cancelled() {
+        let s = scene();
+        let mut cache = ImpostorCache::default();
+        let north = cam(&s, 0.0, -300.0, 90.0);
+        let d = decide(&s, &still(&north), &cache, &Settings::default());
+        for r in &d.requests {
+            cache.request(r, 0.0);
+        }
+        let south = cam(&s, 0.0, -300.0, 270.0);
+        let d2 = decide(&s, &still(&south), &cache, &Settings::default());
+        assert!(!d2.cancelled.is_empty());
+        for id in &d2.cancelled {
+            assert!(!south.may_see(&s.objects[*id as usize].bounds, 1.0));
+            assert!(d.requests.iter().any(|r| r.object == *id), "only queued renders are cancelled");
+        }
+        // Still-wanted queued renders are re-ranked, not asked for again.
+        let again = decide(&s, &still(&north), &cache, &Settings::default());
+        assert!(again.requests.is_empty());
+        assert_eq!(again.reprioritized.len(), d.requests.len());
+    }
+
+    /// A render that has waited a second (two doubling times) ranks three
+    /// times as high as the same render asked for afresh.
+    #[test]
+    fn waiting_raises_priority_by_one_for_each_doubling_time() {
+        let s = scene();
+        let c = cam(&s, 0.0, -300.0, 90.0);
+        let all = Settings { occlusion_culling: false, ..Settings::default() };
+        let d = decide(&s, &still(&c), &ImpostorCache::default(), &all);
+        let small = d.requests.last().unwrap();
+        let mut cache = ImpostorCache::default();
+        cache.request(small, 0.0);
+        cache.abandon(small.object);
+        cache.due_since.insert(small.object, 0.0);
+        for (t, factor) in [(0.25, 1.5), (1.0, 3.0)] {
+            let later = View { time_s: t, ..still(&c) };
+            let d2 = decide(&s, &later, &cache, &all);
+            let r2 = d2.requests.iter().find(|q| q.object == small.object).unwrap();
+            assert!((r2.priority / small.priority - factor).abs() < 1e-9, "after {t} s: {} vs {}", r2.priority, small.priority);
+        }
+    }
+
+    /// What ranks a render: the error of what the client shows, capped at
+    /// nothing shown at all; an impostor that no longer covers the view
+    /// ranks below one missing altogether and below a finite stale one.
+    #[test]
+    fn nothing_shown_ranks_first_and_an_uncovered_impostor_below_it() {
+        assert_eq!(rank_error(None), MISSING_ERROR_PX);
+        assert_eq!(rank_error(Some(f64::INFINITY)), UNCOVERED_ERROR_PX);
+        assert!(UNCOVERED_ERROR_PX < MISSING_ERROR_PX);
+        for e in [0.0, 1.5, 40.0, 999.0] {
+            assert_eq!(rank_error(Some(e)), e);
+        }
+        assert_eq!(rank_error(Some(5000.0)), MISSING_ERROR_PX);
+    }
+
+    /// Priority's factors apart from area and error (sec. 4.4.4: area x
+    /// error x importance / render time): what a request's priority is
+    /// divided by to leave area x error.
+    fn area_times_error(s: &Scene, r: &Request, cam: &Camera, cache: &ImpostorCache, time_s: f64) -> f64 {
+        let texels = match r.projection {
+            Projection::Perspective => r.plane.width * r.plane.height,
+            Projection::TopDown => crate::nearfield::GroundPatch::of(s, r.object).unwrap().texels(),
+        };
+        let cost = cache.cost.estimate_ms(texels as f64);
+        let age = cache.due_since.get(&r.object).map_or(0.0, |t| (time_s - t).max(0.0));
+        let importance = (1.0 + age / AGE_DOUBLING_S) * reuse_weight(r.expected_lifetime_s);
+        r.priority * cost / importance / screen_area(&r.plane, cam)
+    }
+
+    /// With nothing shown yet every error is the same: priority, less
+    /// cost and importance, is then the screen area alone, over objects
+    /// whose areas span orders of magnitude.
+    #[test]
+    fn priority_scales_with_screen_area_alone() {
+        let s = scene();
+        let c = cam(&s, 0.0, -300.0, 90.0);
+        let all = Settings { occlusion_culling: false, ..Settings::default() };
+        let cache = ImpostorCache::default();
+        let d = decide(&s, &still(&c), &cache, &all);
+        let areas: Vec<f64> = d.requests.iter().map(|r| screen_area(&r.plane, &c)).collect();
+        let (lo, hi) = areas.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), a| (lo.min(*a), hi.max(*a)));
+        assert!(hi > 100.0 * lo, "areas from {lo} to {hi} px");
+        for r in &d.requests {
+            let k = area_times_error(&s, r, &c, &cache, 0.0);
+            assert!((k / MISSING_ERROR_PX - 1.0).abs() < 1e-9, "object {}: priority / area = {k}", r.object);
+        }
+    }
+
+    /// With every impostor shown and the camera moved, priority, less
+    /// area, cost and importance, is the error of what the client shows:
+    /// the stale ones rank by how stale.
+    #[test]
+    fn priority_scales_with_the_shown_error_alone() {
+        let s = scene();
+        let c = cam(&s, 0.0, -300.0, 90.0);
+        let all = Settings { occlusion_culling: false, predict: false, ..Settings::default() };
+        let mut cache = ImpostorCache::default();
+        let first = decide(&s, &still(&c), &cache, &all);
+        apply(&mut cache, &first);
+        let moved = cam(&s, 3.0, -296.0, 97.0);
+        let d = decide(&s, &still(&moved), &cache, &all);
+        let mut errors = Vec::new();
+        for r in &d.requests {
+            let shown = cache.shown(r.object).map(|c| c.error_px(&s.objects[r.object as usize].bounds, &moved));
+            let want = rank_error(shown);
+            let k = area_times_error(&s, r, &moved, &cache, 0.0);
+            assert!((k / want - 1.0).abs() < 1e-9, "object {}: priority / area = {k} for error {want}", r.object);
+            if want > all.threshold_px && want < UNCOVERED_ERROR_PX {
+                errors.push(want);
+            }
+        }
+        assert!(errors.len() > 10, "{} renewals of stale impostors", errors.len());
+        let (lo, hi) = errors.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), e| (lo.min(*e), hi.max(*e)));
+        assert!(hi > 3.0 * lo, "errors from {lo} to {hi} px");
+    }
+
+    #[test]
+    fn the_cost_model_learns_the_measured_rate() {
+        let mut m = CostModel::default();
+        for _ in 0..100 {
+            m.observe(100_000.0, 0.2 + 50.0);
+        }
+        assert!((m.ms_per_mtexel - 500.0).abs() < 1.0, "{}", m.ms_per_mtexel);
+        assert!((m.estimate_ms(1e6) - 500.2).abs() < 1.0);
+    }
+
+    /// Walk sideways past the buildings at 1.5 m/s with viewpoints at 20 Hz,
+    /// every render arriving at once: prediction renders fewer impostors and
+    /// every displayed one stays within the threshold at each step.
+    #[test]
+    fn prediction_renders_less_on_a_steady_walk() {
+        let s = scene();
+        let run = |predict: bool| {
+            let settings = Settings { predict, ..Settings::default() };
+            let mut cache = ImpostorCache::default();
+            let velocity = DVec3::new(1.5, 0.0, 0.0);
+            let mut renders = 0;
+            for step in 0..100 {
+                let t = step as f64 * 0.05;
+                let c = cam(&s, -40.0 + velocity.x * t, -300.0, 90.0);
+                let view = View { camera: c, velocity, time_s: t };
+                let d = decide(&s, &view, &cache, &settings);
+                renders += d.requests.len();
+                for r in &d.requests {
+                    let g = cache.request(r, t);
+                    cache.deliver(r.object, g, r.plane, r.projection);
+                }
+                let seen = seen(&s, &c);
+                for id in &s.cut {
+                    let o = &s.objects[*id as usize];
+                    if let (true, Some(shown)) = (seen(o), cache.shown(o.id)) {
+                        let e = shown.error_px(&o.bounds, &c);
+                        assert!(e <= settings.threshold_px, "step {step}: object {} shows {e} px", o.id);
+                    }
+                }
+            }
+            (renders, cache.reuse)
+        };
+        let (with, reuse_with) = run(true);
+        let (without, _) = run(false);
+        assert!(with < without, "prediction {with} renders, without {without}");
+        assert!(reuse_with.replaced > 0 && reuse_with.achieved_s > 0.0);
+    }
+
+    /// Split and merge follow the scene graph and cover every leaf once, from
+    /// anywhere: near groves split, far ones merge.
+    #[test]
+    fn every_cut_covers_every_leaf_exactly_once() {
+        let s = scene();
+        let leaves: usize = s.cut.iter().map(|c| s.leaves(*c).len()).sum();
+        for (x, y, z, yaw) in [(0.0, -140.0, 1.7, 90.0), (-900.0, 900.0, 40.0, -45.0), (0.0, 0.0, 400.0, 10.0), (600.0, -100.0, 2.0, 180.0)]
+        {
+            let ground = s.terrain.sample(x, y);
+            let c = Camera::from_pose(&Pose { eye: glam::DVec3::new(x, y, ground + z), yaw_deg: yaw, pitch_deg: -5.0 }, 60.0, 1024, 768)
+                .unwrap();
+            let cut = view_cut(&s, &still(&c), &Settings::default());
+            let mut covered: Vec<u32> = cut.iter().flat_map(|n| s.leaves(*n)).collect();
+            covered.sort();
+            let n = covered.len();
+            covered.dedup();
+            assert_eq!(covered.len(), n, "a leaf is covered twice from {x},{y}");
+            assert_eq!(n, leaves, "a leaf is not covered from {x},{y}");
+            let groves = cut.iter().filter(|n| s.objects[**n as usize].kind == trompe_core::scene::NodeKind::Grove).count();
+            let trees = cut.iter().filter(|n| s.objects[**n as usize].kind == trompe_core::scene::NodeKind::Tree).count();
+            assert!(groves > 0, "far groves stay merged");
+            if z < 10.0 {
+                assert!(trees > 0, "groves around a walker split into trees");
+            }
+        }
+    }
+
+    /// Whether `group` is `n` or lies above it in the scene graph.
+    fn above(s: &Scene, group: u32, n: u32) -> bool {
+        std::iter::successors(Some(n), |m| s.objects[*m as usize].parent).any(|m| m == group)
+    }
+
+    fn far() -> Camera {
+        Camera::from_pose(&Pose { eye: glam::DVec3::new(0.0, -1100.0, 300.0), yaw_deg: 90.0, pitch_deg: -15.0 }, 60.0, 1024, 768).unwrap()
+    }
+
+    /// The other side of a merge is dropped only once its replacement
+    /// shows: trees once their grove does, tiles and what stands on them
+    /// once their block does.
+    #[test]
+    fn a_merge_retires_the_parts_only_after_the_whole_arrives() {
+        let s = scene();
+        let near = cam(&s, 0.0, -140.0, 90.0);
+        let mut cache = ImpostorCache::default();
+        let d = decide(&s, &still(&near), &cache, &Settings::default());
+        apply(&mut cache, &d);
+        // Fly far away: groves and blocks merge.
+        let far = far();
+        let d1 = decide(&s, &still(&far), &cache, &Settings::default());
+        assert!(d1.retired.is_empty(), "nothing retires before the groups are rendered");
+        let groups: Vec<&Request> =
+            d1.requests.iter().filter(|r| matches!(s.objects[r.object as usize].kind, NodeKind::Grove | NodeKind::Block)).collect();
+        assert!(groups.iter().any(|r| s.objects[r.object as usize].kind == NodeKind::Block), "far blocks merge");
+        assert!(groups.iter().any(|r| s.objects[r.object as usize].kind == NodeKind::Grove), "far groves off the merged blocks merge");
+        for r in &groups {
+            let g = cache.request(r, 1.0);
+            cache.deliver(r.object, g, r.plane, r.projection);
+        }
+        let d2 = decide(&s, &still(&far), &cache, &Settings::default());
+        assert!(d2.retired.iter().any(|n| s.objects[*n as usize].kind == NodeKind::Tree));
+        assert!(d2.retired.iter().any(|n| s.objects[*n as usize].kind == NodeKind::Tile));
+        for n in &d2.retired {
+            assert!(groups.iter().any(|g| g.object != *n && above(&s, g.object, *n)), "node {n} retires only when a group over it shows");
+        }
+    }
+
+    /// The block the eye stands over always splits, down to its tiles;
+    /// blocks far off merge, so most tiles of a far view are in blocks.
+    #[test]
+    fn far_blocks_merge_and_the_block_under_the_eye_splits() {
+        let s = scene();
+        for c in [cam(&s, 0.0, -140.0, 90.0), cam(&s, 700.0, 500.0, 200.0), far()] {
+            let cut = view_cut(&s, &still(&c), &Settings::default());
+            let under = s.tiles.tile_at(c.eye.x, c.eye.y).unwrap();
+            for n in &cut {
+                let o = &s.objects[*n as usize];
+                assert!(o.kind != NodeKind::Block || !o.tiles.contains(&under), "{} merged under the eye", o.name);
+            }
+        }
+        let c = far();
+        let cut = view_cut(&s, &still(&c), &Settings::default());
+        let blocks: Vec<&SceneObject> = cut.iter().map(|n| &s.objects[*n as usize]).filter(|o| o.kind == NodeKind::Block).collect();
+        assert!(blocks.iter().any(|b| b.tiles.len() >= 16), "a 4x4 block far off merges");
+        let tiles = cut.iter().filter(|n| s.objects[**n as usize].kind == NodeKind::Tile).count();
+        assert!(tiles * 3 < (s.tiles.nx * s.tiles.ny) as usize, "{tiles} tiles stay apart");
+        // Nearer than far: the blocks merged are smaller.
+        let nearest = |b: &&SceneObject| b.bounds.center().distance(c.eye);
+        let (n, f) = (
+            blocks.iter().min_by(|a, b| nearest(a).total_cmp(&nearest(b))).unwrap(),
+            blocks.iter().max_by(|a, b| nearest(a).total_cmp(&nearest(b))).unwrap(),
+        );
+        assert!(n.tiles.len() < f.tiles.len(), "{} nearest, {} farthest", n.name, f.name);
+    }
+
+    /// Renders queued for the parts of a group that merges are cancelled,
+    /// and so is a queued render of a group that splits.
+    #[test]
+    fn a_merge_cancels_the_queued_renders_of_its_parts() {
+        let s = scene();
+        let near = cam(&s, 0.0, -140.0, 90.0);
+        let mut cache = ImpostorCache::default();
+        let d = decide(&s, &still(&near), &cache, &Settings::default());
+        for r in &d.requests {
+            cache.request(r, 0.0);
+        }
+        let d1 = decide(&s, &still(&far()), &cache, &Settings::default());
+        let cut = view_cut(&s, &still(&far()), &Settings::default());
+        let merged: Vec<u32> = cut.iter().copied().filter(|n| s.objects[*n as usize].kind == NodeKind::Block).collect();
+        let by_merge: Vec<u32> = d1.cancelled.iter().copied().filter(|n| merged.iter().any(|b| b != n && above(&s, *b, *n))).collect();
+        assert!(!by_merge.is_empty(), "queued renders under a merged block are cancelled");
+        for n in &d1.cancelled {
+            assert!(d.requests.iter().any(|r| r.object == *n), "only queued renders are cancelled");
+            assert!(!d1.requests.iter().any(|r| r.object == *n), "{n} cancelled and asked for");
+        }
+        for r in &d.requests {
+            if merged.iter().any(|b| above(&s, *b, r.object) && *b != r.object) {
+                assert!(d1.cancelled.contains(&r.object), "a queued render under a merged block stays queued: {}", r.object);
+            }
+        }
+        // Back down: the queued block renders are cancelled by the split.
+        for r in d1.requests.iter().filter(|r| merged.contains(&r.object)) {
+            cache.request(r, 1.0);
+        }
+        let d2 = decide(&s, &still(&near), &cache, &Settings::default());
+        let near_cut = view_cut(&s, &still(&near), &Settings::default());
+        let split: Vec<&u32> = merged.iter().filter(|b| !near_cut.contains(b)).collect();
+        assert!(!split.is_empty());
+        for b in split {
+            assert!(d2.cancelled.contains(b), "block {b} split with its render queued");
+        }
+    }
+
+    /// The scene graph's blocks: the BSP rectangles over the tile grid, each
+    /// node in the smallest one holding the tile it stands on.
+    #[test]
+    fn blocks_hold_each_node_in_the_smallest_rectangle_around_its_tile() {
+        let s = scene();
+        assert_eq!(s.roots.len(), 1);
+        let root = &s.objects[s.roots[0] as usize];
+        assert_eq!(root.tiles.len() as u32, s.tiles.nx * s.tiles.ny);
+        let mut leaves: Vec<u32> = s.leaves(root.id);
+        leaves.sort();
+        let mut want: Vec<u32> = s.cut.iter().flat_map(|c| s.leaves(*c)).collect();
+        want.sort();
+        assert_eq!(leaves, want, "the root block covers every leaf once");
+        for b in s.objects.iter().filter(|o| o.kind == NodeKind::Block) {
+            let sub: Vec<&SceneObject> = b.children.iter().map(|c| &s.objects[*c as usize]).filter(|c| c.kind == NodeKind::Block).collect();
+            for c in b.children.iter().map(|c| &s.objects[*c as usize]) {
+                assert!(b.tiles.contains(&c.tile), "{} holds {}", b.name, c.name);
+                if c.kind != NodeKind::Block {
+                    assert!(!sub.iter().any(|q| q.tiles.contains(&c.tile)), "{} belongs in a smaller block than {}", c.name, b.name);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,512 @@
+//! One client's session: viewpoints in, render jobs out, finished
+//! impostors turned into wire updates, and the counters its Stats report.
+//! Synchronous and free of sockets; the server drives it.
+//!
+//! A split or merge reaches the client as one atomic change: an update for
+//! one side while the other side still shows is sent held (the client keeps
+//! it undrawn), and the director's retirement of the other side goes out as
+//! an [`pb::ImpostorSwap`] that reveals the held side in the same frame.
+
+use crate::{decide, ImpostorCache, Settings, View};
+use std::collections::HashSet;
+use std::sync::Arc;
+use trompe_core::camera::{vec3, Camera, CameraError};
+use trompe_core::image::Image;
+use trompe_core::job::{Job, JobKey, JobResult};
+use trompe_core::scene::Scene;
+use trompe_core::target::{GroundPatch, Projection};
+use trompe_proto::v1 as pb;
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SessionError {
+    #[error("viewpoint {seq} rejected: {source}")]
+    BadViewpoint { seq: u64, source: CameraError },
+}
+
+/// What a finished job turns into for the client.
+pub enum Outcome {
+    /// An image to compress and send.
+    Impostor(Ready),
+    /// Nothing of the object shows (all of it hidden behind terrain, or too
+    /// small to catch a sample): the client drops what it had (and shows
+    /// what was held for it), and no empty texture crosses the network.
+    Nothing(pb::ImpostorSwap),
+}
+
+/// A finished impostor ready to compress and send.
+pub struct Ready {
+    pub object: u32,
+    pub generation: u64,
+    pub corners: [glam::DVec3; 4],
+    pub image: Image,
+    /// The height grid a ground patch is draped over.
+    pub drape: Option<pb::HeightGrid>,
+    pub viewpoint_seq: u64,
+    pub render_ms: f64,
+}
+
+pub struct Session {
+    pub id: u64,
+    scene: Arc<Scene>,
+    settings: Settings,
+    cache: ImpostorCache,
+    /// Sent held: the client has them but does not draw them yet.
+    held: HashSet<u32>,
+    last_seq: u64,
+    last_view: Option<View>,
+    visible: usize,
+    valid: usize,
+    culled_total: u64,
+    occluded_total: u64,
+    superseded: u64,
+    cancelled: u64,
+    empty: u64,
+    requested: u64,
+    predicted: u64,
+    sent: u64,
+    bytes: u64,
+}
+
+/// What one viewpoint asks of the job queue.
+#[derive(Debug, Default)]
+pub struct Work {
+    pub submit: Vec<Job>,
+    /// Queued jobs to re-rank.
+    pub reprioritize: Vec<(JobKey, f64)>,
+    /// Queued jobs no longer wanted.
+    pub cancel: Vec<JobKey>,
+    /// What the client should drop now, and show in its place.
+    pub swap: Option<pb::ImpostorSwap>,
+}
+
+impl Session {
+    pub fn new(id: u64, scene: Arc<Scene>, settings: Settings) -> Self {
+        Session {
+            id,
+            scene,
+            settings,
+            cache: ImpostorCache::default(),
+            held: HashSet::new(),
+            last_seq: 0,
+            last_view: None,
+            visible: 0,
+            valid: 0,
+            culled_total: 0,
+            occluded_total: 0,
+            superseded: 0,
+            cancelled: 0,
+            empty: 0,
+            requested: 0,
+            predicted: 0,
+            sent: 0,
+            bytes: 0,
+        }
+    }
+
+    /// The work a new viewpoint needs. Viewpoints older than one already
+    /// seen are ignored (they arrived out of order).
+    pub fn viewpoint(&mut self, vp: &pb::Viewpoint) -> Result<Work, SessionError> {
+        if vp.seq <= self.last_seq && self.last_seq != 0 {
+            return Ok(Work::default());
+        }
+        let camera = Camera::from_viewpoint(vp).map_err(|source| SessionError::BadViewpoint { seq: vp.seq, source })?;
+        let velocity = vp.velocity.as_ref().map_or(glam::DVec3::ZERO, |v| glam::DVec3::new(v.x, v.y, v.z));
+        let velocity = if velocity.is_finite() { velocity } else { glam::DVec3::ZERO };
+        let view = View { camera, velocity, time_s: vp.client_time_ms * 1e-3 };
+        self.last_seq = vp.seq;
+        self.last_view = Some(view);
+        Ok(self.work_for(&view))
+    }
+
+    /// The last viewpoint decided again, for when a held update has gone
+    /// out: the swap that shows it need not wait for the camera to move.
+    pub fn redecide(&mut self) -> Work {
+        match self.last_view {
+            Some(view) => self.work_for(&view),
+            None => Work::default(),
+        }
+    }
+
+    fn work_for(&mut self, view: &View) -> Work {
+        let d = decide(&self.scene, view, &self.cache, &self.settings);
+        self.visible = d.visible;
+        self.valid = d.valid;
+        self.culled_total += d.culled as u64;
+        self.occluded_total += d.occluded as u64;
+        let session = self.id;
+        let key = |object| JobKey { session, object };
+        let mut work = Work::default();
+        for object in d.cancelled {
+            if self.cache.abandon(object).is_some() {
+                self.cancelled += 1;
+                work.cancel.push(key(object));
+            }
+        }
+        work.swap = self.retire(&d.retired);
+        work.reprioritize = d.reprioritized.into_iter().map(|(o, p)| (key(o), p)).collect();
+        self.requested += d.requests.len() as u64;
+        self.predicted += d.requests.iter().filter(|r| r.predicted).count() as u64;
+        for r in d.requests {
+            work.submit.push(Job {
+                key: key(r.object),
+                generation: self.cache.request(&r, view.time_s),
+                plane: r.plane,
+                projection: r.projection,
+                priority: r.priority,
+                viewpoint_seq: self.last_seq,
+            });
+        }
+        work
+    }
+
+    /// A finished job: ready to send if it is the newest request for its
+    /// object; superseded ones and failures give `None`.
+    pub fn finished(&mut self, r: JobResult) -> Option<Outcome> {
+        let object = r.key.object;
+        if let Ok(img) = &r.image {
+            self.cache.cost.observe((img.width * img.height) as f64, r.render_ms);
+        }
+        match r.image {
+            Ok(image) if self.cache.deliver(object, r.generation, r.plane, r.projection).show() => {
+                if image.covered() == 0 {
+                    self.empty += 1;
+                    return Some(Outcome::Nothing(self.retire(&[object]).unwrap_or_default()));
+                }
+                let patch = (r.projection == Projection::TopDown).then(|| GroundPatch::of(&self.scene, object)).flatten();
+                Some(Outcome::Impostor(Ready {
+                    object,
+                    generation: r.generation,
+                    corners: patch.map_or(r.plane.corners, |p| p.corners(&self.scene)),
+                    drape: patch.map(|p| p.drape(&self.scene)),
+                    image,
+                    viewpoint_seq: r.viewpoint_seq,
+                    render_ms: r.render_ms,
+                }))
+            }
+            Ok(_) => {
+                self.superseded += 1;
+                None
+            }
+            Err(e) => {
+                tracing::error!(session = self.id, object, "render failed: {e}");
+                if self.cache.pending_generation(object) == Some(r.generation) {
+                    self.cache.abandon(object);
+                }
+                None
+            }
+        }
+    }
+
+    /// Drops `objects` from what the client has: the swap that retires
+    /// them and reveals what was held back for them (the other side of
+    /// their split or merge); `None` when there is nothing to send.
+    fn retire(&mut self, objects: &[u32]) -> Option<pb::ImpostorSwap> {
+        if objects.is_empty() {
+            return None;
+        }
+        for &object in objects {
+            self.cache.retire(object);
+            self.held.remove(&object);
+        }
+        // What was held for them shows once nothing of its other side does.
+        let mut reveal: Vec<u32> =
+            objects.iter().flat_map(|o| self.other_side(*o)).filter(|o| self.held.contains(o) && !self.must_hold(*o)).collect();
+        reveal.sort_unstable();
+        reveal.dedup();
+        for o in &reveal {
+            self.held.remove(o);
+        }
+        Some(pb::ImpostorSwap { reveal, retire: objects.to_vec() })
+    }
+
+    /// The other side of every split or merge `object` takes part in:
+    /// the groups above it (its grove, its blocks) and the parts below it.
+    fn other_side(&self, object: u32) -> Vec<u32> {
+        if self.scene.object(object).is_none() {
+            return Vec::new();
+        }
+        self.scene.ancestors(object).chain(self.scene.descendants(object)).collect()
+    }
+
+    /// Whether an update for `object` must wait for a swap: the other side
+    /// of its split or merge is on the client.
+    fn must_hold(&self, object: u32) -> bool {
+        self.other_side(object).iter().any(|o| self.cache.shown(*o).is_some())
+    }
+
+    /// The wire update for a ready impostor, with its compressed payload
+    /// and glass reflectance (empty where it shows no glass).
+    pub fn update(&mut self, ready: &Ready, codec: pb::Codec, payload: Vec<u8>, reflectance: Vec<u8>) -> pb::ImpostorUpdate {
+        self.sent += 1;
+        self.bytes += (payload.len() + reflectance.len()) as u64;
+        let held = self.must_hold(ready.object);
+        if held {
+            self.held.insert(ready.object);
+        } else {
+            self.held.remove(&ready.object);
+        }
+        pb::ImpostorUpdate {
+            object_id: ready.object,
+            generation: ready.generation,
+            corners: ready.corners.iter().map(|c| vec3(*c)).collect(),
+            width: ready.image.width,
+            height: ready.image.height,
+            codec: codec as i32,
+            payload,
+            order: self.scene.object(ready.object).map(|o| o.draw_order()),
+            viewpoint_seq: ready.viewpoint_seq,
+            render_ms: ready.render_ms,
+            reflectance,
+            drape: ready.drape.clone(),
+            held,
+        }
+    }
+
+    pub fn stats(&self) -> pb::Stats {
+        let reuse = self.cache.reuse;
+        pb::Stats {
+            viewpoint_seq: self.last_seq,
+            jobs_pending: self.cache.pending() as u32,
+            objects_visible: self.visible as u32,
+            impostors_valid: self.valid as u32,
+            impostors_sent: self.sent,
+            bytes_sent: self.bytes,
+            jobs_superseded: self.superseded,
+            objects_culled: self.culled_total,
+            objects_occluded: self.occluded_total,
+            jobs_cancelled: self.cancelled,
+            jobs_requested: self.requested,
+            mean_lifetime_s: if reuse.replaced > 0 { reuse.achieved_s / reuse.replaced as f64 } else { 0.0 },
+            mean_expected_lifetime_s: if reuse.bounded > 0 { reuse.expected_s / reuse.bounded as f64 } else { 0.0 },
+            jobs_predicted: self.predicted,
+            impostors_empty: self.empty,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trompe_core::scene::synthetic;
+    use trompe_core::scene::NodeKind;
+
+    fn session() -> Session {
+        let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 4, ..Default::default() }));
+        Session::new(7, scene, Settings::default())
+    }
+
+    fn vp(seq: u64, x: f64) -> pb::Viewpoint {
+        let cam = Camera::from_pose(&format!("{x},-200,40,90,-10").parse().unwrap(), 60.0, 320, 240).unwrap();
+        cam.to_viewpoint(seq)
+    }
+
+    fn result(job: &Job) -> JobResult {
+        JobResult {
+            key: job.key,
+            generation: job.generation,
+            plane: job.plane,
+            projection: job.projection,
+            viewpoint_seq: job.viewpoint_seq,
+            image: Ok(Image {
+                width: job.plane.width,
+                height: job.plane.height,
+                rgba: vec![255; (job.plane.width * job.plane.height * 4) as usize],
+                reflectance: None,
+            }),
+            render_ms: 1.0,
+        }
+    }
+
+    #[test]
+    fn jobs_carry_the_session_and_settle_when_all_arrive() {
+        let mut s = session();
+        let jobs = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
+        assert!(!jobs.is_empty());
+        assert!(jobs.iter().all(|j| j.key.session == 7 && j.viewpoint_seq == 1));
+        assert_eq!(s.stats().jobs_pending as usize, jobs.len());
+        for j in &jobs {
+            let Some(Outcome::Impostor(ready)) = s.finished(result(j)) else { panic!("newest request is sent") };
+            // Bytes sent count the reflectance too.
+            let u = s.update(&ready, pb::Codec::RawRgba, vec![1, 2, 3], vec![4, 5]);
+            assert_eq!(u.corners.len(), 4);
+            assert!(u.order.is_some());
+            assert_eq!(u.reflectance, vec![4, 5]);
+        }
+        let st = s.stats();
+        assert_eq!((st.viewpoint_seq, st.jobs_pending), (1, 0));
+        assert_eq!(st.impostors_sent as usize, jobs.len());
+        assert_eq!(st.bytes_sent as usize, 5 * jobs.len());
+    }
+
+    #[test]
+    fn a_superseded_result_shows_only_until_something_newer_has() {
+        let mut s = session();
+        let first = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
+        // Ten seconds on, when the first renders could have finished (until
+        // then the director does not ask again).
+        let later = pb::Viewpoint { client_time_ms: 10_000.0, ..vp(2, 60.0) };
+        let second = s.viewpoint(&later).unwrap().submit;
+        let again: Vec<u32> = second.iter().map(|j| j.key.object).collect();
+        let stale = first.iter().find(|j| again.contains(&j.key.object)).expect("a big move renews something");
+        let newest = second.iter().find(|j| j.key.object == stale.key.object).unwrap();
+        // The client has nothing for it yet: the older image is better than none.
+        assert!(matches!(s.finished(result(stale)), Some(Outcome::Impostor(_))));
+        assert!(matches!(s.finished(result(newest)), Some(Outcome::Impostor(_))));
+        // Arriving after the newest, it is dropped.
+        assert!(s.finished(result(stale)).is_none());
+        assert_eq!(s.stats().jobs_superseded, 1);
+    }
+
+    #[test]
+    fn old_and_bad_viewpoints_are_handled_without_losing_state() {
+        let mut s = session();
+        let jobs = s.viewpoint(&vp(5, 0.0)).unwrap().submit;
+        assert!(s.viewpoint(&vp(4, 50.0)).unwrap().submit.is_empty(), "an older viewpoint is ignored");
+        let mut bad = vp(6, 0.0);
+        bad.fov_y_deg = f64::NAN;
+        let e = s.viewpoint(&bad).unwrap_err();
+        assert!(e.to_string().contains("viewpoint 6"), "{e}");
+        assert_eq!(s.stats().viewpoint_seq, 5);
+        assert_eq!(s.stats().jobs_pending as usize, jobs.len(), "pending work survives a bad message");
+    }
+
+    fn deliver_all(s: &mut Session, jobs: &[Job]) -> Vec<pb::ImpostorUpdate> {
+        let mut sent = Vec::new();
+        for j in jobs {
+            if let Some(Outcome::Impostor(ready)) = s.finished(result(j)) {
+                sent.push(s.update(&ready, pb::Codec::RawRgba, vec![], vec![]));
+            }
+        }
+        sent
+    }
+
+    /// The group among `groups` that `object` lies under, if any.
+    fn group_of(s: &Session, groups: &[u32], object: u32) -> Option<u32> {
+        std::iter::successors(s.scene.objects[object as usize].parent, |p| s.scene.objects[*p as usize].parent).find(|p| groups.contains(p))
+    }
+
+    /// A split reaches the client as one change: the parts (tiles, groves,
+    /// trees) arrive held while their block or grove shows, and one swap
+    /// reveals them and retires it; nothing else is ever held.
+    #[test]
+    fn a_split_is_one_swap_of_held_parts_for_their_group() {
+        let mut s = session();
+        let far = Camera::from_pose(&"0,-900,400,90,-25".parse().unwrap(), 60.0, 320, 240).unwrap();
+        let first = s.viewpoint(&far.to_viewpoint(1)).unwrap();
+        let sent = deliver_all(&mut s, &first.submit);
+        assert!(sent.iter().all(|u| !u.held), "nothing is held while nothing is replaced");
+        let groups: Vec<u32> = sent
+            .iter()
+            .map(|u| u.object_id)
+            .filter(|o| matches!(s.scene.objects[*o as usize].kind, NodeKind::Grove | NodeKind::Block))
+            .collect();
+        assert!(groups.iter().any(|g| s.scene.objects[*g as usize].kind == NodeKind::Block), "far blocks merge");
+        // Down among the trees: blocks and groves split.
+        let z = s.scene.terrain.sample(0.0, -200.0) + 1.7;
+        let near = Camera::from_pose(&format!("0,-200,{z},90,0").parse().unwrap(), 60.0, 320, 240).unwrap();
+        let work = s.viewpoint(&near.to_viewpoint(2)).unwrap();
+        // Groups whose parts are all out of view may go at once; nothing is
+        // held yet, so nothing is revealed.
+        let early = work.swap.unwrap_or_default();
+        assert!(early.reveal.is_empty());
+        let parts = deliver_all(&mut s, &work.submit);
+        let split: Vec<&pb::ImpostorUpdate> =
+            parts.iter().filter(|u| group_of(&s, &groups, u.object_id).is_some_and(|g| !early.retire.contains(&g))).collect();
+        assert!(!split.is_empty(), "parts of a shown group were rendered");
+        assert!(split.iter().all(|u| u.held), "parts of a group still shown arrive held");
+        assert!(parts.iter().filter(|u| u.held).all(|u| split.iter().any(|t| t.object_id == u.object_id)));
+        let swap = s.redecide().swap.expect("the parts are all there: the group goes");
+        for g in &swap.retire {
+            assert!(groups.contains(g), "{g} retired is no group that showed");
+            // Every held part of a retired group is revealed in the same swap.
+            for t in split.iter().filter(|t| group_of(&s, &groups, t.object_id) == Some(*g)) {
+                assert!(swap.reveal.contains(&t.object_id), "part {} of group {g} not revealed", t.object_id);
+            }
+        }
+        assert!(swap.reveal.iter().all(|t| group_of(&s, &swap.retire, *t).is_some()));
+        // Revealed parts are no longer held: a newer image of one is sent as is.
+        assert!(!s.held.iter().any(|t| swap.reveal.contains(t)));
+    }
+
+    /// Flying in over the blocks and out again, everything delivered at
+    /// each step: the client never draws a leaf twice (no double image),
+    /// and once a step's renders are in, every leaf in view is drawn.
+    #[test]
+    fn merges_and_splits_never_draw_a_leaf_twice_or_leave_a_hole() {
+        let mut s = session();
+        let mut drawn: HashSet<u32> = HashSet::new();
+        let mut held: HashSet<u32> = HashSet::new();
+        let mut revealed = 0;
+        let mut apply = |s: &Session, swap: Option<pb::ImpostorSwap>, drawn: &mut HashSet<u32>, held: &mut HashSet<u32>| {
+            let Some(w) = swap else { return };
+            revealed += w.reveal.len();
+            for r in &w.retire {
+                drawn.remove(r);
+                held.remove(r);
+            }
+            for r in &w.reveal {
+                assert!(held.remove(r), "{r} revealed but not held");
+                drawn.insert(*r);
+            }
+            let mut leaves: Vec<u32> = drawn.iter().flat_map(|d| s.scene.leaves(*d)).collect();
+            let n = leaves.len();
+            leaves.sort();
+            leaves.dedup();
+            assert_eq!(leaves.len(), n, "a leaf is drawn twice");
+        };
+        let heights = [600.0, 300.0, 120.0, 40.0, 8.0, 40.0, 300.0, 600.0];
+        let mut kinds = Vec::new();
+        for (k, h) in heights.iter().enumerate() {
+            let y = -900.0 + 100.0 * k as f64;
+            let ground = s.scene.terrain.sample(0.0, y);
+            let cam = Camera::from_pose(&format!("0,{y},{},90,-20", ground + h).parse().unwrap(), 60.0, 320, 240).unwrap();
+            let mut work = s.viewpoint(&cam.to_viewpoint(k as u64 + 1)).unwrap();
+            loop {
+                apply(&s, work.swap.take(), &mut drawn, &mut held);
+                if work.submit.is_empty() {
+                    break;
+                }
+                for u in deliver_all(&mut s, &work.submit) {
+                    if u.held {
+                        held.insert(u.object_id);
+                    } else {
+                        drawn.insert(u.object_id);
+                    }
+                    let mut leaves: Vec<u32> = drawn.iter().flat_map(|d| s.scene.leaves(*d)).collect();
+                    let n = leaves.len();
+                    leaves.sort();
+                    leaves.dedup();
+                    assert_eq!(leaves.len(), n, "step {k}: {} drawn over what it replaces", u.object_id);
+                }
+                work = s.redecide();
+            }
+            kinds.extend(drawn.iter().map(|d| s.scene.objects[*d as usize].kind));
+            let cut = crate::view_cut(&s.scene, &View::still(cam), &s.settings);
+            let hidden = crate::cull::Occlusion::new(&s.scene, cam.eye);
+            for n in cut {
+                let o = &s.scene.objects[n as usize];
+                if cam.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds)) {
+                    assert!(
+                        drawn.contains(&n)
+                            || held.is_empty() && s.scene.leaves(n).iter().all(|l| drawn.iter().any(|d| s.scene.leaves(*d).contains(l))),
+                        "step {k}: {} in view and not drawn",
+                        o.name
+                    );
+                }
+            }
+        }
+        assert!(kinds.contains(&NodeKind::Block) && kinds.contains(&NodeKind::Tree), "the flight shows blocks and trees: {kinds:?}");
+        assert!(revealed > 0, "some parts waited held for their swap");
+    }
+
+    #[test]
+    fn an_empty_image_retires_instead_of_crossing_the_network() {
+        let mut s = session();
+        let jobs = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
+        let mut r = result(&jobs[0]);
+        r.image = Ok(Image { width: 2, height: 2, rgba: vec![0; 16], reflectance: None });
+        assert!(matches!(s.finished(r), Some(Outcome::Nothing(w)) if w.retire == [jobs[0].key.object]));
+        assert_eq!(s.stats().impostors_empty, 1);
+        assert_eq!(s.stats().jobs_pending as usize, jobs.len() - 1);
+    }
+}

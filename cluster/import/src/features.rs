@@ -1,0 +1,407 @@
+//! From OpenStreetMap tags to scene features: buildings (ways and
+//! multipolygon relations with `building=*`), `natural=tree` nodes,
+//! `highway=*` ways, and grass, park and parking areas, each projected into
+//! the scene's UTM frame relative to its origin.
+//!
+//! Tag meanings follow the OSM wiki (Key:height, Key:building:levels,
+//! Key:highway, Key:width).
+
+use super::osm::{tag, MemberKind, OsmData, Tags};
+use super::ImportError;
+use glam::DVec2;
+use std::path::Path;
+use trompe_core::scene::source::{Building, GroundArea, GroundClass, Polygon, RoofShape, Species, Tree, Way};
+
+/// Storey height for `building:levels` (the OSM wiki's rule of thumb).
+pub const LEVEL_HEIGHT_M: f64 = 3.0;
+/// Wall height of a building with neither `height` nor `building:levels`.
+pub const DEFAULT_BUILDING_HEIGHT_M: f64 = 8.0;
+pub const DEFAULT_BROADLEAF_HEIGHT_M: f64 = 12.0;
+pub const DEFAULT_CONIFER_HEIGHT_M: f64 = 15.0;
+
+#[derive(Debug, Default)]
+pub struct Features {
+    pub buildings: Vec<Building>,
+    pub trees: Vec<Tree>,
+    pub ground: Vec<GroundArea>,
+    pub ways: Vec<Way>,
+    /// Features left out because no point of theirs lies on the elevation.
+    pub outside: usize,
+    /// What was skipped and why (only in lenient mode, or harmless).
+    pub warnings: Vec<String>,
+}
+
+/// Where a feature is, for error messages.
+#[derive(Clone, Copy, Debug)]
+enum Id {
+    Node(i64),
+    Way(i64),
+    Relation(i64),
+}
+
+impl std::fmt::Display for Id {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Id::Node(i) => write!(f, "node {i}"),
+            Id::Way(i) => write!(f, "way {i}"),
+            Id::Relation(i) => write!(f, "relation {i}"),
+        }
+    }
+}
+
+/// Road width in metres by `highway` class, and whether it is a footway.
+/// Widths are typical carriageway widths (two lanes of about 3.5 m for
+/// the larger classes); `width=*` overrides them.
+fn highway_class(v: &str) -> Option<(GroundClass, f64)> {
+    Some(match v {
+        "footway" | "path" | "steps" | "bridleway" => (GroundClass::Sidewalk, 2.0),
+        "cycleway" => (GroundClass::Sidewalk, 2.5),
+        "pedestrian" => (GroundClass::Sidewalk, 5.0),
+        "motorway" | "trunk" => (GroundClass::Road, 14.0),
+        "primary" => (GroundClass::Road, 10.0),
+        "secondary" => (GroundClass::Road, 9.0),
+        "tertiary" => (GroundClass::Road, 8.0),
+        "residential" | "unclassified" | "living_street" => (GroundClass::Road, 7.0),
+        "motorway_link" | "trunk_link" | "primary_link" | "secondary_link" | "tertiary_link" => (GroundClass::Road, 7.0),
+        "service" => (GroundClass::Road, 4.5),
+        "track" => (GroundClass::Road, 3.0),
+        // proposed, construction, platform, elevator, corridor, raceway,
+        // bus_guideway...: nothing to paint on the ground.
+        _ => return None,
+    })
+}
+
+/// A length tag: metres, with an optional "m", or feet with "ft" or "'".
+pub fn parse_length(v: &str) -> Option<f64> {
+    let s = v.trim();
+    let (num, factor) = if let Some(n) = s.strip_suffix("ft") {
+        (n, 0.3048)
+    } else if let Some(n) = s.strip_suffix('\'') {
+        (n, 0.3048)
+    } else if let Some(n) = s.strip_suffix('m') {
+        (n, 1.0)
+    } else {
+        (s, 1.0)
+    };
+    let x: f64 = num.trim().parse().ok()?;
+    (x.is_finite() && x >= 0.0).then_some(x * factor)
+}
+
+struct Ctx<'a> {
+    path: &'a Path,
+    data: &'a OsmData,
+    lenient: bool,
+    warnings: Vec<String>,
+}
+
+impl Ctx<'_> {
+    /// A bad tag is an error, or in lenient mode a warning and `None`.
+    fn length(&mut self, id: Id, tags: &Tags, key: &str) -> Result<Option<f64>, ImportError> {
+        let Some(v) = tag(tags, key) else { return Ok(None) };
+        match parse_length(v) {
+            Some(x) => Ok(Some(x)),
+            None if self.lenient => {
+                self.warnings.push(format!("{id}: {key}={v:?} is not a length; ignored"));
+                Ok(None)
+            }
+            None => Err(ImportError::BadTag { path: self.path.to_owned(), element: id.to_string(), key: key.into(), value: v.into() }),
+        }
+    }
+
+    /// Node positions of a way, or the missing node.
+    fn way_points(&self, way: i64) -> Result<Vec<(f64, f64)>, i64> {
+        let w = &self.data.ways[&way];
+        w.refs.iter().map(|r| self.data.nodes.get(r).copied().ok_or(*r)).collect()
+    }
+
+    fn missing_node(&mut self, id: Id, way: i64, node: i64) -> Result<(), ImportError> {
+        if self.lenient {
+            self.warnings.push(format!("{id}: way {way} references node {node}, which the file does not hold; skipped"));
+            Ok(())
+        } else {
+            Err(ImportError::MissingNode { path: self.path.to_owned(), way, node })
+        }
+    }
+}
+
+/// Joins way segments end to end into closed rings (an outer boundary of a
+/// multipolygon may be split over several ways). Open leftovers are
+/// returned as errors by the first way involved.
+fn assemble_rings(mut segments: Vec<(i64, Vec<i64>)>) -> (Vec<Vec<i64>>, Vec<i64>) {
+    let mut rings = Vec::new();
+    let mut open = Vec::new();
+    while let Some((id, mut ring)) = segments.pop() {
+        loop {
+            if ring.len() >= 4 && ring.first() == ring.last() {
+                rings.push(ring);
+                break;
+            }
+            let end = *ring.last().unwrap();
+            let Some(k) = segments.iter().position(|(_, s)| s.first() == Some(&end) || s.last() == Some(&end)) else {
+                open.push(id);
+                break;
+            };
+            let (_, mut s) = segments.swap_remove(k);
+            if s.first() != Some(&end) {
+                s.reverse();
+            }
+            ring.extend_from_slice(&s[1..]);
+        }
+    }
+    (rings, open)
+}
+
+/// A ring of node positions to a polygon: projected, without the repeated
+/// closing point, counter-clockwise. `None` if degenerate.
+fn polygon(ring: &[DVec2]) -> Option<Polygon> {
+    let mut p: Vec<DVec2> = ring.to_vec();
+    if p.len() > 1 && p.first() == p.last() {
+        p.pop();
+    }
+    p.dedup();
+    if p.len() < 3 {
+        return None;
+    }
+    let area2: f64 = (0..p.len()).map(|i| p[i].perp_dot(p[(i + 1) % p.len()])).sum();
+    if area2.abs() < 1e-6 {
+        return None;
+    }
+    if area2 < 0.0 {
+        p.reverse();
+    }
+    Some(p)
+}
+
+/// The areas a feature may be, from its tags.
+fn area_class(tags: &Tags) -> Option<GroundClass> {
+    if tag(tags, "amenity") == Some("parking") {
+        Some(GroundClass::Parking)
+    } else if tag(tags, "landuse") == Some("grass") || tag(tags, "leisure") == Some("park") {
+        Some(GroundClass::Grass)
+    } else {
+        None
+    }
+}
+
+fn is_building(tags: &Tags) -> bool {
+    tag(tags, "building").is_some_and(|v| v != "no")
+}
+
+/// `project` maps (longitude, latitude) to scene coordinates; `inside`
+/// says whether a scene point lies on the elevation model.
+pub fn extract(
+    path: &Path,
+    data: &OsmData,
+    lenient: bool,
+    project: &dyn Fn(f64, f64) -> Option<DVec2>,
+    inside: &dyn Fn(DVec2) -> bool,
+) -> Result<Features, ImportError> {
+    let mut cx = Ctx { path, data, lenient, warnings: Vec::new() };
+    let mut f = Features::default();
+    let proj = |pts: &[(f64, f64)]| -> Option<Vec<DVec2>> { pts.iter().map(|&(lon, lat)| project(lon, lat)).collect() };
+
+    // Closed rings with the tags that say what they are, and the inner
+    // rings they leave out: ways first, then the outer rings of multipolygon
+    // relations with the inner rings inside each.
+    let mut rings: Vec<(Id, &Tags, Vec<(f64, f64)>, Vec<Vec<(f64, f64)>>)> = Vec::new();
+    let mut way_ids: Vec<i64> = data.ways.keys().copied().collect();
+    way_ids.sort_unstable();
+    for &id in &way_ids {
+        let w = &data.ways[&id];
+        let wanted = is_building(&w.tags) || area_class(&w.tags).is_some() || tag(&w.tags, "highway").is_some();
+        if !wanted {
+            continue;
+        }
+        let pts = match cx.way_points(id) {
+            Ok(p) => p,
+            Err(node) => {
+                cx.missing_node(Id::Way(id), id, node)?;
+                continue;
+            }
+        };
+        if let Some(hw) = tag(&w.tags, "highway") {
+            if tag(&w.tags, "area") == Some("yes") {
+                continue;
+            }
+            let Some((class, default_width)) = highway_class(hw) else { continue };
+            let width = cx.length(Id::Way(id), &w.tags, "width")?.filter(|&x| x > 0.0).unwrap_or(default_width);
+            let Some(points) = proj(&pts) else { continue };
+            if points.len() < 2 {
+                continue;
+            }
+            if !points.iter().any(|&p| inside(p)) {
+                f.outside += 1;
+                continue;
+            }
+            f.ways.push(Way { class, points, width });
+            continue;
+        }
+        let closed = w.refs.len() >= 4 && w.refs.first() == w.refs.last();
+        if !closed {
+            cx.warnings.push(format!("way {id}: an area that is not closed; skipped"));
+            continue;
+        }
+        rings.push((Id::Way(id), &w.tags, pts, Vec::new()));
+    }
+    for r in &data.relations {
+        if tag(&r.tags, "type") != Some("multipolygon") || !(is_building(&r.tags) || area_class(&r.tags).is_some()) {
+            continue;
+        }
+        let (mut segments, mut inner) = (Vec::new(), Vec::new());
+        let mut complete = true;
+        for m in r.members.iter().filter(|m| m.kind == MemberKind::Way && matches!(m.role.as_str(), "outer" | "inner" | "")) {
+            let Some(w) = data.ways.get(&m.id) else {
+                if lenient {
+                    cx.warnings.push(format!("relation {}: way {} is not in the file; relation skipped", r.id, m.id));
+                    complete = false;
+                    break;
+                }
+                return Err(ImportError::MissingWay { path: path.to_owned(), relation: r.id, way: m.id });
+            };
+            if let Some(&node) = w.refs.iter().find(|n| !data.nodes.contains_key(n)) {
+                cx.missing_node(Id::Relation(r.id), m.id, node)?;
+                complete = false;
+                break;
+            }
+            if m.role == "inner" { &mut inner } else { &mut segments }.push((m.id, w.refs.clone()));
+        }
+        if !complete {
+            continue;
+        }
+        let (closed, open) = assemble_rings(segments);
+        let (holes, open_inner) = assemble_rings(inner);
+        for (w, role) in open.into_iter().map(|w| (w, "outer")).chain(open_inner.into_iter().map(|w| (w, "inner"))) {
+            cx.warnings.push(format!("relation {}: {role} way {w} does not close a ring; left out", r.id));
+        }
+        let at = |ring: &[i64]| -> Vec<(f64, f64)> { ring.iter().map(|n| data.nodes[n]).collect() };
+        let holes: Vec<Vec<(f64, f64)>> = holes.iter().map(|h| at(h)).collect();
+        for ring in closed {
+            let pts = at(&ring);
+            let outline: Vec<DVec2> = pts.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
+            let within =
+                holes.iter().filter(|h| trompe_core::scene::ground::inside(&outline, DVec2::new(h[0].0, h[0].1))).cloned().collect();
+            rings.push((Id::Relation(r.id), &r.tags, pts, within));
+        }
+    }
+
+    let mut footprints = Vec::new();
+    for (id, tags, pts, inner) in rings {
+        let Some(poly) = proj(&pts).and_then(|p| polygon(&p)) else {
+            cx.warnings.push(format!("{id}: a degenerate ring; skipped"));
+            continue;
+        };
+        let mut holes = Vec::with_capacity(inner.len());
+        for h in inner {
+            match proj(&h).and_then(|p| polygon(&p)) {
+                Some(p) => holes.push(p),
+                None => cx.warnings.push(format!("{id}: a degenerate inner ring; left out")),
+            }
+        }
+        if !poly.iter().any(|&p| inside(p)) {
+            f.outside += 1;
+            continue;
+        }
+        if is_building(tags) {
+            let roof = match tag(tags, "roof:shape") {
+                Some("hipped") => RoofShape::Hipped,
+                _ => RoofShape::Flat,
+            };
+            let height = cx.length(id, tags, "height")?;
+            let levels = match tag(tags, "building:levels") {
+                None => None,
+                Some(v) => match v.trim().parse::<f64>() {
+                    Ok(x) if x.is_finite() && x >= 0.0 => Some(x * LEVEL_HEIGHT_M),
+                    _ if lenient => {
+                        cx.warnings.push(format!("{id}: building:levels={v:?} is not a number; ignored"));
+                        None
+                    }
+                    _ => {
+                        return Err(ImportError::BadTag {
+                            path: path.to_owned(),
+                            element: id.to_string(),
+                            key: "building:levels".into(),
+                            value: v.into(),
+                        })
+                    }
+                },
+            };
+            // `height` is to the top of the roof; a hipped roof's own height
+            // comes off it to leave the walls.
+            let roof_height = if roof == RoofShape::Hipped { cx.length(id, tags, "roof:height")?.unwrap_or(0.0) } else { 0.0 };
+            let height = match (height, levels) {
+                (Some(h), _) => (h - roof_height).max(1.0),
+                (None, Some(l)) if l > 0.0 => l,
+                _ => DEFAULT_BUILDING_HEIGHT_M,
+            };
+            let name = tag(tags, "name").map(str::to_owned).unwrap_or_else(|| id.to_string());
+            footprints.push(GroundArea { class: GroundClass::Footprint, polygon: poly.clone(), holes: holes.clone() });
+            f.buildings.push(Building { name, footprint: poly, holes, height, roof });
+        } else if let Some(class) = area_class(tags) {
+            f.ground.push(GroundArea { class, polygon: poly, holes });
+        }
+    }
+    // Parking is painted over parks and grass, footprints over everything.
+    f.ground.sort_by_key(|g| g.class != GroundClass::Grass);
+    f.ground.extend(footprints);
+
+    for (id, tags) in &data.tagged_nodes {
+        if tag(tags, "natural") != Some("tree") {
+            continue;
+        }
+        let Some(&(lon, lat)) = data.nodes.get(id) else { continue };
+        let Some(position) = project(lon, lat) else { continue };
+        if !inside(position) {
+            f.outside += 1;
+            continue;
+        }
+        let species = match tag(tags, "leaf_type") {
+            Some("needleleaved") => Species::Conifer,
+            _ => Species::Broadleaf,
+        };
+        let default = if species == Species::Conifer { DEFAULT_CONIFER_HEIGHT_M } else { DEFAULT_BROADLEAF_HEIGHT_M };
+        let height = cx.length(Id::Node(*id), tags, "height")?.filter(|&h| h > 0.5).unwrap_or(default);
+        f.trees.push(Tree { position, species, height, seed: *id as u64 });
+    }
+    f.warnings = cx.warnings;
+    Ok(f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lengths() {
+        assert_eq!(parse_length("12"), Some(12.0));
+        assert_eq!(parse_length(" 12.5 m"), Some(12.5));
+        assert_eq!(parse_length("7m"), Some(7.0));
+        assert!((parse_length("10 ft").unwrap() - 3.048).abs() < 1e-12);
+        assert!((parse_length("10'").unwrap() - 3.048).abs() < 1e-12);
+        assert_eq!(parse_length("tall"), None);
+        assert_eq!(parse_length("-3"), None);
+        assert_eq!(parse_length("3;4"), None);
+    }
+
+    #[test]
+    fn rings_from_split_outer_ways() {
+        // 1-2-3 and 3-4-1 (reversed as 1-4-3) close one ring; 7-8 stays open.
+        let (rings, open) = assemble_rings(vec![(10, vec![1, 2, 3]), (11, vec![1, 4, 3]), (12, vec![7, 8])]);
+        assert_eq!(open, vec![12]);
+        assert_eq!(rings.len(), 1);
+        let r = &rings[0];
+        assert_eq!(r.first(), r.last());
+        let mut inner: Vec<i64> = r[..r.len() - 1].to_vec();
+        inner.sort();
+        assert_eq!(inner, vec![1, 2, 3, 4]);
+    }
+
+    #[test]
+    fn polygons_come_out_counter_clockwise_and_open() {
+        let cw = [DVec2::new(0.0, 0.0), DVec2::new(0.0, 1.0), DVec2::new(1.0, 1.0), DVec2::new(1.0, 0.0), DVec2::new(0.0, 0.0)];
+        let p = polygon(&cw).unwrap();
+        assert_eq!(p.len(), 4);
+        let area2: f64 = (0..4).map(|i| p[i].perp_dot(p[(i + 1) % 4])).sum();
+        assert!(area2 > 0.0);
+        assert!(polygon(&[DVec2::ZERO, DVec2::X, DVec2::ZERO]).is_none());
+    }
+}

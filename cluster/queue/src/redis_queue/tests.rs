@@ -1,0 +1,226 @@
+//! The Redis queue against a real redis-server on a random port.
+
+use super::server::RedisServer;
+use super::*;
+use crate::in_process::tests::plane;
+use std::sync::mpsc;
+
+fn job(session: u64, object: u32, generation: u64, priority: f64) -> Job {
+    Job { key: JobKey { session, object }, generation, plane: plane(), projection: Default::default(), priority, viewpoint_seq: generation }
+}
+
+fn queue(server: &RedisServer) -> Arc<RedisQueue> {
+    RedisQueue::connect(&server.url(), "test").unwrap()
+}
+
+/// A session id of a live gateway.
+fn session(q: &RedisQueue, n: u64) -> u64 {
+    RedisQueue::session_base(q.claim_gateway().unwrap()) + n
+}
+
+struct Channel(Mutex<mpsc::Sender<JobResult>>);
+impl ResultSink for Channel {
+    fn deliver(&self, r: JobResult) {
+        let _ = self.0.lock().unwrap().send(r);
+    }
+}
+
+/// A new gateway on `q` reading its results: a session id of it, its results.
+fn reading(q: &Arc<RedisQueue>) -> (u64, mpsc::Receiver<JobResult>, JoinHandle<()>) {
+    let g = q.claim_gateway().unwrap();
+    let (tx, rx) = mpsc::channel();
+    let reader = q.serve_results(g, ("test".into(), "{}".into()), Arc::new(Channel(Mutex::new(tx))));
+    (RedisQueue::session_base(g) + 1, rx, reader)
+}
+
+fn result(job: &Job, width: u32, height: u32) -> JobResult {
+    let rgba = (0..width * height * 4).map(|i| (i % 251) as u8).collect();
+    JobResult {
+        key: job.key,
+        generation: job.generation,
+        plane: job.plane,
+        projection: job.projection,
+        viewpoint_seq: job.viewpoint_seq,
+        image: Ok(Image { width, height, rgba, reflectance: None }),
+        render_ms: 2.5,
+    }
+}
+
+#[test]
+fn priorities_supersession_cancel_and_reprioritize_behave_as_in_process() {
+    let server = RedisServer::start().unwrap();
+    let q = queue(&server);
+    let s = session(&q, 1);
+    for (o, p) in [(1, 5.0), (2, 50.0), (3, 0.5), (4, 20.0)] {
+        q.submit(job(s, o, 1, p));
+    }
+    q.submit(job(s, 4, 2, 1.0));
+    assert_eq!(q.stats().superseded, 1);
+    assert!(q.cancel(&JobKey { session: s, object: 3 }));
+    assert!(!q.cancel(&JobKey { session: s, object: 3 }));
+    assert!(q.reprioritize(&JobKey { session: s, object: 1 }, 99.0));
+    assert!(!q.reprioritize(&JobKey { session: s, object: 42 }, 99.0));
+    assert_eq!(q.stats().queued, 3);
+    let order: Vec<(u32, u64)> = (0..3).map(|_| q.pop(Duration::ZERO).map(|j| (j.key.object, j.generation)).unwrap()).collect();
+    assert_eq!(order, [(1, 1), (2, 1), (4, 2)]);
+    assert!(q.pop(Duration::ZERO).is_none());
+    let st = q.stats();
+    assert_eq!((st.queued, st.submitted, st.cancelled), (0, 5, 1));
+}
+
+#[test]
+fn sessions_take_turns_so_a_flood_cannot_starve_another() {
+    let server = RedisServer::start().unwrap();
+    let q = queue(&server);
+    let (flood, quiet, third) = (session(&q, 1), session(&q, 2), session(&q, 3));
+    q.submit_all((0..200).map(|o| job(flood, o, 1, 1000.0 + o as f64)).collect());
+    q.submit_all((0..3).map(|o| job(quiet, o, 1, 0.001 * o as f64)).collect());
+    q.submit_all(vec![job(third, 0, 1, 5.0)]);
+    let sessions: Vec<u64> = (0..8).map(|_| q.pop(Duration::ZERO).unwrap().key.session).collect();
+    // Round robin in order of arrival while each has work, then the flood alone.
+    assert_eq!(sessions, [flood, quiet, third, flood, quiet, flood, quiet, flood]);
+    assert_eq!(q.stats().queued, 200 - 4);
+    assert!(q.cancel_session(flood) == 196 && q.pop(Duration::ZERO).is_none());
+}
+
+#[test]
+fn within_a_session_the_highest_priority_comes_first() {
+    let server = RedisServer::start().unwrap();
+    let q = queue(&server);
+    let s = session(&q, 1);
+    q.submit_all([(1, 5.0), (2, 50.0), (3, 0.5)].into_iter().map(|(o, p)| job(s, o, 1, p)).collect());
+    let order: Vec<u32> = (0..3).map(|_| q.pop(Duration::ZERO).unwrap().key.object).collect();
+    assert_eq!(order, [2, 1, 3]);
+}
+
+#[test]
+fn a_blocked_worker_wakes_for_a_submit_from_another_process() {
+    let server = RedisServer::start().unwrap();
+    let (gateway, worker) = (queue(&server), queue(&server));
+    let s = session(&gateway, 1);
+    // The timeout is far longer than any wake-up could take on a busy machine.
+    let t = std::thread::spawn(move || worker.pop(Duration::from_secs(60)).map(|j| j.key.object));
+    std::thread::sleep(Duration::from_millis(100));
+    let t0 = Instant::now();
+    gateway.submit(job(s, 9, 1, 1.0));
+    assert_eq!(t.join().unwrap(), Some(9));
+    assert!(t0.elapsed() < Duration::from_secs(30), "woken by the submit, not by the timeout");
+}
+
+#[test]
+fn results_reach_the_gateway_that_asked_in_chunks_and_once() {
+    let server = RedisServer::start().unwrap();
+    let (gateway, other, worker) = (queue(&server), queue(&server), queue(&server));
+    let (s, rx, _reader) = reading(&gateway);
+    let (_, rx2, _other_reader) = reading(&other);
+    gateway.submit(job(s, 1, 1, 1.0));
+    let j = worker.pop(Duration::from_secs(30)).unwrap();
+    // 600x400 RGBA is 960000 bytes: four chunks.
+    let sent = result(&j, 600, 400);
+    let rgba = sent.image.as_ref().unwrap().rgba.clone();
+    worker.deliver(sent);
+    let got = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+    assert_eq!((got.key, got.generation, got.render_ms, got.plane), (j.key, 1, 2.5, j.plane));
+    assert!(got.image.unwrap().rgba == rgba, "the chunks reassemble into the image");
+    // A second delivery of the same lease publishes nothing.
+    worker.held.lock().unwrap().insert((j.key, j.generation), format!("{s}:1:1"));
+    worker.deliver(result(&j, 2, 2));
+    assert!(rx.recv_timeout(Duration::from_millis(600)).is_err());
+    assert!(rx2.try_recv().is_err(), "the other gateway got nothing");
+    gateway.close();
+    other.close();
+}
+
+#[test]
+fn a_dead_workers_job_is_requeued_and_its_late_result_dropped() {
+    let server = RedisServer::start().unwrap();
+    let (gateway, dead, alive) = (queue(&server), queue(&server), queue(&server));
+    let (s, rx, _reader) = reading(&gateway);
+    gateway.submit(job(s, 5, 1, 1.0));
+    // The lease starts after t0, so nothing can be requeued before LEASE has passed.
+    let t0 = Instant::now();
+    let taken = dead.pop(Duration::from_secs(30)).unwrap();
+    // No heartbeat: the lease runs out and the gateway's reaper requeues it.
+    let again = alive.pop(LEASE * 30).expect("requeued");
+    let waited = t0.elapsed();
+    assert!(waited >= LEASE, "requeued after the lease: {waited:?}");
+    assert_eq!((again.key, again.generation), (taken.key, taken.generation));
+    assert_eq!(gateway.stats().requeued, 1);
+    // The dead one wakes up late: its lease is gone, nothing is published.
+    dead.deliver(result(&taken, 4, 4));
+    alive.deliver(result(&again, 4, 4));
+    assert_eq!(rx.recv_timeout(Duration::from_secs(5)).unwrap().key, again.key);
+    assert!(rx.recv_timeout(Duration::from_millis(600)).is_err(), "delivered once");
+    gateway.close();
+}
+
+#[test]
+fn a_heartbeat_keeps_a_long_job_leased() {
+    let server = RedisServer::start().unwrap();
+    let (gateway, worker, other) = (queue(&server), queue(&server), queue(&server));
+    let (s, _rx, _reader) = reading(&gateway);
+    let _beat = worker.heartbeat(1);
+    gateway.submit(job(s, 5, 1, 1.0));
+    assert!(worker.pop(Duration::from_secs(30)).is_some());
+    assert!(other.pop(LEASE * 3).is_none(), "a live worker's job is not requeued");
+    assert_eq!(worker.workers().unwrap().get(worker.holder()).map(|r| r.threads), Some(1));
+    worker.close();
+    gateway.close();
+}
+
+#[test]
+fn after_a_redis_restart_the_gateway_submits_its_outstanding_jobs_again() {
+    let mut server = RedisServer::start().unwrap();
+    let (gateway, worker) = (queue(&server), queue(&server));
+    let (s, rx, _reader) = reading(&gateway);
+    gateway.submit_all((0..3).map(|o| job(s, o, 1, o as f64)).collect());
+    server.restart(Duration::from_millis(300)).unwrap();
+    // Submitted while Redis was away or after it came back empty: all of them come back.
+    gateway.submit(job(s, 3, 1, 10.0));
+    let mut got = Vec::new();
+    let t0 = Instant::now();
+    while got.len() < 4 && t0.elapsed() < Duration::from_secs(60) {
+        if let Some(j) = worker.pop(Duration::from_millis(200)) {
+            worker.deliver(result(&j, 2, 2));
+            got.push(rx.recv_timeout(Duration::from_secs(30)).unwrap().key.object);
+        }
+    }
+    got.sort();
+    assert_eq!(got, [0, 1, 2, 3], "each job once");
+    gateway.close();
+}
+
+/// What a gateway submits again after a restart may already be with a
+/// worker (popped after Redis came back) or rendered and on its way: it
+/// is neither queued again while held nor handed to the session twice.
+#[test]
+fn a_job_submitted_again_is_rendered_and_delivered_once() {
+    let server = RedisServer::start().unwrap();
+    let (gateway, worker) = (queue(&server), queue(&server));
+    let (s, rx, _reader) = reading(&gateway);
+    gateway.submit(job(s, 7, 1, 1.0));
+    let held = worker.pop(Duration::from_secs(30)).unwrap();
+    // As after a restart: every outstanding job goes in again.
+    gateway.restarted.store(true, Ordering::Relaxed);
+    gateway.resend();
+    assert!(worker.pop(Duration::ZERO).is_none(), "a held job is not queued again");
+    // A newer generation of the same object is.
+    gateway.submit(job(s, 8, 1, 1.0));
+    gateway.submit(job(s, 8, 2, 1.0));
+    assert_eq!(worker.pop(Duration::ZERO).map(|j| (j.key.object, j.generation)), Some((8, 2)));
+    worker.deliver(result(&held, 2, 2));
+    assert_eq!(rx.recv_timeout(Duration::from_secs(30)).unwrap().key.object, 7);
+    // Submitted again after it was rendered, before its result was read:
+    // rendered a second time, but the session sees it once.
+    gateway.submit(job(s, 7, 1, 1.0));
+    let twice = worker.pop(Duration::from_secs(30)).unwrap();
+    assert_eq!((twice.key, twice.generation), (held.key, held.generation));
+    worker.deliver(result(&twice, 2, 2));
+    // A marker behind it on the same stream: once it arrives, the second
+    // render has been read and dropped.
+    gateway.submit(job(s, 9, 1, 1.0));
+    let marker = worker.pop(Duration::from_secs(30)).unwrap();
+    worker.deliver(result(&marker, 2, 2));
+    assert_eq!(rx.recv_timeout(Duration::from_secs(30)).unwrap().key.object, 9, "the second render of 7 is not delivered");
+    gateway.close();
+}

@@ -1,0 +1,113 @@
+//! `trompe import`: a scene file from a GeoTIFF elevation model, an
+//! OpenStreetMap extract and an orthophoto, re-projected into UTM, with
+//! progress bars on the long steps.
+
+use anyhow::Result;
+use clap::Args;
+use std::path::PathBuf;
+use trompe_import::{self as importer, Inputs};
+
+#[derive(Args)]
+pub struct ImportArgs {
+    /// Elevation GeoTIFF (EPSG:4326 or WGS84 UTM; int16, uint16, int32, float32 or float64).
+    #[arg(long)]
+    elevation: PathBuf,
+    /// OpenStreetMap extract (.osm.pbf or .osm XML).
+    #[arg(long)]
+    osm: Option<PathBuf>,
+    /// RGB orthophoto GeoTIFF, draped over the ground as its albedo.
+    #[arg(long)]
+    orthophoto: Option<PathBuf>,
+    /// Scene name (default: the OSM file's name, else the elevation's).
+    #[arg(long)]
+    name: Option<String>,
+    /// Skip features with missing nodes and ignore unreadable tags, with a
+    /// warning each, instead of failing.
+    #[arg(long)]
+    lenient: bool,
+    /// The scene file to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Progress of the import's long steps on stderr.
+struct Bars {
+    bar: std::sync::Mutex<Option<indicatif::ProgressBar>>,
+}
+
+impl importer::Progress for Bars {
+    fn begin(&self, step: &str, total: Option<u64>) {
+        let bar = match total {
+            Some(n) => indicatif::ProgressBar::new(n).with_style(
+                indicatif::ProgressStyle::with_template("{msg:28} [{bar:40}] {pos}/{len} {elapsed}")
+                    .expect("a valid template")
+                    .progress_chars("=> "),
+            ),
+            None => indicatif::ProgressBar::new_spinner()
+                .with_style(indicatif::ProgressStyle::with_template("{spinner} {msg:28} {pos} {elapsed}").expect("a valid template")),
+        };
+        bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        bar.set_message(step.to_owned());
+        bar.enable_steady_tick(std::time::Duration::from_millis(200));
+        *self.bar.lock().unwrap() = Some(bar);
+    }
+    fn advance(&self, units: u64) {
+        if let Some(b) = &*self.bar.lock().unwrap() {
+            b.inc(units);
+        }
+    }
+    fn end(&self) {
+        if let Some(b) = self.bar.lock().unwrap().take() {
+            b.finish_and_clear();
+            eprintln!("{} done in {:.2} s", b.message(), b.elapsed().as_secs_f64());
+        }
+    }
+}
+
+pub fn import(a: ImportArgs) -> Result<()> {
+    let inputs = Inputs { elevation: a.elevation, osm: a.osm, orthophoto: a.orthophoto, name: a.name, lenient: a.lenient };
+    let bars = Bars { bar: std::sync::Mutex::new(None) };
+    let im = importer::import_to_file(&inputs, &a.out, &bars)?;
+    for w in &im.warnings {
+        eprintln!("warning: {w}");
+    }
+    let s = &im.source;
+    let e = &s.elevation;
+    let (w, h) = ((e.nx - 1) as f64 * e.spacing, (e.ny - 1) as f64 * e.spacing);
+    println!("{}: \"{}\"", a.out.display(), s.name);
+    println!(
+        "  UTM zone {} (EPSG:{}), origin {:.0} E {:.0} N {:.0} m, at {:.6}, {:.6}",
+        im.zone(),
+        s.epsg,
+        s.origin.x,
+        s.origin.y,
+        s.origin.z,
+        s.latitude_deg,
+        s.longitude_deg
+    );
+    println!(
+        "  elevation {}x{} samples of {} m ({:.0} m x {:.0} m){}{}",
+        e.nx,
+        e.ny,
+        e.spacing,
+        w,
+        h,
+        if im.resampled { ", resampled" } else { "" },
+        if im.filled > 0 { format!(", {} nodata filled", im.filled) } else { String::new() }
+    );
+    println!(
+        "  {} buildings, {} trees, {} ways, {} ground areas ({} features off the elevation left out)",
+        s.buildings.len(),
+        s.trees.len(),
+        s.ways.len(),
+        s.ground.len(),
+        im.outside
+    );
+    if let Some(o) = &s.orthophoto {
+        println!("  orthophoto {}x{} pixels of {} m", o.width, o.height, o.pixel_size);
+    }
+    if !im.warnings.is_empty() {
+        println!("  {} warnings", im.warnings.len());
+    }
+    Ok(())
+}
