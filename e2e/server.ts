@@ -32,7 +32,7 @@ export interface Server {
   cluster?: { redisUrl: string; sceneKey: string; workers: number };
 }
 
-/** What a `trompe worker` reports in Redis with each heartbeat (cluster/src/redis_queue WorkerReport). */
+/** What a `trompe worker` reports in Redis with each heartbeat (cluster/queue/src/redis_queue WorkerReport). */
 export interface WorkerReport {
   threads: number;
   /** Renders delivered so far. */

@@ -1,11 +1,17 @@
 #!/usr/bin/env bash
-# Sets up what is missing and runs every test: Rust (unit and integration),
+# Sets up what is missing and runs every test: formatting and lints (rustfmt,
+# clippy, eslint, prettier, function length), Rust (unit and integration),
 # the sun against pvlib, the blur's matrix root against scipy, the bench's smoke run, web unit tests,
 # the end-to-end frame tests in Chromium, and docker-compose.yml, validated and brought up for real
 # through podman with a headless client.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --test
+echo "==> formatting and lints: rustfmt, clippy, eslint and prettier, function length"
+cargo fmt --all --check
+cargo clippy --locked --workspace --all-targets -- -D warnings
+npm run lint --silent
+python3 scripts/long-functions.py
 echo "==> Rust tests"
 cargo test --release --locked --workspace
 echo "==> the sun against pvlib (NREL SPA)"

@@ -70,104 +70,9 @@ pub struct DrawStats {
     pub layers_drawn: usize,
 }
 
-const SHADER: &str = r#"
-struct Sky {
-  forward: vec4<f32>,
-  right: vec4<f32>,
-  up: vec4<f32>,
-  sun: vec4<f32>,        // xyz towards the sun, w = cos of its radius
-  sun_color: vec4<f32>,  // rgb, w = 1 when the disk shows
-  view: vec4<f32>,       // viewport w, h, tan(fov_y / 2), aspect
-  glass: vec4<f32>,      // x = Fresnel reflectance of glass at normal incidence
-};
-@group(0) @binding(0) var<uniform> sky: Sky;
-@group(0) @binding(1) var sky_map: texture_2d<f32>;
-
-@vertex
-fn sky_vs(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
-  let p = vec2<f32>(f32((i << 1u) & 2u), f32(i & 2u)) * 2.0 - 1.0;
-  return vec4<f32>(p, 0.0, 1.0);
-}
-
-fn texel(i: i32, j: i32) -> vec3<f32> {
-  return textureLoad(sky_map, vec2<i32>(i, j), 0).rgb;
-}
-
-// SKY_MAPPING_AZIMUTH_SQRT_ELEVATION, bilinear by hand as the browser's
-// shader and cluster/core/src/sky/map.rs do.
-fn sky_lookup(d: vec3<f32>) -> vec3<f32> {
-  let size = vec2<f32>(textureDimensions(sky_map));
-  let w = size.x;
-  let h = size.y;
-  let PI = 3.141592653589793;
-  var u = atan2(d.y, d.x) / (2.0 * PI);
-  u = u - floor(u);
-  let s = u * w - 0.5;
-  let t = clamp(sqrt(asin(clamp(d.z, 0.0, 1.0)) / (0.5 * PI)) * h - 0.5, 0.0, h - 1.0);
-  let fs = floor(s);
-  let ft = floor(t);
-  let fx = s - fs;
-  let fy = t - ft;
-  let iw = i32(w);
-  let ih = i32(h);
-  let i0 = i32(fs - w * floor(fs / w));
-  let i1 = (i0 + 1) % iw;
-  let j0 = min(i32(ft), ih - 1);
-  let j1 = min(j0 + 1, ih - 1);
-  return mix(mix(texel(i0, j0), texel(i1, j0), fx), mix(texel(i0, j1), texel(i1, j1), fx), fy);
-}
-
-@fragment
-fn sky_fs(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
-  // Pixel centre -> NDC (y up) -> view direction, as the Viewpoint defines it.
-  let ndc = vec2<f32>(frag.x / sky.view.x * 2.0 - 1.0, 1.0 - frag.y / sky.view.y * 2.0);
-  let d = normalize(sky.forward.xyz + (ndc.x * sky.view.z * sky.view.w) * sky.right.xyz + (ndc.y * sky.view.z) * sky.up.xyz);
-  var c = sky_lookup(d);
-  if (sky.sun_color.w > 0.5 && dot(d, sky.sun.xyz) >= sky.sun.w) {
-    c = sky.sun_color.rgb;
-  }
-  return vec4<f32>(c, 1.0);
-}
-
-// The quads draw with the sky's group 0 (its uniform and map, for the
-// reflection) and their own images in group 1.
-@group(1) @binding(0) var image: texture_2d<f32>;
-@group(1) @binding(1) var linear: sampler;
-// Glass fraction g and g (n * 0.5 + 0.5) for its normal n, premultiplied
-// like the image; all zero where the impostor shows no glass.
-@group(1) @binding(2) var reflectance: texture_2d<f32>;
-
-struct QuadOut {
-  @builtin(position) clip: vec4<f32>,
-  @location(0) uv: vec2<f32>,
-  @location(1) opacity: f32,
-  // The point on the quad less the eye, in scene axes.
-  @location(2) from_eye: vec3<f32>,
-};
-
-@vertex
-fn quad_vs(@location(0) clip: vec4<f32>, @location(1) uv: vec2<f32>, @location(2) opacity: f32, @location(3) from_eye: vec3<f32>) -> QuadOut {
-  return QuadOut(clip, uv, opacity, from_eye);
-}
-
-// REFLECTING_FRAGMENT in web/src/compositor.ts (QUAD_FRAGMENT where g is
-// 0): the texel as is, already premultiplied and display-encoded, plus g
-// times the sky map along the mirror direction of the view ray by
-// Schlick's Fresnel term; the fade scales all four channels.
-@fragment
-fn quad_fs(v: QuadOut) -> @location(0) vec4<f32> {
-  var c = textureSample(image, linear, v.uv);
-  let r = textureSample(reflectance, linear, v.uv);
-  let f0 = sky.glass.x;
-  if (r.r > 0.0 && f0 > 0.0) {
-    let n = normalize(r.gba / r.r * 2.0 - 1.0);
-    let d = normalize(v.from_eye);
-    let f = f0 + (1.0 - f0) * pow(1.0 - clamp(-dot(d, n), 0.0, 1.0), 5.0);
-    c = vec4<f32>(c.rgb + r.r * f * sky_lookup(reflect(d, n)), c.a);
-  }
-  return c * v.opacity;
-}
-"#;
+/// The sky and the textured quads, drawn as the browser's GLSL draws them
+/// (web/src/shaders).
+const SHADER: &str = include_str!("shaders/compositor.wgsl");
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -220,6 +125,104 @@ pub struct Compositor {
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
+/// One render pipeline of the compositor's shader module.
+struct Stage<'a> {
+    name: &'a str,
+    layouts: &'a [Option<&'a wgpu::BindGroupLayout>],
+    vs: &'a str,
+    fs: &'a str,
+    buffers: &'a [Option<wgpu::VertexBufferLayout<'a>>],
+    blend: Option<wgpu::BlendState>,
+    /// Only ground patches test and write depth (nearfield.ts).
+    ground: bool,
+}
+
+fn render_pipeline(device: &wgpu::Device, module: &wgpu::ShaderModule, st: Stage) -> wgpu::RenderPipeline {
+    let depth = wgpu::DepthStencilState {
+        format: DEPTH_FORMAT,
+        depth_write_enabled: Some(st.ground),
+        depth_compare: Some(if st.ground { wgpu::CompareFunction::Less } else { wgpu::CompareFunction::Always }),
+        stencil: Default::default(),
+        bias: Default::default(),
+    };
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(st.name),
+        bind_group_layouts: st.layouts,
+        immediate_size: 0,
+    });
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(st.name),
+        layout: Some(&pl),
+        vertex: wgpu::VertexState { module, entry_point: Some(st.vs), compilation_options: Default::default(), buffers: st.buffers },
+        primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+        depth_stencil: Some(depth),
+        multisample: wgpu::MultisampleState::default(),
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some(st.fs),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState { format: FORMAT, blend: st.blend, write_mask: wgpu::ColorWrites::ALL })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// The sky's uniform buffer, bind group layout and bind group: its map as
+/// RGBA8 texels, read with textureLoad.
+fn sky_bindings(device: &wgpu::Device, queue: &wgpu::Queue, sky: &SkyMap) -> (wgpu::Buffer, wgpu::BindGroupLayout, wgpu::BindGroup) {
+    let n = (sky.width * sky.height) as usize;
+    let rgba: Vec<u8> = (0..n).flat_map(|k| [sky.rgb[3 * k], sky.rgb[3 * k + 1], sky.rgb[3 * k + 2], 255]).collect();
+    let sky_texture = upload(device, queue, sky.width, sky.height, &[rgba]);
+    let sky_uniform = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("sky"),
+        size: 7 * 16,
+        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let sky_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("sky"),
+        entries: &[
+            wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+                count: None,
+            },
+            texture_entry(1, false),
+        ],
+    });
+    let sky_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("sky"),
+        layout: &sky_layout,
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: sky_uniform.as_entire_binding() },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::TextureView(&sky_texture.create_view(&Default::default())),
+            },
+        ],
+    });
+    (sky_uniform, sky_layout, sky_bind)
+}
+
+/// The bind group layout of one impostor: its texels, the sampler, its glass.
+fn quad_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("impostor"),
+        entries: &[
+            texture_entry(0, true),
+            wgpu::BindGroupLayoutEntry {
+                binding: 1,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                count: None,
+            },
+            texture_entry(2, true),
+        ],
+    })
+}
+
 impl Compositor {
     pub fn new(width: u32, height: u32, sky: &SkyMap, grid: TileGrid) -> Result<Self> {
         let (adapter, device, queue) = crate::wgpu_device::headless()?;
@@ -250,93 +253,16 @@ impl Compositor {
             mapped_at_creation: false,
         });
 
-        // The sky: its map as RGBA8 texels, read with textureLoad.
-        let n = (sky.width * sky.height) as usize;
-        let rgba: Vec<u8> = (0..n).flat_map(|k| [sky.rgb[3 * k], sky.rgb[3 * k + 1], sky.rgb[3 * k + 2], 255]).collect();
-        let sky_texture = upload(&device, &queue, sky.width, sky.height, &[rgba]);
-        let sky_uniform = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("sky"),
-            size: 7 * 16,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let sky_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("sky"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                texture_entry(1, false),
-            ],
-        });
-        let sky_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("sky"),
-            layout: &sky_layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: sky_uniform.as_entire_binding() },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&sky_texture.create_view(&Default::default())),
-                },
-            ],
-        });
-        let quad_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("impostor"),
-            entries: &[
-                texture_entry(0, true),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
-                texture_entry(2, true),
-            ],
-        });
-        // Only ground patches test and write depth (nearfield.ts).
-        let depth = |ground: bool| wgpu::DepthStencilState {
-            format: DEPTH_FORMAT,
-            depth_write_enabled: Some(ground),
-            depth_compare: Some(if ground { wgpu::CompareFunction::Less } else { wgpu::CompareFunction::Always }),
-            stencil: Default::default(),
-            bias: Default::default(),
-        };
-        let pipeline = |name: &str,
-                        layouts: &[Option<&wgpu::BindGroupLayout>],
-                        vs: &str,
-                        fs: &str,
-                        buffers: &[Option<wgpu::VertexBufferLayout>],
-                        blend: Option<wgpu::BlendState>,
-                        ground: bool| {
-            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some(name),
-                bind_group_layouts: layouts,
-                immediate_size: 0,
-            });
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(name),
-                layout: Some(&pl),
-                vertex: wgpu::VertexState { module: &module, entry_point: Some(vs), compilation_options: Default::default(), buffers },
-                primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-                depth_stencil: Some(depth(ground)),
-                multisample: wgpu::MultisampleState::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some(fs),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState { format: FORMAT, blend, write_mask: wgpu::ColorWrites::ALL })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
+        let (sky_uniform, sky_layout, sky_bind) = sky_bindings(&device, &queue, sky);
+        let quad_layout = quad_layout(&device);
+        let pipeline =
+            |name: &str,
+             layouts: &[Option<&wgpu::BindGroupLayout>],
+             vs: &str,
+             fs: &str,
+             buffers: &[Option<wgpu::VertexBufferLayout>],
+             blend: Option<wgpu::BlendState>,
+             ground: bool| { render_pipeline(&device, &module, Stage { name, layouts, vs, fs, buffers, blend, ground }) };
         let sky_pipeline = pipeline("sky", &[Some(&sky_layout)], "sky_vs", "sky_fs", &[], None, false);
         let premultiplied = wgpu::BlendComponent {
             src_factor: wgpu::BlendFactor::One,
@@ -415,6 +341,55 @@ impl Compositor {
 
     /// Draws one frame from `cam` (whose viewport must be this
     /// compositor's): the sky, then every quad back to front.
+    /// The key of `image`'s texture, uploaded with its mip chain (and its
+    /// glass's) the first time a frame draws it.
+    fn texture(&mut self, image: &Arc<Image>) -> usize {
+        let key = Arc::as_ptr(image) as usize;
+        if self.textures.contains_key(&key) {
+            return key;
+        }
+        let t_up = std::time::Instant::now();
+        let (w, h) = (image.width, image.height);
+        let t = upload(&self.device, &self.queue, w, h, &mipmaps(w, h, &image.rgba));
+        // The same mip chain and filtering as the image, as the browser has it.
+        let glass =
+            image.reflectance.as_ref().map(|r| upload(&self.device, &self.queue, w, h, &mipmaps(w, h, r)).create_view(&Default::default()));
+        let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &self.quad_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&t.create_view(&Default::default())) },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.sampler) },
+                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(glass.as_ref().unwrap_or(&self.no_glass)) },
+            ],
+        });
+        self.textures.insert(key, Texture { _image: image.clone(), bind });
+        self.stats.upload_s += t_up.elapsed().as_secs_f64();
+        let planes = if glass.is_some() { 2 } else { 1 };
+        self.stats.uploaded_texels += planes * (w * h) as u64;
+        key
+    }
+
+    /// The frame just drawn, read back as RGBA8 rows, top to bottom.
+    fn read_frame(&mut self) -> Result<Vec<u8>> {
+        let slice = self.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device.poll(wgpu::PollType::wait_indefinitely()).context("waiting for the frame")?;
+        rx.recv().context("the frame's readback was dropped")?.context("mapping the frame")?;
+        let mut rgba = Vec::with_capacity((self.width * self.height * 4) as usize);
+        {
+            let data = slice.get_mapped_range().context("reading the frame")?;
+            for row in data.chunks_exact(self.padded_row as usize) {
+                rgba.extend_from_slice(&row[..(self.width * 4) as usize]);
+            }
+        }
+        self.readback.unmap();
+        Ok(rgba)
+    }
+
     pub fn draw(&mut self, cam: &Camera, quads: &[Quad]) -> Result<Image> {
         let t0 = std::time::Instant::now();
         anyhow::ensure!(
@@ -452,37 +427,7 @@ impl Compositor {
                 if layer.opacity <= 0.0 || layer.image.width == 0 || layer.image.height == 0 {
                     continue;
                 }
-                let key = Arc::as_ptr(&layer.image) as usize;
-                if !self.textures.contains_key(&key) {
-                    let t_up = std::time::Instant::now();
-                    let (w, h) = (layer.image.width, layer.image.height);
-                    let t = upload(&self.device, &self.queue, w, h, &mipmaps(w, h, &layer.image.rgba));
-                    // The same mip chain and filtering as the image, as the browser has it.
-                    let glass = layer
-                        .image
-                        .reflectance
-                        .as_ref()
-                        .map(|r| upload(&self.device, &self.queue, w, h, &mipmaps(w, h, r)).create_view(&Default::default()));
-                    let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                        label: None,
-                        layout: &self.quad_layout,
-                        entries: &[
-                            wgpu::BindGroupEntry {
-                                binding: 0,
-                                resource: wgpu::BindingResource::TextureView(&t.create_view(&Default::default())),
-                            },
-                            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.sampler) },
-                            wgpu::BindGroupEntry {
-                                binding: 2,
-                                resource: wgpu::BindingResource::TextureView(glass.as_ref().unwrap_or(&self.no_glass)),
-                            },
-                        ],
-                    });
-                    self.textures.insert(key, Texture { _image: layer.image.clone(), bind });
-                    self.stats.upload_s += t_up.elapsed().as_secs_f64();
-                    let planes = if glass.is_some() { 2 } else { 1 };
-                    self.stats.uploaded_texels += planes * (w * h) as u64;
-                }
+                let key = self.texture(&layer.image);
                 used.insert(key);
                 let first = vertices.len() as u32;
                 let vertex = |p: DVec3, uv: [f32; 2]| Vertex {
@@ -555,21 +500,7 @@ impl Compositor {
             wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
         );
         self.queue.submit([enc.finish()]);
-        let slice = self.readback.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.device.poll(wgpu::PollType::wait_indefinitely()).context("waiting for the frame")?;
-        rx.recv().context("the frame's readback was dropped")?.context("mapping the frame")?;
-        let mut rgba = Vec::with_capacity((self.width * self.height * 4) as usize);
-        {
-            let data = slice.get_mapped_range().context("reading the frame")?;
-            for row in data.chunks_exact(self.padded_row as usize) {
-                rgba.extend_from_slice(&row[..(self.width * 4) as usize]);
-            }
-        }
-        self.readback.unmap();
+        let rgba = self.read_frame()?;
         // Keep the textures this frame drew: the next frame shows most of them.
         self.textures.retain(|k, _| used.contains(k));
         self.stats.frames += 1;

@@ -16,6 +16,7 @@ pub mod model;
 pub mod order;
 pub mod path;
 pub mod plot;
+pub mod replay;
 pub mod sim;
 pub mod suite;
 pub mod wgpu_device;
@@ -24,17 +25,25 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 use trompe_core::camera::{Camera, Pose};
 use trompe_core::impostor::ImpostorPlane;
+use trompe_core::target::RenderTarget;
 use trompe_director::{decide, ImpostorCache, Settings, View};
 use trompe_render::{Image, Renderer};
 
-/// A set of impostor jobs: what a new client at each pose would request.
+/// A set of impostor jobs: what a new client at each pose would request,
+/// a near-field tile's ground patch as the tile's impostor.
 pub fn jobs_from(renderer: &Renderer, poses: &[Pose], width: u32, height: u32) -> Vec<(u32, ImpostorPlane)> {
     let scene = renderer.scene();
     let mut jobs = Vec::new();
     for pose in poses {
         let cam = Camera::from_pose(pose, 60.0, width, height).expect("bench poses are valid");
         let d = decide(scene, &View::still(cam), &ImpostorCache::default(), &Settings::default());
-        jobs.extend(d.requests.into_iter().map(|r| (r.object, r.plane)));
+        jobs.extend(d.requests.into_iter().filter_map(|r| {
+            let plane = match r.target {
+                RenderTarget::Impostor(p) => p,
+                RenderTarget::Ground(_) => ImpostorPlane::plan(&scene.objects[r.object as usize].bounds, &cam, &Default::default())?,
+            };
+            Some((r.object, plane))
+        }));
     }
     jobs
 }

@@ -10,7 +10,7 @@
 use crate::composite::{Compositor, Layer, Quad};
 use crate::order::DrawOrder;
 use crate::path::CameraPath;
-use crate::sim::{ClientEntry, Job, Network, Priority, Rendered, Server, Simulation, DISPLAY_HZ};
+use crate::sim::{target_area, ClientEntry, Job, Network, Priority, Rendered, Server, Simulation, DISPLAY_HZ};
 use anyhow::Result;
 use flate2::{write::ZlibEncoder, Compression};
 use rayon::prelude::*;
@@ -18,9 +18,8 @@ use serde::Serialize;
 use std::collections::HashMap;
 use std::io::Write;
 use std::sync::{Arc, Mutex};
-use trompe_core::impostor::screen_area;
 use trompe_core::scene::Scene;
-use trompe_core::target::{GroundPatch, Projection};
+use trompe_core::target::RenderTarget;
 use trompe_director::Settings;
 use trompe_render::{Image, Quality, Renderer};
 
@@ -85,16 +84,14 @@ enum PlaneKey {
 
 impl PlaneKey {
     fn new(j: &Job) -> Self {
-        if j.projection == Projection::TopDown {
-            return PlaneKey::Ground(j.object);
-        }
+        let RenderTarget::Impostor(plane) = &j.target else { return PlaneKey::Ground(j.object) };
         let mut corners = [0u64; 12];
-        for (k, c) in j.plane.corners.iter().enumerate() {
+        for (k, c) in plane.corners.iter().enumerate() {
             corners[3 * k] = c.x.to_bits();
             corners[3 * k + 1] = c.y.to_bits();
             corners[3 * k + 2] = c.z.to_bits();
         }
-        PlaneKey::Impostor { object: j.object, corners, size: (j.plane.width, j.plane.height) }
+        PlaneKey::Impostor { object: j.object, corners, size: (plane.width, plane.height) }
     }
 }
 
@@ -203,14 +200,7 @@ impl<'a> Bench<'a> {
                 if let Some(r) = self.impostors.lock().unwrap().get(&key) {
                     return r.clone();
                 }
-                let img = match j.projection {
-                    Projection::Perspective => {
-                        self.renderer.render_impostor(j.object, &j.plane).expect("an impostor the director planned renders")
-                    }
-                    Projection::TopDown => self.renderer.render_ground(
-                        &GroundPatch::of(self.renderer.scene(), j.object).expect("the director asks ground patches of tiles only"),
-                    ),
-                };
+                let img = self.renderer.render_target(j.object, &j.target).expect("a target the director planned renders");
                 // The glass reflectance travels with the texels where there is glass.
                 let bytes = wire_bytes(&img.rgba) + img.reflectance.as_deref().map_or(0, wire_bytes);
                 let r = Rendered { bytes, image: Some(Arc::new(img)) };
@@ -246,7 +236,8 @@ impl<'a> Bench<'a> {
                 continue;
             }
             let t = f as f64 / DISPLAY_HZ;
-            area += sim.client.values().map(|e| screen_area(&e.current.plane, &cam)).sum::<f64>() / (cam.width * cam.height) as f64;
+            area += sim.client.iter().map(|(id, e)| target_area(&scene, *id, &e.current.target, &cam)).sum::<f64>()
+                / (cam.width * cam.height) as f64;
             area_frames += 1;
             cams.push((f, cam, client_quads(&scene, &sim.client, t), sim.totals));
         }
@@ -265,7 +256,7 @@ impl<'a> Bench<'a> {
             });
         }
         self.real_render_s += t_real.elapsed().as_secs_f64();
-        let r = sim.cache.reuse;
+        let r = sim.cache().reuse;
         let totals = sim.totals;
         Ok(finish(
             Run {
@@ -454,12 +445,11 @@ impl Run {
 /// The quads the client draws at `t`: every object's image (and the one it
 /// is replacing, while the crossfade runs) with its place in the order.
 pub fn client_quads(scene: &Scene, client: &HashMap<u32, ClientEntry>, t: f64) -> Vec<Quad> {
-    let layer = |id: u32, s: &crate::sim::Shown, opacity: f32| {
+    let layer = |s: &crate::sim::Shown, opacity: f32| {
         let image = s.image.clone()?;
-        Some(match s.projection {
-            Projection::Perspective => Layer { corners: s.plane.corners, image, opacity, drape: None },
-            Projection::TopDown => {
-                let patch = GroundPatch::of(scene, id)?;
+        Some(match &s.target {
+            RenderTarget::Impostor(plane) => Layer { corners: plane.corners, image, opacity, drape: None },
+            RenderTarget::Ground(patch) => {
                 Layer { corners: patch.corners(scene), image, opacity, drape: Some(Arc::new(patch.drape(scene))) }
             }
         })
@@ -473,8 +463,8 @@ pub fn client_quads(scene: &Scene, client: &HashMap<u32, ClientEntry>, t: f64) -
             Some(Quad {
                 object: *id,
                 order,
-                current: layer(*id, &e.current, w_cur)?,
-                outgoing: e.outgoing.as_ref().and_then(|s| layer(*id, s, w_out)),
+                current: layer(&e.current, w_cur)?,
+                outgoing: e.outgoing.as_ref().and_then(|s| layer(s, w_out)),
             })
         })
         .collect();

@@ -1,9 +1,12 @@
 //! A session replayed under a simulated clock: a stored camera path at the
-//! display's 60 Hz, viewpoints to the real director ([`decide`]) at 20 Hz,
-//! a server of P workers taking the queued renders best first, each busy
-//! for the cost model's time, and a network link of fixed bandwidth and
-//! latency that sends each finished impostor in turn. What reaches the
-//! client replaces what it shows (crossfading as the browser does), and
+//! display's 60 Hz, viewpoints at 20 Hz to the gateway's own [`Session`]
+//! (the director, the held updates of a split or merge, the swaps that
+//! reveal them, empty renders that retire instead of crossing the
+//! network), a server of P workers taking the queued renders best first,
+//! each busy for the cost model's time, and a network link of fixed
+//! bandwidth and latency that carries the session's messages in order.
+//! The client keeps them as the browser's impostor cache does (held
+//! updates undrawn until revealed, replacements crossfading), and
 //! [`Simulation::client`] is what the display holds at every frame.
 //!
 //! The clock only ever advances by modelled costs, so a run is the same on
@@ -12,19 +15,22 @@
 
 use glam::DVec3;
 use serde::Serialize;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::{HashMap, VecDeque};
 use std::sync::Arc;
 use trompe_core::camera::Camera;
-use trompe_core::impostor::ImpostorPlane;
+use trompe_core::impostor::{screen_area, ImpostorPlane, Resolution};
+use trompe_core::job::{Job as SessionJob, JobResult};
 use trompe_core::scene::Scene;
-use trompe_core::target::{GroundPatch, Projection};
-use trompe_director::{decide, CostModel, ImpostorCache, Settings, View};
+use trompe_core::target::RenderTarget;
+use trompe_director::session::{Outcome, Session};
+use trompe_director::{CostModel, ImpostorCache, Settings};
+use trompe_proto::v1 as pb;
 use trompe_render::Image;
 
 use crate::path::CameraPath;
 
-/// The display's rate, and how often it sends a viewpoint.
-pub const DISPLAY_HZ: f64 = 60.0;
+pub use crate::path::DISPLAY_HZ;
+/// How often the display sends a viewpoint: every third frame.
 pub const VIEWPOINT_EVERY: usize = 3;
 /// The browser's crossfade (web/src/impostor-cache.ts DEFAULT_FADE_MS).
 pub const FADE_S: f64 = 0.150;
@@ -81,9 +87,8 @@ impl Priority {
 #[derive(Clone, Copy, Debug)]
 pub struct Job {
     pub object: u32,
-    pub plane: ImpostorPlane,
     /// A quad facing the viewpoint, or a near-field ground patch.
-    pub projection: Projection,
+    pub target: RenderTarget,
 }
 
 /// What rendering a job gave: the image (when pixels are rendered) and
@@ -102,8 +107,7 @@ pub type Render<'a> = dyn FnMut(&[Job]) -> Vec<Rendered> + 'a;
 #[derive(Clone, Debug)]
 pub struct Shown {
     pub generation: u64,
-    pub plane: ImpostorPlane,
-    pub projection: Projection,
+    pub target: RenderTarget,
     pub image: Option<Arc<Image>>,
     pub arrived_s: f64,
 }
@@ -140,7 +144,10 @@ pub struct Totals {
     pub texels: u64,
     /// Server render time, worker-seconds (the cost model's).
     pub render_s: f64,
+    /// Impostor bytes sent to the client (superseded and empty renders
+    /// are not sent).
     pub bytes: u64,
+    /// Updates the client received.
     pub delivered: usize,
     pub cancelled: usize,
     pub culled: usize,
@@ -149,88 +156,100 @@ pub struct Totals {
     pub viewpoints: usize,
 }
 
+/// A queued render, in the order a worker takes them.
 struct Queued {
     priority: f64,
     /// Request order, for FIFO and ties.
     seq: u64,
-    object: u32,
-    generation: u64,
-    plane: ImpostorPlane,
-    projection: Projection,
+    job: SessionJob,
 }
 
-struct InFlight {
-    arrive_s: f64,
-    object: u32,
-    generation: u64,
-    plane: ImpostorPlane,
-    projection: Projection,
+/// A render a worker is busy with until `done_s`.
+struct Rendering {
+    done_s: f64,
+    job: SessionJob,
     image: Option<Arc<Image>>,
+    bytes: u64,
 }
 
-impl PartialEq for InFlight {
-    fn eq(&self, o: &Self) -> bool {
-        self.arrive_s == o.arrive_s
-    }
+/// A message on its way to the client.
+#[allow(clippy::large_enum_variant)] // Updates are most messages: boxing them buys nothing.
+enum Message {
+    Update { object: u32, generation: u64, held: bool, target: RenderTarget, image: Option<Arc<Image>> },
+    Swap(pb::ImpostorSwap),
 }
-impl Eq for InFlight {}
-impl PartialOrd for InFlight {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
+
+/// Bytes of a swap on the wire: a header and four per object id.
+fn swap_bytes(s: &pb::ImpostorSwap) -> u64 {
+    16 + 4 * (s.reveal.len() + s.retire.len()) as u64
 }
-impl Ord for InFlight {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        o.arrive_s.total_cmp(&self.arrive_s)
+
+/// The screen area of what `target` shows of `object` to `cam`: its
+/// plane's, or for a ground patch the tile's impostor plane's.
+pub fn target_area(scene: &Scene, object: u32, target: &RenderTarget, cam: &Camera) -> f64 {
+    match target {
+        RenderTarget::Impostor(p) => screen_area(p, cam),
+        RenderTarget::Ground(_) => {
+            ImpostorPlane::plan(&scene.objects[object as usize].bounds, cam, &Resolution::default()).map_or(0.0, |p| screen_area(&p, cam))
+        }
     }
 }
 
 /// One session's replay.
 pub struct Simulation<'a> {
-    scene: &'a Scene,
     path: &'a CameraPath,
-    settings: Settings,
     server: Server,
     network: Network,
     priority: Priority,
-    pub cache: ImpostorCache,
+    session: Session,
     queue: Vec<Queued>,
     seq: u64,
-    in_flight: BinaryHeap<InFlight>,
+    rendering: Vec<Rendering>,
+    link: VecDeque<(f64, Message)>,
     worker_free: Vec<f64>,
     link_free: f64,
     prev: Option<(f64, DVec3)>,
+    viewpoint_seq: u64,
     /// What the display holds, by object.
     pub client: HashMap<u32, ClientEntry>,
+    /// Received held, not yet revealed.
+    held: HashMap<u32, Shown>,
     pub totals: Totals,
+    /// The session's culling counters when the totals were last cleared.
+    culled_base: (u64, u64),
 }
 
 impl<'a> Simulation<'a> {
-    pub fn new(scene: &'a Scene, path: &'a CameraPath, settings: Settings, server: Server, network: Network, priority: Priority) -> Self {
-        let mut cache = ImpostorCache::default();
-        cache.cost = server.cost();
+    pub fn new(scene: &Arc<Scene>, path: &'a CameraPath, settings: Settings, server: Server, network: Network, priority: Priority) -> Self {
         Simulation {
-            scene,
             path,
-            settings,
             server,
             network,
             priority,
-            cache,
+            session: Session::new(1, scene.clone(), settings).with_cost_model(server.cost()),
             queue: Vec::new(),
             seq: 0,
-            in_flight: BinaryHeap::new(),
+            rendering: Vec::new(),
+            link: VecDeque::new(),
             worker_free: vec![f64::NEG_INFINITY; server.workers.max(1)],
             link_free: f64::NEG_INFINITY,
             prev: None,
+            viewpoint_seq: 0,
             client: HashMap::new(),
+            held: HashMap::new(),
             totals: Totals::default(),
+            culled_base: (0, 0),
         }
     }
 
     /// Frames in the path at 60 Hz.
     pub fn frames(&self) -> usize {
         self.path.frames()
+    }
+
+    /// What the session knows the client has (and has been promised).
+    pub fn cache(&self) -> &ImpostorCache {
+        self.session.cache()
     }
 
     /// Holds the path's first pose, as a client waiting for its first
@@ -244,12 +263,14 @@ impl<'a> Simulation<'a> {
         while f < 0 {
             self.step(f, render);
             f += 1;
-            if f.rem_euclid(VIEWPOINT_EVERY as i64) == 0 && self.queue.is_empty() && self.in_flight.is_empty() {
+            if f.rem_euclid(VIEWPOINT_EVERY as i64) == 0 && self.queue.is_empty() && self.rendering.is_empty() && self.link.is_empty() {
                 break;
             }
         }
         self.totals = Totals::default();
-        self.cache.reuse = Default::default();
+        self.session.reset_reuse();
+        let st = self.session.stats();
+        self.culled_base = (st.objects_culled, st.objects_occluded);
         (f - first) as f64 / DISPLAY_HZ
     }
 
@@ -258,21 +279,96 @@ impl<'a> Simulation<'a> {
         let frame_dt = 1.0 / DISPLAY_HZ;
         let t = f as f64 * frame_dt;
         let cam = self.path.camera_at(t);
-        // Arrivals: what the link has delivered by now.
-        while self.in_flight.peek().is_some_and(|j| j.arrive_s <= t) {
-            let j = self.in_flight.pop().unwrap();
-            if self.cache.deliver(j.object, j.generation, j.plane, j.projection).show() {
-                self.totals.delivered += 1;
-                let shown =
-                    Shown { generation: j.generation, plane: j.plane, projection: j.projection, image: j.image, arrived_s: j.arrive_s };
-                match self.client.get_mut(&j.object) {
-                    Some(e) if e.current.generation < j.generation => {
-                        let old = std::mem::replace(&mut e.current, shown);
-                        e.outgoing = Some(old);
+        self.finish_renders(t);
+        self.receive(t);
+        if f.rem_euclid(VIEWPOINT_EVERY as i64) == 0 {
+            self.viewpoint(t, cam);
+        }
+        self.start_renders(t, frame_dt, render);
+        cam
+    }
+
+    /// The session takes the renders finished by `t` (in the order they
+    /// finished) and sends what the client should get.
+    fn finish_renders(&mut self, t: f64) {
+        self.rendering.sort_by(|a, b| a.done_s.total_cmp(&b.done_s));
+        let done = self.rendering.partition_point(|r| r.done_s <= t);
+        for r in self.rendering.drain(..done).collect::<Vec<_>>() {
+            // No pixels rendered: a stand-in that covers its one texel, so
+            // the session sends it as it would any visible render.
+            let image = r.image.as_deref().cloned().unwrap_or_else(|| Image { width: 1, height: 1, rgba: vec![255; 4], reflectance: None });
+            let result = JobResult {
+                key: r.job.key,
+                generation: r.job.generation,
+                target: r.job.target,
+                viewpoint_seq: r.job.viewpoint_seq,
+                image: Ok(image),
+                render_ms: self.server.cost().estimate_ms(r.job.target.texels() as f64),
+            };
+            match self.session.finished(result) {
+                Some(Outcome::Impostor(ready)) => {
+                    let update = self.session.update(&ready, pb::Codec::ZlibRgba, Vec::new(), Vec::new());
+                    let m = Message::Update {
+                        object: ready.object,
+                        generation: ready.generation,
+                        held: update.held,
+                        target: r.job.target,
+                        image: r.image.clone(),
+                    };
+                    self.send(r.done_s, r.bytes, m);
+                    if update.held {
+                        // A held update can complete its swap at once.
+                        let work = self.session.redecide();
+                        self.apply(r.done_s, work);
                     }
-                    Some(_) => {}
-                    None => {
-                        self.client.insert(j.object, ClientEntry { current: shown, outgoing: None });
+                }
+                Some(Outcome::Nothing(swap)) if !(swap.reveal.is_empty() && swap.retire.is_empty()) => {
+                    self.send(r.done_s, swap_bytes(&swap), Message::Swap(swap))
+                }
+                Some(Outcome::Nothing(_)) | None => {}
+            }
+        }
+    }
+
+    /// Puts a message on the link at `ready_s`: it follows everything sent
+    /// before it.
+    fn send(&mut self, ready_s: f64, bytes: u64, m: Message) {
+        let sent = self.link_free.max(ready_s) + bytes as f64 * 8.0 / (self.network.mbit_s * 1e6);
+        self.link_free = sent;
+        if matches!(m, Message::Update { .. }) {
+            self.totals.bytes += bytes;
+        }
+        self.link.push_back((sent + self.network.latency_s, m));
+    }
+
+    /// The client takes what has arrived by `t`, as web/src/impostor-cache.ts does.
+    fn receive(&mut self, t: f64) {
+        while self.link.front().is_some_and(|(arrive, _)| *arrive <= t) {
+            let (arrived_s, m) = self.link.pop_front().unwrap();
+            match m {
+                Message::Update { object, generation, held, target, image } => {
+                    let newer = |s: &Shown| s.generation >= generation;
+                    if self.client.get(&object).is_some_and(|e| newer(&e.current)) || self.held.get(&object).is_some_and(newer) {
+                        continue;
+                    }
+                    self.totals.delivered += 1;
+                    let shown = Shown { generation, target, image, arrived_s };
+                    if held {
+                        self.held.insert(object, shown);
+                    } else {
+                        self.held.remove(&object);
+                        self.show(object, shown);
+                    }
+                }
+                Message::Swap(s) => {
+                    for o in &s.retire {
+                        self.held.remove(o);
+                        self.client.remove(o);
+                    }
+                    for o in &s.reveal {
+                        if let Some(shown) = self.held.remove(o) {
+                            self.show(*o, Shown { arrived_s, ..shown });
+                        }
                     }
                 }
             }
@@ -282,89 +378,82 @@ impl<'a> Simulation<'a> {
                 e.outgoing = None;
             }
         }
-        if f.rem_euclid(VIEWPOINT_EVERY as i64) == 0 {
-            self.viewpoint(t, cam);
+    }
+
+    fn show(&mut self, object: u32, shown: Shown) {
+        match self.client.get_mut(&object) {
+            Some(e) if e.current.generation < shown.generation => {
+                let old = std::mem::replace(&mut e.current, shown);
+                e.outgoing = Some(old);
+            }
+            Some(_) => {}
+            None => {
+                self.client.insert(object, ClientEntry { current: shown, outgoing: None });
+            }
         }
-        // Free workers take the best queued jobs.
-        let mut started: Vec<(Job, u64, f64)> = Vec::new();
+    }
+
+    /// Free workers take the best queued jobs.
+    fn start_renders(&mut self, t: f64, frame_dt: f64, render: &mut Render) {
+        let mut started: Vec<(SessionJob, f64)> = Vec::new();
         let cost = self.server.cost();
         for w in 0..self.worker_free.len() {
             while self.worker_free[w] <= t + frame_dt && !self.queue.is_empty() {
                 let q = self.queue.remove(0);
-                let texels = match q.projection {
-                    Projection::Perspective => q.plane.width * q.plane.height,
-                    Projection::TopDown => {
-                        self.totals.patches += 1;
-                        GroundPatch::of(self.scene, q.object).map_or(0, |p| p.texels())
-                    }
-                } as f64;
+                let texels = q.job.target.texels() as f64;
+                self.totals.patches += q.job.target.is_ground() as usize;
                 let busy = cost.estimate_ms(texels) * 1e-3;
                 let done = self.worker_free[w].max(t) + busy;
                 self.worker_free[w] = done;
                 self.totals.renders += 1;
                 self.totals.texels += texels as u64;
                 self.totals.render_s += busy;
-                started.push((Job { object: q.object, plane: q.plane, projection: q.projection }, q.generation, done));
+                started.push((q.job, done));
             }
         }
-        if !started.is_empty() {
-            let jobs: Vec<Job> = started.iter().map(|s| s.0).collect();
-            let rendered = render(&jobs);
-            // The link sends finished impostors in the order they finish.
-            let mut order: Vec<usize> = (0..started.len()).collect();
-            order.sort_by(|&a, &b| started[a].2.total_cmp(&started[b].2));
-            for k in order {
-                let (job, generation, done) = started[k];
-                let r = &rendered[k];
-                let send = self.link_free.max(done) + r.bytes as f64 * 8.0 / (self.network.mbit_s * 1e6);
-                self.link_free = send;
-                self.totals.bytes += r.bytes;
-                self.in_flight.push(InFlight {
-                    arrive_s: send + self.network.latency_s,
-                    object: job.object,
-                    generation,
-                    plane: job.plane,
-                    projection: job.projection,
-                    image: r.image.clone(),
-                });
-            }
+        if started.is_empty() {
+            return;
         }
-        cam
+        let jobs: Vec<Job> = started.iter().map(|(j, _)| Job { object: j.key.object, target: j.target }).collect();
+        let rendered = render(&jobs);
+        for ((job, done_s), r) in started.into_iter().zip(rendered) {
+            self.rendering.push(Rendering { done_s, job, image: r.image, bytes: r.bytes });
+        }
     }
 
     fn viewpoint(&mut self, t: f64, cam: Camera) {
         let velocity = self.prev.map_or(DVec3::ZERO, |(pt, pe)| (cam.eye - pe) / (t - pt).max(1e-6));
         self.prev = Some((t, cam.eye));
         self.totals.viewpoints += 1;
-        let d = decide(self.scene, &View { camera: cam, velocity, time_s: t }, &self.cache, &self.settings);
-        self.totals.culled += d.culled;
-        self.totals.occluded += d.occluded;
-        for o in &d.cancelled {
-            self.cache.abandon(*o);
-            self.queue.retain(|q| q.object != *o);
+        self.viewpoint_seq += 1;
+        let mut vp = cam.to_viewpoint(self.viewpoint_seq);
+        vp.client_time_ms = t * 1e3;
+        vp.velocity = Some(trompe_core::camera::vec3(velocity));
+        let work = self.session.viewpoint(&vp).expect("a path's camera is a valid viewpoint");
+        let st = self.session.stats();
+        self.totals.culled = (st.objects_culled - self.culled_base.0) as usize;
+        self.totals.occluded = (st.objects_occluded - self.culled_base.1) as usize;
+        self.apply(t, work);
+    }
+
+    /// What a viewpoint (or a redecision) asks of the queue and the client.
+    fn apply(&mut self, t: f64, work: trompe_director::session::Work) {
+        for key in &work.cancel {
+            self.queue.retain(|q| q.job.key != *key);
             self.totals.cancelled += 1;
         }
-        for o in &d.retired {
-            self.cache.retire(*o);
-            self.client.remove(o);
+        if let Some(swap) = work.swap {
+            self.send(t, swap_bytes(&swap), Message::Swap(swap));
         }
-        for (o, p) in &d.reprioritized {
-            if let Some(q) = self.queue.iter_mut().find(|q| q.object == *o) {
+        for (key, p) in &work.reprioritize {
+            if let Some(q) = self.queue.iter_mut().find(|q| q.job.key == *key) {
                 q.priority = *p;
             }
         }
-        for r in &d.requests {
-            let generation = self.cache.request(r, t);
-            self.queue.retain(|q| q.object != r.object);
+        for job in work.submit {
+            self.queue.retain(|q| q.job.key != job.key);
             self.seq += 1;
-            self.queue.push(Queued {
-                priority: r.priority,
-                seq: self.seq,
-                object: r.object,
-                generation,
-                plane: r.plane,
-                projection: r.projection,
-            });
+            self.queue.push(Queued { priority: job.priority, seq: self.seq, job });
         }
         match self.priority {
             Priority::Director => self.queue.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.seq.cmp(&b.seq))),
@@ -374,6 +463,6 @@ impl<'a> Simulation<'a> {
 
     /// Queued and in-flight work, for the end of a run.
     pub fn backlog(&self) -> (usize, usize) {
-        (self.queue.len(), self.in_flight.len())
+        (self.queue.len(), self.rendering.len() + self.link.len())
     }
 }

@@ -5,13 +5,13 @@
 //! the same scene and renderer, checks the paper's model, and writes a CSV
 //! per run, `runs.csv`, SVG plots, `summary.md` and `summary.json`.
 
+use crate::composite::DrawStats;
 use crate::measure::{Bench, Run};
 use crate::model::{tables_1_2, Pipeline};
 use crate::path::CameraPath;
 use crate::plot::{chart, Series};
 use crate::sim::{Network, Priority, Server};
 use anyhow::{Context, Result};
-use serde_json::json;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -217,42 +217,98 @@ fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
     std::fs::write(&file, all).with_context(|| format!("writing {}", file.display()))
 }
 
+/// The suite's result, as `summary.json` holds it.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Summary {
+    pub profile: Profile,
+    pub workers: usize,
+    pub network: Network,
+    pub cost_model: CostModelUsed,
+    pub compositor_adapter: String,
+    pub samples_per_pixel: u32,
+    pub reference_samples_per_pixel: u32,
+    pub full_rerender_walk_rms: f64,
+    pub sampled_frames_per_path: usize,
+    pub render_time_ratio_vs_screen_shipping: f64,
+    pub bytes_ratio_vs_screen_shipping: f64,
+    pub equal_error_on_screen_shipping_curve: bool,
+    pub mean_rms_walk_1px: f64,
+    pub walk_1px: Headline,
+    pub screen_shipping_at_equal_error: Shipping,
+    pub targets: Targets,
+    pub tables_1_2_match: bool,
+    pub tables_1_2_mismatches: Vec<String>,
+    pub reuse_against_eq4: Vec<ReuseRow>,
+    pub eq5: Pipeline,
+    pub compositor: DrawStats,
+    pub gpu_model: crate::gpu::Report,
+    pub real_seconds: f64,
+}
+
+/// The render cost model the simulated server used (measured here).
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct CostModelUsed {
+    pub fixed_ms: f64,
+    pub ms_per_mtexel: f64,
+}
+
+/// The headline run: the walk at 1 px.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct Headline {
+    pub render_s: f64,
+    pub bytes: u64,
+    pub settle_s: f64,
+    pub mean_psnr_db: f64,
+    pub max_rms: f64,
+}
+
+/// Screen shipping interpolated to the headline's error.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct Shipping {
+    pub render_s: f64,
+    pub bytes: f64,
+}
+
+/// The goals, met or not.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct Targets {
+    pub render_time_ratio_at_least_20: bool,
+    pub bytes_ratio_at_least_20: bool,
+    pub mean_rms_walk_1px_at_most_2: bool,
+}
+
+/// Achieved reuse against eq. 4's bound on one path.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ReuseRow {
+    pub path: String,
+    pub mean_lifetime_s: f64,
+    pub eq4_expected_lifetime_s: f64,
+    /// None where eq. 4 bounds nothing (a still or straight-on camera).
+    pub achieved_over_bound: Option<f64>,
+    pub reuse_frames: f64,
+    pub mean_rms: f64,
+}
+
 /// The GPU model's fit (eq. 1, Appendix A) for the summary: the native
 /// device's, and the browser's where its measurements are given.
-fn gpu_model(opts: &Options) -> Result<serde_json::Value> {
+fn gpu_model(opts: &Options) -> Result<crate::gpu::Report> {
     let gpu = crate::gpu::Options {
         quick: opts.profile.name != "full",
         out_dir: opts.out_dir.join("gpu"),
         browser: opts.gpu_browser.clone(),
         skip_native: false,
     };
-    Ok(serde_json::to_value(crate::gpu::run(&gpu)?)?)
+    crate::gpu::run(&gpu)
 }
 
-/// Runs the suite; returns the summary it wrote.
-pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
-    let started = Instant::now();
-    let profile = opts.profile.clone();
-    std::fs::create_dir_all(&opts.out_dir).with_context(|| format!("creating {}", opts.out_dir.display()))?;
-    let stored = CameraPath::read_dir(&opts.paths_dir, &PATHS)?;
-    let paths: Vec<CameraPath> = stored
-        .iter()
-        .map(|p| match profile.seconds {
-            Some(s) => p.shortened(s, profile.width, profile.height),
-            None => CameraPath { width: profile.width, height: profile.height, ..p.clone() },
-        })
-        .collect();
-    let walk = &paths[0];
+/// One impostor run of the suite: which path, and how.
+type Planned = (usize, Settings, Server, Network, Priority);
 
-    eprintln!("measuring the render cost ({} jobs)...", profile.calibration_jobs);
-    let cost = calibrate(renderer, profile.width, profile.height, profile.calibration_jobs);
-    let server = |workers: usize| Server { workers, ..cost };
-    let net = Network::default();
-    let p0 = opts.workers;
+/// The impostor runs: the walk (path 0) with every sweep, the other paths
+/// at 1 px with prediction on and off.
+fn plan(profile: &Profile, paths: usize, server: &dyn Fn(usize) -> Server, p0: usize, net: Network) -> Vec<Planned> {
     let base = Settings::default();
-
-    // The impostor runs: the walk with every sweep, the other paths at 1 px.
-    let mut plan: Vec<(usize, Settings, Server, Network, Priority)> = Vec::new();
+    let mut plan: Vec<Planned> = Vec::new();
     for &t in &profile.thresholds {
         plan.push((0, Settings { threshold_px: t, ..base }, server(p0), net, Priority::Director));
     }
@@ -264,19 +320,56 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
     for &m in profile.mbit_s.iter().filter(|m| **m != net.mbit_s) {
         plan.push((0, base, server(p0), Network { mbit_s: m, ..net }, Priority::Director));
     }
-    for k in 1..paths.len() {
+    for k in 1..paths {
         for predict in [true, false] {
             plan.push((k, Settings { predict, ..base }, server(p0), net, Priority::Director));
         }
     }
-    let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every, Quality::uniform(profile.reference_strata))?;
-    let steps = plan.len() + profile.shipping_workers.len() + 2 * paths.len();
+    plan
+}
+
+/// The stored paths, cut to the profile's length and viewport.
+fn profile_paths(opts: &Options) -> Result<Vec<CameraPath>> {
+    let profile = &opts.profile;
+    let stored = CameraPath::read_dir(&opts.paths_dir, &PATHS)?;
+    Ok(stored
+        .iter()
+        .map(|p| match profile.seconds {
+            Some(s) => p.shortened(s, profile.width, profile.height),
+            None => CameraPath { width: profile.width, height: profile.height, ..p.clone() },
+        })
+        .collect())
+}
+
+/// The suite's progress on stderr.
+fn progress_bar(steps: usize) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(steps as u64).with_style(
         indicatif::ProgressStyle::with_template("{msg:48} [{bar:32}] {pos}/{len} {elapsed}")
             .expect("a valid template")
             .progress_chars("=> "),
     );
     bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    bar
+}
+
+/// Runs the suite; returns the summary it wrote.
+pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
+    let started = Instant::now();
+    let profile = opts.profile.clone();
+    std::fs::create_dir_all(&opts.out_dir).with_context(|| format!("creating {}", opts.out_dir.display()))?;
+    let paths = profile_paths(opts)?;
+    let walk = &paths[0];
+
+    eprintln!("measuring the render cost ({} jobs)...", profile.calibration_jobs);
+    let cost = calibrate(renderer, profile.width, profile.height, profile.calibration_jobs);
+    let server = |workers: usize| Server { workers, ..cost };
+    let net = Network::default();
+    let p0 = opts.workers;
+
+    let plan = plan(&profile, paths.len(), &server, p0, net);
+    let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every, Quality::uniform(profile.reference_strata))?;
+    let steps = plan.len() + profile.shipping_workers.len() + 2 * paths.len();
+    let bar = progress_bar(steps);
     // Off a terminal the bar hides itself; say each step on a line instead.
     let step = |msg: String| {
         if bar.is_hidden() {
@@ -345,43 +438,63 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<serde_json::Value> {
         headline.depth_complexity,
     );
     let tables = tables_1_2();
-    let reuse: Vec<serde_json::Value> = runs
+    let reuse: Vec<ReuseRow> = runs
         .iter()
-        .filter(|r| r.method == "impostors" && r.threshold_px == 1.0 && r.predict && r.workers == p0 && r.priority == "director" && r.mbit_s == net.mbit_s)
-        .map(|r| json!({"path": r.path, "mean_lifetime_s": r.mean_lifetime_s, "eq4_expected_lifetime_s": r.mean_expected_lifetime_s, "achieved_over_bound": if r.mean_expected_lifetime_s > 1e-3 { json!(r.mean_lifetime_s / r.mean_expected_lifetime_s) } else { serde_json::Value::Null }, "reuse_frames": r.reuse_frames, "mean_rms": r.mean_rms}))
+        .filter(|r| {
+            r.method == "impostors"
+                && r.threshold_px == 1.0
+                && r.predict
+                && r.workers == p0
+                && r.priority == "director"
+                && r.mbit_s == net.mbit_s
+        })
+        .map(|r| ReuseRow {
+            path: r.path.clone(),
+            mean_lifetime_s: r.mean_lifetime_s,
+            eq4_expected_lifetime_s: r.mean_expected_lifetime_s,
+            achieved_over_bound: (r.mean_expected_lifetime_s > 1e-3).then(|| r.mean_lifetime_s / r.mean_expected_lifetime_s),
+            reuse_frames: r.reuse_frames,
+            mean_rms: r.mean_rms,
+        })
         .collect();
     let samples = bench.samples(walk).len();
 
     plots(&opts.out_dir, &runs, p0, &headline)?;
-    let summary = json!({
-        "profile": profile,
-        "workers": p0,
-        "network": net,
-        "cost_model": {"fixed_ms": cost.fixed_ms, "ms_per_mtexel": cost.ms_per_mtexel},
-        "compositor_adapter": bench.compositor.adapter(),
-        "samples_per_pixel": renderer.quality().strata.pow(2),
-        "reference_samples_per_pixel": profile.reference_strata.pow(2),
-        "full_rerender_walk_rms": full_walk_rms,
-        "sampled_frames_per_path": samples,
-        "render_time_ratio_vs_screen_shipping": time_ratio,
-        "bytes_ratio_vs_screen_shipping": bytes_ratio,
-        "equal_error_on_screen_shipping_curve": on_curve,
-        "mean_rms_walk_1px": headline.mean_rms,
-        "walk_1px": {"render_s": headline.render_s, "bytes": headline.bytes, "settle_s": headline.settle_s, "mean_psnr_db": headline.mean_psnr_db, "max_rms": headline.max_rms},
-        "screen_shipping_at_equal_error": {"render_s": ship_s, "bytes": ship_bytes},
-        "targets": {
-            "render_time_ratio_at_least_20": time_ratio >= 20.0,
-            "bytes_ratio_at_least_20": bytes_ratio >= 20.0,
-            "mean_rms_walk_1px_at_most_2": headline.mean_rms <= 2.0,
+    let summary = Summary {
+        reference_samples_per_pixel: profile.reference_strata.pow(2),
+        profile,
+        workers: p0,
+        network: net,
+        cost_model: CostModelUsed { fixed_ms: cost.fixed_ms, ms_per_mtexel: cost.ms_per_mtexel },
+        compositor_adapter: bench.compositor.adapter().to_string(),
+        samples_per_pixel: renderer.quality().strata.pow(2),
+        full_rerender_walk_rms: full_walk_rms,
+        sampled_frames_per_path: samples,
+        render_time_ratio_vs_screen_shipping: time_ratio,
+        bytes_ratio_vs_screen_shipping: bytes_ratio,
+        equal_error_on_screen_shipping_curve: on_curve,
+        mean_rms_walk_1px: headline.mean_rms,
+        walk_1px: Headline {
+            render_s: headline.render_s,
+            bytes: headline.bytes,
+            settle_s: headline.settle_s,
+            mean_psnr_db: headline.mean_psnr_db,
+            max_rms: headline.max_rms,
         },
-        "tables_1_2_match": tables.matches,
-        "tables_1_2_mismatches": tables.mismatches,
-        "reuse_against_eq4": reuse,
-        "eq5": pipeline,
-        "compositor": stats,
-        "gpu_model": gpu_model(opts)?,
-        "real_seconds": started.elapsed().as_secs_f64(),
-    });
+        screen_shipping_at_equal_error: Shipping { render_s: ship_s, bytes: ship_bytes },
+        targets: Targets {
+            render_time_ratio_at_least_20: time_ratio >= 20.0,
+            bytes_ratio_at_least_20: bytes_ratio >= 20.0,
+            mean_rms_walk_1px_at_most_2: headline.mean_rms <= 2.0,
+        },
+        tables_1_2_match: tables.matches,
+        tables_1_2_mismatches: tables.mismatches,
+        reuse_against_eq4: reuse,
+        eq5: pipeline,
+        compositor: stats,
+        gpu_model: gpu_model(opts)?,
+        real_seconds: started.elapsed().as_secs_f64(),
+    };
     std::fs::write(opts.out_dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n").context("writing summary.json")?;
     std::fs::write(opts.out_dir.join("summary.md"), markdown(&summary, &runs, &headline)).context("writing summary.md")?;
     Ok(summary)
@@ -443,25 +556,24 @@ fn plots(dir: &Path, runs: &[Run], p0: usize, headline: &Run) -> Result<()> {
     chart(&dir.join("error-over-time.svg"), "Walk: per-frame error", "time, s", "RMS error (0..255)", false, &lines)
 }
 
-fn markdown(s: &serde_json::Value, runs: &[Run], headline: &Run) -> String {
-    let p = &s["profile"];
+fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
+    let p = &s.profile;
     let mut m = String::new();
-    let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     let _ = writeln!(m, "# Bench: run time against error, impostors against screen shipping\n");
     let _ = writeln!(
         m,
         "Profile **{}**: {}x{} (90 degree horizontal field of view), {}, every {}th frame at 60 Hz composited and compared ({} frames per path) once the client has settled at the first pose (start-up is left out of error, time and bytes alike), P = {} workers for the headline, network {} Mbit/s with {} ms latency. Scene: the synthetic campus.\n",
-        p["name"].as_str().unwrap_or(""),
-        p["width"],
-        p["height"],
-        match p["seconds"].as_f64() { Some(x) => format!("the first {x} s of each path"), None => "whole paths".into() },
-        p["sample_every"],
-        s["sampled_frames_per_path"],
-        s["workers"],
-        s["network"]["mbit_s"],
-        f(&s["network"]["latency_s"]) * 1e3,
+        p.name,
+        p.width,
+        p.height,
+        match p.seconds { Some(x) => format!("the first {x} s of each path"), None => "whole paths".into() },
+        p.sample_every,
+        s.sampled_frames_per_path,
+        s.workers,
+        s.network.mbit_s,
+        s.network.latency_s * 1e3,
     );
-    if p["name"] != "full" {
+    if p.name != "full" {
         let _ = writeln!(m, "This profile lowers the paper's 1024x768 and shortens the paths so that it finishes in minutes on 2 cores; `--full` runs the paper's settings.\n");
     }
     let _ = writeln!(m, "## Headline (walk, 1 px)\n");
@@ -469,54 +581,43 @@ fn markdown(s: &serde_json::Value, runs: &[Run], headline: &Run) -> String {
     let _ = writeln!(
         m,
         "| server render time, screen shipping / impostors at equal mean RMS | {:.2}x | at least 20x |",
-        f(&s["render_time_ratio_vs_screen_shipping"])
+        s.render_time_ratio_vs_screen_shipping
     );
-    let _ = writeln!(
-        m,
-        "| bytes, screen shipping / impostors at equal mean RMS | {:.2}x | at least 20x |",
-        f(&s["bytes_ratio_vs_screen_shipping"])
-    );
-    let _ = writeln!(m, "| mean per-frame RMS, impostors (0..255) | {:.3} | at most 2 |", f(&s["mean_rms_walk_1px"]));
+    let _ =
+        writeln!(m, "| bytes, screen shipping / impostors at equal mean RMS | {:.2}x | at least 20x |", s.bytes_ratio_vs_screen_shipping);
+    let _ = writeln!(m, "| mean per-frame RMS, impostors (0..255) | {:.3} | at most 2 |", s.mean_rms_walk_1px);
     let _ = writeln!(m, "| mean PSNR | {:.2} dB | |", headline.mean_psnr_db);
     let _ = writeln!(m, "| impostor server render time, bytes | {:.2} worker-s, {} bytes | |", headline.render_s, headline.bytes);
     let _ = writeln!(
         m,
         "| screen shipping at that error (interpolated) | {:.2} worker-s, {:.0} bytes | |\n",
-        f(&s["screen_shipping_at_equal_error"]["render_s"]),
-        f(&s["screen_shipping_at_equal_error"]["bytes"])
+        s.screen_shipping_at_equal_error.render_s, s.screen_shipping_at_equal_error.bytes
     );
-    if s["equal_error_on_screen_shipping_curve"] != true {
-        let _ = writeln!(m, "The impostors' mean RMS lies outside screen shipping's measured curve (closed by full re-render, whose error is the sampling noise of one render per frame: RMS {:.3}), so the ratios compare with the curve's nearest end and are bounds, not equal-error figures.\n", f(&s["full_rerender_walk_rms"]));
+    if !s.equal_error_on_screen_shipping_curve {
+        let _ = writeln!(m, "The impostors' mean RMS lies outside screen shipping's measured curve (closed by full re-render, whose error is the sampling noise of one render per frame: RMS {:.3}), so the ratios compare with the curve's nearest end and are bounds, not equal-error figures.\n", s.full_rerender_walk_rms);
     }
-    let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} samples per pixel); screen shipping frames cost the same per texel. Every frame is compared with a reference rendered at {} samples per pixel, so the errors include each method's sampling noise. Bytes are the gateway's codec (zlib of RGBA) for impostors and frames alike. Composited with wgpu on `{}`.\n", f(&s["cost_model"]["fixed_ms"]), f(&s["cost_model"]["ms_per_mtexel"]), s["samples_per_pixel"], s["reference_samples_per_pixel"], s["compositor_adapter"].as_str().unwrap_or(""));
+    let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} samples per pixel); screen shipping frames cost the same per texel. Every frame is compared with a reference rendered at {} samples per pixel, so the errors include each method's sampling noise. Bytes are the gateway's codec (zlib of RGBA) for impostors and frames alike. Composited with wgpu on `{}`.\n", s.cost_model.fixed_ms, s.cost_model.ms_per_mtexel, s.samples_per_pixel, s.reference_samples_per_pixel, s.compositor_adapter);
     let _ = writeln!(m, "## The paper's model\n");
-    let _ = writeln!(
-        m,
-        "- `tables_1_2_match`: **{}** (eq. 3 and 4 of the director against Tables 1 and 2, cell by cell).",
-        s["tables_1_2_match"]
-    );
-    let _ = writeln!(m, "- Achieved reuse against eq. 4's bound (1 px, P = {}):\n", s["workers"]);
+    let _ =
+        writeln!(m, "- `tables_1_2_match`: **{}** (eq. 3 and 4 of the director against Tables 1 and 2, cell by cell).", s.tables_1_2_match);
+    let _ = writeln!(m, "- Achieved reuse against eq. 4's bound (1 px, P = {}):\n", s.workers);
     let _ = writeln!(m, "| path | mean lifetime s | eq. 4 lifetime s | achieved / bound | frames of reuse per render | mean RMS |\n|---|---|---|---|---|---|");
-    for r in s["reuse_against_eq4"].as_array().into_iter().flatten() {
-        let ratio = r["achieved_over_bound"].as_f64().map_or("-".to_string(), |x| format!("{x:.2}"));
+    for r in &s.reuse_against_eq4 {
+        let ratio = r.achieved_over_bound.map_or("-".to_string(), |x| format!("{x:.2}"));
         let _ = writeln!(
             m,
             "| {} | {:.3} | {:.3} | {ratio} | {:.1} | {:.3} |",
-            r["path"].as_str().unwrap_or(""),
-            f(&r["mean_lifetime_s"]),
-            f(&r["eq4_expected_lifetime_s"]),
-            f(&r["reuse_frames"]),
-            f(&r["mean_rms"])
+            r.path, r.mean_lifetime_s, r.eq4_expected_lifetime_s, r.reuse_frames, r.mean_rms
         );
     }
-    let e = &s["eq5"];
+    let e = &s.eq5;
     let _ = writeln!(m, "\n- Eq. 5 on this machine (walk, 1 px): B = min(B_R P R, B_N C_N R, B_U C_U R, B_C) / D, in pixels per second:\n");
     let _ = writeln!(m, "| term | value |\n|---|---|");
-    let _ = writeln!(m, "| B_R (one worker) | {:.3e} |\n| P | {} |\n| R (frames of reuse) | {:.1} |\n| B_N C_N | {:.3e} |\n| B_U C_U | {:.3e} |\n| B_C | {:.3e} |\n| D | {:.2} |", f(&e["b_r"]), e["workers"], f(&e["r"]), f(&e["b_n_c_n"]), f(&e["b_u_c_u"]), f(&e["b_c"]), f(&e["d"]));
-    for t in e["terms"].as_array().into_iter().flatten() {
-        let _ = writeln!(m, "| {} | {:.3e} |", t[0].as_str().unwrap_or(""), f(&t[1]));
+    let _ = writeln!(m, "| B_R (one worker) | {:.3e} |\n| P | {} |\n| R (frames of reuse) | {:.1} |\n| B_N C_N | {:.3e} |\n| B_U C_U | {:.3e} |\n| B_C | {:.3e} |\n| D | {:.2} |", e.b_r, e.workers, e.r, e.b_n_c_n, e.b_u_c_u, e.b_c, e.d);
+    for (name, value) in &e.terms {
+        let _ = writeln!(m, "| {name} | {value:.3e} |");
     }
-    let _ = writeln!(m, "| **B** | {:.3e} |\n\nBottleneck: **{}**. B_U C_U is the compositor's upload with mip chains, B_C its frame rate without uploads (sky, quads, readback) on `{}`.\n", f(&e["b"]), e["bottleneck"].as_str().unwrap_or(""), s["compositor_adapter"].as_str().unwrap_or(""));
+    let _ = writeln!(m, "| **B** | {:.3e} |\n\nBottleneck: **{}**. B_U C_U is the compositor's upload with mip chains, B_C its frame rate without uploads (sky, quads, readback) on `{}`.\n", e.b, e.bottleneck, s.compositor_adapter);
     let _ = writeln!(m, "## Runs\n\n| run | mean RMS | max RMS | render worker-s | bytes | renders |\n|---|---|---|---|---|---|");
     for r in runs {
         let _ = writeln!(m, "| {} | {:.3} | {:.3} | {:.3} | {} | {} |", label(r), r.mean_rms, r.max_rms, r.render_s, r.bytes, r.renders);

@@ -21,6 +21,11 @@ use trompe_proto::v1 as pb;
 use trompe_queue::redis_queue::{self, BrokerError, RedisQueue};
 use trompe_queue::JobQueue;
 
+/// A gateway joined to a cluster: the shared state its connections use, the
+/// queue (closed when this handle is closed), and the thread that routes
+/// results to its sessions.
+pub type Joined = (Arc<Shared>, Arc<RedisQueue>, JoinHandle<()>);
+
 /// A gateway on the cluster queue at `url`: the shared state its
 /// connections use, and the thread that routes results to them. The
 /// queue closes when the returned queue handle is closed.
@@ -31,7 +36,7 @@ pub fn gateway(
     token: Token,
     settings: Settings,
     codec: pb::Codec,
-) -> Result<(Arc<Shared>, Arc<RedisQueue>, JoinHandle<()>), BrokerError> {
+) -> Result<Joined, BrokerError> {
     let namespace = spec.namespace();
     let queue = RedisQueue::connect(url, &namespace)?;
     let id = queue.claim_gateway()?;

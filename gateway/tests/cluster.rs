@@ -9,7 +9,6 @@ use prost::Message as _;
 use std::collections::{HashMap, HashSet};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::Message;
 use trompe_gateway::codec;
@@ -17,7 +16,7 @@ use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage
 use trompe_queue::redis_queue::server::RedisServer;
 
 /// The clusters of these tests share two cores: one at a time.
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 const TOKEN: &str = "sesame";
 
 /// A `trompe` child process, killed when dropped.
@@ -200,7 +199,7 @@ impl Client {
 
     /// The start pose moved `step` metres east, numbered `seq`, at 640x480.
     async fn look(&mut self, seq: u64, step: f64) {
-        let mut vp = self.start.clone();
+        let mut vp = self.start;
         vp.seq = seq;
         vp.position.as_mut().unwrap().x += step;
         (vp.width, vp.height) = (640, 480);
@@ -234,7 +233,7 @@ impl Client {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn worker_processes_render_for_a_client_and_a_killed_worker_loses_nothing() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let cluster = Cluster::new();
     let (gateway, port) = cluster.gateway(0);
     let (mut doomed, _survivor) = (cluster.worker(), cluster.worker());
@@ -277,7 +276,7 @@ async fn worker_processes_render_for_a_client_and_a_killed_worker_loses_nothing(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn after_redis_restarts_gateway_and_workers_reconnect_and_the_session_recovers() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let mut cluster = Cluster::new();
     let (mut gateway, port) = cluster.gateway(0);
     let mut worker = cluster.worker();
@@ -302,7 +301,7 @@ async fn after_redis_restarts_gateway_and_workers_reconnect_and_the_session_reco
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_resynchronises_with_a_restarted_gateway() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let cluster = Cluster::new();
     let (mut gateway, port) = cluster.gateway(0);
     let _worker = cluster.worker();

@@ -19,6 +19,8 @@
 //! assert_eq!(ClientMessage::decode(bytes.as_slice()).unwrap(), hello);
 //! ```
 
+// Generated: its oneofs hold messages by value, as prost makes them.
+#[allow(clippy::large_enum_variant)]
 pub mod v1 {
     include!(concat!(env!("OUT_DIR"), "/trompe.v1.rs"));
 

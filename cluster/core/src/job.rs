@@ -3,8 +3,7 @@
 //! worker and back.
 
 use crate::image::Image;
-use crate::impostor::ImpostorPlane;
-use crate::target::Projection;
+use crate::target::RenderTarget;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 pub struct JobKey {
@@ -12,15 +11,13 @@ pub struct JobKey {
     pub object: u32,
 }
 
-/// One impostor to render.
+/// One render.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Job {
     pub key: JobKey,
     /// Newer requests for the same object have higher generations.
     pub generation: u64,
-    pub plane: ImpostorPlane,
-    /// An impostor on `plane`, or the object's ground patch.
-    pub projection: Projection,
+    pub target: RenderTarget,
     /// Larger runs first.
     pub priority: f64,
     /// The viewpoint that asked for it.
@@ -32,8 +29,7 @@ pub struct Job {
 pub struct JobResult {
     pub key: JobKey,
     pub generation: u64,
-    pub plane: ImpostorPlane,
-    pub projection: Projection,
+    pub target: RenderTarget,
     pub viewpoint_seq: u64,
     /// The image, or why it could not be made.
     pub image: Result<Image, String>,

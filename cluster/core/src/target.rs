@@ -1,6 +1,9 @@
 //! What a render makes: an impostor of an object seen from its plane's eye,
 //! or the top-down ground patch of a near-field terrain tile.
 
+use crate::camera::Camera;
+use crate::geometry::Aabb;
+use crate::impostor::ImpostorPlane;
 use crate::scene::{NodeKind, Scene};
 use glam::DVec3;
 use trompe_proto::v1 as pb;
@@ -13,20 +16,63 @@ pub const PATCH_TEXEL_M: f64 = 0.125;
 /// Longest side of a patch texture.
 const MAX_PATCH_SIDE: u32 = 2048;
 
-/// What kind of image a render makes of its object.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-pub enum Projection {
+/// What a render makes of its object: the one type every job, request,
+/// cache entry and result carries.
+// Impostors are most targets: a boxed plane would cost an allocation per job for nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum RenderTarget {
     /// An impostor: the object seen from the plane's eye.
-    #[default]
-    Perspective,
-    /// A terrain tile's ground seen from straight above ([`GroundPatch`]).
-    TopDown,
+    Impostor(ImpostorPlane),
+    /// A terrain tile's ground seen from straight above.
+    Ground(GroundPatch),
+}
+
+impl RenderTarget {
+    /// Texels the render fills.
+    pub fn texels(&self) -> u32 {
+        match self {
+            RenderTarget::Impostor(p) => p.width * p.height,
+            RenderTarget::Ground(g) => g.texels(),
+        }
+    }
+
+    /// The impostor plane; none for a ground patch.
+    pub fn plane(&self) -> Option<&ImpostorPlane> {
+        match self {
+            RenderTarget::Impostor(p) => Some(p),
+            RenderTarget::Ground(_) => None,
+        }
+    }
+
+    pub fn is_ground(&self) -> bool {
+        matches!(self, RenderTarget::Ground(_))
+    }
+
+    /// The image's corners in the scene, TL, TR, BR, BL (the wire order):
+    /// the plane's, or the patch's on the terrain.
+    pub fn corners(&self, scene: &Scene) -> [DVec3; 4] {
+        match self {
+            RenderTarget::Impostor(p) => p.corners,
+            RenderTarget::Ground(g) => g.corners(scene),
+        }
+    }
+
+    /// The key-point error it shows to `cam`, in pixels (eq. 3's parallax
+    /// at the plane's key points); none for a ground patch, which has no
+    /// parallax.
+    pub fn error_px(&self, bounds: &Aabb, cam: &Camera) -> f64 {
+        match self {
+            RenderTarget::Impostor(p) => p.staleness(bounds, cam).error_px(),
+            RenderTarget::Ground(_) => 0.0,
+        }
+    }
 }
 
 /// The top-down image of one terrain tile: texel (i, j) covers
 /// x in `min_x + [i, i + 1) * texel`, y in `max_y - [j + 1, j) * texel`
 /// (rows from north to south, as the wire's rows go top to bottom).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GroundPatch {
     pub object: u32,
     pub min_x: f64,

@@ -17,12 +17,12 @@ pub mod cull;
 pub mod nearfield;
 pub mod session;
 
-use crate::nearfield::Projection;
 use glam::DVec3;
 use std::collections::HashMap;
 use trompe_core::camera::Camera;
 use trompe_core::impostor::{screen_area, ImpostorPlane, Resolution};
 use trompe_core::scene::{NodeKind, Scene, SceneObject};
+use trompe_core::target::RenderTarget;
 
 /// Error assigned to an object that has no impostor yet, for priority.
 const MISSING_ERROR_PX: f64 = 1000.0;
@@ -156,8 +156,7 @@ impl CostModel {
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Cached {
-    pub plane: ImpostorPlane,
-    pub projection: Projection,
+    pub target: RenderTarget,
     pub generation: u64,
     /// When it was asked for, and how long eq. 4 said it would last.
     pub requested_s: f64,
@@ -168,10 +167,7 @@ impl Cached {
     /// The key-point error it shows to `cam`, in pixels; none for a ground
     /// patch, which has no parallax.
     pub fn error_px(&self, bounds: &trompe_core::geometry::Aabb, cam: &Camera) -> f64 {
-        match self.projection {
-            Projection::Perspective => self.plane.staleness(bounds, cam).error_px(),
-            Projection::TopDown => 0.0,
-        }
+        self.target.error_px(bounds, cam)
     }
 }
 
@@ -213,10 +209,8 @@ impl ImpostorCache {
             }
         }
         self.due_since.entry(r.object).or_insert(now_s);
-        self.pending.insert(
-            r.object,
-            Cached { plane: r.plane, projection: r.projection, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s },
-        );
+        self.pending
+            .insert(r.object, Cached { target: r.target, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s });
         generation
     }
 
@@ -225,7 +219,7 @@ impl ImpostorCache {
     /// is on its way but this is still newer than what the client shows (an
     /// older image beats none, and a render superseded while in flight must
     /// not leave the object blank forever); [`Delivery::Stale`] otherwise.
-    pub fn deliver(&mut self, object: u32, generation: u64, plane: ImpostorPlane, projection: Projection) -> Delivery {
+    pub fn deliver(&mut self, object: u32, generation: u64, target: RenderTarget) -> Delivery {
         match self.pending.get(&object) {
             Some(p) if p.generation == generation => {
                 let p = self.pending.remove(&object).unwrap();
@@ -235,7 +229,7 @@ impl ImpostorCache {
             }
             _ if self.shown.get(&object).is_none_or(|s| s.generation < generation) => {
                 let requested_s = self.pending.get(&object).map_or(0.0, |p| p.requested_s);
-                self.shown.insert(object, Cached { plane, projection, generation, requested_s, expected_lifetime_s: f64::INFINITY });
+                self.shown.insert(object, Cached { target, generation, requested_s, expected_lifetime_s: f64::INFINITY });
                 Delivery::Interim
             }
             _ => Delivery::Stale,
@@ -291,15 +285,14 @@ impl Delivery {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Request {
     pub object: u32,
-    pub plane: ImpostorPlane,
+    /// An impostor, or a near-field tile's ground patch.
+    pub target: RenderTarget,
     pub priority: f64,
     pub error_px: f64,
     /// Eq. 4 at the current speed, in seconds (infinite when still).
     pub expected_lifetime_s: f64,
     /// Planned from the predicted camera.
     pub predicted: bool,
-    /// An impostor, or a near-field tile's ground patch.
-    pub projection: Projection,
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -512,7 +505,7 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         let lifetime = expected_lifetime_s(cam, &o.bounds, view.velocity, settings.threshold_px);
         let age = cache.due_since.get(&o.id).map_or(0.0, |t| (view.time_s - t).max(0.0));
         let boost = (1.0 + age / AGE_DOUBLING_S) * reuse_weight(lifetime);
-        let patch_shown = cache.current(o.id).is_some_and(|c| c.projection == Projection::TopDown);
+        let patch_shown = cache.current(o.id).is_some_and(|c| c.target.is_ground());
         if settings.near_field && nearfield::is_near(o, view, settings, patch_shown) {
             if !nearfield::decide_patch(scene, o, cam, cache, settings, 1.0 + age / AGE_DOUBLING_S, &mut d) {
                 d.culled += 1;
@@ -527,10 +520,11 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
             d.valid += 1;
             // On its way and still good: re-rank it for this view by the
             // error of what the client shows meanwhile.
-            if let Some(p) = cache.pending.get(&o.id) {
+            // (A pending ground patch is judged by the near field above.)
+            if let Some(plane) = cache.pending.get(&o.id).and_then(|p| p.target.plane()) {
                 let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
-                let cost = cache.cost.estimate_ms((p.plane.width * p.plane.height) as f64);
-                d.reprioritized.push((o.id, priority(screen_area(&p.plane, cam), shown, boost, cost)));
+                let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
+                d.reprioritized.push((o.id, priority(screen_area(plane, cam), shown, boost, cost)));
             }
             continue;
         }
@@ -538,13 +532,13 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         // for again, however stale its plane has become: a second render
         // would only race the first (a started job runs to its end), and
         // the first, once it arrives, is judged like any other.
-        if let Some(p) = cache.pending.get(&o.id).filter(|p| p.projection == Projection::Perspective) {
-            let busy_ms = cache.cost.estimate_ms((p.plane.width * p.plane.height) as f64);
+        if let Some((p, plane)) = cache.pending.get(&o.id).and_then(|p| Some((p, p.target.plane()?))) {
+            let busy_ms = cache.cost.estimate_ms((plane.width * plane.height) as f64);
             if view.time_s - p.requested_s < busy_ms * 1e-3 {
                 d.visible += 1;
                 d.in_flight += 1;
                 let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
-                d.reprioritized.push((o.id, priority(screen_area(&p.plane, cam), shown, boost, busy_ms)));
+                d.reprioritized.push((o.id, priority(screen_area(plane, cam), shown, boost, busy_ms)));
                 continue;
             }
         }
@@ -561,12 +555,11 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         let priority = priority(screen_area(&plane, cam), shown, boost, cost);
         d.requests.push(Request {
             object: o.id,
-            plane,
+            target: RenderTarget::Impostor(plane),
             priority,
             error_px,
             expected_lifetime_s: lifetime,
             predicted,
-            projection: Projection::Perspective,
         });
     }
     d.requests.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.object.cmp(&b.object)));
@@ -591,7 +584,7 @@ mod tests {
     fn apply(cache: &mut ImpostorCache, d: &Decision) {
         for r in &d.requests {
             let g = cache.request(r, 0.0);
-            assert_eq!(cache.deliver(r.object, g, r.plane, r.projection), Delivery::Newest);
+            assert_eq!(cache.deliver(r.object, g, r.target), Delivery::Newest);
         }
     }
 
@@ -675,14 +668,14 @@ mod tests {
         // The nearest impostor (the ground under the eye is a patch, which
         // no step makes stale).
         let dist = |r: &&Request| s.objects[r.object as usize].bounds.center().distance(c0.eye);
-        let r = d0.requests.iter().filter(|r| r.projection == Projection::Perspective).min_by(|a, b| dist(a).total_cmp(&dist(b))).unwrap();
+        let r = d0.requests.iter().filter(|r| !r.target.is_ground()).min_by(|a, b| dist(a).total_cmp(&dist(b))).unwrap();
         let g1 = cache.request(r, 0.0);
         // Same camera again: the pending request is good enough.
         assert!(!decide(&s, &still(&c0), &cache, &Settings::default()).requests.iter().any(|q| q.object == r.object));
         // A big move while the render cannot have finished yet does not
         // ask again: a second render would only race the first.
         let c1 = cam(&s, 3.0, -295.0, 90.0);
-        let busy_s = cache.cost.estimate_ms((r.plane.width * r.plane.height) as f64) * 1e-3;
+        let busy_s = cache.cost.estimate_ms(r.target.texels() as f64) * 1e-3;
         let early = decide(&s, &View { time_s: 0.5 * busy_s, ..still(&c1) }, &cache, &Settings::default());
         assert!(!early.requests.iter().any(|q| q.object == r.object));
         assert!(early.in_flight >= 1 && early.reprioritized.iter().any(|(o, _)| *o == r.object));
@@ -692,9 +685,9 @@ mod tests {
         let g2 = cache.request(r1, 0.1);
         assert!(g2 > g1);
         // The superseded render still shows until the newest arrives.
-        assert_eq!(cache.deliver(r.object, g1, r.plane, r.projection), Delivery::Interim);
-        assert_eq!(cache.deliver(r.object, g2, r1.plane, r1.projection), Delivery::Newest);
-        assert_eq!(cache.deliver(r.object, g1, r.plane, r.projection), Delivery::Stale, "late and older than what is shown");
+        assert_eq!(cache.deliver(r.object, g1, r.target), Delivery::Interim);
+        assert_eq!(cache.deliver(r.object, g2, r1.target), Delivery::Newest);
+        assert_eq!(cache.deliver(r.object, g1, r.target), Delivery::Stale, "late and older than what is shown");
         assert_eq!(cache.pending(), 0);
     }
 
@@ -782,7 +775,7 @@ mod tests {
     fn nothing_shown_ranks_first_and_an_uncovered_impostor_below_it() {
         assert_eq!(rank_error(None), MISSING_ERROR_PX);
         assert_eq!(rank_error(Some(f64::INFINITY)), UNCOVERED_ERROR_PX);
-        assert!(UNCOVERED_ERROR_PX < MISSING_ERROR_PX);
+        const { assert!(UNCOVERED_ERROR_PX < MISSING_ERROR_PX) };
         for e in [0.0, 1.5, 40.0, 999.0] {
             assert_eq!(rank_error(Some(e)), e);
         }
@@ -793,14 +786,21 @@ mod tests {
     /// error x importance / render time): what a request's priority is
     /// divided by to leave area x error.
     fn area_times_error(s: &Scene, r: &Request, cam: &Camera, cache: &ImpostorCache, time_s: f64) -> f64 {
-        let texels = match r.projection {
-            Projection::Perspective => r.plane.width * r.plane.height,
-            Projection::TopDown => crate::nearfield::GroundPatch::of(s, r.object).unwrap().texels(),
-        };
-        let cost = cache.cost.estimate_ms(texels as f64);
+        let cost = cache.cost.estimate_ms(r.target.texels() as f64);
         let age = cache.due_since.get(&r.object).map_or(0.0, |t| (time_s - t).max(0.0));
         let importance = (1.0 + age / AGE_DOUBLING_S) * reuse_weight(r.expected_lifetime_s);
-        r.priority * cost / importance / screen_area(&r.plane, cam)
+        r.priority * cost / importance / footprint(s, r, cam)
+    }
+
+    /// A request's screen area: its impostor plane's, or for a ground patch
+    /// the tile's impostor plane's, as the near field ranks it.
+    fn footprint(s: &Scene, r: &Request, cam: &Camera) -> f64 {
+        match &r.target {
+            RenderTarget::Impostor(p) => screen_area(p, cam),
+            RenderTarget::Ground(_) => {
+                screen_area(&ImpostorPlane::plan(&s.objects[r.object as usize].bounds, cam, &Resolution::default()).unwrap(), cam)
+            }
+        }
     }
 
     /// With nothing shown yet every error is the same: priority, less
@@ -813,7 +813,7 @@ mod tests {
         let all = Settings { occlusion_culling: false, ..Settings::default() };
         let cache = ImpostorCache::default();
         let d = decide(&s, &still(&c), &cache, &all);
-        let areas: Vec<f64> = d.requests.iter().map(|r| screen_area(&r.plane, &c)).collect();
+        let areas: Vec<f64> = d.requests.iter().map(|r| footprint(&s, r, &c)).collect();
         let (lo, hi) = areas.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), a| (lo.min(*a), hi.max(*a)));
         assert!(hi > 100.0 * lo, "areas from {lo} to {hi} px");
         for r in &d.requests {
@@ -879,7 +879,7 @@ mod tests {
                 renders += d.requests.len();
                 for r in &d.requests {
                     let g = cache.request(r, t);
-                    cache.deliver(r.object, g, r.plane, r.projection);
+                    cache.deliver(r.object, g, r.target);
                 }
                 let seen = seen(&s, &c);
                 for id in &s.cut {
@@ -954,7 +954,7 @@ mod tests {
         assert!(groups.iter().any(|r| s.objects[r.object as usize].kind == NodeKind::Grove), "far groves off the merged blocks merge");
         for r in &groups {
             let g = cache.request(r, 1.0);
-            cache.deliver(r.object, g, r.plane, r.projection);
+            cache.deliver(r.object, g, r.target);
         }
         let d2 = decide(&s, &still(&far), &cache, &Settings::default());
         assert!(d2.retired.iter().any(|n| s.objects[*n as usize].kind == NodeKind::Tree));

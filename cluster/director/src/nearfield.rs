@@ -21,7 +21,7 @@ use crate::{allowed_motion_of, Decision, ImpostorCache, Request, Settings, View,
 use trompe_core::camera::Camera;
 use trompe_core::impostor::{screen_area, ImpostorPlane};
 use trompe_core::scene::{NodeKind, Scene, SceneObject};
-pub use trompe_core::target::{GroundPatch, Projection, PATCH_TEXEL_M};
+pub use trompe_core::target::{GroundPatch, RenderTarget, PATCH_TEXEL_M};
 
 /// Display frames of eq. 4 reuse (at 60 Hz) below which a tile is drawn
 /// from its patch: not even one.
@@ -71,7 +71,8 @@ pub(crate) fn decide_patch(
     boost: f64,
     d: &mut Decision,
 ) -> bool {
-    // The plane stands in for the patch's screen footprint in the priority.
+    // The patch's screen footprint, for its priority: the tile's impostor
+    // plane's.
     let Some(plane) = ImpostorPlane::plan(&o.bounds, cam, &settings.resolution) else { return false };
     let Some(patch) = GroundPatch::of(scene, o.id) else { return false };
     d.visible += 1;
@@ -79,7 +80,7 @@ pub(crate) fn decide_patch(
     let shown_error = cache.shown(o.id).map(|c| c.error_px(&o.bounds, cam));
     let priority = crate::priority(screen_area(&plane, cam), shown_error, boost, cost);
     match cache.current(o.id) {
-        Some(c) if c.projection == Projection::TopDown => {
+        Some(c) if c.target.is_ground() => {
             d.valid += 1;
             if cache.pending_generation(o.id).is_some() {
                 d.reprioritized.push((o.id, priority));
@@ -87,12 +88,11 @@ pub(crate) fn decide_patch(
         }
         current => d.requests.push(Request {
             object: o.id,
-            plane,
+            target: RenderTarget::Ground(patch),
             priority,
             error_px: current.map_or(f64::INFINITY, |c| c.error_px(&o.bounds, cam)),
             expected_lifetime_s: f64::INFINITY,
             predicted: false,
-            projection: Projection::TopDown,
         }),
     }
     true
@@ -219,11 +219,11 @@ mod tests {
             let d = decide(&s, &v, &cache, &settings);
             for r in &d.requests {
                 if r.object == under {
-                    assert_eq!(r.projection, Projection::TopDown, "step {step}");
+                    assert!(r.target.is_ground(), "step {step}");
                     patches += 1;
                 }
                 let g = cache.request(r, v.time_s);
-                assert_eq!(cache.deliver(r.object, g, r.plane, r.projection), Delivery::Newest);
+                assert_eq!(cache.deliver(r.object, g, r.target), Delivery::Newest);
             }
             assert_eq!(cache.shown(under).unwrap().error_px(&s.objects[under as usize].bounds, &v.camera), 0.0);
         }
@@ -231,6 +231,6 @@ mod tests {
         let far = looking(&s, 0.0, -140.0, 800.0, -80.0);
         let d = decide(&s, &far, &cache, &settings);
         let back = d.requests.iter().find(|r| r.object == under).expect("the tile is asked for as an impostor again");
-        assert_eq!(back.projection, Projection::Perspective);
+        assert!(!back.target.is_ground());
     }
 }

@@ -7,14 +7,14 @@
 //! it undrawn), and the director's retirement of the other side goes out as
 //! an [`pb::ImpostorSwap`] that reveals the held side in the same frame.
 
-use crate::{decide, ImpostorCache, Settings, View};
+use crate::{decide, CostModel, ImpostorCache, Settings, View};
 use std::collections::HashSet;
 use std::sync::Arc;
 use trompe_core::camera::{vec3, Camera, CameraError};
 use trompe_core::image::Image;
 use trompe_core::job::{Job, JobKey, JobResult};
 use trompe_core::scene::Scene;
-use trompe_core::target::{GroundPatch, Projection};
+use trompe_core::target::RenderTarget;
 use trompe_proto::v1 as pb;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -103,6 +103,23 @@ impl Session {
         }
     }
 
+    /// This session with the render cost model `cost` to start from
+    /// (the bench's simulated server).
+    pub fn with_cost_model(mut self, cost: CostModel) -> Self {
+        self.cache.cost = cost;
+        self
+    }
+
+    /// What the session knows its client has, and has been promised.
+    pub fn cache(&self) -> &ImpostorCache {
+        &self.cache
+    }
+
+    /// Starts the achieved and expected impostor lifetimes over.
+    pub fn reset_reuse(&mut self) {
+        self.cache.reuse = Default::default();
+    }
+
     /// The work a new viewpoint needs. Viewpoints older than one already
     /// seen are ignored (they arrived out of order).
     pub fn viewpoint(&mut self, vp: &pb::Viewpoint) -> Result<Work, SessionError> {
@@ -150,8 +167,7 @@ impl Session {
             work.submit.push(Job {
                 key: key(r.object),
                 generation: self.cache.request(&r, view.time_s),
-                plane: r.plane,
-                projection: r.projection,
+                target: r.target,
                 priority: r.priority,
                 viewpoint_seq: self.last_seq,
             });
@@ -167,17 +183,19 @@ impl Session {
             self.cache.cost.observe((img.width * img.height) as f64, r.render_ms);
         }
         match r.image {
-            Ok(image) if self.cache.deliver(object, r.generation, r.plane, r.projection).show() => {
+            Ok(image) if self.cache.deliver(object, r.generation, r.target).show() => {
                 if image.covered() == 0 {
                     self.empty += 1;
                     return Some(Outcome::Nothing(self.retire(&[object]).unwrap_or_default()));
                 }
-                let patch = (r.projection == Projection::TopDown).then(|| GroundPatch::of(&self.scene, object)).flatten();
                 Some(Outcome::Impostor(Ready {
                     object,
                     generation: r.generation,
-                    corners: patch.map_or(r.plane.corners, |p| p.corners(&self.scene)),
-                    drape: patch.map(|p| p.drape(&self.scene)),
+                    corners: r.target.corners(&self.scene),
+                    drape: match &r.target {
+                        RenderTarget::Ground(patch) => Some(patch.drape(&self.scene)),
+                        RenderTarget::Impostor(_) => None,
+                    },
                     image,
                     viewpoint_seq: r.viewpoint_seq,
                     render_ms: r.render_ms,
@@ -301,18 +319,16 @@ mod tests {
     }
 
     fn result(job: &Job) -> JobResult {
+        let texels = match &job.target {
+            RenderTarget::Impostor(p) => (p.width, p.height),
+            RenderTarget::Ground(g) => (g.width, g.height),
+        };
         JobResult {
             key: job.key,
             generation: job.generation,
-            plane: job.plane,
-            projection: job.projection,
+            target: job.target,
             viewpoint_seq: job.viewpoint_seq,
-            image: Ok(Image {
-                width: job.plane.width,
-                height: job.plane.height,
-                rgba: vec![255; (job.plane.width * job.plane.height * 4) as usize],
-                reflectance: None,
-            }),
+            image: Ok(Image { width: texels.0, height: texels.1, rgba: vec![255; (texels.0 * texels.1 * 4) as usize], reflectance: None }),
             render_ms: 1.0,
         }
     }

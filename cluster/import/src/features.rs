@@ -187,6 +187,58 @@ fn is_building(tags: &Tags) -> bool {
     tag(tags, "building").is_some_and(|v| v != "no")
 }
 
+/// A closed ring with the tags that say what it is, and the inner rings
+/// it leaves out, in (longitude, latitude).
+type Ring<'a> = (Id, &'a Tags, Vec<(f64, f64)>, Vec<Vec<(f64, f64)>>);
+
+/// The outer rings of multipolygon buildings and areas, each with the
+/// inner rings inside it.
+fn relation_rings<'a>(cx: &mut Ctx<'a>) -> Result<Vec<Ring<'a>>, ImportError> {
+    let data = cx.data;
+    let mut rings = Vec::new();
+    for r in &data.relations {
+        if tag(&r.tags, "type") != Some("multipolygon") || !(is_building(&r.tags) || area_class(&r.tags).is_some()) {
+            continue;
+        }
+        let (mut segments, mut inner) = (Vec::new(), Vec::new());
+        let mut complete = true;
+        for m in r.members.iter().filter(|m| m.kind == MemberKind::Way && matches!(m.role.as_str(), "outer" | "inner" | "")) {
+            let Some(w) = data.ways.get(&m.id) else {
+                if cx.lenient {
+                    cx.warnings.push(format!("relation {}: way {} is not in the file; relation skipped", r.id, m.id));
+                    complete = false;
+                    break;
+                }
+                return Err(ImportError::MissingWay { path: cx.path.to_owned(), relation: r.id, way: m.id });
+            };
+            if let Some(&node) = w.refs.iter().find(|n| !data.nodes.contains_key(n)) {
+                cx.missing_node(Id::Relation(r.id), m.id, node)?;
+                complete = false;
+                break;
+            }
+            if m.role == "inner" { &mut inner } else { &mut segments }.push((m.id, w.refs.clone()));
+        }
+        if !complete {
+            continue;
+        }
+        let (closed, open) = assemble_rings(segments);
+        let (holes, open_inner) = assemble_rings(inner);
+        for (w, role) in open.into_iter().map(|w| (w, "outer")).chain(open_inner.into_iter().map(|w| (w, "inner"))) {
+            cx.warnings.push(format!("relation {}: {role} way {w} does not close a ring; left out", r.id));
+        }
+        let at = |ring: &[i64]| -> Vec<(f64, f64)> { ring.iter().map(|n| data.nodes[n]).collect() };
+        let holes: Vec<Vec<(f64, f64)>> = holes.iter().map(|h| at(h)).collect();
+        for ring in closed {
+            let pts = at(&ring);
+            let outline: Vec<DVec2> = pts.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
+            let within =
+                holes.iter().filter(|h| trompe_core::scene::ground::inside(&outline, DVec2::new(h[0].0, h[0].1))).cloned().collect();
+            rings.push((Id::Relation(r.id), &r.tags, pts, within));
+        }
+    }
+    Ok(rings)
+}
+
 /// `project` maps (longitude, latitude) to scene coordinates; `inside`
 /// says whether a scene point lies on the elevation model.
 pub fn extract(
@@ -203,7 +255,7 @@ pub fn extract(
     // Closed rings with the tags that say what they are, and the inner
     // rings they leave out: ways first, then the outer rings of multipolygon
     // relations with the inner rings inside each.
-    let mut rings: Vec<(Id, &Tags, Vec<(f64, f64)>, Vec<Vec<(f64, f64)>>)> = Vec::new();
+    let mut rings: Vec<Ring> = Vec::new();
     let mut way_ids: Vec<i64> = data.ways.keys().copied().collect();
     way_ids.sort_unstable();
     for &id in &way_ids {
@@ -243,46 +295,7 @@ pub fn extract(
         }
         rings.push((Id::Way(id), &w.tags, pts, Vec::new()));
     }
-    for r in &data.relations {
-        if tag(&r.tags, "type") != Some("multipolygon") || !(is_building(&r.tags) || area_class(&r.tags).is_some()) {
-            continue;
-        }
-        let (mut segments, mut inner) = (Vec::new(), Vec::new());
-        let mut complete = true;
-        for m in r.members.iter().filter(|m| m.kind == MemberKind::Way && matches!(m.role.as_str(), "outer" | "inner" | "")) {
-            let Some(w) = data.ways.get(&m.id) else {
-                if lenient {
-                    cx.warnings.push(format!("relation {}: way {} is not in the file; relation skipped", r.id, m.id));
-                    complete = false;
-                    break;
-                }
-                return Err(ImportError::MissingWay { path: path.to_owned(), relation: r.id, way: m.id });
-            };
-            if let Some(&node) = w.refs.iter().find(|n| !data.nodes.contains_key(n)) {
-                cx.missing_node(Id::Relation(r.id), m.id, node)?;
-                complete = false;
-                break;
-            }
-            if m.role == "inner" { &mut inner } else { &mut segments }.push((m.id, w.refs.clone()));
-        }
-        if !complete {
-            continue;
-        }
-        let (closed, open) = assemble_rings(segments);
-        let (holes, open_inner) = assemble_rings(inner);
-        for (w, role) in open.into_iter().map(|w| (w, "outer")).chain(open_inner.into_iter().map(|w| (w, "inner"))) {
-            cx.warnings.push(format!("relation {}: {role} way {w} does not close a ring; left out", r.id));
-        }
-        let at = |ring: &[i64]| -> Vec<(f64, f64)> { ring.iter().map(|n| data.nodes[n]).collect() };
-        let holes: Vec<Vec<(f64, f64)>> = holes.iter().map(|h| at(h)).collect();
-        for ring in closed {
-            let pts = at(&ring);
-            let outline: Vec<DVec2> = pts.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
-            let within =
-                holes.iter().filter(|h| trompe_core::scene::ground::inside(&outline, DVec2::new(h[0].0, h[0].1))).cloned().collect();
-            rings.push((Id::Relation(r.id), &r.tags, pts, within));
-        }
-    }
+    rings.extend(relation_rings(&mut cx)?);
 
     let mut footprints = Vec::new();
     for (id, tags, pts, inner) in rings {

@@ -87,7 +87,7 @@ fn read_pbf(path: &Path, progress: &dyn Progress) -> Result<OsmData, ImportError
     reader
         .for_each(|el| {
             count += 1;
-            if count % 65536 == 0 {
+            if count.is_multiple_of(65536) {
                 progress.advance(65536);
             }
             match el {
@@ -202,7 +202,7 @@ fn read_xml(path: &Path, progress: &dyn Progress) -> Result<OsmData, ImportError
                 let id = id_of("node", "id")?;
                 d.nodes.insert(id, (coord("lon", 180.0)?, coord("lat", 90.0)?));
                 count += 1;
-                if count % 65536 == 0 {
+                if count.is_multiple_of(65536) {
                     progress.advance(65536);
                 }
                 open = if empty { Open::None } else { Open::Node(id) };
@@ -211,7 +211,7 @@ fn read_xml(path: &Path, progress: &dyn Progress) -> Result<OsmData, ImportError
                 let id = id_of("way", "id")?;
                 d.ways.insert(id, OsmWay::default());
                 count += 1;
-                if count % 65536 == 0 {
+                if count.is_multiple_of(65536) {
                     progress.advance(65536);
                 }
                 open = if empty { Open::None } else { Open::Way(id) };
@@ -220,7 +220,7 @@ fn read_xml(path: &Path, progress: &dyn Progress) -> Result<OsmData, ImportError
                 let id = id_of("relation", "id")?;
                 d.relations.push(Relation { id, members: Vec::new(), tags: Vec::new() });
                 count += 1;
-                if count % 65536 == 0 {
+                if count.is_multiple_of(65536) {
                     progress.advance(65536);
                 }
                 open = if empty { Open::None } else { Open::Relation(d.relations.len() - 1) };

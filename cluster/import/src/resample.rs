@@ -33,6 +33,7 @@ pub struct ToSource<'a> {
     source: Source,
 }
 
+#[allow(clippy::large_enum_variant)] // One per raster.
 enum Source {
     SameZone,
     Geographic,

@@ -144,6 +144,7 @@ pub(crate) mod tests {
     use trompe_core::camera::Camera;
     use trompe_core::geometry::Aabb;
     use trompe_core::impostor::{ImpostorPlane, Resolution};
+    use trompe_core::target::RenderTarget;
 
     pub fn plane() -> ImpostorPlane {
         let cam = Camera::from_pose(&"0,0,0,0,0".parse().unwrap(), 60.0, 64, 48).unwrap();
@@ -152,7 +153,7 @@ pub(crate) mod tests {
     }
 
     fn job(session: u64, object: u32, generation: u64, priority: f64) -> Job {
-        Job { key: JobKey { session, object }, generation, plane: plane(), projection: Default::default(), priority, viewpoint_seq: 0 }
+        Job { key: JobKey { session, object }, generation, target: RenderTarget::Impostor(plane()), priority, viewpoint_seq: 0 }
     }
 
     #[test]

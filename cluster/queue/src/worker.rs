@@ -7,7 +7,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use trompe_core::target::{GroundPatch, Projection};
 use trompe_render::Renderer;
 
 pub struct WorkerPool {
@@ -29,18 +28,11 @@ impl WorkerPool {
                             let Some(job) = queue.pop(Duration::from_millis(200)) else { continue };
                             let t0 = Instant::now();
                             let object = job.key.object;
-                            let image = match job.projection {
-                                Projection::Perspective => renderer.render_impostor(object, &job.plane).map_err(|e| e.to_string()),
-                                Projection::TopDown => match GroundPatch::of(renderer.scene(), object) {
-                                    Some(patch) => Ok(renderer.render_ground(&patch)),
-                                    None => Err(format!("object {object} is not a terrain tile and has no ground patch")),
-                                },
-                            };
+                            let image = renderer.render_target(object, &job.target);
                             sink.deliver(JobResult {
                                 key: job.key,
                                 generation: job.generation,
-                                plane: job.plane,
-                                projection: job.projection,
+                                target: job.target,
                                 viewpoint_seq: job.viewpoint_seq,
                                 image,
                                 render_ms: t0.elapsed().as_secs_f64() * 1e3,
@@ -77,6 +69,7 @@ mod tests {
     use trompe_core::camera::Camera;
     use trompe_core::impostor::Resolution;
     use trompe_core::scene::synthetic;
+    use trompe_core::target::RenderTarget;
     use trompe_render::Quality;
 
     struct Channel(Mutex<mpsc::Sender<JobResult>>);
@@ -100,8 +93,7 @@ mod tests {
                 queue.submit(Job {
                     key: JobKey { session: 1, object: o.id },
                     generation: 1,
-                    plane,
-                    projection: Projection::Perspective,
+                    target: RenderTarget::Impostor(plane),
                     priority: 1.0,
                     viewpoint_seq: 3,
                 });

@@ -45,7 +45,7 @@ use trompe_core::camera::Camera;
 pub use trompe_core::image::{Image, ImageError};
 use trompe_core::impostor::ImpostorPlane;
 use trompe_core::scene::{NodeKind, Scene};
-use trompe_core::target::GroundPatch;
+use trompe_core::target::{GroundPatch, RenderTarget};
 
 /// How far past its own edge a terrain tile's impostor reaches, in texels.
 pub const SEAM_TEXELS: f64 = 1.5;
@@ -260,6 +260,20 @@ impl Renderer {
         let leaves: Vec<u32> = self.scene.leaves(id).into_iter().filter(standing).collect();
         let bvh = build_nodes(&self.device, &self.scene, &self.prototypes, &leaves, BuildQuality::High)?;
         Ok(cell.get_or_init(|| (bvh, leaves)))
+    }
+
+    /// The image of object `id` that `target` asks for: its impostor, or
+    /// (for a terrain tile) its ground patch, which must be the one the
+    /// scene gives that tile.
+    pub fn render_target(&self, id: u32, target: &RenderTarget) -> Result<Image, String> {
+        match target {
+            RenderTarget::Impostor(plane) => self.render_impostor(id, plane).map_err(|e| e.to_string()),
+            RenderTarget::Ground(patch) => match GroundPatch::of(&self.scene, id) {
+                Some(p) if p == *patch => Ok(self.render_ground(&p)),
+                Some(_) => Err(format!("the ground patch asked of object {id} is not that tile's")),
+                None => Err(format!("object {id} is not a terrain tile and has no ground patch")),
+            },
+        }
     }
 
     /// The impostor image of object `id` on `plane`: premultiplied RGBA,

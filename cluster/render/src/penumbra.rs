@@ -187,7 +187,7 @@ impl PenumbraLimitMap {
                 let start = |di: isize, dj: isize| {
                     let other = at(di, dj);
                     let d = ((di * di + dj * dj) as f64).sqrt() * h;
-                    (other < own).then(|| (other + (d - 0.5 * h) * inv_tan, other))
+                    (other < own).then_some((other + (d - 0.5 * h) * inv_tan, other))
                 };
                 let window = || (-r..=r).flat_map(move |dj| (-r..=r).map(move |di| (di, dj))).filter(|o| *o != (0, 0));
                 // Outer penumbra: the nearer surface whose shadow reaches

@@ -79,7 +79,7 @@ fn brick(p: DVec3, n: Vec3, wall_z: (f64, f64), footprint: f64) -> Vec3 {
             mortar
         } else {
             // Each brick its own shade.
-            let k = ((s + offset) / LENGTH).floor() as i64 * 73_856_093 ^ course as i64 * 19_349_663;
+            let k = (((s + offset) / LENGTH).floor() as i64 * 73_856_093) ^ (course as i64 * 19_349_663);
             let jitter = ((k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f32 / (1u64 << 24) as f32;
             brick_red * (0.85 + 0.3 * jitter)
         }
@@ -140,6 +140,39 @@ pub fn shade(scene: &Scene, light: &super::Renderer, eye: DVec3, d: DVec3, t: f3
     [srgb_encode(lin.x), srgb_encode(lin.y), srgb_encode(lin.z)]
 }
 
+/// The unit normal of geometric normal `ng` (any length, either side) on the
+/// side facing a ray along `d`.
+pub fn facing(ng: Vec3, d: DVec3) -> Vec3 {
+    let n = ng.normalize_or_zero();
+    if n.dot(d.as_vec3()) > 0.0 {
+        -n
+    } else {
+        n
+    }
+}
+
+pub use trompe_core::scene::GLASS_F0;
+
+/// The glass fraction of the surface hit at distance `t` along `d` from
+/// `eye` (facing normal `n`): windows are in brick walls only.
+pub fn glass(eye: DVec3, d: DVec3, t: f32, n: Vec3, surface: Surface) -> f32 {
+    match (surface.albedo, surface.material) {
+        (None, Material::Brick) => window(eye + d * t as f64, n, surface.wall_z, t as f64 * surface.pixel_angle),
+        _ => 0.0,
+    }
+}
+
+/// What a unit of glass with facing normal `n` reflects towards a viewer
+/// looking along unit `d`, display-encoded: the sky map (no sun disk) along
+/// the mirror direction, by Schlick's Fresnel term (SceneInfo.glass_f0 in
+/// proto/trompe.proto; the browser adds the same, web/src/compositor.ts).
+pub fn reflection(scene: &Scene, d: DVec3, n: Vec3) -> [f32; 3] {
+    let n = n.as_dvec3();
+    let cos = (-d.dot(n)).clamp(0.0, 1.0) as f32;
+    let f = GLASS_F0 + (1.0 - GLASS_F0) * (1.0 - cos).powi(5);
+    scene.sky.lookup(d - 2.0 * d.dot(n) * n).map(|c| f * c)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -185,37 +218,4 @@ mod tests {
         assert_eq!(at(0.004, 0.04), mortar);
         assert_ne!(at(0.004, 0.04 + 0.075), mortar);
     }
-}
-
-/// The unit normal of geometric normal `ng` (any length, either side) on the
-/// side facing a ray along `d`.
-pub fn facing(ng: Vec3, d: DVec3) -> Vec3 {
-    let n = ng.normalize_or_zero();
-    if n.dot(d.as_vec3()) > 0.0 {
-        -n
-    } else {
-        n
-    }
-}
-
-pub use trompe_core::scene::GLASS_F0;
-
-/// The glass fraction of the surface hit at distance `t` along `d` from
-/// `eye` (facing normal `n`): windows are in brick walls only.
-pub fn glass(eye: DVec3, d: DVec3, t: f32, n: Vec3, surface: Surface) -> f32 {
-    match (surface.albedo, surface.material) {
-        (None, Material::Brick) => window(eye + d * t as f64, n, surface.wall_z, t as f64 * surface.pixel_angle),
-        _ => 0.0,
-    }
-}
-
-/// What a unit of glass with facing normal `n` reflects towards a viewer
-/// looking along unit `d`, display-encoded: the sky map (no sun disk) along
-/// the mirror direction, by Schlick's Fresnel term (SceneInfo.glass_f0 in
-/// proto/trompe.proto; the browser adds the same, web/src/compositor.ts).
-pub fn reflection(scene: &Scene, d: DVec3, n: Vec3) -> [f32; 3] {
-    let n = n.as_dvec3();
-    let cos = (-d.dot(n)).clamp(0.0, 1.0) as f32;
-    let f = GLASS_F0 + (1.0 - GLASS_F0) * (1.0 - cos).powi(5);
-    scene.sky.lookup(d - 2.0 * d.dot(n) * n).map(|c| f * c)
 }

@@ -92,7 +92,6 @@ impl Voxels {
         // a OnceLock on first need, often from a rayon task, where a parallel
         // build could steal a task that waits on that very lock.
         let columns: Vec<(Vec<f32>, Vec<Vec3>, usize)> = (0..nx * ny)
-            .into_iter()
             .map(|c| {
                 let (i, j) = (c % nx, c / nx);
                 let mut alpha = vec![0f32; nz];
@@ -268,9 +267,7 @@ impl SkyLightGrid {
     fn plane(&self, column: usize, k: usize) -> Vec3 {
         let (first, len, at) = self.columns[column];
         let (first, len) = (first as usize, len as usize);
-        if k < first {
-            self.sky
-        } else if len == 0 {
+        if k < first || len == 0 {
             self.sky
         } else {
             self.light[at as usize + (k - first).min(len - 1)]

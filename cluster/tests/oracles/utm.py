@@ -1,4 +1,4 @@
-"""UTM oracle for the importer's projection (cluster/src/import/projection.rs).
+"""UTM oracle for the importer's projection (cluster/import/src/projection.rs).
 
 Reads lines "zone north lon lat" on stdin and writes "easting northing" for
 each, computed by pyproj (PROJ) for WGS84 UTM (EPSG:326zz / 327zz).

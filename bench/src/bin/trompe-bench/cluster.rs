@@ -11,6 +11,7 @@ use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use trompe_core::impostor::ImpostorPlane;
+use trompe_core::target::RenderTarget;
 use trompe_queue::redis_queue::server::RedisServer;
 use trompe_queue::redis_queue::RedisQueue;
 use trompe_queue::worker::WorkerPool;
@@ -43,8 +44,7 @@ fn keyed(jobs: &[(u32, ImpostorPlane)], base: u64) -> Vec<Job> {
             Job {
                 key: JobKey { session: base + *k, object: *object },
                 generation: 1,
-                plane: *plane,
-                projection: Default::default(),
+                target: RenderTarget::Impostor(*plane),
                 priority: -(i as f64),
                 viewpoint_seq: 1,
             }
@@ -129,8 +129,7 @@ fn queue_cost(
         .map(|i| Job {
             key: JobKey { session: base + 1, object: i as u32 },
             generation: 1,
-            plane,
-            projection: Default::default(),
+            target: RenderTarget::Impostor(plane),
             priority: 1.0,
             viewpoint_seq: 1,
         })
@@ -142,8 +141,7 @@ fn queue_cost(
             sink.deliver(JobResult {
                 key: j.key,
                 generation: j.generation,
-                plane: j.plane,
-                projection: j.projection,
+                target: j.target,
                 viewpoint_seq: j.viewpoint_seq,
                 image: Ok(Image { width: 1, height: 1, rgba: vec![0; 4], reflectance: None }),
                 render_ms: 0.0,
@@ -176,7 +174,7 @@ pub fn bench(renderer: &Arc<Renderer>, jobs: &[(u32, ImpostorPlane)], max_worker
     println!(
         "{} jobs, {} Mpix; redis-server {}",
         jobs.len(),
-        cluster_jobs.iter().map(|j| (j.plane.width * j.plane.height) as f64).sum::<f64>() / 1e6,
+        cluster_jobs.iter().map(|j| j.target.texels() as f64).sum::<f64>() / 1e6,
         url
     );
     println!("workers  queue                jobs/s   Mpix/s  efficiency  seconds");

@@ -18,7 +18,8 @@ pub fn bench_path(
     out_dir: &std::path::Path,
     scene: SceneArgs,
 ) -> Result<()> {
-    use trompe_bench::path::{run, CameraPath};
+    use trompe_bench::path::CameraPath;
+    use trompe_bench::replay::run;
     use trompe_bench::sim::Server;
     let renderer = scene.spec()?.load()?;
     let scene = renderer.scene();

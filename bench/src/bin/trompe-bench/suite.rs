@@ -23,10 +23,7 @@ pub fn bench_suite(b: BenchArgs) -> Result<()> {
     let s = trompe_bench::suite::run(&renderer, &opts)?;
     println!(
         "walk at 1 px: mean RMS {:.3}; screen shipping needs {:.1}x the server render time and {:.1}x the bytes at equal error; tables 1 and 2 match: {}",
-        s["mean_rms_walk_1px"].as_f64().unwrap_or(f64::NAN),
-        s["render_time_ratio_vs_screen_shipping"].as_f64().unwrap_or(f64::NAN),
-        s["bytes_ratio_vs_screen_shipping"].as_f64().unwrap_or(f64::NAN),
-        s["tables_1_2_match"]
+        s.mean_rms_walk_1px, s.render_time_ratio_vs_screen_shipping, s.bytes_ratio_vs_screen_shipping, s.tables_1_2_match
     );
     println!("wrote {}", b.out.join("summary.md").display());
     Ok(())

@@ -166,7 +166,7 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         Pose { eye: DVec3::new(at.x, at.y, terrain.sample(at.x, at.y) + 1.7), yaw_deg: 90.0, pitch_deg: 0.0 }
     });
     Ok(Scene {
-        id: format!("{}", src.name.to_lowercase().replace(' ', "-")),
+        id: src.name.to_lowercase().replace(' ', "-"),
         name: src.name.clone(),
         origin: src.origin,
         bounds,

@@ -201,7 +201,7 @@ fn invalid(field: String, value: impl std::fmt::Display, why: &'static str) -> D
 
 fn points(p: Option<pb::Polyline>, field: String) -> Result<Vec<DVec2>, DecodeError> {
     let xy = p.map(|p| p.xy).unwrap_or_default();
-    if xy.len() % 2 != 0 {
+    if !xy.len().is_multiple_of(2) {
         return Err(invalid(field, format!("{} numbers", xy.len()), "is not a whole number of x, y pairs"));
     }
     Ok(xy.chunks_exact(2).map(|c| DVec2::new(c[0], c[1])).collect())

@@ -70,22 +70,9 @@ fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<DVec2> {
     vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x1, y1), DVec2::new(x0, y1)]
 }
 
-/// The campus layout on a grid of `tile` metre blocks aligned with the
-/// terrain tiles, so streets run along tile edges and buildings sit inside
-/// one tile each.
-pub fn layout(p: &Params) -> SceneSource {
-    let mut rng = ChaCha8Rng::seed_from_u64(p.seed ^ 0x6361_6d70_7573);
-    let half = 0.5 * p.size;
-    let tile = p.size / p.tiles as f64;
-    let elevation = elevation(p);
-    let mut buildings = Vec::new();
-    let mut ground = Vec::new();
-    let mut ways = Vec::new();
-    let mut trees = Vec::new();
-
-    // The quad: one block each way from the centre, a lawn with diagonal
-    // paths and a path around it.
-    let q = tile;
+/// The quad: one block each way from the centre (`q` metres), a lawn with
+/// diagonal paths and a path around it, trees along the diagonals.
+fn quad(q: f64, ground: &mut Vec<GroundArea>, ways: &mut Vec<Way>, trees: &mut Vec<(DVec2, Species)>) {
     ground.push(GroundArea { class: GroundClass::Grass, polygon: rect(-q, -q, q, q), holes: vec![] });
     let path = |a: DVec2, b: DVec2| Way { class: GroundClass::Sidewalk, points: vec![a, b], width: 4.0 };
     let c = q - 8.0;
@@ -108,6 +95,60 @@ pub fn layout(p: &Params) -> SceneSource {
             }
         }
     }
+}
+
+/// Town blocks outside the ring around the quad: a building footprint
+/// (some L-shaped halls) or a parking lot, inset from the streets.
+fn town_blocks(rng: &mut ChaCha8Rng, tile: f64, ring: f64, ground: &mut Vec<GroundArea>, candidates: &mut Vec<Vec<DVec2>>) {
+    for bx in -5..5 {
+        for by in -5..5 {
+            let (x0, y0) = (bx as f64 * tile, by as f64 * tile);
+            if x0 >= -ring && x0 + tile <= ring && y0 >= -ring && y0 + tile <= ring {
+                continue;
+            }
+            let inset = 16.0;
+            let (x0, y0, x1, y1) = (x0 + inset, y0 + inset, x0 + tile - inset, y0 + tile - inset);
+            if rng.gen_bool(0.25) {
+                ground.push(GroundArea { class: GroundClass::Parking, polygon: rect(x0, y0, x1, y1), holes: vec![] });
+                continue;
+            }
+            let (w, d) = (rng.gen_range(0.3..0.7) * (x1 - x0), rng.gen_range(0.3..0.7) * (y1 - y0));
+            let (cx, cy) = (rng.gen_range(x0 + 0.5 * w..x1 - 0.5 * w), rng.gen_range(y0 + 0.5 * d..y1 - 0.5 * d));
+            if rng.gen_bool(0.3) {
+                // An L-shaped hall.
+                let (ax, ay) = (cx - 0.5 * w, cy - 0.5 * d);
+                let (bx2, by2) = (cx + 0.5 * w, cy + 0.5 * d);
+                let (mx, my) = (ax + 0.45 * w, ay + 0.45 * d);
+                candidates.push(vec![
+                    DVec2::new(ax, ay),
+                    DVec2::new(bx2, ay),
+                    DVec2::new(bx2, my),
+                    DVec2::new(mx, my),
+                    DVec2::new(mx, by2),
+                    DVec2::new(ax, by2),
+                ]);
+            } else {
+                candidates.push(rect(cx - 0.5 * w, cy - 0.5 * d, cx + 0.5 * w, cy + 0.5 * d));
+            }
+        }
+    }
+}
+
+/// The campus layout on a grid of `tile` metre blocks aligned with the
+/// terrain tiles, so streets run along tile edges and buildings sit inside
+/// one tile each.
+pub fn layout(p: &Params) -> SceneSource {
+    let mut rng = ChaCha8Rng::seed_from_u64(p.seed ^ 0x6361_6d70_7573);
+    let half = 0.5 * p.size;
+    let tile = p.size / p.tiles as f64;
+    let elevation = elevation(p);
+    let mut buildings = Vec::new();
+    let mut ground = Vec::new();
+    let mut ways = Vec::new();
+    let mut trees = Vec::new();
+
+    let q = tile;
+    quad(q, &mut ground, &mut ways, &mut trees);
 
     // Buildings: two rows facing the quad on each side, inside the ring of
     // blocks around it (never across a block edge).
@@ -170,39 +211,7 @@ pub fn layout(p: &Params) -> SceneSource {
             t += 16.0;
         }
     }
-    // Town blocks: a building or a parking lot, inset from the streets.
-    for bx in -5..5 {
-        for by in -5..5 {
-            let (x0, y0) = (bx as f64 * tile, by as f64 * tile);
-            if x0 >= -ring && x0 + tile <= ring && y0 >= -ring && y0 + tile <= ring {
-                continue;
-            }
-            let inset = 16.0;
-            let (x0, y0, x1, y1) = (x0 + inset, y0 + inset, x0 + tile - inset, y0 + tile - inset);
-            if rng.gen_bool(0.25) {
-                ground.push(GroundArea { class: GroundClass::Parking, polygon: rect(x0, y0, x1, y1), holes: vec![] });
-                continue;
-            }
-            let (w, d) = (rng.gen_range(0.3..0.7) * (x1 - x0), rng.gen_range(0.3..0.7) * (y1 - y0));
-            let (cx, cy) = (rng.gen_range(x0 + 0.5 * w..x1 - 0.5 * w), rng.gen_range(y0 + 0.5 * d..y1 - 0.5 * d));
-            if rng.gen_bool(0.3) {
-                // An L-shaped hall.
-                let (ax, ay) = (cx - 0.5 * w, cy - 0.5 * d);
-                let (bx2, by2) = (cx + 0.5 * w, cy + 0.5 * d);
-                let (mx, my) = (ax + 0.45 * w, ay + 0.45 * d);
-                candidates.push(vec![
-                    DVec2::new(ax, ay),
-                    DVec2::new(bx2, ay),
-                    DVec2::new(bx2, my),
-                    DVec2::new(mx, my),
-                    DVec2::new(mx, by2),
-                    DVec2::new(ax, by2),
-                ]);
-            } else {
-                candidates.push(rect(cx - 0.5 * w, cy - 0.5 * d, cx + 0.5 * w, cy + 0.5 * d));
-            }
-        }
-    }
+    town_blocks(&mut rng, tile, ring, &mut ground, &mut candidates);
     let extent = half - 2.0 * p.spacing;
     for (k, fp) in candidates.into_iter().enumerate() {
         if buildings.len() >= p.buildings {

@@ -629,7 +629,7 @@ impl Prototypes {
     /// The prototype and transform of `tree`, standing on ground at
     /// height `ground_z`: a function of its seed, species and height only.
     pub fn place(&self, tree: &Tree, ground_z: f64) -> Placement {
-        let mut rng = ChaCha8Rng::seed_from_u64(splitmix(tree.seed ^ 0x706c_6163_65));
+        let mut rng = ChaCha8Rng::seed_from_u64(splitmix(tree.seed ^ 0x0070_6c61_6365));
         let variant = rng.gen_range(0..self.variants);
         let angle = rng.gen_range(0.0..2.0 * PI);
         let prototype = species_index(tree.species) * self.variants + variant;

@@ -644,7 +644,9 @@ mod preetham {
         let ours = Atmosphere::earth(2.0);
         println!("| quantity | sun 45: ours | Sky.js | sun 4: ours | Sky.js |");
         let mut rows: Vec<(&str, [f64; 4])> = Vec::new();
-        let mut table = |name: &'static str, f: &dyn Fn(&dyn Fn(DVec3, DVec3) -> [f64; 3], DVec3) -> f64| {
+        // A quantity of a sky model (a radiance function of view and sun) at a sun direction.
+        type Quantity<'a> = &'a dyn Fn(&dyn Fn(DVec3, DVec3) -> [f64; 3], DVec3) -> f64;
+        let mut table = |name: &'static str, f: Quantity| {
             let mut v = [0.0; 4];
             for (k, sun_el) in [45.0, 4.0].into_iter().enumerate() {
                 let sun = dir(0.0, sun_el);

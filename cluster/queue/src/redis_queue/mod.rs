@@ -31,8 +31,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use trompe_core::impostor::ImpostorPlane;
-use trompe_core::target::Projection;
+use trompe_core::target::RenderTarget;
 use trompe_render::Image;
 
 /// Largest piece of an image in one stream entry: well under Redis's
@@ -139,8 +138,7 @@ pub struct WorkerReport {
 struct ResultHead {
     key: JobKey,
     generation: u64,
-    plane: ImpostorPlane,
-    projection: Projection,
+    target: RenderTarget,
     viewpoint_seq: u64,
     render_ms: f64,
     /// The image size, or why there is no image.
@@ -481,8 +479,7 @@ impl RedisQueue {
         Some(JobResult {
             key: head.key,
             generation: head.generation,
-            plane: head.plane,
-            projection: head.projection,
+            target: head.target,
             viewpoint_seq: head.viewpoint_seq,
             image,
             render_ms: head.render_ms,
@@ -684,8 +681,7 @@ impl ResultSink for RedisQueue {
         let head = ResultHead {
             key: r.key,
             generation: r.generation,
-            plane: r.plane,
-            projection: r.projection,
+            target: r.target,
             viewpoint_seq: r.viewpoint_seq,
             render_ms: r.render_ms,
             image: size,

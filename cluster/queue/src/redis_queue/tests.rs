@@ -4,9 +4,10 @@ use super::server::RedisServer;
 use super::*;
 use crate::in_process::tests::plane;
 use std::sync::mpsc;
+use trompe_core::target::RenderTarget;
 
 fn job(session: u64, object: u32, generation: u64, priority: f64) -> Job {
-    Job { key: JobKey { session, object }, generation, plane: plane(), projection: Default::default(), priority, viewpoint_seq: generation }
+    Job { key: JobKey { session, object }, generation, target: RenderTarget::Impostor(plane()), priority, viewpoint_seq: generation }
 }
 
 fn queue(server: &RedisServer) -> Arc<RedisQueue> {
@@ -38,8 +39,7 @@ fn result(job: &Job, width: u32, height: u32) -> JobResult {
     JobResult {
         key: job.key,
         generation: job.generation,
-        plane: job.plane,
-        projection: job.projection,
+        target: job.target,
         viewpoint_seq: job.viewpoint_seq,
         image: Ok(Image { width, height, rgba, reflectance: None }),
         render_ms: 2.5,
@@ -120,7 +120,7 @@ fn results_reach_the_gateway_that_asked_in_chunks_and_once() {
     let rgba = sent.image.as_ref().unwrap().rgba.clone();
     worker.deliver(sent);
     let got = rx.recv_timeout(Duration::from_secs(5)).unwrap();
-    assert_eq!((got.key, got.generation, got.render_ms, got.plane), (j.key, 1, 2.5, j.plane));
+    assert_eq!((got.key, got.generation, got.render_ms, got.target), (j.key, 1, 2.5, j.target));
     assert!(got.image.unwrap().rgba == rgba, "the chunks reassemble into the image");
     // A second delivery of the same lease publishes nothing.
     worker.held.lock().unwrap().insert((j.key, j.generation), format!("{s}:1:1"));

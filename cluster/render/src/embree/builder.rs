@@ -420,8 +420,10 @@ mod tests {
         // A slanted face x + y = 1 stretched 2x along x becomes x/2 + y = 1:
         // its normal is (0.5, 1), not the stretched (2, 1).
         let dev = Device::new().unwrap();
-        let mut m = Mesh::default();
-        m.vertices = vec![Vec3::new(1.0, 0.0, -1.0), Vec3::new(0.0, 1.0, -1.0), Vec3::new(0.0, 1.0, 1.0), Vec3::new(1.0, 0.0, 1.0)];
+        let mut m = Mesh {
+            vertices: vec![Vec3::new(1.0, 0.0, -1.0), Vec3::new(0.0, 1.0, -1.0), Vec3::new(0.0, 1.0, 1.0), Vec3::new(1.0, 0.0, 1.0)],
+            ..Default::default()
+        };
         m.push_triangle([0, 1, 2], Material::Brick);
         m.push_triangle([0, 2, 3], Material::Brick);
         let proto = Arc::new(SceneBuilder::single(&dev, &m, BuildQuality::High).unwrap());

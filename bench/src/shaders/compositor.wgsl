@@ -1,0 +1,96 @@
+struct Sky {
+  forward: vec4<f32>,
+  right: vec4<f32>,
+  up: vec4<f32>,
+  sun: vec4<f32>,        // xyz towards the sun, w = cos of its radius
+  sun_color: vec4<f32>,  // rgb, w = 1 when the disk shows
+  view: vec4<f32>,       // viewport w, h, tan(fov_y / 2), aspect
+  glass: vec4<f32>,      // x = Fresnel reflectance of glass at normal incidence
+};
+@group(0) @binding(0) var<uniform> sky: Sky;
+@group(0) @binding(1) var sky_map: texture_2d<f32>;
+
+@vertex
+fn sky_vs(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+  let p = vec2<f32>(f32((i << 1u) & 2u), f32(i & 2u)) * 2.0 - 1.0;
+  return vec4<f32>(p, 0.0, 1.0);
+}
+
+fn texel(i: i32, j: i32) -> vec3<f32> {
+  return textureLoad(sky_map, vec2<i32>(i, j), 0).rgb;
+}
+
+// SKY_MAPPING_AZIMUTH_SQRT_ELEVATION, bilinear by hand as the browser's
+// shader and cluster/core/src/sky/map.rs do.
+fn sky_lookup(d: vec3<f32>) -> vec3<f32> {
+  let size = vec2<f32>(textureDimensions(sky_map));
+  let w = size.x;
+  let h = size.y;
+  let PI = 3.141592653589793;
+  var u = atan2(d.y, d.x) / (2.0 * PI);
+  u = u - floor(u);
+  let s = u * w - 0.5;
+  let t = clamp(sqrt(asin(clamp(d.z, 0.0, 1.0)) / (0.5 * PI)) * h - 0.5, 0.0, h - 1.0);
+  let fs = floor(s);
+  let ft = floor(t);
+  let fx = s - fs;
+  let fy = t - ft;
+  let iw = i32(w);
+  let ih = i32(h);
+  let i0 = i32(fs - w * floor(fs / w));
+  let i1 = (i0 + 1) % iw;
+  let j0 = min(i32(ft), ih - 1);
+  let j1 = min(j0 + 1, ih - 1);
+  return mix(mix(texel(i0, j0), texel(i1, j0), fx), mix(texel(i0, j1), texel(i1, j1), fx), fy);
+}
+
+@fragment
+fn sky_fs(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
+  // Pixel centre -> NDC (y up) -> view direction, as the Viewpoint defines it.
+  let ndc = vec2<f32>(frag.x / sky.view.x * 2.0 - 1.0, 1.0 - frag.y / sky.view.y * 2.0);
+  let d = normalize(sky.forward.xyz + (ndc.x * sky.view.z * sky.view.w) * sky.right.xyz + (ndc.y * sky.view.z) * sky.up.xyz);
+  var c = sky_lookup(d);
+  if (sky.sun_color.w > 0.5 && dot(d, sky.sun.xyz) >= sky.sun.w) {
+    c = sky.sun_color.rgb;
+  }
+  return vec4<f32>(c, 1.0);
+}
+
+// The quads draw with the sky's group 0 (its uniform and map, for the
+// reflection) and their own images in group 1.
+@group(1) @binding(0) var image: texture_2d<f32>;
+@group(1) @binding(1) var linear: sampler;
+// Glass fraction g and g (n * 0.5 + 0.5) for its normal n, premultiplied
+// like the image; all zero where the impostor shows no glass.
+@group(1) @binding(2) var reflectance: texture_2d<f32>;
+
+struct QuadOut {
+  @builtin(position) clip: vec4<f32>,
+  @location(0) uv: vec2<f32>,
+  @location(1) opacity: f32,
+  // The point on the quad less the eye, in scene axes.
+  @location(2) from_eye: vec3<f32>,
+};
+
+@vertex
+fn quad_vs(@location(0) clip: vec4<f32>, @location(1) uv: vec2<f32>, @location(2) opacity: f32, @location(3) from_eye: vec3<f32>) -> QuadOut {
+  return QuadOut(clip, uv, opacity, from_eye);
+}
+
+// REFLECTING_FRAGMENT in web/src/compositor.ts (QUAD_FRAGMENT where g is
+// 0): the texel as is, already premultiplied and display-encoded, plus g
+// times the sky map along the mirror direction of the view ray by
+// Schlick's Fresnel term; the fade scales all four channels.
+@fragment
+fn quad_fs(v: QuadOut) -> @location(0) vec4<f32> {
+  var c = textureSample(image, linear, v.uv);
+  let r = textureSample(reflectance, linear, v.uv);
+  let f0 = sky.glass.x;
+  if (r.r > 0.0 && f0 > 0.0) {
+    let n = normalize(r.gba / r.r * 2.0 - 1.0);
+    let d = normalize(v.from_eye);
+    let f = f0 + (1.0 - f0) * pow(1.0 - clamp(-dot(d, n), 0.0, 1.0), 5.0);
+    c = vec4<f32>(c.rgb + r.r * f * sky_lookup(reflect(d, n)), c.a);
+  }
+  return c * v.opacity;
+}
