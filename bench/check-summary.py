@@ -74,6 +74,7 @@ def main():
         "screen_shipping_at_equal_error",
         "tables_1_2_match",
         "gpu_model",
+        "error_budget",
     ]
     missing = [k for k in keys if k not in s]
     check(not missing, f"{out}/summary.json lacks {missing}")
@@ -100,6 +101,22 @@ def main():
     # rate: its error is the sampling noise every method shares, so no
     # method's error is far below it.
     check(rms > 0.5 * floor, f"walk RMS {rms} is below half the sampling noise {floor}")
+
+    # The error budget: every path, its parts finite and non-negative, the
+    # full render's part its sampling noise, the walk's shown RMS the
+    # headline's, and the parts adding up (in quadrature) to the shown RMS
+    # wherever each stage is worse than the one before.
+    budgets = {b["path"]: b for b in s["error_budget"]}
+    check({"walk", "drive", "fly", "pan"} <= set(budgets), f"error_budget covers {sorted(budgets)}")
+    for name, b in budgets.items():
+        parts = ["full_render_rms", "fresh_impostors_rms", "shown_rms", "sampling", "approximation", "reuse"]
+        check(all(finite(b[k]) and b[k] >= 0 for k in parts), f"error budget of {name}: {b}")
+        check(math.isclose(b["sampling"], b["full_render_rms"], rel_tol=1e-9), f"error budget of {name}: sampling is not the full render's RMS")
+        if b["shown_rms"] >= b["fresh_impostors_rms"] >= b["full_render_rms"]:
+            total = math.sqrt(b["sampling"] ** 2 + b["approximation"] ** 2 + b["reuse"] ** 2)
+            check(math.isclose(total, b["shown_rms"], rel_tol=1e-6), f"error budget of {name}: parts give {total}, shown {b['shown_rms']}")
+    check(math.isclose(budgets["walk"]["shown_rms"], rms, rel_tol=1e-9), f"the walk's budget shows {budgets['walk']['shown_rms']}, the headline {rms}")
+    check(math.isclose(budgets["walk"]["full_render_rms"], floor, rel_tol=1e-9), "the walk's budget and the full re-render disagree")
 
     # The GPU model: a fit with positive coefficients that explains the
     # measured draw times, for each device measured.

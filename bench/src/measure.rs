@@ -10,9 +10,10 @@
 use crate::composite::{Compositor, Layer, Quad};
 use crate::order::DrawOrder;
 use crate::path::CameraPath;
-use crate::sim::{target_area, ClientEntry, Job, Network, Priority, Rendered, Server, Simulation, DISPLAY_HZ};
+use crate::sim::{target_area, ClientEntry, Job, Network, Priority, Rendered, Server, Shown, Simulation, DISPLAY_HZ};
 use anyhow::Result;
 use flate2::{write::ZlibEncoder, Compression};
+use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::HashMap;
@@ -20,7 +21,7 @@ use std::io::Write;
 use std::sync::{Arc, Mutex};
 use trompe_core::scene::Scene;
 use trompe_core::target::RenderTarget;
-use trompe_director::Settings;
+use trompe_director::{decide, ImpostorCache, Settings, View};
 use trompe_render::{Image, Quality, Renderer};
 
 /// The longest a run waits at its first pose for everything to arrive.
@@ -366,6 +367,37 @@ impl<'a> Bench<'a> {
             },
             rows,
         ))
+    }
+
+    /// The impostor approximation alone on `path`: at each sampled frame,
+    /// a fresh impostor (or ground patch) of every node of that camera's
+    /// cut, rendered from that very camera and composited as the browser
+    /// does; the mean RMS against the reference. What it adds over a full
+    /// render's sampling noise is resampling, seams, the ground patch's
+    /// magnification and parallax within an object; what the shown frames
+    /// add over it is reuse.
+    pub fn fresh_impostors_rms(&mut self, path: &CameraPath, settings: Settings) -> Result<f64> {
+        let scene = self.renderer.scene().clone();
+        let samples = self.samples(path);
+        let mut sum = 0.0;
+        for &f in &samples {
+            let t = f as f64 / DISPLAY_HZ;
+            let cam = path.camera_at(t);
+            let d = decide(&scene, &View { camera: cam, velocity: DVec3::ZERO, time_s: t }, &ImpostorCache::default(), &settings);
+            let jobs: Vec<Job> = d.requests.iter().map(|r| Job { object: r.object, target: r.target }).collect();
+            let rendered = self.render(&jobs);
+            let client: HashMap<u32, ClientEntry> = jobs
+                .iter()
+                .zip(rendered)
+                .map(|(j, r)| {
+                    let current = Shown { generation: 1, target: j.target, image: r.image, arrived_s: f64::NEG_INFINITY };
+                    (j.object, ClientEntry { current, outgoing: None })
+                })
+                .collect();
+            let shown = self.compositor.draw(&cam, &client_quads(&scene, &client, t))?;
+            sum += rms(&shown, &self.reference(path, f));
+        }
+        Ok(sum / samples.len().max(1) as f64)
     }
 
     /// A full render of every displayed frame, shown at once: the most

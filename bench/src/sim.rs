@@ -215,8 +215,6 @@ pub struct Simulation<'a> {
     /// Received held, not yet revealed.
     held: HashMap<u32, Shown>,
     pub totals: Totals,
-    /// The session's culling counters when the totals were last cleared.
-    culled_base: (u64, u64),
 }
 
 impl<'a> Simulation<'a> {
@@ -238,7 +236,6 @@ impl<'a> Simulation<'a> {
             client: HashMap::new(),
             held: HashMap::new(),
             totals: Totals::default(),
-            culled_base: (0, 0),
         }
     }
 
@@ -269,8 +266,6 @@ impl<'a> Simulation<'a> {
         }
         self.totals = Totals::default();
         self.session.reset_reuse();
-        let st = self.session.stats();
-        self.culled_base = (st.objects_culled, st.objects_occluded);
         (f - first) as f64 / DISPLAY_HZ
     }
 
@@ -429,10 +424,13 @@ impl<'a> Simulation<'a> {
         let mut vp = cam.to_viewpoint(self.viewpoint_seq);
         vp.client_time_ms = t * 1e3;
         vp.velocity = Some(trompe_core::camera::vec3(velocity));
+        // Culling counted per viewpoint (a redecision after a held update
+        // counts again in the session's own totals).
+        let before = self.session.stats();
         let work = self.session.viewpoint(&vp).expect("a path's camera is a valid viewpoint");
-        let st = self.session.stats();
-        self.totals.culled = (st.objects_culled - self.culled_base.0) as usize;
-        self.totals.occluded = (st.objects_occluded - self.culled_base.1) as usize;
+        let after = self.session.stats();
+        self.totals.culled += (after.objects_culled - before.objects_culled) as usize;
+        self.totals.occluded += (after.objects_occluded - before.objects_occluded) as usize;
         self.apply(t, work);
     }
 

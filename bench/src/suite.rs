@@ -239,10 +239,44 @@ pub struct Summary {
     pub tables_1_2_match: bool,
     pub tables_1_2_mismatches: Vec<String>,
     pub reuse_against_eq4: Vec<ReuseRow>,
+    /// Per path: where its error comes from.
+    pub error_budget: Vec<ErrorBudget>,
     pub eq5: Pipeline,
     pub compositor: DrawStats,
     pub gpu_model: crate::gpu::Report,
     pub real_seconds: f64,
+}
+
+/// Where one path's error comes from (mean RMS over its sampled frames,
+/// 0..255): a full render's sampling noise, fresh impostors from each
+/// frame's own camera, and what the client shows at 1 px. The parts add in
+/// quadrature: `sampling`, then `approximation` (impostors over a full
+/// render: resampling, seams, ground patch magnification, parallax within
+/// an object), then `reuse` (showing impostors made for other cameras).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ErrorBudget {
+    pub path: String,
+    pub full_render_rms: f64,
+    pub fresh_impostors_rms: f64,
+    pub shown_rms: f64,
+    pub sampling: f64,
+    pub approximation: f64,
+    pub reuse: f64,
+}
+
+impl ErrorBudget {
+    pub fn new(path: &str, full_render_rms: f64, fresh_impostors_rms: f64, shown_rms: f64) -> Self {
+        let over = |a: f64, b: f64| (a * a - b * b).max(0.0).sqrt();
+        ErrorBudget {
+            path: path.to_owned(),
+            full_render_rms,
+            fresh_impostors_rms,
+            shown_rms,
+            sampling: full_render_rms,
+            approximation: over(fresh_impostors_rms, full_render_rms),
+            reuse: over(shown_rms, fresh_impostors_rms),
+        }
+    }
 }
 
 /// The render cost model the simulated server used (measured here).
@@ -352,6 +386,26 @@ fn progress_bar(steps: usize) -> indicatif::ProgressBar {
     bar
 }
 
+/// Each path's error budget: its full re-render, fresh impostors from
+/// each sampled frame's camera, and its 1 px impostor run (`headline`
+/// picks that run by path).
+fn error_budgets(
+    bench: &mut Bench,
+    paths: &[CameraPath],
+    runs: &[Run],
+    headline: &dyn Fn(&Run, &str, f64) -> bool,
+) -> Result<Vec<ErrorBudget>> {
+    let mut budgets = Vec::new();
+    for p in paths {
+        eprintln!("error budget {}: fresh impostors at every sampled frame", p.name);
+        let full = runs.iter().find(|r| r.method == "full-rerender" && r.path == p.name).map_or(f64::NAN, |r| r.mean_rms);
+        let shown = runs.iter().find(|r| headline(r, &p.name, 1.0)).map_or(f64::NAN, |r| r.mean_rms);
+        let fresh = bench.fresh_impostors_rms(p, Settings::default())?;
+        budgets.push(ErrorBudget::new(&p.name, full, fresh, shown));
+    }
+    Ok(budgets)
+}
+
 /// Runs the suite; returns the summary it wrote.
 pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let started = Instant::now();
@@ -458,6 +512,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
         })
         .collect();
     let samples = bench.samples(walk).len();
+    let error_budget = error_budgets(&mut bench, &paths, &runs, &is)?;
 
     plots(&opts.out_dir, &runs, p0, &headline)?;
     let summary = Summary {
@@ -490,6 +545,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
         tables_1_2_match: tables.matches,
         tables_1_2_mismatches: tables.mismatches,
         reuse_against_eq4: reuse,
+        error_budget,
         eq5: pipeline,
         compositor: stats,
         gpu_model: gpu_model(opts)?,
@@ -608,6 +664,18 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
             m,
             "| {} | {:.3} | {:.3} | {ratio} | {:.1} | {:.3} |",
             r.path, r.mean_lifetime_s, r.eq4_expected_lifetime_s, r.reuse_frames, r.mean_rms
+        );
+    }
+    let _ = writeln!(m, "\n- Where the error comes from (mean RMS 0..255; the parts add in quadrature): sampling is a full render's noise against the reference, approximation what fresh impostors from each frame's own camera add to it, reuse what showing impostors made for other cameras adds:\n");
+    let _ = writeln!(
+        m,
+        "| path | full render | fresh impostors | shown at 1 px | sampling | approximation | reuse |\n|---|---|---|---|---|---|---|"
+    );
+    for b in &s.error_budget {
+        let _ = writeln!(
+            m,
+            "| {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            b.path, b.full_render_rms, b.fresh_impostors_rms, b.shown_rms, b.sampling, b.approximation, b.reuse
         );
     }
     let e = &s.eq5;

@@ -11,6 +11,7 @@
 //! renders it.
 
 use glam::{DVec2, Vec3};
+use trompe_core::hash::mix64;
 use trompe_core::scene::source::GroundClass;
 
 const GRASS: Vec3 = Vec3::new(0.13, 0.20, 0.06);
@@ -136,12 +137,11 @@ fn value_noise(q: DVec2, seed: u64) -> f32 {
 
 /// A lattice point's value in [-1, 1] (splitmix64 finaliser).
 fn signed_hash(i: i64, j: i64, seed: u64) -> f32 {
-    let mut h = (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
-        ^ (j as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f)
-        ^ seed.wrapping_mul(0x1656_67b1_9e37_79f9);
-    h = (h ^ (h >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    h = (h ^ (h >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    h ^= h >> 31;
+    let h = mix64(
+        (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+            ^ (j as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f)
+            ^ seed.wrapping_mul(0x1656_67b1_9e37_79f9),
+    );
     (h >> 40) as f32 / (1u64 << 23) as f32 - 1.0
 }
 

@@ -42,6 +42,7 @@ pub use light::{Lighting, SUN_DIAMETER_DEG};
 use rayon::prelude::*;
 use std::sync::{Arc, OnceLock};
 use trompe_core::camera::Camera;
+use trompe_core::hash::{mix64, GOLDEN_GAMMA};
 pub use trompe_core::image::{Image, ImageError};
 use trompe_core::impostor::ImpostorPlane;
 use trompe_core::scene::{NodeKind, Scene};
@@ -539,21 +540,14 @@ fn to_u8(v: f32) -> u8 {
 
 /// A per-pixel seed, so images are the same on every run.
 fn seed(object: u32, i: u32, j: u32) -> u64 {
-    let mut z = ((object as u64) << 40) ^ ((j as u64) << 20) ^ i as u64;
-    // SplitMix64 finalizer.
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
+    mix64(((object as u64) << 40) ^ ((j as u64) << 20) ^ i as u64)
 }
 
 /// n x n jittered stratified sample positions in the unit square.
 fn stratified(n: u32, mut state: u64) -> impl Iterator<Item = (f64, f64)> {
     let mut next = move || {
-        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        state = state.wrapping_add(GOLDEN_GAMMA);
+        (mix64(state) >> 11) as f64 / (1u64 << 53) as f64
     };
     let inv = 1.0 / n as f64;
     (0..n * n).map(move |k| (((k % n) as f64 + next()) * inv, ((k / n) as f64 + next()) * inv))

@@ -30,6 +30,7 @@
 
 use super::source::{Species, Tree};
 use crate::geometry::{Aabb, Material, Mesh};
+use crate::hash::splitmix64;
 use glam::{DAffine3, DMat3, DVec3, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -155,14 +156,7 @@ impl TreeModel {
 /// colours are drawn from a ChaCha stream with this seed (sec. 6.5: "the
 /// pseudorandom seed value set consistently for each leaf cluster").
 pub fn cluster_seed(tree: u64, cluster: u32) -> u64 {
-    splitmix(tree ^ splitmix(cluster as u64 ^ 0x6c65_6166))
-}
-
-fn splitmix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
+    splitmix64(tree ^ splitmix64(cluster as u64 ^ 0x6c65_6166))
 }
 
 /// How a species grows, in trunk lengths (the trunk is 1 long) unless
@@ -615,7 +609,7 @@ impl Prototypes {
         for s in SPECIES {
             let [lo, hi] = habit(s).heights;
             for v in 0..variants {
-                let seed = splitmix(0x7072_6f74 ^ ((species_index(s) as u64) << 32) ^ v as u64);
+                let seed = splitmix64(0x7072_6f74 ^ ((species_index(s) as u64) << 32) ^ v as u64);
                 models.push(generate(s, seed, 0.5 * (lo + hi)));
             }
         }
@@ -629,7 +623,7 @@ impl Prototypes {
     /// The prototype and transform of `tree`, standing on ground at
     /// height `ground_z`: a function of its seed, species and height only.
     pub fn place(&self, tree: &Tree, ground_z: f64) -> Placement {
-        let mut rng = ChaCha8Rng::seed_from_u64(splitmix(tree.seed ^ 0x0070_6c61_6365));
+        let mut rng = ChaCha8Rng::seed_from_u64(splitmix64(tree.seed ^ 0x0070_6c61_6365));
         let variant = rng.gen_range(0..self.variants);
         let angle = rng.gen_range(0.0..2.0 * PI);
         let prototype = species_index(tree.species) * self.variants + variant;
