@@ -36,6 +36,14 @@ SMOKE_RMS_RANGE = (0.8, 1.1)
 # one-second walk cannot have reused that much, so something was not
 # rendered at all.
 SMOKE_RATIO_RANGE = (0.2, 50.0)
+# Bytes count what reached the client within the path (superseded and
+# empty renders are never sent), while render time counts every render
+# started: the smoke walk's ground patch takes longer than the one-second
+# path, so it costs render time and sends nothing. Measured 68.8 on the
+# smoke walk (48.4 on the quick one) with the session-driven replay; over
+# 500 the impostors sent under 1/500 of a frame stream's bytes, which a
+# walk that shows its impostors cannot do.
+SMOKE_BYTES_RATIO_RANGE = (0.2, 500.0)
 # The GPU model's fit (eq. 1) of the wgpu compositor: relative RMS of the
 # fit to the measured draw times, 0.24 (additive) and 0.30 (max) today on
 # lavapipe, whose timings a busy CPU makes noisy; past 0.75 the model
@@ -132,6 +140,7 @@ def main():
     if profile == "smoke":
         lo, hi = SMOKE_RATIO_RANGE
         check(lo <= time_ratio <= hi, f"render-time ratio {time_ratio:.3f} outside [{lo}, {hi}]")
+        lo, hi = SMOKE_BYTES_RATIO_RANGE
         check(lo <= bytes_ratio <= hi, f"bytes ratio {bytes_ratio:.3f} outside [{lo}, {hi}]")
         lo, hi = SMOKE_RMS_RANGE
         check(lo * SMOKE_RMS <= rms <= hi * SMOKE_RMS, f"walk RMS {rms:.3f} outside [{lo}, {hi}] x today's {SMOKE_RMS}")
