@@ -20,7 +20,7 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 use trompe_core::scene::Scene;
-use trompe_core::target::RenderTarget;
+use trompe_core::target::{GroundPatch, RenderTarget};
 use trompe_director::{decide, ImpostorCache, Settings, View};
 use trompe_render::{Image, Quality, Renderer};
 
@@ -76,16 +76,24 @@ pub struct Bench<'a> {
 }
 
 /// A render's identity: an impostor by its plane; a ground patch, which
-/// is the same image whenever it is asked for, by its tile alone.
+/// is the same image whenever it is asked for, by its tile and level.
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
 enum PlaneKey {
-    Impostor { object: u32, corners: [u64; 12], size: (u32, u32) },
-    Ground(u32),
+    Impostor {
+        object: u32,
+        corners: [u64; 12],
+        size: (u32, u32),
+    },
+    /// A tile's patch at a level.
+    Ground(u32, u32),
 }
 
 impl PlaneKey {
     fn new(j: &Job) -> Self {
-        let RenderTarget::Impostor(plane) = &j.target else { return PlaneKey::Ground(j.object) };
+        let plane = match &j.target {
+            RenderTarget::Impostor(plane) => plane,
+            RenderTarget::Ground(patch) => return PlaneKey::Ground(j.object, patch.level),
+        };
         let mut corners = [0u64; 12];
         for (k, c) in plane.corners.iter().enumerate() {
             corners[3 * k] = c.x.to_bits();
@@ -370,7 +378,7 @@ impl<'a> Bench<'a> {
     }
 
     /// The impostor approximation alone on `path`: at each sampled frame,
-    /// a fresh impostor (or ground patch) of every node of that camera's
+    /// a fresh impostor (or finest ground patch) of every node of that camera's
     /// cut, rendered from that very camera and composited as the browser
     /// does; the mean RMS against the reference. What it adds over a full
     /// render's sampling noise is resampling, seams, the ground patch's
@@ -384,7 +392,12 @@ impl<'a> Bench<'a> {
             let t = f as f64 / DISPLAY_HZ;
             let cam = path.camera_at(t);
             let d = decide(&scene, &View { camera: cam, velocity: DVec3::ZERO, time_s: t }, &ImpostorCache::default(), &settings);
-            let jobs: Vec<Job> = d.requests.iter().map(|r| Job { object: r.object, target: r.target }).collect();
+            // A near tile at its finest patch, which a settled client has.
+            let finest = |r: &trompe_director::Request| match r.target {
+                RenderTarget::Ground(_) => GroundPatch::of(&scene, r.object).map_or(r.target, RenderTarget::Ground),
+                target => target,
+            };
+            let jobs: Vec<Job> = d.requests.iter().map(|r| Job { object: r.object, target: finest(r) }).collect();
             let rendered = self.render(&jobs);
             let client: HashMap<u32, ClientEntry> = jobs
                 .iter()

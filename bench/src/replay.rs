@@ -144,8 +144,11 @@ mod tests {
         let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
         let s = run(&scene, &still, &Settings::default(), &server, 0.03);
         let cam = Camera::from_pose(&still.pose_at(0.0), 60.0, 320, 240).unwrap();
-        let first = decide(&scene, &View::still(cam), &ImpostorCache::default(), &Settings::default()).requests.len();
-        assert_eq!(s.renders, first, "nothing more after the first viewpoint's renders");
+        let first = decide(&scene, &View::still(cam), &ImpostorCache::default(), &Settings::default());
+        // Each near tile's first patch is followed by its finest.
+        let patches = first.requests.iter().filter(|r| r.target.is_ground()).count();
+        assert!(patches > 0, "the walker stands on a near tile");
+        assert_eq!(s.renders, first.requests.len() + patches, "nothing more after the first viewpoint's renders and the finest patches");
         assert!(s.mean_error_px < 1e-6);
         assert_eq!(s.stale_fraction, 0.0);
         println!("still camera: missing {:.4} of the visible objects' frames until they arrive", s.missing_fraction);

@@ -311,8 +311,9 @@ impl<'a> Simulation<'a> {
                         image: r.image.clone(),
                     };
                     self.send(r.done_s, r.bytes, m);
-                    if update.held {
-                        // A held update can complete its swap at once.
+                    if update.held || ready.refines {
+                        // A held update can complete its swap at once; a
+                        // coarse patch asks for its finest.
                         let work = self.session.redecide();
                         self.apply(r.done_s, work);
                     }

@@ -27,6 +27,10 @@ pub struct Options {
     pub workers: usize,
     /// WebGL2 measurements for the GPU model (`npm run bench:gpu-web`), fitted beside the native ones.
     pub gpu_browser: Option<PathBuf>,
+    /// The render cost model (fixed ms, ms per Mtexel) instead of one
+    /// measured here: the simulated schedule follows it, so two builds
+    /// compare exactly on a busy machine.
+    pub cost: Option<(f64, f64)>,
 }
 
 /// What a profile measures.
@@ -406,6 +410,19 @@ fn error_budgets(
     Ok(budgets)
 }
 
+/// The render cost model of the simulated server: the one given, or one
+/// measured here.
+fn cost_model(renderer: &Renderer, opts: &Options) -> Server {
+    let p = &opts.profile;
+    match opts.cost {
+        Some((fixed_ms, ms_per_mtexel)) => Server { workers: 1, fixed_ms, ms_per_mtexel },
+        None => {
+            eprintln!("measuring the render cost ({} jobs)...", p.calibration_jobs);
+            calibrate(renderer, p.width, p.height, p.calibration_jobs)
+        }
+    }
+}
+
 /// Runs the suite; returns the summary it wrote.
 pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let started = Instant::now();
@@ -414,8 +431,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let paths = profile_paths(opts)?;
     let walk = &paths[0];
 
-    eprintln!("measuring the render cost ({} jobs)...", profile.calibration_jobs);
-    let cost = calibrate(renderer, profile.width, profile.height, profile.calibration_jobs);
+    let cost = cost_model(renderer, opts);
     let server = |workers: usize| Server { workers, ..cost };
     let net = Network::default();
     let p0 = opts.workers;

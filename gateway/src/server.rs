@@ -238,9 +238,11 @@ where
                 .await
                 .expect("compression does not panic");
                 let update = session.update(&ready, codec, payload, reflectance);
-                let held = update.held;
+                // A held update may complete its swap now; a coarse patch
+                // asks for its finest.
+                let again = update.held || ready.refines;
                 if tx.send(server_message(server_message::Body::Impostor(update))).await.is_err()
-                    || (held && !dispatch(session.redecide(), shared.queue.as_ref(), &mut tx).await)
+                    || (again && !dispatch(session.redecide(), shared.queue.as_ref(), &mut tx).await)
                     || tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_err()
                 {
                     break Ok(());

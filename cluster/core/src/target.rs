@@ -15,6 +15,11 @@ use trompe_proto::v1 as pb;
 pub const PATCH_TEXEL_M: f64 = 0.125;
 /// Longest side of a patch texture.
 const MAX_PATCH_SIDE: u32 = 2048;
+/// The level a tile entering the near field is first drawn at: texels
+/// 2^2 = 4 times the finest (50 cm), a sixteenth of its render, so the
+/// ground under the eye arrives in a fraction of the time and the finest
+/// patch follows behind what is visible now.
+pub const FIRST_PATCH_LEVEL: u32 = 2;
 
 /// What a render makes of its object: the one type every job, request,
 /// cache entry and result carries.
@@ -81,13 +86,21 @@ pub struct GroundPatch {
     pub texel_y: f64,
     pub width: u32,
     pub height: u32,
+    /// Texels are 2^level times [`PATCH_TEXEL_M`] (0: the finest).
+    pub level: u32,
     /// The tile's grid of terrain samples: first column and row, and count.
     grid: (usize, usize, usize, usize),
 }
 
 impl GroundPatch {
-    /// The patch of terrain tile `object`; `None` for anything else.
+    /// The finest patch of terrain tile `object`; `None` for anything else.
     pub fn of(scene: &Scene, object: u32) -> Option<GroundPatch> {
+        GroundPatch::at_level(scene, object, 0)
+    }
+
+    /// The patch of terrain tile `object` with texels 2^`level` times the
+    /// finest; `None` for anything but a tile.
+    pub fn at_level(scene: &Scene, object: u32, level: u32) -> Option<GroundPatch> {
         let o = scene.object(object).filter(|o| o.kind == NodeKind::Tile)?;
         let t = &scene.terrain;
         let (lo, hi) = (o.bounds.min, o.bounds.max);
@@ -95,7 +108,8 @@ impl GroundPatch {
         let j0 = ((lo.y - t.min_y) / t.spacing).round() as usize;
         let nx = ((hi.x - lo.x) / t.spacing).round() as usize + 1;
         let ny = ((hi.y - lo.y) / t.spacing).round() as usize + 1;
-        let side = |len: f64| ((len / PATCH_TEXEL_M).ceil() as u32).clamp(1, MAX_PATCH_SIDE);
+        let texel = PATCH_TEXEL_M * f64::from(1u32 << level.min(16));
+        let side = |len: f64| ((len / texel).ceil() as u32).clamp(1, MAX_PATCH_SIDE);
         let (width, height) = (side(hi.x - lo.x), side(hi.y - lo.y));
         Some(GroundPatch {
             object,
@@ -105,6 +119,7 @@ impl GroundPatch {
             texel_y: (hi.y - lo.y) / height as f64,
             width,
             height,
+            level,
             grid: (i0, j0, nx, ny),
         })
     }

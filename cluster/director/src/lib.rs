@@ -588,6 +588,22 @@ mod tests {
         }
     }
 
+    /// The first decision for `v`, delivered, and what follows from it
+    /// delivered in turn (a near tile's finest patch after its first),
+    /// until `v` needs nothing more.
+    fn settle(s: &Scene, v: &View, cache: &mut ImpostorCache, settings: &Settings) -> Decision {
+        let first = decide(s, v, cache, settings);
+        apply(cache, &first);
+        for _ in 0..4 {
+            let next = decide(s, v, cache, settings);
+            if next.requests.is_empty() {
+                break;
+            }
+            apply(cache, &next);
+        }
+        first
+    }
+
     fn still(c: &Camera) -> View {
         View::still(*c)
     }
@@ -623,8 +639,7 @@ mod tests {
         let s = scene();
         let c = cam(&s, 0.0, -300.0, 90.0);
         let mut cache = ImpostorCache::default();
-        let d = decide(&s, &still(&c), &cache, &Settings::default());
-        apply(&mut cache, &d);
+        settle(&s, &still(&c), &mut cache, &Settings::default());
         let again = decide(&s, &still(&c), &cache, &Settings::default());
         assert!(again.requests.is_empty(), "{:?}", again.requests.iter().map(|r| (r.object, r.error_px)).collect::<Vec<_>>());
         assert_eq!(again.valid, again.visible);
@@ -635,8 +650,7 @@ mod tests {
         let s = scene();
         let mut cache = ImpostorCache::default();
         let c0 = cam(&s, 0.0, -300.0, 90.0);
-        let first = decide(&s, &still(&c0), &cache, &Settings::default());
-        apply(&mut cache, &first);
+        let first = settle(&s, &still(&c0), &mut cache, &Settings::default());
         let c1 = cam(&s, 0.5, -299.0, 90.0);
         let d = decide(&s, &still(&c1), &cache, &Settings::default());
         assert!(!d.requests.is_empty(), "nearby impostors go stale");
@@ -831,8 +845,7 @@ mod tests {
         let c = cam(&s, 0.0, -300.0, 90.0);
         let all = Settings { occlusion_culling: false, predict: false, ..Settings::default() };
         let mut cache = ImpostorCache::default();
-        let first = decide(&s, &still(&c), &cache, &all);
-        apply(&mut cache, &first);
+        settle(&s, &still(&c), &mut cache, &all);
         let moved = cam(&s, 3.0, -296.0, 97.0);
         let d = decide(&s, &still(&moved), &cache, &all);
         let mut errors = Vec::new();
@@ -942,8 +955,7 @@ mod tests {
         let s = scene();
         let near = cam(&s, 0.0, -140.0, 90.0);
         let mut cache = ImpostorCache::default();
-        let d = decide(&s, &still(&near), &cache, &Settings::default());
-        apply(&mut cache, &d);
+        settle(&s, &still(&near), &mut cache, &Settings::default());
         // Fly far away: groves and blocks merge.
         let far = far();
         let d1 = decide(&s, &still(&far), &cache, &Settings::default());

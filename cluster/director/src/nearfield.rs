@@ -21,7 +21,7 @@ use crate::{allowed_motion_of, Decision, ImpostorCache, Request, Settings, View,
 use trompe_core::camera::Camera;
 use trompe_core::impostor::{screen_area, ImpostorPlane};
 use trompe_core::scene::{NodeKind, Scene, SceneObject};
-pub use trompe_core::target::{GroundPatch, RenderTarget, PATCH_TEXEL_M};
+pub use trompe_core::target::{GroundPatch, RenderTarget, FIRST_PATCH_LEVEL, PATCH_TEXEL_M};
 
 /// Display frames of eq. 4 reuse (at 60 Hz) below which a tile is drawn
 /// from its patch: not even one.
@@ -59,9 +59,12 @@ pub fn is_near(o: &SceneObject, view: &View, settings: &Settings, patch_shown: b
         .is_some_and(|p| p.staleness(&o.bounds, &next).error_px() > settings.threshold_px)
 }
 
-/// The decision for a near-field tile in view: its patch, asked for once.
-/// Returns false (nothing decided) when no impostor plane can be planned
-/// for the tile, i.e. it is not in view after all.
+/// The decision for a near-field tile in view: its patch, asked for twice:
+/// first at [`FIRST_PATCH_LEVEL`], fast, ranked as any other render, then,
+/// once that one shows, the finest, ranked below everything stale (what it
+/// replaces shows no parallax). Returns false (nothing decided) when no
+/// impostor plane can be planned for the tile, i.e. it is not in view
+/// after all.
 pub(crate) fn decide_patch(
     scene: &Scene,
     o: &SceneObject,
@@ -74,26 +77,36 @@ pub(crate) fn decide_patch(
     // The patch's screen footprint, for its priority: the tile's impostor
     // plane's.
     let Some(plane) = ImpostorPlane::plan(&o.bounds, cam, &settings.resolution) else { return false };
-    let Some(patch) = GroundPatch::of(scene, o.id) else { return false };
+    let current = cache.current(o.id);
+    let pending = cache.pending_generation(o.id).is_some();
+    // The level to ask for: none while a patch is on its way or the finest
+    // shows; the finest once a coarser one shows; else the first.
+    let (ask, level) = match current.map(|c| &c.target) {
+        Some(RenderTarget::Ground(p)) if pending || p.level == 0 => (false, p.level),
+        Some(RenderTarget::Ground(_)) => (true, 0),
+        _ => (true, FIRST_PATCH_LEVEL),
+    };
+    let Some(patch) = GroundPatch::at_level(scene, o.id, level) else { return false };
     d.visible += 1;
     let cost = cache.cost.estimate_ms(patch.texels() as f64);
     let shown_error = cache.shown(o.id).map(|c| c.error_px(&o.bounds, cam));
     let priority = crate::priority(screen_area(&plane, cam), shown_error, boost, cost);
-    match cache.current(o.id) {
-        Some(c) if c.target.is_ground() => {
-            d.valid += 1;
-            if cache.pending_generation(o.id).is_some() {
-                d.reprioritized.push((o.id, priority));
-            }
+    let patch_current = current.is_some_and(|c| c.target.is_ground());
+    if patch_current {
+        d.valid += 1;
+        if pending {
+            d.reprioritized.push((o.id, priority));
         }
-        current => d.requests.push(Request {
+    }
+    if ask {
+        d.requests.push(Request {
             object: o.id,
             target: RenderTarget::Ground(patch),
             priority,
-            error_px: current.map_or(f64::INFINITY, |c| c.error_px(&o.bounds, cam)),
+            error_px: if patch_current { 0.0 } else { current.map_or(f64::INFINITY, |c| c.error_px(&o.bounds, cam)) },
             expected_lifetime_s: f64::INFINITY,
             predicted: false,
-        }),
+        });
     }
     true
 }
@@ -202,16 +215,17 @@ mod tests {
         println!("{by_key_points} tiles near by their key points alone");
     }
 
-    /// A walking camera asks for the patch of the tile under it once, and
-    /// then never again while it walks; the tile's impostor is not asked
-    /// for; flying away brings the impostor back.
+    /// A walking camera asks for the patch of the tile under it twice, the
+    /// coarse first and then, once it shows, the finest, ranked below what
+    /// is stale; then never again while it walks; the tile's impostor is
+    /// not asked for; flying away brings the impostor back.
     #[test]
     fn a_near_tile_is_asked_for_once_as_a_patch() {
         let s = synthetic::generate(&synthetic::Params { trees: 0, ..Default::default() });
         let under = s.tiles.tile_at(0.0, -140.0).unwrap();
         let mut cache = ImpostorCache::default();
         let settings = Settings::default();
-        let mut patches = 0;
+        let mut patches = Vec::new();
         for step in 0..20 {
             let mut v = walker(&s, 0.0, -140.0 + 0.3 * step as f64, 1.7);
             v.velocity = DVec3::new(0.0, 6.0, 0.0);
@@ -219,15 +233,19 @@ mod tests {
             let d = decide(&s, &v, &cache, &settings);
             for r in &d.requests {
                 if r.object == under {
-                    assert!(r.target.is_ground(), "step {step}");
-                    patches += 1;
+                    let RenderTarget::Ground(p) = r.target else { panic!("step {step}: {r:?}") };
+                    patches.push((p.level, r.priority));
                 }
                 let g = cache.request(r, v.time_s);
                 assert_eq!(cache.deliver(r.object, g, r.target), Delivery::Newest);
             }
             assert_eq!(cache.shown(under).unwrap().error_px(&s.objects[under as usize].bounds, &v.camera), 0.0);
         }
-        assert_eq!(patches, 1);
+        assert_eq!(patches.len(), 2, "{patches:?}");
+        assert_eq!((patches[0].0, patches[1].0), (FIRST_PATCH_LEVEL, 0), "coarse first, then the finest");
+        assert!(patches[0].1 > 0.0 && patches[1].1 == 0.0, "the finest ranks below anything stale: {patches:?}");
+        let (coarse, fine) = (GroundPatch::at_level(&s, under, FIRST_PATCH_LEVEL).unwrap(), GroundPatch::of(&s, under).unwrap());
+        assert_eq!(16 * coarse.texels(), fine.texels(), "a sixteenth of the render");
         let far = looking(&s, 0.0, -140.0, 800.0, -80.0);
         let d = decide(&s, &far, &cache, &settings);
         let back = d.requests.iter().find(|r| r.object == under).expect("the tile is asked for as an impostor again");

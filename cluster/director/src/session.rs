@@ -43,6 +43,10 @@ pub struct Ready {
     pub drape: Option<pb::HeightGrid>,
     pub viewpoint_seq: u64,
     pub render_ms: f64,
+    /// A near tile's first, coarse patch: its finest follows, so the
+    /// session is to decide again once this one is sent (a still client
+    /// sends no new viewpoint to ask for it).
+    pub refines: bool,
 }
 
 pub struct Session {
@@ -199,6 +203,7 @@ impl Session {
                     image,
                     viewpoint_seq: r.viewpoint_seq,
                     render_ms: r.render_ms,
+                    refines: matches!(r.target, RenderTarget::Ground(p) if p.level > 0),
                 }))
             }
             Ok(_) => {
@@ -394,6 +399,39 @@ mod tests {
             }
         }
         sent
+    }
+
+    /// A still walker's near tile gets its coarse patch first; sending it
+    /// is what asks for the finest (the client sends no new viewpoint),
+    /// and once that is sent nothing more is needed.
+    #[test]
+    fn a_coarse_patch_sent_asks_for_its_finest() {
+        let mut s = session();
+        let (x, y) = (0.0, -140.0);
+        let z = s.scene.terrain.sample(x, y) + 1.7;
+        let cam = Camera::from_pose(&format!("{x},{y},{z},90,0").parse().unwrap(), 60.0, 320, 240).unwrap();
+        let work = s.viewpoint(&cam.to_viewpoint(1)).unwrap();
+        let level = |j: &Job| match j.target {
+            RenderTarget::Ground(p) => Some(p.level),
+            RenderTarget::Impostor(_) => None,
+        };
+        assert!(work.submit.iter().any(|j| level(j) == Some(trompe_core::target::FIRST_PATCH_LEVEL)), "a coarse patch first");
+        assert!(!work.submit.iter().any(|j| level(j) == Some(0)));
+        let mut refines = 0;
+        for j in &work.submit {
+            if let Some(Outcome::Impostor(ready)) = s.finished(result(j)) {
+                refines += ready.refines as usize;
+                assert_eq!(ready.refines, level(j).is_some_and(|l| l > 0), "object {}", j.key.object);
+            }
+        }
+        assert!(refines > 0);
+        let again = s.redecide();
+        assert!(!again.submit.is_empty() && again.submit.iter().all(|j| level(j) == Some(0)), "{:?}", again.submit);
+        for j in &again.submit {
+            let Some(Outcome::Impostor(ready)) = s.finished(result(j)) else { panic!("the finest patch is sent") };
+            assert!(!ready.refines);
+        }
+        assert!(s.redecide().submit.is_empty(), "settled");
     }
 
     /// The group among `groups` that `object` lies under, if any.

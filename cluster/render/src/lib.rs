@@ -269,7 +269,7 @@ impl Renderer {
     pub fn render_target(&self, id: u32, target: &RenderTarget) -> Result<Image, String> {
         match target {
             RenderTarget::Impostor(plane) => self.render_impostor(id, plane).map_err(|e| e.to_string()),
-            RenderTarget::Ground(patch) => match GroundPatch::of(&self.scene, id) {
+            RenderTarget::Ground(patch) => match GroundPatch::at_level(&self.scene, id, patch.level) {
                 Some(p) if p == *patch => Ok(self.render_ground(&p)),
                 Some(_) => Err(format!("the ground patch asked of object {id} is not that tile's")),
                 None => Err(format!("object {id} is not a terrain tile and has no ground patch")),

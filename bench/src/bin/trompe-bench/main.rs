@@ -55,8 +55,24 @@ struct BenchArgs {
     /// WebGL2 measurements (`npm run bench:gpu-web`) to fit in the GPU model beside the native device.
     #[arg(long)]
     pub gpu_browser: Option<PathBuf>,
+    /// The render cost model as FIXED_MS,MS_PER_MTEXEL (a summary's
+    /// cost_model) instead of measuring it: the simulated schedule follows
+    /// it, so runs of two builds compare exactly on a busy machine.
+    #[arg(long, value_parser = parse_cost)]
+    pub cost: Option<(f64, f64)>,
     #[command(flatten)]
     pub scene: SceneArgs,
+}
+
+fn parse_cost(s: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("expected FIXED_MS,MS_PER_MTEXEL (two non-negative numbers), got {s:?}");
+    let (a, b) = s.split_once(',').ok_or_else(bad)?;
+    let (a, b): (f64, f64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+    if a.is_finite() && b.is_finite() && a >= 0.0 && b > 0.0 {
+        Ok((a, b))
+    } else {
+        Err(bad())
+    }
 }
 
 /// The image size the bench's impostor jobs are planned for.

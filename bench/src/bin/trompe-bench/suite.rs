@@ -19,6 +19,7 @@ pub fn bench_suite(b: BenchArgs) -> Result<()> {
         paths_dir: b.paths,
         workers: b.workers,
         gpu_browser: b.gpu_browser,
+        cost: b.cost,
     };
     let s = trompe_bench::suite::run(&renderer, &opts)?;
     println!(
