@@ -83,6 +83,16 @@ def main():
         "tables_1_2_match",
         "gpu_model",
         "error_budget",
+        "profile",
+        "mean_rms_lookaround_1px",
+        "missing_area_lookaround",
+        "startup_s",
+        "startup_bytes",
+        "startup",
+        "viewpoint_to_screen_ms_median",
+        "viewpoint_to_screen_sim_ms_median",
+        "fps_ratio_200ms_latency",
+        "targets",
     ]
     missing = [k for k in keys if k not in s]
     check(not missing, f"{out}/summary.json lacks {missing}")
@@ -115,7 +125,7 @@ def main():
     # headline's, and the parts adding up (in quadrature) to the shown RMS
     # wherever each stage is worse than the one before.
     budgets = {b["path"]: b for b in s["error_budget"]}
-    check({"walk", "drive", "fly", "pan"} <= set(budgets), f"error_budget covers {sorted(budgets)}")
+    check({"walk", "drive", "fly", "pan", "lookaround"} <= set(budgets), f"error_budget covers {sorted(budgets)}")
     for name, b in budgets.items():
         parts = ["full_render_rms", "fresh_impostors_rms", "shown_rms", "sampling", "approximation", "reuse"]
         check(all(finite(b[k]) and b[k] >= 0 for k in parts), f"error budget of {name}: {b}")
@@ -125,6 +135,33 @@ def main():
             check(math.isclose(total, b["shown_rms"], rel_tol=1e-6), f"error budget of {name}: parts give {total}, shown {b['shown_rms']}")
     check(math.isclose(budgets["walk"]["shown_rms"], rms, rel_tol=1e-9), f"the walk's budget shows {budgets['walk']['shown_rms']}, the headline {rms}")
     check(math.isclose(budgets["walk"]["full_render_rms"], floor, rel_tol=1e-9), "the walk's budget and the full re-render disagree")
+
+    # The look-around path: an RMS like any path's, holes a fraction of
+    # the frame, and the per-path rows agreeing with the headline keys.
+    look = {r["path"]: r for r in s["reuse_against_eq4"]}.get("lookaround")
+    check(look is not None, "reuse_against_eq4 has no lookaround row")
+    check(finite(s["mean_rms_lookaround_1px"]) and s["mean_rms_lookaround_1px"] > 0, f"look-around RMS {s['mean_rms_lookaround_1px']}")
+    check(math.isclose(look["mean_rms"], s["mean_rms_lookaround_1px"], rel_tol=1e-9), "look-around RMS disagrees with its row")
+    m = s["missing_area_lookaround"]
+    check(finite(m) and 0 <= m <= 1 and math.isclose(look["missing_area"], m, rel_tol=1e-9), f"look-around missing area {m}")
+
+    # Start-up: something rendered and sent, in a time the simulation or
+    # the browser measured (the figures at the top are the source's).
+    st = s["startup"]
+    sim = st["simulated"]
+    check(st["source"] in ("browser", "simulated"), f"startup source {st['source']}")
+    check(sim["renders"] > 0 and sim["bytes"] > 0 and finite(sim["seconds"]) and sim["seconds"] > 0, f"simulated start-up {sim}")
+    check(finite(s["startup_s"]) and s["startup_s"] > 0 and s["startup_bytes"] > 0, f"startup {s['startup_s']} s, {s['startup_bytes']} bytes")
+    if st["source"] == "simulated":
+        check(s["startup_s"] == sim["seconds"] and s["startup_bytes"] == sim["bytes"], "startup figures are not the simulation's")
+        check(s["fps_ratio_200ms_latency"] is None and s.get("browser_skipped"), "no browser ran, yet an fps ratio or no reason")
+    else:
+        b = s["browser"]
+        check(s["startup_s"] == b["startup_s"] and s["viewpoint_to_screen_ms_median"] == b["viewpoint_to_screen_ms_median"], "browser figures")
+        check(finite(b["fps_0ms"]) and b["fps_0ms"] > 0 and math.isclose(b["fps_ratio_200ms_latency"], b["fps_200ms"] / b["fps_0ms"], rel_tol=1e-6), f"fps {b}")
+    v = s["viewpoint_to_screen_sim_ms_median"]
+    # At least the link's latency (30 ms), and within the path.
+    check(finite(v) and 30 <= v < 60_000, f"simulated viewpoint to screen {v} ms")
 
     # The GPU model: a fit with positive coefficients that explains the
     # measured draw times, for each device measured.

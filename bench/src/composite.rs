@@ -4,7 +4,8 @@
 //! the renderer and the browser look it up; then one textured quad per
 //! impostor, back to front ([`crate::order`]), premultiplied RGBA blended
 //! with (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha, no colour-space
-//! conversion, trilinear filtering over box-filtered mipmaps; an object in
+//! conversion, trilinear filtering over box-filtered mipmaps (the sky
+//! writes alpha 0, so a frame's alpha is what the impostors cover); an object in
 //! a crossfade draws its outgoing image, then its new one. A near-field
 //! ground patch is drawn as the browser draws it (`web/src/nearfield.ts`):
 //! its texture draped over the tile's height grid, each cell split along

@@ -39,6 +39,24 @@ pub fn rms(a: &Image, b: &Image) -> f64 {
     (sum / (3.0 * (a.width * a.height) as f64)).sqrt()
 }
 
+/// A pixel shows a hole where less than half of it is covered by
+/// impostors (the compositor's alpha) and its colour is this far from the
+/// reference's in some channel (0..255): the sky showing where the
+/// reference has something else. Sky against sky differs by noise only.
+pub const HOLE_DIFFERENCE: u8 = 32;
+
+/// The fraction of the frame that shows holes (see [`HOLE_DIFFERENCE`]).
+pub fn missing_area(shown: &Image, reference: &Image) -> f64 {
+    assert_eq!((shown.width, shown.height), (reference.width, reference.height), "images of different sizes");
+    let holes = shown
+        .rgba
+        .chunks_exact(4)
+        .zip(reference.rgba.chunks_exact(4))
+        .filter(|(p, q)| p[3] < 128 && (0..3).any(|c| p[c].abs_diff(q[c]) > HOLE_DIFFERENCE))
+        .count();
+    holes as f64 / (shown.width * shown.height).max(1) as f64
+}
+
 /// PSNR in dB for an RMS error on the 0..255 scale (capped at 99 for identical images).
 pub fn psnr(rms: f64) -> f64 {
     if rms <= 0.0 {
@@ -111,6 +129,8 @@ pub struct FrameRow {
     pub t_s: f64,
     pub rms: f64,
     pub psnr_db: f64,
+    /// The fraction of the frame showing holes ([`missing_area`]).
+    pub missing: f64,
     /// Impostors (or frames) the client had.
     pub shown: usize,
     /// Server render time and bytes sent so far.
@@ -134,6 +154,8 @@ pub struct Run {
     pub mean_rms: f64,
     pub max_rms: f64,
     pub mean_psnr_db: f64,
+    /// Mean fraction of the sampled frames showing holes ([`missing_area`]).
+    pub missing_area: f64,
     /// Server render time in worker-seconds (the measured cost model's).
     pub render_s: f64,
     pub bytes: u64,
@@ -148,6 +170,10 @@ pub struct Run {
     pub depth_complexity: f64,
     /// Seconds the client held the first pose before the path started.
     pub settle_s: f64,
+    /// Median over the path's viewpoints that asked for renders of the time
+    /// to the first update on screen that answers them, milliseconds
+    /// (simulated: the cost model, the queue, the link).
+    pub viewpoint_to_screen_ms_median: f64,
     #[serde(skip)]
     pub rows: Vec<FrameRow>,
 }
@@ -209,14 +235,26 @@ impl<'a> Bench<'a> {
                 if let Some(r) = self.impostors.lock().unwrap().get(&key) {
                     return r.clone();
                 }
-                let img = self.renderer.render_target(j.object, &j.target).expect("a target the director planned renders");
-                // The glass reflectance travels with the texels where there is glass.
-                let bytes = wire_bytes(&img.rgba) + img.reflectance.as_deref().map_or(0, wire_bytes);
-                let r = Rendered { bytes, image: Some(Arc::new(img)) };
+                let r = render_one(self.renderer, j);
                 self.impostors.lock().unwrap().insert(key, r.clone());
                 r
             })
             .collect()
+    }
+
+    /// Start-up as a visitor sees it: the scene's start pose at
+    /// `width` x `height` with the standard paths' field of view, held
+    /// until everything asked for has arrived, with the renders real (for
+    /// their bytes) and the clock the cost model's on `server`.
+    pub fn startup(renderer: &Renderer, width: u32, height: u32, server: Server, network: Network) -> crate::sim::Settled {
+        let scene = renderer.scene().clone();
+        let s = &scene.start;
+        let pose = [s.eye.x, s.eye.y, s.eye.z, s.yaw_deg, s.pitch_deg];
+        let fov_y = 2.0 * ((45f64.to_radians()).tan() * height as f64 / width as f64).atan().to_degrees();
+        let still = CameraPath { name: "start".into(), fov_y_deg: fov_y, width, height, keys: vec![(0.0, pose), (1.0, pose)] };
+        let mut sim = Simulation::new(&scene, &still, Settings::default(), server, network, Priority::Director);
+        let mut render = |jobs: &[Job]| render_jobs(renderer, jobs);
+        sim.settle(&mut render, SETTLE_MAX_S)
     }
 
     /// The impostor pipeline on `path`.
@@ -236,7 +274,7 @@ impl<'a> Bench<'a> {
         let t_real = std::time::Instant::now();
         let this = &*self;
         let mut render = |jobs: &[Job]| this.render(jobs);
-        let settle_s = sim.settle(&mut render, SETTLE_MAX_S);
+        let settle_s = sim.settle(&mut render, SETTLE_MAX_S).seconds;
         let mut cams = Vec::new();
         for f in 0..sim.frames() {
             let cam = sim.step(f as i64, &mut render);
@@ -259,6 +297,7 @@ impl<'a> Bench<'a> {
                 t_s: f as f64 / DISPLAY_HZ,
                 rms: e,
                 psnr_db: psnr(e),
+                missing: missing_area(&shown, &reference),
                 shown: quads.len(),
                 render_s: totals.render_s,
                 bytes: totals.bytes,
@@ -287,6 +326,7 @@ impl<'a> Bench<'a> {
                 mean_expected_lifetime_s: if r.bounded > 0 { r.expected_s / r.bounded as f64 } else { 0.0 },
                 depth_complexity: area / area_frames.max(1) as f64,
                 settle_s,
+                viewpoint_to_screen_ms_median: median(&sim.viewpoint_to_screen_s) * 1e3,
                 ..Run::empty()
             },
             rows,
@@ -350,6 +390,7 @@ impl<'a> Bench<'a> {
                     t_s: t,
                     rms: e,
                     psnr_db: psnr(e),
+                    missing: 0.0,
                     shown: latest.map_or(0, |_| 1),
                     render_s: sent as f64 * frame_cost_s,
                     bytes: sent as u64 * frame_bytes,
@@ -403,7 +444,7 @@ impl<'a> Bench<'a> {
                 .iter()
                 .zip(rendered)
                 .map(|(j, r)| {
-                    let current = Shown { generation: 1, target: j.target, image: r.image, arrived_s: f64::NEG_INFINITY };
+                    let current = Shown { generation: 1, target: j.target, image: r.image, arrived_s: f64::NEG_INFINITY, viewpoint_seq: 0 };
                     (j.object, ClientEntry { current, outgoing: None })
                 })
                 .collect();
@@ -432,6 +473,7 @@ impl<'a> Bench<'a> {
                     t_s: f as f64 / DISPLAY_HZ,
                     rms: e,
                     psnr_db: psnr(e),
+                    missing: 0.0,
                     shown: 1,
                     render_s: (f + 1) as f64 * cost,
                     bytes: (f + 1) as u64 * frame_bytes,
@@ -473,6 +515,7 @@ impl Run {
             mean_rms: 0.0,
             max_rms: 0.0,
             mean_psnr_db: 0.0,
+            missing_area: 0.0,
             render_s: 0.0,
             bytes: 0,
             renders: 0,
@@ -482,9 +525,23 @@ impl Run {
             mean_expected_lifetime_s: 0.0,
             depth_complexity: 0.0,
             settle_s: 0.0,
+            viewpoint_to_screen_ms_median: f64::NAN,
             rows: Vec::new(),
         }
     }
+}
+
+/// Renders one job as the worker does, and its size on the wire (the
+/// glass reflectance travels with the texels where there is glass).
+fn render_one(renderer: &Renderer, j: &Job) -> Rendered {
+    let img = renderer.render_target(j.object, &j.target).expect("a target the director planned renders");
+    let bytes = wire_bytes(&img.rgba) + img.reflectance.as_deref().map_or(0, wire_bytes);
+    Rendered { bytes, image: Some(Arc::new(img)) }
+}
+
+/// Renders jobs in parallel.
+fn render_jobs(renderer: &Renderer, jobs: &[Job]) -> Vec<Rendered> {
+    jobs.par_iter().map(|j| render_one(renderer, j)).collect()
 }
 
 /// The quads the client draws at `t`: every object's image (and the one it
@@ -518,12 +575,28 @@ pub fn client_quads(scene: &Scene, client: &HashMap<u32, ClientEntry>, t: f64) -
     quads
 }
 
+/// The median of `v` (NaN when empty).
+pub fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
 fn finish(mut run: Run, rows: Vec<FrameRow>) -> Run {
     let n = rows.len().max(1) as f64;
     run.sampled = rows.len();
     run.mean_rms = rows.iter().map(|r| r.rms).sum::<f64>() / n;
     run.max_rms = rows.iter().map(|r| r.rms).fold(0.0, f64::max);
     run.mean_psnr_db = rows.iter().map(|r| r.psnr_db).sum::<f64>() / n;
+    run.missing_area = rows.iter().map(|r| r.missing).sum::<f64>() / n;
     run.rows = rows;
     run
 }
@@ -563,8 +636,24 @@ mod tests {
         for row in &run.rows {
             assert!(row.shown > 0);
             assert!(row.rms < 6.0, "settled RMS {}", row.rms);
+            assert!(row.missing < 0.002, "settled holes {}", row.missing);
         }
         assert_eq!(run.renders, 0, "a still camera needs nothing more once settled");
+    }
+
+    /// A client with nothing shows the sky wherever the reference has the
+    /// ground and the trees: holes, and none where the sky is.
+    #[test]
+    fn an_empty_client_frame_is_all_holes_below_the_horizon() {
+        let r = small();
+        let mut bench = Bench::new(&r, 160, 120, 30, r.quality()).unwrap();
+        let path = still_path(&r, 1.0);
+        let cam = path.camera_at(0.0);
+        let empty = bench.compositor.draw(&cam, &[]).unwrap();
+        let reference = bench.reference(&path, 0);
+        let m = missing_area(&empty, &reference);
+        assert!(m > 0.4 && m < 1.0, "looking 10 degrees down from 30 m: {m} of the frame missing");
+        assert_eq!(missing_area(&reference, &reference), 0.0, "a full render has no holes");
     }
 
     /// Screen shipping of a still view is the reference itself when the

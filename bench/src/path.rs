@@ -74,24 +74,29 @@ impl CameraPath {
         Pose { eye: DVec3::new(v[0], v[1], v[2]), yaw_deg: v[3], pitch_deg: v[4] }
     }
 
-    /// The four paths of the paper's settings (1024x768, 90 degree
-    /// horizontal field of view): a walk across the quad at 1.5 m/s at eye
-    /// height, a drive at 20 km/h, a fly-over at 100 m, a 90 degree per
-    /// second pan.
+    /// The standard paths at the paper's settings (1024x768, 90 degree
+    /// horizontal field of view), each a minute long: a walk across the
+    /// quad at 1.5 m/s at eye height, a drive at 20 km/h, a fly-over at
+    /// 100 m, a walk that looks around (pans of 90 degrees per second to
+    /// either side and back, as a visitor does), and a 4 s pan on the spot.
     pub fn standard(scene: &Scene) -> Vec<CameraPath> {
         let fov_y = 2.0 * ((45f64.to_radians()).tan() * 768.0 / 1024.0).atan().to_degrees();
         let ground = |x: f64, y: f64| scene.terrain.sample(x, y);
-        let line = |name: &str, from: (f64, f64), heading: f64, speed: f64, secs: f64, height: f64, pitch: f64| {
-            let n = 20;
-            let keys = (0..=n)
-                .map(|k| {
-                    let t = secs * k as f64 / n as f64;
-                    let (x, y) = (from.0 + speed * t * heading.to_radians().cos(), from.1 + speed * t * heading.to_radians().sin());
-                    (t, [x, y, ground(x, y) + height, heading, pitch])
-                })
-                .collect();
-            CameraPath { name: name.into(), fov_y_deg: fov_y, width: 1024, height: 768, keys }
-        };
+        // A straight line at `speed`, `height` over the ground, looking
+        // `heading + look(t)`; keys every `step` seconds.
+        let line =
+            |name: &str, from: (f64, f64), heading: f64, speed: f64, height: f64, pitch: f64, step: f64, look: &dyn Fn(f64) -> f64| {
+                let n = (PATH_S / step).round() as usize;
+                let keys = (0..=n)
+                    .map(|k| {
+                        let t = PATH_S * k as f64 / n as f64;
+                        let (x, y) = (from.0 + speed * t * heading.to_radians().cos(), from.1 + speed * t * heading.to_radians().sin());
+                        (t, [x, y, ground(x, y) + height, heading + look(t), pitch])
+                    })
+                    .collect();
+                CameraPath { name: name.into(), fov_y_deg: fov_y, width: 1024, height: 768, keys }
+            };
+        let ahead = |_: f64| 0.0;
         let pan = {
             let z = ground(0.0, -100.0) + 1.7;
             let keys = (0..=20).map(|k| {
@@ -101,12 +106,30 @@ impl CameraPath {
             CameraPath { name: "pan".into(), fov_y_deg: fov_y, width: 1024, height: 768, keys: keys.collect() }
         };
         vec![
-            line("walk", (-60.0, -140.0), 60.0, 1.5, 10.0, 1.7, 0.0),
-            line("drive", (-400.0, -328.5), 0.0, 20.0 / 3.6, 10.0, 1.5, 0.0),
-            line("fly", (-600.0, -600.0), 45.0, 15.0, 10.0, 100.0, -15.0),
+            line("walk", (-60.0, -140.0), 60.0, 1.5, 1.7, 0.0, 1.0, &ahead),
+            line("drive", (-400.0, -328.5), 0.0, 20.0 / 3.6, 1.5, 0.0, 1.0, &ahead),
+            line("fly", (-600.0, -600.0), 45.0, 15.0, 100.0, -15.0, 1.0, &ahead),
+            line("lookaround", (0.0, -140.0), 90.0, 1.5, 1.7, 0.0, 0.25, &look_around),
             pan,
         ]
     }
+}
+
+/// How long each standard path lasts (the pan aside), seconds.
+pub const PATH_S: f64 = 60.0;
+
+/// The look-around path's head turn at `t`, degrees from the walking
+/// direction (positive to the left): every 10 s, half a second ahead, a
+/// 90 degree per second pan to the left, half a second there, back; two
+/// seconds ahead, the same to the right; then ahead.
+pub fn look_around(t: f64) -> f64 {
+    // (time within the cycle, turn), linear between.
+    const KNOTS: [(f64, f64); 10] =
+        [(0.0, 0.0), (0.5, 0.0), (1.5, 90.0), (2.0, 90.0), (3.0, 0.0), (5.0, 0.0), (6.0, -90.0), (6.5, -90.0), (7.5, 0.0), (10.0, 0.0)];
+    let c = t.rem_euclid(KNOTS[KNOTS.len() - 1].0);
+    let k = KNOTS.iter().rposition(|k| k.0 <= c).unwrap_or(0).min(KNOTS.len() - 2);
+    let ((t0, a), (t1, b)) = (KNOTS[k], KNOTS[k + 1]);
+    a + (b - a) * ((c - t0) / (t1 - t0)).clamp(0.0, 1.0)
 }
 
 #[cfg(test)]
@@ -124,5 +147,32 @@ mod tests {
         assert!(((p.eye - start.eye).truncate().length() - 7.5).abs() < 0.01, "1.5 m/s for 5 s");
         let text = serde_json::to_string(walk).unwrap();
         assert_eq!(&serde_json::from_str::<CameraPath>(&text).unwrap(), walk);
+    }
+
+    /// The standard paths last a minute (the pan aside), keep the eye out
+    /// of every building and above the ground, and the look-around path
+    /// turns at 90 degrees per second and no faster.
+    #[test]
+    fn the_standard_paths_are_a_minute_long_and_clear_of_buildings() {
+        let scene = synthetic::generate(&synthetic::Params::default());
+        let buildings: Vec<_> = scene.objects.iter().filter(|o| o.kind == trompe_core::scene::NodeKind::Building).collect();
+        assert!(!buildings.is_empty());
+        for p in CameraPath::standard(&scene) {
+            if p.name != "pan" {
+                assert_eq!(p.duration(), PATH_S, "{}", p.name);
+            }
+            for f in 0..p.frames() {
+                let e = p.pose_at(f as f64 / DISPLAY_HZ).eye;
+                assert!(e.z > scene.terrain.sample(e.x, e.y) + 1.0, "{} frame {f} below eye height", p.name);
+                let inside = buildings.iter().find(|b| {
+                    let (lo, hi) = (b.bounds.min, b.bounds.max);
+                    e.x > lo.x - 1.0 && e.x < hi.x + 1.0 && e.y > lo.y - 1.0 && e.y < hi.y + 1.0 && e.z < hi.z + 1.0
+                });
+                assert!(inside.is_none(), "{} frame {f} at {e} is inside {}", p.name, inside.unwrap().name);
+            }
+        }
+        let fastest = (1..600).map(|k| (look_around(k as f64 * 0.1) - look_around((k - 1) as f64 * 0.1)).abs() / 0.1).fold(0.0, f64::max);
+        assert!((fastest - 90.0).abs() < 1e-6, "{fastest} degrees per second");
+        assert_eq!((look_around(1.75), look_around(6.25), look_around(9.0)), (90.0, -90.0, 0.0));
     }
 }

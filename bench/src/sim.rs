@@ -110,6 +110,8 @@ pub struct Shown {
     pub target: RenderTarget,
     pub image: Option<Arc<Image>>,
     pub arrived_s: f64,
+    /// The viewpoint the render answered (its job's).
+    pub viewpoint_seq: u64,
 }
 
 /// What the client has for an object: its image and, for a crossfade's
@@ -175,7 +177,7 @@ struct Rendering {
 /// A message on its way to the client.
 #[allow(clippy::large_enum_variant)] // Updates are most messages: boxing them buys nothing.
 enum Message {
-    Update { object: u32, generation: u64, held: bool, target: RenderTarget, image: Option<Arc<Image>> },
+    Update { object: u32, generation: u64, held: bool, target: RenderTarget, image: Option<Arc<Image>>, viewpoint_seq: u64 },
     Swap(pb::ImpostorSwap),
 }
 
@@ -215,6 +217,25 @@ pub struct Simulation<'a> {
     /// Received held, not yet revealed.
     held: HashMap<u32, Shown>,
     pub totals: Totals,
+    /// Viewpoints that asked for renders, with their times, whose first
+    /// update has not reached the screen yet.
+    asked: VecDeque<(u64, f64)>,
+    /// For each viewpoint on the path that asked for renders: the time
+    /// from sending it to the first update on screen that answers it (or
+    /// a later viewpoint), seconds.
+    pub viewpoint_to_screen_s: Vec<f64>,
+}
+
+/// What the first settled frame took: simulated seconds from the first
+/// viewpoint, and what the server rendered and sent for it.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Settled {
+    pub seconds: f64,
+    pub bytes: u64,
+    pub renders: usize,
+    pub texels: u64,
+    /// Whether everything asked for arrived within the time allowed.
+    pub complete: bool,
 }
 
 impl<'a> Simulation<'a> {
@@ -236,6 +257,8 @@ impl<'a> Simulation<'a> {
             client: HashMap::new(),
             held: HashMap::new(),
             totals: Totals::default(),
+            asked: VecDeque::new(),
+            viewpoint_to_screen_s: Vec::new(),
         }
     }
 
@@ -251,22 +274,25 @@ impl<'a> Simulation<'a> {
 
     /// Holds the path's first pose, as a client waiting for its first
     /// settled frame, until everything asked for has arrived (at most
-    /// `max_s`); returns how long that took. The path then starts at
-    /// t = 0 with the totals and reuse counts cleared, so runs compare
-    /// moving cameras, not start-up.
-    pub fn settle(&mut self, render: &mut Render, max_s: f64) -> f64 {
+    /// `max_s`); returns what that took. The path then starts at t = 0
+    /// with the totals and reuse counts cleared, so runs compare moving
+    /// cameras, not start-up.
+    pub fn settle(&mut self, render: &mut Render, max_s: f64) -> Settled {
         let first = -((max_s * DISPLAY_HZ / VIEWPOINT_EVERY as f64).ceil() as i64) * VIEWPOINT_EVERY as i64;
         let mut f = first;
+        let mut complete = false;
         while f < 0 {
             self.step(f, render);
             f += 1;
             if f.rem_euclid(VIEWPOINT_EVERY as i64) == 0 && self.queue.is_empty() && self.rendering.is_empty() && self.link.is_empty() {
+                complete = true;
                 break;
             }
         }
+        let t = self.totals;
         self.totals = Totals::default();
         self.session.reset_reuse();
-        (f - first) as f64 / DISPLAY_HZ
+        Settled { seconds: (f - first) as f64 / DISPLAY_HZ, bytes: t.bytes, renders: t.renders, texels: t.texels, complete }
     }
 
     /// Advances to frame `f` (in turn; negative while settling) and returns its camera.
@@ -309,6 +335,7 @@ impl<'a> Simulation<'a> {
                         held: update.held,
                         target: r.job.target,
                         image: r.image.clone(),
+                        viewpoint_seq: r.job.viewpoint_seq,
                     };
                     self.send(r.done_s, r.bytes, m);
                     if update.held || ready.refines {
@@ -342,13 +369,13 @@ impl<'a> Simulation<'a> {
         while self.link.front().is_some_and(|(arrive, _)| *arrive <= t) {
             let (arrived_s, m) = self.link.pop_front().unwrap();
             match m {
-                Message::Update { object, generation, held, target, image } => {
+                Message::Update { object, generation, held, target, image, viewpoint_seq } => {
                     let newer = |s: &Shown| s.generation >= generation;
                     if self.client.get(&object).is_some_and(|e| newer(&e.current)) || self.held.get(&object).is_some_and(newer) {
                         continue;
                     }
                     self.totals.delivered += 1;
-                    let shown = Shown { generation, target, image, arrived_s };
+                    let shown = Shown { generation, target, image, arrived_s, viewpoint_seq };
                     if held {
                         self.held.insert(object, shown);
                     } else {
@@ -377,6 +404,14 @@ impl<'a> Simulation<'a> {
     }
 
     fn show(&mut self, object: u32, shown: Shown) {
+        // Every viewpoint that asked for work up to the one this render
+        // answers now has its first update on screen.
+        let answered = self.asked.partition_point(|(seq, _)| *seq <= shown.viewpoint_seq);
+        for (_, t) in self.asked.drain(..answered) {
+            if t >= 0.0 {
+                self.viewpoint_to_screen_s.push(shown.arrived_s - t);
+            }
+        }
         match self.client.get_mut(&object) {
             Some(e) if e.current.generation < shown.generation => {
                 let old = std::mem::replace(&mut e.current, shown);
@@ -429,6 +464,9 @@ impl<'a> Simulation<'a> {
         // counts again in the session's own totals).
         let before = self.session.stats();
         let work = self.session.viewpoint(&vp).expect("a path's camera is a valid viewpoint");
+        if !work.submit.is_empty() {
+            self.asked.push_back((self.viewpoint_seq, t));
+        }
         let after = self.session.stats();
         self.totals.culled += (after.objects_culled - before.objects_culled) as usize;
         self.totals.occluded += (after.objects_occluded - before.objects_occluded) as usize;

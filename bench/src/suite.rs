@@ -1,4 +1,4 @@
-//! `trompe bench --quick|--full --out DIR`: the whole suite. Measures the
+//! `trompe bench --standard|--quick|--smoke|--full --out DIR`: the whole suite. Measures the
 //! render cost on this machine, replays the stored paths with real renders
 //! under the simulated clock for every sweep (threshold, prioritization,
 //! prediction, P, bandwidth), runs screen shipping and full re-render on
@@ -31,6 +31,25 @@ pub struct Options {
     /// measured here: the simulated schedule follows it, so two builds
     /// compare exactly on a busy machine.
     pub cost: Option<(f64, f64)>,
+    /// What the browser measured (`bench/web/latency.mjs --json`), or why nothing was.
+    pub browser: std::result::Result<BrowserMeasure, String>,
+}
+
+/// The browser's own figures (`bench/web/latency.mjs --json`): start-up,
+/// viewpoint to screen on loopback, and the frame rate with injected latency.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct BrowserMeasure {
+    pub width: u32,
+    pub height: u32,
+    pub startup_s: f64,
+    pub startup_bytes: u64,
+    pub startup_impostors: u64,
+    pub viewpoint_to_screen_ms: Vec<f64>,
+    pub viewpoint_to_screen_ms_median: f64,
+    pub fps_0ms: f64,
+    pub fps_200ms: f64,
+    pub fps_ratio_200ms_latency: f64,
+    pub latency_injected_ms: f64,
 }
 
 /// What a profile measures.
@@ -90,6 +109,25 @@ impl Profile {
         }
     }
 
+    /// Standard, the headline: the paper's 1024x768 and field of view,
+    /// the whole minute-long paths, references (converged, 64 samples per
+    /// pixel) every 2 s; within 30 minutes on 2 cores.
+    pub fn standard() -> Self {
+        Profile {
+            name: "standard",
+            width: 1024,
+            height: 768,
+            seconds: None,
+            sample_every: 120,
+            thresholds: vec![0.5, 1.0, 2.0, 4.0],
+            workers: vec![2, 8],
+            mbit_s: vec![100.0],
+            shipping_workers: vec![1, 8, 64],
+            calibration_jobs: 16,
+            reference_strata: 8,
+        }
+    }
+
     /// Full: the paper's settings, whole paths, P up to 64.
     pub fn full() -> Self {
         Profile {
@@ -108,7 +146,7 @@ impl Profile {
     }
 }
 
-pub const PATHS: [&str; 4] = ["walk", "drive", "fly", "pan"];
+pub const PATHS: [&str; 5] = ["walk", "drive", "fly", "pan", "lookaround"];
 
 /// Measures one worker's impostor render time on this machine: real jobs
 /// from the default bench poses, each rendered once to build its BVH and
@@ -182,12 +220,12 @@ fn label(r: &Run) -> String {
 fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
     let per_run = dir.join("runs");
     std::fs::create_dir_all(&per_run).with_context(|| format!("creating {}", per_run.display()))?;
-    let mut all = String::from("label,method,path,threshold_px,predict,priority,workers,mbit_s,latency_s,frames,sampled,mean_rms,max_rms,mean_psnr_db,render_s,bytes,renders,mtexels,reuse_frames,mean_lifetime_s,mean_expected_lifetime_s,depth_complexity\n");
+    let mut all = String::from("label,method,path,threshold_px,predict,priority,workers,mbit_s,latency_s,frames,sampled,mean_rms,max_rms,mean_psnr_db,missing_area,render_s,bytes,renders,mtexels,reuse_frames,mean_lifetime_s,mean_expected_lifetime_s,depth_complexity,viewpoint_to_screen_ms_median\n");
     for r in runs {
         let l = label(r);
         writeln!(
             all,
-            "{l},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.3},{:.4},{},{},{:.4},{:.2},{:.4},{:.4},{:.3}",
+            "{l},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.3},{:.5},{:.4},{},{},{:.4},{:.2},{:.4},{:.4},{:.3},{:.1}",
             r.method,
             r.path,
             r.threshold_px,
@@ -201,6 +239,7 @@ fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
             r.mean_rms,
             r.max_rms,
             r.mean_psnr_db,
+            r.missing_area,
             r.render_s,
             r.bytes,
             r.renders,
@@ -208,11 +247,16 @@ fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
             r.reuse_frames,
             r.mean_lifetime_s,
             r.mean_expected_lifetime_s,
-            r.depth_complexity
+            r.depth_complexity,
+            r.viewpoint_to_screen_ms_median
         )?;
-        let mut csv = String::from("frame,t_s,rms,psnr_db,shown,render_s,bytes\n");
+        let mut csv = String::from("frame,t_s,rms,psnr_db,missing,shown,render_s,bytes\n");
         for f in &r.rows {
-            writeln!(csv, "{},{:.4},{:.4},{:.3},{},{:.4},{}", f.frame, f.t_s, f.rms, f.psnr_db, f.shown, f.render_s, f.bytes)?;
+            writeln!(
+                csv,
+                "{},{:.4},{:.4},{:.3},{:.5},{},{:.4},{}",
+                f.frame, f.t_s, f.rms, f.psnr_db, f.missing, f.shown, f.render_s, f.bytes
+            )?;
         }
         let file = per_run.join(format!("{l}.csv"));
         std::fs::write(&file, csv).with_context(|| format!("writing {}", file.display()))?;
@@ -237,6 +281,26 @@ pub struct Summary {
     pub bytes_ratio_vs_screen_shipping: f64,
     pub equal_error_on_screen_shipping_curve: bool,
     pub mean_rms_walk_1px: f64,
+    /// The look-around path at 1 px: mean RMS, and the mean fraction of
+    /// the frame showing holes (the sky where the reference has something).
+    pub mean_rms_lookaround_1px: f64,
+    pub missing_area_lookaround: f64,
+    /// Time and bytes to the first settled frame at 1024x768 from the
+    /// scene's start pose: the browser's where it was measured, else the
+    /// simulation's on this machine's cores (`startup` has both).
+    pub startup_s: f64,
+    pub startup_bytes: u64,
+    pub startup: Startup,
+    /// Viewpoint change to the first updated impostor on screen, median ms:
+    /// the browser's on loopback where measured, else the walk's simulated.
+    pub viewpoint_to_screen_ms_median: f64,
+    pub viewpoint_to_screen_sim_ms_median: f64,
+    /// Display fps with 200 ms of injected latency over fps without (the
+    /// browser's; null where no browser ran).
+    pub fps_ratio_200ms_latency: Option<f64>,
+    /// The browser's figures, or why there are none.
+    pub browser: Option<BrowserMeasure>,
+    pub browser_skipped: Option<String>,
     pub walk_1px: Headline,
     pub screen_shipping_at_equal_error: Shipping,
     pub targets: Targets,
@@ -283,6 +347,18 @@ impl ErrorBudget {
     }
 }
 
+/// Start-up to the first settled frame.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Startup {
+    pub width: u32,
+    pub height: u32,
+    /// The simulated server's workers: this machine's cores.
+    pub workers: usize,
+    pub simulated: crate::sim::Settled,
+    /// Where the figures at the top come from: "browser" or "simulated".
+    pub source: &'static str,
+}
+
 /// The render cost model the simulated server used (measured here).
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct CostModelUsed {
@@ -313,6 +389,12 @@ pub struct Targets {
     pub render_time_ratio_at_least_20: bool,
     pub bytes_ratio_at_least_20: bool,
     pub mean_rms_walk_1px_at_most_2: bool,
+    pub mean_rms_lookaround_1px_at_most_4: bool,
+    pub missing_area_lookaround_under_1_percent: bool,
+    pub startup_under_5_s: bool,
+    pub viewpoint_to_screen_under_50_ms: bool,
+    /// None where no browser ran.
+    pub fps_ratio_200ms_latency_at_least_0_95: Option<bool>,
 }
 
 /// Achieved reuse against eq. 4's bound on one path.
@@ -325,6 +407,8 @@ pub struct ReuseRow {
     pub achieved_over_bound: Option<f64>,
     pub reuse_frames: f64,
     pub mean_rms: f64,
+    pub missing_area: f64,
+    pub viewpoint_to_screen_sim_ms_median: f64,
 }
 
 /// The GPU model's fit (eq. 1, Appendix A) for the summary: the native
@@ -525,8 +609,26 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
             achieved_over_bound: (r.mean_expected_lifetime_s > 1e-3).then(|| r.mean_lifetime_s / r.mean_expected_lifetime_s),
             reuse_frames: r.reuse_frames,
             mean_rms: r.mean_rms,
+            missing_area: r.missing_area,
+            viewpoint_to_screen_sim_ms_median: r.viewpoint_to_screen_ms_median,
         })
         .collect();
+    let lookaround = runs.iter().find(|r| is(r, "lookaround", 1.0)).context("the look-around run")?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    eprintln!("start-up: the start pose at 1024x768 on {cores} simulated workers");
+    let settled = Bench::startup(renderer, 1024, 768, server(cores), net);
+    let browser = opts.browser.as_ref().ok().cloned();
+    let startup = Startup {
+        width: 1024,
+        height: 768,
+        workers: cores,
+        simulated: settled,
+        source: if browser.is_some() { "browser" } else { "simulated" },
+    };
+    let startup_s = browser.as_ref().map_or(settled.seconds, |b| b.startup_s);
+    let startup_bytes = browser.as_ref().map_or(settled.bytes, |b| b.startup_bytes);
+    let vts = browser.as_ref().map_or(headline.viewpoint_to_screen_ms_median, |b| b.viewpoint_to_screen_ms_median);
+    let fps_ratio = browser.as_ref().map(|b| b.fps_ratio_200ms_latency);
     let samples = bench.samples(walk).len();
     let error_budget = error_budgets(&mut bench, &paths, &runs, &is)?;
 
@@ -545,6 +647,16 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
         bytes_ratio_vs_screen_shipping: bytes_ratio,
         equal_error_on_screen_shipping_curve: on_curve,
         mean_rms_walk_1px: headline.mean_rms,
+        mean_rms_lookaround_1px: lookaround.mean_rms,
+        missing_area_lookaround: lookaround.missing_area,
+        startup_s,
+        startup_bytes,
+        startup,
+        viewpoint_to_screen_ms_median: vts,
+        viewpoint_to_screen_sim_ms_median: headline.viewpoint_to_screen_ms_median,
+        fps_ratio_200ms_latency: fps_ratio,
+        browser_skipped: opts.browser.as_ref().err().cloned(),
+        browser,
         walk_1px: Headline {
             render_s: headline.render_s,
             bytes: headline.bytes,
@@ -557,6 +669,11 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
             render_time_ratio_at_least_20: time_ratio >= 20.0,
             bytes_ratio_at_least_20: bytes_ratio >= 20.0,
             mean_rms_walk_1px_at_most_2: headline.mean_rms <= 2.0,
+            mean_rms_lookaround_1px_at_most_4: lookaround.mean_rms <= 4.0,
+            missing_area_lookaround_under_1_percent: lookaround.missing_area < 0.01,
+            startup_under_5_s: startup_s < 5.0,
+            viewpoint_to_screen_under_50_ms: vts < 50.0,
+            fps_ratio_200ms_latency_at_least_0_95: fps_ratio.map(|r| r >= 0.95),
         },
         tables_1_2_match: tables.matches,
         tables_1_2_mismatches: tables.mismatches,
@@ -659,6 +776,48 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
         writeln!(m, "| bytes, screen shipping / impostors at equal mean RMS | {:.2}x | at least 20x |", s.bytes_ratio_vs_screen_shipping);
     let _ = writeln!(m, "| mean per-frame RMS, impostors (0..255) | {:.3} | at most 2 |", s.mean_rms_walk_1px);
     let _ = writeln!(m, "| mean PSNR | {:.2} dB | |", headline.mean_psnr_db);
+    let _ = writeln!(
+        m,
+        "| look-around at 1 px: mean RMS, holes | {:.3}, {:.2}% of the frame | at most 4, under 1% |",
+        s.mean_rms_lookaround_1px,
+        100.0 * s.missing_area_lookaround
+    );
+    let _ = writeln!(
+        m,
+        "| start-up to the first settled frame at 1024x768 ({}) | {:.2} s, {} bytes | under 5 s |",
+        s.startup.source, s.startup_s, s.startup_bytes
+    );
+    let _ = writeln!(
+        m,
+        "| simulated start-up on {} workers | {:.2} s, {} renders, {:.2} Mtexels | |",
+        s.startup.workers,
+        s.startup.simulated.seconds,
+        s.startup.simulated.renders,
+        s.startup.simulated.texels as f64 * 1e-6
+    );
+    let _ = writeln!(
+        m,
+        "| viewpoint to updated impostor on screen, median ({}) | {:.1} ms (simulated walk: {:.1} ms) | under 50 ms |",
+        if s.browser.is_some() { "browser, loopback" } else { "simulated" },
+        s.viewpoint_to_screen_ms_median,
+        s.viewpoint_to_screen_sim_ms_median
+    );
+    match (&s.browser, &s.browser_skipped) {
+        (Some(b), _) => {
+            let _ = writeln!(
+                m,
+                "| display fps with {:.0} ms injected latency over without | {:.3} ({:.1} / {:.1} fps) | at least 0.95 |",
+                b.latency_injected_ms, b.fps_ratio_200ms_latency, b.fps_200ms, b.fps_0ms
+            );
+        }
+        (None, why) => {
+            let _ = writeln!(
+                m,
+                "| display fps with 200 ms injected latency over without | not measured: {} | at least 0.95 |",
+                why.as_deref().unwrap_or("-")
+            );
+        }
+    }
     let _ = writeln!(m, "| impostor server render time, bytes | {:.2} worker-s, {} bytes | |", headline.render_s, headline.bytes);
     let _ = writeln!(
         m,
@@ -673,13 +832,19 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
     let _ =
         writeln!(m, "- `tables_1_2_match`: **{}** (eq. 3 and 4 of the director against Tables 1 and 2, cell by cell).", s.tables_1_2_match);
     let _ = writeln!(m, "- Achieved reuse against eq. 4's bound (1 px, P = {}):\n", s.workers);
-    let _ = writeln!(m, "| path | mean lifetime s | eq. 4 lifetime s | achieved / bound | frames of reuse per render | mean RMS |\n|---|---|---|---|---|---|");
+    let _ = writeln!(m, "| path | mean lifetime s | eq. 4 lifetime s | achieved / bound | frames of reuse per render | mean RMS | holes | viewpoint to screen ms (simulated) |\n|---|---|---|---|---|---|---|---|");
     for r in &s.reuse_against_eq4 {
         let ratio = r.achieved_over_bound.map_or("-".to_string(), |x| format!("{x:.2}"));
         let _ = writeln!(
             m,
-            "| {} | {:.3} | {:.3} | {ratio} | {:.1} | {:.3} |",
-            r.path, r.mean_lifetime_s, r.eq4_expected_lifetime_s, r.reuse_frames, r.mean_rms
+            "| {} | {:.3} | {:.3} | {ratio} | {:.1} | {:.3} | {:.2}% | {:.1} |",
+            r.path,
+            r.mean_lifetime_s,
+            r.eq4_expected_lifetime_s,
+            r.reuse_frames,
+            r.mean_rms,
+            100.0 * r.missing_area,
+            r.viewpoint_to_screen_sim_ms_median
         );
     }
     let _ = writeln!(m, "\n- Where the error comes from (mean RMS 0..255; the parts add in quadrature): sampling is a full render's noise against the reference, approximation what fresh impostors from each frame's own camera add to it, reuse what showing impostors made for other cameras adds:\n");

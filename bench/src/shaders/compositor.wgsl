@@ -53,7 +53,9 @@ fn sky_fs(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
   if (sky.sun_color.w > 0.5 && dot(d, sky.sun.xyz) >= sky.sun.w) {
     c = sky.sun_color.rgb;
   }
-  return vec4<f32>(c, 1.0);
+  // Alpha 0: what the quads blend over it leaves their coverage in alpha
+  // (the bench's measure of holes); colour blends with the source's alpha only.
+  return vec4<f32>(c, 0.0);
 }
 
 // The quads draw with the sky's group 0 (its uniform and map, for the

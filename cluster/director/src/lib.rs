@@ -161,6 +161,11 @@ pub struct Cached {
     /// When it was asked for, and how long eq. 4 said it would last.
     pub requested_s: f64,
     pub expected_lifetime_s: f64,
+    /// It rendered empty (nothing of the object shows through its plane):
+    /// the client draws nothing for it, and it is judged, kept and
+    /// replaced like any impostor, so it is not asked for again while it
+    /// holds.
+    pub empty: bool,
 }
 
 impl Cached {
@@ -209,8 +214,10 @@ impl ImpostorCache {
             }
         }
         self.due_since.entry(r.object).or_insert(now_s);
-        self.pending
-            .insert(r.object, Cached { target: r.target, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s });
+        self.pending.insert(
+            r.object,
+            Cached { target: r.target, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s, empty: false },
+        );
         generation
     }
 
@@ -229,10 +236,17 @@ impl ImpostorCache {
             }
             _ if self.shown.get(&object).is_none_or(|s| s.generation < generation) => {
                 let requested_s = self.pending.get(&object).map_or(0.0, |p| p.requested_s);
-                self.shown.insert(object, Cached { target, generation, requested_s, expected_lifetime_s: f64::INFINITY });
+                self.shown.insert(object, Cached { target, generation, requested_s, expected_lifetime_s: f64::INFINITY, empty: false });
                 Delivery::Interim
             }
             _ => Delivery::Stale,
+        }
+    }
+
+    /// Marks the impostor just delivered for `object` as empty (see [`Cached::empty`]).
+    pub fn mark_empty(&mut self, object: u32) {
+        if let Some(c) = self.shown.get_mut(&object) {
+            c.empty = true;
         }
     }
 

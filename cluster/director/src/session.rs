@@ -189,8 +189,12 @@ impl Session {
         match r.image {
             Ok(image) if self.cache.deliver(object, r.generation, r.target).show() => {
                 if image.covered() == 0 {
+                    // The client drops what it had; the session keeps the
+                    // empty impostor, so the director judges it as any
+                    // other instead of asking for it again at once.
                     self.empty += 1;
-                    return Some(Outcome::Nothing(self.retire(&[object]).unwrap_or_default()));
+                    self.cache.mark_empty(object);
+                    return Some(Outcome::Nothing(self.swap_out(&[object]).unwrap_or_default()));
                 }
                 Some(Outcome::Impostor(Ready {
                     object,
@@ -224,11 +228,19 @@ impl Session {
     /// them and reveals what was held back for them (the other side of
     /// their split or merge); `None` when there is nothing to send.
     fn retire(&mut self, objects: &[u32]) -> Option<pb::ImpostorSwap> {
+        for &object in objects {
+            self.cache.retire(object);
+        }
+        self.swap_out(objects)
+    }
+
+    /// The swap that takes `objects` off the client and reveals what was
+    /// held back for them; what the session knows of them is the caller's.
+    fn swap_out(&mut self, objects: &[u32]) -> Option<pb::ImpostorSwap> {
         if objects.is_empty() {
             return None;
         }
         for &object in objects {
-            self.cache.retire(object);
             self.held.remove(&object);
         }
         // What was held for them shows once nothing of its other side does.
@@ -252,9 +264,9 @@ impl Session {
     }
 
     /// Whether an update for `object` must wait for a swap: the other side
-    /// of its split or merge is on the client.
+    /// of its split or merge is on the client (an empty impostor draws nothing).
     fn must_hold(&self, object: u32) -> bool {
-        self.other_side(object).iter().any(|o| self.cache.shown(*o).is_some())
+        self.other_side(object).iter().any(|o| self.cache.shown(*o).is_some_and(|c| !c.empty))
     }
 
     /// The wire update for a ready impostor, with its compressed payload
@@ -562,5 +574,10 @@ mod tests {
         assert!(matches!(s.finished(r), Some(Outcome::Nothing(w)) if w.retire == [jobs[0].key.object]));
         assert_eq!(s.stats().impostors_empty, 1);
         assert_eq!(s.stats().jobs_pending as usize, jobs.len() - 1);
+        // The empty impostor is kept: the same view does not ask for it again.
+        let object = jobs[0].key.object;
+        assert!(s.cache().shown(object).is_some_and(|c| c.empty));
+        let again = s.viewpoint(&vp(2, 0.0)).unwrap();
+        assert!(again.submit.iter().all(|j| j.key.object != object), "an empty render is asked for again: {:?}", again.submit);
     }
 }

@@ -28,21 +28,31 @@ use trompe_gateway::cli::SceneArgs;
 
 #[derive(Parser)]
 #[command(name = "trompe bench", bin_name = "trompe bench", version, args_conflicts_with_subcommands = true)]
-/// Trompe's benchmarks: `--quick`, `--full` or `--smoke` runs the whole
+/// Trompe's benchmarks: `--standard`, `--quick`, `--full` or `--smoke` runs the whole
 /// suite (run time against error on the stored camera paths, against screen
 /// shipping); the subcommands run one part.
 struct BenchArgs {
     #[command(subcommand)]
     pub command: Option<BenchCommand>,
-    /// The quick profile: minutes on 2 cores (half resolution, 4 s of each path).
-    #[arg(long, conflicts_with = "full")]
+    /// The headline profile: the paper's 1024x768, the minute-long paths,
+    /// references every 2 s; under 30 minutes on 2 cores.
+    #[arg(long, group = "profile")]
+    pub standard: bool,
+    /// The quick profile: minutes on 2 cores (384x288, 3 s of each path).
+    #[arg(long, group = "profile")]
     pub quick: bool,
     /// The full profile: the paper's 1024x768, whole paths, P up to 64.
-    #[arg(long, conflicts_with = "smoke")]
+    #[arg(long, group = "profile")]
     pub full: bool,
     /// Every part on a tiny budget (CI): 256x192, 1 s of each path.
-    #[arg(long, conflicts_with = "quick")]
+    #[arg(long, group = "profile")]
     pub smoke: bool,
+    /// The browser's measurements (start-up, viewpoint to screen, fps
+    /// with injected latency): `auto` runs `bench/web/latency.mjs` in
+    /// Debian's Chromium where node and it are found (not for --smoke),
+    /// `off` skips them, a FILE reads a `latency.mjs --json` result.
+    #[arg(long, default_value = "auto")]
+    pub browser: String,
     /// Where the CSVs, plots, summary.md and summary.json go.
     #[arg(long, default_value = "target/bench/suite")]
     pub out: PathBuf,
@@ -89,7 +99,7 @@ enum BenchCommand {
     /// Replay the stored camera paths against the director under a simulated
     /// clock, prediction on and off side by side.
     Path {
-        /// walk, drive, fly, pan, or all.
+        /// walk, drive, fly, pan, lookaround, or all.
         #[arg(long, default_value = "all")]
         path: String,
         /// Simulated render workers.

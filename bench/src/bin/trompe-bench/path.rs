@@ -24,7 +24,7 @@ pub fn bench_path(
     let renderer = scene.spec()?.load()?;
     let scene = renderer.scene();
     let names: Vec<&str> = trompe_bench::suite::PATHS.iter().copied().filter(|p| which == "all" || *p == which).collect();
-    anyhow::ensure!(!names.is_empty(), "--path {which}: no such path (walk, drive, fly, pan, all)");
+    anyhow::ensure!(!names.is_empty(), "--path {which}: no such path (walk, drive, fly, pan, lookaround, all)");
     if store {
         std::fs::create_dir_all(paths_dir).with_context(|| format!("creating {}", paths_dir.display()))?;
         for p in CameraPath::standard(scene) {
