@@ -2,11 +2,13 @@
 // are in net-messages.ts): starts the worker and has it connect, posts the
 // camera pose whenever it changes, and applies what comes back in arrival
 // order: impostors, swaps and retires to the impostor cache, the rest to the
-// client's counters, the last SceneInfo and the server's last Stats.
+// client's counters, the last SceneInfo and the server's last Stats; and
+// logs when viewpoints went out and textures came in (timing.ts).
 import type { SceneInfo, Stats } from "./gen/trompe_pb";
 import type { ClientCounters } from "./counters";
 import type { ImpostorCache } from "./impostor-cache";
 import type { FromWorker, ImpostorMessage, PoseMessage, ToWorker } from "./net-messages";
+import { ViewpointTiming } from "./timing";
 
 type StatusMessage = Extract<FromWorker, { type: "status" }>;
 
@@ -32,6 +34,8 @@ export class NetLink {
   stats: Stats | undefined;
   /** framesDrawn when the last texture arrived; settled needs a frame after it. */
   lastTextureFrame = 0;
+  /** When viewpoints went out and when what answers them was drawn (the viewer logs the frames). */
+  readonly timing = new ViewpointTiming();
   private readonly worker: Worker;
   private readonly cache: ImpostorCache;
   private readonly client: ClientCounters;
@@ -51,10 +55,10 @@ export class NetLink {
     this.worker.onmessage = (ev: MessageEvent<FromWorker>) => this.receive(ev.data);
   }
 
-  /** Connects to the gateway's WebSocket at /ws on the page's own host. */
-  connect(token: string): void {
+  /** Connects to the gateway's WebSocket at /ws on the page's own host; `latencyMs` is injected into the round trip (&latency). */
+  connect(token: string, latencyMs = 0): void {
     const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`;
-    this.post({ type: "connect", url, token, clientName: "trompe-web" });
+    this.post({ type: "connect", url, token, clientName: "trompe-web", latencyMs });
   }
 
   /** Posts the pose to the worker when it differs from the last one posted. */
@@ -100,7 +104,10 @@ export class NetLink {
       case "scene":
         // A SceneInfo after the first comes from a new session (a reconnect):
         // it sends every impostor afresh, with generations of its own.
-        if (this.scene) this.cache.clear();
+        if (this.scene) {
+          this.cache.clear();
+          this.timing.clear();
+        }
         this.scene = m.scene;
         this.onScene(m.scene);
         break;
@@ -108,14 +115,19 @@ export class NetLink {
         this.onImpostor(m);
         break;
       case "swap": {
-        const s = this.cache.swap(m.reveal, m.retire, performance.now());
+        const now = performance.now();
+        const s = this.cache.swap(m.reveal, m.retire, now);
         client.retired += s.retired;
         client.revealed += s.revealed;
         if (s.revealed > 0) this.lastTextureFrame = client.framesDrawn;
+        // In the cache's order: a held update of a retired object is dropped before the reveal.
+        this.timing.retired(m.retire);
+        this.timing.revealed(m.reveal, now);
         break;
       }
       case "retire":
         client.retired += this.cache.retire(m.objectIds);
+        this.timing.retired(m.objectIds);
         break;
       case "stats":
         this.stats = m.stats;
@@ -124,6 +136,8 @@ export class NetLink {
         this.lastSent = { seq: m.seq, version: m.version };
         client.viewpointsSent++;
         client.lastSeqSent = m.seq;
+        // The worker's clock starts at its own timeOrigin: to the page's.
+        this.timing.viewpointSent(m.seq, m.at - performance.timeOrigin);
         break;
       case "error":
         client.decodeErrors++;
@@ -150,9 +164,13 @@ export class NetLink {
     client.impostorsReceived++;
     if (m.reflectance) client.impostorsWithGlass++;
     client.reflectanceBytes += m.reflectanceBytes;
-    const r = this.cache.put(m.update, m.pixels, performance.now(), m.reflectance);
+    const now = performance.now();
+    const r = this.cache.put(m.update, m.pixels, now, m.reflectance);
     if (r === "dropped") client.impostorsDropped++;
     else this.lastTextureFrame = client.framesDrawn;
+    const seq = Number(m.update.viewpointSeq);
+    if (r === "held") this.timing.textureHeld(m.update.objectId, seq, m.update.renderMs);
+    else if (r !== "dropped") this.timing.textureArrived(m.update.objectId, seq, now, m.update.renderMs);
     if (r === "replaced") client.impostorsReplaced++;
     if (m.update.drape) client.groundPatches++;
   }

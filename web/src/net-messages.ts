@@ -17,7 +17,8 @@ export interface PoseMessage {
 }
 
 export type ToWorker =
-  | { type: "connect"; url: string; token: string; clientName: string }
+  /** `latencyMs`: the injected round trip (&latency), half each way; 0 for none. */
+  | { type: "connect"; url: string; token: string; clientName: string; latencyMs: number }
   /** `version` increases whenever the main thread's pose changes. */
   | { type: "pose"; version: number; pose: PoseMessage };
 
@@ -42,6 +43,10 @@ export type FromWorker =
   | { type: "retire"; objectIds: number[]; backlog: number }
   | { type: "swap"; reveal: number[]; retire: number[]; backlog: number }
   | { type: "stats"; stats: Stats; backlog: number }
-  /** A Viewpoint with this seq went out for pose `version`. */
-  | { type: "sent"; seq: number; version: number }
+  /**
+   * A Viewpoint with this seq went out for pose `version`, at `at` (ms since
+   * the epoch: performance.timeOrigin + performance.now() in the worker),
+   * before any injected latency.
+   */
+  | { type: "sent"; seq: number; version: number; at: number }
   | { type: "error"; message: string; backlog: number };

@@ -2,10 +2,14 @@
 // and throttled Viewpoints, decodes ServerMessages and impostor payloads off
 // the main thread, and posts them to net-link.ts in arrival order. A lost
 // connection (a gateway restarting) is retried with backoff; the new
-// session starts with the SceneInfo and the latest pose.
+// session starts with the SceneInfo and the latest pose. With &latency=MS
+// (benchmarks), every frame each way waits MS/2 ms in a DelayLine (delay.ts),
+// in order: what goes out after the page sent it, what comes in (and the
+// close) before it is decoded.
 import { create, fromBinary, toBinary } from "@bufbuild/protobuf";
 import { ClientMessageSchema, CloseCode, Protocol, ServerMessageSchema, type ClientMessage, type ServerMessage } from "./gen/trompe_pb";
 import { decodePayload } from "./decode";
+import { DelayLine } from "./delay";
 import type { FromWorker, PoseMessage, ToWorker } from "./net-messages";
 
 /** At most this many Viewpoints per second (~20/s). */
@@ -26,6 +30,9 @@ let sentVersion = -1;
 let lastSendAt = -Infinity;
 let sendTimer: ReturnType<typeof setTimeout> | undefined;
 let seq = 0n;
+/** The injected latency's two halves; undefined without one (latency=0), and then nothing waits. */
+let outgoing: DelayLine | undefined;
+let incoming: DelayLine | undefined;
 
 // Frames are decoded concurrently but delivered strictly in arrival order,
 // so a Stats is never seen before the impostors the server sent ahead of it.
@@ -37,7 +44,23 @@ function post(msg: FromWorker, transfer: Transferable[] = []): void {
 }
 
 function send(msg: ClientMessage): void {
-  socket?.send(toBinary(ClientMessageSchema, msg));
+  const ws = socket;
+  if (!ws) return;
+  const bytes = toBinary(ClientMessageSchema, msg);
+  if (!outgoing) {
+    ws.send(bytes);
+    return;
+  }
+  // Meant for this connection: dropped if it has closed by the time it is due.
+  outgoing.push(() => {
+    if (ws.readyState === WebSocket.OPEN) ws.send(bytes);
+  });
+}
+
+/** Runs `handle` now, or after the incoming half of the injected latency. */
+function inbound(handle: () => void): void {
+  if (incoming) incoming.push(handle);
+  else handle();
 }
 
 function connect(url: string, token: string, clientName: string): void {
@@ -56,41 +79,49 @@ function connect(url: string, token: string, clientName: string): void {
     maybeSendViewpoint();
   };
   ws.onmessage = (ev: MessageEvent) => {
-    if (!(ev.data instanceof ArrayBuffer)) return;
-    backlog++;
-    post({ type: "frame", bytes: ev.data.byteLength, backlog });
-    const handled = handleFrame(new Uint8Array(ev.data));
-    delivery = delivery.then(async () => {
-      let out: { msg: FromWorker; transfer: Transferable[] } | undefined;
-      try {
-        out = await handled;
-      } catch (e) {
-        backlog--;
-        post({ type: "error", message: e instanceof Error ? e.message : String(e), backlog });
-        return;
-      }
-      backlog--;
-      if (out) {
-        (out.msg as { backlog: number }).backlog = backlog;
-        post(out.msg, out.transfer);
-      } else {
-        post({ type: "frame", bytes: 0, backlog });
-      }
-    });
+    const data: unknown = ev.data;
+    if (data instanceof ArrayBuffer) inbound(() => receive(data));
   };
   ws.onerror = () => post({ type: "status", state: "error" });
-  ws.onclose = (ev: CloseEvent) => {
-    socket = undefined;
-    if (sendTimer !== undefined) clearTimeout(sendTimer);
-    post({ type: "status", state: "closed", code: ev.code, reason: ev.reason });
-    if (FINAL_CLOSE_CODES.has(ev.code)) return;
-    // The new session knows nothing yet: send the latest pose again once open.
-    sentVersion = -1;
-    setTimeout(() => {
-      if (!socket) connect(url, token, clientName);
-    }, reconnectMs);
-    reconnectMs = Math.min(2 * reconnectMs, RECONNECT_MAX_MS);
-  };
+  ws.onclose = (ev: CloseEvent) => inbound(() => closed(ev, url, token, clientName));
+}
+
+/** One frame from the server: counted at once, decoded concurrently, delivered in arrival order. */
+function receive(data: ArrayBuffer): void {
+  backlog++;
+  post({ type: "frame", bytes: data.byteLength, backlog });
+  const handled = handleFrame(new Uint8Array(data));
+  delivery = delivery.then(async () => {
+    let out: { msg: FromWorker; transfer: Transferable[] } | undefined;
+    try {
+      out = await handled;
+    } catch (e) {
+      backlog--;
+      post({ type: "error", message: e instanceof Error ? e.message : String(e), backlog });
+      return;
+    }
+    backlog--;
+    if (out) {
+      (out.msg as { backlog: number }).backlog = backlog;
+      post(out.msg, out.transfer);
+    } else {
+      post({ type: "frame", bytes: 0, backlog });
+    }
+  });
+}
+
+/** The connection closed: retried with backoff unless the server refused it for good. */
+function closed(ev: CloseEvent, url: string, token: string, clientName: string): void {
+  socket = undefined;
+  if (sendTimer !== undefined) clearTimeout(sendTimer);
+  post({ type: "status", state: "closed", code: ev.code, reason: ev.reason });
+  if (FINAL_CLOSE_CODES.has(ev.code)) return;
+  // The new session knows nothing yet: send the latest pose again once open.
+  sentVersion = -1;
+  setTimeout(() => {
+    if (!socket) connect(url, token, clientName);
+  }, reconnectMs);
+  reconnectMs = Math.min(2 * reconnectMs, RECONNECT_MAX_MS);
 }
 
 /** Decodes one frame into the message for the main thread (undefined: nothing to post). */
@@ -159,13 +190,17 @@ function maybeSendViewpoint(): void {
   );
   sentVersion = version;
   lastSendAt = performance.now();
-  post({ type: "sent", seq: Number(seq), version });
+  post({ type: "sent", seq: Number(seq), version, at: performance.timeOrigin + lastSendAt });
 }
 
 scope.onmessage = (ev: MessageEvent<ToWorker>) => {
   const m = ev.data;
   switch (m.type) {
     case "connect":
+      if (m.latencyMs > 0 && !outgoing) {
+        outgoing = new DelayLine(m.latencyMs / 2);
+        incoming = new DelayLine(m.latencyMs / 2);
+      }
       if (!socket) connect(m.url, m.token, m.clientName);
       break;
     case "pose":

@@ -1,7 +1,8 @@
 // The page's URL parameters: ?token (the session's, in the address that
 // `trompe serve` prints), &camera=x,y,z,yaw,pitch, &fov=<degrees>,
-// &fade=<ms>, &blur=<0 or samples> and &reflect=<0 or 1>. A bad value is
-// ignored, its default stands, and the HUD says what was ignored.
+// &fade=<ms>, &blur=<0 or samples>, &reflect=<0 or 1> and, for benchmarks,
+// &latency=<ms> (injected into every round trip to the server). A bad value
+// is ignored, its default stands, and the HUD says what was ignored.
 import { DEFAULT_MAX_SAMPLES } from "./blur";
 import { DEFAULT_FADE_MS } from "./impostor-cache";
 import { isPowerOfTwo } from "./matrix-root";
@@ -25,6 +26,8 @@ export interface ClientParams {
   maxBlurSamples: number;
   /** The sky's reflection in window glass (reflect=0 leaves it out). */
   reflections: boolean;
+  /** Milliseconds added to the round trip, half to each message each way (latency=<ms>; 0: none). */
+  latencyMs: number;
   /** The last bad parameter's message, for the HUD; "" when there is none. */
   error: string;
 }
@@ -51,6 +54,13 @@ export function parseReflect(raw: string): boolean {
   throw new Error(`ignored reflect "${raw}" (0 or 1)`);
 }
 
+/** latency=<ms>: a finite number, at least 0. */
+export function parseLatency(raw: string): number {
+  const ms = Number(raw);
+  if (raw.trim() !== "" && Number.isFinite(ms) && ms >= 0) return ms;
+  throw new Error(`ignored latency "${raw}" (milliseconds, at least 0)`);
+}
+
 /** fov=<degrees>: strictly between 0 and 180. */
 export function parseFov(raw: string): number {
   const f = Number(raw);
@@ -70,6 +80,7 @@ export function readParams(search: string): ClientParams {
     blur: true,
     maxBlurSamples: DEFAULT_MAX_SAMPLES,
     reflections: true,
+    latencyMs: 0,
     error: "",
   };
   const read = (name: string, apply: (raw: string) => void): void => {
@@ -92,6 +103,9 @@ export function readParams(search: string): ClientParams {
   });
   read("reflect", (raw) => {
     p.reflections = parseReflect(raw);
+  });
+  read("latency", (raw) => {
+    p.latencyMs = parseLatency(raw);
   });
   read("fov", (raw) => {
     p.fovDeg = parseFov(raw);

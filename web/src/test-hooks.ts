@@ -1,13 +1,15 @@
 // The page's test hooks on window.trompe, which the end-to-end tests
 // (e2e/hooks.ts) and `trompe bench composite` read: whether the view has
-// settled, the counters, the scene, the motion blur's toggle, a fixed camera,
-// and read-backs of the frame.
+// settled, the counters, the scene, the motion blur's toggle, the camera (to
+// read or to fix), read-backs of the frame, and viewpoint-to-screen timing
+// (timing.ts), which bench/web/latency.mjs reads.
 import { toJson } from "@bufbuild/protobuf";
 import { SceneInfoSchema } from "./gen/trompe_pb";
 import type { BlurMethod } from "./compositor";
 import { newClientCounters, statsSnapshot, type StatsSnapshot } from "./counters";
 import type { ImpostorEntry } from "./impostor-cache";
-import { parseCameraString, poseFromYawPitch } from "./pose";
+import { parseCameraString, poseFromYawPitch, yawPitchFromForward } from "./pose";
+import type { ArrivedTexture, SentViewpoint, ShownFrame, ViewpointTimes } from "./timing";
 import type { Viewer } from "./viewer";
 
 export interface Capture {
@@ -54,7 +56,31 @@ export interface TrompeHooks {
   readonly scene: unknown;
   /** Motion blur on or off (the HUD's toggle, B key, &blur=0). */
   blur: boolean;
+  /** The camera now, as x,y,z,yaw,pitch. */
+  readonly camera: string;
   setCamera(camera: string): void;
+  /**
+   * Copies of the timing logs (timing.ts), times in performance.now() ms:
+   * each Viewpoint sent (seq, when the worker sent it: to the WebSocket,
+   * or with &latency to the delay ahead of it), and each frame drawn that showed impostor
+   * textures for the first time (the highest ImpostorUpdate.viewpoint_seq
+   * among them, when its render call returned, its framesDrawn), and each
+   * texture that reached the page to be shown (its viewpoint_seq, when,
+   * its render_ms; a held one when revealed). Frames drawn in all:
+   * stats.client.framesDrawn.
+   */
+  readonly timing: { sent: SentViewpoint[]; shown: ShownFrame[]; arrived: ArrivedTexture[] };
+  /**
+   * viewpoint-to-screen(seq) in ms: from sending viewpoint `seq` to the first
+   * frame drawn showing an impostor update the server produced for a
+   * viewpoint >= seq (ImpostorUpdate.viewpoint_seq; a held update counts
+   * from the swap that reveals it). Null until there is one, or when `seq`
+   * is no longer in the log. Take seq as the first viewpoint sent after a
+   * camera change: stats.client.lastSeqSent + 1 read before the change.
+   */
+  viewpointToScreen(seq: number): number | null;
+  /** viewpointToScreen's breakdown: also when the first texture answering `seq` or later reached the page, and its render time; null when `seq` is not in the log. */
+  viewpointTimes(seq: number): ViewpointTimes | null;
   capture(): Promise<Capture>;
   /**
    * The current camera's frame, blurred as if the previous frame had been
@@ -138,9 +164,20 @@ export function installHooks(viewer: Viewer): void {
     set blur(on: boolean) {
       viewer.blur = on;
     },
+    get camera() {
+      const { position: p, forward } = controls.pose();
+      const { yawDeg, pitchDeg } = yawPitchFromForward(forward);
+      return [p.x, p.y, p.z, yawDeg, pitchDeg].join(",");
+    },
     setCamera(camera: string) {
       viewer.setCamera(parseCameraString(camera));
     },
+    get timing() {
+      const t = viewer.net.timing;
+      return { sent: t.sent.map((s) => ({ ...s })), shown: t.shown.map((f) => ({ ...f })), arrived: t.arrived.map((a) => ({ ...a })) };
+    },
+    viewpointToScreen: (seq: number) => viewer.net.timing.viewpointToScreen(seq),
+    viewpointTimes: (seq: number) => viewer.net.timing.viewpointTimes(seq) ?? null,
     async capture(): Promise<Capture> {
       viewer.drawFrame();
       const px = compositor.readPixels();
@@ -167,7 +204,11 @@ export function installIdleHooks(): void {
     stats: statsSnapshot(undefined, newClientCounters()),
     scene: null,
     blur: false,
+    camera: "",
     setCamera() {},
+    timing: { sent: [], shown: [], arrived: [] },
+    viewpointToScreen: () => null,
+    viewpointTimes: () => null,
     capture: () => Promise.reject(notRunning()),
     captureMotion: () => Promise.reject(notRunning()),
     exportFrame: () => {

@@ -68,7 +68,7 @@ export class Viewer {
 
   /** Connects, and draws from the next animation frame on. */
   start(token: string): void {
-    this.net.connect(token);
+    this.net.connect(token, this.params.latencyMs);
     this.lastFrameAt = performance.now();
     requestAnimationFrame(this.frame);
   }
@@ -97,6 +97,7 @@ export class Viewer {
     client.fading = this.cache.advance(performance.now());
     const r = this.compositor.render(pose, this.cache.entries());
     client.framesDrawn++;
+    this.net.timing.frameDrawn(performance.now(), client.framesDrawn);
     client.drawn = r.drawn;
     client.skipped = r.skipped;
     client.blurSamples = r.blurSamples;
