@@ -93,6 +93,8 @@ def main():
         "viewpoint_to_screen_sim_ms_median",
         "fps_ratio_200ms_latency",
         "targets",
+        "mean_rms_lookaround_1px_no_turn_prediction",
+        "missing_area_lookaround_no_turn_prediction",
     ]
     missing = [k for k in keys if k not in s]
     check(not missing, f"{out}/summary.json lacks {missing}")

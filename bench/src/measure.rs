@@ -13,7 +13,6 @@ use crate::path::CameraPath;
 use crate::sim::{target_area, ClientEntry, Job, Network, Priority, Rendered, Server, Shown, Simulation, DISPLAY_HZ};
 use anyhow::Result;
 use flate2::{write::ZlibEncoder, Compression};
-use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::HashMap;
@@ -145,6 +144,8 @@ pub struct Run {
     pub path: String,
     pub threshold_px: f64,
     pub predict: bool,
+    /// Whether the director asked ahead for what turns bring into view.
+    pub predict_turns: bool,
     pub priority: String,
     pub workers: usize,
     pub mbit_s: f64,
@@ -312,6 +313,7 @@ impl<'a> Bench<'a> {
                 path: path.name.clone(),
                 threshold_px: settings.threshold_px,
                 predict: settings.predict,
+                predict_turns: settings.predict_turns,
                 priority: priority.name().into(),
                 workers: server.workers,
                 mbit_s: network.mbit_s,
@@ -432,7 +434,7 @@ impl<'a> Bench<'a> {
         for &f in &samples {
             let t = f as f64 / DISPLAY_HZ;
             let cam = path.camera_at(t);
-            let d = decide(&scene, &View { camera: cam, velocity: DVec3::ZERO, time_s: t }, &ImpostorCache::default(), &settings);
+            let d = decide(&scene, &View { time_s: t, ..View::still(cam) }, &ImpostorCache::default(), &settings);
             // A near tile at its finest patch, which a settled client has.
             let finest = |r: &trompe_director::Request| match r.target {
                 RenderTarget::Ground(_) => GroundPatch::of(&scene, r.object).map_or(r.target, RenderTarget::Ground),
@@ -506,6 +508,7 @@ impl Run {
             path: String::new(),
             threshold_px: 0.0,
             predict: false,
+            predict_turns: false,
             priority: String::new(),
             workers: 0,
             mbit_s: f64::INFINITY,

@@ -204,10 +204,11 @@ pub fn equal_error(curve: &[(f64, f64, f64)], error: f64) -> Option<(f64, f64, b
 fn label(r: &Run) -> String {
     match r.method.as_str() {
         "impostors" => format!(
-            "impostors-{}-t{}-{}-{}-p{}-{}mbit",
+            "impostors-{}-t{}-{}{}-{}-p{}-{}mbit",
             r.path,
             r.threshold_px,
             if r.predict { "predict" } else { "nopredict" },
+            if r.predict_turns { "" } else { "-noturns" },
             r.priority,
             r.workers,
             r.mbit_s
@@ -220,16 +221,17 @@ fn label(r: &Run) -> String {
 fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
     let per_run = dir.join("runs");
     std::fs::create_dir_all(&per_run).with_context(|| format!("creating {}", per_run.display()))?;
-    let mut all = String::from("label,method,path,threshold_px,predict,priority,workers,mbit_s,latency_s,frames,sampled,mean_rms,max_rms,mean_psnr_db,missing_area,render_s,bytes,renders,mtexels,reuse_frames,mean_lifetime_s,mean_expected_lifetime_s,depth_complexity,viewpoint_to_screen_ms_median\n");
+    let mut all = String::from("label,method,path,threshold_px,predict,predict_turns,priority,workers,mbit_s,latency_s,frames,sampled,mean_rms,max_rms,mean_psnr_db,missing_area,render_s,bytes,renders,mtexels,reuse_frames,mean_lifetime_s,mean_expected_lifetime_s,depth_complexity,viewpoint_to_screen_ms_median\n");
     for r in runs {
         let l = label(r);
         writeln!(
             all,
-            "{l},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.3},{:.5},{:.4},{},{},{:.4},{:.2},{:.4},{:.4},{:.3},{:.1}",
+            "{l},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.3},{:.5},{:.4},{},{},{:.4},{:.2},{:.4},{:.4},{:.3},{:.1}",
             r.method,
             r.path,
             r.threshold_px,
             r.predict,
+            r.predict_turns,
             r.priority,
             r.workers,
             r.mbit_s,
@@ -285,6 +287,9 @@ pub struct Summary {
     /// the frame showing holes (the sky where the reference has something).
     pub mean_rms_lookaround_1px: f64,
     pub missing_area_lookaround: f64,
+    /// The same without asking ahead for what turns bring into view.
+    pub mean_rms_lookaround_1px_no_turn_prediction: f64,
+    pub missing_area_lookaround_no_turn_prediction: f64,
     /// Time and bytes to the first settled frame at 1024x768 from the
     /// scene's start pose: the browser's where it was measured, else the
     /// simulation's on this machine's cores (`startup` has both).
@@ -427,8 +432,9 @@ fn gpu_model(opts: &Options) -> Result<crate::gpu::Report> {
 type Planned = (usize, Settings, Server, Network, Priority);
 
 /// The impostor runs: the walk (path 0) with every sweep, the other paths
-/// at 1 px with prediction on and off.
-fn plan(profile: &Profile, paths: usize, server: &dyn Fn(usize) -> Server, p0: usize, net: Network) -> Vec<Planned> {
+/// at 1 px with prediction on and off, and the look-around also without
+/// turn prediction.
+fn plan(profile: &Profile, paths: &[CameraPath], server: &dyn Fn(usize) -> Server, p0: usize, net: Network) -> Vec<Planned> {
     let base = Settings::default();
     let mut plan: Vec<Planned> = Vec::new();
     for &t in &profile.thresholds {
@@ -442,9 +448,12 @@ fn plan(profile: &Profile, paths: usize, server: &dyn Fn(usize) -> Server, p0: u
     for &m in profile.mbit_s.iter().filter(|m| **m != net.mbit_s) {
         plan.push((0, base, server(p0), Network { mbit_s: m, ..net }, Priority::Director));
     }
-    for k in 1..paths {
+    for (k, path) in paths.iter().enumerate().skip(1) {
         for predict in [true, false] {
             plan.push((k, Settings { predict, ..base }, server(p0), net, Priority::Director));
+        }
+        if path.name == "lookaround" {
+            plan.push((k, Settings { predict_turns: false, ..base }, server(p0), net, Priority::Director));
         }
     }
     plan
@@ -520,7 +529,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let net = Network::default();
     let p0 = opts.workers;
 
-    let plan = plan(&profile, paths.len(), &server, p0, net);
+    let plan = plan(&profile, &paths, &server, p0, net);
     let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every, Quality::uniform(profile.reference_strata))?;
     let steps = plan.len() + profile.shipping_workers.len() + 2 * paths.len();
     let bar = progress_bar(steps);
@@ -560,20 +569,15 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
             && r.path == path
             && r.threshold_px == t
             && r.predict
+            && r.predict_turns
             && r.priority == "director"
             && r.workers == p0
             && r.mbit_s == net.mbit_s
     };
     let headline = runs.iter().find(|r| is(r, "walk", 1.0)).context("the headline run")?.clone();
-    let mut curve: Vec<(f64, f64, f64)> = runs
-        .iter()
-        .filter(|r| r.method == "screen-shipping" && r.path == "walk")
-        .map(|r| (r.render_s, r.bytes as f64, r.mean_rms))
-        .collect();
-    curve.sort_by(|a, b| a.0.total_cmp(&b.0));
     let full_walk = runs.iter().find(|r| r.method == "full-rerender" && r.path == "walk").context("full re-render of the walk")?;
     let full_walk_rms = full_walk.mean_rms;
-    curve.push((full_walk.render_s, full_walk.bytes as f64, full_walk.mean_rms));
+    let curve = shipping_curve(&runs, full_walk);
     let (ship_s, ship_bytes, on_curve) = equal_error(&curve, headline.mean_rms).context("no screen shipping runs")?;
     let time_ratio = ship_s / headline.render_s.max(1e-12);
     let bytes_ratio = ship_bytes / (headline.bytes as f64).max(1.0);
@@ -592,41 +596,14 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
         headline.depth_complexity,
     );
     let tables = tables_1_2();
-    let reuse: Vec<ReuseRow> = runs
-        .iter()
-        .filter(|r| {
-            r.method == "impostors"
-                && r.threshold_px == 1.0
-                && r.predict
-                && r.workers == p0
-                && r.priority == "director"
-                && r.mbit_s == net.mbit_s
-        })
-        .map(|r| ReuseRow {
-            path: r.path.clone(),
-            mean_lifetime_s: r.mean_lifetime_s,
-            eq4_expected_lifetime_s: r.mean_expected_lifetime_s,
-            achieved_over_bound: (r.mean_expected_lifetime_s > 1e-3).then(|| r.mean_lifetime_s / r.mean_expected_lifetime_s),
-            reuse_frames: r.reuse_frames,
-            mean_rms: r.mean_rms,
-            missing_area: r.missing_area,
-            viewpoint_to_screen_sim_ms_median: r.viewpoint_to_screen_ms_median,
-        })
-        .collect();
+    let reuse = reuse_rows(runs.iter().filter(|r| is(r, &r.path, 1.0)));
     let lookaround = runs.iter().find(|r| is(r, "lookaround", 1.0)).context("the look-around run")?;
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    eprintln!("start-up: the start pose at 1024x768 on {cores} simulated workers");
-    let settled = Bench::startup(renderer, 1024, 768, server(cores), net);
+    let no_turns = runs
+        .iter()
+        .find(|r| r.method == "impostors" && r.path == "lookaround" && !r.predict_turns)
+        .context("the look-around run without turn prediction")?;
     let browser = opts.browser.as_ref().ok().cloned();
-    let startup = Startup {
-        width: 1024,
-        height: 768,
-        workers: cores,
-        simulated: settled,
-        source: if browser.is_some() { "browser" } else { "simulated" },
-    };
-    let startup_s = browser.as_ref().map_or(settled.seconds, |b| b.startup_s);
-    let startup_bytes = browser.as_ref().map_or(settled.bytes, |b| b.startup_bytes);
+    let (startup, startup_s, startup_bytes) = startup(renderer, cost, net, browser.as_ref());
     let vts = browser.as_ref().map_or(headline.viewpoint_to_screen_ms_median, |b| b.viewpoint_to_screen_ms_median);
     let fps_ratio = browser.as_ref().map(|b| b.fps_ratio_200ms_latency);
     let samples = bench.samples(walk).len();
@@ -649,6 +626,8 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
         mean_rms_walk_1px: headline.mean_rms,
         mean_rms_lookaround_1px: lookaround.mean_rms,
         missing_area_lookaround: lookaround.missing_area,
+        mean_rms_lookaround_1px_no_turn_prediction: no_turns.mean_rms,
+        missing_area_lookaround_no_turn_prediction: no_turns.missing_area,
         startup_s,
         startup_bytes,
         startup,
@@ -687,6 +666,52 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     std::fs::write(opts.out_dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n").context("writing summary.json")?;
     std::fs::write(opts.out_dir.join("summary.md"), markdown(&summary, &runs, &headline)).context("writing summary.md")?;
     Ok(summary)
+}
+
+/// Screen shipping's (render s, bytes, mean RMS) on the walk by render
+/// time, closed by full re-render.
+fn shipping_curve(runs: &[Run], full_walk: &Run) -> Vec<(f64, f64, f64)> {
+    let mut curve: Vec<(f64, f64, f64)> = runs
+        .iter()
+        .filter(|r| r.method == "screen-shipping" && r.path == "walk")
+        .map(|r| (r.render_s, r.bytes as f64, r.mean_rms))
+        .collect();
+    curve.sort_by(|a, b| a.0.total_cmp(&b.0));
+    curve.push((full_walk.render_s, full_walk.bytes as f64, full_walk.mean_rms));
+    curve
+}
+
+/// Start-up at 1024x768 simulated on this machine's cores, and the
+/// figures the summary leads with: the browser's where it ran.
+fn startup(renderer: &Renderer, cost: Server, net: Network, browser: Option<&BrowserMeasure>) -> (Startup, f64, u64) {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    eprintln!("start-up: the start pose at 1024x768 on {cores} simulated workers");
+    let settled = Bench::startup(renderer, 1024, 768, Server { workers: cores, ..cost }, net);
+    let startup = Startup {
+        width: 1024,
+        height: 768,
+        workers: cores,
+        simulated: settled,
+        source: if browser.is_some() { "browser" } else { "simulated" },
+    };
+    let seconds = browser.map_or(settled.seconds, |b| b.startup_s);
+    let bytes = browser.map_or(settled.bytes, |b| b.startup_bytes);
+    (startup, seconds, bytes)
+}
+
+/// Each path's reuse against eq. 4's bound, with its error and holes.
+fn reuse_rows<'a>(runs: impl Iterator<Item = &'a Run>) -> Vec<ReuseRow> {
+    runs.map(|r| ReuseRow {
+        path: r.path.clone(),
+        mean_lifetime_s: r.mean_lifetime_s,
+        eq4_expected_lifetime_s: r.mean_expected_lifetime_s,
+        achieved_over_bound: (r.mean_expected_lifetime_s > 1e-3).then(|| r.mean_lifetime_s / r.mean_expected_lifetime_s),
+        reuse_frames: r.reuse_frames,
+        mean_rms: r.mean_rms,
+        missing_area: r.missing_area,
+        viewpoint_to_screen_sim_ms_median: r.viewpoint_to_screen_ms_median,
+    })
+    .collect()
 }
 
 fn plots(dir: &Path, runs: &[Run], p0: usize, headline: &Run) -> Result<()> {
@@ -781,6 +806,12 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
         "| look-around at 1 px: mean RMS, holes | {:.3}, {:.2}% of the frame | at most 4, under 1% |",
         s.mean_rms_lookaround_1px,
         100.0 * s.missing_area_lookaround
+    );
+    let _ = writeln!(
+        m,
+        "| the same without turn prediction | {:.3}, {:.2}% of the frame | |",
+        s.mean_rms_lookaround_1px_no_turn_prediction,
+        100.0 * s.missing_area_lookaround_no_turn_prediction
     );
     let _ = writeln!(
         m,

@@ -74,7 +74,19 @@ pub struct Settings {
     pub near_field: bool,
     /// Cull objects the terrain or a building certainly hides ([`crate::cull`]).
     pub occlusion_culling: bool,
+    /// While the camera turns, also ask (ranked below everything in view)
+    /// for what the turn will bring into view within [`TURN_LEAD_S`].
+    pub predict_turns: bool,
 }
+
+/// How far ahead a turn is predicted, seconds: at a visitor's 90 degrees
+/// per second, 36 degrees, two fifths of the field of view.
+pub const TURN_LEAD_S: f64 = 0.4;
+/// Turns slower than this (radians per second, about 3 degrees) are not predicted.
+pub const MIN_TURN_RATE: f64 = 0.05;
+/// What a render for the turn ahead is worth against one in view now: its
+/// priority is scaled by this, so it ranks below what is seen.
+pub const TURN_PRIORITY: f64 = 1e-3;
 
 impl Default for Settings {
     fn default() -> Self {
@@ -85,6 +97,7 @@ impl Default for Settings {
             max_prediction_s: 1.0,
             near_field: true,
             occlusion_culling: true,
+            predict_turns: true,
         }
     }
 }
@@ -95,13 +108,28 @@ pub struct View {
     pub camera: Camera,
     /// Metres per second.
     pub velocity: DVec3,
+    /// How fast the view turns about the vertical, radians per second
+    /// (positive: yaw increasing, to the left).
+    pub turn_rate: f64,
     /// Seconds on the client's clock.
     pub time_s: f64,
 }
 
 impl View {
     pub fn still(camera: Camera) -> Self {
-        View { camera, velocity: DVec3::ZERO, time_s: 0.0 }
+        View { camera, velocity: DVec3::ZERO, turn_rate: 0.0, time_s: 0.0 }
+    }
+
+    /// Where the view will look after turning for `lead_s` at its rate (the
+    /// same eye; None where the camera cannot be turned, looking straight
+    /// up or down).
+    pub fn turned(&self, lead_s: f64) -> Option<Camera> {
+        let c = &self.camera;
+        let f = c.forward;
+        let yaw = f.y.atan2(f.x).to_degrees() + (self.turn_rate * lead_s).to_degrees();
+        let pitch = f.z.clamp(-1.0, 1.0).asin().to_degrees();
+        let pose = trompe_core::camera::Pose { eye: c.eye, yaw_deg: yaw, pitch_deg: pitch };
+        Camera::from_pose(&pose, c.fov_y_deg, c.width, c.height).ok()
     }
 }
 
@@ -333,6 +361,8 @@ pub struct Decision {
     /// Visible objects past the threshold whose render is on its way and
     /// cannot have finished yet: not asked for again.
     pub in_flight: usize,
+    /// Out of view, in the view the turn will bring ([`Settings::predict_turns`]).
+    pub turn_ahead: usize,
 }
 
 /// Eq. 3's terms for `bounds` seen from `cam`: the distance `z` to its
@@ -506,9 +536,16 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
     let mut d = Decision::default();
     let occlusion = if settings.occlusion_culling { crate::cull::Occlusion::new(scene, cam.eye) } else { None };
     let nodes = cut_for(scene, view, cache, settings, occlusion.as_ref(), &mut d);
+    let turning = settings.predict_turns && view.turn_rate.abs() >= MIN_TURN_RATE;
+    let ahead = if turning { view.turned(TURN_LEAD_S) } else { None };
     for o in nodes.into_iter().map(|id| &scene.objects[id as usize]) {
         let in_view = cam.may_see(&o.bounds, 1.0);
-        if !in_view || occlusion.as_ref().is_some_and(|h| h.hides(&o.bounds)) {
+        let hidden = occlusion.as_ref().is_some_and(|h| h.hides(&o.bounds));
+        if let Some(ahead) = ahead.as_ref().filter(|a| !in_view && !hidden && a.may_see(&o.bounds, 1.0)) {
+            turn_ahead(o, view, ahead, cache, settings, &mut d);
+            continue;
+        }
+        if !in_view || hidden {
             d.culled += 1;
             d.occluded += in_view as usize;
             if cache.pending.contains_key(&o.id) {
@@ -580,6 +617,36 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
     d
 }
 
+/// An object out of view that the turn will bring into it: kept if the
+/// client has it or it is on its way (however it was planned: a turn about
+/// the eye adds no parallax), else asked for from the turned camera at
+/// [`TURN_PRIORITY`].
+fn turn_ahead(o: &SceneObject, view: &View, ahead: &Camera, cache: &ImpostorCache, settings: &Settings, d: &mut Decision) {
+    d.turn_ahead += 1;
+    if cache.current(o.id).is_some() {
+        return;
+    }
+    // A near tile comes as its patch once in view; its impostor would be wasted.
+    if settings.near_field && nearfield::is_near(o, view, settings, false) {
+        return;
+    }
+    let turned = View { camera: *ahead, ..*view };
+    let lifetime = expected_lifetime_s(ahead, &o.bounds, view.velocity, settings.threshold_px);
+    let Some((plane, _)) = plan_ahead(&o.bounds, &turned, lifetime, settings) else {
+        return;
+    };
+    let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
+    let p = priority(screen_area(&plane, ahead), None, reuse_weight(lifetime), cost) * TURN_PRIORITY;
+    d.requests.push(Request {
+        object: o.id,
+        target: RenderTarget::Impostor(plane),
+        priority: p,
+        error_px: f64::INFINITY,
+        expected_lifetime_s: lifetime,
+        predicted: true,
+    });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -627,6 +694,34 @@ mod tests {
     fn seen(s: &Scene, c: &Camera) -> impl Fn(&trompe_core::scene::SceneObject) -> bool {
         let (c, hidden) = (*c, crate::cull::Occlusion::new(s, c.eye));
         move |o| c.may_see(&o.bounds, 1.0) && !hidden.as_ref().is_some_and(|h| h.hides(&o.bounds))
+    }
+
+    /// A view turning to the left also asks for what lies to its left, out
+    /// of view now, every such request ranked below all in view; a still
+    /// view, a turn to the right, and the setting off ask for none of it.
+    #[test]
+    fn a_turning_view_asks_for_what_the_turn_brings_ranked_below_what_is_seen() {
+        let s = scene();
+        let c = cam(&s, 0.0, -140.0, 90.0);
+        let left = View { turn_rate: std::f64::consts::FRAC_PI_2, ..still(&c) };
+        let d = decide(&s, &left, &ImpostorCache::default(), &Settings::default());
+        let ahead = left.turned(TURN_LEAD_S).unwrap();
+        let (seen, beyond): (Vec<&Request>, Vec<&Request>) =
+            d.requests.iter().partition(|r| c.may_see(&s.objects[r.object as usize].bounds, 1.0));
+        assert!(d.turn_ahead > 0 && !beyond.is_empty(), "{} ahead, {} requests beyond the view", d.turn_ahead, beyond.len());
+        for r in &beyond {
+            let b = &s.objects[r.object as usize].bounds;
+            assert!(ahead.may_see(b, 1.0), "object {} is neither in view nor ahead", r.object);
+            assert!(b.center().x < c.eye.x + 1.0, "looking north and turning left, object {} lies to the east", r.object);
+        }
+        let lowest_seen = seen.iter().map(|r| r.priority).fold(f64::INFINITY, f64::min);
+        let highest_beyond = beyond.iter().map(|r| r.priority).fold(0.0, f64::max);
+        assert!(highest_beyond < lowest_seen, "a turn-ahead request at {highest_beyond} outranks one in view at {lowest_seen}");
+        let count = |v: View, settings: Settings| decide(&s, &v, &ImpostorCache::default(), &settings).requests.len();
+        let in_view = seen.len();
+        assert_eq!(count(still(&c), Settings::default()), in_view);
+        assert_eq!(count(left, Settings { predict_turns: false, ..Settings::default() }), in_view);
+        assert!(count(View { turn_rate: -left.turn_rate, ..left }, Settings::default()) > in_view, "a turn right asks for the right");
     }
 
     #[test]
@@ -901,7 +996,7 @@ mod tests {
             for step in 0..100 {
                 let t = step as f64 * 0.05;
                 let c = cam(&s, -40.0 + velocity.x * t, -300.0, 90.0);
-                let view = View { camera: c, velocity, time_s: t };
+                let view = View { camera: c, velocity, turn_rate: 0.0, time_s: t };
                 let d = decide(&s, &view, &cache, &settings);
                 renders += d.requests.len();
                 for r in &d.requests {

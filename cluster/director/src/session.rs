@@ -133,7 +133,9 @@ impl Session {
         let camera = Camera::from_viewpoint(vp).map_err(|source| SessionError::BadViewpoint { seq: vp.seq, source })?;
         let velocity = vp.velocity.as_ref().map_or(glam::DVec3::ZERO, |v| glam::DVec3::new(v.x, v.y, v.z));
         let velocity = if velocity.is_finite() { velocity } else { glam::DVec3::ZERO };
-        let view = View { camera, velocity, time_s: vp.client_time_ms * 1e-3 };
+        let time_s = vp.client_time_ms * 1e-3;
+        let turn_rate = self.last_view.map_or(0.0, |last| turn_rate(&last, &camera, time_s));
+        let view = View { camera, velocity, turn_rate, time_s };
         self.last_seq = vp.seq;
         self.last_view = Some(view);
         Ok(self.work_for(&view))
@@ -316,6 +318,23 @@ impl Session {
             jobs_predicted: self.predicted,
             impostors_empty: self.empty,
         }
+    }
+}
+
+/// How fast the view turned about the vertical since `last`, radians per
+/// second (0 over a gap of more than half a second, or none, or a clock
+/// that went back).
+fn turn_rate(last: &View, camera: &Camera, time_s: f64) -> f64 {
+    let dt = time_s - last.time_s;
+    if !(dt > 1e-3 && dt <= 0.5) {
+        return 0.0;
+    }
+    let (a, b) = (last.camera.forward, camera.forward);
+    let turned = (a.x * b.y - a.y * b.x).atan2(a.x * b.x + a.y * b.y);
+    if turned.is_finite() {
+        turned / dt
+    } else {
+        0.0
     }
 }
 
@@ -563,6 +582,22 @@ mod tests {
         }
         assert!(kinds.contains(&NodeKind::Block) && kinds.contains(&NodeKind::Tree), "the flight shows blocks and trees: {kinds:?}");
         assert!(revealed > 0, "some parts waited held for their swap");
+    }
+
+    /// The session measures the turn between viewpoints: yaw increasing
+    /// turns left (positive), a long gap or a still view gives none.
+    #[test]
+    fn the_turn_rate_comes_from_successive_viewpoints() {
+        let view = |yaw: f64, t: f64| {
+            let cam = Camera::from_pose(&format!("0,-200,40,{yaw},-10").parse().unwrap(), 60.0, 320, 240).unwrap();
+            View { time_s: t, ..View::still(cam) }
+        };
+        let rate = |a: &View, b: &View| turn_rate(a, &b.camera, b.time_s);
+        assert!((rate(&view(90.0, 0.0), &view(99.0, 0.1)) - 90f64.to_radians()).abs() < 1e-9);
+        assert!((rate(&view(179.0, 0.0), &view(-179.0, 0.05)) - 40f64.to_radians()).abs() < 1e-9, "across the wrap");
+        assert!(rate(&view(90.0, 0.0), &view(80.0, 0.1)) < 0.0);
+        assert_eq!(rate(&view(90.0, 0.0), &view(120.0, 2.0)), 0.0, "after a gap");
+        assert_eq!(rate(&view(90.0, 0.0), &view(90.0, 0.1)), 0.0);
     }
 
     #[test]
