@@ -111,14 +111,15 @@ impl Profile {
 
     /// Standard, the headline: the paper's 1024x768 and field of view,
     /// the whole minute-long paths, references (converged, 64 samples per
-    /// pixel) every 2 s; within 30 minutes on 2 cores.
+    /// pixel) every 3 s: each costs about 10 s on 2 cores, and the
+    /// profile is to finish within 30 minutes there.
     pub fn standard() -> Self {
         Profile {
             name: "standard",
             width: 1024,
             height: 768,
             seconds: None,
-            sample_every: 120,
+            sample_every: 180,
             thresholds: vec![0.5, 1.0, 2.0, 4.0],
             workers: vec![2, 8],
             mbit_s: vec![100.0],
