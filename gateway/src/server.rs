@@ -124,8 +124,25 @@ async fn upgrade(State(shared): State<Arc<Shared>>, mut req: Request) -> Respons
         .unwrap()
 }
 
+/// The longest close reason a close frame carries: a control frame's
+/// payload is at most 125 bytes (RFC 6455 section 5.5), two of them the code.
+pub const MAX_CLOSE_REASON: usize = 123;
+
+/// `reason` cut to [`MAX_CLOSE_REASON`] bytes at a character boundary,
+/// ending in an ellipsis where it was cut (the log keeps it whole).
+pub fn close_reason(reason: &str) -> String {
+    if reason.len() <= MAX_CLOSE_REASON {
+        return reason.to_owned();
+    }
+    let mut end = MAX_CLOSE_REASON - '…'.len_utf8();
+    while !reason.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}…", &reason[..end])
+}
+
 fn close(r: &Refusal) -> Message {
-    Message::Close(Some(CloseFrame { code: WsCloseCode::from(r.code as i32 as u16), reason: r.reason.clone().into() }))
+    Message::Close(Some(CloseFrame { code: WsCloseCode::from(r.code as i32 as u16), reason: close_reason(&r.reason).into() }))
 }
 
 fn server_message(body: server_message::Body) -> Message {
@@ -257,4 +274,21 @@ where
     shared.hub.remove(id);
     let dropped = tokio::task::block_in_place(|| shared.queue.cancel_session(id));
     tracing::info!(session = id, dropped, "session closed");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn close_reasons_fit_a_control_frame_and_keep_their_start() {
+        assert_eq!(close_reason("no Hello within 10 s"), "no Hello within 10 s");
+        let exact = "x".repeat(MAX_CLOSE_REASON);
+        assert_eq!(close_reason(&exact), exact);
+        for long in ["a".repeat(200), "é".repeat(100), format!("bad ClientMessage: {}", "ü".repeat(80))] {
+            let r = close_reason(&long);
+            assert!(r.len() <= MAX_CLOSE_REASON && r.len() >= MAX_CLOSE_REASON - 4, "{} bytes", r.len());
+            assert!(r.ends_with('…') && long.starts_with(r.trim_end_matches('…')), "{r}");
+        }
+    }
 }

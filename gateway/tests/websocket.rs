@@ -69,7 +69,17 @@ async fn until_close(ws: &mut Ws) -> (usize, u16, String) {
     loop {
         match tokio::time::timeout(Duration::from_secs(15), ws.next()).await.expect("the server answers") {
             Some(Ok(Message::Binary(_) | Message::Text(_))) => data += 1,
-            Some(Ok(Message::Close(Some(f)))) => return (data, f.code.into(), f.reason.to_string()),
+            Some(Ok(Message::Close(Some(f)))) => {
+                // RFC 6455: a control frame carries at most 125 bytes; past
+                // that a browser sees 1006 and none of the reason.
+                assert!(
+                    f.reason.len() <= trompe_gateway::server::MAX_CLOSE_REASON,
+                    "a close reason of {} bytes: {}",
+                    f.reason.len(),
+                    f.reason
+                );
+                return (data, f.code.into(), f.reason.to_string());
+            }
             Some(Ok(Message::Close(None))) | None => return (data, 0, String::new()),
             Some(Ok(_)) => {}
             Some(Err(e)) => panic!("{e}"),
