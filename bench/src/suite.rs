@@ -67,8 +67,12 @@ pub struct Profile {
     pub shipping_workers: Vec<usize>,
     /// Impostor jobs timed for the cost model.
     pub calibration_jobs: usize,
-    /// Reference frames take `reference_strata^2` samples per pixel.
+    /// Reference frames take `reference_strata^2` samples per pixel...
     pub reference_strata: u32,
+    /// ...and, where those disagree, `(2 reference_strata)^2` more (the
+    /// renderer's refinement): converged where it shows, at a fraction of
+    /// the cost of taking them everywhere.
+    pub reference_refine: bool,
 }
 
 impl Profile {
@@ -88,6 +92,7 @@ impl Profile {
             shipping_workers: vec![1, 2, 4, 8, 16, 32, 64],
             calibration_jobs: 12,
             reference_strata: 8,
+            reference_refine: false,
         }
     }
 
@@ -106,13 +111,15 @@ impl Profile {
             shipping_workers: vec![1, 8, 64],
             calibration_jobs: 4,
             reference_strata: 4,
+            reference_refine: false,
         }
     }
 
     /// Standard, the headline: the paper's 1024x768 and field of view,
-    /// the whole minute-long paths, references (converged, 64 samples per
-    /// pixel) every 3 s: each costs about 10 s on 2 cores, and the
-    /// profile is to finish within 30 minutes there.
+    /// the whole minute-long paths, references every 3 s at 16 samples
+    /// per pixel and 80 where those disagree (64 everywhere would cost
+    /// about 12 s a frame on 2 cores), so that the profile finishes within
+    /// 30 minutes there.
     pub fn standard() -> Self {
         Profile {
             name: "standard",
@@ -120,12 +127,13 @@ impl Profile {
             height: 768,
             seconds: None,
             sample_every: 180,
-            thresholds: vec![0.5, 1.0, 2.0, 4.0],
+            thresholds: vec![1.0, 2.0, 4.0],
             workers: vec![2, 8],
             mbit_s: vec![100.0],
             shipping_workers: vec![1, 8, 64],
             calibration_jobs: 16,
-            reference_strata: 8,
+            reference_strata: 4,
+            reference_refine: true,
         }
     }
 
@@ -143,6 +151,7 @@ impl Profile {
             shipping_workers: vec![1, 2, 4, 8, 16, 32, 64],
             calibration_jobs: 32,
             reference_strata: 8,
+            reference_refine: false,
         }
     }
 }
@@ -531,7 +540,13 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let p0 = opts.workers;
 
     let plan = plan(&profile, &paths, &server, p0, net);
-    let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every, Quality::uniform(profile.reference_strata))?;
+    let mut bench = Bench::new(
+        renderer,
+        profile.width,
+        profile.height,
+        profile.sample_every,
+        Quality { strata: profile.reference_strata, refine: profile.reference_refine },
+    )?;
     let steps = plan.len() + profile.shipping_workers.len() + 2 * paths.len();
     let bar = progress_bar(steps);
     // Off a terminal the bar hides itself; say each step on a line instead.
@@ -859,7 +874,7 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
     if !s.equal_error_on_screen_shipping_curve {
         let _ = writeln!(m, "The impostors' mean RMS lies outside screen shipping's measured curve (closed by full re-render, whose error is the sampling noise of one render per frame: RMS {:.3}), so the ratios compare with the curve's nearest end and are bounds, not equal-error figures.\n", s.full_rerender_walk_rms);
     }
-    let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} samples per pixel); screen shipping frames cost the same per texel. Every frame is compared with a reference rendered at {} samples per pixel, so the errors include each method's sampling noise. Bytes are the gateway's codec (zlib of RGBA) for impostors and frames alike. Composited with wgpu on `{}`.\n", s.cost_model.fixed_ms, s.cost_model.ms_per_mtexel, s.samples_per_pixel, s.reference_samples_per_pixel, s.compositor_adapter);
+    let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} samples per pixel); screen shipping frames cost the same per texel. Every frame is compared with a reference rendered at {} samples per pixel{}, so the errors include each method's sampling noise. Bytes are the gateway's codec (zlib of RGBA) for impostors and frames alike. Composited with wgpu on `{}`.\n", s.cost_model.fixed_ms, s.cost_model.ms_per_mtexel, s.samples_per_pixel, s.reference_samples_per_pixel, if p.reference_refine { format!(" ({} where they disagree)", s.reference_samples_per_pixel * 5) } else { String::new() }, s.compositor_adapter);
     let _ = writeln!(m, "## The paper's model\n");
     let _ =
         writeln!(m, "- `tables_1_2_match`: **{}** (eq. 3 and 4 of the director against Tables 1 and 2, cell by cell).", s.tables_1_2_match);
