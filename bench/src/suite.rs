@@ -540,15 +540,9 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let p0 = opts.workers;
 
     let plan = plan(&profile, &paths, &server, p0, net);
-    let mut bench = Bench::new(
-        renderer,
-        profile.width,
-        profile.height,
-        profile.sample_every,
-        Quality { strata: profile.reference_strata, refine: profile.reference_refine },
-    )?;
-    let steps = plan.len() + profile.shipping_workers.len() + 2 * paths.len();
-    let bar = progress_bar(steps);
+    let reference = Quality { strata: profile.reference_strata, refine: profile.reference_refine };
+    let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every, reference)?;
+    let bar = progress_bar(plan.len() + profile.shipping_workers.len() + 2 * paths.len());
     // Off a terminal the bar hides itself; say each step on a line instead.
     let step = |msg: String| {
         if bar.is_hidden() {
