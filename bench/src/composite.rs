@@ -142,7 +142,9 @@ fn render_pipeline(device: &wgpu::Device, module: &wgpu::ShaderModule, st: Stage
     let depth = wgpu::DepthStencilState {
         format: DEPTH_FORMAT,
         depth_write_enabled: Some(st.ground),
-        depth_compare: Some(if st.ground { wgpu::CompareFunction::Less } else { wgpu::CompareFunction::Always }),
+        // Less-equal: a detail block drawn after its tile's patch lies on
+        // the same surface and must win there.
+        depth_compare: Some(if st.ground { wgpu::CompareFunction::LessEqual } else { wgpu::CompareFunction::Always }),
         stencil: Default::default(),
         bias: Default::default(),
     };

@@ -40,7 +40,7 @@ pub fn jobs_from(renderer: &Renderer, poses: &[Pose], width: u32, height: u32) -
         jobs.extend(d.requests.into_iter().filter_map(|r| {
             let plane = match r.target {
                 RenderTarget::Impostor(p) => p,
-                RenderTarget::Ground(_) => ImpostorPlane::plan(&scene.objects[r.object as usize].bounds, &cam, &Default::default())?,
+                RenderTarget::Ground(patch) => ImpostorPlane::plan(&patch.bounds(scene), &cam, &Default::default())?,
             };
             Some((r.object, plane))
         }));

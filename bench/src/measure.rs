@@ -19,8 +19,8 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 use trompe_core::scene::Scene;
-use trompe_core::target::{GroundPatch, RenderTarget};
-use trompe_director::{decide, ImpostorCache, Settings, View};
+use trompe_core::target::RenderTarget;
+use trompe_director::{settled, Settings, View};
 use trompe_render::{Image, Quality, Renderer};
 
 /// The longest a run waits at its first pose for everything to arrive.
@@ -90,6 +90,10 @@ pub struct Bench<'a> {
     impostors: Mutex<HashMap<PlaneKey, Rendered>>,
     /// Real seconds spent rendering, for the log.
     pub real_render_s: f64,
+    /// Where to write each compared frame of the impostor runs, shown and
+    /// reference side by side as PNGs (`TROMPE_BENCH_FRAMES`), to look at
+    /// what an error figure is made of.
+    pub frames_dir: Option<std::path::PathBuf>,
 }
 
 /// A render's identity: an impostor by its plane; a ground patch, which
@@ -192,6 +196,7 @@ impl<'a> Bench<'a> {
             shipped: HashMap::new(),
             impostors: Mutex::new(HashMap::new()),
             real_render_s: 0.0,
+            frames_dir: std::env::var_os("TROMPE_BENCH_FRAMES").map(Into::into),
         })
     }
 
@@ -279,19 +284,27 @@ impl<'a> Bench<'a> {
         let mut cams = Vec::new();
         for f in 0..sim.frames() {
             let cam = sim.step(f as i64, &mut render);
-            on_screen += sim.client.keys().filter(|o| cam.may_see(&scene.objects[**o as usize].bounds, 1.0)).count();
+            on_screen +=
+                sim.client.keys().filter(|o| trompe_core::target::bounds_of(&scene, **o).is_some_and(|b| cam.may_see(&b, 1.0))).count();
             if !samples.contains(&f) {
                 continue;
             }
             let t = f as f64 / DISPLAY_HZ;
-            area += sim.client.iter().map(|(id, e)| target_area(&scene, *id, &e.current.target, &cam)).sum::<f64>()
-                / (cam.width * cam.height) as f64;
+            area +=
+                sim.client.values().map(|e| target_area(&scene, &e.current.target, &cam)).sum::<f64>() / (cam.width * cam.height) as f64;
             area_frames += 1;
             cams.push((f, cam, client_quads(&scene, &sim.client, t), sim.totals));
         }
         for (f, cam, quads, totals) in cams {
             let shown = self.compositor.draw(&cam, &quads)?;
             let reference = self.reference(path, f);
+            if let Some(dir) = &self.frames_dir {
+                std::fs::create_dir_all(dir)?;
+                let stem =
+                    format!("{}-{}-t{}-{f:05}", path.name, if settings.predict { "predict" } else { "nopredict" }, settings.threshold_px);
+                shown.write_png(&dir.join(format!("{stem}-shown.png")))?;
+                reference.write_png(&dir.join(format!("{stem}-reference.png")))?;
+            }
             let e = rms(&shown, &reference);
             rows.push(FrameRow {
                 frame: f,
@@ -434,13 +447,8 @@ impl<'a> Bench<'a> {
         for &f in &samples {
             let t = f as f64 / DISPLAY_HZ;
             let cam = path.camera_at(t);
-            let d = decide(&scene, &View { time_s: t, ..View::still(cam) }, &ImpostorCache::default(), &settings);
-            // A near tile at its finest patch, which a settled client has.
-            let finest = |r: &trompe_director::Request| match r.target {
-                RenderTarget::Ground(_) => GroundPatch::of(&scene, r.object).map_or(r.target, RenderTarget::Ground),
-                target => target,
-            };
-            let jobs: Vec<Job> = d.requests.iter().map(|r| Job { object: r.object, target: finest(r) }).collect();
+            let view = View { time_s: t, ..View::still(cam) };
+            let jobs: Vec<Job> = settled(&scene, &view, &settings).into_iter().map(|(object, target)| Job { object, target }).collect();
             let rendered = self.render(&jobs);
             let client: HashMap<u32, ClientEntry> = jobs
                 .iter()
@@ -563,8 +571,7 @@ pub fn client_quads(scene: &Scene, client: &HashMap<u32, ClientEntry>, t: f64) -
         .iter()
         .filter_map(|(id, e)| {
             let (w_out, w_cur) = e.weights(t);
-            let o = &scene.objects[*id as usize];
-            let order = DrawOrder::from_wire(&o.draw_order());
+            let order = DrawOrder::from_wire(&trompe_core::target::draw_order(scene, *id)?);
             Some(Quad {
                 object: *id,
                 order,

@@ -77,11 +77,11 @@ pub fn run(scene: &Arc<Scene>, path: &CameraPath, settings: &Settings, server: &
         let mut shown: Vec<(&u32, &crate::sim::ClientEntry)> = sim.client.iter().collect();
         shown.sort_by_key(|(id, _)| **id);
         for (id, entry) in shown {
-            let o = &scene.objects[*id as usize];
-            if !seen(o) {
+            // (Near-field detail lies on its tile's patch and shows no parallax.)
+            let Some(o) = scene.object(*id).filter(|o| seen(o)) else {
                 continue;
-            }
-            let a = target_area(scene, *id, &entry.current.target, &cam);
+            };
+            let a = target_area(scene, &entry.current.target, &cam);
             let e = sim.cache().shown(o.id).map_or(f64::INFINITY, |c| c.error_px(&o.bounds, &cam));
             // An uncovered or far-off impostor counts as 100 px, so a few
             // near-degenerate ones do not swamp the mean.
@@ -145,10 +145,12 @@ mod tests {
         let s = run(&scene, &still, &Settings::default(), &server, 0.03);
         let cam = Camera::from_pose(&still.pose_at(0.0), 60.0, 320, 240).unwrap();
         let first = decide(&scene, &View::still(cam), &ImpostorCache::default(), &Settings::default());
-        // Each near tile's first patch is followed by its finest.
         let patches = first.requests.iter().filter(|r| r.target.is_ground()).count();
         assert!(patches > 0, "the walker stands on a near tile");
-        assert_eq!(s.renders, first.requests.len() + patches, "nothing more after the first viewpoint's renders and the finest patches");
+        // Each near tile's patch is followed by the detail at the feet.
+        let settled = trompe_director::settled(&scene, &View::still(cam), &Settings::default());
+        assert!(settled.len() > first.requests.len(), "detail follows the patches");
+        assert_eq!(s.renders, settled.len(), "each thing a settled client has rendered once, and nothing more");
         assert!(s.mean_error_px < 1e-6);
         assert_eq!(s.stale_fraction, 0.0);
         println!("still camera: missing {:.4} of the visible objects' frames until they arrive", s.missing_fraction);

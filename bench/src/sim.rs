@@ -186,13 +186,13 @@ fn swap_bytes(s: &pb::ImpostorSwap) -> u64 {
     16 + 4 * (s.reveal.len() + s.retire.len()) as u64
 }
 
-/// The screen area of what `target` shows of `object` to `cam`: its
-/// plane's, or for a ground patch the tile's impostor plane's.
-pub fn target_area(scene: &Scene, object: u32, target: &RenderTarget, cam: &Camera) -> f64 {
+/// The screen area of what `target` shows to `cam`: its plane's, or for a
+/// ground patch the impostor plane's of the ground it covers.
+pub fn target_area(scene: &Scene, target: &RenderTarget, cam: &Camera) -> f64 {
     match target {
         RenderTarget::Impostor(p) => screen_area(p, cam),
-        RenderTarget::Ground(_) => {
-            ImpostorPlane::plan(&scene.objects[object as usize].bounds, cam, &Resolution::default()).map_or(0.0, |p| screen_area(&p, cam))
+        RenderTarget::Ground(patch) => {
+            ImpostorPlane::plan(&patch.bounds(scene), cam, &Resolution::default()).map_or(0.0, |p| screen_area(&p, cam))
         }
     }
 }

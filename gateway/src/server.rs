@@ -255,8 +255,8 @@ where
                 .await
                 .expect("compression does not panic");
                 let update = session.update(&ready, codec, payload, reflectance);
-                // A held update may complete its swap now; a coarse patch
-                // asks for its finest.
+                // A held update may complete its swap now; a near tile's
+                // patch asks for its detail.
                 let again = update.held || ready.refines;
                 if tx.send(server_message(server_message::Body::Impostor(update))).await.is_err()
                     || (again && !dispatch(session.redecide(), shared.queue.as_ref(), &mut tx).await)

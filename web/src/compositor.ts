@@ -203,6 +203,8 @@ export class Compositor {
       transparent: true,
       depthTest: kind === "ground",
       depthWrite: kind === "ground",
+      // A detail block is drawn after its tile's patch, on the same surface.
+      depthFunc: THREE.LessEqualDepth,
       side: THREE.DoubleSide,
       premultipliedAlpha: false,
       blending: THREE.CustomBlending,

@@ -30,6 +30,11 @@ impl Aabb {
         self.max - self.min
     }
 
+    /// Distance from `p` to the nearest point of the box (0 inside it).
+    pub fn distance(&self, p: DVec3) -> f64 {
+        (self.min - p).max(p - self.max).max(DVec3::ZERO).length()
+    }
+
     pub fn contains(&self, p: DVec3) -> bool {
         p.cmpge(self.min).all() && p.cmple(self.max).all()
     }

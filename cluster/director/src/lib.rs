@@ -29,7 +29,7 @@ const MISSING_ERROR_PX: f64 = 1000.0;
 /// Error assigned, for priority, to an impostor that no longer covers the
 /// view or is magnified too far: bad, but better than nothing shown, so
 /// objects with no impostor at all come first.
-const UNCOVERED_ERROR_PX: f64 = 32.0;
+pub(crate) const UNCOVERED_ERROR_PX: f64 = 32.0;
 
 /// The error that ranks a render: what the client shows now, with nothing
 /// shown worst of all.
@@ -306,6 +306,11 @@ impl ImpostorCache {
     pub(crate) fn current(&self, object: u32) -> Option<&Cached> {
         self.pending.get(&object).or_else(|| self.shown.get(&object))
     }
+
+    /// Every object shown or on its way (an object may come twice).
+    pub(crate) fn ids(&self) -> impl Iterator<Item = u32> + '_ {
+        self.shown.keys().chain(self.pending.keys()).copied()
+    }
 }
 
 /// What a finished render is to the client.
@@ -538,6 +543,7 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
     let nodes = cut_for(scene, view, cache, settings, occlusion.as_ref(), &mut d);
     let turning = settings.predict_turns && view.turn_rate.abs() >= MIN_TURN_RATE;
     let ahead = if turning { view.turned(TURN_LEAD_S) } else { None };
+    let mut near = Vec::new();
     for o in nodes.into_iter().map(|id| &scene.objects[id as usize]) {
         let in_view = cam.may_see(&o.bounds, 1.0);
         let hidden = occlusion.as_ref().is_some_and(|h| h.hides(&o.bounds));
@@ -558,7 +564,9 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         let boost = (1.0 + age / AGE_DOUBLING_S) * reuse_weight(lifetime);
         let patch_shown = cache.current(o.id).is_some_and(|c| c.target.is_ground());
         if settings.near_field && nearfield::is_near(o, view, settings, patch_shown) {
-            if !nearfield::decide_patch(scene, o, cam, cache, settings, 1.0 + age / AGE_DOUBLING_S, &mut d) {
+            if nearfield::decide_patch(scene, o, cam, cache, settings, 1.0 + age / AGE_DOUBLING_S, &mut d) {
+                near.push(o.id);
+            } else {
                 d.culled += 1;
             }
             continue;
@@ -613,8 +621,33 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
             predicted,
         });
     }
+    nearfield::decide_detail(scene, view, cache, settings, &near, ahead.as_ref(), &mut d);
     d.requests.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.object.cmp(&b.object)));
     d
+}
+
+/// What a client settled at `view` has: every render the director asks
+/// for delivered at once, and asked again, until it asks for nothing more
+/// (a near tile's patch comes before its detail, a group's parts after
+/// its split); each object's target, by id.
+pub fn settled(scene: &Scene, view: &View, settings: &Settings) -> Vec<(u32, RenderTarget)> {
+    let mut cache = ImpostorCache::default();
+    for _ in 0..8 {
+        let d = decide(scene, view, &cache, settings);
+        for id in &d.retired {
+            cache.retire(*id);
+        }
+        if d.requests.is_empty() {
+            break;
+        }
+        for r in &d.requests {
+            let generation = cache.request(r, view.time_s);
+            cache.deliver(r.object, generation, r.target);
+        }
+    }
+    let mut shown: Vec<(u32, RenderTarget)> = cache.shown.iter().map(|(id, c)| (*id, c.target)).collect();
+    shown.sort_by_key(|(id, _)| *id);
+    shown
 }
 
 /// An object out of view that the turn will bring into it: kept if the
@@ -670,7 +703,7 @@ mod tests {
     }
 
     /// The first decision for `v`, delivered, and what follows from it
-    /// delivered in turn (a near tile's finest patch after its first),
+    /// delivered in turn (a near tile's detail after its patch),
     /// until `v` needs nothing more.
     fn settle(s: &Scene, v: &View, cache: &mut ImpostorCache, settings: &Settings) -> Decision {
         let first = decide(s, v, cache, settings);
@@ -958,7 +991,8 @@ mod tests {
         let moved = cam(&s, 3.0, -296.0, 97.0);
         let d = decide(&s, &still(&moved), &cache, &all);
         let mut errors = Vec::new();
-        for r in &d.requests {
+        // (Near-field detail ranks by the blur it removes: nearfield's tests.)
+        for r in d.requests.iter().filter(|r| s.object(r.object).is_some()) {
             let shown = cache.shown(r.object).map(|c| c.error_px(&s.objects[r.object as usize].bounds, &moved));
             let want = rank_error(shown);
             let k = area_times_error(&s, r, &moved, &cache, 0.0);
@@ -1068,7 +1102,8 @@ mod tests {
         // Fly far away: groves and blocks merge.
         let far = far();
         let d1 = decide(&s, &still(&far), &cache, &Settings::default());
-        assert!(d1.retired.is_empty(), "nothing retires before the groups are rendered");
+        let detail = trompe_core::target::DetailBlocks::of(&s);
+        assert!(d1.retired.iter().all(|n| detail.tile_of(*n).is_some()), "only far ground detail retires before the groups are rendered");
         let groups: Vec<&Request> =
             d1.requests.iter().filter(|r| matches!(s.objects[r.object as usize].kind, NodeKind::Grove | NodeKind::Block)).collect();
         assert!(groups.iter().any(|r| s.objects[r.object as usize].kind == NodeKind::Block), "far blocks merge");
@@ -1077,7 +1112,8 @@ mod tests {
             let g = cache.request(r, 1.0);
             cache.deliver(r.object, g, r.target);
         }
-        let d2 = decide(&s, &still(&far), &cache, &Settings::default());
+        let mut d2 = decide(&s, &still(&far), &cache, &Settings::default());
+        d2.retired.retain(|n| detail.tile_of(*n).is_none());
         assert!(d2.retired.iter().any(|n| s.objects[*n as usize].kind == NodeKind::Tree));
         assert!(d2.retired.iter().any(|n| s.objects[*n as usize].kind == NodeKind::Tile));
         for n in &d2.retired {

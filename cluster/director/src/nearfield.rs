@@ -11,17 +11,29 @@
 //! while the tile stays near. It takes the tile's place in the back-to-front
 //! order, so what stands on the tile is still drawn after it.
 //!
+//! The patch covers the whole tile at [`FIRST_PATCH_LEVEL`] (50 cm), which
+//! is as fine as the screen needs from a few tens of metres on: the ground
+//! at distance r from an eye h above it spans r^2 / (h f) metres per pixel
+//! along the view (f the focal length in pixels), and a texture's mip level
+//! follows that, the longer side of the footprint. Closer in, the tile's
+//! [`DetailBlocks`] (16 m squares at 12.5 cm) are drawn over it, asked for
+//! where that footprint is finer than the patch ([`detail_radius`]), ranked
+//! by the blur they take away, and dropped once the eye has moved well
+//! away; so a walker's renders follow the disc of ground at their feet
+//! instead of whole tiles, and start-up waits on a few hundred square
+//! metres of fine ground instead of whole 160 m tiles of it.
+//!
 //! Splitting tiles further along the terrain quadtree was the other way:
 //! it only moves the problem (the piece under the eye is still within a
 //! metre or two, so eq. 4 still gives it no frame of reuse) and multiplies
 //! the renders of a moving camera, where the patch costs one render per tile
 //! walked onto.
 
-use crate::{allowed_motion_of, Decision, ImpostorCache, Request, Settings, View, REFERENCE_SPEED};
+use crate::{allowed_motion_of, Decision, ImpostorCache, Request, Settings, View, REFERENCE_SPEED, TURN_PRIORITY, UNCOVERED_ERROR_PX};
 use trompe_core::camera::Camera;
 use trompe_core::impostor::{screen_area, ImpostorPlane};
 use trompe_core::scene::{NodeKind, Scene, SceneObject};
-pub use trompe_core::target::{GroundPatch, RenderTarget, FIRST_PATCH_LEVEL, PATCH_TEXEL_M};
+pub use trompe_core::target::{level_texel, DetailBlocks, GroundPatch, RenderTarget, DETAIL_LEVEL, FIRST_PATCH_LEVEL, PATCH_TEXEL_M};
 
 /// Display frames of eq. 4 reuse (at 60 Hz) below which a tile is drawn
 /// from its patch: not even one.
@@ -32,6 +44,17 @@ const ENTER_FRAMES: f64 = 1.0;
 const LEAVE_FRAMES: f64 = 30.0;
 /// The display rate eq. 4 counts frames at.
 const DISPLAY_HZ: f64 = 60.0;
+/// Seconds of the camera's motion the detail radius reaches ahead, so the
+/// blocks a walker steps towards are there before the ground under them is
+/// magnified.
+const DETAIL_LEAD_S: f64 = 2.0;
+/// A detail block is dropped once the eye is farther from it than this
+/// times the detail radius (or its tile is no longer drawn from a patch):
+/// well outside, so walking back and forth does not render it again.
+const DETAIL_KEEP: f64 = 1.5;
+/// The eye's height above the ground taken for the detail radius, at
+/// least: at the ground itself the footprint formula would ask for none.
+const MIN_EYE_HEIGHT_M: f64 = 0.5;
 
 /// Whether terrain tile `o` is drawn from its ground patch for `view`:
 /// no impostor of it would last [`ENTER_FRAMES`] display frames of motion
@@ -59,12 +82,11 @@ pub fn is_near(o: &SceneObject, view: &View, settings: &Settings, patch_shown: b
         .is_some_and(|p| p.staleness(&o.bounds, &next).error_px() > settings.threshold_px)
 }
 
-/// The decision for a near-field tile in view: its patch, asked for twice:
-/// first at [`FIRST_PATCH_LEVEL`], fast, ranked as any other render, then,
-/// once that one shows, the finest, ranked below everything stale (what it
-/// replaces shows no parallax). Returns false (nothing decided) when no
-/// impostor plane can be planned for the tile, i.e. it is not in view
-/// after all.
+/// The decision for a near-field tile in view: its patch at
+/// [`FIRST_PATCH_LEVEL`], asked for once and ranked as any other render
+/// (the finer ground near the eye comes as [`decide_detail`]'s blocks).
+/// Returns false (nothing decided) when no impostor plane can be planned
+/// for the tile, i.e. it is not in view after all.
 pub(crate) fn decide_patch(
     scene: &Scene,
     o: &SceneObject,
@@ -79,36 +101,122 @@ pub(crate) fn decide_patch(
     let Some(plane) = ImpostorPlane::plan(&o.bounds, cam, &settings.resolution) else { return false };
     let current = cache.current(o.id);
     let pending = cache.pending_generation(o.id).is_some();
-    // The level to ask for: none while a patch is on its way or the finest
-    // shows; the finest once a coarser one shows; else the first.
-    let (ask, level) = match current.map(|c| &c.target) {
-        Some(RenderTarget::Ground(p)) if pending || p.level == 0 => (false, p.level),
-        Some(RenderTarget::Ground(_)) => (true, 0),
-        _ => (true, FIRST_PATCH_LEVEL),
-    };
-    let Some(patch) = GroundPatch::at_level(scene, o.id, level) else { return false };
+    let patch_current = current.is_some_and(|c| c.target.is_ground());
+    let Some(patch) = GroundPatch::at_level(scene, o.id, FIRST_PATCH_LEVEL) else { return false };
     d.visible += 1;
     let cost = cache.cost.estimate_ms(patch.texels() as f64);
     let shown_error = cache.shown(o.id).map(|c| c.error_px(&o.bounds, cam));
     let priority = crate::priority(screen_area(&plane, cam), shown_error, boost, cost);
-    let patch_current = current.is_some_and(|c| c.target.is_ground());
     if patch_current {
         d.valid += 1;
         if pending {
             d.reprioritized.push((o.id, priority));
         }
-    }
-    if ask {
+    } else {
         d.requests.push(Request {
             object: o.id,
             target: RenderTarget::Ground(patch),
             priority,
-            error_px: if patch_current { 0.0 } else { current.map_or(f64::INFINITY, |c| c.error_px(&o.bounds, cam)) },
+            error_px: current.map_or(f64::INFINITY, |c| c.error_px(&o.bounds, cam)),
             expected_lifetime_s: f64::INFINITY,
             predicted: false,
         });
     }
     true
+}
+
+/// How close to the eye the ground needs [`DetailBlocks`]: where a texel of
+/// its tile's patch would span more than a screen pixel along the view (the
+/// ground at distance r from an eye h above it spans r^2 / (h f) metres per
+/// pixel, f the focal length in pixels), reaching [`DETAIL_LEAD_S`] of the
+/// camera's motion further.
+pub fn detail_radius(scene: &Scene, view: &View) -> f64 {
+    let cam = &view.camera;
+    (level_texel(FIRST_PATCH_LEVEL) * eye_height(scene, cam) * cam.focal_px()).sqrt() + view.velocity.length() * DETAIL_LEAD_S
+}
+
+fn eye_height(scene: &Scene, cam: &Camera) -> f64 {
+    (cam.eye.z - scene.terrain.sample(cam.eye.x, cam.eye.y)).max(MIN_EYE_HEIGHT_M)
+}
+
+/// The error a detail block takes away, for its priority: how many screen
+/// pixels beyond one a texel of its tile's patch spans at distance `r`
+/// (the patch's blur there), at least a quarter pixel (it is wanted, if
+/// last) and capped where missing impostors rank.
+fn magnification_px(scene: &Scene, cam: &Camera, r: f64) -> f64 {
+    let h = eye_height(scene, cam);
+    (level_texel(FIRST_PATCH_LEVEL) * h * cam.focal_px() / (r * r).max(h * h) - 1.0).clamp(0.25, UNCOVERED_ERROR_PX)
+}
+
+/// The near field's detail blocks for `view`. Each block of the near tiles
+/// `near` (those decided this view) that lies within [`detail_radius`], is
+/// seen by the camera or by the turn `ahead`, and whose tile's patch the
+/// client has, is asked for unless it is there or on its way, ranked by the
+/// blur it takes away (eased over [`DETAIL_LEAD_S`] for a moving eye; the
+/// turn's at [`TURN_PRIORITY`]). A block shown or on its way is dropped
+/// once [`DETAIL_KEEP`] radii away, or once its tile's patch is gone; one
+/// on its way is cancelled once out of sight.
+pub(crate) fn decide_detail(
+    scene: &Scene,
+    view: &View,
+    cache: &ImpostorCache,
+    settings: &Settings,
+    near: &[u32],
+    ahead: Option<&Camera>,
+    d: &mut Decision,
+) {
+    let blocks = DetailBlocks::of(scene);
+    let cam = &view.camera;
+    let radius = detail_radius(scene, view);
+    let has_patch = |tile: u32| cache.shown(tile).is_some_and(|c| c.target.is_ground());
+    let mut known: Vec<u32> = cache.ids().filter(|id| blocks.tile_of(*id).is_some()).collect();
+    known.sort_unstable();
+    known.dedup();
+    for id in known {
+        let patch = blocks.patch(scene, id);
+        let far = patch.is_none_or(|p| p.bounds(scene).distance(cam.eye) > DETAIL_KEEP * radius);
+        let unseen = patch.is_none_or(|p| !cam.may_see(&p.bounds(scene), 1.0));
+        if far || !blocks.tile_of(id).is_some_and(has_patch) {
+            d.cancelled.extend(cache.pending_generation(id).map(|_| id));
+            d.retired.extend(cache.shown(id).map(|_| id));
+        } else if unseen && !ahead.is_some_and(|a| patch.is_some_and(|p| a.may_see(&p.bounds(scene), 1.0))) {
+            d.cancelled.extend(cache.pending_generation(id).map(|_| id));
+        }
+    }
+    let lead = view.velocity.length() * DETAIL_LEAD_S;
+    for &tile in near.iter().filter(|t| has_patch(**t)) {
+        for patch in blocks.ids(tile).filter_map(|id| blocks.patch(scene, id)) {
+            let bounds = patch.bounds(scene);
+            let r = bounds.distance(cam.eye);
+            if r > radius {
+                continue;
+            }
+            let (eye, scale) = if cam.may_see(&bounds, 1.0) {
+                (cam, 1.0)
+            } else {
+                match ahead.filter(|a| a.may_see(&bounds, 1.0)) {
+                    Some(a) => (a, TURN_PRIORITY),
+                    None => continue,
+                }
+            };
+            let Some(plane) = ImpostorPlane::plan(&bounds, eye, &settings.resolution) else { continue };
+            d.visible += 1;
+            if cache.current(patch.object).is_some() {
+                d.valid += 1;
+                continue;
+            }
+            let cost = cache.cost.estimate_ms(patch.texels() as f64);
+            let blur = magnification_px(scene, cam, (r - lead).max(0.0));
+            d.requests.push(Request {
+                object: patch.object,
+                target: RenderTarget::Ground(patch),
+                priority: screen_area(&plane, eye) * blur * scale / cost,
+                error_px: blur,
+                expected_lifetime_s: f64::INFINITY,
+                predicted: scale < 1.0,
+            });
+        }
+    }
 }
 
 #[cfg(test)]
@@ -215,40 +323,107 @@ mod tests {
         println!("{by_key_points} tiles near by their key points alone");
     }
 
-    /// A walking camera asks for the patch of the tile under it twice, the
-    /// coarse first and then, once it shows, the finest, ranked below what
-    /// is stale; then never again while it walks; the tile's impostor is
-    /// not asked for; flying away brings the impostor back.
+    /// A walking camera asks for the patch of the tile under it once, then
+    /// for the detail blocks at its feet as they come within the detail
+    /// radius, each once, ranked by the blur they take away; blocks left
+    /// behind are dropped; the tile's impostor is not asked for; flying
+    /// away brings the impostor back and drops the detail.
     #[test]
-    fn a_near_tile_is_asked_for_once_as_a_patch() {
+    fn a_near_tile_is_asked_for_once_as_a_patch_and_its_detail_follows_the_walker() {
         let s = synthetic::generate(&synthetic::Params { trees: 0, ..Default::default() });
+        let blocks = DetailBlocks::of(&s);
         let under = s.tiles.tile_at(0.0, -140.0).unwrap();
         let mut cache = ImpostorCache::default();
         let settings = Settings::default();
         let mut patches = Vec::new();
-        for step in 0..20 {
-            let mut v = walker(&s, 0.0, -140.0 + 0.3 * step as f64, 1.7);
-            v.velocity = DVec3::new(0.0, 6.0, 0.0);
-            v.time_s = step as f64 * 0.05;
+        let mut detail: Vec<(u32, f64)> = Vec::new();
+        let mut retired = Vec::new();
+        for step in 0..60 {
+            let mut v = walker(&s, 0.0, -140.0 + step as f64, 1.7);
+            v.velocity = DVec3::new(0.0, 1.5, 0.0);
+            v.time_s = step as f64 / 1.5;
             let d = decide(&s, &v, &cache, &settings);
+            for id in &d.retired {
+                cache.retire(*id);
+                retired.push(*id);
+            }
+            let radius = detail_radius(&s, &v);
             for r in &d.requests {
                 if r.object == under {
                     let RenderTarget::Ground(p) = r.target else { panic!("step {step}: {r:?}") };
-                    patches.push((p.level, r.priority));
+                    patches.push(p.level);
+                }
+                if let (Some(_), RenderTarget::Ground(p)) = (blocks.tile_of(r.object), r.target) {
+                    assert_eq!(p, GroundPatch::for_object(&s, r.object, DETAIL_LEVEL).unwrap());
+                    let dist = p.bounds(&s).distance(v.camera.eye);
+                    assert!(dist <= radius, "block {} asked at {dist} m, radius {radius}", r.object);
+                    assert!(r.priority > 0.0);
+                    detail.push((r.object, dist));
                 }
                 let g = cache.request(r, v.time_s);
                 assert_eq!(cache.deliver(r.object, g, r.target), Delivery::Newest);
             }
             assert_eq!(cache.shown(under).unwrap().error_px(&s.objects[under as usize].bounds, &v.camera), 0.0);
         }
-        assert_eq!(patches.len(), 2, "{patches:?}");
-        assert_eq!((patches[0].0, patches[1].0), (FIRST_PATCH_LEVEL, 0), "coarse first, then the finest");
-        assert!(patches[0].1 > 0.0 && patches[1].1 == 0.0, "the finest ranks below anything stale: {patches:?}");
-        let (coarse, fine) = (GroundPatch::at_level(&s, under, FIRST_PATCH_LEVEL).unwrap(), GroundPatch::of(&s, under).unwrap());
-        assert_eq!(16 * coarse.texels(), fine.texels(), "a sixteenth of the render");
+        assert_eq!(patches, vec![FIRST_PATCH_LEVEL], "the tile's patch once, coarse");
+        let mut ids: Vec<u32> = detail.iter().map(|(id, _)| *id).collect();
+        ids.sort_unstable();
+        let asked = ids.len();
+        ids.dedup();
+        assert_eq!(ids.len(), asked, "a block is asked for once while the walker goes on: {detail:?}");
+        // 60 m of walking north over 16 m blocks: the blocks ahead come in.
+        assert!(asked >= 12, "{asked} detail blocks");
+        retired.retain(|id| blocks.tile_of(*id).is_some());
+        assert!(!retired.is_empty(), "blocks left behind are dropped");
+        // The fine ground in a settled view costs far less than the
+        // whole tile at the finest level would.
+        let fine: u32 = ids.iter().filter(|id| !retired.contains(id)).map(|id| blocks.patch(&s, *id).unwrap().texels()).sum();
+        assert!(4 * fine < GroundPatch::of(&s, under).unwrap().texels(), "{fine} texels of detail");
         let far = looking(&s, 0.0, -140.0, 800.0, -80.0);
         let d = decide(&s, &far, &cache, &settings);
         let back = d.requests.iter().find(|r| r.object == under).expect("the tile is asked for as an impostor again");
         assert!(!back.target.is_ground());
+        assert!(d.requests.iter().all(|r| blocks.tile_of(r.object).is_none()), "no detail from high up");
+        let kept: Vec<u32> = ids.iter().copied().filter(|id| !retired.contains(id)).collect();
+        assert!(kept.iter().all(|id| d.retired.contains(id)), "all detail dropped from high up");
+    }
+
+    /// A still walker, settled: every block of the near tiles within the
+    /// detail radius that the camera sees is there, none outside it, and
+    /// the blocks nearest the feet rank first.
+    #[test]
+    fn a_settled_walker_has_the_detail_at_its_feet() {
+        let s = synthetic::generate(&synthetic::Params { trees: 0, buildings: 0, ..Default::default() });
+        let blocks = DetailBlocks::of(&s);
+        let v = walker(&s, 3.0, -141.0, 1.7);
+        let settings = Settings::default();
+        let shown = crate::settled(&s, &v, &settings);
+        let radius = detail_radius(&s, &v);
+        assert!((15.0..40.0).contains(&radius), "radius {radius} m at 1.7 m, 1024 x 768, 60 degrees");
+        let have: Vec<u32> = shown.iter().map(|(id, _)| *id).filter(|id| blocks.tile_of(*id).is_some()).collect();
+        assert!(!have.is_empty());
+        for tile in shown.iter().filter(|(id, t)| s.object(*id).is_some() && t.is_ground()).map(|(id, _)| *id) {
+            for p in blocks.ids(tile).filter_map(|id| blocks.patch(&s, id)) {
+                let b = p.bounds(&s);
+                let wanted = b.distance(v.camera.eye) <= radius && v.camera.may_see(&b, 1.0);
+                assert_eq!(have.contains(&p.object), wanted, "block {} at {} m", p.object, b.distance(v.camera.eye));
+            }
+        }
+        // From nothing: the ranks of the detail asked for once the tiles'
+        // patches show.
+        let mut cache = ImpostorCache::default();
+        for (id, target) in shown.iter().filter(|(id, _)| blocks.tile_of(*id).is_none()) {
+            let r = Request { object: *id, target: *target, priority: 1.0, error_px: 0.0, expected_lifetime_s: 1.0, predicted: false };
+            let g = cache.request(&r, 0.0);
+            cache.deliver(*id, g, *target);
+        }
+        let d = decide(&s, &v, &cache, &settings);
+        let ranked: Vec<(f64, f64)> =
+            d.requests.iter().filter_map(|r| Some((blocks.patch(&s, r.object)?.bounds(&s).distance(v.camera.eye), r.error_px))).collect();
+        assert_eq!(ranked.len(), have.len());
+        for w in ranked.windows(2).filter(|w| w[0].0 + 1.0 < w[1].0) {
+            assert!(w[0].1 >= w[1].1, "nearer blocks are blurrier: {ranked:?}");
+        }
+        assert!(ranked.iter().any(|(_, e)| *e >= UNCOVERED_ERROR_PX), "the ground at the feet is badly magnified");
     }
 }

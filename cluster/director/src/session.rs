@@ -43,9 +43,9 @@ pub struct Ready {
     pub drape: Option<pb::HeightGrid>,
     pub viewpoint_seq: u64,
     pub render_ms: f64,
-    /// A near tile's first, coarse patch: its finest follows, so the
-    /// session is to decide again once this one is sent (a still client
-    /// sends no new viewpoint to ask for it).
+    /// A near tile's patch, coarse: its detail blocks near the eye follow,
+    /// so the session is to decide again once this one is sent (a still
+    /// client sends no new viewpoint to ask for them).
     pub refines: bool,
 }
 
@@ -290,7 +290,7 @@ impl Session {
             height: ready.image.height,
             codec: codec as i32,
             payload,
-            order: self.scene.object(ready.object).map(|o| o.draw_order()),
+            order: trompe_core::target::draw_order(&self.scene, ready.object),
             viewpoint_seq: ready.viewpoint_seq,
             render_ms: ready.render_ms,
             reflectance,
@@ -433,10 +433,11 @@ mod tests {
     }
 
     /// A still walker's near tile gets its coarse patch first; sending it
-    /// is what asks for the finest (the client sends no new viewpoint),
-    /// and once that is sent nothing more is needed.
+    /// is what asks for the detail at the walker's feet (the client sends
+    /// no new viewpoint), drawn in the tile's place in the order; once
+    /// that is sent nothing more is needed.
     #[test]
-    fn a_coarse_patch_sent_asks_for_its_finest() {
+    fn a_coarse_patch_sent_asks_for_its_detail() {
         let mut s = session();
         let (x, y) = (0.0, -140.0);
         let z = s.scene.terrain.sample(x, y) + 1.7;
@@ -457,10 +458,14 @@ mod tests {
         }
         assert!(refines > 0);
         let again = s.redecide();
+        let blocks = trompe_core::target::DetailBlocks::of(&s.scene);
         assert!(!again.submit.is_empty() && again.submit.iter().all(|j| level(j) == Some(0)), "{:?}", again.submit);
         for j in &again.submit {
-            let Some(Outcome::Impostor(ready)) = s.finished(result(j)) else { panic!("the finest patch is sent") };
-            assert!(!ready.refines);
+            let tile = blocks.tile_of(j.key.object).expect("a detail block");
+            let Some(Outcome::Impostor(ready)) = s.finished(result(j)) else { panic!("the detail is sent") };
+            assert!(!ready.refines && ready.drape.is_some());
+            let update = s.update(&ready, pb::Codec::RawRgba, Vec::new(), Vec::new());
+            assert_eq!(update.order, Some(s.scene.objects[tile as usize].draw_order()), "drawn in its tile's place");
         }
         assert!(s.redecide().submit.is_empty(), "settled");
     }

@@ -269,10 +269,13 @@ impl Renderer {
     pub fn render_target(&self, id: u32, target: &RenderTarget) -> Result<Image, String> {
         match target {
             RenderTarget::Impostor(plane) => self.render_impostor(id, plane).map_err(|e| e.to_string()),
-            RenderTarget::Ground(patch) => match GroundPatch::at_level(&self.scene, id, patch.level) {
+            RenderTarget::Ground(patch) => match GroundPatch::for_object(&self.scene, id, patch.level) {
                 Some(p) if p == *patch => Ok(self.render_ground(&p)),
                 Some(_) => Err(format!("the ground patch asked of object {id} is not that tile's")),
-                None => Err(format!("object {id} is not a terrain tile and has no ground patch")),
+                None => Err(format!(
+                    "object {id} is neither a terrain tile nor a block of one, and has no ground patch at level {}",
+                    patch.level
+                )),
             },
         }
     }
@@ -340,16 +343,16 @@ impl Renderer {
         ([m[0], m[1], m[2], m[3]].map(to_u8), reflectance)
     }
 
-    /// The ground patch of a terrain tile: its lit ground seen from
-    /// straight above, one texel per `patch.texel` square, opaque over the
-    /// whole tile. Primary rays see only the terrain (what stands on it
+    /// The ground patch of a terrain tile, or of one detail block of it:
+    /// its lit ground seen from straight above, one texel per
+    /// `patch.texel` square, opaque over the whole patch. Primary rays see only the terrain (what stands on it
     /// stays in its own impostors); shadow rays see the whole scene, and the
     /// shading is the reference frame's, which for the lambertian ground
     /// does not depend on where it is seen from.
     pub fn render_ground(&self, patch: &GroundPatch) -> Image {
-        let b = self.scene.objects[patch.object as usize].bounds;
+        let b = self.scene.objects[patch.tile as usize].bounds;
         let primary = Primary::Tile {
-            id: patch.object,
+            id: patch.tile,
             terrain: &self.terrain,
             simplified: false,
             lo: [b.min.x, b.min.y],
