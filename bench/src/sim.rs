@@ -325,6 +325,7 @@ impl<'a> Simulation<'a> {
                 viewpoint_seq: r.job.viewpoint_seq,
                 image: Ok(image),
                 render_ms: self.server.cost().estimate_ms(r.job.target.texels() as f64),
+                reused: false,
             };
             match self.session.finished(result) {
                 Some(Outcome::Impostor(ready)) => {

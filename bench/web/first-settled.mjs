@@ -1,7 +1,10 @@
 // Time from page load to the first settled frame: starts `trompe serve` on a
 // free port, opens the printed URL in Debian's Chromium (SwiftShader WebGL)
-// and waits for window.trompe.settled.
-//   node bench/web/first-settled.mjs [--camera x,y,z,yaw,pitch] [--size 1024x768]
+// and waits for window.trompe.settled; then again for each further visit
+// (--visits), a new page on the same server: the first visitor pays for
+// every render, a later one finds the ground patches made (the renderer
+// keeps them) and the scene's lazily built structures warm.
+//   node bench/web/first-settled.mjs [--camera x,y,z,yaw,pitch] [--size 1024x768] [--visits 1]
 import { launchBrowser, startServer } from "./page.mjs";
 
 const args = process.argv.slice(2);
@@ -12,16 +15,22 @@ const opt = (name, fallback) => {
 const [width, height] = opt("--size", "1024x768").split("x").map(Number);
 const camera = opt("--camera", "");
 
+const visits = Number(opt("--visits", "1"));
+
 const { server, url } = await startServer();
 const browser = await launchBrowser(server);
 try {
-  const page = await browser.newPage({ viewport: { width, height } });
-  const t0 = Date.now();
-  await page.goto(camera ? `${url}&camera=${camera}` : url);
-  await page.waitForFunction(() => window.trompe?.settled === true, null, { timeout: 600_000, polling: 100 });
-  const ms = Date.now() - t0;
-  const s = await page.evaluate(() => window.trompe.stats);
-  console.log(`first settled frame after ${ms} ms at ${width}x${height}: ${s.server.impostorsSent} impostors, ${s.client.bytesReceived} bytes`);
+  for (let visit = 1; visit <= visits; visit++) {
+    const page = await browser.newPage({ viewport: { width, height } });
+    const t0 = Date.now();
+    await page.goto(camera ? `${url}&camera=${camera}` : url);
+    await page.waitForFunction(() => window.trompe?.settled === true, null, { timeout: 600_000, polling: 100 });
+    const ms = Date.now() - t0;
+    const s = await page.evaluate(() => window.trompe.stats);
+    const who = visits > 1 ? ` (visit ${visit})` : "";
+    console.log(`first settled frame after ${ms} ms at ${width}x${height}${who}: ${s.server.impostorsSent} impostors, ${s.client.bytesReceived} bytes`);
+    await page.close();
+  }
 } finally {
   await browser.close();
   server.kill();

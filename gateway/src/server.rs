@@ -246,6 +246,15 @@ where
                         continue;
                     }
                 };
+                tracing::debug!(
+                    session = id,
+                    object = ready.object,
+                    width = ready.image.width,
+                    height = ready.image.height,
+                    render_ms = ready.render_ms,
+                    ground = ready.drape.is_some(),
+                    "rendered"
+                );
                 let codec = shared.codec;
                 let (ready, payload, reflectance) = tokio::task::spawn_blocking(move || {
                     let p = codec::encode(&ready.image.rgba, codec);

@@ -129,6 +129,63 @@ impl Camera {
         planes.iter().all(|n| corners.iter().any(|c| (*c - self.eye).dot(*n) > 0.0))
     }
 
+    /// The depths (along the view) that the part of `b` inside the view
+    /// frustum widened by `margin` spans: the nearest and farthest
+    /// vertices of the box clipped to the frustum (box corners inside it,
+    /// box edges meeting its planes, its edge rays meeting the box's
+    /// faces). `None` when no part of the box is in it. For a box wholly
+    /// in view it is the box's own depth range, centred on its centre's.
+    pub fn visible_depths(&self, b: &Aabb, margin: f64) -> Option<(f64, f64)> {
+        let ty = (0.5 * self.fov_y_deg.to_radians()).tan() * margin;
+        let tx = ty * self.width as f64 / self.height as f64;
+        let planes = [
+            self.forward * tx + self.right,
+            self.forward * tx - self.right,
+            self.forward * ty + self.up,
+            self.forward * ty - self.up,
+            self.forward,
+        ];
+        let scale = (b.max - b.min).length().max((b.center() - self.eye).length()).max(1.0);
+        let eps = 1e-9 * scale;
+        let in_frustum = |x: DVec3| planes.iter().all(|n| (x - self.eye).dot(*n) >= -eps * n.length());
+        let in_box = |x: DVec3| (x.cmpge(b.min - eps) & x.cmple(b.max + eps)).all();
+        let corners = b.corners();
+        let mut points: Vec<DVec3> = corners.to_vec();
+        // The box's edges: corners differing in one coordinate.
+        for (i, p) in corners.iter().enumerate() {
+            for q in corners.iter().skip(i + 1) {
+                if (*p - *q).cmpne(DVec3::ZERO).bitmask().count_ones() != 1 {
+                    continue;
+                }
+                for n in &planes {
+                    let (s0, s1) = ((*p - self.eye).dot(*n), (*q - self.eye).dot(*n));
+                    if s0 * s1 < 0.0 {
+                        points.push(*p + (*q - *p) * (s0 / (s0 - s1)));
+                    }
+                }
+            }
+        }
+        // The frustum's edge rays.
+        for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+            let d = self.forward + self.right * (sx * tx) + self.up * (sy * ty);
+            for a in 0..3 {
+                if d[a].abs() < 1e-12 {
+                    continue;
+                }
+                for v in [b.min[a], b.max[a]] {
+                    let t = (v - self.eye[a]) / d[a];
+                    if t > 0.0 {
+                        points.push(self.eye + d * t);
+                    }
+                }
+            }
+        }
+        points.into_iter().filter(|x| in_box(*x) && in_frustum(*x)).map(|x| self.depth(x)).fold(None, |r, z| match r {
+            None => Some((z, z)),
+            Some((lo, hi)) => Some((f64::min(lo, z), f64::max(hi, z))),
+        })
+    }
+
     /// Unnormalized direction of the ray through screen position (x, y).
     pub fn ray_dir(&self, x: f64, y: f64) -> DVec3 {
         let k = 1.0 / self.focal_px();

@@ -222,7 +222,13 @@ impl ImpostorPlane {
         if !cam.may_see(bounds, FRUSTUM_MARGIN) {
             return None;
         }
-        let dist = cam.depth(bounds.center()).max(MIN_PLANE_DEPTH);
+        // Through the middle of what the widened frustum sees of the object
+        // (the paper's plane through its centre, for an object wholly in
+        // view): a long building beside the path, its centre level with
+        // the eye and its visible end far ahead, is not drawn on a plane
+        // at arm's length, whose parallax would be all wrong.
+        let visible = cam.visible_depths(bounds, FRUSTUM_MARGIN);
+        let dist = visible.map_or_else(|| cam.depth(bounds.center()), |(lo, hi)| 0.5 * (lo + hi)).max(MIN_PLANE_DEPTH);
         let plane = Plane { eye: cam.eye, n: cam.forward, dist, u: cam.right, v: cam.up };
         // The part of the object's projection the widened frustum can see;
         // for a near object, the widened frustum itself.
@@ -429,6 +435,47 @@ mod tests {
         assert!((b.center() - p.corners[0]).dot(n).abs() < 1e-9);
         assert!(((p.corners[1] - p.corners[0]).normalize().dot(n)).abs() < 1e-9);
         assert!(((p.corners[3] - p.corners[0]).normalize().dot(n)).abs() < 1e-9);
+    }
+
+    /// A long building beside the path, its centre level with the eye and
+    /// 64 m to the side, shows only its far end: the plane goes through
+    /// the middle of that end's depths (by brute force over points of the
+    /// box in the widened frustum), not through the centre at arm's
+    /// length; moving on 1.4 m, that plane's parallax is a few pixels,
+    /// the centre's would be tens of times that.
+    #[test]
+    fn a_plane_goes_through_what_the_frustum_sees_of_the_object() {
+        let b = unit_box_at(DVec3::new(4.3, 64.0, 8.0), DVec3::new(80.0, 10.0, 8.0));
+        let c = cam("0,0,1.2,0,0");
+        let (lo, hi) = c.visible_depths(&b, FRUSTUM_MARGIN).unwrap();
+        let (mut blo, mut bhi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let n = 60;
+        for i in 0..=n {
+            for j in 0..=n {
+                for k in 0..=n {
+                    let t = DVec3::new(i as f64, j as f64, k as f64) / n as f64;
+                    let x = b.min + (b.max - b.min) * t;
+                    if c.may_see(&Aabb::new(x, x), FRUSTUM_MARGIN) {
+                        (blo, bhi) = (blo.min(c.depth(x)), bhi.max(c.depth(x)));
+                    }
+                }
+            }
+        }
+        // (The lattice's step along the building is 2.7 m.)
+        assert!(lo <= blo && blo - lo < 2.7 && (hi - bhi).abs() < 1e-9, "clipped depths {lo}..{hi}, sampled {blo}..{bhi}");
+        assert!(lo > 40.0, "only the far end shows: from {lo} m");
+        let p = ImpostorPlane::plan(&b, &c, &Resolution::default()).unwrap();
+        assert!(((b.center() - p.corners[0]).dot(c.forward) + 0.5 * (lo + hi) - c.depth(b.center())).abs() < 1e-6);
+        let moved = cam("1.4,0,1.2,0,0");
+        let err = p.staleness(&b, &moved).parallax_px;
+        let at_centre = Plane { dist: c.depth(b.center()), ..p.plane };
+        let centre_err = ImpostorPlane { plane: at_centre, ..p }.parallax_px(&b, &moved);
+        assert!(centre_err > 10.0 * err, "parallax {err} px on the plane chosen, {centre_err} px on the centre's");
+        // Wholly in view, the depths are the box's own, about its centre.
+        let inside = unit_box_at(DVec3::new(60.0, 2.0, 1.0), DVec3::splat(3.0));
+        let (lo, hi) = c.visible_depths(&inside, FRUSTUM_MARGIN).unwrap();
+        assert!((lo - 57.0).abs() < 1e-9 && (hi - 63.0).abs() < 1e-9);
+        assert_eq!(c.visible_depths(&unit_box_at(DVec3::new(-50.0, 0.0, 0.0), DVec3::splat(3.0)), FRUSTUM_MARGIN), None, "behind the eye");
     }
 
     /// Eq. 3 solved for the error: a sideways move of f metres shows a bar of

@@ -34,4 +34,7 @@ pub struct JobResult {
     /// The image, or why it could not be made.
     pub image: Result<Image, String>,
     pub render_ms: f64,
+    /// The renderer had made this image before (a ground patch, the same
+    /// for every session), so `render_ms` is no render's cost.
+    pub reused: bool,
 }

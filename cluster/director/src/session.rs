@@ -185,7 +185,7 @@ impl Session {
     /// object; superseded ones and failures give `None`.
     pub fn finished(&mut self, r: JobResult) -> Option<Outcome> {
         let object = r.key.object;
-        if let Ok(img) = &r.image {
+        if let (Ok(img), false) = (&r.image, r.reused) {
             self.cache.cost.observe((img.width * img.height) as f64, r.render_ms);
         }
         match r.image {
@@ -366,6 +366,7 @@ mod tests {
             viewpoint_seq: job.viewpoint_seq,
             image: Ok(Image { width: texels.0, height: texels.1, rgba: vec![255; (texels.0 * texels.1 * 4) as usize], reflectance: None }),
             render_ms: 1.0,
+            reused: false,
         }
     }
 

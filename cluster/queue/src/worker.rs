@@ -28,7 +28,10 @@ impl WorkerPool {
                             let Some(job) = queue.pop(Duration::from_millis(200)) else { continue };
                             let t0 = Instant::now();
                             let object = job.key.object;
-                            let image = renderer.render_target(object, &job.target);
+                            let (image, reused) = match renderer.render_target_reusing(object, &job.target) {
+                                Ok((image, reused)) => (Ok(image), reused),
+                                Err(e) => (Err(e), false),
+                            };
                             sink.deliver(JobResult {
                                 key: job.key,
                                 generation: job.generation,
@@ -36,6 +39,7 @@ impl WorkerPool {
                                 viewpoint_seq: job.viewpoint_seq,
                                 image,
                                 render_ms: t0.elapsed().as_secs_f64() * 1e3,
+                                reused,
                             });
                         }
                     })

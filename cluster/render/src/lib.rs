@@ -163,6 +163,39 @@ pub struct Renderer {
     lod: terrain_lod::TerrainLod,
     terrain_lod: bool,
     quality: Quality,
+    /// Ground patches rendered, kept for whoever asks next ([`GroundMemo`]).
+    ground_memo: std::sync::Mutex<GroundMemo>,
+}
+
+/// Bytes of ground patches a renderer keeps: some 160 whole-tile patches
+/// at 50 cm, or a thousand detail blocks.
+const GROUND_MEMO_BYTES: usize = 64 << 20;
+
+/// The ground patches a renderer has made, by the id they are kept under
+/// and their level, the least recently used dropped past
+/// [`GROUND_MEMO_BYTES`]. The ground is lambertian and a patch has no eye,
+/// so its image is the same whichever session asks and whenever: a second
+/// visitor's near field, or a walker coming back, costs no render.
+struct GroundMemo {
+    images: lru::LruCache<(u32, u32), Arc<Image>>,
+    bytes: usize,
+}
+
+impl GroundMemo {
+    fn get(&mut self, key: (u32, u32)) -> Option<Arc<Image>> {
+        self.images.get(&key).cloned()
+    }
+
+    fn put(&mut self, key: (u32, u32), image: Arc<Image>) {
+        self.bytes += image.rgba.len();
+        if let Some(old) = self.images.put(key, image) {
+            self.bytes -= old.rgba.len();
+        }
+        while self.bytes > GROUND_MEMO_BYTES {
+            let Some((_, old)) = self.images.pop_lru() else { break };
+            self.bytes -= old.rgba.len();
+        }
+    }
 }
 
 /// A BVH of the given nodes' own geometry: meshes as they are, trees as
@@ -197,7 +230,22 @@ impl Renderer {
         let objects = scene.objects.iter().map(|_| OnceLock::new()).collect();
         let light = Lighting::new(&scene);
         let lod = terrain_lod::TerrainLod::default();
-        Ok(Renderer { scene, device, world, world_ids, terrain, terrain_ids, objects, prototypes, light, lod, terrain_lod: true, quality })
+        let ground_memo = std::sync::Mutex::new(GroundMemo { images: lru::LruCache::unbounded(), bytes: 0 });
+        Ok(Renderer {
+            scene,
+            device,
+            world,
+            world_ids,
+            terrain,
+            terrain_ids,
+            objects,
+            prototypes,
+            light,
+            lod,
+            terrain_lod: true,
+            quality,
+            ground_memo,
+        })
     }
 
     pub fn scene(&self) -> &Arc<Scene> {
@@ -267,10 +315,16 @@ impl Renderer {
     /// (for a terrain tile) its ground patch, which must be the one the
     /// scene gives that tile.
     pub fn render_target(&self, id: u32, target: &RenderTarget) -> Result<Image, String> {
+        self.render_target_reusing(id, target).map(|(image, _)| image)
+    }
+
+    /// [`Renderer::render_target`], and whether the image is one made
+    /// before (a ground patch, [`GroundMemo`]) rather than rendered now.
+    pub fn render_target_reusing(&self, id: u32, target: &RenderTarget) -> Result<(Image, bool), String> {
         match target {
-            RenderTarget::Impostor(plane) => self.render_impostor(id, plane).map_err(|e| e.to_string()),
+            RenderTarget::Impostor(plane) => self.render_impostor(id, plane).map(|i| (i, false)).map_err(|e| e.to_string()),
             RenderTarget::Ground(patch) => match GroundPatch::for_object(&self.scene, id, patch.level) {
-                Some(p) if p == *patch => Ok(self.render_ground(&p)),
+                Some(p) if p == *patch => Ok(self.ground(&p)),
                 Some(_) => Err(format!("the ground patch asked of object {id} is not that tile's")),
                 None => Err(format!(
                     "object {id} is neither a terrain tile nor a block of one, and has no ground patch at level {}",
@@ -341,6 +395,18 @@ impl Renderer {
             [to_u8(g), to_u8(g * (n.x * 0.5 + 0.5)), to_u8(g * (n.y * 0.5 + 0.5)), to_u8(g * (n.z * 0.5 + 0.5))]
         });
         ([m[0], m[1], m[2], m[3]].map(to_u8), reflectance)
+    }
+
+    /// [`Renderer::render_ground`], or the image it made before (then true).
+    fn ground(&self, patch: &GroundPatch) -> (Image, bool) {
+        let key = (patch.object, patch.level);
+        let memo = || self.ground_memo.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(image) = memo().get(key) {
+            return ((*image).clone(), true);
+        }
+        let image = self.render_ground(patch);
+        memo().put(key, Arc::new(image.clone()));
+        (image, false)
     }
 
     /// The ground patch of a terrain tile, or of one detail block of it:
@@ -796,6 +862,50 @@ mod tests {
 
     fn to_u8_f(v: f32) -> u8 {
         to_u8(v)
+    }
+
+    /// A detail block is its tile's ground, texel for texel where their
+    /// texels coincide (the same sample positions and seeds are not
+    /// shared, so to sampling noise), and a ground patch asked for again,
+    /// by any session, is the image made the first time, not a render;
+    /// a forged block (another tile's, or at another level) is refused.
+    #[test]
+    fn detail_blocks_are_their_tiles_ground_and_patches_are_made_once() {
+        let scene =
+            Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 0, trees: 0, ..Default::default() }));
+        let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        let tile = scene.objects.iter().find(|o| o.kind == trompe_core::scene::NodeKind::Tile && o.tile == 5).unwrap();
+        let blocks = trompe_core::target::DetailBlocks::of(&scene);
+        let id = blocks.ids(tile.id).nth(5).unwrap();
+        let block = blocks.patch(&scene, id).unwrap();
+        let fine = GroundPatch::of(&scene, tile.id).unwrap();
+        let (a, reused) = r.render_target_reusing(id, &RenderTarget::Ground(block)).unwrap();
+        assert!(!reused);
+        let whole = r.render_ground(&fine);
+        // The block's texel (i, j) is the whole tile's (i + di, j + dj).
+        let (di, dj) =
+            (((block.min_x - fine.min_x) / fine.texel_x).round() as u32, ((fine.max_y - block.max_y) / fine.texel_y).round() as u32);
+        let crop = Image {
+            width: block.width,
+            height: block.height,
+            rgba: (0..block.height)
+                .flat_map(|j| {
+                    let row = ((j + dj) * whole.width + di) as usize * 4;
+                    whole.rgba[row..row + block.width as usize * 4].to_vec()
+                })
+                .collect(),
+            reflectance: None,
+        };
+        let e = rms(&a, &crop);
+        assert!(e < 3.0, "block against its tile's patch: RMS {e}");
+        let (b, reused) = r.render_target_reusing(id, &RenderTarget::Ground(block)).unwrap();
+        assert!(reused && a == b, "asked again, the same image, not rendered");
+        let other = blocks.patch(&scene, blocks.ids(tile.id).nth(6).unwrap()).unwrap();
+        assert!(r.render_target(id, &RenderTarget::Ground(other)).is_err(), "another block's patch under this id");
+        let coarse = GroundPatch::at_level(&scene, tile.id, trompe_core::target::FIRST_PATCH_LEVEL).unwrap();
+        let mut forged = coarse;
+        forged.object = id;
+        assert!(r.render_target(id, &RenderTarget::Ground(forged)).is_err(), "a block at the coarse level");
     }
 
     /// The patch is the reference frame's ground: looking straight down at

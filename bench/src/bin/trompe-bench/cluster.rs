@@ -145,6 +145,7 @@ fn queue_cost(
                 viewpoint_seq: j.viewpoint_seq,
                 image: Ok(Image { width: 1, height: 1, rgba: vec![0; 4], reflectance: None }),
                 render_ms: 0.0,
+                reused: false,
             });
         }
     });

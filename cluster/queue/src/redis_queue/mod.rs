@@ -141,6 +141,9 @@ struct ResultHead {
     target: RenderTarget,
     viewpoint_seq: u64,
     render_ms: f64,
+    /// [`JobResult::reused`].
+    #[serde(default)]
+    reused: bool,
     /// The image size, or why there is no image.
     image: Result<(u32, u32), String>,
     /// Whether the chunks carry the glass reflectance after the RGBA
@@ -483,6 +486,7 @@ impl RedisQueue {
             viewpoint_seq: head.viewpoint_seq,
             image,
             render_ms: head.render_ms,
+            reused: head.reused,
         })
     }
 
@@ -684,6 +688,7 @@ impl ResultSink for RedisQueue {
             target: r.target,
             viewpoint_seq: r.viewpoint_seq,
             render_ms: r.render_ms,
+            reused: r.reused,
             image: size,
             glass,
         };

@@ -43,6 +43,7 @@ fn result(job: &Job, width: u32, height: u32) -> JobResult {
         viewpoint_seq: job.viewpoint_seq,
         image: Ok(Image { width, height, rgba, reflectance: None }),
         render_ms: 2.5,
+        reused: true,
     }
 }
 
@@ -120,7 +121,7 @@ fn results_reach_the_gateway_that_asked_in_chunks_and_once() {
     let rgba = sent.image.as_ref().unwrap().rgba.clone();
     worker.deliver(sent);
     let got = rx.recv_timeout(Duration::from_secs(5)).unwrap();
-    assert_eq!((got.key, got.generation, got.render_ms, got.target), (j.key, 1, 2.5, j.target));
+    assert_eq!((got.key, got.generation, got.render_ms, got.target, got.reused), (j.key, 1, 2.5, j.target, true));
     assert!(got.image.unwrap().rgba == rgba, "the chunks reassemble into the image");
     // A second delivery of the same lease publishes nothing.
     worker.held.lock().unwrap().insert((j.key, j.generation), format!("{s}:1:1"));
