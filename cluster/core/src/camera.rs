@@ -111,13 +111,12 @@ impl Camera {
         Some((0.5 * self.width as f64 + d.dot(self.right) * k, 0.5 * self.height as f64 - d.dot(self.up) * k))
     }
 
-    /// Whether any part of `b` may be inside the view frustum widened by
-    /// `margin` in tangent space: false only when all eight corners lie
-    /// outside one of its planes.
-    pub fn may_see(&self, b: &Aabb, margin: f64) -> bool {
+    /// The view frustum widened by `margin` in tangent space: the inward
+    /// normals of its side planes and its near plane (all through the
+    /// eye), and its half-extents in tangent space.
+    fn frustum(&self, margin: f64) -> ([DVec3; 5], (f64, f64)) {
         let ty = (0.5 * self.fov_y_deg.to_radians()).tan() * margin;
         let tx = ty * self.width as f64 / self.height as f64;
-        // Inward normals of the side planes, and the near plane.
         let planes = [
             self.forward * tx + self.right,
             self.forward * tx - self.right,
@@ -125,6 +124,14 @@ impl Camera {
             self.forward * ty - self.up,
             self.forward,
         ];
+        (planes, (tx, ty))
+    }
+
+    /// Whether any part of `b` may be inside the view frustum widened by
+    /// `margin` in tangent space: false only when all eight corners lie
+    /// outside one of its planes.
+    pub fn may_see(&self, b: &Aabb, margin: f64) -> bool {
+        let (planes, _) = self.frustum(margin);
         let corners = b.corners();
         planes.iter().all(|n| corners.iter().any(|c| (*c - self.eye).dot(*n) > 0.0))
     }
@@ -136,15 +143,7 @@ impl Camera {
     /// faces). `None` when no part of the box is in it. For a box wholly
     /// in view it is the box's own depth range, centred on its centre's.
     pub fn visible_depths(&self, b: &Aabb, margin: f64) -> Option<(f64, f64)> {
-        let ty = (0.5 * self.fov_y_deg.to_radians()).tan() * margin;
-        let tx = ty * self.width as f64 / self.height as f64;
-        let planes = [
-            self.forward * tx + self.right,
-            self.forward * tx - self.right,
-            self.forward * ty + self.up,
-            self.forward * ty - self.up,
-            self.forward,
-        ];
+        let (planes, (tx, ty)) = self.frustum(margin);
         let scale = (b.max - b.min).length().max((b.center() - self.eye).length()).max(1.0);
         let eps = 1e-9 * scale;
         let in_frustum = |x: DVec3| planes.iter().all(|n| (x - self.eye).dot(*n) >= -eps * n.length());
