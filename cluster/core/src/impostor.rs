@@ -71,6 +71,27 @@ impl Rect {
         !(self.lo[0] < self.hi[0] && self.lo[1] < self.hi[1])
     }
 
+    fn union(&self, o: &Rect) -> Rect {
+        Rect { lo: [self.lo[0].min(o.lo[0]), self.lo[1].min(o.lo[1])], hi: [self.hi[0].max(o.hi[0]), self.hi[1].max(o.hi[1])] }
+    }
+
+    /// This rect grown to hold `o` too, but no larger than `max` on either
+    /// axis (never smaller than itself): what is cut is taken from the
+    /// growth on each side in proportion.
+    fn extended(&self, o: &Rect, max: [f64; 2]) -> Rect {
+        let u = self.union(o);
+        let mut r = u;
+        for k in 0..2 {
+            let excess = (u.hi[k] - u.lo[k]) - max[k].max(self.hi[k] - self.lo[k]);
+            let (below, above) = (self.lo[k] - u.lo[k], u.hi[k] - self.hi[k]);
+            if excess > 0.0 && below + above > 0.0 {
+                r.lo[k] += excess * below / (below + above);
+                r.hi[k] -= excess * above / (below + above);
+            }
+        }
+        r
+    }
+
     fn inside(&self, o: &Rect, tol: [f64; 2]) -> bool {
         (0..2).all(|k| self.lo[k] >= o.lo[k] - tol[k] && self.hi[k] <= o.hi[k] + tol[k])
     }
@@ -219,6 +240,16 @@ impl ImpostorPlane {
     /// The impostor of an object with `bounds` as `cam` should see it, or
     /// `None` when no part of it can be in view.
     pub fn plan(bounds: &Aabb, cam: &Camera, res: &Resolution) -> Option<ImpostorPlane> {
+        ImpostorPlane::plan_turning(bounds, cam, None, res)
+    }
+
+    /// [`ImpostorPlane::plan`] for a camera that is turning towards
+    /// `turned` (the same eye, looking where the turn will have taken it):
+    /// the plane faces `cam`, and the quad also holds what `turned` will
+    /// see of the object, so the image is not uncovered before it has
+    /// arrived. (An object around the eye keeps `cam`'s frustum: the
+    /// turned one's, on `cam`'s plane, would reach far off.)
+    pub fn plan_turning(bounds: &Aabb, cam: &Camera, turned: Option<&Camera>, res: &Resolution) -> Option<ImpostorPlane> {
         if !cam.may_see(bounds, FRUSTUM_MARGIN) {
             return None;
         }
@@ -232,8 +263,17 @@ impl ImpostorPlane {
         let plane = Plane { eye: cam.eye, n: cam.forward, dist, u: cam.right, v: cam.up };
         // The part of the object's projection the widened frustum can see;
         // for a near object, the widened frustum itself.
+        // What the turn adds is kept within twice the widened frustum, so
+        // the image costs at most a few times the screen's texels.
+        let most = plane.frustum_rect(cam, FRUSTUM_MARGIN).map_or([0.0; 2], |f| [2.0 * (f.hi[0] - f.lo[0]), 2.0 * (f.hi[1] - f.lo[1])]);
         let rect = match plane.object_rect(bounds).filter(|_| !bounds.contains(cam.eye)) {
-            Some(o) => plane.visible(&o, cam, FRUSTUM_MARGIN)?.1,
+            Some(o) => {
+                let now = plane.visible(&o, cam, FRUSTUM_MARGIN)?.1;
+                match turned.and_then(|t| plane.visible(&o, t, FRUSTUM_MARGIN)) {
+                    Some((_, then)) => now.extended(&then, most),
+                    None => now,
+                }
+            }
             None => plane.frustum_rect(cam, FRUSTUM_MARGIN)?,
         };
         // Snap to whole pixels, with EDGE_TEXELS to spare on every side for
@@ -476,6 +516,23 @@ mod tests {
         let (lo, hi) = c.visible_depths(&inside, FRUSTUM_MARGIN).unwrap();
         assert!((lo - 57.0).abs() < 1e-9 && (hi - 63.0).abs() < 1e-9);
         assert_eq!(c.visible_depths(&unit_box_at(DVec3::new(-50.0, 0.0, 0.0), DVec3::splat(3.0)), FRUSTUM_MARGIN), None, "behind the eye");
+    }
+
+    /// A building half out of view at the left edge, the view turning
+    /// left: the plan for the turn holds what the turned view will see of
+    /// it (the plan for now alone is uncovered by the turn), within twice
+    /// the widened frustum, and still faces the camera of now.
+    #[test]
+    fn a_plan_for_a_turn_holds_what_the_turned_view_sees() {
+        let b = unit_box_at(DVec3::new(60.0, 60.0, 5.0), DVec3::new(10.0, 10.0, 5.0));
+        let (now, turned) = (cam("0,0,2,0,0"), cam("0,0,2,30,0"));
+        let res = Resolution::default();
+        let plain = ImpostorPlane::plan(&b, &now, &res).unwrap();
+        let planned = ImpostorPlane::plan_turning(&b, &now, Some(&turned), &res).unwrap();
+        assert!(!plain.staleness(&b, &turned).covered, "the turn uncovers the plan of now");
+        assert!(planned.staleness(&b, &turned).covered && planned.staleness(&b, &now).covered);
+        assert!(planned.width > plain.width && planned.width < 3 * now.width);
+        assert_eq!(planned.plane.n, plain.plane.n);
     }
 
     /// Eq. 3 solved for the error: a sideways move of f metres shows a bar of

@@ -398,8 +398,24 @@ fn expected_lifetime_s(cam: &Camera, bounds: &trompe_core::geometry::Aabb, veloc
 /// through its expected life, stepping back towards the present while that
 /// would show more than half the threshold right now (eq. 4's thin-bar
 /// model can be optimistic for wide objects; the key points decide).
-fn plan_ahead(bounds: &trompe_core::geometry::Aabb, view: &View, lifetime: f64, settings: &Settings) -> Option<(ImpostorPlane, bool)> {
+///
+/// While the view turns, the quad also holds what `also` sees of the object
+/// (the view the turn brings, [`TURN_LEAD_S`] on; for a render asked for
+/// that view, the view of now): a render planned for the frustum of the
+/// moment is uncovered by the turn before it arrives, asked for again, and
+/// uncovered again.
+fn plan_ahead(
+    bounds: &trompe_core::geometry::Aabb,
+    view: &View,
+    lifetime: f64,
+    settings: &Settings,
+    also: Option<&Camera>,
+) -> Option<(ImpostorPlane, bool)> {
     let cam = &view.camera;
+    let plan = |c: &Camera| {
+        let t = also.map(|t| Camera { eye: c.eye, ..*t });
+        ImpostorPlane::plan_turning(bounds, c, t.as_ref(), &settings.resolution)
+    };
     if settings.predict && lifetime.is_finite() {
         let mut dt = (0.5 * lifetime).min(settings.max_prediction_s);
         for _ in 0..4 {
@@ -408,7 +424,7 @@ fn plan_ahead(bounds: &trompe_core::geometry::Aabb, view: &View, lifetime: f64, 
             }
             let mut ahead = *cam;
             ahead.eye += view.velocity * dt;
-            if let Some(p) = ImpostorPlane::plan(bounds, &ahead, &settings.resolution) {
+            if let Some(p) = plan(&ahead) {
                 if p.staleness(bounds, cam).error_px() <= 0.5 * settings.threshold_px {
                     return Some((p, true));
                 }
@@ -416,7 +432,7 @@ fn plan_ahead(bounds: &trompe_core::geometry::Aabb, view: &View, lifetime: f64, 
             dt *= 0.5;
         }
     }
-    ImpostorPlane::plan(bounds, cam, &settings.resolution).map(|p| (p, false))
+    plan(cam).map(|p| (p, false))
 }
 
 /// A grove or block shows as its parts when eq. 3's allowed motion for it,
@@ -601,7 +617,7 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
                 continue;
             }
         }
-        let Some((plane, predicted)) = plan_ahead(&o.bounds, view, lifetime, settings) else {
+        let Some((plane, predicted)) = plan_ahead(&o.bounds, view, lifetime, settings, ahead.as_ref()) else {
             d.culled += 1;
             if cache.pending.contains_key(&o.id) {
                 d.cancelled.push(o.id);
@@ -665,7 +681,7 @@ fn turn_ahead(o: &SceneObject, view: &View, ahead: &Camera, cache: &ImpostorCach
     }
     let turned = View { camera: *ahead, ..*view };
     let lifetime = expected_lifetime_s(ahead, &o.bounds, view.velocity, settings.threshold_px);
-    let Some((plane, _)) = plan_ahead(&o.bounds, &turned, lifetime, settings) else {
+    let Some((plane, _)) = plan_ahead(&o.bounds, &turned, lifetime, settings, Some(&view.camera)) else {
         return;
     };
     let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
