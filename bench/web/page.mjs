@@ -3,9 +3,9 @@
 import { spawn } from "node:child_process";
 import { chromium } from "@playwright/test";
 
-/** Starts `trompe serve --port 0`; resolves to the server process and the URL it printed. */
-export async function startServer(bin = process.env.TROMPE_BIN ?? "target/release/trompe") {
-  const server = spawn(bin, ["serve", "--port", "0", "--web-dir", "web/dist"], { stdio: ["ignore", "pipe", "inherit"] });
+/** Starts `trompe serve --port 0` (and `extra` arguments); resolves to the server process and the URL it printed. */
+export async function startServer(bin = process.env.TROMPE_BIN ?? "target/release/trompe", extra = []) {
+  const server = spawn(bin, ["serve", "--port", "0", "--web-dir", "web/dist", ...extra], { stdio: ["ignore", "pipe", "inherit"] });
   const url = await new Promise((resolve, reject) => {
     let out = "";
     server.stdout.on("data", (d) => {

@@ -42,8 +42,42 @@ pub struct ServeArgs {
     /// patches (what `trompe bench` composites natively).
     #[arg(long)]
     no_near_field: bool,
+    /// Before listening, render what a browser window of this size
+    /// (WIDTHxHEIGHT, e.g. 1024x768) is first sent at the scene's start
+    /// view: the first visitor then finds the ground patches made (they are
+    /// the same for everyone) and the scene's lazily built structures
+    /// ready. Off by default: the server listens at once.
+    #[arg(long, value_name = "WIDTHxHEIGHT", value_parser = parse_size, conflicts_with = "redis")]
+    warm: Option<(u32, u32)>,
     #[command(flatten)]
     scene: SceneArgs,
+}
+
+/// WIDTHxHEIGHT, both positive.
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("expected WIDTHxHEIGHT such as 1024x768, not {s:?}");
+    let (w, h) = s.split_once('x').ok_or_else(bad)?;
+    let (w, h) = (w.trim().parse::<u32>().map_err(|_| bad())?, h.trim().parse::<u32>().map_err(|_| bad())?);
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err(format!("{s}: width and height must be 1 to 16384 pixels"));
+    }
+    Ok((w, h))
+}
+
+/// Renders what a `width` x `height` client settled at the scene's start
+/// view has (`--warm`), through `renderer`, and says how long it took.
+fn warm(renderer: &trompe_render::Renderer, settings: &Settings, (width, height): (u32, u32)) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let scene = renderer.scene();
+    let cam = trompe_core::camera::Camera::from_pose(&scene.start, 60.0, width, height)?;
+    let targets = trompe_director::settled(scene, &trompe_director::View::still(cam), settings);
+    for (k, (id, target)) in targets.iter().enumerate() {
+        if let Err(e) = renderer.render_target(*id, target) {
+            anyhow::bail!("warming the start view: render {k} of {} (object {id}) failed: {e}", targets.len());
+        }
+    }
+    tracing::info!("warmed the start view at {width}x{height}: {} renders in {:.1} s", targets.len(), t0.elapsed().as_secs_f64());
+    Ok(())
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -66,6 +100,9 @@ pub fn serve(a: ServeArgs) -> Result<()> {
     let (shared, _keep, rendered_by): (_, Box<dyn std::any::Any>, String) = match &a.redis {
         None => {
             let renderer = a.scene.spec()?.load()?;
+            if let Some(size) = a.warm {
+                warm(&renderer, &settings, size)?;
+            }
             let workers = a.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
             let (shared, pool) = server::embedded(renderer, workers, token.clone(), settings, codec);
             (shared, Box::new(pool), format!("with {workers} render workers"))
@@ -93,4 +130,18 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         }
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_size;
+
+    #[test]
+    fn a_warm_size_is_width_by_height() {
+        assert_eq!(parse_size("1024x768"), Ok((1024, 768)));
+        for bad in ["1024", "x768", "1024x", "0x768", "1024x-1", "99999x10", "axb"] {
+            let e = parse_size(bad).unwrap_err();
+            assert!(e.contains(bad) || e.contains("WIDTHxHEIGHT"), "{bad}: {e}");
+        }
+    }
 }
