@@ -163,39 +163,67 @@ pub struct Renderer {
     lod: terrain_lod::TerrainLod,
     terrain_lod: bool,
     quality: Quality,
-    /// Ground patches rendered, kept for whoever asks next ([`GroundMemo`]).
-    ground_memo: std::sync::Mutex<GroundMemo>,
+    /// Ground patches rendered, by the id they are kept under and their
+    /// level, kept for whoever asks next: the ground is lambertian and a
+    /// patch has no eye, so its image is the same whichever session asks
+    /// and whenever (a second visitor's near field, a walker coming back).
+    ground_memo: std::sync::Mutex<Memo<(u32, u32)>>,
+    /// Impostors rendered, by object and exact plane: the same plane is
+    /// the same image, which happens where sessions see the same view, as
+    /// every visitor's first view at a common window size is.
+    impostor_memo: std::sync::Mutex<Memo<(u32, String)>>,
 }
 
 /// Bytes of ground patches a renderer keeps: some 160 whole-tile patches
 /// at 50 cm, or a thousand detail blocks.
 const GROUND_MEMO_BYTES: usize = 64 << 20;
+/// Bytes of impostors a renderer keeps: a few start views at 1024x768.
+const IMPOSTOR_MEMO_BYTES: usize = 32 << 20;
 
-/// The ground patches a renderer has made, by the id they are kept under
-/// and their level, the least recently used dropped past
-/// [`GROUND_MEMO_BYTES`]. The ground is lambertian and a patch has no eye,
-/// so its image is the same whichever session asks and whenever: a second
-/// visitor's near field, or a walker coming back, costs no render.
-struct GroundMemo {
-    images: lru::LruCache<(u32, u32), Arc<Image>>,
+/// Images a renderer has made, the least recently used dropped past a
+/// budget of bytes.
+struct Memo<K: std::hash::Hash + Eq> {
+    images: lru::LruCache<K, Arc<Image>>,
     bytes: usize,
+    budget: usize,
 }
 
-impl GroundMemo {
-    fn get(&mut self, key: (u32, u32)) -> Option<Arc<Image>> {
-        self.images.get(&key).cloned()
+impl<K: std::hash::Hash + Eq> Memo<K> {
+    fn new(budget: usize) -> Self {
+        Memo { images: lru::LruCache::unbounded(), bytes: 0, budget }
     }
 
-    fn put(&mut self, key: (u32, u32), image: Arc<Image>) {
-        self.bytes += image.rgba.len();
+    fn get(&mut self, key: &K) -> Option<Arc<Image>> {
+        self.images.get(key).cloned()
+    }
+
+    fn put(&mut self, key: K, image: Arc<Image>) {
+        let size = |i: &Image| i.rgba.len() + i.reflectance.as_ref().map_or(0, |r| r.len());
+        self.bytes += size(&image);
         if let Some(old) = self.images.put(key, image) {
-            self.bytes -= old.rgba.len();
+            self.bytes -= size(&old);
         }
-        while self.bytes > GROUND_MEMO_BYTES {
+        while self.bytes > self.budget {
             let Some((_, old)) = self.images.pop_lru() else { break };
-            self.bytes -= old.rgba.len();
+            self.bytes -= size(&old);
         }
     }
+}
+
+/// `make()`, or the image `memo` has under `key` (then true); what is made
+/// is kept there.
+fn memoized<K: std::hash::Hash + Eq, E>(
+    memo: &std::sync::Mutex<Memo<K>>,
+    key: K,
+    make: impl FnOnce() -> Result<Image, E>,
+) -> Result<(Image, bool), E> {
+    let lock = || memo.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(image) = lock().get(&key) {
+        return Ok(((*image).clone(), true));
+    }
+    let image = make()?;
+    lock().put(key, Arc::new(image.clone()));
+    Ok((image, false))
 }
 
 /// A BVH of the given nodes' own geometry: meshes as they are, trees as
@@ -230,7 +258,8 @@ impl Renderer {
         let objects = scene.objects.iter().map(|_| OnceLock::new()).collect();
         let light = Lighting::new(&scene);
         let lod = terrain_lod::TerrainLod::default();
-        let ground_memo = std::sync::Mutex::new(GroundMemo { images: lru::LruCache::unbounded(), bytes: 0 });
+        let (ground_memo, impostor_memo) =
+            (std::sync::Mutex::new(Memo::new(GROUND_MEMO_BYTES)), std::sync::Mutex::new(Memo::new(IMPOSTOR_MEMO_BYTES)));
         Ok(Renderer {
             scene,
             device,
@@ -245,6 +274,7 @@ impl Renderer {
             terrain_lod: true,
             quality,
             ground_memo,
+            impostor_memo,
         })
     }
 
@@ -319,12 +349,16 @@ impl Renderer {
     }
 
     /// [`Renderer::render_target`], and whether the image is one made
-    /// before (a ground patch, [`GroundMemo`]) rather than rendered now.
+    /// before (kept by the renderer: the same ground patch, or an impostor
+    /// on the very same plane) rather than rendered now.
     pub fn render_target_reusing(&self, id: u32, target: &RenderTarget) -> Result<(Image, bool), String> {
         match target {
-            RenderTarget::Impostor(plane) => self.render_impostor(id, plane).map(|i| (i, false)).map_err(|e| e.to_string()),
+            RenderTarget::Impostor(plane) => {
+                // Debug prints every float to the bit (shortest round trip).
+                memoized(&self.impostor_memo, (id, format!("{plane:?}")), || self.render_impostor(id, plane)).map_err(|e| e.to_string())
+            }
             RenderTarget::Ground(patch) => match GroundPatch::for_object(&self.scene, id, patch.level) {
-                Some(p) if p == *patch => Ok(self.ground(&p)),
+                Some(p) if p == *patch => memoized(&self.ground_memo, (p.object, p.level), || Ok::<_, String>(self.render_ground(&p))),
                 Some(_) => Err(format!("the ground patch asked of object {id} is not that tile's")),
                 None => Err(format!(
                     "object {id} is neither a terrain tile nor a block of one, and has no ground patch at level {}",
@@ -395,18 +429,6 @@ impl Renderer {
             [to_u8(g), to_u8(g * (n.x * 0.5 + 0.5)), to_u8(g * (n.y * 0.5 + 0.5)), to_u8(g * (n.z * 0.5 + 0.5))]
         });
         ([m[0], m[1], m[2], m[3]].map(to_u8), reflectance)
-    }
-
-    /// [`Renderer::render_ground`], or the image it made before (then true).
-    fn ground(&self, patch: &GroundPatch) -> (Image, bool) {
-        let key = (patch.object, patch.level);
-        let memo = || self.ground_memo.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(image) = memo().get(key) {
-            return ((*image).clone(), true);
-        }
-        let image = self.render_ground(patch);
-        memo().put(key, Arc::new(image.clone()));
-        (image, false)
     }
 
     /// The ground patch of a terrain tile, or of one detail block of it:
@@ -906,6 +928,17 @@ mod tests {
         let mut forged = coarse;
         forged.object = id;
         assert!(r.render_target(id, &RenderTarget::Ground(forged)).is_err(), "a block at the coarse level");
+        // An impostor on the very same plane is the image made before; on
+        // another plane it is rendered.
+        let cam = Camera::from_pose(&"0,-200,40,90,-20".parse().unwrap(), 60.0, 160, 120).unwrap();
+        let plane = trompe_core::impostor::ImpostorPlane::plan(&tile.bounds, &cam, &Default::default()).unwrap();
+        let (first, reused) = r.render_target_reusing(tile.id, &RenderTarget::Impostor(plane)).unwrap();
+        assert!(!reused);
+        let (again, reused) = r.render_target_reusing(tile.id, &RenderTarget::Impostor(plane)).unwrap();
+        assert!(reused && again == first);
+        let moved = Camera::from_pose(&"0.5,-200,40,90,-20".parse().unwrap(), 60.0, 160, 120).unwrap();
+        let other = trompe_core::impostor::ImpostorPlane::plan(&tile.bounds, &moved, &Default::default()).unwrap();
+        assert!(!r.render_target_reusing(tile.id, &RenderTarget::Impostor(other)).unwrap().1);
     }
 
     /// The patch is the reference frame's ground: looking straight down at

@@ -69,7 +69,10 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
 fn warm(renderer: &trompe_render::Renderer, settings: &Settings, (width, height): (u32, u32)) -> Result<()> {
     let t0 = std::time::Instant::now();
     let scene = renderer.scene();
-    let cam = trompe_core::camera::Camera::from_pose(&scene.start, 60.0, width, height)?;
+    // The camera as a session gets it: the start view sent to the page
+    // and back as its first viewpoint.
+    let start = trompe_core::camera::Camera::from_pose(&scene.start, 60.0, width, height)?;
+    let cam = trompe_core::camera::Camera::from_viewpoint(&start.to_viewpoint(0))?;
     let targets = trompe_director::settled(scene, &trompe_director::View::still(cam), settings);
     for (k, (id, target)) in targets.iter().enumerate() {
         if let Err(e) = renderer.render_target(*id, target) {
