@@ -173,13 +173,13 @@ pub(crate) fn decide_detail(
     known.sort_unstable();
     known.dedup();
     for id in known {
-        let patch = blocks.patch(scene, id);
-        let far = patch.is_none_or(|p| p.bounds(scene).distance(cam.eye) > DETAIL_KEEP * radius);
-        let unseen = patch.is_none_or(|p| !cam.may_see(&p.bounds(scene), 1.0));
+        let bounds = blocks.patch(scene, id).map(|p| p.bounds(scene));
+        let far = bounds.is_none_or(|b| b.distance(cam.eye) > DETAIL_KEEP * radius);
+        let seen = |c: &Camera| bounds.is_some_and(|b| c.may_see(&b, 1.0));
         if far || !blocks.tile_of(id).is_some_and(has_patch) {
             d.cancelled.extend(cache.pending_generation(id).map(|_| id));
             d.retired.extend(cache.shown(id).map(|_| id));
-        } else if unseen && !ahead.is_some_and(|a| patch.is_some_and(|p| a.may_see(&p.bounds(scene), 1.0))) {
+        } else if !seen(cam) && !ahead.is_some_and(seen) {
             d.cancelled.extend(cache.pending_generation(id).map(|_| id));
         }
     }
