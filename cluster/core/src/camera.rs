@@ -187,8 +187,37 @@ impl Camera {
 
     /// Unnormalized direction of the ray through screen position (x, y).
     pub fn ray_dir(&self, x: f64, y: f64) -> DVec3 {
-        let k = 1.0 / self.focal_px();
-        self.forward + self.right * ((x - 0.5 * self.width as f64) * k) - self.up * ((y - 0.5 * self.height as f64) * k)
+        self.rays().dir(x, y)
+    }
+
+    /// [`Camera::ray_dir`] for many rays, the focal length worked out once.
+    pub fn rays(&self) -> Rays {
+        Rays {
+            forward: self.forward,
+            right: self.right,
+            up: self.up,
+            inv_focal: 1.0 / self.focal_px(),
+            centre: (0.5 * self.width as f64, 0.5 * self.height as f64),
+        }
+    }
+}
+
+/// A camera's rays through screen positions ([`Camera::rays`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Rays {
+    forward: DVec3,
+    right: DVec3,
+    up: DVec3,
+    inv_focal: f64,
+    centre: (f64, f64),
+}
+
+impl Rays {
+    /// Unnormalized direction of the ray through screen position (x, y).
+    #[inline]
+    pub fn dir(&self, x: f64, y: f64) -> DVec3 {
+        let k = self.inv_focal;
+        self.forward + self.right * ((x - self.centre.0) * k) - self.up * ((y - self.centre.1) * k)
     }
 }
 

@@ -313,10 +313,22 @@ impl ImpostorPlane {
     /// offset (sx, sy) in [0, 1)^2 within it, and the screen pixel the
     /// sample belongs to (which seeds its jitter, as in a full frame).
     pub fn sample(&self, i: u32, j: u32, sx: f64, sy: f64) -> DVec3 {
+        self.sample_with(&self.camera.rays(), i, j, sx, sy)
+    }
+
+    /// [`ImpostorPlane::sample`] with the render camera's `rays` (its
+    /// [`Camera::rays`]) worked out once for the whole image.
+    #[inline]
+    pub fn sample_with(&self, rays: &crate::camera::Rays, i: u32, j: u32, sx: f64, sy: f64) -> DVec3 {
         let step = self.texel_px as f64;
         let x = self.pixel_origin.0 as f64 + (i as f64 + sx) * step;
         let y = self.pixel_origin.1 as f64 + (j as f64 + sy) * step;
-        self.camera.ray_dir(x, y)
+        rays.dir(x, y)
+    }
+
+    /// The render camera's rays ([`ImpostorPlane::sample_with`]).
+    pub fn rays(&self) -> crate::camera::Rays {
+        self.camera.rays()
     }
 
     /// The screen pixel of the render camera that texel (i, j) starts at.

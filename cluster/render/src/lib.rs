@@ -388,6 +388,7 @@ impl Renderer {
         let (w, h) = (plane.width, plane.height);
         let eye = plane.eye();
         let pixel_angle = plane.texel_angle();
+        let rays = plane.rays();
         let mut rgba = vec![0u8; (w * h * 4) as usize];
         let mut reflectance = vec![0u8; (w * h * 4) as usize];
         let mut any_glass = false;
@@ -396,8 +397,9 @@ impl Renderer {
                 // Seeded by the screen pixel, so a fresh impostor's texel
                 // takes the very samples a full frame takes for that pixel.
                 let (px, py) = plane.pixel(i, j);
-                let (texel, glass) =
-                    self.texel(primary, seed(u32::MAX, px as u32, py as u32), pixel_angle, |sx, sy| (eye, plane.sample(i, j, sx, sy)));
+                let (texel, glass) = self.texel(primary, seed(u32::MAX, px as u32, py as u32), pixel_angle, |sx, sy| {
+                    (eye, plane.sample_with(&rays, i, j, sx, sy))
+                });
                 let k = ((j * w + i) * 4) as usize;
                 rgba[k..k + 4].copy_from_slice(&texel);
                 if let Some(g) = glass {
@@ -476,12 +478,13 @@ impl Renderer {
     pub fn render_frame_at(&self, cam: &Camera, quality: Quality) -> Image {
         let (w, h) = (cam.width, cam.height);
         let sky = &self.scene.sky;
+        let (rays, pixel_angle) = (cam.rays(), 1.0 / cam.focal_px());
         let mut rgba = vec![0u8; (w * h * 4) as usize];
         rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
             for i in 0..w {
                 let c = pixel_mean(quality, seed(u32::MAX, i, j as u32), 3, |sx, sy| {
-                    let dir = cam.ray_dir(i as f64 + sx, j as f64 + sy);
-                    match self.trace(Primary::World, cam.eye, dir, 1.0 / cam.focal_px()) {
+                    let dir = rays.dir(i as f64 + sx, j as f64 + sy);
+                    match self.trace(Primary::World, cam.eye, dir, pixel_angle) {
                         Some(s) if s.glass > 0.0 => {
                             let r = shade::reflection(&self.scene, dir.normalize(), s.normal);
                             [0, 1, 2].map(|k| s.color[k] + s.glass * r[k])
