@@ -73,6 +73,10 @@ pub struct Profile {
     /// renderer's refinement): converged where it shows, at a fraction of
     /// the cost of taking them everywhere.
     pub reference_refine: bool,
+    /// Whether the side runs are made: the walk without prediction and
+    /// with FIFO priority, every other path without prediction (the
+    /// look-around's run without turn prediction is always made).
+    pub side_runs: bool,
 }
 
 impl Profile {
@@ -93,6 +97,7 @@ impl Profile {
             calibration_jobs: 12,
             reference_strata: 8,
             reference_refine: false,
+            side_runs: true,
         }
     }
 
@@ -112,28 +117,32 @@ impl Profile {
             calibration_jobs: 4,
             reference_strata: 4,
             reference_refine: false,
+            side_runs: true,
         }
     }
 
     /// Standard, the headline: the paper's 1024x768 and field of view,
-    /// the whole minute-long paths, references every 3 s at 16 samples
-    /// per pixel and 80 where those disagree (64 everywhere would cost
-    /// about 12 s a frame on 2 cores), so that the profile finishes within
-    /// 30 minutes there.
+    /// the whole minute-long paths at 1 px, P = 2 and 8, references every
+    /// 6 s at 16 samples per pixel and 80 where those disagree (about 9 s
+    /// a frame on 2 cores; 64 everywhere would cost 12 s). Every impostor
+    /// job is rendered for real, and a minute of the walk at P = 8 keeps
+    /// about 350 worker-seconds busy, so the sweeps and side runs are left
+    /// to `--quick` for the profile to finish within 30 minutes on 2 cores.
     pub fn standard() -> Self {
         Profile {
             name: "standard",
             width: 1024,
             height: 768,
             seconds: None,
-            sample_every: 180,
-            thresholds: vec![1.0, 2.0, 4.0],
+            sample_every: 360,
+            thresholds: vec![1.0],
             workers: vec![2, 8],
             mbit_s: vec![100.0],
             shipping_workers: vec![1, 8, 64],
             calibration_jobs: 16,
             reference_strata: 4,
             reference_refine: true,
+            side_runs: false,
         }
     }
 
@@ -152,6 +161,7 @@ impl Profile {
             calibration_jobs: 32,
             reference_strata: 8,
             reference_refine: false,
+            side_runs: true,
         }
     }
 }
@@ -442,16 +452,18 @@ fn gpu_model(opts: &Options) -> Result<crate::gpu::Report> {
 type Planned = (usize, Settings, Server, Network, Priority);
 
 /// The impostor runs: the walk (path 0) with every sweep, the other paths
-/// at 1 px with prediction on and off, and the look-around also without
-/// turn prediction.
+/// at 1 px (and, with the profile's side runs, without prediction), and
+/// the look-around also without turn prediction.
 fn plan(profile: &Profile, paths: &[CameraPath], server: &dyn Fn(usize) -> Server, p0: usize, net: Network) -> Vec<Planned> {
     let base = Settings::default();
     let mut plan: Vec<Planned> = Vec::new();
     for &t in &profile.thresholds {
         plan.push((0, Settings { threshold_px: t, ..base }, server(p0), net, Priority::Director));
     }
-    plan.push((0, Settings { predict: false, ..base }, server(p0), net, Priority::Director));
-    plan.push((0, base, server(p0), net, Priority::Fifo));
+    if profile.side_runs {
+        plan.push((0, Settings { predict: false, ..base }, server(p0), net, Priority::Director));
+        plan.push((0, base, server(p0), net, Priority::Fifo));
+    }
     for &w in profile.workers.iter().filter(|w| **w != p0) {
         plan.push((0, base, server(w), net, Priority::Director));
     }
@@ -459,8 +471,9 @@ fn plan(profile: &Profile, paths: &[CameraPath], server: &dyn Fn(usize) -> Serve
         plan.push((0, base, server(p0), Network { mbit_s: m, ..net }, Priority::Director));
     }
     for (k, path) in paths.iter().enumerate().skip(1) {
-        for predict in [true, false] {
-            plan.push((k, Settings { predict, ..base }, server(p0), net, Priority::Director));
+        plan.push((k, base, server(p0), net, Priority::Director));
+        if profile.side_runs {
+            plan.push((k, Settings { predict: false, ..base }, server(p0), net, Priority::Director));
         }
         if path.name == "lookaround" {
             plan.push((k, Settings { predict_turns: false, ..base }, server(p0), net, Priority::Director));
@@ -797,8 +810,10 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
         s.network.mbit_s,
         s.network.latency_s * 1e3,
     );
-    if p.name != "full" {
-        let _ = writeln!(m, "This profile lowers the paper's 1024x768 and shortens the paths so that it finishes in minutes on 2 cores; `--full` runs the paper's settings.\n");
+    if p.width < 1024 {
+        let _ = writeln!(m, "This profile lowers the paper's 1024x768 and shortens the paths so that it finishes in minutes on 2 cores; `--standard` and `--full` run the paper's settings.\n");
+    } else if !p.side_runs {
+        let _ = writeln!(m, "This profile makes the headline runs only (1 px, prediction on, P = {:?}); `--quick` and `--full` add the threshold, priority, prediction and bandwidth sweeps.\n", p.workers);
     }
     let _ = writeln!(m, "## Headline (walk, 1 px)\n");
     let _ = writeln!(m, "| measure | value | target |\n|---|---|---|");
