@@ -50,6 +50,37 @@ test("a settled composite from the starting camera matches the reference", async
   await compareWithReference(testInfo, shot, cameraString(CAMERA_A), MAX_RMS_START);
 });
 
+test("a settled still view is not drawn again until something changes", async ({ server }) => {
+  void server;
+  await waitSettled(page);
+  const counts = () =>
+    page.evaluate(() => {
+      const c = window.trompe.stats.client;
+      return { drawn: c.framesDrawn, idle: c.framesIdle, received: c.impostorsReceived };
+    });
+  const animationFrames = (n: number) =>
+    page.evaluate(
+      (n) =>
+        new Promise<void>((resolve) => {
+          let left = n;
+          const next = () => (--left <= 0 ? resolve() : requestAnimationFrame(next));
+          requestAnimationFrame(next);
+        }),
+      n,
+    );
+  const before = await counts();
+  await animationFrames(12);
+  const still = await counts();
+  expect(still.idle - before.idle).toBeGreaterThanOrEqual(10);
+  // Only an arrival (and its crossfade) may draw a still view again.
+  if (still.received === before.received) expect(still.drawn).toBe(before.drawn);
+  // A move is drawn at once.
+  const [x, y, z, yaw, pitch] = cameraString(CAMERA_A).split(",").map(Number);
+  await page.evaluate((c) => window.trompe.setCamera(c), [x, y, z, yaw + 1, pitch].join(","));
+  await animationFrames(2);
+  expect((await counts()).drawn).toBeGreaterThan(still.drawn);
+});
+
 test("after a move, the new composite matches that camera's reference", async ({ server }, testInfo) => {
   void server;
   const before = await page.evaluate(() => window.trompe.stats.client.impostorsReceived);

@@ -18,6 +18,8 @@ export interface Hooks {
       fading: number;
       skipped: number;
       framesBlurred: number;
+      framesDrawn: number;
+      framesIdle: number;
       blurSamples: number;
       impostorsWithGlass: number;
       reflectanceBytes: number;

@@ -21,6 +21,8 @@ export interface ClientCounters {
   groundPatches: number;
   bytesReceived: number;
   framesDrawn: number;
+  /** Animation frames left undrawn: the frame on screen was already the one they would draw. */
+  framesIdle: number;
   drawn: number;
   /** Quads outside the view, not drawn, in the last frame. */
   skipped: number;
@@ -51,6 +53,7 @@ export function newClientCounters(): ClientCounters {
     groundPatches: 0,
     bytesReceived: 0,
     framesDrawn: 0,
+    framesIdle: 0,
     drawn: 0,
     skipped: 0,
     fading: 0,
@@ -127,7 +130,13 @@ export class RateMeter {
 
   sample(now: number, client: ClientCounters): Rates {
     const samples = this.samples;
-    samples.push({ t: now, frames: client.framesDrawn, received: client.impostorsReceived, bytes: client.bytesReceived });
+    // Display frames: drawn, or shown again unchanged.
+    samples.push({
+      t: now,
+      frames: client.framesDrawn + client.framesIdle,
+      received: client.impostorsReceived,
+      bytes: client.bytesReceived,
+    });
     while (samples.length > RATE_WINDOW + 1) samples.shift();
     const a = samples[0];
     const b = samples[samples.length - 1];

@@ -39,6 +39,30 @@ describe("ImpostorCache", () => {
     expect(cache.fading).toBe(0);
   });
 
+  it("counts every change to what is drawn, and nothing else", () => {
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 100 });
+    const c0 = cache.changes;
+    cache.put(update(1, 1n), pixels(), 0);
+    const c1 = cache.changes;
+    expect(c1).toBeGreaterThan(c0);
+    // A stale generation changes nothing; a still cache stays the same.
+    cache.put(update(1, 1n), pixels(), 0);
+    cache.advance(10);
+    expect(cache.changes).toBe(c1);
+    // A replacement, and each frame of its crossfade, are changes.
+    cache.put(update(1, 2n), pixels(), 20);
+    const c2 = cache.changes;
+    expect(c2).toBeGreaterThan(c1);
+    cache.advance(50);
+    expect(cache.changes).toBeGreaterThan(c2);
+    cache.advance(500); // the fade ends here
+    const c3 = cache.changes;
+    cache.advance(510);
+    expect(cache.changes).toBe(c3);
+    cache.retire([1]);
+    expect(cache.changes).toBeGreaterThan(c3);
+  });
+
   it("retires and disposes", () => {
     const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }));
     cache.put(update(1, 1n), pixels());

@@ -139,6 +139,7 @@ export class ImpostorCache {
   private readonly fadingIn = new Map<number, number>();
   /** Entries a swap retired, drawn fading out under what replaced them. */
   private departing: Array<{ entry: ImpostorEntry; startMs: number }> = [];
+  private changeCount = 0;
   fadeMs: number;
 
   constructor(
@@ -150,6 +151,11 @@ export class ImpostorCache {
 
   get size(): number {
     return this.byId.size;
+  }
+
+  /** Counts every change to what entries() gives or how it is weighted: equal counts draw the same frame from the same pose. */
+  get changes(): number {
+    return this.changeCount;
   }
 
   /** Crossfades still running: replacements, and both sides of swaps. */
@@ -182,6 +188,7 @@ export class ImpostorCache {
     const shown = this.byId.get(update.objectId);
     const waiting = this.heldById.get(update.objectId);
     if ((shown && shown.generation >= update.generation) || (waiting && waiting.generation >= update.generation)) return "dropped";
+    this.changeCount++;
     if (update.held) {
       if (waiting) ImpostorCache.dispose(waiting);
       this.heldById.set(update.objectId, this.makeEntry(update, pixels, reflectancePixels));
@@ -202,6 +209,7 @@ export class ImpostorCache {
    * Returns how many of each there were.
    */
   swap(reveal: Iterable<number>, retire: Iterable<number>, nowMs = 0): { revealed: number; retired: number } {
+    this.changeCount++;
     let retired = 0;
     if (this.fadeMs > 0) {
       for (const id of retire) {
@@ -319,6 +327,7 @@ export class ImpostorCache {
    * Returns how many fades are still running.
    */
   advance(nowMs: number): number {
+    if (this.fading > 0) this.changeCount++;
     for (const id of this.fadingIds) {
       const e = this.byId.get(id);
       if (!e?.outgoing) {
@@ -364,6 +373,7 @@ export class ImpostorCache {
 
   /** Removes the named objects, shown or held; returns how many were shown. */
   retire(objectIds: Iterable<number>): number {
+    this.changeCount++;
     let n = 0;
     for (const id of objectIds) {
       this.dropHeld(id);
@@ -378,6 +388,7 @@ export class ImpostorCache {
   }
 
   clear(): void {
+    this.changeCount++;
     for (const e of this.heldById.values()) ImpostorCache.dispose(e);
     this.heldById.clear();
     for (const e of this.byId.values()) {

@@ -1,7 +1,8 @@
 // The running client: controls -> network worker (viewpoints, net-link.ts),
 // worker -> impostor cache, cache -> compositor, drawing every animation
-// frame without waiting on the network; the HUD, and the motion blur's
-// toggle (the HUD's checkbox, the B key).
+// frame that would differ from the one on screen, without waiting on the
+// network; the HUD, and the motion blur's toggle (the HUD's checkbox, the B
+// key).
 import * as THREE from "three";
 import type { SceneInfo } from "./gen/trompe_pb";
 import { Compositor } from "./compositor";
@@ -11,9 +12,34 @@ import { Hud } from "./hud";
 import { ImpostorCache } from "./impostor-cache";
 import { NetLink } from "./net-link";
 import { DEFAULT_FOV_DEG, type ClientParams } from "./params";
-import { poseFromYawPitch, v3, type Pose, type YawPitchCamera } from "./pose";
+import { posesEqual, poseFromYawPitch, v3, type Pose, type YawPitchCamera } from "./pose";
 
 const HUD_INTERVAL_MS = 250;
+
+/** What a frame is drawn from: an animation frame with the same as the last one drawn would draw the same pixels. */
+interface FrameInputs {
+  pose: Pose;
+  width: number;
+  height: number;
+  cacheChanges: number;
+  scenes: number;
+  blur: boolean;
+  /** Whether that frame was motion blurred (the next, from a still pose, is not). */
+  blurred: boolean;
+}
+
+function sameFrame(a: FrameInputs, b: FrameInputs): boolean {
+  return (
+    posesEqual(a.pose, b.pose) &&
+    a.width === b.width &&
+    a.height === b.height &&
+    a.cacheChanges === b.cacheChanges &&
+    a.scenes === b.scenes &&
+    a.blur === b.blur &&
+    !a.blurred &&
+    !b.blurred
+  );
+}
 
 /** The pose to start from where the page gave no camera: the scene's initial viewpoint, or a default. */
 function initialPose(scene: SceneInfo, params: ClientParams): Pose {
@@ -40,6 +66,10 @@ export class Viewer {
   private havePose = false;
   private lastHud = 0;
   private lastFrameAt = 0;
+  /** Scene infos applied (each sets the sky and the tile grid). */
+  private scenes = 0;
+  /** What the frame on screen was drawn from. */
+  private onScreen: FrameInputs | undefined;
 
   constructor(params: ClientParams) {
     this.params = params;
@@ -96,6 +126,7 @@ export class Viewer {
     const pose = this.controls.pose();
     client.fading = this.cache.advance(performance.now());
     const r = this.compositor.render(pose, this.cache.entries());
+    this.onScreen = { ...this.frameInputs(pose), blurred: r.blurSamples > 0 };
     client.framesDrawn++;
     this.net.timing.frameDrawn(performance.now(), client.framesDrawn);
     client.drawn = r.drawn;
@@ -126,12 +157,28 @@ export class Viewer {
     const dt = Math.min(0.25, Math.max(0, (now - this.lastFrameAt) / 1000));
     this.lastFrameAt = now;
     if (this.havePose) this.syncPose(this.controls.update(dt, now), now);
-    this.drawFrame();
+    // Nothing that would change the picture: the frame on screen stays
+    // (no GPU work for a still view whose impostors have all arrived).
+    if (this.onScreen && sameFrame(this.onScreen, this.frameInputs(this.controls.pose()))) this.counters.framesIdle++;
+    else this.drawFrame();
     if (now - this.lastHud >= HUD_INTERVAL_MS) {
       this.lastHud = now;
       this.updateHud(now);
     }
   };
+
+  private frameInputs(pose: Pose): FrameInputs {
+    const { width, height } = this.compositor.size;
+    return {
+      pose,
+      width,
+      height,
+      cacheChanges: this.cache.changes,
+      scenes: this.scenes,
+      blur: this.compositor.blurEnabled,
+      blurred: false,
+    };
+  }
 
   /** Sends the pose (with the view's size and the controls' velocity) once there is one. */
   private syncPose(pose: Pose, now: number): void {
@@ -150,6 +197,7 @@ export class Viewer {
   }
 
   private onScene(s: SceneInfo): void {
+    this.scenes++;
     this.compositor.setSky(s.skyMap, s.sunDirection, s.glassF0);
     this.compositor.setGrid(s.tiles);
     this.controls.setGround(s.ground);
