@@ -22,7 +22,7 @@ use std::time::Duration;
 use tokio::net::TcpListener;
 use tokio_tungstenite::tungstenite::handshake::derive_accept_key;
 use tokio_tungstenite::tungstenite::protocol::frame::{coding::CloseCode as WsCloseCode, CloseFrame};
-use tokio_tungstenite::tungstenite::protocol::Role;
+use tokio_tungstenite::tungstenite::protocol::{Role, WebSocketConfig};
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::WebSocketStream;
 use tower_http::services::ServeDir;
@@ -37,8 +37,22 @@ use trompe_render::Renderer;
 
 /// How long a new connection may take to say Hello.
 const HELLO_TIMEOUT: Duration = Duration::from_secs(10);
-/// Largest client message accepted (viewpoints are ~150 bytes).
-const MAX_CLIENT_MESSAGE: usize = 64 * 1024;
+/// Largest client message accepted (viewpoints are ~150 bytes), and
+/// largest frame: a frame that announces more is refused from its header,
+/// before any of it is buffered.
+pub const MAX_CLIENT_MESSAGE: usize = 64 * 1024;
+/// What is read from a client's socket at a time.
+const READ_BUFFER: usize = 16 * 1024;
+
+/// The WebSocket limits of a client connection: client messages are small
+/// (tungstenite's defaults would buffer up to 64 MiB from anyone, before
+/// the Hello).
+fn ws_config() -> WebSocketConfig {
+    WebSocketConfig::default()
+        .read_buffer_size(READ_BUFFER)
+        .max_message_size(Some(MAX_CLIENT_MESSAGE))
+        .max_frame_size(Some(MAX_CLIENT_MESSAGE))
+}
 
 /// What every connection shares.
 pub struct Shared {
@@ -109,7 +123,7 @@ async fn upgrade(State(shared): State<Arc<Shared>>, mut req: Request) -> Respons
     tokio::spawn(async move {
         match on_upgrade.await {
             Ok(upgraded) => {
-                let ws = WebSocketStream::from_raw_socket(TokioIo::new(upgraded), Role::Server, None).await;
+                let ws = WebSocketStream::from_raw_socket(TokioIo::new(upgraded), Role::Server, Some(ws_config())).await;
                 connection(ws, shared).await;
             }
             Err(e) => tracing::warn!("websocket upgrade failed: {e}"),

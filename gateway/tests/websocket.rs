@@ -98,6 +98,50 @@ async fn next_server_message(ws: &mut Ws) -> server_message::Body {
     }
 }
 
+/// A frame header that announces 1 MiB, from a client that has not said
+/// Hello, then 10 bytes of it: refused from the header at once, not
+/// buffered while the server waits for the rest (or for the Hello's
+/// timeout); the server goes on serving others.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_oversize_frame_is_refused_from_its_header() {
+    let r = start().await;
+    let mut tcp = tokio::net::TcpStream::connect(("127.0.0.1", r.port)).await.unwrap();
+    let request = "GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+                   Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n";
+    tcp.write_all(request.as_bytes()).await.unwrap();
+    let mut head = Vec::new();
+    while !head.ends_with(b"\r\n\r\n") {
+        let mut b = [0u8; 1];
+        tcp.read_exact(&mut b).await.unwrap();
+        head.push(b[0]);
+    }
+    assert!(String::from_utf8_lossy(&head).starts_with("HTTP/1.1 101"), "{}", String::from_utf8_lossy(&head));
+    let announced: u64 = 1 << 20;
+    assert!(announced as usize > server::MAX_CLIENT_MESSAGE);
+    // FIN + binary; masked, 64-bit length; the mask; 10 bytes of payload.
+    let mut frame = vec![0x82, 0x80 | 127];
+    frame.extend_from_slice(&announced.to_be_bytes());
+    frame.extend_from_slice(&[1, 2, 3, 4]);
+    frame.extend_from_slice(&[0u8; 10]);
+    tcp.write_all(&frame).await.unwrap();
+    // The answer: a close frame (0x88) or the end of the connection, well
+    // before the Hello's 10 s timeout.
+    let mut answer = [0u8; 256];
+    let n = tokio::time::timeout(Duration::from_secs(5), tcp.read(&mut answer))
+        .await
+        .expect("refused at once, not after waiting for the rest of the frame")
+        .unwrap_or(0);
+    if n > 0 {
+        assert_eq!(answer[0], 0x88, "a close frame: {:?}", &answer[..n]);
+        let reason = String::from_utf8_lossy(&answer[4.min(n)..n]).into_owned();
+        assert!(reason.contains("too long") || reason.contains("limit") || reason.contains("size"), "{reason}");
+    }
+    // Others are still served.
+    let mut ws = connect(r.port).await;
+    ws.send(hello("sesame", PROTOCOL_VERSION)).await.unwrap();
+    assert!(matches!(next_server_message(&mut ws).await, server_message::Body::SceneInfo(_)));
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn clients_without_the_token_get_no_bytes_and_a_reason() {
     let r = start().await;
