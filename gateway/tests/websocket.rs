@@ -102,10 +102,9 @@ async fn next_server_message(ws: &mut Ws) -> server_message::Body {
 /// Hello, then 10 bytes of it: refused from the header at once, not
 /// buffered while the server waits for the rest (or for the Hello's
 /// timeout); the server goes on serving others.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_oversize_frame_is_refused_from_its_header() {
-    let r = start().await;
-    let mut tcp = tokio::net::TcpStream::connect(("127.0.0.1", r.port)).await.unwrap();
+/// A WebSocket by hand on a raw socket: the upgrade, answered 101.
+async fn raw_upgrade(port: u16) -> tokio::net::TcpStream {
+    let mut tcp = tokio::net::TcpStream::connect(("127.0.0.1", port)).await.unwrap();
     let request = "GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
                    Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n";
     tcp.write_all(request.as_bytes()).await.unwrap();
@@ -116,6 +115,38 @@ async fn an_oversize_frame_is_refused_from_its_header() {
         head.push(b[0]);
     }
     assert!(String::from_utf8_lossy(&head).starts_with("HTTP/1.1 101"), "{}", String::from_utf8_lossy(&head));
+    tcp
+}
+
+/// The server's answer to a refused message: a close frame (0x88) or the
+/// end of the connection, within 5 s (well before the Hello's timeout);
+/// a close frame's reason names the size limit.
+async fn refused_at_once(tcp: &mut tokio::net::TcpStream) {
+    let mut answer = [0u8; 256];
+    let n = tokio::time::timeout(Duration::from_secs(5), tcp.read(&mut answer))
+        .await
+        .expect("refused at once, not after waiting for the rest of the message")
+        .unwrap_or(0);
+    if n > 0 {
+        assert_eq!(answer[0], 0x88, "a close frame: {:?}", &answer[..n]);
+        let reason = String::from_utf8_lossy(&answer[4.min(n)..n]).into_owned();
+        assert!(reason.contains("too long") || reason.contains("limit") || reason.contains("size"), "{reason}");
+    }
+}
+
+/// A masked client frame (the zero mask leaves the payload as it is).
+fn raw_frame(first_byte: u8, payload: &[u8]) -> Vec<u8> {
+    let mut f = vec![first_byte, 0x80 | 127];
+    f.extend_from_slice(&(payload.len() as u64).to_be_bytes());
+    f.extend_from_slice(&[0; 4]);
+    f.extend_from_slice(payload);
+    f
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_oversize_frame_is_refused_from_its_header() {
+    let r = start().await;
+    let mut tcp = raw_upgrade(r.port).await;
     let announced: u64 = 1 << 20;
     assert!(announced as usize > server::MAX_CLIENT_MESSAGE);
     // FIN + binary; masked, 64-bit length; the mask; 10 bytes of payload.
@@ -124,22 +155,26 @@ async fn an_oversize_frame_is_refused_from_its_header() {
     frame.extend_from_slice(&[1, 2, 3, 4]);
     frame.extend_from_slice(&[0u8; 10]);
     tcp.write_all(&frame).await.unwrap();
-    // The answer: a close frame (0x88) or the end of the connection, well
-    // before the Hello's 10 s timeout.
-    let mut answer = [0u8; 256];
-    let n = tokio::time::timeout(Duration::from_secs(5), tcp.read(&mut answer))
-        .await
-        .expect("refused at once, not after waiting for the rest of the frame")
-        .unwrap_or(0);
-    if n > 0 {
-        assert_eq!(answer[0], 0x88, "a close frame: {:?}", &answer[..n]);
-        let reason = String::from_utf8_lossy(&answer[4.min(n)..n]).into_owned();
-        assert!(reason.contains("too long") || reason.contains("limit") || reason.contains("size"), "{reason}");
-    }
+    refused_at_once(&mut tcp).await;
     // Others are still served.
     let mut ws = connect(r.port).await;
     ws.send(hello("sesame", PROTOCOL_VERSION)).await.unwrap();
     assert!(matches!(next_server_message(&mut ws).await, server_message::Body::SceneInfo(_)));
+}
+
+/// Fragments each under the frame limit that add up past the message
+/// limit: refused once the total passes it, the rest never awaited.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_fragmented_message_over_the_limit_is_refused() {
+    let r = start().await;
+    let mut tcp = raw_upgrade(r.port).await;
+    let piece = vec![0u8; 40 * 1024];
+    assert!(piece.len() < server::MAX_CLIENT_MESSAGE && 2 * piece.len() > server::MAX_CLIENT_MESSAGE);
+    // A binary frame without FIN, then a continuation without FIN: the
+    // message is never finished.
+    tcp.write_all(&raw_frame(0x02, &piece)).await.unwrap();
+    tcp.write_all(&raw_frame(0x00, &piece)).await.unwrap();
+    refused_at_once(&mut tcp).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
