@@ -159,7 +159,9 @@ export class Viewer {
     if (this.havePose) this.syncPose(this.controls.update(dt, now), now);
     // Nothing that would change the picture: the frame on screen stays
     // (no GPU work for a still view whose impostors have all arrived).
-    if (this.onScreen && sameFrame(this.onScreen, this.frameInputs(this.controls.pose()))) this.counters.framesIdle++;
+    // A running crossfade moves on with every frame drawn.
+    const still = this.cache.fading === 0 && this.onScreen && sameFrame(this.onScreen, this.frameInputs(this.controls.pose()));
+    if (still) this.counters.framesIdle++;
     else this.drawFrame();
     if (now - this.lastHud >= HUD_INTERVAL_MS) {
       this.lastHud = now;
