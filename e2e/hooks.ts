@@ -39,6 +39,8 @@ export interface Hooks {
   ): Promise<{ width: number; height: number; data: string; samples: number; ms: number }>;
   /** The camera and every impostor with its texels (web/src/test-hooks.ts ExportedFrame). */
   exportFrame(): unknown;
+  /** The ground detail texture's GLSL run on the page's GPU at each sample (web/src/ground-detail-probe.ts). */
+  groundDetail(samples: Array<{ kind: number; cell: [number, number]; local: [number, number]; footprint: number }>): number[];
 }
 
 declare global {

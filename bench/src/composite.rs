@@ -25,6 +25,7 @@ use glam::DVec3;
 use std::collections::HashMap;
 use std::sync::Arc;
 use trompe_core::camera::Camera;
+use trompe_core::ground_detail::{cells_per_period, origin_cell, OCTAVES, PERIOD_M};
 use trompe_core::scene::TileGrid;
 use trompe_core::sky::SkyMap;
 use trompe_proto::v1::HeightGrid;
@@ -82,6 +83,10 @@ struct Vertex {
     uv: [f32; 2],
     opacity: f32,
     from_eye: [f32; 3],
+    /// Ground patches: the point's xy less the patch's detail origin, and
+    /// the origin's cell ([`trompe_core::ground_detail::PERIOD_M`] units).
+    ground: [f32; 2],
+    cell: [u32; 2],
 }
 
 struct Texture {
@@ -232,7 +237,7 @@ impl Compositor {
         let adapter_name = adapter.get_info().name;
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("compositor"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+            source: wgpu::ShaderSource::Wgsl((detail_octaves_wgsl() + SHADER).into()),
         });
         // A viewport-sized render target.
         let attachment = |label: &str, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
@@ -275,7 +280,7 @@ impl Compositor {
         let vertex_layout = wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<Vertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &wgpu::vertex_attr_array![0 => Float32x4, 1 => Float32x2, 2 => Float32, 3 => Float32x3],
+            attributes: &wgpu::vertex_attr_array![0 => Float32x4, 1 => Float32x2, 2 => Float32, 3 => Float32x3, 4 => Float32x2, 5 => Uint32x2],
         };
         let blend = Some(wgpu::BlendState { color: premultiplied, alpha: premultiplied });
         let quad_pipeline = pipeline(
@@ -288,7 +293,7 @@ impl Compositor {
             false,
         );
         let ground_pipeline =
-            pipeline("ground patch", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "quad_fs", &[Some(vertex_layout)], blend, true);
+            pipeline("ground patch", &[Some(&sky_layout), Some(&quad_layout)], "quad_vs", "ground_fs", &[Some(vertex_layout)], blend, true);
         let depth_target = attachment("depth", DEPTH_FORMAT, wgpu::TextureUsages::empty());
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("trilinear"),
@@ -433,11 +438,16 @@ impl Compositor {
                 let key = self.texture(&layer.image);
                 used.insert(key);
                 let first = vertices.len() as u32;
+                // The detail texture's origin: on its period's grid at the
+                // patch's top-left corner.
+                let cell = [origin_cell(layer.corners[0].x), origin_cell(layer.corners[0].y)];
                 let vertex = |p: DVec3, uv: [f32; 2]| Vertex {
                     clip: clip(p),
                     uv,
                     opacity: layer.opacity,
                     from_eye: (p - cam.eye).as_vec3().to_array(),
+                    ground: [(p.x - cell[0] as f64 * PERIOD_M) as f32, (p.y - cell[1] as f64 * PERIOD_M) as f32],
+                    cell: cell.map(|c| c as u32),
                 };
                 match &layer.drape {
                     None => {
@@ -511,6 +521,16 @@ impl Compositor {
         self.stats.draw_s += t0.elapsed().as_secs_f64();
         Ok(Image { width: self.width, height: self.height, rgba, reflectance: None })
     }
+}
+
+/// The detail octaves as a WGSL constant, from the table the renderer uses.
+fn detail_octaves_wgsl() -> String {
+    let rows: Vec<String> = OCTAVES
+        .iter()
+        .flatten()
+        .map(|o| format!("vec4<f32>({:?}, {:?}, {}.0, {}.0)", o.wavelength as f32, o.amplitude, o.seed, cells_per_period(o)))
+        .collect();
+    format!("var<private> DETAIL_OCTAVES: array<vec4<f32>, {}> = array<vec4<f32>, {}>({});\n", rows.len(), rows.len(), rows.join(", "))
 }
 
 /// A ground patch's triangles as `web/src/nearfield.ts` makeDrapeGeometry
@@ -856,5 +876,63 @@ mod tests {
         assert!(centre[0] > 200 && centre[2] < 40, "the near face shows at the centre: {centre:?}");
         let top = px(w / 2, 0);
         assert!(top[0] < 200, "the sky shows above the ridge: {top:?}");
+    }
+
+    /// A ground patch's alpha names its detail texture, which the
+    /// compositor adds per pixel as the renderer's model gives it: on a
+    /// flat patch seen from eye height, far from the origin, every pixel is
+    /// the texel's colour times the model's detail at the point the pixel's
+    /// centre sees, with the pixel's footprint.
+    #[test]
+    fn a_ground_patch_shows_the_detail_texture_its_alpha_names() {
+        use trompe_core::ground_detail::{detail, DetailKind};
+        use trompe_core::sky::{srgb_decode, srgb_encode};
+        let scene = synthetic::generate(&synthetic::Params { size: 320.0, tiles: 2, buildings: 0, trees: 0, ..Default::default() });
+        let (w, h) = (96, 72);
+        let mut c = Compositor::new(w, h, &scene.sky, scene.tiles).unwrap();
+        let o = DVec3::new(52_000.3, 4_100_000.7, 0.0);
+        // A narrow view, so its pixels are a few millimetres on the ground.
+        let cam = Camera::look(o + DVec3::new(0.0, -1.0, 1.2), DVec3::new(0.0, 1.6, -1.2), DVec3::Z, 8.0, w, h).unwrap();
+        let corners =
+            [DVec3::new(-4.0, 4.0, 0.0), DVec3::new(4.0, 4.0, 0.0), DVec3::new(4.0, -4.0, 0.0), DVec3::new(-4.0, -4.0, 0.0)].map(|p| p + o);
+        let grid = HeightGrid { min_x: o.x - 4.0, min_y: o.y - 4.0, spacing: 4.0, nx: 3, ny: 3, heights: vec![0.0; 9] };
+        let texel = [90u8, 120, 40];
+        for kind in DetailKind::ALL {
+            let image =
+                Image { width: 64, height: 64, rgba: [texel[0], texel[1], texel[2], kind.alpha()].repeat(64 * 64), reflectance: None };
+            let img = c.draw(&cam, &patch(corners, image, Some(grid.clone()))).unwrap();
+            let (mut sq, mut n) = (0.0, 0);
+            // The green channel's range, drawn and wanted.
+            let (mut spread, mut wanted) = ((255.0f32, 0.0f32), (255.0f32, 0.0f32));
+            for j in 0..h {
+                for i in 0..w {
+                    let d = cam.ray_dir(i as f64 + 0.5, j as f64 + 0.5);
+                    let t = -cam.eye.z / d.z;
+                    if !(t > 0.0) {
+                        continue;
+                    }
+                    let p = cam.eye + d * t;
+                    if (p - o).abs().max_element() > 3.9 {
+                        continue;
+                    }
+                    let f = detail(kind, p.truncate(), t * d.length() / cam.focal_px());
+                    let got = &img.rgba[((j * w + i) * 4) as usize..][..3];
+                    for k in 0..3 {
+                        let want = (srgb_encode(srgb_decode(texel[k] as f32 / 255.0) * f) * 255.0).round();
+                        sq += (got[k] as f64 - want as f64).powi(2);
+                        n += 1;
+                        if k == 1 {
+                            spread = (spread.0.min(got[1] as f32), spread.1.max(got[1] as f32));
+                            wanted = (wanted.0.min(want), wanted.1.max(want));
+                        }
+                    }
+                }
+            }
+            let e = (sq / n as f64).sqrt();
+            assert!(n > w as usize * h as usize, "{kind:?}: the patch covers {n} channels");
+            assert!(e < 1.0, "{kind:?}: RMS {e} against the model");
+            assert!(wanted.1 - wanted.0 > 5.0, "{kind:?}: the view shows no detail: green {wanted:?}");
+            assert!(spread.1 - spread.0 > 0.8 * (wanted.1 - wanted.0), "{kind:?}: green spans {spread:?}, the model {wanted:?}");
+        }
     }
 }

@@ -5,6 +5,7 @@
 // its outgoing image, then the new one, in its place. Near-field ground
 // patches (nearfield.ts) are the one exception to no depth: they alone write
 // and test depth, so a patch's own hills hide what lies behind them.
+// Ground patches add the detail texture their alpha names (ground-detail.ts).
 // Impostors that show window glass add the sky map's reflection per fragment
 // (paper 6.2), with the view of the moment, as SceneInfo.glass_f0 defines and
 // the reference renderer does (cluster/render/src/shade.rs, reflection).
@@ -16,7 +17,10 @@ import type { ImpostorEntry, LayerKind } from "./impostor-cache";
 import { cameraAxes, interpolatePose, motionLength, screenMotion } from "./motion";
 import { backToFront, type TileGridLike } from "./order";
 import { normalize, posesEqual, type Pose } from "./pose";
+import { GROUND_DETAIL_GLSL } from "./ground-detail";
 import SKY_VERTEX from "./shaders/fullscreen.vert.glsl?raw";
+import GROUND_BODY from "./shaders/ground.frag.glsl?raw";
+import GROUND_VERTEX from "./shaders/ground.vert.glsl?raw";
 import QUAD_FRAGMENT from "./shaders/quad.frag.glsl?raw";
 import QUAD_VERTEX from "./shaders/quad.vert.glsl?raw";
 import REFLECTING_BODY from "./shaders/reflecting.frag.glsl?raw";
@@ -65,6 +69,7 @@ const SKY_FRAGMENT = SKY_MAP + SKY_BODY;
 // term (SceneInfo.glass_f0): uReflectance holds the glass fraction g and
 // g (n * 0.5 + 0.5) for its normal n.
 const REFLECTING_FRAGMENT = SKY_MAP + REFLECTING_BODY;
+const GROUND_FRAGMENT = "precision highp float;\nprecision highp int;\n" + GROUND_DETAIL_GLSL + GROUND_BODY;
 
 export interface FrameResult {
   /** Impostors drawn (inside the view frustum). */
@@ -118,6 +123,8 @@ export class Compositor {
     uEye: { value: new THREE.Vector3() },
     uGlassF0: { value: 0 },
   };
+  /** Radians per pixel of the view (2 tan(fov_y / 2) / height), for ground patches' detail footprint. */
+  private readonly pixelAngle = { value: 1 };
   private glassF0 = 0;
   /** Window reflections on or off (off draws the impostors' own colour only). */
   reflectionsEnabled = true;
@@ -192,14 +199,28 @@ export class Compositor {
    * (ONE, ONE_MINUS_SRC_ALPHA) on colour and alpha; depth only for patches;
    * reflecting the sky where a reflectance texture says it shows glass.
    */
-  makeImpostorMaterial = (texture: THREE.Texture, kind: LayerKind = "quad", reflectance?: THREE.Texture): THREE.Material =>
+  makeImpostorMaterial = (
+    texture: THREE.Texture,
+    kind: LayerKind = "quad",
+    reflectance?: THREE.Texture,
+    detailCell: readonly [number, number] = [0, 0],
+  ): THREE.Material =>
     new THREE.RawShaderMaterial({
       glslVersion: THREE.GLSL3,
-      vertexShader: QUAD_VERTEX,
-      fragmentShader: reflectance ? REFLECTING_FRAGMENT : QUAD_FRAGMENT,
-      uniforms: reflectance
-        ? { map: { value: texture }, uOpacity: { value: 1 }, uReflectance: { value: reflectance }, ...this.shared }
-        : { map: { value: texture }, uOpacity: { value: 1 } },
+      vertexShader: kind === "ground" ? GROUND_VERTEX : QUAD_VERTEX,
+      fragmentShader: kind === "ground" ? GROUND_FRAGMENT : reflectance ? REFLECTING_FRAGMENT : QUAD_FRAGMENT,
+      uniforms:
+        kind === "ground"
+          ? {
+              map: { value: texture },
+              uOpacity: { value: 1 },
+              // Cells wrap to 32 bits, as the shader's arithmetic does.
+              uDetailCell: { value: Int32Array.of(detailCell[0], detailCell[1]) },
+              uPixelAngle: this.pixelAngle,
+            }
+          : reflectance
+            ? { map: { value: texture }, uOpacity: { value: 1 }, uReflectance: { value: reflectance }, ...this.shared }
+            : { map: { value: texture }, uOpacity: { value: 1 } },
       transparent: true,
       depthTest: kind === "ground",
       depthWrite: kind === "ground",
@@ -295,6 +316,7 @@ export class Compositor {
     (u.uRight.value as THREE.Vector3).set(right.x, right.y, right.z);
     (u.uUp.value as THREE.Vector3).set(up.x, up.y, up.z);
     u.uTanHalfY.value = Math.tan((pose.fovYDeg * Math.PI) / 360);
+    this.pixelAngle.value = (2 * u.uTanHalfY.value) / this.height;
     u.uAspect.value = this.width / this.height;
     this.shared.uEye.value.set(pose.position.x, pose.position.y, pose.position.z);
     this.shared.uGlassF0.value = this.reflectionsEnabled && this.sky.visible ? this.glassF0 : 0;

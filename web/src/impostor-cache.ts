@@ -7,6 +7,7 @@
 // the other as a replaced image does.
 import * as THREE from "three";
 import type { HeightGridLike } from "./ground";
+import { detailOrigin } from "./ground-detail";
 import { makeDrapeGeometry } from "./nearfield";
 import type { DrawOrderLike } from "./order";
 import type { V3 } from "./pose";
@@ -143,7 +144,12 @@ export class ImpostorCache {
   fadeMs: number;
 
   constructor(
-    private readonly makeMaterial: (texture: THREE.Texture, kind: LayerKind, reflectance?: THREE.Texture) => THREE.Material,
+    private readonly makeMaterial: (
+      texture: THREE.Texture,
+      kind: LayerKind,
+      reflectance?: THREE.Texture,
+      detailCell?: readonly [number, number],
+    ) => THREE.Material,
     options: CacheOptions = {},
   ) {
     this.fadeMs = Math.max(0, options.fadeMs ?? DEFAULT_FADE_MS);
@@ -260,7 +266,10 @@ export class ImpostorCache {
     const texture = makeImpostorTexture(pixels, update.width, update.height);
     const reflectance = reflectancePixels ? makeImpostorTexture(reflectancePixels, update.width, update.height) : undefined;
     const geometry = update.drape ? makeDrapeGeometry(update.drape, update.corners) : makeQuadGeometry(update.corners);
-    const quad = new THREE.Mesh(geometry, this.makeMaterial(texture, update.drape ? "ground" : "quad", reflectance));
+    const material = update.drape
+      ? this.makeMaterial(texture, "ground", reflectance, detailOrigin(update.corners))
+      : this.makeMaterial(texture, "quad", reflectance);
+    const quad = new THREE.Mesh(geometry, material);
     quad.frustumCulled = false;
     quad.matrixAutoUpdate = false;
     quad.name = `${update.drape ? "ground patch" : "impostor"} ${update.objectId}`;

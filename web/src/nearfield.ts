@@ -6,6 +6,7 @@
 // the ground hides what lies behind it within the tile.
 import * as THREE from "three";
 import type { HeightGridLike } from "./ground";
+import { detailOrigin, PERIOD_M } from "./ground-detail";
 import type { V3 } from "./pose";
 
 /**
@@ -26,7 +27,8 @@ export const MAX_PIECE_M = 1.25;
  * heights differ less (the renderer's tile mesh does the same), with texture
  * coordinates from the xy of the corners TL, TR, BR, BL: (s, t) at TL + s (TR
  * - TL) + t (BL - TL); each triangle cut into pieces of at most
- * MAX_PIECE_M in its own plane.
+ * MAX_PIECE_M in its own plane; and each point's offset from the patch's
+ * detail origin (ground-detail.ts) as attribute `ground`.
  */
 export function makeDrapeGeometry(grid: HeightGridLike, corners: V3[]): THREE.BufferGeometry {
   const { nx, ny, spacing } = grid;
@@ -43,9 +45,13 @@ export function makeDrapeGeometry(grid: HeightGridLike, corners: V3[]): THREE.Bu
   const h = (i: number, j: number) => grid.heights[j * nx + i];
   const position: number[] = [];
   const uv: number[] = [];
+  // Each point's xy less the patch's detail origin, for its detail texture.
+  const ground: number[] = [];
+  const [cx, cy] = detailOrigin(corners);
   const vertex = (x: number, y: number, z: number) => {
     position.push(x, y, z);
     uv.push((x - tl.x) / sx, (y - tl.y) / ty);
+    ground.push(x - cx * PERIOD_M, y - cy * PERIOD_M);
   };
   for (let j = 0; j + 1 < ny; j++) {
     for (let i = 0; i + 1 < nx; i++) {
@@ -90,6 +96,7 @@ export function makeDrapeGeometry(grid: HeightGridLike, corners: V3[]): THREE.Bu
   const g = new THREE.BufferGeometry();
   g.setAttribute("position", new THREE.Float32BufferAttribute(position, 3));
   g.setAttribute("uv", new THREE.Float32BufferAttribute(uv, 2));
+  g.setAttribute("ground", new THREE.Float32BufferAttribute(ground, 2));
   g.computeBoundingBox();
   g.computeBoundingSphere();
   return g;

@@ -6,6 +6,7 @@
 import { toJson } from "@bufbuild/protobuf";
 import { SceneInfoSchema } from "./gen/trompe_pb";
 import type { BlurMethod } from "./compositor";
+import { evalGroundDetailGlsl, type DetailSample } from "./ground-detail-probe";
 import { newClientCounters, statsSnapshot, type StatsSnapshot } from "./counters";
 import type { ImpostorEntry } from "./impostor-cache";
 import { parseCameraString, poseFromYawPitch, yawPitchFromForward } from "./pose";
@@ -90,6 +91,8 @@ export interface TrompeHooks {
   captureMotion(from: string, method: BlurMethod, samples?: number): Promise<MotionCapture>;
   /** The current camera and every impostor the cache holds (call when settled: no crossfade). */
   exportFrame(): ExportedFrame;
+  /** The ground detail texture's GLSL (ground-detail.ts) run on this GPU at each sample. */
+  groundDetail(samples: DetailSample[]): number[];
 }
 
 declare global {
@@ -193,6 +196,7 @@ export function installHooks(viewer: Viewer): void {
       return { width: px.width, height: px.height, data: toBase64(px.data), samples: r.blurSamples, ms };
     },
     exportFrame: () => exportFrame(viewer),
+    groundDetail: (samples: DetailSample[]) => evalGroundDetailGlsl(samples),
   };
 }
 
@@ -214,5 +218,6 @@ export function installIdleHooks(): void {
     exportFrame: () => {
       throw notRunning();
     },
+    groundDetail: (samples: DetailSample[]) => evalGroundDetailGlsl(samples),
   };
 }

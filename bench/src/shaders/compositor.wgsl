@@ -72,11 +72,22 @@ struct QuadOut {
   @location(1) opacity: f32,
   // The point on the quad less the eye, in scene axes.
   @location(2) from_eye: vec3<f32>,
+  // Ground patches: the point's xy less its patch's detail origin, and that
+  // origin's cell (cluster/core/src/ground_detail.rs).
+  @location(3) ground: vec2<f32>,
+  @location(4) @interpolate(flat) cell: vec2<u32>,
 };
 
 @vertex
-fn quad_vs(@location(0) clip: vec4<f32>, @location(1) uv: vec2<f32>, @location(2) opacity: f32, @location(3) from_eye: vec3<f32>) -> QuadOut {
-  return QuadOut(clip, uv, opacity, from_eye);
+fn quad_vs(
+  @location(0) clip: vec4<f32>,
+  @location(1) uv: vec2<f32>,
+  @location(2) opacity: f32,
+  @location(3) from_eye: vec3<f32>,
+  @location(4) ground: vec2<f32>,
+  @location(5) cell: vec2<u32>,
+) -> QuadOut {
+  return QuadOut(clip, uv, opacity, from_eye, ground, cell);
 }
 
 // REFLECTING_FRAGMENT in web/src/compositor.ts (QUAD_FRAGMENT where g is
@@ -95,4 +106,85 @@ fn quad_fs(v: QuadOut) -> @location(0) vec4<f32> {
     c = vec4<f32>(c.rgb + r.r * f * sky_lookup(reflect(d, n)), c.a);
   }
   return c * v.opacity;
+}
+
+// The ground detail texture, as cluster/core/src/ground_detail.rs
+// detail_from_origin computes it (and web/src/ground-detail.ts in GLSL);
+// DETAIL_OCTAVES, (wavelength, amplitude, seed, cells per period) per
+// octave, two per kind, is prepended from the Rust table.
+fn lowbias32(x0: u32) -> u32 {
+  var x = x0;
+  x = x ^ (x >> 16u);
+  x = x * 0x7feb352du;
+  x = x ^ (x >> 15u);
+  x = x * 0x846ca68bu;
+  return x ^ (x >> 16u);
+}
+
+fn lattice(i: u32, j: u32, seed: u32) -> f32 {
+  let h = lowbias32(i ^ lowbias32(j ^ lowbias32(seed)));
+  return f32(h >> 8u) / 8388608.0 - 1.0;
+}
+
+fn quintic(t: f32) -> f32 {
+  return t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
+}
+
+fn detail_fade(footprint: f32, wavelength: f32) -> f32 {
+  let t = clamp((footprint / wavelength - 0.125) / (1.0 / 3.0 - 0.125), 0.0, 1.0);
+  return 1.0 - t * t * (3.0 - 2.0 * t);
+}
+
+fn ground_detail(kind: u32, cell: vec2<u32>, local: vec2<f32>, footprint: f32) -> f32 {
+  var d = 1.0;
+  if (kind < 1u || kind > 3u) {
+    return d;
+  }
+  for (var k = 0u; k < 2u; k = k + 1u) {
+    let o = DETAIL_OCTAVES[(kind - 1u) * 2u + k];
+    let w = detail_fade(footprint, o.x);
+    if (w == 0.0) {
+      continue;
+    }
+    let q = local / o.x;
+    let c = floor(q);
+    let m = u32(o.w);
+    let seed = u32(o.z);
+    let i = cell.x * m + u32(i32(c.x));
+    let j = cell.y * m + u32(i32(c.y));
+    let u = quintic(q.x - c.x);
+    let v = quintic(q.y - c.y);
+    let h00 = lattice(i, j, seed);
+    let h10 = lattice(i + 1u, j, seed);
+    let h01 = lattice(i, j + 1u, seed);
+    let h11 = lattice(i + 1u, j + 1u, seed);
+    let lo = h00 + u * (h10 - h00);
+    let hi = h01 + u * (h11 - h01);
+    d = d + o.y * w * (lo + v * (hi - lo));
+  }
+  return d;
+}
+
+fn srgb_decode(c: vec3<f32>) -> vec3<f32> {
+  return select(pow((c + 0.055) / 1.055, vec3<f32>(2.4)), c / 12.92, c <= vec3<f32>(0.04045));
+}
+
+fn srgb_encode(l0: vec3<f32>) -> vec3<f32> {
+  let l = clamp(l0, vec3<f32>(0.0), vec3<f32>(1.0));
+  return select(1.055 * pow(l, vec3<f32>(1.0 / 2.4)) - 0.055, 12.92 * l, l <= vec3<f32>(0.0031308));
+}
+
+// A draped ground patch: opaque, its alpha naming each texel's detail
+// texture (255 - kind), which multiplies the texel's albedo, hence its
+// linear radiance, at the pixel's footprint on the ground (distance over
+// the focal length in pixels, as the renderer's).
+@fragment
+fn ground_fs(v: QuadOut) -> @location(0) vec4<f32> {
+  let c = textureSample(image, linear, v.uv);
+  let size = vec2<i32>(textureDimensions(image));
+  let at = clamp(vec2<i32>(floor(v.uv * vec2<f32>(size))), vec2<i32>(0), size - 1);
+  let kind = u32(round((1.0 - textureLoad(image, at, 0).a) * 255.0));
+  let footprint = length(v.from_eye) * 2.0 * sky.view.z / sky.view.y;
+  let d = ground_detail(kind, v.cell, v.ground, footprint);
+  return vec4<f32>(srgb_encode(srgb_decode(c.rgb) * d), 1.0) * v.opacity;
 }

@@ -14,6 +14,7 @@
 
 pub mod camera;
 pub mod geometry;
+pub mod ground_detail;
 pub mod hash;
 pub mod image;
 pub mod impostor;

@@ -11,6 +11,7 @@
 //! renders it.
 
 use glam::{DVec2, Vec3};
+use trompe_core::ground_detail::{self, fade, DetailKind};
 use trompe_core::hash::mix64;
 use trompe_core::scene::source::GroundClass;
 
@@ -44,17 +45,11 @@ pub fn albedo(class: GroundClass, p: DVec2, n: Vec3, footprint: f64) -> Vec3 {
     stationary * detail(class, p, footprint)
 }
 
-/// The detail texture alone (mean 1, wavelengths under a metre): what an
-/// orthophoto, whose texels are larger, is multiplied by.
+/// The detail texture alone (mean 1, wavelengths of a centimetre or a
+/// few): what an orthophoto, whose texels are larger, is multiplied by. The
+/// client adds it to ground patches itself ([`trompe_core::ground_detail`]).
 pub fn detail(class: GroundClass, p: DVec2, footprint: f64) -> f32 {
-    let o = Octaves { p, footprint };
-    match class {
-        // Blades, and the tufts they stand in.
-        GroundClass::Grass | GroundClass::Footprint => 1.0 + 0.3 * o.noise(0.05, 11) + 0.2 * o.noise(0.015, 12),
-        // Aggregate grain.
-        GroundClass::Road | GroundClass::Parking => 1.0 + 0.25 * o.noise(0.012, 13) + 0.12 * o.noise(0.04, 14),
-        GroundClass::Sidewalk => 1.0 + 0.1 * o.noise(0.01, 15) + 0.06 * o.noise(0.05, 16),
-    }
+    ground_detail::detail(DetailKind::of(class), p, footprint)
 }
 
 /// Asphalt: slow wear, and patches of newer or older surface with sharp
@@ -112,15 +107,6 @@ impl Octaves {
             w * value_noise(self.p / wavelength, seed)
         }
     }
-}
-
-/// Weight of detail of size `wavelength` seen with a pixel `footprint`:
-/// 1 while a pixel is under an eighth of it, 0 from a third of it (short
-/// of the Nyquist limit, so what is left is well resolved), smoothstep
-/// between.
-fn fade(footprint: f64, wavelength: f64) -> f32 {
-    let t = ((footprint / wavelength - 0.125) / (1.0 / 3.0 - 0.125)).clamp(0.0, 1.0) as f32;
-    1.0 - t * t * (3.0 - 2.0 * t)
 }
 
 /// Value noise: lattice values in [-1, 1] at integer points, quintic

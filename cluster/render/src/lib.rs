@@ -42,6 +42,7 @@ pub use light::{Lighting, SUN_DIAMETER_DEG};
 use rayon::prelude::*;
 use std::sync::{Arc, OnceLock};
 use trompe_core::camera::Camera;
+use trompe_core::ground_detail::{DetailKind, FINEST_SHIPPED_M};
 use trompe_core::hash::{mix64, GOLDEN_GAMMA};
 pub use trompe_core::image::{Image, ImageError};
 use trompe_core::impostor::ImpostorPlane;
@@ -435,7 +436,9 @@ impl Renderer {
 
     /// The ground patch of a terrain tile, or of one detail block of it:
     /// its lit ground seen from straight above, one texel per
-    /// `patch.texel` square, opaque over the whole patch. Primary rays see only the terrain (what stands on it
+    /// `patch.texel` square, opaque over the whole patch, with each texel's
+    /// detail texture in its alpha ([`DetailKind::alpha`]); the detail
+    /// itself is finer than any patch's texels and left to the client. Primary rays see only the terrain (what stands on it
     /// stays in its own impostors); shadow rays see the whole scene, and the
     /// shading is the reference frame's, which for the lambertian ground
     /// does not depend on where it is seen from.
@@ -451,7 +454,9 @@ impl Renderer {
             standing: None,
         };
         let above = b.max.z + 10.0;
-        let pixel_angle = patch.texel_x.max(patch.texel_y) / (above - b.min.z);
+        // Shaded at the texel's footprint, and never finer than the detail
+        // texture's: the client adds that, so a patch must leave it out.
+        let pixel_angle = patch.texel_x.max(patch.texel_y).max(FINEST_SHIPPED_M) / (above - b.min.z);
         let w = patch.width;
         let mut rgba = vec![0u8; (w * patch.height * 4) as usize];
         rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
@@ -460,7 +465,11 @@ impl Renderer {
                     let (x, y) = patch.sample(i, j as u32, sx, sy);
                     (DVec3::new(x, y, above), DVec3::NEG_Z)
                 });
-                row[(i * 4) as usize..][..4].copy_from_slice(&texel);
+                // Opaque: the alpha byte names the detail texture the
+                // client adds to this texel's ground.
+                let (x, y) = patch.sample(i, j as u32, 0.5, 0.5);
+                let kind = DetailKind::of(self.scene.ground.class_at(x, y));
+                row[(i * 4) as usize..][..4].copy_from_slice(&[texel[0], texel[1], texel[2], kind.alpha()]);
             }
         });
         Image { width: w, height: patch.height, rgba, reflectance: None }
@@ -958,6 +967,11 @@ mod tests {
         let patch = GroundPatch::of(&scene, tile.id).unwrap();
         let img = r.render_ground(&patch);
         assert_eq!(img.covered(), (patch.width * patch.height) as usize, "opaque over the whole tile");
+        // Each texel's alpha names the detail texture of the ground at its centre.
+        for (k, px) in img.rgba.chunks_exact(4).enumerate() {
+            let (x, y) = patch.sample(k as u32 % patch.width, k as u32 / patch.width, 0.5, 0.5);
+            assert_eq!(DetailKind::from_alpha(px[3]), Some(DetailKind::of(scene.ground.class_at(x, y))), "texel {k}");
+        }
         // A frame from 40 m straight above the tile's centre, 1 px = 1 texel.
         let c = tile.bounds.center();
         let h = scene.terrain.sample(c.x, c.y);
