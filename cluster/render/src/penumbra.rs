@@ -169,67 +169,7 @@ impl PenumbraLimitMap {
                 }
             }
         });
-        let nu = window.nu;
-        let r = margin as isize;
-        let inv_tan = 1.0 / frame.tan_radius;
-        let mut limits = vec![Limits::NONE; nu * window.nv];
-        limits.chunks_mut(nu).enumerate().for_each(|(j, row)| {
-            for (i, out) in row.iter_mut().enumerate() {
-                let (oi, oj) = ((i + margin) as isize, (j + margin) as isize);
-                let at = |di: isize, dj: isize| depth[((oj + dj) as usize) * outer.nu + (oi + di) as usize] as f64;
-                let own = at(0, 0);
-                if !own.is_finite() {
-                    continue;
-                }
-                // Where the shadow of a nearer surface at offset (di, dj)
-                // begins on this ray: the edge is half a texel short of
-                // that surface's texel centre.
-                let start = |di: isize, dj: isize| {
-                    let other = at(di, dj);
-                    let d = ((di * di + dj * dj) as f64).sqrt() * h;
-                    (other < own).then_some((other + (d - 0.5 * h) * inv_tan, other))
-                };
-                let window = || (-r..=r).flat_map(move |dj| (-r..=r).map(move |di| (di, dj))).filter(|o| *o != (0, 0));
-                // Outer penumbra: the nearer surface whose shadow reaches
-                // this ray first, if before its own surface...
-                let mut best = (own, f64::INFINITY, (0, 0));
-                for (di, dj) in window() {
-                    if let Some((z, c)) = start(di, dj) {
-                        if z < best.0 {
-                            best = (z, c, (di, dj));
-                        }
-                    }
-                }
-                if best.1.is_finite() {
-                    // ...and the first on the other side of the gap.
-                    let (bi, bj) = best.2;
-                    let mut facing = (f64::INFINITY, f64::INFINITY);
-                    for (di, dj) in window().filter(|(di, dj)| di * bi + dj * bj < 0) {
-                        if let Some((z, c)) = start(di, dj) {
-                            if z < facing.0 {
-                                facing = (z, c);
-                            }
-                        }
-                    }
-                    *out = Limits { c: best.1 as f32, p: best.0 as f32, c2: facing.1 as f32, p2: facing.0 as f32 };
-                    continue;
-                }
-                // Inner penumbra: its own surface is the occluder, up to
-                // the nearest texel beyond where that surface ends that
-                // meets the deepest surface around (the receiver: a texel
-                // that meets a lower leaf of the same crown is still shade).
-                let deepest = window().map(|(di, dj)| at(di, dj)).filter(|d| d.is_finite()).fold(own, f64::max);
-                let mut inner = r as f64 * h;
-                for (di, dj) in window() {
-                    let d = ((di * di + dj * dj) as f64).sqrt() * h;
-                    let other = at(di, dj);
-                    if other - own > EDGE_SLOPE * d && other > deepest - EDGE_SLOPE * r as f64 * h {
-                        inner = inner.min(d - 0.5 * h);
-                    }
-                }
-                *out = Limits { c: own as f32, p: (own - inner * inv_tan) as f32, ..Limits::NONE };
-            }
-        });
+        let limits = Neighbourhood::new(margin, h, frame.tan_radius).limits(&depth, outer.nu, &window, true);
         PenumbraLimitMap { frame: *frame, window, limits }
     }
 
@@ -271,6 +211,126 @@ impl PenumbraLimitMap {
         }
         texels.iter().zip(weights).map(|(t, w)| w * t.fraction(q.z, bias)).sum()
     }
+}
+
+/// A texel's neighbours within `r` texels, nearest first, for the second
+/// pass of a map's build. Each search over them is a minimum, so it stops
+/// where no farther neighbour could beat what it has found: a shadow
+/// starts `(d - h/2) / tan` behind its occluder, and no occluder in the
+/// square lies nearer than the square's least depth. Equal candidates go
+/// to the one first in row order, as an exhaustive scan would pick.
+struct Neighbourhood {
+    r: usize,
+    h: f64,
+    inv_tan: f64,
+    /// (di, dj, distance in metres, row-order index), by distance then index.
+    offsets: Vec<(isize, isize, f64, usize)>,
+}
+
+impl Neighbourhood {
+    fn new(r: usize, h: f64, tan_radius: f64) -> Neighbourhood {
+        let ri = r as isize;
+        let side = 2 * ri + 1;
+        let mut offsets: Vec<_> = (-ri..=ri)
+            .flat_map(|dj| (-ri..=ri).map(move |di| (di, dj)))
+            .filter(|o| *o != (0, 0))
+            .map(|(di, dj)| (di, dj, ((di * di + dj * dj) as f64).sqrt() * h, ((dj + ri) * side + di + ri) as usize))
+            .collect();
+        offsets.sort_by(|a, b| a.2.total_cmp(&b.2).then(a.3.cmp(&b.3)));
+        Neighbourhood { r, h, inv_tan: 1.0 / tan_radius, offsets }
+    }
+
+    /// The limits of every texel of `window`, from the first surface's
+    /// depth on each ray of `window` grown by `r` (rows of `outer_nu`).
+    /// Without `prune`, every search scans the whole square.
+    fn limits(&self, depth: &[f32], outer_nu: usize, window: &Window, prune: bool) -> Vec<Limits> {
+        let (nu, nv, r) = (window.nu, window.nv, self.r);
+        // The least depth of each texel's square, and its greatest finite one.
+        let least = square_fold(depth, outer_nu, window, r, f32::INFINITY, f32::min);
+        let finite: Vec<f32> = depth.iter().map(|&d| if d.is_finite() { d } else { f32::NEG_INFINITY }).collect();
+        let deepest = square_fold(&finite, outer_nu, window, r, f32::NEG_INFINITY, f32::max);
+        let mut limits = vec![Limits::NONE; nu * nv];
+        for (k, out) in limits.iter_mut().enumerate() {
+            let (i, j) = (k % nu, k / nu);
+            let at = |di: isize, dj: isize| depth[(j + r).wrapping_add_signed(dj) * outer_nu + (i + r).wrapping_add_signed(di)] as f64;
+            let floor = if prune { least[k] as f64 } else { f64::NEG_INFINITY };
+            *out = self.texel(at, floor, deepest[k] as f64);
+        }
+        limits
+    }
+
+    /// One texel's limits: `at` gives the depth at an offset, `floor` is
+    /// at most every depth of the square, `deepest` its deepest finite one.
+    fn texel(&self, at: impl Fn(isize, isize) -> f64, floor: f64, deepest: f64) -> Limits {
+        let own = at(0, 0);
+        if !own.is_finite() {
+            return Limits::NONE;
+        }
+        let (h, inv_tan) = (self.h, self.inv_tan);
+        // Where the shadow of the nearer surface at an offset begins on
+        // this ray: the edge is half a texel short of that surface's
+        // texel centre; and the earliest such start could be, that far out.
+        let start = |di: isize, dj: isize, d: f64| {
+            let other = at(di, dj);
+            (other < own).then_some((other + (d - 0.5 * h) * inv_tan, other))
+        };
+        let bound = |d: f64| floor + (d - 0.5 * h) * inv_tan;
+        // Outer penumbra: the nearer surface whose shadow reaches this ray
+        // first, if before its own surface...
+        // (An equal start does not displace its own surface: index 0.)
+        let (mut best, mut best_c, mut best_at) = ((own, 0), f64::INFINITY, (0, 0));
+        for &(di, dj, d, idx) in &self.offsets {
+            if bound(d) > best.0 {
+                break;
+            }
+            if let Some((z, c)) = start(di, dj, d) {
+                if (z, idx) < best {
+                    (best, best_c, best_at) = ((z, idx), c, (di, dj));
+                }
+            }
+        }
+        if best_c.is_finite() {
+            // ...and the first on the other side of the gap.
+            let (bi, bj) = best_at;
+            let (mut facing, mut facing_c) = ((f64::INFINITY, usize::MAX), f64::INFINITY);
+            for &(di, dj, d, idx) in self.offsets.iter().filter(|(di, dj, ..)| di * bi + dj * bj < 0) {
+                if bound(d) > facing.0 {
+                    break;
+                }
+                if let Some((z, c)) = start(di, dj, d) {
+                    if (z, idx) < facing {
+                        (facing, facing_c) = ((z, idx), c);
+                    }
+                }
+            }
+            return Limits { c: best_c as f32, p: best.0 as f32, c2: facing_c as f32, p2: facing.0 as f32 };
+        }
+        // Inner penumbra: its own surface is the occluder, up to the
+        // nearest texel beyond where that surface ends that meets the
+        // deepest surface around (the receiver: a texel that meets a lower
+        // leaf of the same crown is still shade).
+        let reach = self.r as f64 * h;
+        let ends = self.offsets.iter().take_while(|o| o.2 - 0.5 * h < reach).find(|&&(di, dj, d, _)| {
+            let other = at(di, dj);
+            other - own > EDGE_SLOPE * d && other > deepest - EDGE_SLOPE * reach
+        });
+        let inner = ends.map_or(reach, |&(.., d, _)| reach.min(d - 0.5 * h));
+        Limits { c: own as f32, p: (own - inner * inv_tan) as f32, ..Limits::NONE }
+    }
+}
+
+/// `fold` of `values` over the `(2r + 1)`-texel square around each texel
+/// of `window`, from the values of that window grown by `r` on every side
+/// (rows of `outer_nu`), row pass then column pass.
+fn square_fold(values: &[f32], outer_nu: usize, window: &Window, r: usize, init: f32, fold: fn(f32, f32) -> f32) -> Vec<f32> {
+    let (nu, nv) = (window.nu, window.nv);
+    let mut rows = vec![init; nu * (nv + 2 * r)];
+    for (row, out) in values.chunks(outer_nu).zip(rows.chunks_mut(nu)) {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = row[i..=i + 2 * r].iter().copied().fold(init, fold);
+        }
+    }
+    (0..nu * nv).map(|k| (0..=2 * r).map(|dj| rows[(k / nu + dj) * nu + k % nu]).fold(init, &fold)).collect()
 }
 
 #[cfg(test)]
@@ -365,5 +425,73 @@ mod tests {
         }
         assert!(penumbra > 40, "the penumbra spans {penumbra} texels");
         assert!(worst < 1e-4, "worst error {worst}");
+    }
+    /// The second pass by its definition: every search scans the whole
+    /// square in row order, keeping the first of equal candidates.
+    fn limits_by_scan(depth: &[f32], outer_nu: usize, window: &Window, r: usize, tan_radius: f64) -> Vec<Limits> {
+        let (h, ri, inv_tan) = (window.texel, r as isize, 1.0 / tan_radius);
+        let square = || (-ri..=ri).flat_map(move |dj| (-ri..=ri).map(move |di| (di, dj))).filter(|o| *o != (0, 0));
+        let dist = |di: isize, dj: isize| ((di * di + dj * dj) as f64).sqrt() * h;
+        let mut out = vec![Limits::NONE; window.nu * window.nv];
+        for j in 0..window.nv {
+            for i in 0..window.nu {
+                let at = |di: isize, dj: isize| depth[(j as isize + ri + dj) as usize * outer_nu + (i as isize + ri + di) as usize] as f64;
+                let own = at(0, 0);
+                if !own.is_finite() {
+                    continue;
+                }
+                let start = |di, dj| (at(di, dj) < own).then(|| (at(di, dj) + (dist(di, dj) - 0.5 * h) * inv_tan, at(di, dj)));
+                let first = |side: &dyn Fn(isize, isize) -> bool| {
+                    let mut best = (f64::INFINITY, f64::INFINITY, (0, 0));
+                    for (di, dj) in square().filter(|&(di, dj)| side(di, dj)) {
+                        if let Some((z, c)) = start(di, dj).filter(|s| s.0 < best.0) {
+                            best = (z, c, (di, dj));
+                        }
+                    }
+                    best
+                };
+                let best = first(&|_, _| true);
+                out[j * window.nu + i] = if best.0 < own {
+                    let (bi, bj) = best.2;
+                    let facing = first(&|di, dj| di * bi + dj * bj < 0);
+                    Limits { c: best.1 as f32, p: best.0 as f32, c2: facing.1 as f32, p2: facing.0 as f32 }
+                } else {
+                    let deepest = square().map(|(di, dj)| at(di, dj)).filter(|d| d.is_finite()).fold(own, f64::max);
+                    let reach = r as f64 * h;
+                    let edge = |(di, dj): (isize, isize)| {
+                        let d = dist(di, dj);
+                        (at(di, dj) - own > EDGE_SLOPE * d && at(di, dj) > deepest - EDGE_SLOPE * reach).then_some(d - 0.5 * h)
+                    };
+                    let inner = square().filter_map(edge).fold(reach, f64::min);
+                    Limits { c: own as f32, p: (own - inner * inv_tan) as f32, ..Limits::NONE }
+                };
+            }
+        }
+        out
+    }
+
+    /// The pruned searches find exactly what scanning the whole square
+    /// finds, on depths with sky gaps, cliffs, thin slits and many exact
+    /// ties (depths on a coarse grid), at several reaches.
+    #[test]
+    fn the_pruned_second_pass_equals_the_exhaustive_scan() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (r, tan_radius, h) in [(1, 0.00465, 0.05), (4, 0.00465, 0.05), (9, 0.0262, 0.1), (16, 0.00465, 0.4)] {
+            let window = Window { u0: 0.0, v0: 0.0, texel: h, nu: 37, nv: 29 };
+            let outer = window.grown(r);
+            let depth: Vec<f32> = (0..outer.nu * outer.nv)
+                .map(|_| match rng.gen_range(0..10) {
+                    0 => f32::INFINITY,
+                    1..=3 => 40.0,
+                    4..=6 => 40.0 - rng.gen_range(0..8) as f32 * 2.5,
+                    _ => rng.gen_range(0.0..40.0),
+                })
+                .collect();
+            let n = Neighbourhood::new(r, h, tan_radius);
+            let want = limits_by_scan(&depth, outer.nu, &window, r, tan_radius);
+            assert_eq!(n.limits(&depth, outer.nu, &window, false), want, "unpruned, r = {r}");
+            assert_eq!(n.limits(&depth, outer.nu, &window, true), want, "pruned, r = {r}");
+        }
     }
 }
