@@ -247,8 +247,9 @@ impl ImpostorPlane {
     /// `turned` (the same eye, looking where the turn will have taken it):
     /// the plane faces `cam`, and the quad also holds what `turned` will
     /// see of the object, so the image is not uncovered before it has
-    /// arrived. (An object around the eye keeps `cam`'s frustum: the
-    /// turned one's, on `cam`'s plane, would reach far off.)
+    /// arrived. (For an object around the eye, the quad holds both
+    /// frustums where the turned one meets `cam`'s plane; either way, it
+    /// is kept within twice the widened frustum.)
     pub fn plan_turning(bounds: &Aabb, cam: &Camera, turned: Option<&Camera>, res: &Resolution) -> Option<ImpostorPlane> {
         if !cam.may_see(bounds, FRUSTUM_MARGIN) {
             return None;
@@ -274,7 +275,17 @@ impl ImpostorPlane {
                     None => now,
                 }
             }
-            None => plane.frustum_rect(cam, FRUSTUM_MARGIN)?,
+            // Around the eye, the widened frustum, and while turning the
+            // turned one's too (within the same bound): a building beside
+            // the path that fills the view is otherwise uncovered by the
+            // first degrees of the turn.
+            None => {
+                let now = plane.frustum_rect(cam, FRUSTUM_MARGIN)?;
+                match turned.and_then(|t| plane.frustum_rect(t, FRUSTUM_MARGIN)) {
+                    Some(then) => now.extended(&then, most),
+                    None => now,
+                }
+            }
         };
         // Snap to whole pixels, with EDGE_TEXELS to spare on every side for
         // antialiased edges and terrain seams.
@@ -545,6 +556,25 @@ mod tests {
         assert!(planned.staleness(&b, &turned).covered && planned.staleness(&b, &now).covered);
         assert!(planned.width > plain.width && planned.width < 3 * now.width);
         assert_eq!(planned.plane.n, plain.plane.n);
+    }
+
+    /// A building around the eye, filling the view, the view turning
+    /// left: the plan for the turn reaches into what the turned view sees
+    /// (its quad is wider, towards the turn), within twice the widened
+    /// frustum; a turn too far to meet the plane keeps the frustum of now.
+    #[test]
+    fn a_plan_for_a_turn_around_the_eye_reaches_towards_the_turn() {
+        let b = unit_box_at(DVec3::new(15.0, 0.0, 5.0), DVec3::new(14.0, 40.0, 5.0));
+        let (now, turned) = (cam("0,0,2,0,0"), cam("0,0,2,30,0"));
+        let res = Resolution::default();
+        let plain = ImpostorPlane::plan(&b, &now, &res).unwrap();
+        let planned = ImpostorPlane::plan_turning(&b, &now, Some(&turned), &res).unwrap();
+        let span = |p: &ImpostorPlane| p.rect.hi[0] - p.rect.lo[0];
+        assert!(span(&planned) > 1.5 * span(&plain) && span(&planned) < 2.01 * span(&plain), "{} against {}", span(&planned), span(&plain));
+        assert!((planned.rect.hi[0] - plain.rect.hi[0]).abs() < 0.01 * span(&plain), "it grows only towards the turn (left)");
+        assert!(planned.rect.lo[0] < plain.rect.lo[0]);
+        let away = ImpostorPlane::plan_turning(&b, &now, Some(&cam("0,0,2,120,0")), &res).unwrap();
+        assert_eq!(away.rect, plain.rect);
     }
 
     /// Eq. 3 solved for the error: a sideways move of f metres shows a bar of

@@ -87,6 +87,17 @@ pub const MIN_TURN_RATE: f64 = 0.05;
 /// What a render for the turn ahead is worth against one in view now: its
 /// priority is scaled by this, so it ranks below what is seen.
 pub const TURN_PRIORITY: f64 = 1e-3;
+/// A visitor who has looked around will look around again: beside each
+/// side of the view a band of yaw is kept ready, as wide as the fastest
+/// recent turn covers in this long ([`View::look_band`])...
+pub const LOOK_BAND_LEAD_S: f64 = 1.0;
+/// ...that turn forgotten by a factor of e every this many seconds...
+pub const LOOK_MEMORY_S: f64 = 30.0;
+/// ...and at most this wide, radians (90 degrees: with a 90 degree view,
+/// half the horizon around).
+pub const MAX_LOOK_BAND: f64 = std::f64::consts::FRAC_PI_2;
+/// What a render for the band is worth against one for the turn ahead.
+pub const LOOK_BAND_PRIORITY: f64 = 0.1 * TURN_PRIORITY;
 
 impl Default for Settings {
     fn default() -> Self {
@@ -111,22 +122,32 @@ pub struct View {
     /// How fast the view turns about the vertical, radians per second
     /// (positive: yaw increasing, to the left).
     pub turn_rate: f64,
+    /// Yaw beside each side of the view, radians, whose objects are kept
+    /// ready for a look around ([`LOOK_BAND_LEAD_S`]); 0 for a view that
+    /// has not turned lately.
+    pub look_band: f64,
     /// Seconds on the client's clock.
     pub time_s: f64,
 }
 
 impl View {
     pub fn still(camera: Camera) -> Self {
-        View { camera, velocity: DVec3::ZERO, turn_rate: 0.0, time_s: 0.0 }
+        View { camera, velocity: DVec3::ZERO, turn_rate: 0.0, look_band: 0.0, time_s: 0.0 }
     }
 
     /// Where the view will look after turning for `lead_s` at its rate (the
     /// same eye; None where the camera cannot be turned, looking straight
     /// up or down).
     pub fn turned(&self, lead_s: f64) -> Option<Camera> {
+        self.yawed(self.turn_rate * lead_s)
+    }
+
+    /// The view turned `angle` radians about the vertical (positive: to
+    /// the left), from the same eye; None where it cannot be turned.
+    pub fn yawed(&self, angle: f64) -> Option<Camera> {
         let c = &self.camera;
         let f = c.forward;
-        let yaw = f.y.atan2(f.x).to_degrees() + (self.turn_rate * lead_s).to_degrees();
+        let yaw = f.y.atan2(f.x).to_degrees() + angle.to_degrees();
         let pitch = f.z.clamp(-1.0, 1.0).asin().to_degrees();
         let pose = trompe_core::camera::Pose { eye: c.eye, yaw_deg: yaw, pitch_deg: pitch };
         Camera::from_pose(&pose, c.fov_y_deg, c.width, c.height).ok()
@@ -368,6 +389,8 @@ pub struct Decision {
     pub in_flight: usize,
     /// Out of view, in the view the turn will bring ([`Settings::predict_turns`]).
     pub turn_ahead: usize,
+    /// Out of view and not ahead, in the band kept ready beside it ([`View::look_band`]).
+    pub look_band: usize,
 }
 
 /// Eq. 3's terms for `bounds` seen from `cam`: the distance `z` to its
@@ -559,13 +582,23 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
     let nodes = cut_for(scene, view, cache, settings, occlusion.as_ref(), &mut d);
     let turning = settings.predict_turns && view.turn_rate.abs() >= MIN_TURN_RATE;
     let ahead = if turning { view.turned(TURN_LEAD_S) } else { None };
+    let band =
+        if settings.predict_turns && view.look_band > 0.0 { [1.0, -1.0].map(|s| view.yawed(s * view.look_band)) } else { [None, None] };
     let mut near = Vec::new();
     for o in nodes.into_iter().map(|id| &scene.objects[id as usize]) {
         let in_view = cam.may_see(&o.bounds, 1.0);
         let hidden = occlusion.as_ref().is_some_and(|h| h.hides(&o.bounds));
-        if let Some(ahead) = ahead.as_ref().filter(|a| !in_view && !hidden && a.may_see(&o.bounds, 1.0)) {
-            turn_ahead(o, view, ahead, cache, settings, &mut d);
-            continue;
+        if !in_view && !hidden {
+            if let Some(ahead) = ahead.as_ref().filter(|a| a.may_see(&o.bounds, 1.0)) {
+                d.turn_ahead += 1;
+                out_of_view(o, view, ahead, TURN_PRIORITY, cache, settings, &mut d);
+                continue;
+            }
+            if let Some(side) = band.iter().flatten().find(|c| c.may_see(&o.bounds, 1.0)) {
+                d.look_band += 1;
+                out_of_view(o, view, side, LOOK_BAND_PRIORITY, cache, settings, &mut d);
+                continue;
+            }
         }
         if !in_view || hidden {
             d.culled += 1;
@@ -617,7 +650,11 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
                 continue;
             }
         }
-        let Some((plane, predicted)) = plan_ahead(&o.bounds, view, lifetime, settings, ahead.as_ref()) else {
+        // Turning, the quad also holds what the turn brings; still after
+        // looking around, what the band on the object's side sees.
+        let side = if cam.right.dot(o.bounds.center() - cam.eye) < 0.0 { &band[0] } else { &band[1] };
+        let also = ahead.as_ref().or(side.as_ref());
+        let Some((plane, predicted)) = plan_ahead(&o.bounds, view, lifetime, settings, also) else {
             d.culled += 1;
             if cache.pending.contains_key(&o.id) {
                 d.cancelled.push(o.id);
@@ -666,13 +703,16 @@ pub fn settled(scene: &Scene, view: &View, settings: &Settings) -> Vec<(u32, Ren
     shown
 }
 
-/// An object out of view that the turn will bring into it: kept if the
-/// client has it or it is on its way (however it was planned: a turn about
-/// the eye adds no parallax), else asked for from the turned camera at
-/// [`TURN_PRIORITY`].
-fn turn_ahead(o: &SceneObject, view: &View, ahead: &Camera, cache: &ImpostorCache, settings: &Settings, d: &mut Decision) {
-    d.turn_ahead += 1;
-    if cache.current(o.id).is_some() {
+/// An object out of view that a turn will bring into it (seen from
+/// `ahead`, the view turned): kept if it is on its way, or if the client
+/// has it and it covers what `ahead` sees (a turn about the eye adds no
+/// parallax), else
+/// asked for from `ahead` at its priority there times `weight`.
+fn out_of_view(o: &SceneObject, view: &View, ahead: &Camera, weight: f64, cache: &ImpostorCache, settings: &Settings, d: &mut Decision) {
+    // (What the client has is kept while it covers the turned view; a
+    // render on its way is judged once it arrives.)
+    let covers = |c: &Cached| c.target.plane().is_none_or(|p| p.staleness(&o.bounds, ahead).covered);
+    if cache.pending.contains_key(&o.id) || cache.shown.get(&o.id).is_some_and(covers) {
         return;
     }
     // A near tile comes as its patch once in view; its impostor would be wasted.
@@ -685,7 +725,7 @@ fn turn_ahead(o: &SceneObject, view: &View, ahead: &Camera, cache: &ImpostorCach
         return;
     };
     let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
-    let p = priority(screen_area(&plane, ahead), None, reuse_weight(lifetime), cost) * TURN_PRIORITY;
+    let p = priority(screen_area(&plane, ahead), None, reuse_weight(lifetime), cost) * weight;
     d.requests.push(Request {
         object: o.id,
         target: RenderTarget::Impostor(plane),
@@ -771,6 +811,51 @@ mod tests {
         assert_eq!(count(still(&c), Settings::default()), in_view);
         assert_eq!(count(left, Settings { predict_turns: false, ..Settings::default() }), in_view);
         assert!(count(View { turn_rate: -left.turn_rate, ..left }, Settings::default()) > in_view, "a turn right asks for the right");
+    }
+
+    /// A view that has turned lately keeps a band beside each side ready:
+    /// it asks for what lies in it on both sides, ranked below all in
+    /// view, keeps what the client has there, and does not cancel renders
+    /// on their way there; a view that has not turned, or the setting off,
+    /// asks for none of it and cancels them.
+    #[test]
+    fn a_view_that_looked_around_keeps_a_band_beside_it_ready() {
+        let s = scene();
+        let c = cam(&s, 0.0, -140.0, 90.0);
+        let band = View { look_band: 0.5, ..still(&c) };
+        let d = decide(&s, &band, &ImpostorCache::default(), &Settings::default());
+        let (seen, beyond): (Vec<&Request>, Vec<&Request>) =
+            d.requests.iter().partition(|r| c.may_see(&s.objects[r.object as usize].bounds, 1.0));
+        let sides = [band.yawed(0.5).unwrap(), band.yawed(-0.5).unwrap()];
+        let (mut west, mut east) = (0, 0);
+        for r in &beyond {
+            let b = &s.objects[r.object as usize].bounds;
+            assert!(sides.iter().any(|side| side.may_see(b, 1.0)), "object {} is neither in view nor in the band", r.object);
+            if b.center().x < c.eye.x {
+                west += 1;
+            } else {
+                east += 1;
+            }
+        }
+        assert!(west > 0 && east > 0 && d.look_band >= beyond.len(), "{west} west, {east} east of {} in the band", d.look_band);
+        let lowest_seen = seen.iter().map(|r| r.priority).fold(f64::INFINITY, f64::min);
+        let highest_beyond = beyond.iter().map(|r| r.priority).fold(0.0, f64::max);
+        assert!(highest_beyond < lowest_seen, "a band request at {highest_beyond} outranks one in view at {lowest_seen}");
+        assert_eq!(d.requests.len(), decide(&s, &still(&c), &ImpostorCache::default(), &Settings::default()).requests.len() + beyond.len());
+        // Renders on their way to the band stay wanted; without the band
+        // they are cancelled as out of view.
+        let mut cache = ImpostorCache::default();
+        for r in &beyond {
+            cache.request(r, 0.0);
+        }
+        let again = decide(&s, &band, &cache, &Settings::default());
+        assert!(again.cancelled.is_empty() && again.requests.iter().all(|r| c.may_see(&s.objects[r.object as usize].bounds, 1.0)));
+        let off = Settings { predict_turns: false, ..Settings::default() };
+        for (view, settings) in [(still(&c), Settings::default()), (band, off)] {
+            let d = decide(&s, &view, &cache, &settings);
+            assert_eq!(d.look_band, 0);
+            assert_eq!(d.cancelled.len(), beyond.len());
+        }
     }
 
     #[test]
@@ -1046,7 +1131,7 @@ mod tests {
             for step in 0..100 {
                 let t = step as f64 * 0.05;
                 let c = cam(&s, -40.0 + velocity.x * t, -300.0, 90.0);
-                let view = View { camera: c, velocity, turn_rate: 0.0, time_s: t };
+                let view = View { camera: c, velocity, turn_rate: 0.0, look_band: 0.0, time_s: t };
                 let d = decide(&s, &view, &cache, &settings);
                 renders += d.requests.len();
                 for r in &d.requests {

@@ -7,7 +7,7 @@
 //! it undrawn), and the director's retirement of the other side goes out as
 //! an [`pb::ImpostorSwap`] that reveals the held side in the same frame.
 
-use crate::{decide, CostModel, ImpostorCache, Settings, View};
+use crate::{decide, CostModel, ImpostorCache, Settings, View, LOOK_BAND_LEAD_S, LOOK_MEMORY_S, MAX_LOOK_BAND, MIN_TURN_RATE};
 use std::collections::HashSet;
 use std::sync::Arc;
 use trompe_core::camera::{vec3, Camera, CameraError};
@@ -135,7 +135,8 @@ impl Session {
         let velocity = if velocity.is_finite() { velocity } else { glam::DVec3::ZERO };
         let time_s = vp.client_time_ms * 1e-3;
         let turn_rate = self.last_view.map_or(0.0, |last| turn_rate(&last, &camera, time_s));
-        let view = View { camera, velocity, turn_rate, time_s };
+        let look_band = look_band(self.last_view.as_ref(), turn_rate, time_s);
+        let view = View { camera, velocity, turn_rate, look_band, time_s };
         self.last_seq = vp.seq;
         self.last_view = Some(view);
         Ok(self.work_for(&view))
@@ -336,6 +337,18 @@ fn turn_rate(last: &View, camera: &Camera, time_s: f64) -> f64 {
     } else {
         0.0
     }
+}
+
+/// The band kept ready beside the view (`View::look_band`): what the
+/// fastest recent turn covers in [`LOOK_BAND_LEAD_S`], that turn
+/// forgotten over [`LOOK_MEMORY_S`].
+fn look_band(last: Option<&View>, turn_rate: f64, time_s: f64) -> f64 {
+    let now = if turn_rate.abs() >= MIN_TURN_RATE { turn_rate.abs() * LOOK_BAND_LEAD_S } else { 0.0 };
+    let kept = last.map_or(0.0, |l| {
+        let dt = time_s - l.time_s;
+        l.look_band * if dt > 0.0 { (-dt / LOOK_MEMORY_S).exp() } else { 1.0 }
+    });
+    now.max(kept).min(MAX_LOOK_BAND)
 }
 
 #[cfg(test)]
@@ -604,6 +617,27 @@ mod tests {
         assert!(rate(&view(90.0, 0.0), &view(80.0, 0.1)) < 0.0);
         assert_eq!(rate(&view(90.0, 0.0), &view(120.0, 2.0)), 0.0, "after a gap");
         assert_eq!(rate(&view(90.0, 0.0), &view(90.0, 0.1)), 0.0);
+    }
+
+    /// A turn widens the band kept ready beside the view to what it covers
+    /// in a second (at most 90 degrees); still viewpoints after it narrow
+    /// the band by e every 30 s, and a view that never turned has none.
+    #[test]
+    fn the_look_band_remembers_the_fastest_recent_turn() {
+        let still = |t: f64, band: f64| View {
+            time_s: t,
+            look_band: band,
+            ..View::still(Camera::look(glam::DVec3::ZERO, glam::DVec3::Y, glam::DVec3::Z, 60.0, 320, 240).unwrap())
+        };
+        assert_eq!(look_band(None, 0.0, 0.0), 0.0);
+        assert_eq!(look_band(Some(&still(0.0, 0.0)), 0.01, 0.1), 0.0, "slower than a turn");
+        let slow = look_band(Some(&still(0.0, 0.0)), 0.5, 0.1);
+        assert!((slow - 0.5 * LOOK_BAND_LEAD_S).abs() < 1e-12);
+        assert_eq!(look_band(Some(&still(0.0, slow)), 4.0, 0.1), MAX_LOOK_BAND, "a fast turn, clamped");
+        let later = look_band(Some(&still(0.0, slow)), 0.0, LOOK_MEMORY_S);
+        assert!((later - slow / std::f64::consts::E).abs() < 1e-12, "{later}");
+        assert_eq!(look_band(Some(&still(5.0, slow)), 0.0, 4.0), slow, "a clock that went back forgets nothing");
+        assert_eq!(look_band(Some(&still(0.0, slow)), 0.0, f64::NAN), slow);
     }
 
     #[test]
