@@ -14,5 +14,7 @@ pub mod cli;
 pub mod cluster;
 pub mod codec;
 pub mod hub;
+pub mod limits;
+pub mod origin;
 pub mod server;
 pub mod spec;
