@@ -1,11 +1,12 @@
 //! The gateway: the process a browser talks to. It serves the built web
-//! client and a WebSocket on one port, admits clients that present the
-//! token, runs one director [`trompe_director::session::Session`] per connection, submits
+//! client and a WebSocket on one port, admits clients that prove they hold
+//! the token, runs one director [`trompe_director::session::Session`] per connection, submits
 //! its render jobs to the cluster's queue, and compresses finished
 //! impostors on their way out.
 //!
 //! The socket loop in [`server`] only moves bytes; admission ([`auth`]),
-//! sessions and compression ([`codec`]) are plain types tested alone.
+//! page origins ([`origin`]), connection [`limits`], sessions and
+//! compression ([`codec`]) are plain types tested alone.
 //! [`cluster`] puts the gateway and separate worker processes on one Redis,
 //! which load the scene the gateway's [`spec::SceneSpec`] names.
 

@@ -1,58 +1,50 @@
 //! The network edge: one port serving the built web client over HTTP and
-//! the protocol over a WebSocket at `/ws` (tokio-tungstenite over a hyper
-//! upgrade). Each connection is admitted, gets the SceneInfo, and then
-//! shuttles viewpoints to its session and finished impostors back.
+//! the protocol over a WebSocket at `/ws` (axum's upgrade, on hyper
+//! connections this module accepts itself so that every connection is
+//! counted and its headers timed). An upgrade from a foreign page origin is
+//! refused with 403; each WebSocket is challenged, admitted by its Hello's
+//! proof, gets the SceneInfo, and then shuttles viewpoints to its session
+//! and finished impostors back.
 
-use crate::auth::{admit, Refusal, Token};
+use crate::auth::{admit, Challenge, HelloKey, Refusal, Token};
 use crate::codec;
 use crate::hub::ResultHub;
-use axum::extract::{Request, State};
-use axum::http::{header, StatusCode};
+use crate::limits::{Connections, FailedLogins, Limits, Slot};
+use crate::origin::AllowedOrigins;
+use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{ConnectInfo, State};
+use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
-use axum::Router;
+use axum::{Extension, Router};
+use futures_util::stream::{SplitSink, SplitStream};
 use futures_util::{SinkExt, StreamExt};
-use hyper_util::rt::TokioIo;
+use hyper_util::rt::{TokioIo, TokioTimer};
 use prost::Message as _;
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
-use tokio::net::TcpListener;
-use tokio_tungstenite::tungstenite::handshake::derive_accept_key;
-use tokio_tungstenite::tungstenite::protocol::frame::{coding::CloseCode as WsCloseCode, CloseFrame};
-use tokio_tungstenite::tungstenite::protocol::{Role, WebSocketConfig};
-use tokio_tungstenite::tungstenite::Message;
-use tokio_tungstenite::WebSocketStream;
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream};
+use tower::ServiceExt as _;
 use tower_http::services::ServeDir;
 use trompe_core::camera::Camera;
 use trompe_core::scene::Scene;
 use trompe_director::session::{Outcome, Session, Work};
 use trompe_director::Settings;
-use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, CloseCode, ServerMessage};
+use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, CloseCode, Hello, ServerMessage};
 use trompe_queue::worker::WorkerPool;
-use trompe_queue::{InProcessQueue, JobQueue};
+use trompe_queue::{InProcessQueue, JobQueue, JobResult};
 use trompe_render::Renderer;
 
-/// How long a new connection may take to say Hello.
-const HELLO_TIMEOUT: Duration = Duration::from_secs(10);
 /// Largest client message accepted (viewpoints are ~150 bytes), and
 /// largest frame: a frame that announces more is refused from its header,
 /// before any of it is buffered.
 pub const MAX_CLIENT_MESSAGE: usize = 64 * 1024;
 /// What is read from a client's socket at a time.
 const READ_BUFFER: usize = 16 * 1024;
-
-/// The WebSocket limits of a client connection: client messages are small
-/// (tungstenite's defaults would buffer up to 64 MiB from anyone, before
-/// the Hello).
-fn ws_config() -> WebSocketConfig {
-    WebSocketConfig::default()
-        .read_buffer_size(READ_BUFFER)
-        .max_message_size(Some(MAX_CLIENT_MESSAGE))
-        .max_frame_size(Some(MAX_CLIENT_MESSAGE))
-}
 
 /// What every connection shares.
 pub struct Shared {
@@ -87,6 +79,24 @@ pub fn embedded(renderer: Arc<Renderer>, workers: usize, token: Token, settings:
     (Arc::new(shared), pool)
 }
 
+/// Who the edge lets in, and how much each may spend.
+#[derive(Clone, Debug, Default)]
+pub struct Edge {
+    /// Page origins allowed besides the server's own and loopback.
+    pub origins: AllowedOrigins,
+    pub limits: Limits,
+}
+
+/// The state of a serving edge: the sessions' [`Shared`], the Hello key,
+/// and what connections have spent.
+struct Gate {
+    shared: Arc<Shared>,
+    key: HelloKey,
+    edge: Edge,
+    connections: Arc<Connections>,
+    failed_logins: FailedLogins,
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
     #[error("the web client is not built: {0} has no index.html (run `npm run build:web`, or pass --web-dir)")]
@@ -100,42 +110,98 @@ pub async fn bind(host: &str, port: u16) -> Result<TcpListener, ServeError> {
     TcpListener::bind(&addr).await.map_err(|source| ServeError::Bind { addr, source })
 }
 
-/// Serves until the process ends.
-pub async fn serve(listener: TcpListener, web_dir: PathBuf, shared: Arc<Shared>) -> Result<(), ServeError> {
+/// Serves until the process ends: every connection accepted within the
+/// edge's caps is served HTTP/1.1 with a header-read timeout; one over
+/// them is answered 503 with the cap it passed.
+pub async fn serve(listener: TcpListener, web_dir: PathBuf, shared: Arc<Shared>, edge: Edge) -> Result<(), ServeError> {
     if !web_dir.join("index.html").is_file() {
         return Err(ServeError::NoWebClient(web_dir));
     }
-    let app = Router::new().route("/ws", get(upgrade)).fallback_service(ServeDir::new(web_dir)).with_state(shared);
-    axum::serve(listener, app.into_make_service_with_connect_info::<SocketAddr>())
-        .await
-        .map_err(|source| ServeError::Bind { addr: "the listening socket".into(), source })
+    let key = shared.token.key();
+    let gate = Arc::new(Gate { shared, key, edge, connections: Arc::default(), failed_logins: FailedLogins::default() });
+    let app = Router::new().route("/ws", get(upgrade)).fallback_service(ServeDir::new(web_dir)).with_state(gate.clone());
+    loop {
+        let (tcp, peer) = match listener.accept().await {
+            Ok(accepted) => accepted,
+            Err(e) => {
+                // Out of descriptors, say: the listener stays, the next accept may work.
+                tracing::warn!("accepting a connection: {e}");
+                tokio::time::sleep(Duration::from_millis(50)).await;
+                continue;
+            }
+        };
+        match gate.connections.admit(peer.ip(), &gate.edge.limits) {
+            Ok(slot) => drop(tokio::spawn(http(tcp, peer, Arc::new(slot), app.clone(), gate.edge.limits.header_timeout))),
+            Err(why) => {
+                tracing::warn!(%peer, "turned a connection away: {why}");
+                drop(tokio::spawn(turn_away(tcp, why)));
+            }
+        }
+    }
 }
 
-/// The WebSocket handshake (RFC 6455 section 4.2.2) on a hyper upgrade.
-async fn upgrade(State(shared): State<Arc<Shared>>, mut req: Request) -> Response {
-    let headers = req.headers();
-    let is_ws = headers.get(header::UPGRADE).and_then(|v| v.to_str().ok()).is_some_and(|v| v.eq_ignore_ascii_case("websocket"));
-    let Some(key) = headers.get(header::SEC_WEBSOCKET_KEY).filter(|_| is_ws) else {
-        return (StatusCode::BAD_REQUEST, "this endpoint speaks WebSocket only").into_response();
-    };
-    let accept = derive_accept_key(key.as_bytes());
-    let on_upgrade = hyper::upgrade::on(&mut req);
-    tokio::spawn(async move {
-        match on_upgrade.await {
-            Ok(upgraded) => {
-                let ws = WebSocketStream::from_raw_socket(TokioIo::new(upgraded), Role::Server, Some(ws_config())).await;
-                connection(ws, shared).await;
-            }
-            Err(e) => tracing::warn!("websocket upgrade failed: {e}"),
-        }
+/// One accepted connection's HTTP, its slot held by every request (and
+/// by a WebSocket upgraded from one) until it ends.
+async fn http(tcp: TcpStream, peer: SocketAddr, slot: Arc<Slot>, app: Router, header_timeout: Duration) {
+    let service = hyper::service::service_fn(move |mut req: hyper::Request<hyper::body::Incoming>| {
+        req.extensions_mut().insert(ConnectInfo(peer));
+        req.extensions_mut().insert(slot.clone());
+        app.clone().oneshot(req)
     });
-    Response::builder()
-        .status(StatusCode::SWITCHING_PROTOCOLS)
-        .header(header::UPGRADE, "websocket")
-        .header(header::CONNECTION, "Upgrade")
-        .header(header::SEC_WEBSOCKET_ACCEPT, accept)
-        .body(axum::body::Body::empty())
-        .unwrap()
+    let conn = hyper::server::conn::http1::Builder::new()
+        .timer(TokioTimer::new())
+        .header_read_timeout(header_timeout)
+        .serve_connection(TokioIo::new(tcp), service)
+        .with_upgrades();
+    if let Err(e) = conn.await {
+        tracing::debug!(%peer, "connection ended: {e}");
+    }
+}
+
+/// Answers a connection over a cap with 503 and the cap's reason, then
+/// lets it go: what it sent is drained for at most a second, so that the
+/// answer is not lost to a reset.
+async fn turn_away(mut tcp: TcpStream, why: String) {
+    let body = format!("{why}\n");
+    let answer = format!(
+        "HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\nContent-Length: {}\r\nRetry-After: 5\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    );
+    let _ = tokio::time::timeout(Duration::from_secs(1), async {
+        tcp.write_all(answer.as_bytes()).await?;
+        tcp.shutdown().await?;
+        let mut sink = [0u8; 4096];
+        while tcp.read(&mut sink).await? > 0 {}
+        Ok::<_, std::io::Error>(())
+    })
+    .await;
+}
+
+/// The WebSocket upgrade (axum's, RFC 6455), once the page's origin is
+/// allowed; the library refuses requests that are not an upgrade.
+async fn upgrade(
+    State(gate): State<Arc<Gate>>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    Extension(slot): Extension<Arc<Slot>>,
+    headers: HeaderMap,
+    ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
+) -> Response {
+    if let Err(why) = gate.edge.origins.check(&headers) {
+        tracing::warn!(%peer, "refused an upgrade: {why}");
+        return (StatusCode::FORBIDDEN, why).into_response();
+    }
+    let ws = match ws {
+        Ok(ws) => ws,
+        Err(rejection) => return rejection.into_response(),
+    };
+    ws.read_buffer_size(READ_BUFFER)
+        .max_message_size(MAX_CLIENT_MESSAGE)
+        .max_frame_size(MAX_CLIENT_MESSAGE)
+        .on_failed_upgrade(move |e| tracing::warn!(%peer, "websocket upgrade failed: {e}"))
+        .on_upgrade(move |socket| async move {
+            connection(socket, peer.ip(), &gate).await;
+            drop(slot);
+        })
 }
 
 /// The longest close reason a close frame carries: a control frame's
@@ -156,14 +222,19 @@ pub fn close_reason(reason: &str) -> String {
 }
 
 fn close(r: &Refusal) -> Message {
-    Message::Close(Some(CloseFrame { code: WsCloseCode::from(r.code as i32 as u16), reason: close_reason(&r.reason).into() }))
+    Message::Close(Some(CloseFrame { code: r.code as i32 as u16, reason: close_reason(&r.reason).into() }))
 }
 
 fn server_message(body: server_message::Body) -> Message {
     Message::Binary(ServerMessage { body: Some(body) }.encode_to_vec().into())
 }
 
-fn decode(msg: Option<Result<Message, tokio_tungstenite::tungstenite::Error>>) -> Result<Option<ClientMessage>, String> {
+type Tx = SplitSink<WebSocket, Message>;
+type Rx = SplitStream<WebSocket>;
+
+/// A received frame as a client message: Ok(None) when the client has
+/// closed, an empty message for control frames.
+fn decode(msg: Option<Result<Message, axum::Error>>) -> Result<Option<ClientMessage>, String> {
     match msg {
         None | Some(Ok(Message::Close(_))) => Ok(None),
         Some(Err(e)) => Err(format!("connection error: {e}")),
@@ -178,10 +249,7 @@ fn decode(msg: Option<Result<Message, tokio_tungstenite::tungstenite::Error>>) -
 
 /// Hands a session's work to the queue and its swap to the client; false
 /// when the client has gone.
-async fn dispatch<T>(work: Work, queue: &dyn JobQueue, tx: &mut T) -> bool
-where
-    T: futures_util::Sink<Message> + Unpin,
-{
+async fn dispatch(work: Work, queue: &dyn JobQueue, tx: &mut Tx) -> bool {
     // A cluster queue answers over the network: let the runtime's other tasks run meanwhile.
     tokio::task::block_in_place(|| {
         for key in &work.cancel {
@@ -198,23 +266,55 @@ where
     }
 }
 
-async fn connection<S>(ws: WebSocketStream<S>, shared: Arc<Shared>)
-where
-    S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin,
-{
+/// One WebSocket from `address`: challenged, admitted, then a session.
+async fn connection(ws: WebSocket, address: IpAddr, gate: &Gate) {
     let (mut tx, mut rx) = ws.split();
-    let first = match tokio::time::timeout(HELLO_TIMEOUT, rx.next()).await {
-        Ok(m) => decode(m).and_then(|m| m.ok_or_else(|| "connection closed".to_string())),
-        Err(_) => Err(format!("no Hello within {} s", HELLO_TIMEOUT.as_secs())),
-    };
-    let hello = match admit(first, &shared.token) {
-        Ok(h) => h,
-        Err(refusal) => {
-            tracing::info!(code = refusal.code as i32, "refused a connection: {}", refusal.reason);
+    match login(&mut tx, &mut rx, address, gate).await {
+        Ok(hello) => session(tx, rx, hello, gate).await,
+        Err(Some(refusal)) => {
+            tracing::info!(%address, code = refusal.code as i32, "refused a connection: {}", refusal.reason);
             let _ = tx.send(close(&refusal)).await;
-            return;
         }
+        Err(None) => tracing::debug!(%address, "a connection closed before its Hello"),
+    }
+}
+
+/// The challenge and its answer: the client's Hello, or why it is refused
+/// (None: it went away first). An address that failed too often is
+/// refused before it is challenged; every failed login counts against it.
+async fn login(tx: &mut Tx, rx: &mut Rx, address: IpAddr, gate: &Gate) -> Result<Hello, Option<Refusal>> {
+    let limits = &gate.edge.limits;
+    if let Err(wait_s) = gate.failed_logins.check(address, limits) {
+        let why = format!("too many failed logins from {address}; try again in {:.0} s", wait_s.ceil().max(1.0));
+        return Err(Some(Refusal::new(CloseCode::TooManyAttempts, why)));
+    }
+    let challenge = Challenge::new(limits.hello_timeout);
+    tx.send(server_message(server_message::Body::Challenge(challenge.message()))).await.map_err(|_| None)?;
+    let first = match tokio::time::timeout(limits.hello_timeout, rx.next()).await {
+        Err(_) => {
+            let why = format!("no Hello within {} s of the challenge", limits.hello_timeout.as_secs_f64());
+            return Err(Some(Refusal::new(CloseCode::Timeout, why)));
+        }
+        Ok(msg) => match decode(msg) {
+            Ok(Some(first)) => first,
+            Ok(None) => return Err(None),
+            Err(e) => return Err(Some(Refusal::new(CloseCode::BadMessage, e))),
+        },
     };
+    admit(first, challenge, &gate.key).map_err(|refusal| {
+        if refusal.is_failed_login() {
+            gate.failed_logins.failed(address, limits);
+        }
+        Some(refusal)
+    })
+}
+
+/// An admitted client's session until either side ends it: viewpoints in,
+/// impostors out, a ping every `ping_interval`, closed when nothing has
+/// been heard for `idle_timeout`.
+async fn session(mut tx: Tx, mut rx: Rx, hello: Hello, gate: &Gate) {
+    let shared = &gate.shared;
+    let limits = &gate.edge.limits;
     let id = shared.next_session.fetch_add(1, Ordering::Relaxed);
     tracing::info!(session = id, client = hello.client_name, "session opened");
     let start = Camera::from_pose(&shared.scene.start, 60.0, 1024, 768).expect("the scene's start pose is valid");
@@ -225,69 +325,25 @@ where
     let (results_tx, mut results) = tokio::sync::mpsc::unbounded_channel();
     shared.hub.register(id, results_tx);
     let mut session = Session::new(id, shared.scene.clone(), shared.settings);
+    let mut pings = tokio::time::interval_at(tokio::time::Instant::now() + limits.ping_interval, limits.ping_interval);
+    let mut heard = Instant::now();
     let outcome: Result<(), Refusal> = loop {
-        tokio::select! {
-            msg = rx.next() => match decode(msg) {
-                Ok(None) => break Ok(()),
-                Ok(Some(ClientMessage { body: Some(client_message::Body::Viewpoint(vp)) })) => {
-                    match session.viewpoint(&vp) {
-                        Ok(work) => {
-                            if !dispatch(work, shared.queue.as_ref(), &mut tx).await {
-                                break Ok(());
-                            }
-                        }
-                        // A bad viewpoint is reported and skipped; the
-                        // session keeps what it has.
-                        Err(e) => tracing::warn!(session = id, "{e}"),
-                    }
-                    if tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_err() {
-                        break Ok(());
-                    }
-                }
-                Ok(Some(_)) => {}
-                Err(e) => break Err(Refusal::new(CloseCode::BadMessage, e)),
-            },
-            Some(result) = results.recv() => {
-                let ready = match session.finished(result) {
-                    None => continue,
-                    Some(Outcome::Impostor(ready)) => ready,
-                    Some(Outcome::Nothing(swap)) => {
-                        if tx.send(server_message(server_message::Body::Swap(swap))).await.is_err()
-                            || tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_err()
-                        {
-                            break Ok(());
-                        }
-                        continue;
-                    }
-                };
-                tracing::debug!(
-                    session = id,
-                    object = ready.object,
-                    width = ready.image.width,
-                    height = ready.image.height,
-                    render_ms = ready.render_ms,
-                    ground = ready.drape.is_some(),
-                    "rendered"
-                );
-                let codec = shared.codec;
-                let (ready, payload, reflectance) = tokio::task::spawn_blocking(move || {
-                    let p = codec::encode(&ready.image.rgba, codec);
-                    let r = ready.image.reflectance.as_deref().map(|r| codec::encode(r, codec)).unwrap_or_default();
-                    (ready, p, r)
-                })
-                .await
-                .expect("compression does not panic");
-                let update = session.update(&ready, codec, payload, reflectance);
-                // A held update may complete its swap now; a near tile's
-                // patch asks for its detail.
-                let again = update.held || ready.refines;
-                if tx.send(server_message(server_message::Body::Impostor(update))).await.is_err()
-                    || (again && !dispatch(session.redecide(), shared.queue.as_ref(), &mut tx).await)
-                    || tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_err()
-                {
-                    break Ok(());
+        let step = tokio::select! {
+            msg = rx.next() => {
+                heard = Instant::now();
+                match decode(msg) {
+                    Ok(Some(msg)) => on_message(msg, id, &mut session, &mut tx, shared).await,
+                    Ok(None) => Ended::Closed,
+                    Err(e) => Ended::Refused(Refusal::new(CloseCode::BadMessage, e)),
                 }
             }
+            _ = pings.tick() => ping(&mut tx, heard, limits.idle_timeout).await,
+            Some(result) = results.recv() => on_result(result, id, &mut session, &mut tx, shared).await,
+        };
+        match step {
+            Ended::Not => {}
+            Ended::Closed => break Ok(()),
+            Ended::Refused(refusal) => break Err(refusal),
         }
     };
     if let Err(refusal) = &outcome {
@@ -297,6 +353,88 @@ where
     shared.hub.remove(id);
     let dropped = tokio::task::block_in_place(|| shared.queue.cancel_session(id));
     tracing::info!(session = id, dropped, "session closed");
+}
+
+/// Whether a session goes on after one step.
+enum Ended {
+    Not,
+    /// The client has gone.
+    Closed,
+    Refused(Refusal),
+}
+
+impl Ended {
+    /// Not when a send went through, Closed when the client has gone.
+    fn unless_gone(sent: bool) -> Ended {
+        if sent {
+            Ended::Not
+        } else {
+            Ended::Closed
+        }
+    }
+}
+
+/// A ping, or the idle timeout's refusal when nothing has been heard
+/// since `heard` for `idle`.
+async fn ping(tx: &mut Tx, heard: Instant, idle: Duration) -> Ended {
+    if heard.elapsed() >= idle {
+        return Ended::Refused(Refusal::new(CloseCode::Timeout, format!("nothing heard for {} s, not even a pong", idle.as_secs_f64())));
+    }
+    Ended::unless_gone(tx.send(Message::Ping(Default::default())).await.is_ok())
+}
+
+/// A client's message after its Hello: a viewpoint gets the session's
+/// work done and its stats sent; anything else is ignored.
+async fn on_message(msg: ClientMessage, id: u64, session: &mut Session, tx: &mut Tx, shared: &Shared) -> Ended {
+    let Some(client_message::Body::Viewpoint(vp)) = msg.body else { return Ended::Not };
+    match session.viewpoint(&vp) {
+        Ok(work) => {
+            if !dispatch(work, shared.queue.as_ref(), tx).await {
+                return Ended::Closed;
+            }
+        }
+        // A bad viewpoint is reported and skipped; the session keeps what it has.
+        Err(e) => tracing::warn!(session = id, "{e}"),
+    }
+    Ended::unless_gone(tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_ok())
+}
+
+/// A finished render: nothing, a swap that needed no image, or an
+/// impostor compressed off the async threads and sent; then the stats.
+async fn on_result(result: JobResult, id: u64, session: &mut Session, tx: &mut Tx, shared: &Shared) -> Ended {
+    let ready = match session.finished(result) {
+        None => return Ended::Not,
+        Some(Outcome::Impostor(ready)) => ready,
+        Some(Outcome::Nothing(swap)) => {
+            let sent = tx.send(server_message(server_message::Body::Swap(swap))).await.is_ok()
+                && tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_ok();
+            return Ended::unless_gone(sent);
+        }
+    };
+    tracing::debug!(
+        session = id,
+        object = ready.object,
+        width = ready.image.width,
+        height = ready.image.height,
+        render_ms = ready.render_ms,
+        ground = ready.drape.is_some(),
+        "rendered"
+    );
+    let codec = shared.codec;
+    let (ready, payload, reflectance) = tokio::task::spawn_blocking(move || {
+        let p = codec::encode(&ready.image.rgba, codec);
+        let r = ready.image.reflectance.as_deref().map(|r| codec::encode(r, codec)).unwrap_or_default();
+        (ready, p, r)
+    })
+    .await
+    .expect("compression does not panic");
+    let update = session.update(&ready, codec, payload, reflectance);
+    // A held update may complete its swap now; a near tile's patch asks for its detail.
+    let again = update.held || ready.refines;
+    let sent = tx.send(server_message(server_message::Body::Impostor(update))).await.is_ok()
+        && (!again || dispatch(session.redecide(), shared.queue.as_ref(), tx).await)
+        && tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_ok();
+    Ended::unless_gone(sent)
 }
 
 #[cfg(test)]

@@ -11,8 +11,9 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::Message;
+use trompe_gateway::auth::{self, Token};
 use trompe_gateway::codec;
-use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, ServerMessage, PROTOCOL_VERSION};
+use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, ServerMessage};
 use trompe_queue::redis_queue::server::RedisServer;
 
 /// The clusters of these tests share two cores: one at a time.
@@ -150,7 +151,7 @@ impl Client {
     /// Connects, retrying while the gateway is away (as a browser reconnects).
     async fn connect(port: u16) -> Client {
         let t0 = Instant::now();
-        let mut ws = loop {
+        let ws = loop {
             match tokio_tungstenite::connect_async(format!("ws://127.0.0.1:{port}/ws")).await {
                 Ok((ws, _)) => break ws,
                 Err(e) if t0.elapsed() < Duration::from_secs(30) => {
@@ -160,10 +161,11 @@ impl Client {
                 Err(e) => panic!("no gateway on port {port}: {e}"),
             }
         };
-        let hello = pb::Hello { protocol_version: PROTOCOL_VERSION, token: TOKEN.into(), client_name: "cluster test".into() };
-        ws.send(client_message(client_message::Body::Hello(hello))).await.unwrap();
         let mut c =
             Client { ws, start: pb::Viewpoint::default(), arrivals: HashMap::new(), shown: HashSet::new(), stats: pb::Stats::default() };
+        let Some(server_message::Body::Challenge(challenge)) = c.next().await else { panic!("the challenge comes first") };
+        let hello = auth::answer(&Token::new(TOKEN), &challenge, "cluster test");
+        c.ws.send(client_message(client_message::Body::Hello(hello))).await.unwrap();
         match c.next().await {
             Some(server_message::Body::SceneInfo(info)) => c.start = info.initial_viewpoint.unwrap(),
             other => panic!("SceneInfo comes first, got {other:?}"),

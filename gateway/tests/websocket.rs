@@ -1,122 +1,20 @@
 //! The real server on a loopback port, driven by a real WebSocket client:
-//! admission, the SceneInfo, impostors for a viewpoint until the session
-//! settles, and the static web client on the same port.
+//! the challenge and admission, the SceneInfo, impostors for a viewpoint
+//! until the session settles, and the static web client on the same port.
+//! The edge's refusals (foreign origins, replayed answers, failed logins,
+//! connection caps, timeouts) are in `tests/edge.rs`.
 
-use futures_util::{SinkExt, StreamExt};
-use prost::Message as _;
-use std::sync::Arc;
+mod common;
+
+use common::*;
+use futures_util::SinkExt;
 use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio_tungstenite::tungstenite::Message;
 use trompe_core::camera::Camera;
-use trompe_core::scene::synthetic;
-use trompe_director::Settings;
-use trompe_gateway::auth::Token;
+use trompe_gateway::auth::{self, Token};
 use trompe_gateway::{codec, server};
-use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, ServerMessage, PROTOCOL_VERSION};
-use trompe_render::{Quality, Renderer};
-
-struct Running {
-    port: u16,
-    _pool: trompe_queue::worker::WorkerPool,
-    _dir: TempDir,
-    scene: Arc<trompe_core::scene::Scene>,
-}
-
-struct TempDir(std::path::PathBuf);
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-async fn start() -> Running {
-    let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 4, ..Default::default() }));
-    let renderer = Arc::new(Renderer::new(scene.clone(), Quality::uniform(1)).unwrap());
-    let (shared, pool) = server::embedded(renderer, 2, Token::new("sesame"), Settings::default(), pb::Codec::ZlibRgba);
-    let dir = std::env::temp_dir().join(format!("trompe-web-{}-{}", std::process::id(), rand_suffix()));
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("index.html"), "<!doctype html><title>Trompe</title>").unwrap();
-    let listener = server::bind("127.0.0.1", 0).await.unwrap();
-    let port = listener.local_addr().unwrap().port();
-    let web = dir.clone();
-    tokio::spawn(async move { server::serve(listener, web, shared).await.unwrap() });
-    Running { port, _pool: pool, _dir: TempDir(dir), scene }
-}
-
-fn rand_suffix() -> u64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64
-}
-
-fn client(body: client_message::Body) -> Message {
-    Message::Binary(ClientMessage { body: Some(body) }.encode_to_vec().into())
-}
-
-fn hello(token: &str, version: u32) -> Message {
-    client(client_message::Body::Hello(pb::Hello { protocol_version: version, token: token.into(), client_name: "test".into() }))
-}
-
-type Ws = tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
-
-async fn connect(port: u16) -> Ws {
-    tokio_tungstenite::connect_async(format!("ws://127.0.0.1:{port}/ws")).await.unwrap().0
-}
-
-/// What the server sends until it closes: (data messages, binary or
-/// text, close code, reason).
-async fn until_close(ws: &mut Ws) -> (usize, u16, String) {
-    let mut data = 0;
-    loop {
-        match tokio::time::timeout(Duration::from_secs(15), ws.next()).await.expect("the server answers") {
-            Some(Ok(Message::Binary(_) | Message::Text(_))) => data += 1,
-            Some(Ok(Message::Close(Some(f)))) => {
-                // RFC 6455: a control frame carries at most 125 bytes; past
-                // that a browser sees 1006 and none of the reason.
-                assert!(
-                    f.reason.len() <= trompe_gateway::server::MAX_CLOSE_REASON,
-                    "a close reason of {} bytes: {}",
-                    f.reason.len(),
-                    f.reason
-                );
-                return (data, f.code.into(), f.reason.to_string());
-            }
-            Some(Ok(Message::Close(None))) | None => return (data, 0, String::new()),
-            Some(Ok(_)) => {}
-            Some(Err(e)) => panic!("{e}"),
-        }
-    }
-}
-
-async fn next_server_message(ws: &mut Ws) -> server_message::Body {
-    loop {
-        match tokio::time::timeout(Duration::from_secs(60), ws.next()).await.expect("a message in time") {
-            Some(Ok(Message::Binary(b))) => return ServerMessage::decode(b.as_ref()).unwrap().body.unwrap(),
-            Some(Ok(Message::Close(f))) => panic!("closed: {f:?}"),
-            Some(Ok(_)) => {}
-            other => panic!("{other:?}"),
-        }
-    }
-}
-
-/// A frame header that announces 1 MiB, from a client that has not said
-/// Hello, then 10 bytes of it: refused from the header at once, not
-/// buffered while the server waits for the rest (or for the Hello's
-/// timeout); the server goes on serving others.
-/// A WebSocket by hand on a raw socket: the upgrade, answered 101.
-async fn raw_upgrade(port: u16) -> tokio::net::TcpStream {
-    let mut tcp = tokio::net::TcpStream::connect(("127.0.0.1", port)).await.unwrap();
-    let request = "GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
-                   Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n";
-    tcp.write_all(request.as_bytes()).await.unwrap();
-    let mut head = Vec::new();
-    while !head.ends_with(b"\r\n\r\n") {
-        let mut b = [0u8; 1];
-        tcp.read_exact(&mut b).await.unwrap();
-        head.push(b[0]);
-    }
-    assert!(String::from_utf8_lossy(&head).starts_with("HTTP/1.1 101"), "{}", String::from_utf8_lossy(&head));
-    tcp
-}
+use trompe_proto::v1::{self as pb, client_message, server_message, PROTOCOL_VERSION};
 
 /// The server's answer to a refused message: a close frame (0x88) or the
 /// end of the connection, within 5 s (well before the Hello's timeout);
@@ -157,9 +55,7 @@ async fn an_oversize_frame_is_refused_from_its_header() {
     tcp.write_all(&frame).await.unwrap();
     refused_at_once(&mut tcp).await;
     // Others are still served.
-    let mut ws = connect(r.port).await;
-    ws.send(hello("sesame", PROTOCOL_VERSION)).await.unwrap();
-    assert!(matches!(next_server_message(&mut ws).await, server_message::Body::SceneInfo(_)));
+    session_from("127.0.0.1", r.port).await;
 }
 
 /// Fragments each under the frame limit that add up past the message
@@ -177,32 +73,38 @@ async fn a_fragmented_message_over_the_limit_is_refused() {
     refused_at_once(&mut tcp).await;
 }
 
+/// Hellos that do not prove the token, and a viewpoint instead of a
+/// Hello: after the challenge, nothing but a close with a reason.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn clients_without_the_token_get_no_bytes_and_a_reason() {
     let r = start().await;
-    for first in
-        [hello("wrong", PROTOCOL_VERSION), hello("", PROTOCOL_VERSION), client(client_message::Body::Viewpoint(pb::Viewpoint::default()))]
-    {
+    let wrong = |c: &pb::Challenge| hello(auth::answer(&Token::new("wrong"), c, "test"));
+    let none = |_: &pb::Challenge| hello(pb::Hello { protocol_version: PROTOCOL_VERSION, client_name: "test".into(), proof: vec![] });
+    let viewpoint = |_: &pb::Challenge| client(client_message::Body::Viewpoint(pb::Viewpoint::default()));
+    let firsts: [&dyn Fn(&pb::Challenge) -> Message; 3] = [&wrong, &none, &viewpoint];
+    for first in firsts {
         let mut ws = connect(r.port).await;
-        ws.send(first).await.unwrap();
+        let c = challenge(&mut ws).await;
+        assert_eq!(c.nonce.len(), auth::NONCE_LEN);
+        ws.send(first(&c)).await.unwrap();
         let (data, code, reason) = until_close(&mut ws).await;
         assert_eq!(data, 0, "no message of any kind before admission");
         assert_eq!(code, pb::CloseCode::Unauthorized as i32 as u16);
         assert!(reason.contains("token"), "{reason}");
     }
     let mut ws = connect(r.port).await;
-    ws.send(hello("sesame", 999)).await.unwrap();
+    let c = challenge(&mut ws).await;
+    let old = pb::Hello { protocol_version: 1, ..auth::answer(&Token::new(TOKEN), &c, "test") };
+    ws.send(hello(old)).await.unwrap();
     let (data, code, reason) = until_close(&mut ws).await;
     assert_eq!((data, code), (0, pb::CloseCode::UnsupportedVersion as i32 as u16));
-    assert!(reason.contains("999") && reason.contains(&PROTOCOL_VERSION.to_string()), "{reason}");
+    assert!(reason.contains("version 1;") && reason.contains(&PROTOCOL_VERSION.to_string()), "{reason}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_viewpoint_brings_decodable_impostors_until_the_session_settles() {
     let r = start().await;
-    let mut ws = connect(r.port).await;
-    ws.send(hello("sesame", PROTOCOL_VERSION)).await.unwrap();
-    let server_message::Body::SceneInfo(info) = next_server_message(&mut ws).await else { panic!("SceneInfo comes first") };
+    let (mut ws, info) = session_from("127.0.0.1", r.port).await;
     assert_eq!(info.object_count as usize, r.scene.cut.len());
     assert_eq!(info.tiles.unwrap().nx, 4);
     assert!(info.glass_f0 > 0.0, "SceneInfo says how window glass reflects");

@@ -31,8 +31,8 @@ const client: Array<[string, ClientInit]> = [
         case: "hello",
         value: {
           protocolVersion: Protocol.VERSION,
-          token: "9f2c41d07e3b4a5f8c6d1e2f3a4b5c6d",
           clientName: "trompe-web · Trompe-l'œil 眼 🎨",
+          proof: Uint8Array.from({ length: 32 }, (_, i) => (i * 37 + 11) & 0xff),
         },
       },
     },
@@ -40,7 +40,7 @@ const client: Array<[string, ClientInit]> = [
   ["hello_empty", { body: { case: "hello", value: {} } }],
   [
     "hello_unsupported_version",
-    { body: { case: "hello", value: { protocolVersion: 999, token: "t", clientName: "probe" } } },
+    { body: { case: "hello", value: { protocolVersion: 999, clientName: "probe", proof: new Uint8Array([1]) } } },
   ],
   [
     "viewpoint",
@@ -83,6 +83,7 @@ const client: Array<[string, ClientInit]> = [
 ];
 
 const server: Array<[string, ServerInit]> = [
+  ["challenge", { body: { case: "challenge", value: { nonce: Uint8Array.from({ length: 32 }, (_, i) => 255 - i) } } }],
   [
     "scene_info",
     {

@@ -11,7 +11,7 @@
 //! let hello = ClientMessage {
 //!     body: Some(Body::Hello(Hello {
 //!         protocol_version: Protocol::Version as u32,
-//!         token: "secret".into(),
+//!         proof: vec![0; 32],
 //!         client_name: "doc".into(),
 //!     })),
 //! };

@@ -26,7 +26,7 @@ const toHex = (b: Uint8Array) => Buffer.from(b).toString("hex");
 describe("golden vectors", () => {
   it("covers both directions and every message kind", () => {
     const kinds = new Set(vectors.map((v) => Object.keys(v.json as object)[0]));
-    expect([...kinds].sort()).toEqual(["hello", "impostor", "retire", "sceneInfo", "stats", "swap", "viewpoint"]);
+    expect([...kinds].sort()).toEqual(["challenge", "hello", "impostor", "retire", "sceneInfo", "stats", "swap", "viewpoint"]);
   });
 
   for (const v of vectors) {

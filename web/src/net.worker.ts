@@ -1,13 +1,16 @@
-// The network worker: owns the WebSocket to the gateway (/ws), sends Hello
-// and throttled Viewpoints, decodes ServerMessages and impostor payloads off
-// the main thread, and posts them to net-link.ts in arrival order. A lost
-// connection (a gateway restarting) is retried with backoff; the new
-// session starts with the SceneInfo and the latest pose. With &latency=MS
+// The network worker: owns the WebSocket to the gateway (/ws), answers the
+// server's Challenge with a Hello that proves the token (auth.ts; the token
+// is made into a key once and dropped), sends throttled Viewpoints, decodes
+// ServerMessages and impostor payloads off the main thread, and posts them
+// to net-link.ts in arrival order. A lost connection (a gateway restarting)
+// is retried with backoff; the new session starts with the SceneInfo and the
+// latest pose. With &latency=MS
 // (benchmarks), every frame each way waits MS/2 ms in a DelayLine (delay.ts),
 // in order: what goes out after the page sent it, what comes in (and the
 // close) before it is decoded.
 import { create, fromBinary, toBinary } from "@bufbuild/protobuf";
 import { ClientMessageSchema, CloseCode, Protocol, ServerMessageSchema, type ClientMessage, type ServerMessage } from "./gen/trompe_pb";
+import { helloKey, helloProof } from "./auth";
 import { decodePayload } from "./decode";
 import { DelayLine } from "./delay";
 import type { FromWorker, PoseMessage, ToWorker } from "./net-messages";
@@ -24,6 +27,10 @@ const RECONNECT_MAX_MS = 5000;
 const FINAL_CLOSE_CODES = new Set<number>([CloseCode.UNAUTHORIZED, CloseCode.UNSUPPORTED_VERSION, CloseCode.BAD_MESSAGE]);
 
 let socket: WebSocket | undefined;
+/** The key the Hellos' proofs are made with (from the token); undefined before the first connect. */
+let key: Promise<CryptoKey> | undefined;
+/** Whether this socket's Hello has gone out: viewpoints follow it. */
+let helloSent = false;
 let reconnectMs = RECONNECT_MIN_MS;
 let latest: { version: number; pose: PoseMessage } | undefined;
 let sentVersion = -1;
@@ -63,34 +70,47 @@ function inbound(handle: () => void): void {
   else handle();
 }
 
-function connect(url: string, token: string, clientName: string): void {
+function connect(url: string, clientName: string): void {
   post({ type: "status", state: "connecting" });
   const ws = new WebSocket(url);
   ws.binaryType = "arraybuffer";
   socket = ws;
+  helloSent = false;
   ws.onopen = () => {
     reconnectMs = RECONNECT_MIN_MS;
-    send(
-      create(ClientMessageSchema, {
-        body: { case: "hello", value: { protocolVersion: Protocol.VERSION, token, clientName } },
-      }),
-    );
     post({ type: "status", state: "open" });
-    maybeSendViewpoint();
   };
   ws.onmessage = (ev: MessageEvent) => {
     const data: unknown = ev.data;
-    if (data instanceof ArrayBuffer) inbound(() => receive(data));
+    if (data instanceof ArrayBuffer) inbound(() => receive(data, ws, clientName));
   };
   ws.onerror = () => post({ type: "status", state: "error" });
-  ws.onclose = (ev: CloseEvent) => inbound(() => closed(ev, url, token, clientName));
+  ws.onclose = (ev: CloseEvent) => inbound(() => closed(ev, url, clientName));
+}
+
+/** Answers `ws`'s challenge with the Hello, then sends the latest pose. */
+async function answer(ws: WebSocket, nonce: Uint8Array, clientName: string): Promise<void> {
+  let proof: Uint8Array;
+  try {
+    proof = await helloProof(await key!, nonce, Protocol.VERSION, clientName);
+  } catch (e) {
+    // No WebCrypto (an insecure context): retrying cannot help.
+    post({ type: "status", state: "closed", code: 0, reason: e instanceof Error ? e.message : String(e) });
+    ws.onclose = null;
+    ws.close();
+    return;
+  }
+  if (socket !== ws) return;
+  send(create(ClientMessageSchema, { body: { case: "hello", value: { protocolVersion: Protocol.VERSION, clientName, proof } } }));
+  helloSent = true;
+  maybeSendViewpoint();
 }
 
 /** One frame from the server: counted at once, decoded concurrently, delivered in arrival order. */
-function receive(data: ArrayBuffer): void {
+function receive(data: ArrayBuffer, ws: WebSocket, clientName: string): void {
   backlog++;
   post({ type: "frame", bytes: data.byteLength, backlog });
-  const handled = handleFrame(new Uint8Array(data));
+  const handled = handleFrame(new Uint8Array(data), ws, clientName);
   delivery = delivery.then(async () => {
     let out: { msg: FromWorker; transfer: Transferable[] } | undefined;
     try {
@@ -111,24 +131,35 @@ function receive(data: ArrayBuffer): void {
 }
 
 /** The connection closed: retried with backoff unless the server refused it for good. */
-function closed(ev: CloseEvent, url: string, token: string, clientName: string): void {
+function closed(ev: CloseEvent, url: string, clientName: string): void {
   socket = undefined;
+  helloSent = false;
   if (sendTimer !== undefined) clearTimeout(sendTimer);
   post({ type: "status", state: "closed", code: ev.code, reason: ev.reason });
   if (FINAL_CLOSE_CODES.has(ev.code)) return;
   // The new session knows nothing yet: send the latest pose again once open.
   sentVersion = -1;
   setTimeout(() => {
-    if (!socket) connect(url, token, clientName);
+    if (!socket) connect(url, clientName);
   }, reconnectMs);
   reconnectMs = Math.min(2 * reconnectMs, RECONNECT_MAX_MS);
 }
 
-/** Decodes one frame into the message for the main thread (undefined: nothing to post). */
-async function handleFrame(frame: Uint8Array): Promise<{ msg: FromWorker; transfer: Transferable[] } | undefined> {
+/**
+ * Decodes one frame from `ws` into the message for the main thread
+ * (undefined: nothing to post); a challenge is answered here.
+ */
+async function handleFrame(
+  frame: Uint8Array,
+  ws: WebSocket,
+  clientName: string,
+): Promise<{ msg: FromWorker; transfer: Transferable[] } | undefined> {
   const msg: ServerMessage = fromBinary(ServerMessageSchema, frame);
   const body = msg.body;
   switch (body.case) {
+    case "challenge":
+      await answer(ws, body.value.nonce, clientName);
+      return undefined;
     case "sceneInfo":
       return { msg: { type: "scene", scene: body.value, backlog: 0 }, transfer: [] };
     case "impostor": {
@@ -157,7 +188,7 @@ async function handleFrame(frame: Uint8Array): Promise<{ msg: FromWorker; transf
 
 /** Sends the latest pose if it changed, no sooner than MIN_SEND_INTERVAL_MS after the last. */
 function maybeSendViewpoint(): void {
-  if (!latest || latest.version === sentVersion || !socket || socket.readyState !== WebSocket.OPEN) return;
+  if (!latest || latest.version === sentVersion || !socket || !helloSent || socket.readyState !== WebSocket.OPEN) return;
   const wait = lastSendAt + MIN_SEND_INTERVAL_MS - performance.now();
   if (wait > 0) {
     if (sendTimer === undefined) {
@@ -201,7 +232,13 @@ scope.onmessage = (ev: MessageEvent<ToWorker>) => {
         outgoing = new DelayLine(m.latencyMs / 2);
         incoming = new DelayLine(m.latencyMs / 2);
       }
-      if (!socket) connect(m.url, m.token, m.clientName);
+      // The token becomes a key the worker cannot read back; the string is not kept.
+      if (!key) {
+        key = helloKey(m.token);
+        // A failure (no WebCrypto) is reported when the challenge is answered.
+        key.catch(() => undefined);
+      }
+      if (!socket) connect(m.url, m.clientName);
       break;
     case "pose":
       latest = { version: m.version, pose: m.pose };

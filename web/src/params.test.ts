@@ -3,7 +3,7 @@
 import { describe, expect, it } from "vitest";
 import { DEFAULT_MAX_SAMPLES } from "./blur";
 import { DEFAULT_FADE_MS } from "./impostor-cache";
-import { DEFAULT_FOV_DEG, readParams } from "./params";
+import { DEFAULT_FOV_DEG, readParams, withoutToken } from "./params";
 
 describe("URL parameters", () => {
   it("defaults without any", () => {
@@ -67,5 +67,12 @@ describe("URL parameters", () => {
     expect(readParams("?reflect=2&fade=x").error).toBe('ignored reflect "2" (0 or 1)');
     expect(readParams("?fov=0&latency=-5&reflect=2").error).toBe('ignored fov "0"');
     expect(readParams("?latency=-5&reflect=2").error).toBe('ignored latency "-5" (milliseconds, at least 0)');
+  });
+
+  it("leaves the address bar everything but the token", () => {
+    expect(withoutToken("?token=abc&camera=1,2,3,4,5&fov=50")).toBe("?camera=1%2C2%2C3%2C4%2C5&fov=50");
+    expect(withoutToken("?token=abc")).toBe("");
+    expect(withoutToken("?fade=0")).toBe("?fade=0");
+    expect(withoutToken("")).toBe("");
   });
 });

@@ -32,6 +32,14 @@ export interface ClientParams {
   error: string;
 }
 
+/** The query string `search` without its token: what the address bar keeps. */
+export function withoutToken(search: string): string {
+  const query = new URLSearchParams(search);
+  query.delete("token");
+  const rest = query.toString();
+  return rest ? `?${rest}` : "";
+}
+
 /** fade=<ms>: a finite number, at least 0. */
 export function parseFade(raw: string): number {
   const f = Number(raw);

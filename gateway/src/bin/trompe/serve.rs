@@ -9,6 +9,7 @@ use std::sync::Arc;
 use trompe_director::Settings;
 use trompe_gateway::auth::Token;
 use trompe_gateway::cli::{terminated, SceneArgs};
+use trompe_gateway::server::Edge;
 use trompe_gateway::{cluster, server};
 use trompe_proto::v1::Codec;
 
@@ -128,7 +129,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         out.flush()?;
         drop(out);
         tokio::select! {
-            served = server::serve(listener, a.web_dir, shared) => served?,
+            served = server::serve(listener, a.web_dir, shared, Edge::default()) => served?,
             _ = terminated() => tracing::info!("stopping on a signal"),
         }
         Ok(())
