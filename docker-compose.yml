@@ -1,6 +1,7 @@
 # A local Trompe cluster: Redis, one gateway (`trompe serve --redis`) and
 # render workers (`trompe worker`), each its own container.
-#   docker compose up --build                  then open http://127.0.0.1:8080/?token=change-me
+#   export TROMPE_TOKEN=$(openssl rand -hex 16)   a secret of 16 characters or more: required
+#   docker compose up --build                  then open http://127.0.0.1:8080/?token=$TROMPE_TOKEN
 #   docker compose up --build --scale worker=4 more workers; they join and leave at any time
 # The gateway is published on 127.0.0.1 only; TROMPE_BIND=0.0.0.0 serves other machines too.
 # Without a registry (podman, offline): scripts/compose-e2e.sh builds the
@@ -14,7 +15,7 @@ services:
     image: ${TROMPE_IMAGE:-trompe:latest}
     command: ["serve", "--redis", "redis://redis:6379", "--host", "0.0.0.0", "--port", "8080", "--web-dir", "/srv/trompe/web"]
     environment:
-      TROMPE_TOKEN: ${TROMPE_TOKEN:-change-me}
+      TROMPE_TOKEN: ${TROMPE_TOKEN:?set TROMPE_TOKEN to a secret of 16 characters or more, for one: openssl rand -hex 16}
       RUST_LOG: info
     ports:
       - "${TROMPE_BIND:-127.0.0.1}:${TROMPE_PORT:-8080}:8080"

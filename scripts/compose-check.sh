@@ -16,5 +16,10 @@ if [ ! -x "$plugin" ]; then
   (cd "$dir" && go build -o "$plugin.partial" ./cmd) && mv "$plugin.partial" "$plugin"
 fi
 # The plugin binary also runs on its own, so no docker client is needed.
-"$plugin" -f docker-compose.yml config --quiet
-echo "docker-compose.yml is valid"
+# The gateway listens on all addresses: no token, no cluster.
+if TROMPE_TOKEN= "$plugin" -f docker-compose.yml config --quiet 2>/dev/null; then
+  echo "error: docker-compose.yml is valid without TROMPE_TOKEN" >&2
+  exit 1
+fi
+TROMPE_TOKEN=compose-check-0123456789 "$plugin" -f docker-compose.yml config --quiet
+echo "docker-compose.yml is valid, and refused without TROMPE_TOKEN"

@@ -18,7 +18,8 @@ use trompe_queue::redis_queue::server::RedisServer;
 
 /// The clusters of these tests share two cores: one at a time.
 static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
-const TOKEN: &str = "sesame";
+/// Long enough for a gateway that other machines can reach (the compose one).
+const TOKEN: &str = "open-sesame-0123456789";
 
 /// A `trompe` child process, killed when dropped.
 struct Proc {

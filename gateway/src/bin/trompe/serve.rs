@@ -6,9 +6,12 @@ use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::time::Duration;
 use trompe_director::Settings;
-use trompe_gateway::auth::Token;
+use trompe_gateway::auth::{Token, MIN_TOKEN_LEN};
 use trompe_gateway::cli::{terminated, SceneArgs};
+use trompe_gateway::limits::Limits;
+use trompe_gateway::origin::AllowedOrigins;
 use trompe_gateway::server::Edge;
 use trompe_gateway::{cluster, server};
 use trompe_proto::v1::Codec;
@@ -30,9 +33,12 @@ pub struct ServeArgs {
     /// (redis://host:port, unix:///path) instead of in-process threads.
     #[arg(long)]
     redis: Option<String>,
-    /// Access token (default: a random one, printed in the URL).
+    /// Access token (default: a random one, printed in the URL). Off
+    /// loopback it must have at least 16 characters.
     #[arg(long, env = "TROMPE_TOKEN")]
     token: Option<String>,
+    #[command(flatten)]
+    edge: EdgeArgs,
     /// Impostor compression on the wire.
     #[arg(long, value_enum, default_value_t = WireCodec::Zlib)]
     codec: WireCodec,
@@ -52,6 +58,84 @@ pub struct ServeArgs {
     warm: Option<(u32, u32)>,
     #[command(flatten)]
     scene: SceneArgs,
+}
+
+/// Who may connect, and what each connection may spend.
+#[derive(Args)]
+struct EdgeArgs {
+    /// A page origin besides this server's own and loopback that may open
+    /// the WebSocket, such as https://viewer.example.org (repeatable).
+    #[arg(long, value_name = "ORIGIN")]
+    allow_origin: Vec<String>,
+    /// Connections open at once, WebSockets included.
+    #[arg(long, default_value_t = Limits::default().max_connections)]
+    max_connections: usize,
+    /// Connections open at once from one address.
+    #[arg(long, default_value_t = Limits::default().max_per_address)]
+    max_connections_per_address: usize,
+    /// Seconds a client has to send a request's headers.
+    #[arg(long, value_name = "S", default_value_t = Limits::default().header_timeout.as_secs_f64())]
+    header_timeout: f64,
+    /// Seconds a WebSocket has to answer the challenge with its Hello.
+    #[arg(long, value_name = "S", default_value_t = Limits::default().hello_timeout.as_secs_f64())]
+    hello_timeout: f64,
+    /// Seconds a session may send nothing, not even a pong, before it is
+    /// closed; it is pinged every third of that.
+    #[arg(long, value_name = "S", default_value_t = Limits::default().idle_timeout.as_secs_f64())]
+    idle_timeout: f64,
+    /// Failed logins one address may make in a burst, before it is held
+    /// to --failed-logins-per-second.
+    #[arg(long, default_value_t = Limits::default().failed_login_burst)]
+    failed_login_burst: u32,
+    /// Failed logins one address may make per second after its burst.
+    #[arg(long, default_value_t = Limits::default().failed_logins_per_s)]
+    failed_logins_per_second: f64,
+}
+
+impl EdgeArgs {
+    fn edge(&self) -> Result<Edge> {
+        let seconds = |flag: &str, s: f64| {
+            anyhow::ensure!(s > 0.0 && s.is_finite(), "--{flag} must be a positive number of seconds, not {s}");
+            Ok(Duration::from_secs_f64(s))
+        };
+        anyhow::ensure!(self.max_connections > 0 && self.max_connections_per_address > 0, "the connection caps must be at least 1");
+        anyhow::ensure!(self.failed_login_burst > 0, "--failed-login-burst must be at least 1");
+        anyhow::ensure!(
+            self.failed_logins_per_second > 0.0 && self.failed_logins_per_second.is_finite(),
+            "--failed-logins-per-second must be a positive number"
+        );
+        let idle_timeout = seconds("idle-timeout", self.idle_timeout)?;
+        let limits = Limits {
+            max_connections: self.max_connections,
+            max_per_address: self.max_connections_per_address,
+            header_timeout: seconds("header-timeout", self.header_timeout)?,
+            hello_timeout: seconds("hello-timeout", self.hello_timeout)?,
+            idle_timeout,
+            ping_interval: idle_timeout / 3,
+            failed_login_burst: self.failed_login_burst,
+            failed_logins_per_s: self.failed_logins_per_second,
+        };
+        Ok(Edge { origins: AllowedOrigins::new(&self.allow_origin).map_err(anyhow::Error::msg)?, limits })
+    }
+}
+
+/// Whether `host` (a --host value) is reachable from this machine only.
+fn is_loopback(host: &str) -> bool {
+    let bare = host.trim_start_matches('[').trim_end_matches(']');
+    bare.eq_ignore_ascii_case("localhost") || bare.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
+}
+
+/// The token to serve `host` with: refused when other machines can reach
+/// the host and the token is weak.
+fn token_for(host: &str, given: Option<String>) -> Result<Token> {
+    let token = given.map(Token::new).unwrap_or_else(Token::random);
+    match token.weakness() {
+        Some(why) if !is_loopback(host) => anyhow::bail!(
+            "--token (or TROMPE_TOKEN) is too weak to serve --host {host}, which other machines can reach: {why}. \
+             Give at least {MIN_TOKEN_LEN} random characters (e.g. `openssl rand -hex 16`), or leave it out for a random one."
+        ),
+        _ => Ok(token),
+    }
 }
 
 /// WIDTHxHEIGHT, both positive.
@@ -94,7 +178,8 @@ pub enum WireCodec {
 
 pub fn serve(a: ServeArgs) -> Result<()> {
     anyhow::ensure!(a.threshold > 0.0 && a.threshold.is_finite(), "--threshold must be a positive number of pixels, not {}", a.threshold);
-    let token = a.token.map(Token::new).unwrap_or_else(Token::random);
+    let token = token_for(&a.host, a.token)?;
+    let edge = a.edge.edge()?;
     let settings = Settings { threshold_px: a.threshold, near_field: !a.no_near_field, ..Settings::default() };
     let codec = match a.codec {
         WireCodec::Zlib => Codec::ZlibRgba,
@@ -129,7 +214,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         out.flush()?;
         drop(out);
         tokio::select! {
-            served = server::serve(listener, a.web_dir, shared, Edge::default()) => served?,
+            served = server::serve(listener, a.web_dir, shared, edge) => served?,
             _ = terminated() => tracing::info!("stopping on a signal"),
         }
         Ok(())
@@ -138,7 +223,24 @@ pub fn serve(a: ServeArgs) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::parse_size;
+    use super::{is_loopback, parse_size, token_for};
+
+    #[test]
+    fn weak_tokens_are_refused_off_loopback_only() {
+        for host in ["127.0.0.1", "localhost", "::1", "[::1]", "127.0.0.2"] {
+            assert!(is_loopback(host), "{host}");
+            assert!(token_for(host, Some("sesame".into())).is_ok(), "{host}");
+        }
+        for host in ["0.0.0.0", "::", "192.168.1.4", "campus.example"] {
+            assert!(!is_loopback(host), "{host}");
+            for weak in ["change-me", "sesame", "0123456789abcde"] {
+                let e = token_for(host, Some(weak.into())).unwrap_err().to_string();
+                assert!(e.contains("--token") && e.contains(host), "{e}");
+            }
+            assert!(token_for(host, Some("0123456789abcdef".into())).is_ok());
+            assert!(token_for(host, None).is_ok(), "a random token is strong");
+        }
+    }
 
     #[test]
     fn a_warm_size_is_width_by_height() {
