@@ -3,8 +3,9 @@
 // none, or a Viewpoint before Hello, closes with 4001 and nothing else sent
 // (no binary frame and no text frame); version 999 closes with 4002; a Hello
 // answering the challenge gets SceneInfo next; a page of a foreign origin is
-// refused with 403 before the upgrade. And the browser's own login: through
-// WebCrypto, the token gone from the address bar and never on the wire.
+// refused with 403 before the upgrade. And the browser's own login: the
+// token gone from the address bar and never on the wire (from a page that
+// is not a secure context: insecure-origin.spec.ts).
 import { create, fromBinary, toBinary, type MessageInitShape } from "@bufbuild/protobuf";
 import { createHmac, hkdfSync } from "node:crypto";
 import WebSocket from "ws";
@@ -24,7 +25,7 @@ function encode(init: MessageInitShape<typeof ClientMessageSchema>): Uint8Array 
   return toBinary(ClientMessageSchema, create(ClientMessageSchema, init));
 }
 
-/** The Hello's proof (proto/trompe.proto, Hello) with Node's crypto, apart from the client's WebCrypto. */
+/** The Hello's proof (proto/trompe.proto, Hello) with Node's crypto, apart from the client's @noble/hashes. */
 function proof(token: string, nonce: Uint8Array, version: number, clientName: string): Uint8Array {
   const key = Buffer.from(hkdfSync("sha256", token, "trompe", "trompe hello key", 32));
   const versionBytes = Buffer.alloc(4);
@@ -190,7 +191,7 @@ test.describe("handshake", () => {
 });
 
 test.describe("the browser's login", () => {
-  test("goes through WebCrypto; the token leaves the address bar and never goes on the wire", async ({ page, server }) => {
+  test("proves the token; the token leaves the address bar and never goes on the wire", async ({ page, server }) => {
     const sockets: Buffer[][] = [];
     page.on("websocket", (ws) => {
       const frames: Buffer[] = [];

@@ -16,10 +16,11 @@ import { REPO_ROOT, TROMPE_BIN, WEB_DIST } from "./paths";
 
 /** How long the server may take to print its URL (it builds the scene first). */
 const START_TIMEOUT_MS = 120_000;
-const URL_PATTERN = /http:\/\/127\.0\.0\.1:(\d+)\/\?token=([^\s"'<>&]+)/;
+/** The printed URL: `http://<listening address>:<port>/?token=<token>`. */
+const URL_PATTERN = /http:\/\/(\[[0-9a-f:.]+\]|[^\s/:]+):(\d+)\/\?token=([^\s"'<>&]+)/i;
 
 export interface Server {
-  /** The page URL the server printed, with its token. */
+  /** The page URL the server printed, with its token (at 127.0.0.1 when it listens on every address). */
   url: string;
   port: number;
   token: string;
@@ -124,7 +125,9 @@ export async function startServer(
       const m = URL_PATTERN.exec(buffered);
       if (m) {
         clearTimeout(timer);
-        const port = Number(m[1]);
+        // `--host 0.0.0.0` prints the unspecified address, which is no page to open.
+        const host = m[1] === "0.0.0.0" ? "127.0.0.1" : m[1] === "[::]" ? "[::1]" : m[1];
+        const port = Number(m[2]);
         const banner = BANNER_PATTERN.exec(buffered)?.[0] ?? "";
         const sceneKey = SCENE_KEY_PATTERN.exec(banner)?.[1];
         if (cluster && !sceneKey) {
@@ -132,10 +135,10 @@ export async function startServer(
           return;
         }
         resolve({
-          url: m[0],
+          url: `http://${host}:${port}/?token=${m[3]}`,
           port,
-          token: decodeURIComponent(m[2]),
-          wsUrl: `ws://127.0.0.1:${port}/ws`,
+          token: decodeURIComponent(m[3]),
+          wsUrl: `ws://${host}:${port}/ws`,
           logPath,
           banner,
           cluster: cluster && sceneKey ? { redisUrl: cluster.url, sceneKey, workers: clusterWorkers } : undefined,

@@ -250,7 +250,7 @@ mod tests {
         assert!(r.reason.contains('1') && r.reason.contains(&PROTOCOL_VERSION.to_string()), "{}", r.reason);
     }
 
-    /// The vector `web/src/auth.test.ts` checks WebCrypto against.
+    /// The vector `web/src/auth.test.ts` checks the web client's proof against.
     #[test]
     fn the_proof_matches_the_clients_vector() {
         let proof = Token::new("9f2c41d07e3b4a5f8c6d1e2f3a4b5c6d").key().proof(&[7u8; NONCE_LEN], 2, "trompe-web");

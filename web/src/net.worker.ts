@@ -10,7 +10,7 @@
 // close) before it is decoded.
 import { create, fromBinary, toBinary } from "@bufbuild/protobuf";
 import { ClientMessageSchema, CloseCode, Protocol, ServerMessageSchema, type ClientMessage, type ServerMessage } from "./gen/trompe_pb";
-import { helloKey, helloProof } from "./auth";
+import { helloKey, helloProof, type HelloKey } from "./auth";
 import { decodePayload } from "./decode";
 import { DelayLine } from "./delay";
 import type { FromWorker, PoseMessage, ToWorker } from "./net-messages";
@@ -28,7 +28,7 @@ const FINAL_CLOSE_CODES = new Set<number>([CloseCode.UNAUTHORIZED, CloseCode.UNS
 
 let socket: WebSocket | undefined;
 /** The key the Hellos' proofs are made with (from the token); undefined before the first connect. */
-let key: Promise<CryptoKey> | undefined;
+let key: HelloKey | undefined;
 /** Whether this socket's Hello has gone out: viewpoints follow it. */
 let helloSent = false;
 let reconnectMs = RECONNECT_MIN_MS;
@@ -89,18 +89,9 @@ function connect(url: string, clientName: string): void {
 }
 
 /** Answers `ws`'s challenge with the Hello, then sends the latest pose. */
-async function answer(ws: WebSocket, nonce: Uint8Array, clientName: string): Promise<void> {
-  let proof: Uint8Array;
-  try {
-    proof = await helloProof(await key!, nonce, Protocol.VERSION, clientName);
-  } catch (e) {
-    // No WebCrypto (an insecure context): retrying cannot help.
-    post({ type: "status", state: "closed", code: 0, reason: e instanceof Error ? e.message : String(e) });
-    ws.onclose = null;
-    ws.close();
-    return;
-  }
+function answer(ws: WebSocket, nonce: Uint8Array, clientName: string): void {
   if (socket !== ws) return;
+  const proof = helloProof(key!, nonce, Protocol.VERSION, clientName);
   send(create(ClientMessageSchema, { body: { case: "hello", value: { protocolVersion: Protocol.VERSION, clientName, proof } } }));
   helloSent = true;
   maybeSendViewpoint();
@@ -158,7 +149,7 @@ async function handleFrame(
   const body = msg.body;
   switch (body.case) {
     case "challenge":
-      await answer(ws, body.value.nonce, clientName);
+      answer(ws, body.value.nonce, clientName);
       return undefined;
     case "sceneInfo":
       return { msg: { type: "scene", scene: body.value, backlog: 0 }, transfer: [] };
@@ -232,12 +223,8 @@ scope.onmessage = (ev: MessageEvent<ToWorker>) => {
         outgoing = new DelayLine(m.latencyMs / 2);
         incoming = new DelayLine(m.latencyMs / 2);
       }
-      // The token becomes a key the worker cannot read back; the string is not kept.
-      if (!key) {
-        key = helloKey(m.token);
-        // A failure (no WebCrypto) is reported when the challenge is answered.
-        key.catch(() => undefined);
-      }
+      // The token becomes the derived key once; the string is not kept.
+      key ??= helloKey(m.token);
       if (!socket) connect(m.url, m.clientName);
       break;
     case "pose":
