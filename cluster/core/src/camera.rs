@@ -64,10 +64,16 @@ impl Camera {
 
     /// A camera from the command-line form `x,y,z,yaw,pitch`: yaw in degrees
     /// counter-clockwise from +x (east), pitch in degrees up from level.
+    /// Straight down (or up) the yaw still says which way the top of the
+    /// picture faces.
     pub fn from_pose(pose: &Pose, fov_y_deg: f64, width: u32, height: u32) -> Result<Self, CameraError> {
         let (y, p) = (pose.yaw_deg.to_radians(), pose.pitch_deg.to_radians());
         let forward = DVec3::new(p.cos() * y.cos(), p.cos() * y.sin(), p.sin());
-        Camera::look(pose.eye, forward, DVec3::Z, fov_y_deg, width, height)
+        // Near the vertical, world up is (nearly) the forward direction: the
+        // pitched frame's own up is used instead. Elsewhere world up, so
+        // every other pose keeps its exact frame.
+        let up = if p.cos().abs() < 1e-3 { DVec3::new(-p.sin() * y.cos(), -p.sin() * y.sin(), p.cos()) } else { DVec3::Z };
+        Camera::look(pose.eye, forward, up, fov_y_deg, width, height)
     }
 
     pub fn from_viewpoint(v: &pb::Viewpoint) -> Result<Self, CameraError> {
@@ -274,6 +280,19 @@ mod tests {
     }
 
     #[test]
+    fn straight_down_and_up_keep_the_yaw_as_the_top_of_the_picture() {
+        for (pitch, top) in [(-90.0, DVec3::Y), (90.0, -DVec3::Y)] {
+            let c = Camera::from_pose(&Pose { eye: DVec3::new(0.0, 0.0, 50.0), yaw_deg: 90.0, pitch_deg: pitch }, 60.0, 64, 48).unwrap();
+            assert!((c.forward - DVec3::Z * pitch.signum()).length() < 1e-9, "{pitch}: {:?}", c.forward);
+            assert!((c.up - top).length() < 1e-9, "{pitch}: up {:?}", c.up);
+        }
+        // A pose off the vertical keeps the frame world up gives it.
+        let tilted = Camera::from_pose(&"0,0,5,30,-89".parse().unwrap(), 60.0, 64, 48).unwrap();
+        let level = Camera::look(tilted.eye, tilted.forward, DVec3::Z, 60.0, 64, 48).unwrap();
+        assert_eq!((tilted.up, tilted.right), (level.up, level.right));
+    }
+
+    #[test]
     fn the_frame_is_orthonormal_and_right_handed() {
         let c = cam();
         assert!(c.forward.dot(c.up).abs() < 1e-12 && c.forward.dot(c.right).abs() < 1e-12);
@@ -304,8 +323,10 @@ mod tests {
         assert!(matches!("1,2,3".parse::<Pose>(), Err(CameraError::Syntax(_))));
         assert!(matches!("1,2,x,4,5".parse::<Pose>(), Err(CameraError::Syntax(_))));
         assert_eq!("1,2,inf,4,5".parse::<Pose>(), Err(CameraError::NotFinite { field: "z", value: f64::INFINITY }));
-        let straight_up: Pose = "0,0,0,0,90".parse().unwrap();
-        assert!(matches!(Camera::from_pose(&straight_up, 60.0, 10, 10), Err(CameraError::Degenerate(..))));
+        // A pose straight up is a camera (its yaw gives the picture's top);
+        // a forward along the up hint is not.
+        assert!(Camera::from_pose(&"0,0,0,0,90".parse().unwrap(), 60.0, 10, 10).is_ok());
+        assert!(matches!(Camera::look(DVec3::ZERO, DVec3::Z, DVec3::Z, 60.0, 10, 10), Err(CameraError::Degenerate(..))));
         let p: Pose = "0,0,0,0,0".parse().unwrap();
         assert_eq!(Camera::from_pose(&p, 0.0, 10, 10), Err(CameraError::FieldOfView(0.0)));
         assert_eq!(Camera::from_pose(&p, 60.0, 0, 10), Err(CameraError::Viewport(0, 10)));
