@@ -161,10 +161,7 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
     let ground = GroundMap::new(src, &bounds);
     // The sun and sky of the source's place, seen from its origin.
     let (sun, sky) = params.sky.build(src.latitude_deg, src.longitude_deg, src.origin.z)?;
-    let start = params.start.unwrap_or_else(|| {
-        let at = DVec2::new(0.5 * (bounds.min.x + bounds.max.x), 0.5 * (bounds.min.y + bounds.max.y));
-        Pose { eye: DVec3::new(at.x, at.y, terrain.sample(at.x, at.y) + 1.7), yaw_deg: 90.0, pitch_deg: 0.0 }
-    });
+    let start = params.start.unwrap_or_else(|| default_start(&src.buildings, &terrain, &bounds));
     Ok(Scene {
         id: src.name.to_lowercase().replace(' ', "-"),
         name: src.name.clone(),
@@ -183,6 +180,60 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
         start,
         terrain_tree: Default::default(),
     })
+}
+
+/// Eye height of the default start view over the ground.
+pub const START_EYE_HEIGHT_M: f64 = 1.7;
+/// How far the default start view keeps from every building's walls.
+pub const START_CLEARANCE_M: f64 = 3.0;
+
+/// The default start view: at eye height on open ground nearest the
+/// middle of the scene ([`open_ground`]), level, looking at the middle
+/// (east where it stands there).
+fn default_start(buildings: &[Building], terrain: &HeightField, bounds: &Aabb) -> Pose {
+    let middle = DVec2::new(0.5 * (bounds.min.x + bounds.max.x), 0.5 * (bounds.min.y + bounds.max.y));
+    let at = open_ground(buildings, terrain, middle).unwrap_or(middle);
+    let look = middle - at;
+    let yaw_deg = if look.length() > 1e-6 { look.y.atan2(look.x).to_degrees() } else { 90.0 };
+    Pose { eye: DVec3::new(at.x, at.y, terrain.sample(at.x, at.y) + START_EYE_HEIGHT_M), yaw_deg, pitch_deg: 0.0 }
+}
+
+/// The point nearest `from` on the terrain that lies outside every
+/// building's footprint by at least [`START_CLEARANCE_M`]: rings 1 m
+/// apart are walked outwards, each counter-clockwise from east in steps
+/// of about 1 m, so the answer depends on the scene alone. `None` where
+/// no such point exists.
+fn open_ground(buildings: &[Building], terrain: &HeightField, from: DVec2) -> Option<DVec2> {
+    let lo = DVec2::new(terrain.min_x, terrain.min_y);
+    let hi = lo + DVec2::new((terrain.nx - 1) as f64, (terrain.ny - 1) as f64) * terrain.spacing;
+    let boxes: Vec<(DVec2, DVec2)> = buildings
+        .iter()
+        .map(|b| b.footprint.iter().fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(l, h), p| (l.min(*p), h.max(*p))))
+        .collect();
+    let clear = |p: DVec2| {
+        p.cmpge(lo).all()
+            && p.cmple(hi).all()
+            && buildings.iter().zip(&boxes).all(|(b, (l, h))| {
+                let near = p.cmpge(*l - START_CLEARANCE_M).all() && p.cmple(*h + START_CLEARANCE_M).all();
+                !near || (!super::ground::inside(&b.footprint, p) && ring_distance(&b.footprint, p) >= START_CLEARANCE_M)
+            })
+    };
+    let reach = (hi - lo).length().ceil() as usize;
+    (0..=reach).find_map(|r| {
+        let steps = ((std::f64::consts::TAU * r as f64).ceil() as usize).max(1);
+        (0..steps).map(|k| from + DVec2::from_angle(std::f64::consts::TAU * k as f64 / steps as f64) * r as f64).find(|&p| clear(p))
+    })
+}
+
+/// Distance from `p` to the nearest edge of the closed ring `ring`.
+fn ring_distance(ring: &[DVec2], p: DVec2) -> f64 {
+    (0..ring.len())
+        .map(|i| {
+            let (a, b) = (ring[i], ring[(i + 1) % ring.len()]);
+            let t = ((p - a).dot(b - a) / (b - a).length_squared().max(1e-12)).clamp(0.0, 1.0);
+            p.distance(a + (b - a) * t)
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// A terrain tile at full resolution: the grid cells it covers, each split
@@ -228,15 +279,18 @@ fn clean_ring(ring: &[DVec2]) -> Vec<DVec2> {
     r
 }
 
-/// Adds a building group node and its wall and roof nodes; returns the
-/// group's id.
-fn add_building(
-    objects: &mut Vec<SceneObject>,
-    terrain: &HeightField,
-    tiles: &TileGrid,
-    b: &Building,
-    foundation: f64,
-) -> Result<u32, BuildError> {
+/// Whether a building can be built wherever the terrain holds it: its
+/// footprint, courtyards, height and roof are checked as the builder
+/// checks them. The importer leaves out buildings this refuses.
+pub fn check_building(b: &Building) -> Result<(), BuildError> {
+    let (fp, holes) = outline(b)?;
+    roof_mesh(&fp, &holes, b.height, b.roof).map_err(|reason| BuildError::Building { name: b.name.clone(), reason })?;
+    Ok(())
+}
+
+/// A building's footprint (counter-clockwise) and courtyards (clockwise),
+/// cleaned of repeated corners, or why they cannot be built.
+fn outline(b: &Building) -> Result<(Vec<DVec2>, Vec<Vec<DVec2>>), BuildError> {
     let err = |reason: String| BuildError::Building { name: b.name.clone(), reason };
     let mut fp = clean_ring(&b.footprint);
     if fp.len() < 3 {
@@ -267,6 +321,20 @@ fn add_building(
         }
         holes.push(h);
     }
+    Ok((fp, holes))
+}
+
+/// Adds a building group node and its wall and roof nodes; returns the
+/// group's id.
+fn add_building(
+    objects: &mut Vec<SceneObject>,
+    terrain: &HeightField,
+    tiles: &TileGrid,
+    b: &Building,
+    foundation: f64,
+) -> Result<u32, BuildError> {
+    let err = |reason: String| BuildError::Building { name: b.name.clone(), reason };
+    let (fp, holes) = outline(b)?;
     // Ground under the footprint: corners and a grid over its box.
     let (mut lo_xy, mut hi_xy) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
     for p in &fp {
@@ -432,6 +500,41 @@ mod tests {
         // Walls sink below the ground; the hipped roof rises above the eaves.
         assert!(group.bounds.min.z < 1.0 && group.bounds.max.z > 13.0 + 2.0);
         assert_eq!(s.origin, DVec3::new(500_000.0, 4_400_000.0, 200.0));
+    }
+
+    /// A building over the middle of the scene moves the default start
+    /// view to the nearest open ground, the same every time, looking back
+    /// at the middle.
+    #[test]
+    fn the_default_start_view_stands_on_open_ground() {
+        let hall = rect("Hall", -20.0, -15.0, 25.0, 30.0, RoofShape::Flat);
+        let shed = rect("Shed", -40.0, -30.0, -24.0, -10.0, RoofShape::Flat);
+        let src = flat_source(vec![hall.clone(), shed.clone()]);
+        let start = from_source(&src, &BuildParams::default()).unwrap().start;
+        let eye = start.eye.truncate();
+        for b in [&hall, &shed] {
+            assert!(!super::super::ground::inside(&b.footprint, eye), "{eye} is inside {}", b.name);
+            assert!(ring_distance(&b.footprint, eye) >= START_CLEARANCE_M - 1e-9, "{eye} is too close to {}", b.name);
+        }
+        assert!(eye.length() < 20.0 + START_CLEARANCE_M + 1.5, "{eye} is not the nearest open ground");
+        assert!((start.eye.z - (1.0 + START_EYE_HEIGHT_M)).abs() < 1e-6);
+        let to_middle = -eye.normalize();
+        let yaw = start.yaw_deg.to_radians();
+        assert!(DVec2::new(yaw.cos(), yaw.sin()).dot(to_middle) > 0.999, "yaw {} does not look at the middle", start.yaw_deg);
+        assert_eq!(from_source(&src, &BuildParams::default()).unwrap().start, start);
+        // With nothing in the way it stays in the middle, looking east.
+        let open = from_source(&flat_source(vec![]), &BuildParams::default()).unwrap().start;
+        assert_eq!((open.eye.truncate(), open.yaw_deg), (DVec2::ZERO, 90.0));
+    }
+
+    #[test]
+    fn a_building_the_builder_refuses_is_refused_by_its_check() {
+        check_building(&rect("Hall", 0.0, 0.0, 10.0, 10.0, RoofShape::Hipped)).unwrap();
+        let tiny = rect("Kiosk", 0.0, 0.0, 0.5, 0.5, RoofShape::Flat);
+        let e = check_building(&tiny).unwrap_err().to_string();
+        assert!(e.contains("Kiosk") && e.contains("too small"), "{e}");
+        let flat = Building { height: 0.0, ..rect("Slab", 0.0, 0.0, 10.0, 10.0, RoofShape::Flat) };
+        assert!(check_building(&flat).unwrap_err().to_string().contains("not a positive number"));
     }
 
     #[test]
