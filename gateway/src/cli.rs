@@ -21,7 +21,9 @@ pub struct SceneArgs {
     /// more where they disagree (edges, foliage).
     #[arg(long)]
     pub no_refine: bool,
-    /// UTC time of the sun and sky (default: a June afternoon, 2025-06-21T21:30:00Z).
+    /// UTC time of the sun and sky (default: mid-afternoon of the scene's
+    /// own place, three hours after its solar noon on the summer solstice
+    /// of its hemisphere; the campus's is 2025-06-21T21:30:00Z).
     #[arg(long)]
     pub time: Option<UtcTime>,
     /// Turbidity of the air: 2 very clear, 3 clear, 6 hazy.

@@ -37,15 +37,17 @@ pub struct SceneSpec {
     pub strata: u32,
     /// (2 strata)^2 samples where the first ones disagree.
     pub refine: bool,
-    /// UTC time of the sun and sky; none: [`SkyConditions`]' default.
+    /// UTC time of the sun and sky; none: the campus's June afternoon
+    /// ([`SkyConditions`]' default), or for a scene file the afternoon of
+    /// its own place ([`SkyConditions::afternoon_at`]).
     pub time: Option<UtcTime>,
     pub turbidity: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
 pub enum SpecError {
-    #[error("reading scene file {path}: {source}")]
-    Read { path: String, source: std::io::Error },
+    #[error("reading scene file {path}: {error}")]
+    Read { path: String, error: std::io::Error },
     #[error("scene file {path} here has content hash {here}, the gateway's has {gateway}")]
     Mismatch { path: String, here: String, gateway: String },
     #[error("scene spec of namespace {namespace} is not readable: {source}")]
@@ -61,7 +63,7 @@ pub enum SpecError {
 }
 
 fn file_sha1(path: &Path) -> Result<String, SpecError> {
-    let bytes = std::fs::read(path).map_err(|source| SpecError::Read { path: path.display().to_string(), source })?;
+    let bytes = std::fs::read(path).map_err(|error| SpecError::Read { path: path.display().to_string(), error })?;
     Ok(sha1_smol::Sha1::from(bytes).digest().to_string())
 }
 
@@ -74,7 +76,7 @@ impl SceneSpec {
     /// A scene file, by its absolute path and content hash, at default
     /// quality and sky.
     pub fn file(path: &Path) -> Result<Self, SpecError> {
-        let abs = std::fs::canonicalize(path).map_err(|source| SpecError::Read { path: path.display().to_string(), source })?;
+        let abs = std::fs::canonicalize(path).map_err(|error| SpecError::Read { path: path.display().to_string(), error })?;
         let sha1 = file_sha1(&abs)?;
         Ok(SceneSpec { source: SourceSpec::File { path: abs, sha1 }, ..SceneSpec::synthetic(0) })
     }
@@ -127,12 +129,11 @@ impl SceneSpec {
         }
     }
 
-    pub fn sky(&self) -> SkyConditions {
-        let mut sky = SkyConditions { turbidity: self.turbidity, ..SkyConditions::default() };
-        if let Some(t) = self.time {
-            sky.time = t;
-        }
-        sky
+    /// The sky of a scene at `latitude_deg`, `longitude_deg`; `None` for
+    /// the synthetic campus's place and default time.
+    pub fn sky(&self, place: Option<(f64, f64)>) -> SkyConditions {
+        let base = place.map_or_else(SkyConditions::default, |(lat, lon)| SkyConditions::afternoon_at(lat, lon));
+        SkyConditions { turbidity: self.turbidity, time: self.time.unwrap_or(base.time), ..base }
     }
 
     pub fn quality(&self) -> Quality {
@@ -156,15 +157,21 @@ impl SceneSpec {
                     source.ways.len(),
                     source.epsg
                 );
-                let params = build::BuildParams { sky: self.sky(), ..build::BuildParams::default() };
+                let params = build::BuildParams {
+                    sky: self.sky(Some((source.latitude_deg, source.longitude_deg))),
+                    ..build::BuildParams::default()
+                };
                 build::from_source(&source, &params).with_context(|| format!("{}: building the scene", path.display()))?
             }
             SourceSpec::Synthetic { seed } => {
-                synthetic::try_generate(&synthetic::Params { seed: *seed, sky: self.sky(), ..Default::default() })
+                synthetic::try_generate(&synthetic::Params { seed: *seed, sky: self.sky(None), ..Default::default() })
                     .context("the synthetic campus")?
             }
         };
         tracing::info!("scene built with its sky in {:.2} s", t0.elapsed().as_secs_f64());
+        if let Some(note) = night_note(&scene, self.time) {
+            tracing::warn!("{note}");
+        }
         Ok(scene)
     }
 
@@ -187,6 +194,21 @@ impl SceneSpec {
     }
 }
 
+/// What to tell a user whose `--time` has the sun below the scene's
+/// horizon: the sun's elevation and that only the sky lights the scene.
+pub fn night_note(scene: &Scene, time: Option<UtcTime>) -> Option<String> {
+    let elevation_deg = scene.sun.z.clamp(-1.0, 1.0).asin().to_degrees();
+    if elevation_deg > 0.0 {
+        return None;
+    }
+    let when = time.map_or_else(|| "the default time".to_owned(), |t| t.to_string());
+    Some(format!(
+        "the sun is {:.1} degrees below the horizon of \"{}\" at {when}: the scene is lit by the sky alone and will look dark \
+         (leave --time out for the afternoon of the scene's own place)",
+        -elevation_deg, scene.name
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -207,6 +229,49 @@ mod tests {
         std::fs::write(&file, b"other bytes").unwrap();
         let e = spec.check_file().unwrap_err();
         assert!(matches!(e, SpecError::Mismatch { .. }) && e.to_string().contains("a.trompe"), "{e}");
+    }
+
+    /// A flat scene file at `latitude_deg`, `longitude_deg`.
+    fn scene_file_at(dir: &Path, latitude_deg: f64, longitude_deg: f64) -> PathBuf {
+        use trompe_core::scene::source::Elevation;
+        let source = SceneSource {
+            name: "Harbour".into(),
+            origin: glam::DVec3::new(334_000.0, 6_252_000.0, 5.0),
+            epsg: 32756,
+            latitude_deg,
+            longitude_deg,
+            elevation: Elevation { min: glam::DVec2::splat(-50.0), spacing: 10.0, nx: 11, ny: 11, heights: vec![0.0; 121] },
+            buildings: vec![],
+            trees: vec![],
+            ground: vec![],
+            ways: vec![],
+            orthophoto: None,
+        };
+        let path = dir.join("harbour.trompe");
+        source.write(&path).unwrap();
+        path
+    }
+
+    /// A scene file is lit by its own place's afternoon unless a time is
+    /// given; a time at night there is told. The campus keeps its June
+    /// afternoon.
+    #[test]
+    fn a_scene_file_defaults_to_its_own_afternoon_and_a_night_time_is_told() {
+        let dir = tempfile::tempdir().unwrap();
+        let spec = SceneSpec::file(&scene_file_at(dir.path(), -33.86, 151.21)).unwrap();
+        let day = spec.scene().unwrap();
+        let elevation = day.sun.z.asin().to_degrees();
+        assert!(elevation > 30.0, "the sun at {elevation} degrees");
+        assert_eq!(night_note(&day, None), None);
+        // 01:00 in Sydney.
+        let night: UtcTime = "2025-12-21T14:00:00Z".parse().unwrap();
+        let dark = SceneSpec { time: Some(night), ..spec }.scene().unwrap();
+        let note = night_note(&dark, Some(night)).expect("a note at night");
+        assert!(
+            note.contains("below the horizon of \"Harbour\" at 2025-12-21T14:00:00Z") && note.contains("lit by the sky alone"),
+            "{note}"
+        );
+        assert_eq!(SceneSpec::synthetic(1).sky(None).time, SkyConditions::default().time);
     }
 
     #[test]
