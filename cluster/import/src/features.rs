@@ -7,9 +7,10 @@
 //! Key:highway, Key:width).
 
 use super::osm::{tag, MemberKind, OsmData, Tags};
-use super::ImportError;
+use super::{ImportError, Skipped};
 use glam::DVec2;
 use std::path::Path;
+use trompe_core::scene::build::check_building;
 use trompe_core::scene::source::{Building, GroundArea, GroundClass, Polygon, RoofShape, Species, Tree, Way};
 
 /// Storey height for `building:levels` (the OSM wiki's rule of thumb).
@@ -25,10 +26,21 @@ pub struct Features {
     pub trees: Vec<Tree>,
     pub ground: Vec<GroundArea>,
     pub ways: Vec<Way>,
-    /// Features left out because no point of theirs lies on the elevation.
-    pub outside: usize,
-    /// What was skipped and why (only in lenient mode, or harmless).
-    pub warnings: Vec<String>,
+    /// What was left out or ignored, by [`reason`].
+    pub skipped: Skipped,
+}
+
+/// Why features are left out (or tags ignored): the keys of
+/// [`Skipped::counts`].
+pub mod reason {
+    pub const MISSING_NODES: &str = "features with nodes the file does not hold";
+    pub const MISSING_WAYS: &str = "relations with member ways the file does not hold";
+    pub const OFF_THE_ELEVATION: &str = "features off the elevation model";
+    pub const ACROSS_THE_EDGE: &str = "buildings across the elevation model's edge";
+    pub const UNBUILDABLE: &str = "buildings whose shape cannot be built";
+    pub const NOT_CLOSED: &str = "areas that do not close";
+    pub const DEGENERATE: &str = "degenerate rings";
+    pub const BAD_TAGS: &str = "tags that are not numbers (ignored)";
 }
 
 /// Where a feature is, for error messages.
@@ -90,18 +102,18 @@ pub fn parse_length(v: &str) -> Option<f64> {
 struct Ctx<'a> {
     path: &'a Path,
     data: &'a OsmData,
-    lenient: bool,
-    warnings: Vec<String>,
+    strict: bool,
+    skipped: Skipped,
 }
 
 impl Ctx<'_> {
-    /// A bad tag is an error, or in lenient mode a warning and `None`.
+    /// A bad tag is an error in strict mode, else skipped and `None`.
     fn length(&mut self, id: Id, tags: &Tags, key: &str) -> Result<Option<f64>, ImportError> {
         let Some(v) = tag(tags, key) else { return Ok(None) };
         match parse_length(v) {
             Some(x) => Ok(Some(x)),
-            None if self.lenient => {
-                self.warnings.push(format!("{id}: {key}={v:?} is not a length; ignored"));
+            None if !self.strict => {
+                self.skipped.add(reason::BAD_TAGS, format!("{id}: {key}={v:?} is not a length; ignored"));
                 Ok(None)
             }
             None => Err(ImportError::BadTag { path: self.path.to_owned(), element: id.to_string(), key: key.into(), value: v.into() }),
@@ -115,8 +127,9 @@ impl Ctx<'_> {
     }
 
     fn missing_node(&mut self, id: Id, way: i64, node: i64) -> Result<(), ImportError> {
-        if self.lenient {
-            self.warnings.push(format!("{id}: way {way} references node {node}, which the file does not hold; skipped"));
+        if !self.strict {
+            self.skipped
+                .add(reason::MISSING_NODES, format!("{id}: way {way} references node {node}, which the file does not hold; skipped"));
             Ok(())
         } else {
             Err(ImportError::MissingNode { path: self.path.to_owned(), way, node })
@@ -204,8 +217,8 @@ fn relation_rings<'a>(cx: &mut Ctx<'a>) -> Result<Vec<Ring<'a>>, ImportError> {
         let mut complete = true;
         for m in r.members.iter().filter(|m| m.kind == MemberKind::Way && matches!(m.role.as_str(), "outer" | "inner" | "")) {
             let Some(w) = data.ways.get(&m.id) else {
-                if cx.lenient {
-                    cx.warnings.push(format!("relation {}: way {} is not in the file; relation skipped", r.id, m.id));
+                if !cx.strict {
+                    cx.skipped.add(reason::MISSING_WAYS, format!("relation {}: way {} is not in the file; relation skipped", r.id, m.id));
                     complete = false;
                     break;
                 }
@@ -224,7 +237,7 @@ fn relation_rings<'a>(cx: &mut Ctx<'a>) -> Result<Vec<Ring<'a>>, ImportError> {
         let (closed, open) = assemble_rings(segments);
         let (holes, open_inner) = assemble_rings(inner);
         for (w, role) in open.into_iter().map(|w| (w, "outer")).chain(open_inner.into_iter().map(|w| (w, "inner"))) {
-            cx.warnings.push(format!("relation {}: {role} way {w} does not close a ring; left out", r.id));
+            cx.skipped.add(reason::NOT_CLOSED, format!("relation {}: {role} way {w} does not close a ring; left out", r.id));
         }
         let at = |ring: &[i64]| -> Vec<(f64, f64)> { ring.iter().map(|n| data.nodes[n]).collect() };
         let holes: Vec<Vec<(f64, f64)>> = holes.iter().map(|h| at(h)).collect();
@@ -239,16 +252,24 @@ fn relation_rings<'a>(cx: &mut Ctx<'a>) -> Result<Vec<Ring<'a>>, ImportError> {
     Ok(rings)
 }
 
-/// `project` maps (longitude, latitude) to scene coordinates; `inside`
-/// says whether a scene point lies on the elevation model.
+/// How far inside the elevation model's edge a building's corners must
+/// lie (so rounding never puts one off the terrain).
+const EDGE_MARGIN_M: f64 = 0.01;
+
+/// `project` maps (longitude, latitude) to scene coordinates; `extent` is
+/// the elevation model's (south-west and north-east corners in them).
+/// Ways, areas and trees with a point on it are kept (the ground is
+/// painted where the terrain is); buildings only if they lie wholly on it.
 pub fn extract(
     path: &Path,
     data: &OsmData,
-    lenient: bool,
+    strict: bool,
     project: &dyn Fn(f64, f64) -> Option<DVec2>,
-    inside: &dyn Fn(DVec2) -> bool,
+    (lo, hi): (DVec2, DVec2),
 ) -> Result<Features, ImportError> {
-    let mut cx = Ctx { path, data, lenient, warnings: Vec::new() };
+    let inside = |p: DVec2| p.cmpge(lo).all() && p.cmple(hi).all();
+    let well_inside = |p: DVec2| p.cmpge(lo + EDGE_MARGIN_M).all() && p.cmple(hi - EDGE_MARGIN_M).all();
+    let mut cx = Ctx { path, data, strict, skipped: Skipped::default() };
     let mut f = Features::default();
     let proj = |pts: &[(f64, f64)]| -> Option<Vec<DVec2>> { pts.iter().map(|&(lon, lat)| project(lon, lat)).collect() };
 
@@ -282,7 +303,7 @@ pub fn extract(
                 continue;
             }
             if !points.iter().any(|&p| inside(p)) {
-                f.outside += 1;
+                cx.skipped.add(reason::OFF_THE_ELEVATION, format!("way {id}: off the elevation model"));
                 continue;
             }
             f.ways.push(Way { class, points, width });
@@ -290,7 +311,7 @@ pub fn extract(
         }
         let closed = w.refs.len() >= 4 && w.refs.first() == w.refs.last();
         if !closed {
-            cx.warnings.push(format!("way {id}: an area that is not closed; skipped"));
+            cx.skipped.add(reason::NOT_CLOSED, format!("way {id}: an area that is not closed; skipped"));
             continue;
         }
         rings.push((Id::Way(id), &w.tags, pts, Vec::new()));
@@ -300,18 +321,18 @@ pub fn extract(
     let mut footprints = Vec::new();
     for (id, tags, pts, inner) in rings {
         let Some(poly) = proj(&pts).and_then(|p| polygon(&p)) else {
-            cx.warnings.push(format!("{id}: a degenerate ring; skipped"));
+            cx.skipped.add(reason::DEGENERATE, format!("{id}: a degenerate ring; skipped"));
             continue;
         };
         let mut holes = Vec::with_capacity(inner.len());
         for h in inner {
             match proj(&h).and_then(|p| polygon(&p)) {
                 Some(p) => holes.push(p),
-                None => cx.warnings.push(format!("{id}: a degenerate inner ring; left out")),
+                None => cx.skipped.add(reason::DEGENERATE, format!("{id}: a degenerate inner ring; left out")),
             }
         }
         if !poly.iter().any(|&p| inside(p)) {
-            f.outside += 1;
+            cx.skipped.add(reason::OFF_THE_ELEVATION, format!("{id}: off the elevation model"));
             continue;
         }
         if is_building(tags) {
@@ -324,8 +345,8 @@ pub fn extract(
                 None => None,
                 Some(v) => match v.trim().parse::<f64>() {
                     Ok(x) if x.is_finite() && x >= 0.0 => Some(x * LEVEL_HEIGHT_M),
-                    _ if lenient => {
-                        cx.warnings.push(format!("{id}: building:levels={v:?} is not a number; ignored"));
+                    _ if !strict => {
+                        cx.skipped.add(reason::BAD_TAGS, format!("{id}: building:levels={v:?} is not a number; ignored"));
                         None
                     }
                     _ => {
@@ -347,8 +368,21 @@ pub fn extract(
                 _ => DEFAULT_BUILDING_HEIGHT_M,
             };
             let name = tag(tags, "name").map(str::to_owned).unwrap_or_else(|| id.to_string());
-            footprints.push(GroundArea { class: GroundClass::Footprint, polygon: poly.clone(), holes: holes.clone() });
-            f.buildings.push(Building { name, footprint: poly, holes, height, roof });
+            let building = Building { name, footprint: poly, holes, height, roof };
+            if !building.footprint.iter().all(|&p| well_inside(p)) {
+                cx.skipped.add(reason::ACROSS_THE_EDGE, format!("{id} ({}): crosses the elevation model's edge", building.name));
+                continue;
+            }
+            if let Err(e) = check_building(&building) {
+                cx.skipped.add(reason::UNBUILDABLE, format!("{id}: {e}"));
+                continue;
+            }
+            footprints.push(GroundArea {
+                class: GroundClass::Footprint,
+                polygon: building.footprint.clone(),
+                holes: building.holes.clone(),
+            });
+            f.buildings.push(building);
         } else if let Some(class) = area_class(tags) {
             f.ground.push(GroundArea { class, polygon: poly, holes });
         }
@@ -364,7 +398,7 @@ pub fn extract(
         let Some(&(lon, lat)) = data.nodes.get(id) else { continue };
         let Some(position) = project(lon, lat) else { continue };
         if !inside(position) {
-            f.outside += 1;
+            cx.skipped.add(reason::OFF_THE_ELEVATION, format!("node {id}: a tree off the elevation model"));
             continue;
         }
         let species = match tag(tags, "leaf_type") {
@@ -375,7 +409,7 @@ pub fn extract(
         let height = cx.length(Id::Node(*id), tags, "height")?.filter(|&h| h > 0.5).unwrap_or(default);
         f.trees.push(Tree { position, species, height, seed: *id as u64 });
     }
-    f.warnings = cx.warnings;
+    f.skipped = cx.skipped;
     Ok(f)
 }
 

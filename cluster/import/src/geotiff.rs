@@ -88,7 +88,7 @@ fn sample_format_name(r: &DecodingResult) -> &'static str {
 }
 
 pub fn read(path: &Path, want: Want) -> Result<GeoRaster, ImportError> {
-    let file = std::fs::File::open(path).map_err(|source| ImportError::Io { path: path.to_owned(), source })?;
+    let file = std::fs::File::open(path).map_err(|error| ImportError::Io { path: path.to_owned(), error })?;
     let tiff_err = |e: tiff::TiffError| bad(path, format!("not a readable TIFF ({e})"));
     let mut dec = Decoder::new(std::io::BufReader::new(file)).map_err(tiff_err)?;
     // A DEM of a whole county is several hundred megabytes as float32;

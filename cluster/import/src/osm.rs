@@ -53,7 +53,12 @@ pub struct OsmData {
 
 /// Reads either kind of extract, chosen by the file name (`.pbf` or
 /// `.osm`/`.xml`), else by its first bytes.
+/// An empty file, or one without nodes, is refused.
 pub fn read(path: &Path, progress: &dyn Progress) -> Result<OsmData, ImportError> {
+    let size = std::fs::metadata(path).map_err(|error| ImportError::Io { path: path.to_owned(), error })?.len();
+    if size == 0 {
+        return Err(ImportError::Empty { path: path.to_owned() });
+    }
     let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     let xml = if name.ends_with(".pbf") {
         false
@@ -64,20 +69,21 @@ pub fn read(path: &Path, progress: &dyn Progress) -> Result<OsmData, ImportError
         let mut head = [0u8; 64];
         let n = std::fs::File::open(path)
             .and_then(|mut f| f.read(&mut head))
-            .map_err(|source| ImportError::Io { path: path.to_owned(), source })?;
+            .map_err(|error| ImportError::Io { path: path.to_owned(), error })?;
         head[..n].iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'<')
     };
     progress.begin(if xml { "reading OSM XML" } else { "reading OSM PBF" }, None);
     let out = if xml { read_xml(path, progress) } else { read_pbf(path, progress) };
     progress.end();
-    out
+    let data = out?;
+    if data.nodes.is_empty() {
+        return Err(ImportError::NoNodes { path: path.to_owned() });
+    }
+    Ok(data)
 }
 
 fn read_pbf(path: &Path, progress: &dyn Progress) -> Result<OsmData, ImportError> {
     use osmpbf::{Element, ElementReader, RelMemberType};
-    // Open it first, so that a missing file reads as such and not as a
-    // format error.
-    std::fs::metadata(path).map_err(|source| ImportError::Io { path: path.to_owned(), source })?;
     let pbf = |e: osmpbf::Error| ImportError::Pbf { path: path.to_owned(), reason: pbf_reason(&e) };
     let reader = ElementReader::from_path(path).map_err(pbf)?;
     let mut d = OsmData::default();

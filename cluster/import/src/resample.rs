@@ -121,13 +121,60 @@ fn grid_within(lo: DVec2, hi: DVec2, spacing: f64) -> (DVec2, usize, usize) {
     (min, n.x.max(0.0) as usize + 1, n.y.max(0.0) as usize + 1)
 }
 
-/// Fills nodata samples from their valid 4-neighbours, ring by ring, so
-/// holes take the heights around them.
+/// Heights an elevation model may hold, in metres: the deepest ocean
+/// trench to above the highest summit. A sample outside them (such as the
+/// -3.4e38 of a corrupt or undeclared float32 nodata) is not a height.
+pub const PLAUSIBLE_HEIGHTS_M: std::ops::RangeInclusive<f64> = -12_000.0..=9_000.0;
+
+/// What a sample is: a height, declared nodata (or NaN, the usual float
+/// nodata), or a value no terrain has.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Sample {
+    Height,
+    Nodata,
+    Implausible,
+}
+
+fn classify(x: f64, nodata: Option<f64>) -> Sample {
+    if x.is_nan() || Some(x) == nodata {
+        Sample::Nodata
+    } else if PLAUSIBLE_HEIGHTS_M.contains(&x) {
+        Sample::Height
+    } else {
+        Sample::Implausible
+    }
+}
+
+/// Refuses a raster with samples that are not plausible heights, naming
+/// the first, unless `fill_bad` (then they count as holes to fill).
+/// Returns how many there are.
+fn check_heights(path: &Path, v: &[f64], w: usize, nodata: Option<f64>, fill_bad: bool) -> Result<usize, ImportError> {
+    let bad = v.iter().filter(|&&x| classify(x, nodata) == Sample::Implausible).count();
+    if bad == 0 || fill_bad {
+        return Ok(bad);
+    }
+    let k = v.iter().position(|&x| classify(x, nodata) == Sample::Implausible).expect("one was counted");
+    let (lo, hi) = (PLAUSIBLE_HEIGHTS_M.start(), PLAUSIBLE_HEIGHTS_M.end());
+    Err(ImportError::Raster {
+        path: path.to_owned(),
+        reason: format!(
+            "{bad} of {} samples are not heights (the first, at column {} row {}, is {:.3e}; heights lie within {lo} to {hi} m): \
+             the file is corrupt or its nodata value is not declared (--fill-bad-heights fills them from their neighbours)",
+            v.len(),
+            k % w,
+            k / w,
+            v[k]
+        ),
+    })
+}
+
+/// Fills nodata (and implausible) samples from their valid 4-neighbours,
+/// ring by ring, so holes take the heights around them.
 fn fill_nodata(path: &Path, v: &mut [f64], w: usize, h: usize, nodata: Option<f64>) -> Result<usize, ImportError> {
-    let mut valid: Vec<bool> = v.iter().map(|&x| x.is_finite() && Some(x) != nodata).collect();
+    let mut valid: Vec<bool> = v.iter().map(|&x| classify(x, nodata) == Sample::Height).collect();
     let missing = valid.iter().filter(|&&b| !b).count();
     if missing == v.len() {
-        return Err(ImportError::Raster { path: path.to_owned(), reason: "every sample is nodata".into() });
+        return Err(ImportError::Raster { path: path.to_owned(), reason: "every sample is nodata or not a height".into() });
     }
     let mut left = missing;
     while left > 0 {
@@ -177,19 +224,31 @@ fn bilinear(v: &[f64], w: usize, h: usize, ch: usize, p: DVec2, out: &mut [f64])
 
 pub struct ElevationOut {
     pub grid: UtmGrid<f64>,
+    /// Nodata samples filled.
     pub filled: usize,
+    /// Implausible samples filled (with `fill_bad`).
+    pub bad_filled: usize,
     pub resampled: bool,
 }
 
-/// The elevation model on the scene's UTM grid.
-pub fn elevation(path: &Path, mut r: GeoRaster, target: &Utm, progress: &dyn Progress) -> Result<ElevationOut, ImportError> {
+/// The elevation model on the scene's UTM grid. Samples that are not
+/// plausible heights refuse the file, or with `fill_bad` are filled like
+/// nodata.
+pub fn elevation(
+    path: &Path,
+    mut r: GeoRaster,
+    target: &Utm,
+    fill_bad: bool,
+    progress: &dyn Progress,
+) -> Result<ElevationOut, ImportError> {
     let Samples::Gray(mut v) = std::mem::replace(&mut r.samples, Samples::Gray(Vec::new())) else {
         unreachable!("geotiff::read(Want::Elevation) gives gray samples")
     };
     if r.width < 2 || r.height < 2 {
         return Err(ImportError::Raster { path: path.to_owned(), reason: format!("{}x{} samples; need at least 2x2", r.width, r.height) });
     }
-    let filled = fill_nodata(path, &mut v, r.width, r.height, r.nodata)?;
+    let bad_filled = check_heights(path, &v, r.width, r.nodata, fill_bad)?;
+    let filled = fill_nodata(path, &mut v, r.width, r.height, r.nodata)? - bad_filled;
     let map = ToSource::new(target, r.crs);
     if map.is_identity() && (r.scale.x - r.scale.y).abs() <= 1e-9 * r.scale.x {
         // Same zone, square pixels: flip the rows (TIFF rows run north to
@@ -200,7 +259,7 @@ pub fn elevation(path: &Path, mut r: GeoRaster, target: &Utm, progress: &dyn Pro
             values.extend_from_slice(&v[j * w..(j + 1) * w]);
         }
         let min = r.model(0.0, (h - 1) as f64);
-        return Ok(ElevationOut { grid: UtmGrid { min, spacing: r.scale.x, nx: w, ny: h, values }, filled, resampled: false });
+        return Ok(ElevationOut { grid: UtmGrid { min, spacing: r.scale.x, nx: w, ny: h, values }, filled, bad_filled, resampled: false });
     }
     let (lo, hi, native) = inner_box(path, &r, &map)?;
     let spacing = tidy(native);
@@ -223,7 +282,7 @@ pub fn elevation(path: &Path, mut r: GeoRaster, target: &Utm, progress: &dyn Pro
         progress.advance(1);
     });
     progress.end();
-    Ok(ElevationOut { grid: UtmGrid { min, spacing, nx, ny, values }, filled, resampled: true })
+    Ok(ElevationOut { grid: UtmGrid { min, spacing, nx, ny, values }, filled, bad_filled, resampled: true })
 }
 
 /// The orthophoto on the scene's UTM grid, cropped to `keep` (the
@@ -298,7 +357,7 @@ mod tests {
         assert_eq!(v[8], 3.0);
         let mut all = vec![n; 4];
         let e = fill_nodata(Path::new("t.tif"), &mut all, 2, 2, Some(n)).unwrap_err().to_string();
-        assert_eq!(e, "t.tif: every sample is nodata");
+        assert_eq!(e, "t.tif: every sample is nodata or not a height");
     }
 
     #[test]

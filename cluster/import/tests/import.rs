@@ -7,7 +7,7 @@ use glam::DVec2;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use trompe_core::scene::source::{GroundClass, RoofShape, SceneSource, Species};
-use trompe_import::{import, import_to_file, projection::Utm, Inputs, NoProgress};
+use trompe_import::{features::reason, import, import_to_file, projection::Utm, Inputs, NoProgress};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
@@ -84,7 +84,7 @@ fn osm_features_are_counted_classified_and_projected_like_pyproj() {
         assert_eq!(s.trees.len(), ex["trees"].as_u64().unwrap() as usize, "{file}");
         assert_eq!(s.ways.len(), ex["ways"].as_u64().unwrap() as usize, "{file}");
         assert_eq!(s.ground.len(), ex["ground"].as_u64().unwrap() as usize, "{file}");
-        assert_eq!(im.outside, ex["outside"].as_u64().unwrap() as usize, "{file}");
+        assert_eq!(im.skipped.count(reason::OFF_THE_ELEVATION), ex["outside"].as_u64().unwrap() as usize, "{file}");
         let o = s.origin.truncate();
         for (id, want) in ex["tree_positions"].as_object().unwrap() {
             let t = s.trees.iter().find(|t| t.seed.to_string() == *id).unwrap();
@@ -185,7 +185,8 @@ fn corrupt_inputs_fail_by_name_and_write_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("campus.trompe");
     for (dem, osm, needles) in cases {
-        let e = import_to_file(&inputs(dem, *osm), &out, &NoProgress).unwrap_err().to_string();
+        let strict = Inputs { strict: true, ..inputs(dem, *osm) };
+        let e = import_to_file(&strict, &out, &NoProgress).unwrap_err().to_string();
         for n in *needles {
             assert!(e.contains(n), "{dem} {osm:?}: {e:?} lacks {n:?}");
         }
@@ -198,12 +199,11 @@ fn corrupt_inputs_fail_by_name_and_write_nothing() {
 }
 
 #[test]
-fn lenient_mode_skips_what_strict_mode_refuses() {
+fn the_default_skips_what_strict_mode_refuses() {
     for (file, warning) in [("missing_node.osm", "node 404"), ("bad_height.osm", "height=\"tall\"")] {
-        let mut i = inputs("dem_utm.tif", Some(file));
-        i.lenient = true;
-        let im = import(&i, &NoProgress).unwrap();
-        assert!(im.warnings.iter().any(|w| w.contains(warning)), "{file}: {:?}", im.warnings);
+        let im = import(&inputs("dem_utm.tif", Some(file)), &NoProgress).unwrap();
+        assert!(im.skipped.details.iter().any(|w| w.contains(warning)), "{file}: {:?}", im.skipped);
+        assert_eq!(im.skipped.total(), 1, "{file}: {:?}", im.skipped);
         if file == "bad_height.osm" {
             assert_eq!(im.source.buildings[0].height, 8.0, "the default replaces the bad tag");
         } else {

@@ -22,8 +22,10 @@ pub const VERSION: u32 = pb::Format::Version as u32;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SceneFileError {
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    /// The I/O error's message is part of this one's, so it is not
+    /// chained as a source (which would print it twice).
+    #[error("{path}: {error}")]
+    Io { path: PathBuf, error: std::io::Error },
     #[error("{path}: not a Trompe scene file (it does not start with \"TROMPESC\")")]
     NotASceneFile { path: PathBuf },
     #[error("{path}: scene file format version {found}, this build reads version {VERSION}")]
@@ -37,7 +39,7 @@ pub enum SceneFileError {
 impl SceneSource {
     /// Reads a scene file written by [`SceneSource::write`].
     pub fn read(path: &Path) -> Result<SceneSource, SceneFileError> {
-        let io = |source| SceneFileError::Io { path: path.to_owned(), source };
+        let io = |error| SceneFileError::Io { path: path.to_owned(), error };
         let bytes = std::fs::read(path).map_err(io)?;
         decode(&bytes).map_err(|e| e.at(path))
     }
@@ -46,7 +48,14 @@ impl SceneSource {
     /// folder, renamed into place only once complete, so a failure (or a
     /// reader racing the writer) never sees a partial file.
     pub fn write(&self, path: &Path) -> Result<(), SceneFileError> {
-        let io = |source| SceneFileError::Io { path: path.to_owned(), source };
+        self.write_checked(path, |_| Ok::<(), SceneFileError>(()))
+    }
+
+    /// [`SceneSource::write`], with `check` run over the complete
+    /// temporary file before it is renamed into place: if it fails,
+    /// nothing is written and its error is returned.
+    pub fn write_checked<E: From<SceneFileError>>(&self, path: &Path, check: impl FnOnce(&Path) -> Result<(), E>) -> Result<(), E> {
+        let io = |error| SceneFileError::Io { path: path.to_owned(), error };
         let dir = match path.parent() {
             Some(d) if !d.as_os_str().is_empty() => d,
             _ => Path::new("."),
@@ -60,6 +69,7 @@ impl SceneSource {
             use std::os::unix::fs::PermissionsExt;
             tmp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644)).map_err(io)?;
         }
+        check(tmp.path())?;
         // Dropping `tmp` on any error above removes the temporary file.
         tmp.persist(path).map_err(|e| io(e.error))?;
         Ok(())
@@ -355,6 +365,17 @@ mod tests {
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
         let e = SceneSource::read(&path).unwrap_err().to_string();
         assert!(e.contains("bad.trompe: corrupt scene file"), "{e}");
+    }
+
+    #[test]
+    fn a_failed_check_leaves_nothing_and_a_passed_one_sees_the_whole_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("scene.trompe");
+        let refused = sample().write_checked(&path, |_| Err(SceneFileError::Corrupt { path: path.clone(), reason: "no".into() }));
+        assert!(matches!(refused, Err(SceneFileError::Corrupt { .. })));
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        sample().write_checked(&path, |written| SceneSource::read(written).map(|s| assert_eq!(s, sample()))).unwrap();
+        assert_eq!(SceneSource::read(&path).unwrap(), sample());
     }
 
     #[test]

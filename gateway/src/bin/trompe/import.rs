@@ -4,12 +4,13 @@
 
 use anyhow::Result;
 use clap::Args;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use trompe_import::{self as importer, Inputs};
 
 #[derive(Args)]
 pub struct ImportArgs {
     /// Elevation GeoTIFF (EPSG:4326 or WGS84 UTM; int16, uint16, int32, float32 or float64).
+    /// Nodata (declared, or NaN) is filled from the neighbours.
     #[arg(long)]
     elevation: PathBuf,
     /// OpenStreetMap extract (.osm.pbf or .osm XML).
@@ -21,11 +22,20 @@ pub struct ImportArgs {
     /// Scene name (default: the OSM file's name, else the elevation's).
     #[arg(long)]
     name: Option<String>,
-    /// Skip features with missing nodes and ignore unreadable tags, with a
-    /// warning each, instead of failing.
+    /// Refuse an extract with features whose nodes or member ways it does
+    /// not hold (the edges of every bounding-box extract) or with tags that
+    /// are not numbers, instead of skipping them with one summary line.
     #[arg(long)]
-    lenient: bool,
-    /// The scene file to write.
+    strict: bool,
+    /// Fill elevation samples that are no plausible height (infinite, or
+    /// outside -12000 to 9000 m: corrupt data or an undeclared nodata)
+    /// from their neighbours instead of refusing the file.
+    #[arg(long)]
+    fill_bad_heights: bool,
+    /// List each feature skipped, not only the counts.
+    #[arg(long, short)]
+    verbose: bool,
+    /// The scene file to write; in an existing folder, NAME.trompe there.
     #[arg(long)]
     out: PathBuf,
 }
@@ -64,17 +74,49 @@ impl importer::Progress for Bars {
     }
 }
 
-pub fn import(a: ImportArgs) -> Result<()> {
-    let inputs = Inputs { elevation: a.elevation, osm: a.osm, orthophoto: a.orthophoto, name: a.name, lenient: a.lenient };
-    let bars = Bars { bar: std::sync::Mutex::new(None) };
-    let im = importer::import_to_file(&inputs, &a.out, &bars)?;
-    for w in &im.warnings {
-        eprintln!("warning: {w}");
+/// Where the scene file goes: `out`, or in `out` when it is a folder.
+fn out_path(out: &Path, inputs: &Inputs) -> Result<PathBuf> {
+    if out.is_dir() {
+        return Ok(out.join(format!("{}.trompe", inputs.scene_name())));
     }
+    let folder = out.parent().filter(|p| !p.as_os_str().is_empty());
+    if out.as_os_str().to_string_lossy().ends_with('/') || folder.is_some_and(|f| !f.is_dir()) {
+        anyhow::bail!("--out {}: no such folder", out.display());
+    }
+    Ok(out.to_owned())
+}
+
+pub fn import(a: ImportArgs) -> Result<()> {
+    let inputs = Inputs {
+        elevation: a.elevation,
+        osm: a.osm,
+        orthophoto: a.orthophoto,
+        name: a.name,
+        strict: a.strict,
+        fill_bad_heights: a.fill_bad_heights,
+    };
+    let out = out_path(&a.out, &inputs)?;
+    let bars = Bars { bar: std::sync::Mutex::new(None) };
+    let im = importer::import_to_file(&inputs, &out, &bars)?;
+    if let Some(summary) = im.skipped.summary() {
+        let hint = if a.verbose { "" } else { " (--verbose lists them)" };
+        eprintln!("warning: {summary}{hint}");
+    }
+    if a.verbose {
+        for d in &im.skipped.details {
+            eprintln!("  skipped {d}");
+        }
+    }
+    print_summary(&out, &im);
+    Ok(())
+}
+
+/// What was written, on standard output.
+fn print_summary(out: &Path, im: &importer::Imported) {
     let s = &im.source;
     let e = &s.elevation;
     let (w, h) = ((e.nx - 1) as f64 * e.spacing, (e.ny - 1) as f64 * e.spacing);
-    println!("{}: \"{}\"", a.out.display(), s.name);
+    println!("{}: \"{}\"", out.display(), s.name);
     println!(
         "  UTM zone {} (EPSG:{}), origin {:.0} E {:.0} N {:.0} m, at {:.6}, {:.6}",
         im.zone(),
@@ -86,28 +128,25 @@ pub fn import(a: ImportArgs) -> Result<()> {
         s.longitude_deg
     );
     println!(
-        "  elevation {}x{} samples of {} m ({:.0} m x {:.0} m){}{}",
+        "  elevation {}x{} samples of {} m ({:.0} m x {:.0} m){}{}{}",
         e.nx,
         e.ny,
         e.spacing,
         w,
         h,
         if im.resampled { ", resampled" } else { "" },
-        if im.filled > 0 { format!(", {} nodata filled", im.filled) } else { String::new() }
+        if im.filled > 0 { format!(", {} nodata filled", im.filled) } else { String::new() },
+        if im.bad_filled > 0 { format!(", {} implausible heights filled", im.bad_filled) } else { String::new() }
     );
     println!(
-        "  {} buildings, {} trees, {} ways, {} ground areas ({} features off the elevation left out)",
+        "  {} buildings, {} trees, {} ways, {} ground areas ({} skipped)",
         s.buildings.len(),
         s.trees.len(),
         s.ways.len(),
         s.ground.len(),
-        im.outside
+        im.skipped.total()
     );
     if let Some(o) = &s.orthophoto {
         println!("  orthophoto {}x{} pixels of {} m", o.width, o.height, o.pixel_size);
     }
-    if !im.warnings.is_empty() {
-        println!("  {} warnings", im.warnings.len());
-    }
-    Ok(())
 }

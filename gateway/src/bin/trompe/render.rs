@@ -19,7 +19,7 @@ pub struct RenderArgs {
     width: u32,
     #[arg(long, default_value_t = 768)]
     height: u32,
-    /// Output PNG.
+    /// Output PNG; in an existing folder, render.png there.
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]
@@ -32,10 +32,11 @@ pub fn render(a: RenderArgs) -> Result<()> {
     let t0 = Instant::now();
     let img = renderer.render_frame(&cam);
     tracing::info!("rendered {}x{} in {:.2} s", a.width, a.height, t0.elapsed().as_secs_f64());
+    let out = if a.out.is_dir() { a.out.join("render.png") } else { a.out };
     // Write to a temporary name first, so a failure leaves no partial file.
-    let tmp = a.out.with_extension("png.partial");
+    let tmp = out.with_extension("png.partial");
     img.write_png(&tmp)?;
-    std::fs::rename(&tmp, &a.out).with_context(|| format!("moving the image to {}", a.out.display()))?;
-    println!("{}", a.out.display());
+    std::fs::rename(&tmp, &out).with_context(|| format!("moving the image to {}", out.display()))?;
+    println!("{}", out.display());
     Ok(())
 }
