@@ -1,7 +1,8 @@
 //! From OpenStreetMap tags to scene features: buildings (ways and
 //! multipolygon relations with `building=*`), `natural=tree` nodes,
-//! `highway=*` ways, and grass, park and parking areas, each projected into
-//! the scene's UTM frame relative to its origin.
+//! `highway=*` ways, and grass, park, parking and paved pedestrian areas
+//! (squares), each projected into the scene's UTM frame relative to its
+//! origin.
 //!
 //! Tag meanings follow the OSM wiki (Key:height, Key:building:levels,
 //! Key:highway, Key:width).
@@ -185,10 +186,22 @@ fn polygon(ring: &[DVec2]) -> Option<Polygon> {
     Some(p)
 }
 
-/// The areas a feature may be, from its tags.
+/// A paved pedestrian area: a square (`place=square`), an
+/// `area:highway=*` outline, or a `highway=pedestrian`/`footway` way
+/// tagged `area=yes`.
+fn is_paved_area(tags: &Tags) -> bool {
+    tag(tags, "area:highway").is_some()
+        || tag(tags, "place") == Some("square")
+        || (matches!(tag(tags, "highway"), Some("pedestrian" | "footway")) && tag(tags, "area") == Some("yes"))
+}
+
+/// The areas a feature may be, from its tags: parking, paving (drawn as
+/// pavement, like sidewalks), grass.
 fn area_class(tags: &Tags) -> Option<GroundClass> {
     if tag(tags, "amenity") == Some("parking") {
         Some(GroundClass::Parking)
+    } else if is_paved_area(tags) {
+        Some(GroundClass::Sidewalk)
     } else if tag(tags, "landuse") == Some("grass") || tag(tags, "leisure") == Some("park") {
         Some(GroundClass::Grass)
     } else {
@@ -292,10 +305,8 @@ pub fn extract(
                 continue;
             }
         };
-        if let Some(hw) = tag(&w.tags, "highway") {
-            if tag(&w.tags, "area") == Some("yes") {
-                continue;
-            }
+        let area = tag(&w.tags, "area") == Some("yes") || area_class(&w.tags).is_some();
+        if let Some(hw) = tag(&w.tags, "highway").filter(|_| !area) {
             let Some((class, default_width)) = highway_class(hw) else { continue };
             let width = cx.length(Id::Way(id), &w.tags, "width")?.filter(|&x| x > 0.0).unwrap_or(default_width);
             let Some(points) = proj(&pts) else { continue };

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use tiff::encoder::{colortype, TiffEncoder};
 use tiff::tags::Tag;
 use trompe_core::scene::build::{from_source, BuildParams};
-use trompe_core::scene::source::SceneSource;
+use trompe_core::scene::source::{GroundClass, SceneSource};
 use trompe_import::{features::reason, import, import_to_file, projection::Utm, Inputs, NoProgress};
 
 /// The elevation model: N x N samples of SPACING metres in UTM zone 16N,
@@ -221,4 +221,26 @@ fn an_elevation_alone_imports_and_loads() {
     let im = place.import_to_file(&place.inputs(None)).unwrap();
     assert_eq!(im.skipped.total(), 0);
     assert!(import(&place.inputs(None), &NoProgress).unwrap().skipped.summary().is_none());
+}
+
+/// Squares and pedestrian areas are paved ground, not lawn; a pedestrian
+/// street that is not an area stays a way.
+#[test]
+fn squares_and_pedestrian_areas_are_paved() {
+    let place = Place::new();
+    let mut osm = Osm::new();
+    let south = NORTH - 180.0;
+    osm.rect(1, (WEST + 20.0, south), (WEST + 60.0, south + 40.0), &[("place", "square"), ("name", "Praça")]);
+    osm.rect(2, (WEST + 80.0, south), (WEST + 120.0, south + 40.0), &[("highway", "pedestrian"), ("area", "yes")]);
+    osm.rect(3, (WEST + 140.0, south), (WEST + 180.0, south + 40.0), &[("area:highway", "footway")]);
+    osm.node(41, WEST + 20.0, south + 60.0);
+    osm.node(42, WEST + 180.0, south + 60.0);
+    osm.way(4, &[41, 42], &[("highway", "pedestrian")]);
+    osm.write(&place.path("squares.osm"));
+    let im = place.import_to_file(&place.inputs(Some("squares.osm"))).unwrap();
+    let classes: Vec<GroundClass> = im.source.ground.iter().map(|g| g.class).collect();
+    assert_eq!(classes, [GroundClass::Sidewalk; 3]);
+    assert_eq!(im.source.ways.len(), 1);
+    assert_eq!((im.source.ways[0].class, im.source.ways[0].width), (GroundClass::Sidewalk, 5.0));
+    assert_eq!(im.skipped.total(), 0, "{:?}", im.skipped);
 }
