@@ -95,6 +95,11 @@ fn a_first_import_and_render_work_as_a_new_user_tries_them() {
     assert!(String::from_utf8_lossy(&imported.stdout).starts_with(&format!("{}: \"campus\"", scene.display())));
     SceneSource::read(&scene).unwrap();
 
+    let nowhere = dir.path().join("no-such-folder/campus.trompe");
+    let refused = trompe(&["import".as_ref(), "--elevation".as_ref(), dem.as_os_str(), "--out".as_ref(), nowhere.as_os_str()]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success() && err.contains("no-such-folder to write it in"), "{err}");
+
     let missing = dir.path().join("no-such-dem.tif");
     let failed = trompe(&["import".as_ref(), "--elevation".as_ref(), missing.as_os_str(), "--out".as_ref(), d]);
     let err = String::from_utf8_lossy(&failed.stderr);

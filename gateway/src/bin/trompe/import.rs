@@ -79,9 +79,11 @@ fn out_path(out: &Path, inputs: &Inputs) -> Result<PathBuf> {
     if out.is_dir() {
         return Ok(out.join(format!("{}.trompe", inputs.scene_name())));
     }
-    let folder = out.parent().filter(|p| !p.as_os_str().is_empty());
-    if out.as_os_str().to_string_lossy().ends_with('/') || folder.is_some_and(|f| !f.is_dir()) {
+    if out.as_os_str().to_string_lossy().ends_with('/') {
         anyhow::bail!("--out {}: no such folder", out.display());
+    }
+    if let Some(folder) = out.parent().filter(|p| !p.as_os_str().is_empty() && !p.is_dir()) {
+        anyhow::bail!("--out {}: no folder {} to write it in", out.display(), folder.display());
     }
     Ok(out.to_owned())
 }
