@@ -198,27 +198,37 @@ fn default_start(buildings: &[Building], terrain: &HeightField, bounds: &Aabb) -
     Pose { eye: DVec3::new(at.x, at.y, terrain.sample(at.x, at.y) + START_EYE_HEIGHT_M), yaw_deg, pitch_deg: 0.0 }
 }
 
-/// The point nearest `from` on the terrain that lies outside every
-/// building's footprint by at least [`START_CLEARANCE_M`]: rings 1 m
-/// apart are walked outwards, each counter-clockwise from east in steps
-/// of about 1 m, so the answer depends on the scene alone. `None` where
-/// no such point exists.
+/// How far from the middle the default start view is looked for.
+pub const START_SEARCH_M: f64 = 250.0;
+
+/// The point nearest `from` on the terrain, within [`START_SEARCH_M`],
+/// that lies outside every building's footprint by at least
+/// [`START_CLEARANCE_M`]: rings 1 m apart are walked outwards, each
+/// counter-clockwise from east in steps of about 1 m, so the answer
+/// depends on the scene alone. `None` where no such point exists.
 fn open_ground(buildings: &[Building], terrain: &HeightField, from: DVec2) -> Option<DVec2> {
     let lo = DVec2::new(terrain.min_x, terrain.min_y);
     let hi = lo + DVec2::new((terrain.nx - 1) as f64, (terrain.ny - 1) as f64) * terrain.spacing;
-    let boxes: Vec<(DVec2, DVec2)> = buildings
+    let reach = START_SEARCH_M.min((hi - lo).length()).ceil();
+    // Only the buildings near enough to the search disc to matter, with
+    // their boxes grown by the clearance.
+    let near: Vec<(&Building, DVec2, DVec2)> = buildings
         .iter()
-        .map(|b| b.footprint.iter().fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(l, h), p| (l.min(*p), h.max(*p))))
+        .map(|b| {
+            let (l, h) = b.footprint.iter().fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(l, h), p| (l.min(*p), h.max(*p)));
+            (b, l - START_CLEARANCE_M, h + START_CLEARANCE_M)
+        })
+        .filter(|(_, l, h)| l.cmple(from + reach).all() && h.cmpge(from - reach).all())
         .collect();
     let clear = |p: DVec2| {
         p.cmpge(lo).all()
             && p.cmple(hi).all()
-            && buildings.iter().zip(&boxes).all(|(b, (l, h))| {
-                let near = p.cmpge(*l - START_CLEARANCE_M).all() && p.cmple(*h + START_CLEARANCE_M).all();
-                !near || (!super::ground::inside(&b.footprint, p) && ring_distance(&b.footprint, p) >= START_CLEARANCE_M)
+            && near.iter().all(|(b, l, h)| {
+                !(p.cmpge(*l).all() && p.cmple(*h).all())
+                    || (!super::ground::inside(&b.footprint, p) && ring_distance(&b.footprint, p) >= START_CLEARANCE_M)
             })
     };
-    let reach = (hi - lo).length().ceil() as usize;
+    let reach = reach as usize;
     (0..=reach).find_map(|r| {
         let steps = ((std::f64::consts::TAU * r as f64).ceil() as usize).max(1);
         (0..steps).map(|k| from + DVec2::from_angle(std::f64::consts::TAU * k as f64 / steps as f64) * r as f64).find(|&p| clear(p))
@@ -522,9 +532,13 @@ mod tests {
         let yaw = start.yaw_deg.to_radians();
         assert!(DVec2::new(yaw.cos(), yaw.sin()).dot(to_middle) > 0.999, "yaw {} does not look at the middle", start.yaw_deg);
         assert_eq!(from_source(&src, &BuildParams::default()).unwrap().start, start);
-        // With nothing in the way it stays in the middle, looking east.
+        // With nothing in the way it stays in the middle, looking east; so
+        // it does where nothing is open (one roof over all the terrain).
         let open = from_source(&flat_source(vec![]), &BuildParams::default()).unwrap().start;
         assert_eq!((open.eye.truncate(), open.yaw_deg), (DVec2::ZERO, 90.0));
+        let covered = flat_source(vec![rect("Dome", -99.0, -99.0, 99.0, 99.0, RoofShape::Flat)]);
+        let under = from_source(&covered, &BuildParams::default()).unwrap().start;
+        assert_eq!((under.eye.truncate(), under.yaw_deg), (DVec2::ZERO, 90.0));
     }
 
     #[test]
