@@ -15,7 +15,7 @@ services:
     image: ${TROMPE_IMAGE:-trompe:latest}
     command: ["serve", "--redis", "redis://redis:6379", "--host", "0.0.0.0", "--port", "8080", "--web-dir", "/srv/trompe/web"]
     environment:
-      TROMPE_TOKEN: ${TROMPE_TOKEN:?set TROMPE_TOKEN to a secret of 16 characters or more, for one: openssl rand -hex 16}
+      TROMPE_TOKEN: "${TROMPE_TOKEN:?set TROMPE_TOKEN to a secret of 16 characters or more (openssl rand -hex 16)}"
       RUST_LOG: info
     ports:
       - "${TROMPE_BIND:-127.0.0.1}:${TROMPE_PORT:-8080}:8080"
