@@ -38,12 +38,16 @@ test("the GPU-model page measures WebGL2 rates that the model fitter reads", asy
   }
   expect(m.triangles.length).toBeGreaterThanOrEqual(9);
   expect(m.pixels.map((p) => p.mode).sort()).toEqual(["blended", "plain", "textured", "textured_blended"]);
-  // A small upload is the difference of two runs and may drown in their noise on a busy machine;
-  // from 128 px on it outweighs the draw that follows it.
+  // An upload is the difference of two runs (the same bytes at every size, drawn as
+  // fewer quads the larger the textures) and may drown in their noise on a busy
+  // machine; at the largest size it outweighs the draws that follow it most.
   for (const u of m.uploads) {
     const bytesPerS = rate(u.textures * 4 * u.size_px * u.size_px, u.seconds);
     expect(Number.isFinite(bytesPerS), `${u.size_px} px uploads: ${bytesPerS} B/s`).toBe(true);
-    if (u.size_px >= 128) expect(bytesPerS, `${u.size_px} px uploads`).toBeGreaterThan(0);
+  }
+  const largest = Math.max(...m.uploads.map((u) => u.size_px));
+  for (const u of m.uploads.filter((u) => u.size_px === largest)) {
+    expect(rate(u.textures * 4 * u.size_px * u.size_px, u.seconds), `${u.size_px} px uploads`).toBeGreaterThan(0);
   }
 
   const out = process.env.TROMPE_GPU_WEB_OUT
