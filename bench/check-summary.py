@@ -95,6 +95,9 @@ def main():
         "targets",
         "mean_rms_lookaround_1px_no_turn_prediction",
         "missing_area_lookaround_no_turn_prediction",
+        "impostor_mpix_per_core_s",
+        "embree_bound_fraction",
+        "embree_bound",
     ]
     missing = [k for k in keys if k not in s]
     check(not missing, f"{out}/summary.json lacks {missing}")
@@ -147,6 +150,15 @@ def main():
     m = s["missing_area_lookaround"]
     check(finite(m) and 0 <= m <= 1 and math.isclose(look["missing_area"], m, rel_tol=1e-9), f"look-around missing area {m}")
 
+    # The renderer against Embree alone on the same rays: every texel asks
+    # at least one closest hit; the replay's rate over those queries bounds
+    # what a renderer that only traced could finish, and the fraction is
+    # the measured rate over it. Past 1.5 the replay missed queries the
+    # render made (a renderer cannot beat tracing alone by half again).
+    b = s["embree_bound"]
+    check(b["closest_per_pixel"] >= 1.0 and b["replayed_rays"] > 0, f"Embree queries per texel {b['closest_per_pixel']}, {b['replayed_rays']} replayed")
+    check(finite(b["mpix_per_core_s"]) and b["mpix_per_core_s"] > 0 and s["impostor_mpix_per_core_s"] == b["mpix_per_core_s"], f"finished Mpix/s per core {b}")
+    check(0 < s["embree_bound_fraction"] <= 1.5 and s["embree_bound_fraction"] == b["fraction"], f"Embree bound fraction {s['embree_bound_fraction']}")
     # Start-up: something rendered and sent, in a time the simulation or
     # the browser measured (the figures at the top are the source's).
     st = s["startup"]

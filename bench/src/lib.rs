@@ -99,6 +99,82 @@ pub fn throughput(renderer: &Renderer, jobs: &[(u32, ImpostorPlane)], workers: u
     }
 }
 
+/// The renderer's finished rate on one core against what Embree alone
+/// makes of the same rays: the rate of a renderer that only traced.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct EmbreeBound {
+    pub jobs: usize,
+    pub texels: u64,
+    pub seconds: f64,
+    /// Finished impostor texels per second on this one thread, in millions.
+    pub mpix_per_core_s: f64,
+    /// Embree queries per finished texel: closest hits (primary rays, a
+    /// block's trees and terrain) and any-hit tests (terrain holdout).
+    pub closest_per_pixel: f64,
+    pub any_per_pixel: f64,
+    /// Queries replayed from the run, and Embree's rate for them one at a
+    /// time and in packets of 8 (a pixel's samples are consecutive).
+    pub replayed_rays: u64,
+    pub embree_rays_per_s: f64,
+    pub embree_packet8_rays_per_s: f64,
+    /// The replay's single-ray rate over the queries a texel needs, in
+    /// millions of texels per second: the most this renderer could
+    /// finish if shading, sampling and packing took no time.
+    pub bound_mpix_per_core_s: f64,
+    /// `mpix_per_core_s / bound_mpix_per_core_s`: the share of a render
+    /// that is Embree's.
+    pub fraction: f64,
+}
+
+/// Queries a bound's replay keeps at most (80 bytes each).
+const REPLAY_RAYS: usize = 1 << 20;
+
+/// Renders every job once on this thread, timed and its Embree queries
+/// counted, after one untimed pass that builds what they need unless
+/// `warm` says an earlier render of the jobs did; then renders them again
+/// recording an even spread of their queries (runs of consecutive ones,
+/// [`REPLAY_RAYS`] in all) and replays those through Embree alone.
+pub fn embree_bound(renderer: &Renderer, jobs: &[(u32, ImpostorPlane)], warm: bool) -> EmbreeBound {
+    use trompe_render::embree::census;
+    let render_all = || -> u64 {
+        let mut texels = 0u64;
+        for (id, plane) in jobs {
+            let img = renderer.render_impostor(*id, plane).expect("a bench job renders");
+            texels += (img.width * img.height) as u64;
+        }
+        texels
+    };
+    if !warm {
+        render_all();
+    }
+    census::take();
+    let t0 = Instant::now();
+    let texels = render_all();
+    let seconds = t0.elapsed().as_secs_f64();
+    let rays = census::take();
+    census::record(REPLAY_RAYS, rays.total().div_ceil(REPLAY_RAYS as u64));
+    render_all();
+    let log = census::stop();
+    census::take();
+    let replay = log.replay(3);
+    let per_pixel = |n: u64| n as f64 / texels.max(1) as f64;
+    let mpix_per_core_s = texels as f64 / seconds / 1e6;
+    let bound_mpix_per_core_s = replay.single_rate() / per_pixel(rays.total()).max(1e-9) / 1e6;
+    EmbreeBound {
+        jobs: jobs.len(),
+        texels,
+        seconds,
+        mpix_per_core_s,
+        closest_per_pixel: per_pixel(rays.closest),
+        any_per_pixel: per_pixel(rays.any),
+        replayed_rays: replay.rays,
+        embree_rays_per_s: replay.single_rate(),
+        embree_packet8_rays_per_s: replay.packet8_rate(),
+        bound_mpix_per_core_s,
+        fraction: mpix_per_core_s / bound_mpix_per_core_s,
+    }
+}
+
 /// One side of the terrain level-of-detail comparison.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct TerrainSide {

@@ -172,10 +172,7 @@ pub const PATHS: [&str; 5] = ["walk", "drive", "fly", "pan", "lookaround"];
 /// from the default bench poses, each rendered once to build its BVH and
 /// then timed (best of three), fitted as `fixed + rate x texels` by least squares.
 pub fn calibrate(renderer: &Renderer, width: u32, height: u32, jobs: usize) -> Server {
-    let poses = crate::default_poses(renderer);
-    let all = crate::jobs_from(renderer, &poses, width, height);
-    let step = (all.len() / jobs.max(1)).max(1);
-    let picked: Vec<_> = all.iter().step_by(step).take(jobs).collect();
+    let picked = calibration_jobs(renderer, width, height, jobs);
     let samples: Vec<(f64, f64)> = picked
         .iter()
         .map(|(id, plane)| {
@@ -198,6 +195,15 @@ pub fn calibrate(renderer: &Renderer, width: u32, height: u32, jobs: usize) -> S
     let rate = if sxx > 0.0 { sxy / sxx } else { my / mx.max(1e-9) };
     let fixed = (my - rate * mx).max(0.0);
     Server { workers: 1, fixed_ms: fixed, ms_per_mtexel: rate.max(1e-3) }
+}
+
+/// `jobs` real impostor jobs from the default bench poses, spread evenly
+/// over all of them.
+fn calibration_jobs(renderer: &Renderer, width: u32, height: u32, jobs: usize) -> Vec<(u32, trompe_core::impostor::ImpostorPlane)> {
+    let poses = crate::default_poses(renderer);
+    let all = crate::jobs_from(renderer, &poses, width, height);
+    let step = (all.len() / jobs.max(1)).max(1);
+    all.into_iter().step_by(step).take(jobs).collect()
 }
 
 /// Where screen shipping's error-against-cost curve reaches `error`:
@@ -335,6 +341,11 @@ pub struct Summary {
     /// Per path: where its error comes from.
     pub error_budget: Vec<ErrorBudget>,
     pub eq5: Pipeline,
+    /// Finished impostor Mpix/s on one core (the calibration jobs), and
+    /// its share of the Embree bound measured on the same rays.
+    pub impostor_mpix_per_core_s: f64,
+    pub embree_bound_fraction: f64,
+    pub embree_bound: crate::EmbreeBound,
     pub compositor: DrawStats,
     pub gpu_model: crate::gpu::Report,
     pub real_seconds: f64,
@@ -539,6 +550,28 @@ fn cost_model(renderer: &Renderer, opts: &Options) -> Server {
     }
 }
 
+/// The renderer against the Embree bound on the profile's calibration jobs.
+fn embree_bound(renderer: &Renderer, p: &Profile) -> crate::EmbreeBound {
+    eprintln!("measuring the renderer against the Embree bound ({} jobs)...", p.calibration_jobs);
+    crate::embree_bound(renderer, &calibration_jobs(renderer, p.width, p.height, p.calibration_jobs), false)
+}
+
+/// Eq. 5's terms on the headline run.
+fn eq5(bench: &Bench, headline: &Run, cost: Server, net: Network, p0: usize, profile: &Profile) -> Pipeline {
+    let stats = bench.compositor.stats;
+    let texel_bytes = headline.bytes as f64 / (headline.mtexels * 1e6).max(1.0);
+    let viewport = (profile.width * profile.height) as f64;
+    Pipeline::new(
+        1e9 / cost.ms_per_mtexel,
+        p0,
+        headline.reuse_frames,
+        net.mbit_s * 1e6 / 8.0 / texel_bytes.max(1e-9),
+        stats.uploaded_texels as f64 / stats.upload_s.max(1e-9),
+        stats.frames as f64 * viewport * headline.depth_complexity / (stats.draw_s - stats.upload_s).max(1e-9),
+        headline.depth_complexity,
+    )
+}
+
 /// Runs the suite; returns the summary it wrote.
 pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let started = Instant::now();
@@ -548,6 +581,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let walk = &paths[0];
 
     let cost = cost_model(renderer, opts);
+    let embree_bound = embree_bound(renderer, &profile);
     let server = |workers: usize| Server { workers, ..cost };
     let net = Network::default();
     let p0 = opts.workers;
@@ -605,19 +639,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let time_ratio = ship_s / headline.render_s.max(1e-12);
     let bytes_ratio = ship_bytes / (headline.bytes as f64).max(1.0);
 
-    // Eq. 5 on the headline run.
-    let stats = bench.compositor.stats;
-    let texel_bytes = headline.bytes as f64 / (headline.mtexels * 1e6).max(1.0);
-    let viewport = (profile.width * profile.height) as f64;
-    let pipeline = Pipeline::new(
-        1e9 / cost.ms_per_mtexel,
-        p0,
-        headline.reuse_frames,
-        net.mbit_s * 1e6 / 8.0 / texel_bytes.max(1e-9),
-        stats.uploaded_texels as f64 / stats.upload_s.max(1e-9),
-        stats.frames as f64 * viewport * headline.depth_complexity / (stats.draw_s - stats.upload_s).max(1e-9),
-        headline.depth_complexity,
-    );
+    let pipeline = eq5(&bench, &headline, cost, net, p0, &profile);
     let tables = tables_1_2();
     let reuse = reuse_rows(runs.iter().filter(|r| is(r, &r.path, 1.0)));
     let lookaround = runs.iter().find(|r| is(r, "lookaround", 1.0)).context("the look-around run")?;
@@ -682,7 +704,10 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
         reuse_against_eq4: reuse,
         error_budget,
         eq5: pipeline,
-        compositor: stats,
+        impostor_mpix_per_core_s: embree_bound.mpix_per_core_s,
+        embree_bound_fraction: embree_bound.fraction,
+        embree_bound,
+        compositor: bench.compositor.stats,
         gpu_model: gpu_model(opts)?,
         real_seconds: started.elapsed().as_secs_f64(),
     };
@@ -915,6 +940,8 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
             b.path, b.full_render_rms, b.fresh_impostors_rms, b.shown_rms, b.sampling, b.approximation, b.reuse
         );
     }
+    let b = &s.embree_bound;
+    let _ = writeln!(m, "\n- The renderer against Embree (one core, {} calibration jobs, {:.2} Mtexel): **{:.3} finished Mpix/s**; each texel asks Embree {:.2} closest hits and {:.2} any-hit tests. Replayed through Embree alone ({} queries), they trace at {:.2} Mrays/s one by one and {:.2} Mrays/s in packets of 8: a bound of {:.3} Mpix/s, of which the renderer reaches **{:.0}%**; the rest of a render is shading, sampling and packing.", b.jobs, b.texels as f64 * 1e-6, b.mpix_per_core_s, b.closest_per_pixel, b.any_per_pixel, b.replayed_rays, b.embree_rays_per_s * 1e-6, b.embree_packet8_rays_per_s * 1e-6, b.bound_mpix_per_core_s, 100.0 * b.fraction);
     let e = &s.eq5;
     let _ = writeln!(m, "\n- Eq. 5 on this machine (walk, 1 px): B = min(B_R P R, B_N C_N R, B_U C_U R, B_C) / D, in pixels per second:\n");
     let _ = writeln!(m, "| term | value |\n|---|---|");

@@ -1,6 +1,6 @@
 //! Raw FFI bindings to the part of Embree 3.13 that Trompe's renderer uses:
-//! devices, scenes, triangle geometry, instances, filter functions and
-//! single-ray intersect/occluded queries. The safe wrapper lives in
+//! devices, scenes, triangle geometry, instances, filter functions,
+//! single-ray intersect/occluded queries and their 8-wide packets. The safe wrapper lives in
 //! `trompe_render::embree`.
 //!
 //! Layouts follow `embree3/rtcore_*.h` as built by Debian
@@ -79,6 +79,50 @@ pub struct RTCRayHit {
     pub hit: RTCHit,
 }
 
+/// Eight rays as a structure of arrays (`RTCRay8`).
+#[repr(C, align(32))]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RTCRay8 {
+    pub org_x: [f32; 8],
+    pub org_y: [f32; 8],
+    pub org_z: [f32; 8],
+    pub tnear: [f32; 8],
+    pub dir_x: [f32; 8],
+    pub dir_y: [f32; 8],
+    pub dir_z: [f32; 8],
+    pub time: [f32; 8],
+    pub tfar: [f32; 8],
+    pub mask: [c_uint; 8],
+    pub id: [c_uint; 8],
+    pub flags: [c_uint; 8],
+}
+
+/// Eight hits as a structure of arrays (`RTCHit8`).
+#[repr(C, align(32))]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RTCHit8 {
+    pub Ng_x: [f32; 8],
+    pub Ng_y: [f32; 8],
+    pub Ng_z: [f32; 8],
+    pub u: [f32; 8],
+    pub v: [f32; 8],
+    pub primID: [c_uint; 8],
+    pub geomID: [c_uint; 8],
+    pub instID: [[c_uint; 8]; 1],
+}
+
+#[repr(C, align(32))]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RTCRayHit8 {
+    pub ray: RTCRay8,
+    pub hit: RTCHit8,
+}
+
+/// A packet's lanes: -1 for a ray to trace, 0 for none.
+#[repr(C, align(32))]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RTCValid8(pub [c_int; 8]);
+
 pub type RTCFilterFunctionN = Option<unsafe extern "C" fn(args: *const c_void)>;
 
 /// What a geometry's filter function receives (`rtcore_common.h`). `ray`
@@ -156,6 +200,7 @@ extern "C" {
     pub fn rtcGetDeviceProperty(device: RTCDevice, prop: c_int) -> isize;
 
     pub fn rtcNewScene(device: RTCDevice) -> RTCScene;
+    pub fn rtcRetainScene(scene: RTCScene);
     pub fn rtcReleaseScene(scene: RTCScene);
     pub fn rtcAttachGeometry(scene: RTCScene, geometry: RTCGeometry) -> c_uint;
     pub fn rtcCommitScene(scene: RTCScene);
@@ -164,6 +209,8 @@ extern "C" {
     pub fn rtcGetSceneBounds(scene: RTCScene, bounds: *mut RTCBounds);
     pub fn rtcIntersect1(scene: RTCScene, context: *mut RTCIntersectContext, rayhit: *mut RTCRayHit);
     pub fn rtcOccluded1(scene: RTCScene, context: *mut RTCIntersectContext, ray: *mut RTCRay);
+    pub fn rtcIntersect8(valid: *const RTCValid8, scene: RTCScene, context: *mut RTCIntersectContext, rayhit: *mut RTCRayHit8);
+    pub fn rtcOccluded8(valid: *const RTCValid8, scene: RTCScene, context: *mut RTCIntersectContext, ray: *mut RTCRay8);
 
     pub fn rtcNewGeometry(device: RTCDevice, kind: c_int) -> RTCGeometry;
     pub fn rtcReleaseGeometry(geometry: RTCGeometry);
@@ -196,6 +243,11 @@ mod tests {
         assert_eq!(size_of::<RTCRayHit>(), 80);
         assert_eq!(align_of::<RTCRayHit>(), 16);
         assert_eq!(size_of::<RTCIntersectContext>(), 24);
+        assert_eq!(size_of::<RTCRay8>(), 12 * 32);
+        assert_eq!(size_of::<RTCHit8>(), 8 * 32);
+        assert_eq!(size_of::<RTCRayHit8>(), 20 * 32);
+        assert_eq!(align_of::<RTCRayHit8>(), 32);
+        assert_eq!(std::mem::offset_of!(RTCRayHit8, hit), 12 * 32);
         assert_eq!(size_of::<RTCBounds>(), 32);
         // Six members, pointers and an int padded to pointer size.
         assert_eq!(size_of::<RTCFilterFunctionNArguments>(), 48);

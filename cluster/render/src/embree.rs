@@ -3,6 +3,7 @@
 //! Scenes with leaves and instances come from [`SceneBuilder`].
 
 mod builder;
+pub mod census;
 pub use builder::{SceneBuilder, SceneError, SceneHit};
 
 use glam::Vec3;
@@ -141,6 +142,7 @@ impl Bvh {
     pub fn occluded(&self, org: Vec3, dir: Vec3, tnear: f32, tfar: f32) -> bool {
         let mut ray = ray(org, dir, tnear, tfar);
         let mut ctx = sys::RTCIntersectContext::new(sys::RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT);
+        census::note(self.scene, &ray, true);
         unsafe { sys::rtcOccluded1(self.scene, &mut ctx, &mut ray) };
         ray.tfar == f32::NEG_INFINITY
     }

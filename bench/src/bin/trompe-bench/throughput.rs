@@ -35,5 +35,17 @@ pub fn bench_throughput(max_workers: usize, width: u32, height: u32, scene: Scen
             4.0 * t.texels as f64 / t.jobs as f64,
         );
     }
+    let b = trompe_bench::embree_bound(&renderer, &jobs, true);
+    println!(
+        "one core: {:.3} finished Mpix/s; {:.2} closest-hit and {:.2} any-hit Embree queries per texel; Embree alone traces them at {:.2} Mrays/s ({:.2} Mrays/s in packets of 8, {} replayed), a bound of {:.3} Mpix/s: the renderer reaches {:.0}% of it",
+        b.mpix_per_core_s,
+        b.closest_per_pixel,
+        b.any_per_pixel,
+        b.embree_rays_per_s / 1e6,
+        b.embree_packet8_rays_per_s / 1e6,
+        b.replayed_rays,
+        b.bound_mpix_per_core_s,
+        100.0 * b.fraction
+    );
     Ok(())
 }

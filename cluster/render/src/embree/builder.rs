@@ -291,6 +291,7 @@ impl Bvh {
             hit: sys::RTCHit { geomID: sys::RTC_INVALID_GEOMETRY_ID, instID: [sys::RTC_INVALID_GEOMETRY_ID], ..Default::default() },
         };
         let mut ctx = sys::RTCIntersectContext::new(sys::RTC_INTERSECT_CONTEXT_FLAG_COHERENT);
+        super::census::note(self.scene, &rh.ray, false);
         unsafe { sys::rtcIntersect1(self.scene, &mut ctx, &mut rh) };
         if rh.hit.geomID == sys::RTC_INVALID_GEOMETRY_ID {
             return None;
