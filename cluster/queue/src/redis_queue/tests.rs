@@ -225,3 +225,68 @@ fn a_job_submitted_again_is_rendered_and_delivered_once() {
     assert_eq!(rx.recv_timeout(Duration::from_secs(30)).unwrap().key.object, 9, "the second render of 7 is not delivered");
     gateway.close();
 }
+
+/// Many jobs, two workers rendering them, and Redis restarted at points a
+/// seed picks, while jobs are queued, held by a worker and on their way
+/// back: every job reaches its session, and exactly once.
+#[test]
+fn through_restarts_at_random_points_every_job_arrives_exactly_once() {
+    use rand::{Rng, SeedableRng};
+    const JOBS: u32 = 150;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x7e57_ba5e);
+    let mut server = RedisServer::start().unwrap();
+    let gateway = queue(&server);
+    let (s, rx, _reader) = reading(&gateway);
+    let stop = Arc::new(AtomicBool::new(false));
+    let workers: Vec<_> = (0..2u64)
+        .map(|k| {
+            let (w, stop) = (queue(&server), stop.clone());
+            std::thread::spawn(move || {
+                let mut rng = rand::rngs::StdRng::seed_from_u64(k);
+                let beat = w.heartbeat(1);
+                while !stop.load(Ordering::Relaxed) {
+                    if let Some(j) = w.pop(Duration::from_millis(100)) {
+                        std::thread::sleep(Duration::from_millis(rng.gen_range(0..8)));
+                        w.deliver(result(&j, 2, 2));
+                    }
+                }
+                w.close();
+                beat.join().unwrap();
+            })
+        })
+        .collect();
+    let mut restarts: Vec<u32> = (0..3).map(|_| rng.gen_range(5..JOBS)).collect();
+    restarts.sort();
+    restarts.dedup();
+    let mut arrived: HashMap<u32, usize> = HashMap::new();
+    let count = |arrived: &mut HashMap<u32, usize>, r: JobResult| *arrived.entry(r.key.object).or_default() += 1;
+    for o in 0..JOBS {
+        gateway.submit(job(s, o, 1, rng.gen_range(0.0..100.0)));
+        if restarts.contains(&o) {
+            server.restart(Duration::from_millis(rng.gen_range(50..400))).unwrap();
+        }
+        if o % 8 == 0 {
+            std::thread::sleep(Duration::from_millis(rng.gen_range(0..40)));
+        }
+        rx.try_iter().for_each(|r| count(&mut arrived, r));
+    }
+    let t0 = Instant::now();
+    while (0..JOBS).any(|o| !arrived.contains_key(&o)) && t0.elapsed() < Duration::from_secs(120) {
+        if let Ok(r) = rx.recv_timeout(Duration::from_millis(200)) {
+            count(&mut arrived, r);
+        }
+    }
+    // A second delivery would come within a lease or two of the first.
+    let t1 = Instant::now();
+    while t1.elapsed() < 2 * LEASE {
+        if let Ok(r) = rx.recv_timeout(Duration::from_millis(100)) {
+            count(&mut arrived, r);
+        }
+    }
+    stop.store(true, Ordering::Relaxed);
+    workers.into_iter().for_each(|w| w.join().unwrap());
+    gateway.close();
+    let missing: Vec<u32> = (0..JOBS).filter(|o| !arrived.contains_key(o)).collect();
+    let twice: Vec<(u32, usize)> = arrived.iter().filter(|(_, n)| **n > 1).map(|(o, n)| (*o, *n)).collect();
+    assert!(missing.is_empty() && twice.is_empty(), "restarts after jobs {restarts:?}: missing {missing:?}, more than once {twice:?}");
+}
