@@ -7,7 +7,20 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use trompe_render::Renderer;
+use trompe_core::target::RenderTarget;
+use trompe_render::{Image, Renderer};
+
+/// Renders one job; a render that panics fails this job only (its error
+/// goes back to the session, the lease is released with it), and the
+/// thread goes on to the next job.
+fn render(renderer: &Renderer, object: u32, target: &RenderTarget) -> Result<(Image, bool), String> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| renderer.render_target_reusing(object, target))).unwrap_or_else(|panic| {
+        let why =
+            panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned()).unwrap_or_default();
+        tracing::error!(object, "rendering object {object} panicked: {why}");
+        Err(format!("rendering object {object} failed: {why}"))
+    })
+}
 
 pub struct WorkerPool {
     queue: Arc<dyn JobQueue>,
@@ -28,7 +41,7 @@ impl WorkerPool {
                             let Some(job) = queue.pop(Duration::from_millis(200)) else { continue };
                             let t0 = Instant::now();
                             let object = job.key.object;
-                            let (image, reused) = match renderer.render_target_reusing(object, &job.target) {
+                            let (image, reused) = match render(&renderer, object, &job.target) {
                                 Ok((image, reused)) => (Ok(image), reused),
                                 Err(e) => (Err(e), false),
                             };
@@ -114,6 +127,33 @@ mod tests {
             .collect();
         got.sort();
         assert_eq!(got, expected);
+        drop(pool);
+    }
+
+    #[test]
+    fn a_job_that_cannot_render_fails_alone_and_the_worker_goes_on() {
+        let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 2, ..Default::default() }));
+        let renderer = Arc::new(Renderer::new(scene.clone(), Quality::uniform(1)).unwrap());
+        let queue = Arc::new(InProcessQueue::new());
+        let (tx, rx) = mpsc::channel();
+        let pool = WorkerPool::start(1, queue.clone(), renderer, Arc::new(Channel(Mutex::new(tx))));
+        let cam = Camera::from_pose(&"0,-400,80,90,-20".parse().unwrap(), 60.0, 64, 48).unwrap();
+        let o = &scene.objects[scene.cut[0] as usize];
+        let plane = trompe_core::impostor::ImpostorPlane::plan(&o.bounds, &cam, &Resolution::default()).unwrap();
+        let mut huge = plane;
+        (huge.width, huge.height) = (1 << 20, 1 << 20);
+        let bad = [(u32::MAX, plane), (o.id, huge)];
+        for (k, (object, plane)) in bad.into_iter().chain([(o.id, plane)]).enumerate() {
+            let target = RenderTarget::Impostor(plane);
+            // One session each: a newer job for the same key would replace the older.
+            let key = JobKey { session: k as u64, object };
+            queue.submit(Job { key, generation: 1, target, priority: 3.0 - k as f64, viewpoint_seq: 1 });
+        }
+        let results: Vec<JobResult> = (0..3).map(|_| rx.recv_timeout(Duration::from_secs(30)).expect("a result")).collect();
+        let err = |k: usize| results[k].image.as_ref().err().cloned().unwrap_or_default();
+        assert!(err(0).contains("no object 4294967295"), "{}", err(0));
+        assert!(err(1).contains("1048576x1048576"), "{}", err(1));
+        assert!(results[2].image.is_ok(), "the good job after them renders");
         drop(pool);
     }
 }

@@ -49,6 +49,11 @@ use trompe_core::impostor::ImpostorPlane;
 use trompe_core::scene::{NodeKind, Scene};
 use trompe_core::target::{GroundPatch, RenderTarget};
 
+/// The most texels a job may ask one impostor to have: four times the
+/// director's largest (2048 x 1536), so that a forged or corrupt job
+/// cannot ask for an allocation the machine does not have.
+pub const MAX_JOB_TEXELS: u64 = 4 * 2048 * 1536;
+
 /// How far past its own edge a terrain tile's impostor reaches, in texels.
 pub const SEAM_TEXELS: f64 = 1.5;
 
@@ -352,9 +357,22 @@ impl Renderer {
     /// [`Renderer::render_target`], and whether the image is one made
     /// before (kept by the renderer: the same ground patch, or an impostor
     /// on the very same plane) rather than rendered now.
+    /// A job from elsewhere (a Redis queue) is checked first: an impostor
+    /// of an object this scene has, no larger than [`MAX_JOB_TEXELS`], with
+    /// finite corners; a ground patch the scene gives that object.
     pub fn render_target_reusing(&self, id: u32, target: &RenderTarget) -> Result<(Image, bool), String> {
         match target {
             RenderTarget::Impostor(plane) => {
+                if id as usize >= self.scene.objects.len() {
+                    return Err(format!("no object {id}: the scene has {} objects", self.scene.objects.len()));
+                }
+                let texels = (plane.width as u64) * (plane.height as u64);
+                if plane.width == 0 || plane.height == 0 || texels > MAX_JOB_TEXELS {
+                    return Err(format!("an impostor of {}x{} texels is outside 1..={MAX_JOB_TEXELS} texels", plane.width, plane.height));
+                }
+                if !plane.corners.iter().all(|c| c.is_finite()) {
+                    return Err(format!("the impostor plane of object {id} has corners that are not finite"));
+                }
                 // Debug prints every float to the bit (shortest round trip).
                 memoized(&self.impostor_memo, (id, format!("{plane:?}")), || self.render_impostor(id, plane)).map_err(|e| e.to_string())
             }
