@@ -157,6 +157,20 @@ struct Partial {
     head: ResultHead,
     chunks_left: usize,
     rgba: Vec<u8>,
+    /// The bytes its head announces; no more are taken.
+    bytes: usize,
+    since: Instant,
+}
+
+/// The bytes of a result's image (RGBA, and as much again with the
+/// glass), if its size is one a worker can have rendered.
+fn result_bytes(head: &ResultHead) -> Result<usize, String> {
+    let Ok((width, height)) = head.image else { return Ok(0) };
+    let texels = width as u64 * height as u64;
+    if texels > trompe_render::MAX_JOB_TEXELS {
+        return Err(format!("a {width}x{height} image is larger than any job"));
+    }
+    Ok((texels * 4 * (1 + head.glass as u64)) as usize)
 }
 
 pub struct RedisQueue {
@@ -398,6 +412,9 @@ impl RedisQueue {
                     last_id = "0-0".into();
                     partial.clear();
                 }
+                // A result whose chunks never all came (the stream expired
+                // under it) is given up with the stream.
+                partial.retain(|_, p| p.since.elapsed() < STREAM_LIFETIME);
                 self.resend();
                 let _ = self.reap();
             }
@@ -460,10 +477,27 @@ impl RedisQueue {
                     return None;
                 }
             };
-            partial.insert(lease.clone(), Partial { head, chunks_left, rgba: Vec::new() });
+            let bytes = match result_bytes(&head) {
+                Ok(n) if chunks_left == n.div_ceil(CHUNK_BYTES) => n,
+                Ok(n) => {
+                    tracing::error!("result {lease} from Redis announces {chunks_left} chunks for {n} bytes; dropped");
+                    return None;
+                }
+                Err(e) => {
+                    tracing::error!("result {lease} from Redis: {e}; dropped");
+                    return None;
+                }
+            };
+            partial.insert(lease.clone(), Partial { head, chunks_left, rgba: Vec::new(), bytes, since: Instant::now() });
         } else {
             let p = partial.get_mut(&lease)?;
-            p.rgba.extend_from_slice(&fields.remove("chunk")?);
+            let chunk = fields.remove("chunk")?;
+            if p.rgba.len() + chunk.len() > p.bytes {
+                tracing::error!("result {lease} from Redis has more bytes than its head announces; dropped");
+                partial.remove(&lease);
+                return None;
+            }
+            p.rgba.extend_from_slice(&chunk);
             p.chunks_left = p.chunks_left.saturating_sub(1);
         }
         if partial.get(&lease)?.chunks_left > 0 {
@@ -471,12 +505,15 @@ impl RedisQueue {
         }
         let Partial { head, rgba, .. } = partial.remove(&lease)?;
         let image = match head.image {
-            Ok((width, height)) if rgba.len() == (width * height * 4) as usize * (1 + head.glass as usize) => {
+            Ok((width, height)) if rgba.len() == result_bytes(&head).unwrap_or(usize::MAX) => {
                 let mut rgba = rgba;
                 let reflectance = head.glass.then(|| rgba.split_off((width * height * 4) as usize));
                 Ok(Image { width, height, rgba, reflectance })
             }
-            Ok((width, height)) => Err(format!("result {lease}: {} bytes for a {width}x{height} image", rgba.len())),
+            Ok((width, height)) => {
+                tracing::error!("result {lease} from Redis: {} bytes for a {width}x{height} image; dropped", rgba.len());
+                return None;
+            }
             Err(e) => Err(e),
         };
         Some(JobResult {

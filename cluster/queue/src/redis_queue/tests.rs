@@ -290,3 +290,51 @@ fn through_restarts_at_random_points_every_job_arrives_exactly_once() {
     let twice: Vec<(u32, usize)> = arrived.iter().filter(|(_, n)| **n > 1).map(|(o, n)| (*o, *n)).collect();
     assert!(missing.is_empty() && twice.is_empty(), "restarts after jobs {restarts:?}: missing {missing:?}, more than once {twice:?}");
 }
+
+/// A result in the stream that no worker could have made (an image larger
+/// than any job, or more chunks than its head announces) is dropped
+/// before it is buffered, and the results after it arrive.
+#[test]
+fn results_whose_size_does_not_add_up_are_dropped() {
+    let server = RedisServer::start().unwrap();
+    let (gateway, worker) = (queue(&server), queue(&server));
+    let (s, rx, _reader) = reading(&gateway);
+    let mut c = gateway.open().unwrap();
+    let head = |w: u32, h: u32| {
+        let h = ResultHead {
+            key: JobKey { session: s, object: 1 },
+            generation: 1,
+            target: RenderTarget::Impostor(plane()),
+            viewpoint_seq: 1,
+            render_ms: 1.0,
+            reused: false,
+            image: Ok((w, h)),
+            glass: false,
+        };
+        serde_json::to_vec(&h).unwrap()
+    };
+    let stream = gateway.stream_for(s);
+    let add = |c: &mut Connection, fields: &[(&str, Vec<u8>)]| {
+        let mut cmd = redis::cmd("XADD");
+        cmd.arg(&stream).arg("*");
+        for (k, v) in fields {
+            cmd.arg(*k).arg(v.as_slice());
+        }
+        cmd.query::<String>(c).unwrap();
+    };
+    // Larger than any job; 2x2 in a chunk of more bytes than that; 2x2 in
+    // two chunks where the size needs one; 2x2 with 12 bytes of 16.
+    add(&mut c, &[("lease", b"forged:1".to_vec()), ("chunks", b"1".to_vec()), ("head", head(1 << 20, 1 << 20))]);
+    add(&mut c, &[("lease", b"forged:2".to_vec()), ("chunks", b"1".to_vec()), ("head", head(2, 2))]);
+    add(&mut c, &[("lease", b"forged:2".to_vec()), ("chunk", vec![7; 20])]);
+    add(&mut c, &[("lease", b"forged:3".to_vec()), ("chunks", b"2".to_vec()), ("head", head(2, 2))]);
+    add(&mut c, &[("lease", b"forged:4".to_vec()), ("chunks", b"1".to_vec()), ("head", head(2, 2))]);
+    add(&mut c, &[("lease", b"forged:4".to_vec()), ("chunk", vec![7; 12])]);
+    gateway.submit(job(s, 2, 1, 1.0));
+    let j = worker.pop(Duration::from_secs(30)).unwrap();
+    worker.deliver(result(&j, 2, 2));
+    let got = rx.recv_timeout(Duration::from_secs(30)).unwrap();
+    assert_eq!(got.key.object, 2, "the forged results are not delivered");
+    assert!(rx.recv_timeout(Duration::from_millis(500)).is_err());
+    gateway.close();
+}
