@@ -23,6 +23,9 @@ export interface Hooks {
       blurSamples: number;
       impostorsWithGlass: number;
       reflectanceBytes: number;
+      impostorsWebp: number;
+      decodeMsWebp: number;
+      decodeMsOther: number;
       bytesReceived: number;
     };
     server: unknown;

@@ -22,7 +22,7 @@ use trompe_core::impostor::{screen_area, ImpostorPlane, Resolution};
 use trompe_core::job::{Job as SessionJob, JobResult};
 use trompe_core::scene::Scene;
 use trompe_core::target::RenderTarget;
-use trompe_director::session::{Outcome, Session};
+use trompe_director::session::{Outcome, Payload, Session};
 use trompe_director::{CostModel, ImpostorCache, Settings};
 use trompe_proto::v1 as pb;
 use trompe_render::Image;
@@ -329,7 +329,7 @@ impl<'a> Simulation<'a> {
             };
             match self.session.finished(result) {
                 Some(Outcome::Impostor(ready)) => {
-                    let update = self.session.update(&ready, pb::Codec::ZlibRgba, Vec::new(), Vec::new());
+                    let update = self.session.update(&ready, Payload::default(), Payload::default());
                     let m = Message::Update {
                         object: ready.object,
                         generation: ready.generation,

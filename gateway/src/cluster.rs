@@ -17,7 +17,6 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 use trompe_core::scene::Scene;
 use trompe_director::Settings;
-use trompe_proto::v1 as pb;
 use trompe_queue::redis_queue::{self, BrokerError, RedisQueue};
 use trompe_queue::JobQueue;
 
@@ -35,7 +34,7 @@ pub fn gateway(
     spec: &SceneSpec,
     token: Token,
     settings: Settings,
-    codec: pb::Codec,
+    codec: crate::codec::Policy,
 ) -> Result<Joined, BrokerError> {
     let namespace = spec.namespace();
     let queue = RedisQueue::connect(url, &namespace)?;

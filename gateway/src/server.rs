@@ -32,9 +32,9 @@ use tower::ServiceExt as _;
 use tower_http::services::ServeDir;
 use trompe_core::camera::Camera;
 use trompe_core::scene::Scene;
-use trompe_director::session::{Outcome, Session, Work};
+use trompe_director::session::{Outcome, Payload, Session, Work};
 use trompe_director::Settings;
-use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, CloseCode, Hello, ServerMessage};
+use trompe_proto::v1::{client_message, server_message, ClientMessage, CloseCode, Hello, ServerMessage};
 use trompe_queue::worker::WorkerPool;
 use trompe_queue::{InProcessQueue, JobQueue, JobResult};
 use trompe_render::Renderer;
@@ -53,13 +53,13 @@ pub struct Shared {
     pub hub: Arc<ResultHub>,
     pub token: Token,
     pub settings: Settings,
-    pub codec: pb::Codec,
+    pub codec: codec::Policy,
     next_session: AtomicU64,
 }
 
 impl Shared {
     pub fn new(scene: Arc<Scene>, queue: Arc<dyn JobQueue>, hub: Arc<ResultHub>, token: Token, settings: Settings) -> Self {
-        Shared { scene, queue, hub, token, settings, codec: pb::Codec::ZlibRgba, next_session: AtomicU64::new(1) }
+        Shared { scene, queue, hub, token, settings, codec: codec::Policy::Zlib, next_session: AtomicU64::new(1) }
     }
 
     /// Session ids start after `base`: gateways sharing one cluster queue
@@ -71,7 +71,13 @@ impl Shared {
 
 /// The embedded one-process cluster: an in-process queue and `workers`
 /// render threads behind it. Keep the pool alive as long as the server.
-pub fn embedded(renderer: Arc<Renderer>, workers: usize, token: Token, settings: Settings, codec: pb::Codec) -> (Arc<Shared>, WorkerPool) {
+pub fn embedded(
+    renderer: Arc<Renderer>,
+    workers: usize,
+    token: Token,
+    settings: Settings,
+    codec: codec::Policy,
+) -> (Arc<Shared>, WorkerPool) {
     let queue: Arc<dyn JobQueue> = Arc::new(InProcessQueue::new());
     let hub = Arc::new(ResultHub::default());
     let pool = WorkerPool::start(workers, queue.clone(), renderer.clone(), hub.clone());
@@ -420,15 +426,17 @@ async fn on_result(result: JobResult, id: u64, session: &mut Session, tx: &mut T
         ground = ready.drape.is_some(),
         "rendered"
     );
-    let codec = shared.codec;
+    let policy = shared.codec;
     let (ready, payload, reflectance) = tokio::task::spawn_blocking(move || {
-        let p = codec::encode(&ready.image.rgba, codec);
-        let r = ready.image.reflectance.as_deref().map(|r| codec::encode(r, codec)).unwrap_or_default();
-        (ready, p, r)
+        let p = codec::choose(&ready.image.rgba, ready.image.width, ready.image.height, policy);
+        tracing::debug!(codec = ?p.codec, bytes = p.payload.len(), rms = p.rms, webp = ?p.webp, "compressed");
+        let lossless = policy.lossless();
+        let r = ready.image.reflectance.as_deref().map(|r| codec::encode(r, lossless)).unwrap_or_default();
+        (ready, Payload::new(p.codec, p.payload), Payload::new(lossless, r))
     })
     .await
     .expect("compression does not panic");
-    let update = session.update(&ready, codec, payload, reflectance);
+    let update = session.update(&ready, payload, reflectance);
     // A held update may complete its swap now; a near tile's patch asks for its detail.
     let again = update.held || ready.refines;
     let sent = tx.send(server_message(server_message::Body::Impostor(update))).await.is_ok()

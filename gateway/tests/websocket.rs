@@ -121,8 +121,10 @@ async fn a_viewpoint_brings_decodable_impostors_until_the_session_settles() {
                 let rgba = codec::decode(&u.payload, codec, u.width, u.height).unwrap();
                 assert!(rgba.chunks_exact(4).any(|p| p[3] > 0), "impostor {} is not empty", u.object_id);
                 if !u.reflectance.is_empty() {
-                    // Glass fraction and normal per texel, in the payload's codec; glass only where covered.
-                    let glass = codec::decode(&u.reflectance, codec, u.width, u.height).unwrap();
+                    // Glass fraction and normal per texel, in its own (lossless) codec; glass only where covered.
+                    let glass_codec = pb::Codec::try_from(u.reflectance_codec).unwrap();
+                    assert!(matches!(glass_codec, pb::Codec::ZlibRgba | pb::Codec::RawRgba), "{glass_codec:?}");
+                    let glass = codec::decode(&u.reflectance, glass_codec, u.width, u.height).unwrap();
                     assert!(glass.chunks_exact(4).zip(rgba.chunks_exact(4)).all(|(g, p)| g[0] <= p[3]));
                     with_glass += 1;
                 }

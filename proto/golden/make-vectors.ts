@@ -22,6 +22,15 @@ const ABOVE_2_53 = 9007199254740993n; // 2^53 + 1: not representable as a double
 
 // A 2x2 premultiplied RGBA impostor: opaque red, half-covered green, clear, white.
 const texels = new Uint8Array([255, 0, 0, 255, 0, 128, 0, 128, 0, 0, 0, 0, 255, 255, 255, 255]);
+// The same texels as lossy WebP, written by the gateway's codec (gateway/src/codec.rs
+// `webp_encode`, lossy at quality 100; libwebp 1.x): its colour is the straight
+// colour of `texels`, and its alpha plane is exact.
+const texelsWebp = Buffer.from(
+  "524946467c00000057454250565038580a00000010000000010000010000414c50480500000000ff8000ff00565038205000" +
+    "00007002009d012a0200020000000025a00274ba01f801fa000332ac466000feffff497bffacffff6c3ffff3c101ff1e3fff" +
+    "4e4909fd7c9b21c4006a427ffbe3fbf41b4cffbe40fffb7c1fcc19bfff6ec800",
+  "hex",
+);
 
 const client: Array<[string, ClientInit]> = [
   [
@@ -204,6 +213,33 @@ const server: Array<[string, ServerInit]> = [
           viewpointSeq: 3n,
           renderMs: 812.5,
           drape: { minX: -160, minY: -160, spacing: 160, nx: 2, ny: 2, heights: [0, -0.75, 1.25, 0.5] },
+        },
+      },
+    },
+  ],
+  [
+    "impostor_webp",
+    {
+      body: {
+        case: "impostor",
+        value: {
+          objectId: 4243,
+          generation: 3n,
+          corners: [
+            { x: -10.5, y: 20, z: 15.75 },
+            { x: 10.5, y: 20, z: 15.75 },
+            { x: 10.5, y: 20, z: -0.25 },
+            { x: -10.5, y: 20, z: -0.25 },
+          ],
+          width: 2,
+          height: 2,
+          codec: Codec.WEBP_RGBA,
+          payload: new Uint8Array(texelsWebp),
+          order: { tile: 137, layer: 1, anchor: { x: 0, y: 20, z: -0.25 } },
+          viewpointSeq: 18n,
+          renderMs: 2.5,
+          reflectance: deflateSync(texels, { level: 9 }),
+          reflectanceCodec: Codec.ZLIB_RGBA,
         },
       },
     },

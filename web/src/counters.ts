@@ -14,6 +14,10 @@ export interface ClientCounters {
   /** Impostors that came with a glass reflectance, and its bytes on the wire. */
   impostorsWithGlass: number;
   reflectanceBytes: number;
+  /** Impostors that came as WebP (CODEC_WEBP_RGBA), and the network worker's decode time of those and of the others (ms, summed). */
+  impostorsWebp: number;
+  decodeMsWebp: number;
+  decodeMsOther: number;
   retired: number;
   /** Held impostors shown by a swap (the arriving side of a split or merge). */
   revealed: number;
@@ -48,6 +52,9 @@ export function newClientCounters(): ClientCounters {
     impostorsReplaced: 0,
     impostorsWithGlass: 0,
     reflectanceBytes: 0,
+    impostorsWebp: 0,
+    decodeMsWebp: 0,
+    decodeMsOther: 0,
     retired: 0,
     revealed: 0,
     groundPatches: 0,

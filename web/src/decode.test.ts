@@ -3,7 +3,7 @@
 import { deflateSync } from "node:zlib";
 import { describe, expect, it } from "vitest";
 import { Codec } from "./gen/trompe_pb";
-import { decodePayload, PayloadError } from "./decode";
+import { decodePayload, PayloadError, premultiply } from "./decode";
 
 const texels = new Uint8Array(3 * 2 * 4).map((_, i) => (i * 37) & 255);
 
@@ -30,5 +30,19 @@ describe("decodePayload", () => {
   it("rejects corrupt zlib and unknown codecs", async () => {
     await expect(decodePayload(Codec.ZLIB_RGBA, new Uint8Array([1, 2, 3, 4]), 1, 1)).rejects.toThrow();
     await expect(decodePayload(Codec.UNSPECIFIED, texels, 3, 2)).rejects.toBeInstanceOf(PayloadError);
+  });
+
+  it("premultiplies WebP's straight colour as the gateway measured it", () => {
+    // gateway/src/codec.rs tests the same texel: round(c * a / 255).
+    expect([...premultiply(new Uint8Array([255, 128, 0, 128, 9, 200, 77, 0, 254, 1, 255, 255]))]).toEqual([
+      128, 64, 0, 128, 0, 0, 0, 0, 254, 1, 255, 255,
+    ]);
+    // Every colour under every alpha rounds to nearest, as integer arithmetic in Rust does.
+    for (let a = 0; a < 256; a++) {
+      for (let c = 0; c < 256; c += 5) {
+        const [p] = premultiply(new Uint8Array([c, 0, 0, a]));
+        expect(Math.abs(p - (c * a) / 255)).toBeLessThanOrEqual(0.5);
+      }
+    }
   });
 });

@@ -4,7 +4,7 @@
 // order: impostors, swaps and retires to the impostor cache, the rest to the
 // client's counters, the last SceneInfo and the server's last Stats; and
 // logs when viewpoints went out and textures came in (timing.ts).
-import type { SceneInfo, Stats } from "./gen/trompe_pb";
+import { Codec, type SceneInfo, type Stats } from "./gen/trompe_pb";
 import type { ClientCounters } from "./counters";
 import type { ImpostorCache } from "./impostor-cache";
 import type { FromWorker, ImpostorMessage, PoseMessage, ToWorker } from "./net-messages";
@@ -164,6 +164,12 @@ export class NetLink {
     client.impostorsReceived++;
     if (m.reflectance) client.impostorsWithGlass++;
     client.reflectanceBytes += m.reflectanceBytes;
+    if (m.update.codec === Codec.WEBP_RGBA) {
+      client.impostorsWebp++;
+      client.decodeMsWebp += m.decodeMs;
+    } else {
+      client.decodeMsOther += m.decodeMs;
+    }
     const now = performance.now();
     const r = this.cache.put(m.update, m.pixels, now, m.reflectance);
     if (r === "dropped") client.impostorsDropped++;

@@ -31,6 +31,8 @@ export interface ImpostorMessage {
   reflectance?: ArrayBuffer;
   /** Compressed size of the reflectance on the wire (0 without glass). */
   reflectanceBytes: number;
+  /** The worker's time decoding the payload and reflectance (ms). */
+  decodeMs: number;
   backlog: number;
 }
 

@@ -155,13 +155,15 @@ async function handleFrame(
       return { msg: { type: "scene", scene: body.value, backlog: 0 }, transfer: [] };
     case "impostor": {
       const u = body.value;
+      const started = performance.now();
       const pixels = await decodePayload(u.codec, u.payload, u.width, u.height);
-      const reflectance = u.reflectance.length ? await decodePayload(u.codec, u.reflectance, u.width, u.height) : undefined;
+      const reflectance = u.reflectance.length ? await decodePayload(u.reflectanceCodec, u.reflectance, u.width, u.height) : undefined;
+      const decodeMs = performance.now() - started;
       const reflectanceBytes = u.reflectance.length;
       u.payload = new Uint8Array(0);
       u.reflectance = new Uint8Array(0);
       const transfer = reflectance ? [pixels, reflectance] : [pixels];
-      return { msg: { type: "impostor", update: u, pixels, reflectance, reflectanceBytes, backlog: 0 }, transfer };
+      return { msg: { type: "impostor", update: u, pixels, reflectance, reflectanceBytes, decodeMs, backlog: 0 }, transfer };
     }
     case "retire":
       return { msg: { type: "retire", objectIds: [...body.value.objectIds], backlog: 0 }, transfer: [] };

@@ -49,6 +49,19 @@ pub struct Ready {
     pub refines: bool,
 }
 
+/// Compressed texels for an update, and the codec they are in.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Payload {
+    pub codec: pb::Codec,
+    pub bytes: Vec<u8>,
+}
+
+impl Payload {
+    pub fn new(codec: pb::Codec, bytes: Vec<u8>) -> Self {
+        Payload { codec, bytes }
+    }
+}
+
 pub struct Session {
     pub id: u64,
     scene: Arc<Scene>,
@@ -274,9 +287,9 @@ impl Session {
 
     /// The wire update for a ready impostor, with its compressed payload
     /// and glass reflectance (empty where it shows no glass).
-    pub fn update(&mut self, ready: &Ready, codec: pb::Codec, payload: Vec<u8>, reflectance: Vec<u8>) -> pb::ImpostorUpdate {
+    pub fn update(&mut self, ready: &Ready, payload: Payload, reflectance: Payload) -> pb::ImpostorUpdate {
         self.sent += 1;
-        self.bytes += (payload.len() + reflectance.len()) as u64;
+        self.bytes += (payload.bytes.len() + reflectance.bytes.len()) as u64;
         let held = self.must_hold(ready.object);
         if held {
             self.held.insert(ready.object);
@@ -289,12 +302,13 @@ impl Session {
             corners: ready.corners.iter().map(|c| vec3(*c)).collect(),
             width: ready.image.width,
             height: ready.image.height,
-            codec: codec as i32,
-            payload,
+            codec: payload.codec as i32,
+            payload: payload.bytes,
             order: trompe_core::target::draw_order(&self.scene, ready.object),
             viewpoint_seq: ready.viewpoint_seq,
             render_ms: ready.render_ms,
-            reflectance,
+            reflectance_codec: if reflectance.bytes.is_empty() { pb::Codec::Unspecified } else { reflectance.codec } as i32,
+            reflectance: reflectance.bytes,
             drape: ready.drape.clone(),
             held,
         }
@@ -393,10 +407,12 @@ mod tests {
         for j in &jobs {
             let Some(Outcome::Impostor(ready)) = s.finished(result(j)) else { panic!("newest request is sent") };
             // Bytes sent count the reflectance too.
-            let u = s.update(&ready, pb::Codec::RawRgba, vec![1, 2, 3], vec![4, 5]);
+            let raw = |b: Vec<u8>| Payload::new(pb::Codec::RawRgba, b);
+            let u = s.update(&ready, raw(vec![1, 2, 3]), raw(vec![4, 5]));
             assert_eq!(u.corners.len(), 4);
             assert!(u.order.is_some());
             assert_eq!(u.reflectance, vec![4, 5]);
+            assert_eq!(u.reflectance_codec, pb::Codec::RawRgba as i32);
         }
         let st = s.stats();
         assert_eq!((st.viewpoint_seq, st.jobs_pending), (1, 0));
@@ -440,7 +456,7 @@ mod tests {
         let mut sent = Vec::new();
         for j in jobs {
             if let Some(Outcome::Impostor(ready)) = s.finished(result(j)) {
-                sent.push(s.update(&ready, pb::Codec::RawRgba, vec![], vec![]));
+                sent.push(s.update(&ready, Payload::default(), Payload::default()));
             }
         }
         sent
@@ -478,7 +494,7 @@ mod tests {
             let tile = blocks.tile_of(j.key.object).expect("a detail block");
             let Some(Outcome::Impostor(ready)) = s.finished(result(j)) else { panic!("the detail is sent") };
             assert!(!ready.refines && ready.drape.is_some());
-            let update = s.update(&ready, pb::Codec::RawRgba, Vec::new(), Vec::new());
+            let update = s.update(&ready, Payload::default(), Payload::default());
             assert_eq!(update.order, Some(s.scene.objects[tile as usize].draw_order()), "drawn in its tile's place");
         }
         assert!(s.redecide().submit.is_empty(), "settled");

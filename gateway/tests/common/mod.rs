@@ -14,6 +14,7 @@ use tokio_tungstenite::tungstenite::Message;
 use trompe_core::scene::synthetic;
 use trompe_director::Settings;
 use trompe_gateway::auth::{self, Token};
+use trompe_gateway::codec;
 use trompe_gateway::server::{self, Edge};
 use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, ServerMessage};
 use trompe_render::{Quality, Renderer};
@@ -38,7 +39,7 @@ pub async fn start() -> Running {
 pub async fn start_with(edge: Edge) -> Running {
     let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 4, ..Default::default() }));
     let renderer = Arc::new(Renderer::new(scene.clone(), Quality::uniform(1)).unwrap());
-    let (shared, pool) = server::embedded(renderer, 2, Token::new(TOKEN), Settings::default(), pb::Codec::ZlibRgba);
+    let (shared, pool) = server::embedded(renderer, 2, Token::new(TOKEN), Settings::default(), codec::Policy::Zlib);
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("index.html"), "<!doctype html><title>Trompe</title>").unwrap();
     let listener = server::bind("127.0.0.1", 0).await.unwrap();

@@ -10,11 +10,11 @@ use std::time::Duration;
 use trompe_director::Settings;
 use trompe_gateway::auth::{Token, MIN_TOKEN_LEN};
 use trompe_gateway::cli::{terminated, SceneArgs};
+use trompe_gateway::codec::{self, Policy};
 use trompe_gateway::limits::Limits;
 use trompe_gateway::origin::AllowedOrigins;
 use trompe_gateway::server::Edge;
 use trompe_gateway::{cluster, server};
-use trompe_proto::v1::Codec;
 
 #[derive(Args)]
 pub struct ServeArgs {
@@ -40,8 +40,12 @@ pub struct ServeArgs {
     #[command(flatten)]
     edge: EdgeArgs,
     /// Impostor compression on the wire.
-    #[arg(long, value_enum, default_value_t = WireCodec::Zlib)]
+    #[arg(long, value_enum, default_value_t = WireCodec::Auto)]
     codec: WireCodec,
+    /// The error budget of `--codec auto`: the RMS (0..255, over the
+    /// premultiplied RGBA of each impostor) lossy WebP may add to it.
+    #[arg(long, value_name = "RMS", default_value_t = codec::DEFAULT_MAX_RMS)]
+    max_rms: f64,
     /// Re-render an impostor when its key-point error passes this many pixels.
     #[arg(long, default_value_t = 1.0)]
     threshold: f64,
@@ -170,6 +174,9 @@ fn warm(renderer: &trompe_render::Renderer, settings: &Settings, (width, height)
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum WireCodec {
+    /// Per impostor the smaller of zlib and the smallest lossy WebP whose
+    /// added RMS is within `--max-rms`.
+    Auto,
     /// zlib of premultiplied RGBA (lossless).
     Zlib,
     /// Uncompressed premultiplied RGBA.
@@ -181,9 +188,15 @@ pub fn serve(a: ServeArgs) -> Result<()> {
     let token = token_for(&a.host, a.token)?;
     let edge = a.edge.edge()?;
     let settings = Settings { threshold_px: a.threshold, near_field: !a.no_near_field, ..Settings::default() };
+    anyhow::ensure!(
+        a.max_rms >= 0.0 && a.max_rms.is_finite(),
+        "--max-rms must be a non-negative RMS on the 0..255 scale, not {}",
+        a.max_rms
+    );
     let codec = match a.codec {
-        WireCodec::Zlib => Codec::ZlibRgba,
-        WireCodec::Raw => Codec::RawRgba,
+        WireCodec::Auto => Policy::Budgeted { max_rms: a.max_rms },
+        WireCodec::Zlib => Policy::Zlib,
+        WireCodec::Raw => Policy::Raw,
     };
     // What must live as long as the server: the render threads, or the Redis result reader.
     let (shared, _keep, rendered_by): (_, Box<dyn std::any::Any>, String) = match &a.redis {
