@@ -263,7 +263,7 @@ pub fn unpremultiply(premultiplied: &[u8]) -> Vec<u8> {
     for p in out.chunks_exact_mut(4) {
         let a = p[3] as u32;
         for c in &mut p[..3] {
-            *c = if a == 0 { 0 } else { ((*c as u32 * 255 + a / 2) / a).min(255) as u8 };
+            *c = (*c as u32 * 255 + a / 2).checked_div(a).map_or(0, |v| v.min(255) as u8);
         }
     }
     out
