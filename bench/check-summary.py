@@ -49,6 +49,12 @@ SMOKE_BYTES_RATIO_RANGE = (0.2, 500.0)
 # lavapipe, whose timings a busy CPU makes noisy; past 0.75 the model
 # explains little of what it fits.
 GPU_FIT_RMS_RELATIVE = 0.75
+# The codec comparison's rows (bench/src/codecs.rs), and the gateway's
+# default error budget (gateway/src/codec.rs DEFAULT_MAX_RMS) its own pick
+# must stay within on every impostor.
+CODECS = ["raw", "rle", "zlib", "webp-lossless", "webp-near-lossless-60", "webp-lossy-q90", "gateway-auto-rms-0.5"]
+LOSSLESS_CODECS = ["raw", "rle", "zlib", "webp-lossless"]
+GATEWAY_MAX_RMS = 0.5
 
 
 def fail(msg):
@@ -95,6 +101,11 @@ def main():
         "targets",
         "mean_rms_lookaround_1px_no_turn_prediction",
         "missing_area_lookaround_no_turn_prediction",
+        "codec_table",
+        "bytes_ratio_vs_h264",
+        "render_time_ratio_vs_h264",
+        "h264_bytes",
+        "video_shipping",
     ]
     missing = [k for k in keys if k not in s]
     check(not missing, f"{out}/summary.json lacks {missing}")
@@ -165,6 +176,34 @@ def main():
     # At least the link's latency (30 ms), and within the path.
     check(finite(v) and 30 <= v < 60_000, f"simulated viewpoint to screen {v} ms")
 
+    # The codec comparison: every codec over the same impostors, the
+    # lossless ones adding nothing, raw the texels' own size, the gateway's
+    # pick within its budget and never larger than zlib.
+    table = {r["codec"]: r for r in s["codec_table"]}
+    check(list(table) == CODECS, f"codec_table rows {list(table)}, expected {CODECS}")
+    n = table["raw"]["impostors"]
+    check(n > 0 and all(r["impostors"] == n for r in table.values()), f"codec_table rows over different impostors: {[r['impostors'] for r in table.values()]}")
+    for name, r in table.items():
+        check(all(finite(r[k]) and r[k] >= 0 for k in ["bytes_per_impostor", "added_rms_mean", "added_rms_max", "encode_ms_per_impostor"]), f"codec {name}: {r}")
+        check(r["bytes_per_impostor"] > 0 and r["added_rms_mean"] <= r["added_rms_max"], f"codec {name}: {r}")
+    check(all(table[c]["added_rms_max"] == 0 for c in LOSSLESS_CODECS), "a lossless codec added error")
+    check(math.isclose(table["raw"]["compression_ratio"], 1.0), "raw is not the texels' size")
+    auto = table["gateway-auto-rms-0.5"]
+    check(auto["added_rms_max"] <= GATEWAY_MAX_RMS, f"the gateway's pick adds {auto['added_rms_max']} RMS, over its budget {GATEWAY_MAX_RMS}")
+    check(auto["bytes_per_impostor"] <= table["zlib"]["bytes_per_impostor"], "the gateway's pick is larger than zlib")
+
+    # H.264 video shipping: a sweep whose bytes grow and error falls with
+    # bitrate, an equal-error point on it, and the ratios its figures give.
+    v = s["video_shipping"]
+    sweep = v["sweep"]
+    check(len(sweep) >= 4 and all(finite(p["rms"]) and p["bytes_per_frame"] > 0 for p in sweep), f"H.264 sweep {sweep}")
+    check(sweep[-1]["bytes_per_frame"] > sweep[0]["bytes_per_frame"] and sweep[-1]["codec_rms"] < sweep[0]["codec_rms"], "H.264: more bitrate gave no more bytes or no less error")
+    check(finite(v["mbit_s_at_equal_error"]) and v["mbit_s_at_equal_error"] > 0, f"H.264 equal-error bitrate {v['mbit_s_at_equal_error']}")
+    if v["equal_error_on_curve"]:
+        check(math.isclose(v["rms_at_equal_error"], rms, rel_tol=1e-9), f"H.264 at equal error shows {v['rms_at_equal_error']}, the walk {rms}")
+    check(math.isclose(s["bytes_ratio_vs_h264"], s["h264_bytes"] / walk["bytes"], rel_tol=1e-9), "bytes ratio vs H.264 is not h264_bytes / the walk's bytes")
+    check(finite(s["render_time_ratio_vs_h264"]) and s["render_time_ratio_vs_h264"] > 0, f"render-time ratio vs H.264 {s['render_time_ratio_vs_h264']}")
+
     # The GPU model: a fit with positive coefficients that explains the
     # measured draw times, for each device measured.
     devices = s["gpu_model"].get("devices") or []
@@ -190,7 +229,8 @@ def main():
     check(len(runs) >= 5, f"{out}/runs holds {len(runs)} CSVs")
     print(
         f"{out}: walk RMS {rms:.3f} (sampling noise {floor:.3f}), render-time ratio {time_ratio:.2f}, bytes ratio {bytes_ratio:.2f}, "
-        f"on the curve, Tables 1-2 match, GPU model fitted on {len(devices)} device(s); {len(runs)} run CSVs"
+        f"on the curve, Tables 1-2 match, GPU model fitted on {len(devices)} device(s); {len(runs)} run CSVs; "
+        f"{len(table)} codecs over {n} impostors; H.264 at equal error {v['mbit_s_at_equal_error']:.3f} Mbit/s, bytes ratio {s['bytes_ratio_vs_h264']:.2f}"
     )
 
 

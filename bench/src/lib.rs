@@ -9,6 +9,7 @@
 //! GPU model of eq. 1 and appendix A fitted to native wgpu and browser WebGL2
 //! measurements ([`gpu`]).
 
+pub mod codecs;
 pub mod composite;
 pub mod gpu;
 pub mod measure;
@@ -19,6 +20,7 @@ pub mod plot;
 pub mod replay;
 pub mod sim;
 pub mod suite;
+pub mod video;
 pub mod wgpu_device;
 
 use std::sync::atomic::{AtomicUsize, Ordering};

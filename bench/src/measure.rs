@@ -7,16 +7,15 @@
 //! (whole frames rendered within the same server budget, the client showing
 //! the latest) and a full re-render of every frame.
 
+use crate::codecs::wire_bytes;
 use crate::composite::{Compositor, Layer, Quad};
 use crate::order::DrawOrder;
 use crate::path::CameraPath;
 use crate::sim::{target_area, ClientEntry, Job, Network, Priority, Rendered, Server, Shown, Simulation, DISPLAY_HZ};
 use anyhow::Result;
-use flate2::{write::ZlibEncoder, Compression};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::HashMap;
-use std::io::Write;
 use std::sync::{Arc, Mutex};
 use trompe_core::scene::Scene;
 use trompe_core::target::RenderTarget;
@@ -63,14 +62,6 @@ pub fn psnr(rms: f64) -> f64 {
     } else {
         (20.0 * (255.0 / rms).log10()).min(99.0)
     }
-}
-
-/// What goes on the wire for an image: the gateway's codec, zlib of the
-/// premultiplied RGBA bytes (gateway/src/codec.rs, level 6).
-pub fn wire_bytes(rgba: &[u8]) -> u64 {
-    let mut e = ZlibEncoder::new(Vec::with_capacity(rgba.len() / 4), Compression::new(6));
-    e.write_all(rgba).expect("writing to memory");
-    e.finish().expect("writing to memory").len() as u64
 }
 
 /// Everything runs on one path share: the renderer, the compositor, the
@@ -233,6 +224,20 @@ impl<'a> Bench<'a> {
         img
     }
 
+    /// The first `n` display frames of `path` (at most its length),
+    /// rendered whole at the renderer's quality: what video shipping streams.
+    pub fn display_frames(&mut self, path: &CameraPath, n: usize) -> Vec<Arc<Image>> {
+        (0..n.min(path.frames()).max(1)).map(|f| self.frame_at(path, f as f64 / DISPLAY_HZ)).collect()
+    }
+
+    /// Every impostor and ground patch rendered so far, once each, in a
+    /// fixed order (by size, then content).
+    pub fn rendered(&self) -> Vec<Arc<Image>> {
+        let mut all: Vec<Arc<Image>> = self.impostors.lock().unwrap().values().filter_map(|r| r.image.clone()).collect();
+        all.sort_by(|a, b| (a.width, a.height, &a.rgba).cmp(&(b.width, b.height, &b.rgba)));
+        all
+    }
+
     /// Renders jobs in parallel, each at most once over every run.
     fn render(&self, jobs: &[Job]) -> Vec<Rendered> {
         jobs.par_iter()
@@ -371,7 +376,7 @@ impl<'a> Bench<'a> {
         // First pass: arrival times with the bytes of the first frame, then
         // again with the mean of the frames shown (frames differ little).
         let first = self.frame_at(path, 0.0);
-        measured.push(wire_bytes(&first.rgba));
+        measured.push(wire_bytes(&first));
         let mut rows = Vec::new();
         let mut shown_frames = std::collections::BTreeSet::new();
         for pass in 0..2 {
@@ -394,7 +399,7 @@ impl<'a> Bench<'a> {
                     Some(k) => {
                         let img = self.frame_at(path, starts[k]);
                         if pass == 0 && shown_frames.insert(k) {
-                            measured.push(wire_bytes(&img.rgba));
+                            measured.push(wire_bytes(&img));
                         }
                         rms(&img, &reference)
                     }
@@ -471,7 +476,7 @@ impl<'a> Bench<'a> {
     pub fn full_rerender(&mut self, path: &CameraPath, server: Server) -> Run {
         let texels = (path.width * path.height) as f64;
         let frames = path.frames();
-        let frame_bytes = wire_bytes(&self.frame_at(path, 0.0).rgba);
+        let frame_bytes = wire_bytes(&self.frame_at(path, 0.0));
         let cost = server.cost().estimate_ms(texels) * 1e-3;
         let rows = self
             .samples(path)
@@ -546,7 +551,7 @@ impl Run {
 /// glass reflectance travels with the texels where there is glass).
 fn render_one(renderer: &Renderer, j: &Job) -> Rendered {
     let img = renderer.render_target(j.object, &j.target).expect("a target the director planned renders");
-    let bytes = wire_bytes(&img.rgba) + img.reflectance.as_deref().map_or(0, wire_bytes);
+    let bytes = wire_bytes(&img);
     Rendered { bytes, image: Some(Arc::new(img)) }
 }
 

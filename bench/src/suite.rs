@@ -5,18 +5,20 @@
 //! the same scene and renderer, checks the paper's model, and writes a CSV
 //! per run, `runs.csv`, SVG plots, `summary.md` and `summary.json`.
 
+use crate::codecs::{codec_table, CodecRow};
 use crate::composite::DrawStats;
 use crate::measure::{Bench, Run};
 use crate::model::{tables_1_2, Pipeline};
 use crate::path::CameraPath;
 use crate::plot::{chart, Series};
-use crate::sim::{Network, Priority, Server};
+use crate::sim::{Network, Priority, Server, DISPLAY_HZ};
+use crate::video::{video_shipping, VideoShipping};
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use trompe_director::Settings;
-use trompe_render::{Quality, Renderer};
+use trompe_render::{Image, Quality, Renderer};
 
 pub struct Options {
     pub profile: Profile,
@@ -287,6 +289,12 @@ fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
     std::fs::write(&file, all).with_context(|| format!("writing {}", file.display()))
 }
 
+/// Consecutive display frames of the walk the H.264 sweep encodes.
+pub const VIDEO_WINDOW_FRAMES: usize = 30;
+
+/// How many impostors the codec comparison encodes at most.
+pub const CODEC_TABLE_IMAGES: usize = 300;
+
 /// The suite's result, as `summary.json` holds it.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Summary {
@@ -328,6 +336,8 @@ pub struct Summary {
     pub browser_skipped: Option<String>,
     pub walk_1px: Headline,
     pub screen_shipping_at_equal_error: Shipping,
+    #[serde(flatten)]
+    pub wire: WireBaselines,
     pub targets: Targets,
     pub tables_1_2_match: bool,
     pub tables_1_2_mismatches: Vec<String>,
@@ -629,7 +639,6 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let (startup, startup_s, startup_bytes) = startup(renderer, cost, net, browser.as_ref());
     let vts = browser.as_ref().map_or(headline.viewpoint_to_screen_ms_median, |b| b.viewpoint_to_screen_ms_median);
     let fps_ratio = browser.as_ref().map(|b| b.fps_ratio_200ms_latency);
-    let samples = bench.samples(walk).len();
     let error_budget = error_budgets(&mut bench, &paths, &runs, &is)?;
 
     plots(&opts.out_dir, &runs, p0, &headline)?;
@@ -642,7 +651,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
         compositor_adapter: bench.compositor.adapter().to_string(),
         samples_per_pixel: renderer.quality().strata.pow(2),
         full_rerender_walk_rms: full_walk_rms,
-        sampled_frames_per_path: samples,
+        sampled_frames_per_path: bench.samples(walk).len(),
         render_time_ratio_vs_screen_shipping: time_ratio,
         bytes_ratio_vs_screen_shipping: bytes_ratio,
         equal_error_on_screen_shipping_curve: on_curve,
@@ -667,6 +676,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
             max_rms: headline.max_rms,
         },
         screen_shipping_at_equal_error: Shipping { render_s: ship_s, bytes: ship_bytes },
+        wire: wire_baselines(&mut bench, walk, full_walk, &headline)?,
         targets: Targets {
             render_time_ratio_at_least_20: time_ratio >= 20.0,
             bytes_ratio_at_least_20: bytes_ratio >= 20.0,
@@ -689,6 +699,46 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     std::fs::write(opts.out_dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n").context("writing summary.json")?;
     std::fs::write(opts.out_dir.join("summary.md"), markdown(&summary, &runs, &headline)).context("writing summary.md")?;
     Ok(summary)
+}
+
+/// What the wire costs beside the impostors: the codecs, and video.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct WireBaselines {
+    /// The codecs of the paper's sec. 4.4.2 over up to
+    /// [`CODEC_TABLE_IMAGES`] of the run's impostors and ground patches
+    /// (evenly spaced in size): bytes per impostor, added RMS, encode ms.
+    pub codec_table: Vec<CodecRow>,
+    /// H.264 video shipping of the walk ([`crate::video`]): the bytes of
+    /// every display frame of the path at the bitrate giving the walk's
+    /// impostors' mean RMS (or the sweep's nearest end), over the
+    /// impostors' bytes; and the render time of every display frame (full
+    /// re-render's) over the impostors'.
+    pub bytes_ratio_vs_h264: f64,
+    pub render_time_ratio_vs_h264: f64,
+    pub h264_bytes: f64,
+    pub video_shipping: VideoShipping,
+}
+
+/// The codec comparison over (a sample of) the impostors rendered, and
+/// H.264 video shipping of the walk against the headline run.
+fn wire_baselines(bench: &mut Bench, walk: &CameraPath, full_walk: &Run, headline: &Run) -> Result<WireBaselines> {
+    eprintln!("codec comparison over the rendered impostors...");
+    let rendered = bench.rendered();
+    let sample: Vec<&Image> = rendered.iter().step_by(rendered.len().div_ceil(CODEC_TABLE_IMAGES).max(1)).map(|i| i.as_ref()).collect();
+    let codec_table = codec_table(&sample);
+    eprintln!("H.264 video shipping of the walk: {VIDEO_WINDOW_FRAMES} display frames, bitrate sweep...");
+    let window = bench.display_frames(walk, VIDEO_WINDOW_FRAMES);
+    let window: Vec<&Image> = window.iter().map(|i| i.as_ref()).collect();
+    let video_shipping = video_shipping(&window, DISPLAY_HZ, full_walk.mean_rms, headline.mean_rms)?;
+    // What the encoder wrote per frame, at every display frame of the walk.
+    let h264_bytes = video_shipping.bytes_per_frame_at_equal_error * walk.frames() as f64;
+    Ok(WireBaselines {
+        codec_table,
+        bytes_ratio_vs_h264: h264_bytes / (headline.bytes as f64).max(1.0),
+        render_time_ratio_vs_h264: full_walk.render_s / headline.render_s.max(1e-12),
+        h264_bytes,
+        video_shipping,
+    })
 }
 
 /// Screen shipping's (render s, bytes, mean RMS) on the walk by render
@@ -793,6 +843,38 @@ fn plots(dir: &Path, runs: &[Run], p0: usize, headline: &Run) -> Result<()> {
     chart(&dir.join("error-over-time.svg"), "Walk: per-frame error", "time, s", "RMS error (0..255)", false, &lines)
 }
 
+/// The codec comparison and the H.264 baseline, for summary.md.
+fn codecs_markdown(m: &mut String, s: &Summary) {
+    let _ = writeln!(
+        m,
+        "## Codecs (sec. 4.4.2), over {} of the run's impostors and patches\n",
+        s.wire.codec_table.first().map_or(0, |r| r.impostors)
+    );
+    let _ =
+        writeln!(m, "| codec | bytes per impostor | raw / codec | added RMS mean | added RMS max | encode ms |\n|---|---|---|---|---|---|");
+    for r in &s.wire.codec_table {
+        let _ = writeln!(
+            m,
+            "| {} | {:.0} | {:.2} | {:.3} | {:.3} | {:.2} |",
+            r.codec, r.bytes_per_impostor, r.compression_ratio, r.added_rms_mean, r.added_rms_max, r.encode_ms_per_impostor
+        );
+    }
+    let _ = writeln!(m, "\nBrowser decode times: not measured here (e2e/codec.spec.ts logs the network worker's).\n");
+    let v = &s.wire.video_shipping;
+    let _ = writeln!(
+        m,
+        "## H.264 video shipping of the walk\n\nEvery display frame rendered and streamed as H.264 (OpenH264, constant bitrate; {} frames of {}x{} at {} Hz encoded, the codec's added error in quadrature with the sampling noise {:.3}). At the impostors' mean RMS {:.3}: **{:.3} Mbit/s** (RMS {:.3}{}), {:.0} bytes over the walk at the bytes per frame the encoder wrote there; impostors send **{:.2}x** fewer bytes and render **{:.2}x** less.\n",
+        v.frames, v.width, v.height, v.fps, s.full_rerender_walk_rms, v.target_rms, v.mbit_s_at_equal_error, v.rms_at_equal_error,
+        if v.equal_error_on_curve { "" } else { ", off the sweep: its nearest end" },
+        s.wire.h264_bytes, s.wire.bytes_ratio_vs_h264, s.wire.render_time_ratio_vs_h264
+    );
+    let _ = writeln!(m, "| Mbit/s | bytes per frame | codec RMS | shipped RMS |\n|---|---|---|---|");
+    for p in &v.sweep {
+        let _ = writeln!(m, "| {:.3} | {:.0} | {:.3} | {:.3} |", p.mbit_s, p.bytes_per_frame, p.codec_rms, p.rms);
+    }
+    let _ = writeln!(m);
+}
+
 fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
     let p = &s.profile;
     let mut m = String::new();
@@ -883,7 +965,8 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
     if !s.equal_error_on_screen_shipping_curve {
         let _ = writeln!(m, "The impostors' mean RMS lies outside screen shipping's measured curve (closed by full re-render, whose error is the sampling noise of one render per frame: RMS {:.3}), so the ratios compare with the curve's nearest end and are bounds, not equal-error figures.\n", s.full_rerender_walk_rms);
     }
-    let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} samples per pixel); screen shipping frames cost the same per texel. Every frame is compared with a reference rendered at {} samples per pixel{}, so the errors include each method's sampling noise. Bytes are the gateway's codec (zlib of RGBA) for impostors and frames alike. Composited with wgpu on `{}`.\n", s.cost_model.fixed_ms, s.cost_model.ms_per_mtexel, s.samples_per_pixel, s.reference_samples_per_pixel, if p.reference_refine { format!(" ({} where they disagree)", s.reference_samples_per_pixel * 5) } else { String::new() }, s.compositor_adapter);
+    let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} samples per pixel); screen shipping frames cost the same per texel. Every frame is compared with a reference rendered at {} samples per pixel{}, so the errors include each method's sampling noise. Bytes are the gateway's default codec for impostors and frames alike (per image the smallest of zlib and WebP within {} RMS added, `trompe serve --codec auto`; the composites use the exact texels). Composited with wgpu on `{}`.\n", s.cost_model.fixed_ms, s.cost_model.ms_per_mtexel, s.samples_per_pixel, s.reference_samples_per_pixel, if p.reference_refine { format!(" ({} where they disagree)", s.reference_samples_per_pixel * 5) } else { String::new() }, trompe_gateway::codec::DEFAULT_MAX_RMS, s.compositor_adapter);
+    codecs_markdown(&mut m, s);
     let _ = writeln!(m, "## The paper's model\n");
     let _ =
         writeln!(m, "- `tables_1_2_match`: **{}** (eq. 3 and 4 of the director against Tables 1 and 2, cell by cell).", s.tables_1_2_match);
