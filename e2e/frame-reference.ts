@@ -17,19 +17,21 @@ export const FOV_DEG = 60;
  * Upper bounds on the RMS difference (RGB, 0..255) between a settled
  * composite and the reference render. Measured with Chromium 156 on
  * SwiftShader (bit-exact run to run) against `trompe serve` defaults
- * (seed 1, 2x2 strata refined where they disagree, zlib, threshold 1 px) on
- * the synthetic campus: camera A 1.109 (1.948 before the adaptive sampling
- * and the distant blocks) — every impostor fresh, texels on the screen's
- * pixel grid, so what remains is where antialiased edges of two impostors
- * meet (a building's foot on the ground, the horizon) and where
+ * (seed 1, 2x2 strata refined where they disagree, threshold 1 px, codec
+ * auto: each impostor's added RMS within 0.5) on the synthetic campus:
+ * camera A 1.249 (1.109 with `--codec zlib`, 1.948 before the adaptive
+ * sampling and the distant blocks) — every impostor fresh, texels on the
+ * screen's pixel grid, so what remains is where antialiased edges of two
+ * impostors meet (a building's foot on the ground, the horizon) and where
  * part-transparent tree canopies overlap: impostors composite per object,
- * the reference per sample; camera B 2.644 (4.704 before) — after the move,
- * impostors still under the 1 px threshold are reused, so their texels are
- * resampled and shifted by up to a pixel; on the fine leaf texture of
- * distant woods that costs the most. Both figures came out the same in
- * every run, idle or with one of the two cores kept busy, and camera A's
- * the same through the cluster (cluster.spec.ts). The bounds are the figures
- * plus about 20%, as the walk's: for a Chromium or SwiftShader build that
+ * the reference per sample; camera B 2.672 (2.644 with zlib, 4.704 before)
+ * — after the move, impostors still under the 1 px threshold are reused,
+ * so their texels are resampled and shifted by up to a pixel; on the fine
+ * leaf texture of distant woods that costs the most. Both figures came out
+ * the same in every run, idle or with one of the two cores kept busy, and
+ * camera A's (with zlib) the same through the cluster (cluster.spec.ts). The bounds
+ * are the zlib figures plus about 20%, as the walk's (the lossy codec takes
+ * 0.14 and 0.03 of that margin): for a Chromium or SwiftShader build that
  * rasterizes antialiased edges a little differently, and for camera B
  * arrival timing on a slower machine changing what is reused.
  */
