@@ -13,6 +13,7 @@ pub mod composite;
 pub mod gpu;
 pub mod measure;
 pub mod model;
+pub mod numerics;
 pub mod order;
 pub mod path;
 pub mod plot;

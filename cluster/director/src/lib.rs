@@ -169,9 +169,17 @@ pub fn allowed_motion(z: f64, d: f64, ds: f64, k: f64) -> f64 {
 }
 
 /// Eq. 4: frames of guaranteed reuse at `h` frames per second for a camera
-/// moving sideways at `v` metres per second.
+/// moving sideways at `v` metres per second. None when the impostor allows
+/// no motion; unbounded for a still camera or content that allows any (so
+/// neither 0 / 0 nor infinity / infinity makes a NaN).
 pub fn reuse_frames(f: f64, h: f64, v: f64) -> f64 {
-    f * h / v
+    if !(f > 0.0) {
+        0.0
+    } else if !(v > 0.0) || f == f64::INFINITY {
+        f64::INFINITY
+    } else {
+        f * h / v
+    }
 }
 
 /// Render time in milliseconds as `fixed + per_mtexel x Mtexels`, its rate

@@ -175,6 +175,13 @@ impl Renderer {
         map.visible(p + n.as_dvec3() * (0.5 * h), h * (0.5 + 0.75 * tan)) as f32
     }
 
+    /// [`Renderer::sun_visible`] for measuring shadows (the numerics
+    /// suite's acne and mask agreement): the fraction of the sun's disk
+    /// that shading sees from `p` on a surface with unit normal `n`.
+    pub fn sun_fraction(&self, p: DVec3, n: DVec3, footprint: f64) -> f64 {
+        self.sun_visible(p, n.as_vec3(), footprint) as f64
+    }
+
     /// Light from above at `p` on a surface with unit normal `n`, per
     /// channel as a multiple of the open sky's: how much of the sky and its
     /// first bounce the geometry above lets through.

@@ -1,0 +1,20 @@
+//! The numerics suite as a test: every case of `trompe bench numerics`
+//! must pass ([`trompe_bench::numerics`]).
+
+use trompe_bench::numerics::{self, Case};
+
+fn check(cases: Vec<Case>) {
+    println!("{}", numerics::markdown(&cases));
+    let failed: Vec<&Case> = cases.iter().filter(|c| !c.pass).collect();
+    assert!(failed.is_empty(), "failed: {failed:#?}");
+}
+
+#[test]
+fn equations_at_their_edges() {
+    check(numerics::equations::cases().unwrap());
+}
+
+#[test]
+fn degenerate_views() {
+    check(numerics::views::cases().unwrap());
+}
