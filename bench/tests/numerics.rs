@@ -18,3 +18,8 @@ fn equations_at_their_edges() {
 fn degenerate_views() {
     check(numerics::views::cases().unwrap());
 }
+
+#[test]
+fn magnitudes() {
+    check(numerics::magnitudes::cases().unwrap());
+}

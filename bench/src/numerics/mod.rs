@@ -15,6 +15,7 @@
 
 pub mod equations;
 pub mod frames;
+pub mod magnitudes;
 pub mod scenes;
 pub mod views;
 
@@ -74,6 +75,7 @@ pub fn worst(values: impl IntoIterator<Item = f64>) -> f64 {
 pub fn run_all() -> anyhow::Result<(Vec<Case>, ())> {
     let mut cases = equations::cases()?;
     cases.extend(views::cases()?);
+    cases.extend(magnitudes::cases()?);
     Ok((cases, ()))
 }
 
