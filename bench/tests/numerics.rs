@@ -23,3 +23,20 @@ fn degenerate_views() {
 fn magnitudes() {
     check(numerics::magnitudes::cases().unwrap());
 }
+
+#[test]
+fn rays_and_shadows() {
+    check(numerics::shadows::cases().unwrap());
+}
+
+#[test]
+fn determinism() {
+    check(numerics::determinism::cases().unwrap());
+}
+
+#[test]
+fn calibration_of_the_error_estimate() {
+    let cal = numerics::calibration::calibrate(&Default::default()).unwrap();
+    println!("{}", cal.markdown());
+    check(cal.cases());
+}

@@ -13,10 +13,13 @@
 //! [`calibration`] (the key-point error against the true displacement of
 //! the object's surface).
 
+pub mod calibration;
+pub mod determinism;
 pub mod equations;
 pub mod frames;
 pub mod magnitudes;
 pub mod scenes;
+pub mod shadows;
 pub mod views;
 
 use std::fmt::Write as _;
@@ -72,11 +75,15 @@ pub fn worst(values: impl IntoIterator<Item = f64>) -> f64 {
 }
 
 /// Every group's cases, in the table's order, and the calibration's figures.
-pub fn run_all() -> anyhow::Result<(Vec<Case>, ())> {
+pub fn run_all() -> anyhow::Result<(Vec<Case>, calibration::Calibration)> {
     let mut cases = equations::cases()?;
     cases.extend(views::cases()?);
     cases.extend(magnitudes::cases()?);
-    Ok((cases, ()))
+    cases.extend(shadows::cases()?);
+    cases.extend(determinism::cases()?);
+    let cal = calibration::calibrate(&calibration::Options::default())?;
+    cases.extend(cal.cases());
+    Ok((cases, cal))
 }
 
 /// The table as Markdown.
@@ -109,13 +116,15 @@ fn number(v: f64) -> String {
 }
 
 /// Writes `numerics.md` and `numerics.json` (the list of cases) into `dir`.
-pub fn write(dir: &Path, cases: &[Case], cal: &()) -> anyhow::Result<()> {
+pub fn write(dir: &Path, cases: &[Case], cal: &calibration::Calibration) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)?;
     let failed = cases.iter().filter(|c| !c.pass).count();
     let mut md = format!("# Numerical stability\n\n{} cases, {} failed.\n\n", cases.len(), failed);
     md.push_str(&markdown(cases));
-    let _ = cal;
+    md.push_str("\n## Calibration of the key-point error\n\n");
+    md.push_str(&cal.markdown());
     std::fs::write(dir.join("numerics.md"), md)?;
     std::fs::write(dir.join("numerics.json"), serde_json::to_string_pretty(cases)?)?;
+    std::fs::write(dir.join("calibration.json"), serde_json::to_string_pretty(cal)?)?;
     Ok(())
 }

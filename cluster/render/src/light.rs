@@ -172,7 +172,10 @@ impl Renderer {
         let cos = (n.dot(frame.sun.as_vec3()) as f64).clamp(1e-3, 1.0);
         // A texel's depth stands for a slanted surface across the texel.
         let tan = ((1.0 - cos * cos).sqrt() / cos).min(8.0);
-        map.visible(p + n.as_dvec3() * (0.5 * h), h * (0.5 + 0.75 * tan)) as f32
+        // The receiver's own surface, in light space, for the texels blended.
+        let nd = n.as_dvec3();
+        let gradient = glam::DVec2::new(nd.dot(frame.u), nd.dot(frame.v)) / cos;
+        map.visible_on(p + nd * (0.5 * h), gradient, h * (0.5 + 0.75 * tan)) as f32
     }
 
     /// [`Renderer::sun_visible`] for measuring shadows (the numerics

@@ -23,7 +23,7 @@
 //! fractions of the four nearest texels.
 
 use super::embree::Bvh;
-use glam::DVec3;
+use glam::{DVec2, DVec3};
 use trompe_core::geometry::Aabb;
 
 /// A surface counts as ending where the depth beyond it grows faster
@@ -182,6 +182,18 @@ impl PenumbraLimitMap {
     /// its surface towards the light), with depths within `bias` of the
     /// occluder counted as on it.
     pub fn visible(&self, x: DVec3, bias: f64) -> f64 {
+        self.visible_on(x, DVec2::ZERO, bias)
+    }
+
+    /// [`PenumbraLimitMap::visible`] for a receiver on a surface whose
+    /// depth along the light grows by `gradient` per metre of light-space
+    /// (u, v) (receiver-plane depth bias): where the nearest texels stand
+    /// for different surfaces and are blended, each is compared with the
+    /// receiver's surface where that texel's ray meets it, not with the
+    /// receiver's own depth. A surface at a grazing angle to the light
+    /// spans many metres of depth within one texel; without this it
+    /// shadows itself (acne).
+    pub fn visible_on(&self, x: DVec3, gradient: DVec2, bias: f64) -> f64 {
         let w = &self.window;
         let q = self.frame.project(x);
         let fi = ((q.x - w.u0) / w.texel - 0.5).clamp(0.0, (w.nu - 1) as f64);
@@ -209,7 +221,9 @@ impl PenumbraLimitMap {
             let l = Limits { c: mix(|t| t.c), p: mix(|t| t.p), c2: mix(|t| t.c2), p2: mix(|t| t.p2) };
             return l.fraction(q.z, bias);
         }
-        texels.iter().zip(weights).map(|(t, w)| w * t.fraction(q.z, bias)).sum()
+        let centre = |i: usize, j: usize| DVec2::new(w.u0 + (i as f64 + 0.5) * w.texel - q.x, w.v0 + (j as f64 + 0.5) * w.texel - q.y);
+        let offsets = [centre(i0, j0), centre(i1, j0), centre(i0, j1), centre(i1, j1)];
+        texels.iter().zip(weights).zip(offsets).map(|((t, w), d)| w * t.fraction(q.z + gradient.dot(d), bias)).sum()
     }
 }
 

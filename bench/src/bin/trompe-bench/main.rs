@@ -11,11 +11,13 @@
 //!   trompe bench gpu                  eq. 1's GPU model fitted (appendix A)
 //!   trompe bench cluster              the same through Redis and worker processes
 //!   trompe bench composite            a browser frame composited natively
+//!   trompe bench numerics             degenerate cases and magnitudes, the error estimate calibrated
 
 mod cluster;
 mod composite;
 mod gpu;
 mod light;
+mod numerics;
 mod path;
 mod suite;
 mod terrain;
@@ -192,6 +194,14 @@ enum BenchCommand {
         #[arg(long, requires = "browser")]
         skip_native: bool,
     },
+    /// The numerics suite: the paper's equations at their edges, degenerate
+    /// views, UTM magnitudes, shadow acne, determinism, and the key-point
+    /// error calibrated against the true parallax; numerics.md and
+    /// numerics.json (every case's name, measured, tolerance, pass).
+    Numerics {
+        #[arg(long, default_value = "target/bench/numerics")]
+        out: PathBuf,
+    },
     /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
     Throughput {
         /// Largest worker count to measure.
@@ -224,6 +234,7 @@ fn main() -> Result<()> {
             let jobs = trompe_bench::jobs_from(&renderer, &trompe_bench::default_poses(&renderer), size.width, size.height);
             cluster::bench(&renderer, &jobs, workers.max(1), &spec.namespace(), &spec.to_json())
         }
+        Some(BenchCommand::Numerics { out }) => numerics::bench_numerics(&out),
         None => suite::bench_suite(b),
     }
 }
