@@ -3,6 +3,7 @@
 // and no real root for half turns and reflections. scipy's
 // fractional_matrix_power checks the same code from outside
 // (cluster/tests/oracles/matrix_root_scipy.py).
+import fc from "fast-check";
 import { describe, expect, it } from "vitest";
 import {
   apply,
@@ -137,5 +138,53 @@ describe("maps with no real root", () => {
     expect(distance(rootAffine(rotation(179.9), 2)!, rotation(89.95))).toBeLessThan(1e-9);
     const shear = { ...IDENTITY, b: 3 };
     expect(distance(rootAffine(shear, 4)!, { ...IDENTITY, b: 0.75 })).toBeLessThan(1e-12);
+  });
+});
+
+describe("the matrix root over random maps (fast-check)", () => {
+  // Rotations up to 1e-6 degrees short of a half turn, scales from nearly
+  // singular (1e-4) to large zoom (1e3), shears, translations of 10 km:
+  // M^(1/n) raised to the n is M again, to rounding scaled by M's size
+  // and, near a half turn or a singular axis, by how ill-conditioned the
+  // root is there.
+  const map = fc
+    .record({
+      deg: fc.oneof(fc.double({ min: -179.999999, max: 179.999999, noNaN: true }), fc.constantFrom(0, 1e-9, -1e-9, 179.999999)),
+      sx: fc.oneof(fc.double({ min: 1e-4, max: 1e3, noNaN: true }), fc.constantFrom(1, 1 + 1e-12)),
+      sy: fc.double({ min: 1e-4, max: 1e3, noNaN: true }),
+      shear: fc.double({ min: -0.5, max: 0.5, noNaN: true }),
+      e: fc.double({ min: -1e4, max: 1e4, noNaN: true }),
+      f: fc.double({ min: -1e4, max: 1e4, noNaN: true }),
+    })
+    .map(({ deg, sx, sy, shear, e, f }) => {
+      const r = rotation(deg);
+      return compose(r, { a: sx, b: shear * sx, c: 0, d: sy, e: 0, f: 0 }, e, f);
+    });
+  function composeShift(m: Affine2, e: number, f: number): Affine2 {
+    return { ...m, e: m.e + e, f: m.f + f };
+  }
+  function compose(p: Affine2, q: Affine2, e: number, f: number): Affine2 {
+    return composeShift(
+      { a: p.a * q.a + p.b * q.c, b: p.a * q.b + p.b * q.d, c: p.c * q.a + p.d * q.c, d: p.c * q.b + p.d * q.d, e: 0, f: 0 },
+      e,
+      f,
+    );
+  }
+  it("M^(1/n) to the n is M", () => {
+    fc.assert(
+      fc.property(map, fc.constantFrom(2, 4, 16, 64), (m, n) => {
+        const root = rootAffine(m, n);
+        if (hasNoRealRoot(m)) return root === undefined;
+        expect(root).toBeDefined();
+        const size = Math.max(1, Math.abs(m.a), Math.abs(m.b), Math.abs(m.c), Math.abs(m.d), Math.abs(m.e), Math.abs(m.f));
+        const det = m.a * m.d - m.b * m.c;
+        const condition = Math.max(1, (m.a * m.a + m.b * m.b + m.c * m.c + m.d * m.d) / Math.abs(det));
+        // Distance from a half turn: the root's rotation nears 180/n degrees there.
+        const turn = Math.max(1e-6, Math.PI - Math.abs(Math.atan2(m.c - m.b, m.a + m.d)));
+        expect(distance(power(root!, n), m)).toBeLessThan((1e-9 * size * condition * n) / turn);
+        return true;
+      }),
+      { numRuns: 400, seed: 18 },
+    );
   });
 });

@@ -2,8 +2,8 @@
 // exponentiation blur (paper 6.3): T = M^(1/n) must satisfy T^i T^j = T^(i+j),
 // so the blur can add the image shifted by T^(2^j) into itself lg n times.
 // The root is taken by repeated principal square roots (n a power of two),
-// each by the determinant-scaled Denman-Beavers iteration, which is stable
-// where a root exists (Higham, "Functions of Matrices", 6.3).
+// each in closed form: the 2x2 linear part's (Higham, "Functions of
+// Matrices", 6.2), then the translation from a well-conditioned 2x2 solve.
 
 /** x' = a x + b y + e, y' = c x + d y + f. */
 export interface Affine2 {
@@ -84,79 +84,29 @@ export function hasNoRealRoot(m: Affine2): boolean {
   return disc >= 0 && half - Math.sqrt(disc) <= 0;
 }
 
-type M3 = Float64Array;
-
-function m3(m: Affine2): M3 {
-  return Float64Array.of(m.a, m.b, m.e, m.c, m.d, m.f, 0, 0, 1);
-}
-
-function det3(m: M3): number {
-  return m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) + m[2] * (m[3] * m[7] - m[4] * m[6]);
-}
-
-function inv3(m: M3): M3 {
-  const det = det3(m);
-  const r = Float64Array.of(
-    m[4] * m[8] - m[5] * m[7],
-    m[2] * m[7] - m[1] * m[8],
-    m[1] * m[5] - m[2] * m[4],
-    m[5] * m[6] - m[3] * m[8],
-    m[0] * m[8] - m[2] * m[6],
-    m[2] * m[3] - m[0] * m[5],
-    m[3] * m[7] - m[4] * m[6],
-    m[1] * m[6] - m[0] * m[7],
-    m[0] * m[4] - m[1] * m[3],
-  );
-  for (let k = 0; k < 9; k++) r[k] /= det;
-  return r;
-}
-
-const MAX_ITERATIONS = 60;
-
-function fromM3(y: M3): Affine2 {
-  return { a: y[0], b: y[1], c: y[3], d: y[4], e: y[2], f: y[5] };
-}
-
 /**
- * The principal square root by the scaled Denman-Beavers iteration on the
- * 3x3 homogeneous matrix: Y0 = M, Z0 = I, Y <- (mu Y + Z^-1 / mu) / 2,
- * Z <- (mu Z + Y^-1 / mu) / 2, with mu = |det Y det Z|^(-1/6); Y tends to
- * M^(1/2), Z to M^(-1/2). The root of an affine map is affine, so the bottom
- * row comes out as (0, 0, 1) and is dropped. Undefined where hasNoRealRoot.
+ * The principal square root of an affine map x -> A x + t. Its linear part
+ * is the principal root of the 2x2 A in closed form, R = (A + s I) / r with
+ * s = sqrt(det A) and r = sqrt(tr A + 2 s) (Cayley-Hamilton: R^2 = A); its
+ * translation u solves R u + u = t, and R + I is well conditioned (the
+ * principal root's eigenvalues have positive real parts). Iterating on the
+ * 3x3 homogeneous matrix instead (Denman-Beavers) loses the translation of
+ * a nearly singular map: its condition grows as |t| / det A. Undefined
+ * where hasNoRealRoot.
  */
 export function sqrtAffine(m: Affine2): Affine2 | undefined {
   if (hasNoRealRoot(m)) return undefined;
-  let y = m3(m);
-  let z = m3(IDENTITY);
-  let scaling = true;
-  let last = Infinity;
-  for (let k = 0; k < MAX_ITERATIONS; k++) {
-    const mu = scaling ? Math.pow(Math.abs(det3(y) * det3(z)), -1 / 6) : 1;
-    const yi = inv3(y);
-    const zi = inv3(z);
-    const ny = new Float64Array(9);
-    const nz = new Float64Array(9);
-    let change = 0;
-    let size = 0;
-    for (let i = 0; i < 9; i++) {
-      ny[i] = (mu * y[i] + zi[i] / mu) / 2;
-      nz[i] = (mu * z[i] + yi[i] / mu) / 2;
-      change = Math.max(change, Math.abs(ny[i] - y[i]));
-      size = Math.max(size, Math.abs(ny[i]));
-    }
-    if (!Number.isFinite(size)) return undefined;
-    y = ny;
-    z = nz;
-    if (scaling) {
-      // Scaling speeds the early steps; near convergence it only adds rounding.
-      scaling = change > 1e-2 * size;
-    } else if (change <= 1e-14 * size || change >= last) {
-      // Quadratic convergence ends at rounding level, where the steps stop shrinking.
-      return fromM3(y);
-    }
-    last = scaling ? Infinity : change;
-  }
-  return undefined;
+  const s = Math.sqrt(m.a * m.d - m.b * m.c);
+  const r = Math.sqrt(m.a + m.d + 2 * s);
+  if (!(r > 0) || !Number.isFinite(r)) return undefined;
+  const a = (m.a + s) / r;
+  const b = m.b / r;
+  const c = m.c / r;
+  const d = (m.d + s) / r;
+  const det = (a + 1) * (d + 1) - b * c;
+  const e = ((d + 1) * m.e - b * m.f) / det;
+  const f = ((a + 1) * m.f - c * m.e) / det;
+  return { a, b, c, d, e, f };
 }
 
 /** Whether n is a power of two, 1 included. */

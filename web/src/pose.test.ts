@@ -1,5 +1,6 @@
 // Tests for camera strings and yaw/pitch bases (pose.ts) and the ground
 // height lookup (ground.ts) that walk mode uses.
+import fc from "fast-check";
 import { describe, expect, it } from "vitest";
 import { groundHeight } from "./ground";
 import { basisFromYawPitch, cross, dot, parseCameraString, yawPitchFromForward } from "./pose";
@@ -67,5 +68,22 @@ describe("groundHeight", () => {
     expect(groundHeight(g, 100, 100)).toBe(25);
     expect(groundHeight(undefined, 0, 0)).toBeUndefined();
     expect(groundHeight({ ...g, heights: [1, 2] }, 0, 0)).toBeUndefined();
+  });
+});
+
+describe("yaw/pitch bases over every pose (fast-check)", () => {
+  it("are orthonormal and right-handed, straight down and up included", () => {
+    const pitch = fc.oneof(fc.double({ min: -90, max: 90, noNaN: true }), fc.constantFrom(-90, 90, 90 - 1e-12, -90 + 1e-12));
+    fc.assert(
+      fc.property(fc.double({ min: -720, max: 720, noNaN: true }), pitch, (yaw, p) => {
+        const { forward, up } = basisFromYawPitch(yaw, p);
+        expect(Math.abs(dot(forward, forward) - 1)).toBeLessThan(1e-12);
+        expect(Math.abs(dot(up, up) - 1)).toBeLessThan(1e-12);
+        expect(Math.abs(dot(forward, up))).toBeLessThan(1e-12);
+        // Right = forward x up lies level: the picture never rolls.
+        expect(Math.abs(cross(forward, up).z)).toBeLessThan(1e-9);
+      }),
+      { numRuns: 500, seed: 18 },
+    );
   });
 });
