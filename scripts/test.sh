@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up what is missing and runs every test: formatting and lints (rustfmt,
 # clippy, eslint, prettier, function length), Rust (unit and integration),
-# the sun against pvlib, the blur's matrix root against scipy, the bench's smoke run, web unit tests,
+# the sun against pvlib, the blur's matrix root against scipy, the bench's smoke run and numerics table, web unit tests,
 # the end-to-end frame tests in Chromium, and docker-compose.yml, validated and brought up for real
 # through podman with a headless client.
 set -euo pipefail
@@ -22,6 +22,8 @@ echo "==> bench smoke run (every part of trompe bench on a tiny budget)"
 rm -rf target/bench/smoke
 target/release/trompe bench --smoke --out target/bench/smoke
 python3 bench/check-summary.py target/bench/smoke
+echo "==> numerics table (trompe bench numerics: the suite cargo test ran, written as Markdown and JSON)"
+target/release/trompe bench numerics --out target/bench/numerics
 echo "==> web unit tests"
 npm run test:web --silent
 echo "==> docker-compose.yml up through podman, a headless client against its gateway"

@@ -2,6 +2,7 @@
 // retirement, texture layout, disposal of replaced GPU resources, and the
 // crossfade from a replaced image to its replacement (weights and lifecycle).
 import * as THREE from "three";
+import fc from "fast-check";
 import { describe, expect, it, vi } from "vitest";
 import { MAX_PIECE_M } from "./nearfield";
 import { DEFAULT_FADE_MS, fadeWeights, ImpostorCache, makeQuadGeometry, type ImpostorUpdateLike } from "./impostor-cache";
@@ -460,5 +461,70 @@ describe("ImpostorCache held updates and swaps", () => {
     expect(e.bounds.max.z).toBe(4);
     cache.put(update(6, 1n), pixels());
     expect(kinds).toEqual(["ground", "quad"]);
+  });
+});
+
+describe("quads far from the scene origin (fast-check)", () => {
+  // What the vertex shader computes, in float32: the model-view matrix three.js
+  // multiplies in double and uploads as float32, times the float32 position.
+  const f32 = Math.fround;
+  function viewSpace(m: THREE.Matrix4, p: THREE.BufferAttribute, k: number): [number, number, number] {
+    const e = m.elements.map(f32);
+    const [x, y, z] = [p.getX(k), p.getY(k), p.getZ(k)];
+    const row = (r: number) => f32(f32(f32(f32(e[r] * x) + f32(e[4 + r] * y)) + f32(e[8 + r] * z)) + e[12 + r]);
+    return [row(0), row(1), row(2)];
+  }
+
+  it("keep their corners within 0.1 px of the exact projection in float32", () => {
+    // Content up to 50 km from the origin (a 100 km scene), quads 0.5 m to 50 m away.
+    fc.assert(
+      fc.property(
+        fc.double({ min: 0, max: 5e4, noNaN: true }),
+        fc.double({ min: 0.5, max: 50, noNaN: true }),
+        fc.double({ min: 0, max: 2 * Math.PI, noNaN: true }),
+        (offset, distance, yaw) => {
+          const eye = new THREE.Vector3(offset * 0.8, -offset * 0.6, 1.7);
+          const at = eye.clone().add(new THREE.Vector3(Math.cos(yaw) * distance, Math.sin(yaw) * distance, -0.3 * distance));
+          const camera = new THREE.PerspectiveCamera(60, 1024 / 768, 0.1, 1e5);
+          camera.up.set(0, 0, 1);
+          camera.position.copy(eye);
+          camera.lookAt(at);
+          camera.updateMatrixWorld();
+          const side = new THREE.Vector3(-Math.sin(yaw), Math.cos(yaw), 0).multiplyScalar(0.5);
+          const quad = [
+            at
+              .clone()
+              .add(side)
+              .setZ(at.z + 0.5),
+            at
+              .clone()
+              .sub(side)
+              .setZ(at.z + 0.5),
+            at
+              .clone()
+              .sub(side)
+              .setZ(at.z - 0.5),
+            at
+              .clone()
+              .add(side)
+              .setZ(at.z - 0.5),
+          ];
+          const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }));
+          cache.put({ objectId: 1, generation: 1n, corners: quad, width: 2, height: 1, order: { tile: 0, layer: 1 } }, pixels());
+          const mesh = cache.get(1)!.quad;
+          mesh.updateMatrixWorld();
+          const modelView = new THREE.Matrix4().multiplyMatrices(camera.matrixWorldInverse, mesh.matrixWorld);
+          const focal = 384 / Math.tan(Math.PI / 6);
+          const position = mesh.geometry.getAttribute("position") as THREE.BufferAttribute;
+          quad.forEach((c, k) => {
+            const exact = c.clone().applyMatrix4(camera.matrixWorldInverse);
+            const [x, y, z] = viewSpace(modelView, position, k);
+            const err = Math.hypot(focal * (x / -z - exact.x / -exact.z), focal * (y / -z - exact.y / -exact.z));
+            expect(err).toBeLessThan(0.1);
+          });
+        },
+      ),
+      { numRuns: 300, seed: 18 },
+    );
   });
 });
