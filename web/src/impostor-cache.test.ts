@@ -528,3 +528,31 @@ describe("quads far from the scene origin (fast-check)", () => {
     );
   });
 });
+
+describe("a long session's clock (fast-check)", () => {
+  // No clock reaches a shader: the crossfade's weights are worked out here,
+  // in double, from performance.now(). After hours, days or a year of
+  // session they are what they are in its first second.
+  it("crossfades the same at any time of the session", () => {
+    const weightsAt = (t0: number, x: number) => {
+      const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: DEFAULT_FADE_MS });
+      cache.put(update(1, 1n), pixels(), t0);
+      cache.advance(t0 + 1000);
+      cache.put(update(1, 2n), pixels(), t0 + 1000);
+      cache.advance(t0 + 1000 + x);
+      const e = cache.get(1)!;
+      return [e.weight, e.outgoingWeight];
+    };
+    // Mid-fade both images show.
+    expect(weightsAt(0, 0.5 * DEFAULT_FADE_MS)[1]).toBeGreaterThan(0);
+    fc.assert(
+      fc.property(fc.constantFrom(3.6e7, 2.6e9, 3.2e10), fc.double({ min: 0, max: 2 * DEFAULT_FADE_MS, noNaN: true }), (t0, x) => {
+        const [w, o] = weightsAt(t0, x);
+        const [w0, o0] = weightsAt(0, x);
+        expect(Math.abs(w - w0)).toBeLessThan(1e-6);
+        expect(Math.abs(o - o0)).toBeLessThan(1e-6);
+      }),
+      { numRuns: 200, seed: 18 },
+    );
+  });
+});
