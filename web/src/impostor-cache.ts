@@ -107,18 +107,14 @@ export function makeImpostorTexture(pixels: ArrayBuffer, width: number, height: 
   return tex;
 }
 
-/**
- * Two triangles over TL, TR, BR, BL with uv (0,0), (1,0), (1,1), (0,1): t = 0 is the top row.
- * Positions are relative to `origin` (in double, before they become float32): a mesh placed at
- * `origin` keeps its corners to float32's precision at the quad's size, not at the scene's.
- */
-export function makeQuadGeometry(corners: V3[], origin: V3 = { x: 0, y: 0, z: 0 }): THREE.BufferGeometry {
+/** Two triangles over TL, TR, BR, BL with uv (0,0), (1,0), (1,1), (0,1): t = 0 is the top row. */
+export function makeQuadGeometry(corners: V3[]): THREE.BufferGeometry {
   if (corners.length !== 4) throw new Error(`an impostor quad needs 4 corners, got ${corners.length}`);
   const g = new THREE.BufferGeometry();
   g.setAttribute(
     "position",
     new THREE.Float32BufferAttribute(
-      corners.flatMap((c) => [c.x - origin.x, c.y - origin.y, c.z - origin.z]),
+      corners.flatMap((c) => [c.x, c.y, c.z]),
       3,
     ),
   );
@@ -269,18 +265,12 @@ export class ImpostorCache {
   private makeEntry(update: ImpostorUpdateLike, pixels: ArrayBuffer, reflectancePixels?: ArrayBuffer): ImpostorEntry {
     const texture = makeImpostorTexture(pixels, update.width, update.height);
     const reflectance = reflectancePixels ? makeImpostorTexture(reflectancePixels, update.width, update.height) : undefined;
-    // Vertices relative to the first corner, the mesh placed there: three.js multiplies the
-    // camera's and the mesh's matrices in double, so the model-view matrix the GPU gets in
-    // float32 holds only the corner's offset from the eye, not coordinates tens of km out.
-    const origin = update.corners[0];
-    const geometry = update.drape ? makeDrapeGeometry(update.drape, update.corners, origin) : makeQuadGeometry(update.corners, origin);
+    const geometry = update.drape ? makeDrapeGeometry(update.drape, update.corners) : makeQuadGeometry(update.corners);
     const material = update.drape
       ? this.makeMaterial(texture, "ground", reflectance, detailOrigin(update.corners))
       : this.makeMaterial(texture, "quad", reflectance);
     const quad = new THREE.Mesh(geometry, material);
     quad.frustumCulled = false;
-    quad.position.set(origin.x, origin.y, origin.z);
-    quad.updateMatrix();
     quad.matrixAutoUpdate = false;
     quad.name = `${update.drape ? "ground patch" : "impostor"} ${update.objectId}`;
     const o = update.order;
@@ -290,7 +280,7 @@ export class ImpostorCache {
       texture,
       reflectance,
       quad,
-      bounds: geometry.boundingBox!.clone().translate(quad.position),
+      bounds: geometry.boundingBox!.clone(),
       drape: update.drape ? { grid: update.drape, corners: update.corners } : undefined,
       order: {
         tile: o?.tile ?? 0,

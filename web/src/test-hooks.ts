@@ -119,9 +119,7 @@ function exportQuad(e: ImpostorEntry): ExportedQuad {
   const g = e.drape?.grid;
   return {
     objectId: e.objectId,
-    corners: e.drape
-      ? e.drape.corners.map(xyz)
-      : [0, 1, 2, 3].map((k) => [pos.getX(k) + e.quad.position.x, pos.getY(k) + e.quad.position.y, pos.getZ(k) + e.quad.position.z]),
+    corners: e.drape ? e.drape.corners.map(xyz) : [0, 1, 2, 3].map((k) => [pos.getX(k), pos.getY(k), pos.getZ(k)]),
     width: img.width,
     height: img.height,
     order: {

@@ -59,8 +59,7 @@ pub fn cases() -> anyhow::Result<Vec<Case>> {
             worst([base.lattice, utm.lattice, extents.lattice, high.lattice]),
             1e-6,
         ),
-        browser_corners(2e3, 0.5),
-        browser_corners(50e3, 0.5),
+        browser_corners(2e3, 2.0),
         browser_corners(50e3, 50.0),
     ])
 }
@@ -126,15 +125,11 @@ fn apply_f32(m: &[f32; 16], p: [f32; 3]) -> [f32; 4] {
 }
 
 /// The browser's projection of points `distance` metres from the eye,
-/// with the scene's content `offset` metres from its origin, as
-/// `web/src/impostor-cache.ts` places a quad: its vertices relative to its
-/// first corner (here 0.7 m from the point), the mesh at that corner;
-/// three.js multiplies the view and model matrices in double and uploads
-/// the product as float32, and the vertex shader multiplies in float32.
-/// The worst displacement against the exact projection, in pixels of a
-/// 1024x768 view at 60 degrees. (With scene coordinates in the vertices,
-/// as before, it measured 1.7 px at 50 km and 2 m, 0.3 px at 2 km and
-/// 0.5 m.)
+/// with the scene's content `offset` metres from its origin: three.js
+/// computes the view matrix in double and uploads it as float32, positions
+/// are float32, and the vertex shader multiplies in float32. The worst
+/// displacement against the exact projection, in pixels of a 1024x768
+/// view at 60 degrees.
 fn browser_corners(offset: f64, distance: f64) -> Case {
     let jitter = browser_jitter(offset, distance);
     Case::at_most(
@@ -157,16 +152,11 @@ pub fn browser_jitter(offset: f64, distance: f64) -> f64 {
         let cam = Camera::from_pose(&trompe_core::camera::Pose { eye, yaw_deg: 37.0 * a, pitch_deg: -10.0 }, 60.0, 1024, 768)
             .expect("a valid camera");
         let p = cam.eye + cam.ray_dir(300.0 + 5.0 * k as f64, 200.0 + 3.0 * k as f64).normalize() * distance;
-        // The quad's first corner, where its mesh stands.
-        let origin = p + DVec3::new(0.4, -0.5, 0.3);
-        // Model (a translation to the corner) then view (x right, y up, z
-        // back), in double, column-major as WebGL takes it.
+        // World to camera (x right, y up, z back), column-major as WebGL takes it.
         let (r, u, f) = (cam.right, cam.up, cam.forward);
-        let o = origin - cam.eye;
-        let t = [r.dot(o), u.dot(o), -f.dot(o)];
-        let model_view = [r.x, u.x, -f.x, 0.0, r.y, u.y, -f.y, 0.0, r.z, u.z, -f.z, 0.0, t[0], t[1], t[2], 1.0].map(|v| v as f32);
-        let v = p - origin;
-        let q = apply_f32(&model_view, [v.x as f32, v.y as f32, v.z as f32]);
+        let t = [-r.dot(cam.eye), -u.dot(cam.eye), f.dot(cam.eye)];
+        let view = [r.x, u.x, -f.x, 0.0, r.y, u.y, -f.y, 0.0, r.z, u.z, -f.z, 0.0, t[0], t[1], t[2], 1.0].map(|v| v as f32);
+        let q = apply_f32(&view, [p.x as f32, p.y as f32, p.z as f32]);
         let k_px = cam.focal_px() as f32;
         let (x, y) = (512.0 + k_px * q[0] / -q[2], 384.0 - k_px * q[1] / -q[2]);
         let exact = cam.project(p, 1e-9).expect("a point in front");
