@@ -6,7 +6,8 @@
 //!
 //! The socket loop in [`server`] only moves bytes; admission ([`auth`]),
 //! page origins ([`origin`]), connection [`limits`], sessions and
-//! compression ([`codec`]) are plain types tested alone.
+//! compression ([`codec`]) are plain types tested alone; [`tls`] reads a
+//! certificate for `https://` and `wss://`.
 //! [`cluster`] puts the gateway and separate worker processes on one Redis,
 //! which load the scene the gateway's [`spec::SceneSpec`] names.
 
@@ -19,3 +20,4 @@ pub mod limits;
 pub mod origin;
 pub mod server;
 pub mod spec;
+pub mod tls;

@@ -91,6 +91,8 @@ pub struct Edge {
     /// Page origins allowed besides the server's own and loopback.
     pub origins: AllowedOrigins,
     pub limits: Limits,
+    /// Served over TLS with this configuration ([`crate::tls`]), or plain.
+    pub tls: Option<Arc<tokio_rustls::rustls::ServerConfig>>,
 }
 
 /// The state of a serving edge: the sessions' [`Shared`], the Hello key,
@@ -136,19 +138,66 @@ pub async fn serve(listener: TcpListener, web_dir: PathBuf, shared: Arc<Shared>,
                 continue;
             }
         };
+        let (tls, header_timeout) = (gate.edge.tls.clone(), gate.edge.limits.header_timeout);
         match gate.connections.admit(peer.ip(), &gate.edge.limits) {
-            Ok(slot) => drop(tokio::spawn(http(tcp, peer, Arc::new(slot), app.clone(), gate.edge.limits.header_timeout))),
+            Ok(slot) => {
+                let (slot, app) = (Arc::new(slot), app.clone());
+                drop(tokio::spawn(async move {
+                    match tls {
+                        None => http(tcp, peer, slot, app, header_timeout).await,
+                        Some(config) => {
+                            if let Some(tls) = handshake(tcp, peer, config, header_timeout).await {
+                                http(tls, peer, slot, app, header_timeout).await
+                            }
+                        }
+                    }
+                }));
+            }
             Err(why) => {
                 tracing::warn!(%peer, "turned a connection away: {why}");
-                drop(tokio::spawn(turn_away(tcp, why)));
+                drop(tokio::spawn(async move {
+                    match tls {
+                        None => turn_away(tcp, why).await,
+                        Some(config) => {
+                            if let Some(tls) = handshake(tcp, peer, config, Duration::from_secs(1)).await {
+                                turn_away(tls, why).await
+                            }
+                        }
+                    }
+                }));
             }
+        }
+    }
+}
+
+/// The TLS handshake of an accepted connection, within `timeout` (the
+/// header-read timeout: a client that stalls in it is let go as one that
+/// stalls in its headers is).
+async fn handshake(
+    tcp: TcpStream,
+    peer: SocketAddr,
+    config: Arc<tokio_rustls::rustls::ServerConfig>,
+    timeout: Duration,
+) -> Option<tokio_rustls::server::TlsStream<TcpStream>> {
+    match tokio::time::timeout(timeout, tokio_rustls::TlsAcceptor::from(config).accept(tcp)).await {
+        Ok(Ok(tls)) => Some(tls),
+        Ok(Err(e)) => {
+            tracing::debug!(%peer, "TLS handshake failed: {e}");
+            None
+        }
+        Err(_) => {
+            tracing::debug!(%peer, "no TLS handshake within {timeout:?}");
+            None
         }
     }
 }
 
 /// One accepted connection's HTTP, its slot held by every request (and
 /// by a WebSocket upgraded from one) until it ends.
-async fn http(tcp: TcpStream, peer: SocketAddr, slot: Arc<Slot>, app: Router, header_timeout: Duration) {
+async fn http<Io>(io: Io, peer: SocketAddr, slot: Arc<Slot>, app: Router, header_timeout: Duration)
+where
+    Io: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
+{
     let service = hyper::service::service_fn(move |mut req: hyper::Request<hyper::body::Incoming>| {
         req.extensions_mut().insert(ConnectInfo(peer));
         req.extensions_mut().insert(slot.clone());
@@ -157,7 +206,7 @@ async fn http(tcp: TcpStream, peer: SocketAddr, slot: Arc<Slot>, app: Router, he
     let conn = hyper::server::conn::http1::Builder::new()
         .timer(TokioTimer::new())
         .header_read_timeout(header_timeout)
-        .serve_connection(TokioIo::new(tcp), service)
+        .serve_connection(TokioIo::new(io), service)
         .with_upgrades();
     if let Err(e) = conn.await {
         tracing::debug!(%peer, "connection ended: {e}");
@@ -167,7 +216,7 @@ async fn http(tcp: TcpStream, peer: SocketAddr, slot: Arc<Slot>, app: Router, he
 /// Answers a connection over a cap with 503 and the cap's reason, then
 /// lets it go: what it sent is drained for at most a second, so that the
 /// answer is not lost to a reset.
-async fn turn_away(mut tcp: TcpStream, why: String) {
+async fn turn_away<Io: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin>(mut tcp: Io, why: String) {
     let body = format!("{why}\n");
     let answer = format!(
         "HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\nContent-Length: {}\r\nRetry-After: 5\r\nConnection: close\r\n\r\n{body}",

@@ -11,6 +11,7 @@ use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpSocket, TcpStream};
 use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::WebSocketStream;
 use trompe_core::scene::synthetic;
 use trompe_director::Settings;
 use trompe_gateway::auth::{self, Token};
@@ -57,7 +58,11 @@ pub fn hello(h: pb::Hello) -> Message {
     client(client_message::Body::Hello(h))
 }
 
-pub type Ws = tokio_tungstenite::WebSocketStream<TcpStream>;
+pub type Ws = WebSocketStream<TcpStream>;
+
+/// What a test WebSocket runs over: TCP, or TLS over it.
+pub trait Stream: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin {}
+impl<S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin> Stream for S {}
 
 /// A TCP connection to the server from loopback address `from` (any
 /// 127.x.y.z is this machine).
@@ -78,7 +83,7 @@ pub async fn connect(port: u16) -> Ws {
 }
 
 /// The challenge the server opens every WebSocket with.
-pub async fn challenge(ws: &mut Ws) -> pb::Challenge {
+pub async fn challenge<S: Stream>(ws: &mut WebSocketStream<S>) -> pb::Challenge {
     match next_server_message(ws).await {
         server_message::Body::Challenge(c) => c,
         other => panic!("expected the challenge first, got {other:?}"),
@@ -86,7 +91,7 @@ pub async fn challenge(ws: &mut Ws) -> pb::Challenge {
 }
 
 /// Answers the challenge as a client holding the token: the Hello sent.
-pub async fn log_in(ws: &mut Ws) -> pb::Hello {
+pub async fn log_in<S: Stream>(ws: &mut WebSocketStream<S>) -> pb::Hello {
     let c = challenge(ws).await;
     let h = auth::answer(&Token::new(TOKEN), &c, "test");
     ws.send(hello(h.clone())).await.unwrap();
@@ -105,7 +110,7 @@ pub async fn session_from(from: &str, port: u16) -> (Ws, pb::SceneInfo) {
 
 /// What the server sends until it closes: (data messages, binary or
 /// text, close code, reason).
-pub async fn until_close(ws: &mut Ws) -> (usize, u16, String) {
+pub async fn until_close<S: Stream>(ws: &mut WebSocketStream<S>) -> (usize, u16, String) {
     let mut data = 0;
     loop {
         match tokio::time::timeout(Duration::from_secs(15), ws.next()).await.expect("the server answers") {
@@ -123,7 +128,7 @@ pub async fn until_close(ws: &mut Ws) -> (usize, u16, String) {
     }
 }
 
-pub async fn next_server_message(ws: &mut Ws) -> server_message::Body {
+pub async fn next_server_message<S: Stream>(ws: &mut WebSocketStream<S>) -> server_message::Body {
     loop {
         match tokio::time::timeout(Duration::from_secs(60), ws.next()).await.expect("a message in time") {
             Some(Ok(Message::Binary(b))) => return ServerMessage::decode(b.as_ref()).unwrap().body.unwrap(),

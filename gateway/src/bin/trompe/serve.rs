@@ -94,6 +94,13 @@ struct EdgeArgs {
     /// Failed logins one address may make per second after its burst.
     #[arg(long, default_value_t = Limits::default().failed_logins_per_s)]
     failed_logins_per_second: f64,
+    /// Serve https:// and wss:// with this PEM certificate chain (leaf
+    /// first); needs --tls-key.
+    #[arg(long, value_name = "PEM", requires = "tls_key")]
+    tls_cert: Option<std::path::PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, value_name = "PEM", requires = "tls_cert")]
+    tls_key: Option<std::path::PathBuf>,
 }
 
 impl EdgeArgs {
@@ -119,7 +126,11 @@ impl EdgeArgs {
             failed_login_burst: self.failed_login_burst,
             failed_logins_per_s: self.failed_logins_per_second,
         };
-        Ok(Edge { origins: AllowedOrigins::new(&self.allow_origin).map_err(anyhow::Error::msg)?, limits })
+        let tls = match (&self.tls_cert, &self.tls_key) {
+            (Some(cert), Some(key)) => Some(trompe_gateway::tls::server_config(cert, key)?),
+            _ => None,
+        };
+        Ok(Edge { origins: AllowedOrigins::new(&self.allow_origin).map_err(anyhow::Error::msg)?, limits, tls })
     }
 }
 
@@ -223,7 +234,8 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         let addr = listener.local_addr()?;
         let mut out = std::io::stdout().lock();
         writeln!(out, "Trompe is serving \"{}\" {rendered_by}.", scene.name)?;
-        writeln!(out, "Open http://{addr}/?token={}", token.as_str())?;
+        let scheme = if edge.tls.is_some() { "https" } else { "http" };
+        writeln!(out, "Open {scheme}://{addr}/?token={}", token.as_str())?;
         out.flush()?;
         drop(out);
         tokio::select! {
