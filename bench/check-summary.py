@@ -149,6 +149,13 @@ def main():
         if b["shown_rms"] >= b["fresh_impostors_rms"] >= b["full_render_rms"]:
             total = math.sqrt(b["sampling"] ** 2 + b["approximation"] ** 2 + b["reuse"] ** 2)
             check(math.isclose(total, b["shown_rms"], rel_tol=1e-6), f"error budget of {name}: parts give {total}, shown {b['shown_rms']}")
+        # Reuse split into resampling (a sub-pixel turn, on a few frames)
+        # and parallax, which add up to it in quadrature.
+        split = ["fresh_on_resampling_frames_rms", "turned_impostors_rms", "resampling", "parallax"]
+        check(all(finite(b[k]) and b[k] >= 0 for k in split), f"error budget of {name}: resampling split {b}")
+        check(len(b["resampling_frames"]) >= 1, f"error budget of {name}: no frames for the resampling part")
+        check(b["resampling"] <= b["reuse"] + 1e-9, f"error budget of {name}: resampling {b['resampling']} over reuse {b['reuse']}")
+        check(math.isclose(math.hypot(b["resampling"], b["parallax"]), b["reuse"], rel_tol=1e-6, abs_tol=1e-9), f"error budget of {name}: resampling and parallax do not give reuse")
     check(math.isclose(budgets["walk"]["shown_rms"], rms, rel_tol=1e-9), f"the walk's budget shows {budgets['walk']['shown_rms']}, the headline {rms}")
     check(math.isclose(budgets["walk"]["full_render_rms"], floor, rel_tol=1e-9), "the walk's budget and the full re-render disagree")
 

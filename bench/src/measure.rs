@@ -17,6 +17,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
+use trompe_core::camera::Camera;
 use trompe_core::scene::Scene;
 use trompe_core::target::RenderTarget;
 use trompe_director::{settled, Settings, View};
@@ -446,13 +447,23 @@ impl<'a> Bench<'a> {
     /// magnification and parallax within an object; what the shown frames
     /// add over it is reuse.
     pub fn fresh_impostors_rms(&mut self, path: &CameraPath, settings: Settings) -> Result<f64> {
-        let scene = self.renderer.scene().clone();
         let samples = self.samples(path);
+        self.impostors_turned_rms(path, settings, &samples, 0.0)
+    }
+
+    /// [`Bench::fresh_impostors_rms`] over `frames`, with every impostor
+    /// rendered for the frame's camera turned `turn_px` pixels to the left
+    /// about its eye and shown at the frame's own camera. A turn about the
+    /// eye has no parallax, so what this adds over `turn_px` = 0 is the
+    /// resampling a reused impostor goes through: its texels land between
+    /// the pixels and are filtered there.
+    pub fn impostors_turned_rms(&mut self, path: &CameraPath, settings: Settings, frames: &[usize], turn_px: f64) -> Result<f64> {
+        let scene = self.renderer.scene().clone();
         let mut sum = 0.0;
-        for &f in &samples {
+        for &f in frames {
             let t = f as f64 / DISPLAY_HZ;
             let cam = path.camera_at(t);
-            let view = View { time_s: t, ..View::still(cam) };
+            let view = View { time_s: t, ..View::still(turned(&cam, turn_px)) };
             let jobs: Vec<Job> = settled(&scene, &view, &settings).into_iter().map(|(object, target)| Job { object, target }).collect();
             let rendered = self.render(&jobs);
             let client: HashMap<u32, ClientEntry> = jobs
@@ -466,7 +477,7 @@ impl<'a> Bench<'a> {
             let shown = self.compositor.draw(&cam, &client_quads(&scene, &client, t))?;
             sum += rms(&shown, &self.reference(path, f));
         }
-        Ok(sum / samples.len().max(1) as f64)
+        Ok(sum / frames.len().max(1) as f64)
     }
 
     /// A full render of every displayed frame, shown at once: the most
@@ -553,6 +564,17 @@ fn render_one(renderer: &Renderer, j: &Job) -> Rendered {
     let img = renderer.render_target(j.object, &j.target).expect("a target the director planned renders");
     let bytes = wire_bytes(&img);
     Rendered { bytes, image: Some(Arc::new(img)) }
+}
+
+/// `cam` turned `px` pixels (at the image centre) to the left about its
+/// eye and its up axis.
+pub fn turned(cam: &Camera, px: f64) -> Camera {
+    if px == 0.0 {
+        return *cam;
+    }
+    let a = (px / cam.focal_px()).atan();
+    let forward = cam.forward * a.cos() - cam.right * a.sin();
+    Camera::look(cam.eye, forward, cam.up, cam.fov_y_deg, cam.width, cam.height).expect("a turned camera is a camera")
 }
 
 /// Renders jobs in parallel.
@@ -698,5 +720,25 @@ mod tests {
         assert!(full.mean_rms > 0.1, "one sample per pixel against 36: RMS {}", full.mean_rms);
         let shipped = bench.screen_shipping(&path, server, Network::default()).unwrap();
         assert!((shipped.mean_rms - full.mean_rms).abs() < 1e-9, "{} against {}", shipped.mean_rms, full.mean_rms);
+    }
+
+    #[test]
+    fn a_turned_camera_sees_the_picture_moved_by_that_many_pixels() {
+        use glam::DVec3;
+        let cam = Camera::look(DVec3::new(3.0, -2.0, 1.7), DVec3::new(1.0, 0.4, -0.2), DVec3::Z, 60.0, 640, 480).unwrap();
+        for px in [0.5, -0.25, 3.0] {
+            let t = super::turned(&cam, px);
+            // A point seen at the centre, and one off it: a turn about the
+            // eye moves the centre by exactly px, the rest by nearly as much.
+            let centre = cam.eye + cam.forward * 100.0;
+            let (x0, y0) = cam.project(centre, 0.1).unwrap();
+            let (x1, y1) = t.project(centre, 0.1).unwrap();
+            assert!((x1 - x0 - px).abs() < 1e-9 && (y1 - y0).abs() < 1e-9, "{px}: ({x0}, {y0}) to ({x1}, {y1})");
+            let off = cam.eye + (cam.forward + 0.3 * cam.up) * 100.0;
+            let ((a, _), (b, _)) = (cam.project(off, 0.1).unwrap(), t.project(off, 0.1).unwrap());
+            assert!((b - a - px).abs() < 0.01 * px.abs(), "{px}: {a} to {b}");
+            assert_eq!(t.eye, cam.eye);
+        }
+        assert_eq!(super::turned(&cam, 0.0), cam);
     }
 }

@@ -365,8 +365,13 @@ pub struct Summary {
 /// 0..255): a full render's sampling noise, fresh impostors from each
 /// frame's own camera, and what the client shows at 1 px. The parts add in
 /// quadrature: `sampling`, then `approximation` (impostors over a full
-/// render: resampling, seams, ground patch magnification, parallax within
-/// an object), then `reuse` (showing impostors made for other cameras).
+/// render: seams, ground patch magnification, parallax within an object),
+/// then `reuse` (showing impostors made for other cameras). Reuse splits
+/// in turn into `resampling`, measured on a few frames as what fresh
+/// impostors made for the camera turned by [`RESAMPLING_TURN_PX`] add (a
+/// turn about the eye has no parallax, only texels landing between
+/// pixels), and the rest, `parallax` (impostors seen from where they were
+/// not made, and late).
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct ErrorBudget {
     pub path: String,
@@ -376,11 +381,31 @@ pub struct ErrorBudget {
     pub sampling: f64,
     pub approximation: f64,
     pub reuse: f64,
+    /// The frames the resampling part was measured on.
+    pub resampling_frames: Vec<usize>,
+    /// Fresh impostors on those frames, made for their own cameras and for
+    /// the cameras turned by [`RESAMPLING_TURN_PX`].
+    pub fresh_on_resampling_frames_rms: f64,
+    pub turned_impostors_rms: f64,
+    pub resampling: f64,
+    pub parallax: f64,
+}
+
+/// The turn, in pixels, that measures resampling: half a pixel, where
+/// bilinear filtering averages two texels equally (the most blur).
+pub const RESAMPLING_TURN_PX: f64 = 0.5;
+
+/// Sampled frames per path the resampling part is measured on.
+const RESAMPLING_FRAMES: usize = 2;
+
+/// RMS a over b in quadrature: what a adds to b.
+fn over(a: f64, b: f64) -> f64 {
+    (a * a - b * b).max(0.0).sqrt()
 }
 
 impl ErrorBudget {
     pub fn new(path: &str, full_render_rms: f64, fresh_impostors_rms: f64, shown_rms: f64) -> Self {
-        let over = |a: f64, b: f64| (a * a - b * b).max(0.0).sqrt();
+        let reuse = over(shown_rms, fresh_impostors_rms);
         ErrorBudget {
             path: path.to_owned(),
             full_render_rms,
@@ -388,7 +413,26 @@ impl ErrorBudget {
             shown_rms,
             sampling: full_render_rms,
             approximation: over(fresh_impostors_rms, full_render_rms),
-            reuse: over(shown_rms, fresh_impostors_rms),
+            reuse,
+            resampling_frames: Vec::new(),
+            fresh_on_resampling_frames_rms: f64::NAN,
+            turned_impostors_rms: f64::NAN,
+            resampling: f64::NAN,
+            parallax: f64::NAN,
+        }
+    }
+
+    /// With the resampling part measured on `frames`: fresh impostors
+    /// there at `fresh` RMS, and `turned` when made for the turned cameras.
+    pub fn with_resampling(self, frames: Vec<usize>, fresh: f64, turned: f64) -> Self {
+        let resampling = over(turned, fresh).min(self.reuse);
+        ErrorBudget {
+            resampling_frames: frames,
+            fresh_on_resampling_frames_rms: fresh,
+            turned_impostors_rms: turned,
+            resampling,
+            parallax: over(self.reuse, resampling),
+            ..self
         }
     }
 }
@@ -542,7 +586,13 @@ fn error_budgets(
         let full = runs.iter().find(|r| r.method == "full-rerender" && r.path == p.name).map_or(f64::NAN, |r| r.mean_rms);
         let shown = runs.iter().find(|r| headline(r, &p.name, 1.0)).map_or(f64::NAN, |r| r.mean_rms);
         let fresh = bench.fresh_impostors_rms(p, Settings::default())?;
-        budgets.push(ErrorBudget::new(&p.name, full, fresh, shown));
+        let samples = bench.samples(p);
+        let step = samples.len().div_ceil(RESAMPLING_FRAMES).max(1);
+        let frames: Vec<usize> = samples.iter().skip(step / 2).step_by(step).copied().collect();
+        eprintln!("error budget {}: fresh impostors for turned cameras at frames {frames:?}", p.name);
+        let fresh_there = bench.impostors_turned_rms(p, Settings::default(), &frames, 0.0)?;
+        let turned = bench.impostors_turned_rms(p, Settings::default(), &frames, RESAMPLING_TURN_PX)?;
+        budgets.push(ErrorBudget::new(&p.name, full, fresh, shown).with_resampling(frames, fresh_there, turned));
     }
     Ok(budgets)
 }
@@ -1011,16 +1061,16 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
             r.viewpoint_to_screen_sim_ms_median
         );
     }
-    let _ = writeln!(m, "\n- Where the error comes from (mean RMS 0..255; the parts add in quadrature): sampling is a full render's noise against the reference, approximation what fresh impostors from each frame's own camera add to it, reuse what showing impostors made for other cameras adds:\n");
+    let _ = writeln!(m, "\n- Where the error comes from (mean RMS 0..255; the parts add in quadrature): sampling is a full render's noise against the reference, approximation what fresh impostors from each frame's own camera add to it, reuse what showing impostors made for other cameras adds. Reuse splits into resampling (fresh impostors made for the camera turned {RESAMPLING_TURN_PX} px, on {RESAMPLING_FRAMES} frames: no parallax, texels between pixels) and parallax (the rest: seen from elsewhere, and late):\n");
     let _ = writeln!(
         m,
-        "| path | full render | fresh impostors | shown at 1 px | sampling | approximation | reuse |\n|---|---|---|---|---|---|---|"
+        "| path | full render | fresh impostors | shown at 1 px | sampling | approximation | reuse | resampling | parallax |\n|---|---|---|---|---|---|---|---|---|"
     );
     for b in &s.error_budget {
         let _ = writeln!(
             m,
-            "| {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
-            b.path, b.full_render_rms, b.fresh_impostors_rms, b.shown_rms, b.sampling, b.approximation, b.reuse
+            "| {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            b.path, b.full_render_rms, b.fresh_impostors_rms, b.shown_rms, b.sampling, b.approximation, b.reuse, b.resampling, b.parallax
         );
     }
     let b = &s.embree_bound;
