@@ -8,7 +8,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # mesa-vulkan-drivers and libvulkan1: lavapipe, the Vulkan device `trompe bench` composites with where there is no GPU.
-packages=(libembree-dev protobuf-compiler pkg-config mesa-vulkan-drivers libvulkan1)
+# libproj-dev and proj-data: PROJ and its database for the importer's coordinate systems (Debian bookworm's PROJ 9.1;
+# proj-sys generates its bindings to it with libclang, from libclang-dev).
+packages=(libembree-dev protobuf-compiler pkg-config mesa-vulkan-drivers libvulkan1 libproj-dev proj-data libclang-dev)
 [ "${1:-}" = "--test" ] && packages+=(chromium python3-venv redis-server podman runc netavark aardvark-dns iptables)
 
 missing=()

@@ -3,33 +3,24 @@
 //! GeoTIFF keys that place them (ModelTiepoint, ModelPixelScale,
 //! GeographicType / ProjectedCSType, RasterType, GDAL's nodata tag).
 
-use super::projection::Crs;
+use super::crs::{self, GeoKeys, RasterCrs};
 use super::ImportError;
 use glam::DVec2;
 use std::path::Path;
 use tiff::decoder::{Decoder, DecodingResult, Limits};
 use tiff::tags::Tag;
 
-/// GeoKey ids (GeoTIFF 1.0 section 6.2) this reader looks at.
-const GT_MODEL_TYPE: u16 = 1024;
-const GT_RASTER_TYPE: u16 = 1025;
-const GEOGRAPHIC_TYPE: u16 = 2048;
-const GEOG_ANGULAR_UNITS: u16 = 2054;
-const PROJECTED_CS_TYPE: u16 = 3072;
-const PROJ_LINEAR_UNITS: u16 = 3076;
-/// GeoKey values.
-const MODEL_TYPE_PROJECTED: u16 = 1;
-const MODEL_TYPE_GEOGRAPHIC: u16 = 2;
 const RASTER_PIXEL_IS_POINT: u16 = 2;
-const ANGULAR_DEGREE: u16 = 9102;
-const LINEAR_METRE: u16 = 9001;
-const USER_DEFINED: u16 = 32767;
+/// GeoDoubleParams and GeoAsciiParams, which user-defined keys point into.
+const GEO_DOUBLE_PARAMS: u16 = 34736;
+const GEO_ASCII_PARAMS: u16 = 34737;
 
 #[derive(Debug)]
 pub enum Samples {
     /// One sample per pixel, row-major from the top row.
     Gray(Vec<f64>),
-    /// Three 8-bit samples per pixel (an alpha channel, if any, dropped).
+    /// Three 8-bit samples per pixel (an alpha channel, if any, dropped;
+    /// or the three bands [`Want::Rgb`] chose).
     Rgb8(Vec<u8>),
 }
 
@@ -39,7 +30,7 @@ pub struct GeoRaster {
     pub width: usize,
     pub height: usize,
     pub samples: Samples,
-    pub crs: Crs,
+    pub crs: RasterCrs,
     /// Model coordinates of the centre of pixel (0, 0) (the top-left).
     pub first_centre: DVec2,
     /// Pixel size in model units: x to the right, y downwards (so model y
@@ -64,7 +55,11 @@ impl GeoRaster {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Want {
     Elevation,
-    Rgb,
+    /// RGB imagery: RGB or RGBA, or with `bands` (1-based indices of the
+    /// red, green and blue bands) any number of bands.
+    Rgb {
+        bands: Option<[usize; 3]>,
+    },
 }
 
 fn bad(path: &Path, reason: impl Into<String>) -> ImportError {
@@ -117,50 +112,25 @@ pub fn read(path: &Path, want: Want) -> Result<GeoRaster, ImportError> {
         return Err(bad(path, format!("ModelPixelScale is {} x {}; need positive sizes", scale[0], scale[1])));
     }
 
-    let keys = dec
+    let dir = dec
         .find_tag(Tag::GeoKeyDirectoryTag)
         .map_err(tiff_err)?
         .ok_or_else(|| bad(path, "no GeoKeyDirectory tag: the coordinate system is unknown"))?
         .into_u16_vec()
         .map_err(tiff_err)?;
-    let key = |id: u16| -> Option<u16> {
-        // Header of four shorts, then (key, location, count, value) entries;
-        // location 0 means the value is inline, which is the case for every
-        // key read here.
-        keys.get(4..)?.chunks_exact(4).find(|k| k[0] == id && k[1] == 0).map(|k| k[3])
+    let doubles = match dec.find_tag(Tag::Unknown(GEO_DOUBLE_PARAMS)).map_err(tiff_err)? {
+        Some(v) => v.into_f64_vec().map_err(tiff_err)?,
+        None => Vec::new(),
     };
-    let crs = match key(GT_MODEL_TYPE) {
-        Some(MODEL_TYPE_GEOGRAPHIC) => {
-            let code = key(GEOGRAPHIC_TYPE).unwrap_or(4326);
-            if key(GEOG_ANGULAR_UNITS).is_some_and(|u| u != ANGULAR_DEGREE) {
-                return Err(bad(path, "GeogAngularUnits is not degrees"));
-            }
-            match Crs::from_epsg(code as u32) {
-                Some(Crs::Geographic) => Crs::Geographic,
-                _ => return Err(bad(path, format!("unsupported GeographicType EPSG:{code} (supported: 4326, WGS84)"))),
-            }
-        }
-        Some(MODEL_TYPE_PROJECTED) => {
-            let code = key(PROJECTED_CS_TYPE).ok_or_else(|| bad(path, "projected model without a ProjectedCSType key"))?;
-            if code == USER_DEFINED {
-                return Err(bad(path, "user-defined ProjectedCSType is not supported (supported: EPSG:326zz and 327zz, WGS84 UTM)"));
-            }
-            if key(PROJ_LINEAR_UNITS).is_some_and(|u| u != LINEAR_METRE) {
-                return Err(bad(path, "ProjLinearUnits is not metres"));
-            }
-            match Crs::from_epsg(code as u32) {
-                Some(c @ Crs::Utm { .. }) => c,
-                _ => {
-                    return Err(bad(path, format!("unsupported ProjectedCSType EPSG:{code} (supported: EPSG:326zz and 327zz, WGS84 UTM)")))
-                }
-            }
-        }
-        Some(t) => return Err(bad(path, format!("unsupported GTModelType {t}"))),
-        None => return Err(bad(path, "no GTModelType key: the coordinate system is unknown")),
+    let ascii = match dec.find_tag(Tag::Unknown(GEO_ASCII_PARAMS)).map_err(tiff_err)? {
+        Some(v) => v.into_string().map_err(tiff_err)?,
+        None => String::new(),
     };
+    let keys = GeoKeys::parse(&dir, &doubles, &ascii).map_err(|r| bad(path, r))?;
+    let crs = crs::from_keys(&keys).map_err(|r| bad(path, r))?;
     // Raster space puts pixel (0, 0)'s corner at (0, 0) for PixelIsArea
     // (the default), its centre at (0, 0) for PixelIsPoint.
-    let centre_offset = if key(GT_RASTER_TYPE) == Some(RASTER_PIXEL_IS_POINT) { 0.0 } else { 0.5 };
+    let centre_offset = if keys.short(crs::key::GT_RASTER_TYPE) == Some(RASTER_PIXEL_IS_POINT) { 0.0 } else { 0.5 };
     let first_centre = DVec2::new(tie[3] + (centre_offset - tie[0]) * scale[0], tie[4] - (centre_offset - tie[1]) * scale[1]);
 
     let nodata = match dec.find_tag(Tag::GdalNodata).map_err(tiff_err)? {
@@ -200,18 +170,14 @@ pub fn read(path: &Path, want: Want) -> Result<GeoRaster, ImportError> {
             };
             Samples::Gray(v)
         }
-        Want::Rgb => {
+        Want::Rgb { bands } => {
             let DecodingResult::U8(v) = img else {
                 return Err(bad(path, format!("unsupported sample format {} (an orthophoto needs uint8)", sample_format_name(&img))));
             };
-            match spp {
-                3 => Samples::Rgb8(v),
-                4 => Samples::Rgb8(v.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect()),
-                n => return Err(bad(path, format!("{n} samples per pixel; an orthophoto needs RGB (3) or RGBA (4)"))),
-            }
+            Samples::Rgb8(pick_bands(path, v, spp, bands)?)
         }
     };
-    let expect = width * height * if want == Want::Rgb { 3 } else { 1 };
+    let expect = width * height * if matches!(want, Want::Rgb { .. }) { 3 } else { 1 };
     let got = match &samples {
         Samples::Gray(v) => v.len(),
         Samples::Rgb8(v) => v.len(),
@@ -220,4 +186,27 @@ pub fn read(path: &Path, want: Want) -> Result<GeoRaster, ImportError> {
         return Err(bad(path, format!("decoded {got} samples for a {width}x{height} image")));
     }
     Ok(GeoRaster { width, height, samples, crs, first_centre, scale: DVec2::new(scale[0], scale[1]), nodata })
+}
+
+/// The red, green and blue samples of interleaved `spp`-band pixels: the
+/// 1-based `bands` if given, else the first three of RGB or RGBA.
+fn pick_bands(path: &Path, v: Vec<u8>, spp: usize, bands: Option<[usize; 3]>) -> Result<Vec<u8>, ImportError> {
+    let Some(bands) = bands else {
+        return match spp {
+            3 => Ok(v),
+            4 => Ok(v.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect()),
+            n => Err(bad(
+                path,
+                format!(
+                    "{n} samples per pixel; an orthophoto needs RGB (3) or RGBA (4), or --bands R,G,B to say which of its {n} bands \
+                     (numbered from 1) are red, green and blue"
+                ),
+            )),
+        };
+    };
+    if let Some(&b) = bands.iter().find(|&&b| b == 0 || b > spp) {
+        return Err(bad(path, format!("--bands names band {b}, but the image has bands 1 to {spp}")));
+    }
+    let [r, g, b] = bands.map(|b| b - 1);
+    Ok(v.chunks_exact(spp).flat_map(|p| [p[r], p[g], p[b]]).collect())
 }

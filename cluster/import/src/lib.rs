@@ -10,12 +10,14 @@
 //! imported.source.write("campus.trompe".as_ref()).unwrap();
 //! ```
 
+pub mod crs;
 pub mod features;
 pub mod geotiff;
 pub mod osm;
 pub mod projection;
 pub mod resample;
 
+use crs::RasterCrs;
 use glam::{DVec2, DVec3};
 use projection::{Crs, Utm};
 use std::path::{Path, PathBuf};
@@ -86,6 +88,9 @@ pub struct Inputs {
     /// [`resample::PLAUSIBLE_HEIGHTS_M`], or infinite) from their
     /// neighbours instead of refusing the file.
     pub fill_bad_heights: bool,
+    /// The orthophoto's red, green and blue bands (numbered from 1), for
+    /// imagery that is not RGB or RGBA (such as 6-band multispectral).
+    pub bands: Option<[usize; 3]>,
 }
 
 impl Inputs {
@@ -130,7 +135,7 @@ impl Skipped {
 pub struct Imported {
     pub source: SceneSource,
     /// The elevation model's coordinate system.
-    pub elevation_crs: Crs,
+    pub elevation_crs: RasterCrs,
     /// Whether the elevation had to be resampled (geographic, other zone,
     /// or non-square pixels).
     pub resampled: bool,
@@ -164,16 +169,22 @@ pub fn import(inputs: &Inputs, progress: &dyn Progress) -> Result<Imported, Impo
     progress.begin("reading elevation", None);
     let dem = geotiff::read(dem_path, geotiff::Want::Elevation)?;
     progress.end();
-    // The scene's zone: the elevation's own if it is UTM (so it is used
-    // sample for sample), else the zone of its centre.
-    let utm = match dem.crs {
-        Crs::Utm { zone, north } => Utm::new(zone, north),
-        Crs::Geographic => {
-            let c = dem.model((dem.width as f64 - 1.0) / 2.0, (dem.height as f64 - 1.0) / 2.0);
-            Utm::for_point(c.x, c.y)
+    // The scene's zone: the elevation's own if it is WGS84 UTM (so it is
+    // used sample for sample), else the zone of its centre.
+    let c = dem.model((dem.width as f64 - 1.0) / 2.0, (dem.height as f64 - 1.0) / 2.0);
+    let utm = match &dem.crs {
+        RasterCrs::Known(Crs::Utm { zone, north }) => Utm::new(*zone, *north),
+        RasterCrs::Known(Crs::Geographic) => Utm::for_point(c.x, c.y),
+        RasterCrs::Proj(p) => {
+            let to_ll = crs::ProjTransform::new(p, "EPSG:4326").map_err(|reason| ImportError::Raster { path: dem_path.clone(), reason })?;
+            let ll = to_ll.to_target(c).ok_or_else(|| ImportError::Raster {
+                path: dem_path.clone(),
+                reason: format!("its centre {c} cannot be transformed from {} to latitude and longitude", p.name),
+            })?;
+            Utm::for_point(ll.x, ll.y)
         }
     };
-    let elevation_crs = dem.crs;
+    let elevation_crs = dem.crs.clone();
     let e = resample::elevation(dem_path, dem, &utm, inputs.fill_bad_heights, progress)?;
     let g = &e.grid;
     let centre = (g.min + g.max()) / 2.0;
@@ -227,7 +238,7 @@ pub fn import(inputs: &Inputs, progress: &dyn Progress) -> Result<Imported, Impo
 
     if let Some(photo_path) = &inputs.orthophoto {
         progress.begin("reading orthophoto", None);
-        let r = geotiff::read(photo_path, geotiff::Want::Rgb)?;
+        let r = geotiff::read(photo_path, geotiff::Want::Rgb { bands: inputs.bands })?;
         progress.end();
         let (grid, _) = resample::orthophoto(photo_path, r, &utm, (lo, hi), progress)?;
         let half = grid.spacing / 2.0;

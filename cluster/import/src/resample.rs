@@ -3,6 +3,7 @@
 //! zone) and the orthophoto. A raster already in the scene's zone with
 //! square pixels is taken as it is, sample for sample.
 
+use super::crs::{ProjCrs, ProjTransform, RasterCrs};
 use super::geotiff::{GeoRaster, Samples};
 use super::projection::{Crs, Utm};
 use super::{ImportError, Progress};
@@ -28,6 +29,7 @@ impl<T> UtmGrid<T> {
 }
 
 /// How points of the scene's zone map to a raster's model coordinates.
+/// Shared between threads; each makes its [`Mapper`] to transform.
 pub struct ToSource<'a> {
     target: &'a Utm,
     source: Source,
@@ -38,14 +40,23 @@ enum Source {
     SameZone,
     Geographic,
     OtherZone(Utm),
+    /// Any other system, by PROJ.
+    Proj(ProjCrs),
+}
+
+/// One thread's transformation between the scene's zone and a raster.
+pub struct Mapper<'a> {
+    map: &'a ToSource<'a>,
+    proj: Option<ProjTransform>,
 }
 
 impl<'a> ToSource<'a> {
-    pub fn new(target: &'a Utm, crs: Crs) -> ToSource<'a> {
+    pub fn new(target: &'a Utm, crs: &RasterCrs) -> ToSource<'a> {
         let source = match crs {
-            Crs::Geographic => Source::Geographic,
-            c if c == target.crs() => Source::SameZone,
-            Crs::Utm { zone, north } => Source::OtherZone(Utm::new(zone, north)),
+            RasterCrs::Known(Crs::Geographic) => Source::Geographic,
+            RasterCrs::Known(c) if *c == target.crs() => Source::SameZone,
+            RasterCrs::Known(Crs::Utm { zone, north }) => Source::OtherZone(Utm::new(*zone, *north)),
+            RasterCrs::Proj(p) => Source::Proj(p.clone()),
         };
         ToSource { target, source }
     }
@@ -54,36 +65,62 @@ impl<'a> ToSource<'a> {
         matches!(self.source, Source::SameZone)
     }
 
+    /// A transformation for this thread; PROJ's is made here, and fails
+    /// if PROJ has none between the two systems.
+    pub fn mapper(&self) -> Result<Mapper<'_>, String> {
+        let proj = match &self.source {
+            Source::Proj(p) => Some(ProjTransform::new(p, &format!("EPSG:{}", self.target.epsg()))?),
+            _ => None,
+        };
+        Ok(Mapper { map: self, proj })
+    }
+}
+
+impl Mapper<'_> {
     /// Scene-zone metres to the raster's model coordinates.
     pub fn to_source(&self, p: DVec2) -> Option<DVec2> {
-        match &self.source {
+        if let Some(t) = &self.proj {
+            return t.to_source(p);
+        }
+        match &self.map.source {
             Source::SameZone => Some(p),
-            Source::Geographic => self.target.inverse(p),
+            Source::Geographic => self.map.target.inverse(p),
             Source::OtherZone(z) => {
-                let ll = self.target.inverse(p)?;
+                let ll = self.map.target.inverse(p)?;
                 z.forward(ll.x, ll.y)
             }
+            Source::Proj(_) => None,
         }
     }
 
     /// The raster's model coordinates to scene-zone metres.
     pub fn to_target(&self, q: DVec2) -> Option<DVec2> {
-        match &self.source {
+        if let Some(t) = &self.proj {
+            return t.to_target(q);
+        }
+        match &self.map.source {
             Source::SameZone => Some(q),
-            Source::Geographic => self.target.forward(q.x, q.y),
+            Source::Geographic => self.map.target.forward(q.x, q.y),
             Source::OtherZone(z) => {
                 let ll = z.inverse(q)?;
-                self.target.forward(ll.x, ll.y)
+                self.map.target.forward(ll.x, ll.y)
             }
+            Source::Proj(_) => None,
         }
     }
+}
+
+/// This thread's [`Mapper`], or the raster's error naming why PROJ has
+/// no transformation.
+fn mapper<'a>(path: &Path, map: &'a ToSource<'a>) -> Result<Mapper<'a>, ImportError> {
+    map.mapper().map_err(|reason| ImportError::Raster { path: path.to_owned(), reason })
 }
 
 /// The largest axis-aligned box in scene-zone metres that lies inside the
 /// raster's sample centres, and the raster's pixel size there in metres.
 /// The edges are walked pixel by pixel (a geographic raster's footprint is
 /// not a rectangle in UTM).
-fn inner_box(path: &Path, r: &GeoRaster, map: &ToSource) -> Result<(DVec2, DVec2, f64), ImportError> {
+fn inner_box(path: &Path, r: &GeoRaster, map: &Mapper) -> Result<(DVec2, DVec2, f64), ImportError> {
     let (w, h) = ((r.width - 1) as f64, (r.height - 1) as f64);
     let fail = || ImportError::Raster { path: path.to_owned(), reason: "its corners cannot be projected to UTM".into() };
     let at = |c: f64, row: f64| map.to_target(r.model(c, row)).ok_or_else(fail);
@@ -249,7 +286,7 @@ pub fn elevation(
     }
     let bad_filled = check_heights(path, &v, r.width, r.nodata, fill_bad)?;
     let filled = fill_nodata(path, &mut v, r.width, r.height, r.nodata)? - bad_filled;
-    let map = ToSource::new(target, r.crs);
+    let map = ToSource::new(target, &r.crs);
     if map.is_identity() && (r.scale.x - r.scale.y).abs() <= 1e-9 * r.scale.x {
         // Same zone, square pixels: flip the rows (TIFF rows run north to
         // south, the grid's south to north) and keep every sample.
@@ -261,7 +298,7 @@ pub fn elevation(
         let min = r.model(0.0, (h - 1) as f64);
         return Ok(ElevationOut { grid: UtmGrid { min, spacing: r.scale.x, nx: w, ny: h, values }, filled, bad_filled, resampled: false });
     }
-    let (lo, hi, native) = inner_box(path, &r, &map)?;
+    let (lo, hi, native) = inner_box(path, &r, &mapper(path, &map)?)?;
     let spacing = tidy(native);
     let (min, nx, ny) = grid_within(lo, hi, spacing);
     if nx < 2 || ny < 2 {
@@ -269,18 +306,23 @@ pub fn elevation(
     }
     progress.begin("re-projecting elevation", Some(ny as u64));
     let mut values = vec![0.0; nx * ny];
-    values.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
-        let mut out = [0.0];
-        for (i, cell) in row.iter_mut().enumerate() {
-            let p = min + DVec2::new(i as f64, j as f64) * spacing;
-            // Inside the footprint by construction, so the projection is
-            // defined; fall back to the nearest edge if rounding says no.
-            let q = map.to_source(p).map(|q| r.pixel(q)).unwrap_or(DVec2::ZERO);
-            bilinear(&v, r.width, r.height, 1, q, &mut out);
-            *cell = out[0];
-        }
-        progress.advance(1);
-    });
+    values.par_chunks_mut(nx).enumerate().try_for_each_init(
+        || map.mapper(),
+        |m, (j, row)| {
+            let m = m.as_ref().map_err(|reason| ImportError::Raster { path: path.to_owned(), reason: reason.clone() })?;
+            let mut out = [0.0];
+            for (i, cell) in row.iter_mut().enumerate() {
+                let p = min + DVec2::new(i as f64, j as f64) * spacing;
+                // Inside the footprint by construction, so the projection is
+                // defined; fall back to the nearest edge if rounding says no.
+                let q = m.to_source(p).map(|q| r.pixel(q)).unwrap_or(DVec2::ZERO);
+                bilinear(&v, r.width, r.height, 1, q, &mut out);
+                *cell = out[0];
+            }
+            progress.advance(1);
+            Ok::<(), ImportError>(())
+        },
+    )?;
     progress.end();
     Ok(ElevationOut { grid: UtmGrid { min, spacing, nx, ny, values }, filled, bad_filled, resampled: true })
 }
@@ -298,7 +340,7 @@ pub fn orthophoto(
         unreachable!("geotiff::read(Want::Rgb) gives RGB samples")
     };
     let no_overlap = || ImportError::Raster { path: path.to_owned(), reason: "it does not overlap the elevation model".into() };
-    let map = ToSource::new(target, r.crs);
+    let map = ToSource::new(target, &r.crs);
     if map.is_identity() && (r.scale.x - r.scale.y).abs() <= 1e-9 * r.scale.x {
         // Pixel window over the kept box, rows north to south.
         let a = r.pixel(DVec2::new(keep.0.x, keep.1.y));
@@ -319,7 +361,7 @@ pub fn orthophoto(
         let min = r.model(c0 as f64, r0 as f64);
         return Ok((UtmGrid { min, spacing: r.scale.x, nx: c1 - c0 + 1, ny: r1 - r0 + 1, values }, false));
     }
-    let (lo, hi, native) = inner_box(path, &r, &map)?;
+    let (lo, hi, native) = inner_box(path, &r, &mapper(path, &map)?)?;
     let (lo, hi) = (lo.max(keep.0), hi.min(keep.1));
     if !(hi.x > lo.x && hi.y > lo.y) {
         return Err(no_overlap());
@@ -330,16 +372,21 @@ pub fn orthophoto(
     let src: Vec<f64> = v.iter().map(|&b| b as f64).collect();
     progress.begin("re-projecting orthophoto", Some(ny as u64));
     let mut values = vec![[0u8; 3]; nx * ny];
-    values.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
-        let mut out = [0.0; 3];
-        for (i, cell) in row.iter_mut().enumerate() {
-            let p = DVec2::new(min.x + i as f64 * spacing, north - j as f64 * spacing);
-            let q = map.to_source(p).map(|q| r.pixel(q)).unwrap_or(DVec2::ZERO);
-            bilinear(&src, r.width, r.height, 3, q, &mut out);
-            *cell = out.map(|x| x.round().clamp(0.0, 255.0) as u8);
-        }
-        progress.advance(1);
-    });
+    values.par_chunks_mut(nx).enumerate().try_for_each_init(
+        || map.mapper(),
+        |m, (j, row)| {
+            let m = m.as_ref().map_err(|reason| ImportError::Raster { path: path.to_owned(), reason: reason.clone() })?;
+            let mut out = [0.0; 3];
+            for (i, cell) in row.iter_mut().enumerate() {
+                let p = DVec2::new(min.x + i as f64 * spacing, north - j as f64 * spacing);
+                let q = m.to_source(p).map(|q| r.pixel(q)).unwrap_or(DVec2::ZERO);
+                bilinear(&src, r.width, r.height, 3, q, &mut out);
+                *cell = out.map(|x| x.round().clamp(0.0, 255.0) as u8);
+            }
+            progress.advance(1);
+            Ok::<(), ImportError>(())
+        },
+    )?;
     progress.end();
     Ok((UtmGrid { min: DVec2::new(min.x, north), spacing, nx, ny, values }, true))
 }

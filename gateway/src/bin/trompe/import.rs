@@ -9,7 +9,8 @@ use trompe_import::{self as importer, Inputs};
 
 #[derive(Args)]
 pub struct ImportArgs {
-    /// Elevation GeoTIFF (EPSG:4326 or WGS84 UTM; int16, uint16, int32, float32 or float64).
+    /// Elevation GeoTIFF in any coordinate system PROJ knows (an EPSG code, or a user-defined
+    /// projection in its GeoKeys); int16, uint16, int32, float32 or float64.
     /// Nodata (declared, or NaN) is filled from the neighbours.
     #[arg(long)]
     elevation: PathBuf,
@@ -19,6 +20,10 @@ pub struct ImportArgs {
     /// RGB orthophoto GeoTIFF, draped over the ground as its albedo.
     #[arg(long)]
     orthophoto: Option<PathBuf>,
+    /// The orthophoto's red, green and blue bands, numbered from 1 (such as 3,2,1), for imagery
+    /// with more than RGB or RGBA (multispectral).
+    #[arg(long, value_name = "R,G,B", value_parser = parse_bands)]
+    bands: Option<[usize; 3]>,
     /// Scene name (default: the OSM file's name, else the elevation's).
     #[arg(long)]
     name: Option<String>,
@@ -74,6 +79,16 @@ impl importer::Progress for Bars {
     }
 }
 
+/// "3,2,1": three band numbers from 1.
+fn parse_bands(s: &str) -> Result<[usize; 3], String> {
+    let bands: Vec<usize> = s
+        .split(',')
+        .map(|b| b.trim().parse::<usize>().ok().filter(|&n| n >= 1))
+        .collect::<Option<_>>()
+        .ok_or_else(|| format!("{s:?} is not three band numbers from 1, such as 3,2,1"))?;
+    bands.try_into().map_err(|b: Vec<usize>| format!("{s:?} names {} bands; give three (red, green, blue), such as 3,2,1", b.len()))
+}
+
 /// Where the scene file goes: `out`, or in `out` when it is a folder.
 fn out_path(out: &Path, inputs: &Inputs) -> Result<PathBuf> {
     if out.is_dir() {
@@ -96,7 +111,11 @@ pub fn import(a: ImportArgs) -> Result<()> {
         name: a.name,
         strict: a.strict,
         fill_bad_heights: a.fill_bad_heights,
+        bands: a.bands,
     };
+    if inputs.bands.is_some() && inputs.orthophoto.is_none() {
+        anyhow::bail!("--bands chooses the orthophoto's bands, but there is no --orthophoto");
+    }
     let out = out_path(&a.out, &inputs)?;
     let bars = Bars { bar: std::sync::Mutex::new(None) };
     let im = importer::import_to_file(&inputs, &out, &bars)?;
@@ -136,7 +155,7 @@ fn print_summary(out: &Path, im: &importer::Imported) {
         e.spacing,
         w,
         h,
-        if im.resampled { ", resampled" } else { "" },
+        if im.resampled { format!(", resampled from {}", im.elevation_crs) } else { String::new() },
         if im.filled > 0 { format!(", {} nodata filled", im.filled) } else { String::new() },
         if im.bad_filled > 0 { format!(", {} implausible heights filled", im.bad_filled) } else { String::new() }
     );
