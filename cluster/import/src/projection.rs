@@ -1,6 +1,7 @@
-//! Map projections for the importer: which coordinate systems an input may
-//! be in (WGS84 longitude/latitude or WGS84 UTM), and the UTM zone every
-//! imported scene is re-projected into.
+//! Map projections for the importer: the coordinate systems it handles
+//! itself (WGS84 longitude/latitude and WGS84 UTM; every other one goes
+//! through PROJ, in [`super::crs`]), and the UTM zone every imported scene
+//! is re-projected into.
 //!
 //! The transverse Mercator itself is `proj4rs`'s port of PROJ's `utm`
 //! (the Poder/Engsager extended series, as in PROJ), so results agree with
@@ -19,7 +20,8 @@ pub enum Crs {
 }
 
 impl Crs {
-    /// The systems the importer knows; anything else is refused by name.
+    /// The systems the importer projects itself; anything else goes to
+    /// PROJ ([`super::crs`]).
     pub fn from_epsg(code: u32) -> Option<Crs> {
         match code {
             4326 => Some(Crs::Geographic),
