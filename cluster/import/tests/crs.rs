@@ -84,10 +84,9 @@ fn terrain_and_buildings_land_where_pyproj_puts_them() {
             let got = height_at(s, xy(&p["scene"]));
             worst = worst.max((got - want).abs());
         }
-        // Heights per degree in the geographic case are 111 000 times
-        // steeper, so its half millimetre of position gives more height.
-        let tolerance = if case == "4674" { 0.05 } else { 5e-4 };
-        assert!(worst < tolerance, "{case}: heights off by up to {worst} m");
+        // The geographic model's slope is 55 500 m per degree east, so half
+        // a millimetre of height is a millimetre of position there too.
+        assert!(worst < 5e-4, "{case}: heights off by up to {worst} m");
         assert_eq!(s.buildings.len(), 1, "{case}");
         let o = s.origin.truncate();
         let footprint = &s.buildings[0].footprint;
