@@ -29,6 +29,9 @@ pub struct Limits {
     pub failed_login_burst: u32,
     /// ...and per second after it.
     pub failed_logins_per_s: f64,
+    /// A session's viewpoints are decided at most this often; between
+    /// decisions only the newest waits (the page sends at most 20 a second).
+    pub viewpoint_interval: Duration,
 }
 
 impl Default for Limits {
@@ -42,6 +45,7 @@ impl Default for Limits {
             ping_interval: Duration::from_secs(20),
             failed_login_burst: 8,
             failed_logins_per_s: 2.0,
+            viewpoint_interval: Duration::from_millis(20),
         }
     }
 }

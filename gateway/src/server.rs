@@ -34,7 +34,7 @@ use trompe_core::camera::Camera;
 use trompe_core::scene::Scene;
 use trompe_director::session::{Outcome, Payload, Session, Work};
 use trompe_director::Settings;
-use trompe_proto::v1::{client_message, server_message, ClientMessage, CloseCode, Hello, ServerMessage};
+use trompe_proto::v1::{self as pb, client_message, server_message, ClientMessage, CloseCode, Hello, ServerMessage};
 use trompe_queue::worker::WorkerPool;
 use trompe_queue::{InProcessQueue, JobQueue, JobResult};
 use trompe_render::Renderer;
@@ -382,15 +382,33 @@ async fn session(mut tx: Tx, mut rx: Rx, hello: Hello, gate: &Gate) {
     let mut session = Session::new(id, shared.scene.clone(), shared.settings);
     let mut pings = tokio::time::interval_at(tokio::time::Instant::now() + limits.ping_interval, limits.ping_interval);
     let mut heard = Instant::now();
+    // Viewpoints are decided at most once per `viewpoint_interval`; one
+    // that comes sooner waits, replaced by any newer one, until then.
+    let mut pending: Option<pb::Viewpoint> = None;
+    let mut next_decision = tokio::time::Instant::now();
     let outcome: Result<(), Refusal> = loop {
         let step = tokio::select! {
             msg = rx.next() => {
                 heard = Instant::now();
                 match decode(msg) {
-                    Ok(Some(msg)) => on_message(msg, id, &mut session, &mut tx, shared).await,
+                    Ok(Some(ClientMessage { body: Some(client_message::Body::Viewpoint(vp)) })) => {
+                        if tokio::time::Instant::now() < next_decision {
+                            pending = Some(vp);
+                            Ended::Not
+                        } else {
+                            next_decision = tokio::time::Instant::now() + limits.viewpoint_interval;
+                            on_viewpoint(vp, id, &mut session, &mut tx, shared).await
+                        }
+                    }
+                    // Anything else after the Hello is ignored.
+                    Ok(Some(_)) => Ended::Not,
                     Ok(None) => Ended::Closed,
                     Err(e) => Ended::Refused(Refusal::new(CloseCode::BadMessage, e)),
                 }
+            }
+            _ = tokio::time::sleep_until(next_decision), if pending.is_some() => {
+                next_decision = tokio::time::Instant::now() + limits.viewpoint_interval;
+                on_viewpoint(pending.take().expect("a pending viewpoint"), id, &mut session, &mut tx, shared).await
             }
             _ = pings.tick() => ping(&mut tx, heard, limits.idle_timeout).await,
             Some(result) = results.recv() => on_result(result, id, &mut session, &mut tx, shared).await,
@@ -438,10 +456,8 @@ async fn ping(tx: &mut Tx, heard: Instant, idle: Duration) -> Ended {
     Ended::unless_gone(tx.send(Message::Ping(Default::default())).await.is_ok())
 }
 
-/// A client's message after its Hello: a viewpoint gets the session's
-/// work done and its stats sent; anything else is ignored.
-async fn on_message(msg: ClientMessage, id: u64, session: &mut Session, tx: &mut Tx, shared: &Shared) -> Ended {
-    let Some(client_message::Body::Viewpoint(vp)) = msg.body else { return Ended::Not };
+/// A viewpoint gets the session's work done and its stats sent.
+async fn on_viewpoint(vp: pb::Viewpoint, id: u64, session: &mut Session, tx: &mut Tx, shared: &Shared) -> Ended {
     match session.viewpoint(&vp) {
         Ok(work) => {
             if !dispatch(work, shared.queue.as_ref(), tx).await {

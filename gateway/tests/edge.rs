@@ -187,3 +187,34 @@ async fn close_frame(tcp: &mut tokio::net::TcpStream) -> (u16, String) {
         }
     }
 }
+
+/// A session that floods viewpoints has them decided at most once per
+/// viewpoint interval, and the newest of them last: what waits is
+/// replaced by what comes after it, never queued.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_flood_of_viewpoints_is_decided_once_an_interval_ending_with_the_newest() {
+    use trompe_core::camera::Camera;
+    use trompe_proto::v1::client_message;
+    let interval = Duration::from_millis(100);
+    let r = start_with(limits(Limits { viewpoint_interval: interval, ..Limits::default() })).await;
+    let (mut ws, _) = session_from("127.0.0.1", r.port).await;
+    let n = 400u64;
+    let t0 = Instant::now();
+    for seq in 1..=n {
+        let pose = format!("{},-250,60,90,-12", seq as f64 * 0.05).parse().unwrap();
+        let cam = Camera::from_pose(&pose, 60.0, 320, 240).unwrap();
+        ws.send(client(client_message::Body::Viewpoint(cam.to_viewpoint(seq)))).await.unwrap();
+    }
+    // Every Stats names the last viewpoint decided; results repeat it.
+    let mut decided: Vec<u64> = Vec::new();
+    while decided.last() != Some(&n) {
+        if let server_message::Body::Stats(s) = next_server_message(&mut ws).await {
+            if decided.last() != Some(&s.viewpoint_seq) {
+                decided.push(s.viewpoint_seq);
+            }
+        }
+    }
+    let most = (t0.elapsed().as_secs_f64() / interval.as_secs_f64()).floor() as usize + 2;
+    assert!(decided.len() <= most, "{} viewpoints decided in {:?}: {decided:?}", decided.len(), t0.elapsed());
+    assert!(decided.windows(2).all(|w| w[0] < w[1]), "{decided:?}");
+}

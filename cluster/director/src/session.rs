@@ -21,7 +21,21 @@ use trompe_proto::v1 as pb;
 pub enum SessionError {
     #[error("viewpoint {seq} rejected: {source}")]
     BadViewpoint { seq: u64, source: CameraError },
+    #[error("viewpoint {seq} rejected: a {width}x{height} viewport is {} Mpixel, over the {} Mpixel a session may ask for", *width as u64 * *height as u64 / 1_000_000, MAX_VIEWPORT_PIXELS / 1_000_000)]
+    Viewport { seq: u64, width: u32, height: u32 },
+    #[error("viewpoint {seq} rejected: client time {value} ms is not a finite number")]
+    Time { seq: u64, value: f64 },
 }
+
+/// The most pixels a session's viewport may have: two 4K screens' worth
+/// (3840 x 2160 x 2). Render work grows with it.
+pub const MAX_VIEWPORT_PIXELS: u64 = 3840 * 2160 * 2;
+
+/// The fastest a viewpoint's velocity is taken to be, m/s: the speed of
+/// sound, far past walking, driving or flying over a campus. A faster
+/// one keeps its direction at this speed, so that prediction never plans
+/// for a camera kilometres away.
+pub const MAX_SPEED_M_S: f64 = 343.0;
 
 /// What a finished job turns into for the client.
 pub enum Outcome {
@@ -144,8 +158,14 @@ impl Session {
             return Ok(Work::default());
         }
         let camera = Camera::from_viewpoint(vp).map_err(|source| SessionError::BadViewpoint { seq: vp.seq, source })?;
+        if camera.width as u64 * camera.height as u64 > MAX_VIEWPORT_PIXELS {
+            return Err(SessionError::Viewport { seq: vp.seq, width: camera.width, height: camera.height });
+        }
+        if !vp.client_time_ms.is_finite() {
+            return Err(SessionError::Time { seq: vp.seq, value: vp.client_time_ms });
+        }
         let velocity = vp.velocity.as_ref().map_or(glam::DVec3::ZERO, |v| glam::DVec3::new(v.x, v.y, v.z));
-        let velocity = if velocity.is_finite() { velocity } else { glam::DVec3::ZERO };
+        let velocity = bounded_velocity(velocity);
         let time_s = vp.client_time_ms * 1e-3;
         let turn_rate = self.last_view.map_or(0.0, |last| turn_rate(&last, &camera, time_s));
         let look_band = look_band(self.last_view.as_ref(), turn_rate, time_s);
@@ -339,6 +359,22 @@ impl Session {
 /// How fast the view turned about the vertical since `last`, radians per
 /// second (0 over a gap of more than half a second, or none, or a clock
 /// that went back).
+/// A client's velocity as the session takes it: zero when not finite, at
+/// most [`MAX_SPEED_M_S`] in its own direction (scaled first, so that
+/// components near f64's limit do not overflow its length).
+fn bounded_velocity(v: glam::DVec3) -> glam::DVec3 {
+    let largest = v.abs().max_element();
+    if !v.is_finite() || largest == 0.0 {
+        return glam::DVec3::ZERO;
+    }
+    let direction = (v / largest).normalize();
+    if largest * (v / largest).length() > MAX_SPEED_M_S {
+        direction * MAX_SPEED_M_S
+    } else {
+        v
+    }
+}
+
 fn turn_rate(last: &View, camera: &Camera, time_s: f64) -> f64 {
     let dt = time_s - last.time_s;
     if !(dt > 1e-3 && dt <= 0.5) {
@@ -374,6 +410,40 @@ mod tests {
     fn session() -> Session {
         let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 4, ..Default::default() }));
         Session::new(7, scene, Settings::default())
+    }
+
+    #[test]
+    fn velocities_are_bounded_in_their_own_direction() {
+        use glam::DVec3;
+        assert_eq!(bounded_velocity(DVec3::new(1.4, 0.0, 0.0)), DVec3::new(1.4, 0.0, 0.0));
+        for v in [DVec3::new(1e308, -1e308, 0.0), DVec3::new(3e3, 4e3, 0.0), DVec3::new(0.0, 0.0, -f64::MAX)] {
+            let b = bounded_velocity(v);
+            assert!((b.length() - MAX_SPEED_M_S).abs() < 1e-9, "{v} gives {b}");
+            assert!(b.normalize().dot(v / v.abs().max_element()) > 0.0, "{v} gives {b}");
+        }
+        assert_eq!(bounded_velocity(DVec3::new(f64::NAN, 1.0, 0.0)), DVec3::ZERO);
+        assert_eq!(bounded_velocity(DVec3::new(f64::INFINITY, 1.0, 0.0)), DVec3::ZERO);
+        assert_eq!(bounded_velocity(DVec3::ZERO), DVec3::ZERO);
+    }
+
+    #[test]
+    fn a_huge_viewport_or_a_time_that_is_no_number_is_refused_and_the_session_keeps_its_view() {
+        let mut s = session();
+        let good = vp(1, 0.0);
+        assert!(!s.viewpoint(&good).unwrap().submit.is_empty());
+        let mut huge = vp(2, 10.0);
+        huge.width = 8192;
+        huge.height = 8192;
+        let e = s.viewpoint(&huge).unwrap_err();
+        assert_eq!(e, SessionError::Viewport { seq: 2, width: 8192, height: 8192 });
+        assert!(e.to_string().contains("8192x8192") && e.to_string().contains("Mpixel"), "{e}");
+        let mut timeless = vp(3, 10.0);
+        timeless.client_time_ms = f64::NAN;
+        assert!(matches!(s.viewpoint(&timeless), Err(SessionError::Time { seq: 3, .. })));
+        assert_eq!(s.stats().viewpoint_seq, 1, "the last good viewpoint is still the session's");
+        let mut fast = vp(4, 10.0);
+        fast.velocity = Some(vec3(glam::DVec3::new(1e308, 0.0, 0.0)));
+        assert!(s.viewpoint(&fast).is_ok(), "a too-fast velocity is bounded, not refused");
     }
 
     fn vp(seq: u64, x: f64) -> pb::Viewpoint {

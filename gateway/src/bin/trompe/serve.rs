@@ -94,6 +94,10 @@ struct EdgeArgs {
     /// Failed logins one address may make per second after its burst.
     #[arg(long, default_value_t = Limits::default().failed_logins_per_s)]
     failed_logins_per_second: f64,
+    /// Viewpoints one session has decided per second at most; between
+    /// decisions only the newest waits.
+    #[arg(long, default_value_t = 1.0 / Limits::default().viewpoint_interval.as_secs_f64())]
+    max_viewpoints_per_second: f64,
     /// Serve https:// and wss:// with this PEM certificate chain (leaf
     /// first); needs --tls-key.
     #[arg(long, value_name = "PEM", requires = "tls_key")]
@@ -125,6 +129,7 @@ impl EdgeArgs {
             ping_interval: idle_timeout / 3,
             failed_login_burst: self.failed_login_burst,
             failed_logins_per_s: self.failed_logins_per_second,
+            viewpoint_interval: seconds("max-viewpoints-per-second (its inverse)", 1.0 / self.max_viewpoints_per_second)?,
         };
         let tls = match (&self.tls_cert, &self.tls_key) {
             (Some(cert), Some(key)) => Some(trompe_gateway::tls::server_config(cert, key)?),
