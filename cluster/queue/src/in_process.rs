@@ -1,12 +1,17 @@
-//! The in-process [`JobQueue`] of the embedded one-process server: one
-//! priority heap behind a mutex, workers waiting on a condition variable.
+//! The in-process [`JobQueue`] of the embedded one-process server: a
+//! priority heap per session behind one mutex, workers waiting on a
+//! condition variable.
 //!
 //! Jobs are keyed by (session, object). Submitting a job whose key is
-//! already queued replaces it (the newer request supersedes the older), and
-//! workers always take the highest-priority job first.
+//! already queued replaces it (the newer request supersedes the older).
+//! Workers take the sessions' jobs in turn, round robin, and within a
+//! session the highest priority first, so that one session's thousand jobs
+//! do not hold back another's one (the Redis queue serves sessions the same
+//! way).
 
 use crate::{Job, JobKey, JobQueue, QueueStats};
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::{BTreeMap, BinaryHeap, HashMap};
+use std::ops::Bound;
 use std::sync::{Condvar, Mutex};
 use std::time::Duration;
 
@@ -32,14 +37,69 @@ impl PartialOrd for Entry {
     }
 }
 
+/// One session's queued jobs.
 #[derive(Default)]
-struct Inner {
+struct SessionJobs {
     /// May hold stale entries; `live` says which seq is current per key.
     heap: BinaryHeap<Entry>,
     live: HashMap<JobKey, (u64, Job)>,
+}
+
+impl SessionJobs {
+    fn push(&mut self, e: Entry) {
+        self.heap.push(e);
+        // Stale entries are skipped on pop; compact when they dominate, so
+        // that resubmitting and reprioritizing keep the heap bounded.
+        if self.heap.len() > 64 && self.heap.len() > 4 * self.live.len() {
+            let SessionJobs { heap, live } = self;
+            heap.retain(|e| live.get(&e.key).is_some_and(|(s, _)| *s == e.seq));
+        }
+    }
+
+    fn pop(&mut self) -> Option<Job> {
+        while let Some(e) = self.heap.pop() {
+            if self.live.get(&e.key).is_some_and(|(s, _)| *s == e.seq) {
+                return self.live.remove(&e.key).map(|(_, job)| job);
+            }
+        }
+        None
+    }
+}
+
+#[derive(Default)]
+struct Inner {
+    sessions: BTreeMap<u64, SessionJobs>,
+    /// The session a worker took a job from last: the next one after it
+    /// goes first.
+    last_served: Option<u64>,
     next_seq: u64,
     closed: bool,
     stats: QueueStats,
+}
+
+impl Inner {
+    fn queued(&self) -> usize {
+        self.sessions.values().map(|s| s.live.len()).sum()
+    }
+
+    /// The best job of the first session after the last one served that
+    /// has any; sessions left with nothing are dropped.
+    fn pop(&mut self) -> Option<Job> {
+        let after = self.last_served.map_or(Bound::Unbounded, Bound::Excluded);
+        let order: Vec<u64> = self.sessions.range((after, Bound::Unbounded)).chain(self.sessions.range(..)).map(|(id, _)| *id).collect();
+        for id in order {
+            let Some(jobs) = self.sessions.get_mut(&id) else { continue };
+            let job = jobs.pop();
+            if jobs.live.is_empty() {
+                self.sessions.remove(&id);
+            }
+            if job.is_some() {
+                self.last_served = Some(id);
+                return job;
+            }
+        }
+        None
+    }
 }
 
 /// A priority queue in this process's memory.
@@ -64,22 +124,18 @@ impl JobQueue for InProcessQueue {
         let seq = g.next_seq;
         g.next_seq += 1;
         g.stats.submitted += 1;
-        g.heap.push(Entry { priority: job.priority, seq, key: job.key });
-        if g.live.insert(job.key, (seq, job)).is_some() {
-            g.stats.superseded += 1;
-        }
-        // Stale entries are skipped on pop; compact when they dominate.
-        if g.heap.len() > 64 && g.heap.len() > 4 * g.live.len() {
-            let Inner { heap, live, .. } = &mut *g;
-            heap.retain(|e| live.get(&e.key).is_some_and(|(s, _)| *s == e.seq));
-        }
+        let key = job.key;
+        let jobs = g.sessions.entry(key.session).or_default();
+        let superseded = jobs.live.insert(key, (seq, job)).is_some();
+        jobs.push(Entry { priority: jobs.live[&key].1.priority, seq, key });
+        g.stats.superseded += superseded as u64;
         drop(g);
         self.ready.notify_one();
     }
 
     fn cancel(&self, key: &JobKey) -> bool {
         let mut g = self.inner.lock().unwrap();
-        let gone = g.live.remove(key).is_some();
+        let gone = g.sessions.get_mut(&key.session).is_some_and(|s| s.live.remove(key).is_some());
         g.stats.cancelled += gone as u64;
         gone
     }
@@ -87,20 +143,18 @@ impl JobQueue for InProcessQueue {
     fn reprioritize(&self, key: &JobKey, priority: f64) -> bool {
         let mut g = self.inner.lock().unwrap();
         let seq = g.next_seq;
-        let Some((s, job)) = g.live.get_mut(key) else { return false };
+        let Some(jobs) = g.sessions.get_mut(&key.session) else { return false };
+        let Some((s, job)) = jobs.live.get_mut(key) else { return false };
         *s = seq;
         job.priority = priority;
+        jobs.push(Entry { priority, seq, key: *key });
         g.next_seq += 1;
-        g.heap.push(Entry { priority, seq, key: *key });
-        drop(g);
         true
     }
 
     fn cancel_session(&self, session: u64) -> usize {
         let mut g = self.inner.lock().unwrap();
-        let before = g.live.len();
-        g.live.retain(|k, _| k.session != session);
-        let n = before - g.live.len();
+        let n = g.sessions.remove(&session).map_or(0, |s| s.live.len());
         g.stats.cancelled += n as u64;
         n
     }
@@ -112,10 +166,8 @@ impl JobQueue for InProcessQueue {
             if g.closed {
                 return None;
             }
-            while let Some(e) = g.heap.pop() {
-                if g.live.get(&e.key).is_some_and(|(s, _)| *s == e.seq) {
-                    return g.live.remove(&e.key).map(|(_, job)| job);
-                }
+            if let Some(job) = g.pop() {
+                return Some(job);
             }
             let now = std::time::Instant::now();
             if now >= deadline {
@@ -132,7 +184,7 @@ impl JobQueue for InProcessQueue {
 
     fn stats(&self) -> QueueStats {
         let g = self.inner.lock().unwrap();
-        QueueStats { queued: g.live.len(), ..g.stats }
+        QueueStats { queued: g.queued(), ..g.stats }
     }
 }
 
@@ -231,6 +283,41 @@ pub(crate) mod tests {
             q.submit(job(1, (g % 10) as u32, g, g as f64));
         }
         assert_eq!(q.stats().queued, 10);
-        assert!(q.inner.lock().unwrap().heap.len() <= 4 * 10 + 64 + 1);
+        assert!(q.inner.lock().unwrap().sessions[&1].heap.len() <= 4 * 10 + 64 + 1);
+    }
+
+    #[test]
+    fn many_reprioritizations_do_not_grow_the_heap_without_bound() {
+        let q = InProcessQueue::new();
+        for o in 0..10 {
+            q.submit(job(1, o, 1, 1.0));
+        }
+        for i in 0..100_000 {
+            assert!(q.reprioritize(&JobKey { session: 1, object: (i % 10) as u32 }, i as f64));
+        }
+        assert_eq!(q.stats().queued, 10);
+        assert!(q.inner.lock().unwrap().sessions[&1].heap.len() <= 4 * 10 + 64 + 1);
+        // The last priorities still order the jobs.
+        let order: Vec<u32> = (0..10).map(|_| q.pop(Duration::ZERO).unwrap().key.object).collect();
+        assert_eq!(order, [9, 8, 7, 6, 5, 4, 3, 2, 1, 0]);
+    }
+
+    #[test]
+    fn sessions_are_served_in_turn_whatever_their_priorities() {
+        let q = InProcessQueue::new();
+        for o in 0..1000 {
+            q.submit(job(1, o, 1, 1e6 + o as f64));
+        }
+        q.submit(job(2, 0, 1, 1e-3));
+        q.submit(job(3, 0, 1, 1e-3));
+        q.submit(job(3, 1, 1, 2e-3));
+        let sessions: Vec<u64> = (0..6).map(|_| q.pop(Duration::ZERO).unwrap().key.session).collect();
+        assert_eq!(sessions, [1, 2, 3, 1, 3, 1], "one job of each session with work, in turn");
+        assert_eq!(q.stats().queued, 1000 - 3);
+        // Within a session, still the highest priority first.
+        assert_eq!(q.pop(Duration::ZERO).unwrap().key.object, 996);
+        assert_eq!(q.cancel_session(1), 996);
+        assert!(q.pop(Duration::ZERO).is_none());
+        assert!(q.inner.lock().unwrap().sessions.is_empty(), "no session is kept once its jobs are gone");
     }
 }
