@@ -12,6 +12,10 @@ pub struct QueueStats {
     pub cancelled: u64,
     /// Jobs put back after their worker died (a cluster queue's leases).
     pub requeued: u64,
+    /// Results a gateway read and dropped: not for a job it issued and
+    /// waits for (forged, or not adding up). This process's count; the
+    /// cluster's is the `dropped` field of the queue's Redis stats.
+    pub dropped_results: u64,
 }
 
 pub trait JobQueue: Send + Sync {

@@ -20,6 +20,13 @@
 //! received; when Redis comes back empty after a restart (a new `run_id`)
 //! it submits them again.
 //!
+//! Redis is a trust boundary: whatever can write to it can write a result.
+//! A gateway takes a result only for a job it issued and still waits for
+//! (its key, a generation it submitted, a lease of that job); anything else
+//! is dropped at its head, before its image is buffered, counted (the
+//! `dropped` field of the stats, [`QueueStats::dropped_results`]) and
+//! warned about at most every ten seconds.
+//!
 //! Every script runs atomically on the server; all keys start with
 //! `trompe:{namespace}:`, the namespace naming the scene the jobs are for.
 
@@ -27,6 +34,7 @@ use crate::{Job, JobKey, JobQueue, QueueStats};
 use crate::{JobResult, ResultSink};
 use redis::{Connection, RedisResult, Script, Value};
 use std::collections::{HashMap, HashSet};
+use std::fmt::Write as _;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -50,6 +58,11 @@ const GATEWAY_SHIFT: u32 = 32;
 /// Gateway ids stay below 2^20, so session ids stay exact as Lua numbers (< 2^53).
 const GATEWAY_IDS: u32 = 1 << 20;
 const MAX_BACKOFF: Duration = Duration::from_secs(2);
+/// Generations of one job key a gateway remembers having issued and not
+/// yet received; older ones are forgotten (their results are then dropped).
+const ISSUED_PER_KEY: usize = 64;
+/// At most one warning about dropped results this often.
+const DROP_WARNING_EVERY: Duration = Duration::from_secs(10);
 /// Where gateways publish the scene each namespace is for.
 pub const SCENES_KEY: &str = "trompe:scenes";
 
@@ -198,6 +211,61 @@ pub struct RedisQueue {
     /// still delivered once.
     delivered: Mutex<HashMap<JobKey, u64>>,
     unsent: Mutex<HashSet<JobKey>>,
+    /// Gateway side: per job key, the generations submitted and not yet
+    /// received (ascending). A result from Redis is taken only for one of
+    /// these: Redis is not trusted to hand back only what was asked.
+    issued: Mutex<HashMap<JobKey, Vec<u64>>>,
+    /// Gateway side: sessions closed lately, whose in-flight results are
+    /// expected and dropped quietly.
+    closed_sessions: Mutex<HashMap<u64, Instant>>,
+    /// Gateway side: results dropped because no worker can have made them
+    /// for this gateway (forged, unreadable, or not adding up).
+    dropped: AtomicU64,
+    drop_warning: Throttle,
+}
+
+/// A warning that is logged at most once per [`DROP_WARNING_EVERY`], with
+/// the count of those held back since.
+#[derive(Default)]
+struct Throttle {
+    last: Mutex<Option<Instant>>,
+    held_back: AtomicU64,
+}
+
+impl Throttle {
+    fn warn(&self, message: impl FnOnce() -> String) {
+        let mut last = self.last.lock().unwrap();
+        if last.is_some_and(|t| t.elapsed() < DROP_WARNING_EVERY) {
+            self.held_back.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        *last = Some(Instant::now());
+        let mut m = message();
+        let n = self.held_back.swap(0, Ordering::Relaxed);
+        if n > 0 {
+            let _ = write!(m, " ({n} more like it in the last {} s)", DROP_WARNING_EVERY.as_secs());
+        }
+        tracing::warn!("{m}");
+    }
+}
+
+/// What a gateway makes of a result read from its stream.
+#[derive(Debug, PartialEq)]
+enum Provenance {
+    /// For a job it issued and has not received.
+    Issued,
+    /// For a job it issued but no longer waits for (a closed session, a
+    /// generation already received): expected now and then, dropped quietly.
+    Late,
+    /// For nothing it issued: dropped and counted.
+    Forged(String),
+}
+
+/// The (session, object) a lease (`session:object:n`) is for.
+fn lease_job(lease: &str) -> Option<(u64, u32)> {
+    let mut parts = lease.split(':');
+    let (s, o, n) = (parts.next()?.parse().ok()?, parts.next()?.parse().ok()?, parts.next()?);
+    (parts.next().is_none() && n.parse::<u64>().is_ok()).then_some((s, o))
 }
 
 fn lua_ok<T>(r: RedisResult<T>, what: &str) -> Option<T> {
@@ -227,6 +295,10 @@ impl RedisQueue {
             outstanding: Mutex::new(HashMap::new()),
             delivered: Mutex::new(HashMap::new()),
             unsent: Mutex::new(HashSet::new()),
+            issued: Mutex::new(HashMap::new()),
+            closed_sessions: Mutex::new(HashMap::new()),
+            dropped: AtomicU64::new(0),
+            drop_warning: Throttle::default(),
         };
         let c = q.open().map_err(err)?;
         q.idle.lock().unwrap().push(c);
@@ -380,6 +452,48 @@ impl RedisQueue {
         tracing::info!("resubmitted {} jobs, {} still unsent", jobs.len(), unsent.len());
     }
 
+    /// Whether a result with `lease`, `key` and `generation` is for a job
+    /// this gateway issued and still waits for.
+    fn provenance(&self, lease: &str, key: JobKey, generation: u64) -> Provenance {
+        if lease_job(lease) != Some((key.session, key.object)) {
+            return Provenance::Forged(format!("its lease {lease:?} is not one for job {}:{}", key.session, key.object));
+        }
+        if self.issued.lock().unwrap().get(&key).is_some_and(|gens| gens.contains(&generation)) {
+            return Provenance::Issued;
+        }
+        let closed = self.closed_sessions.lock().unwrap().contains_key(&key.session);
+        let received = self.delivered.lock().unwrap().get(&key).is_some_and(|g| *g >= generation);
+        let newer = self.issued.lock().unwrap().get(&key).is_some_and(|gens| gens.first().is_some_and(|g| *g > generation));
+        if closed || received || newer {
+            return Provenance::Late;
+        }
+        Provenance::Forged(format!("this gateway has no job {}:{} of generation {generation} outstanding", key.session, key.object))
+    }
+
+    /// Drops a result that no worker can have made for this gateway:
+    /// counted, and warned about now and then.
+    fn drop_result(&self, lease: &str, why: &str) {
+        self.dropped.fetch_add(1, Ordering::Relaxed);
+        self.drop_warning.warn(|| format!("a result in Redis at {} is dropped: {why} (lease {lease:?})", self.url));
+    }
+
+    /// A result for `key` of `generation` arrived: it and older generations
+    /// are no longer waited for.
+    fn received(&self, key: JobKey, generation: u64) {
+        let mut issued = self.issued.lock().unwrap();
+        if let Some(gens) = issued.get_mut(&key) {
+            gens.retain(|g| *g > generation);
+            if gens.is_empty() {
+                issued.remove(&key);
+            }
+        }
+    }
+
+    /// Results dropped so far by this gateway's reader.
+    pub fn dropped_results(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
     /// Gateway side: reads this gateway's result stream until the queue
     /// closes, handing whole results to `sink`; keeps the gateway known,
     /// the scene published, lost jobs resubmitted and expired leases reaped.
@@ -443,57 +557,86 @@ impl RedisQueue {
             let ids: Vec<&str> = entries.iter().map(|(id, _)| id.as_str()).collect();
             let _ = self.with(|c| redis::cmd("XDEL").arg(&stream).arg(&ids).query::<i64>(c));
             last_id = entries.last().unwrap().0.clone();
+            let dropped_before = self.dropped.load(Ordering::Relaxed);
+            let mut results = Vec::new();
             for (_, fields) in entries {
-                if let Some(result) = self.take_entry(fields, &mut partial) {
-                    let mut out = self.outstanding.lock().unwrap();
-                    if out.get(&result.key).is_some_and(|j| j.generation == result.generation) {
-                        out.remove(&result.key);
-                    }
-                    drop(out);
-                    if self.delivered.lock().unwrap().insert(result.key, result.generation) == Some(result.generation) {
-                        tracing::debug!(
-                            session = result.key.session,
-                            object = result.key.object,
-                            generation = result.generation,
-                            "a second render of a delivered job is dropped"
-                        );
-                        continue;
-                    }
-                    sink.deliver(result);
+                results.extend(self.take_entry(fields, &mut partial));
+            }
+            let dropped = self.dropped.load(Ordering::Relaxed) - dropped_before;
+            if dropped > 0 {
+                let _ =
+                    self.with(|c| redis::cmd("HINCRBY").arg(format!("{}stats", self.prefix)).arg("dropped").arg(dropped).query::<i64>(c));
+            }
+            for result in results {
+                self.received(result.key, result.generation);
+                let mut out = self.outstanding.lock().unwrap();
+                if out.get(&result.key).is_some_and(|j| j.generation == result.generation) {
+                    out.remove(&result.key);
                 }
+                drop(out);
+                if self.delivered.lock().unwrap().insert(result.key, result.generation) == Some(result.generation) {
+                    tracing::debug!(
+                        session = result.key.session,
+                        object = result.key.object,
+                        generation = result.generation,
+                        "a second render of a delivered job is dropped"
+                    );
+                    continue;
+                }
+                sink.deliver(result);
             }
         }
     }
 
-    /// Adds one stream entry to the result it belongs to; a whole result comes out.
+    /// Adds one stream entry to the result it belongs to; a whole result
+    /// comes out. A result is dropped at its head, before any of its image
+    /// is buffered, unless it is for a job this gateway issued and waits for.
     fn take_entry(&self, mut fields: HashMap<String, Vec<u8>>, partial: &mut HashMap<String, Partial>) -> Option<JobResult> {
-        let lease = String::from_utf8(fields.remove("lease")?).ok()?;
+        let Some(lease) = fields.remove("lease").and_then(|l| String::from_utf8(l).ok()) else {
+            self.drop_result("", "an entry with no lease");
+            return None;
+        };
         if let Some(head) = fields.remove("head") {
-            let chunks_left = std::str::from_utf8(fields.get("chunks")?).ok()?.parse().ok()?;
+            let Some(chunks_left) = fields.get("chunks").and_then(|c| std::str::from_utf8(c).ok()?.parse().ok()) else {
+                self.drop_result(&lease, "a head with no chunk count");
+                return None;
+            };
             let head: ResultHead = match serde_json::from_slice(&head) {
                 Ok(h) => h,
                 Err(e) => {
-                    tracing::error!("result {lease} from Redis is not readable: {e}");
+                    self.drop_result(&lease, &format!("its head is not readable: {e}"));
                     return None;
                 }
             };
+            match self.provenance(&lease, head.key, head.generation) {
+                Provenance::Issued => {}
+                Provenance::Late => {
+                    tracing::debug!(lease, generation = head.generation, "a result no longer waited for is dropped");
+                    return None;
+                }
+                Provenance::Forged(why) => {
+                    self.drop_result(&lease, &why);
+                    return None;
+                }
+            }
             let bytes = match result_bytes(&head) {
                 Ok(n) if chunks_left == n.div_ceil(CHUNK_BYTES) => n,
                 Ok(n) => {
-                    tracing::error!("result {lease} from Redis announces {chunks_left} chunks for {n} bytes; dropped");
+                    self.drop_result(&lease, &format!("it announces {chunks_left} chunks for {n} bytes"));
                     return None;
                 }
                 Err(e) => {
-                    tracing::error!("result {lease} from Redis: {e}; dropped");
+                    self.drop_result(&lease, &e);
                     return None;
                 }
             };
             partial.insert(lease.clone(), Partial { head, chunks_left, rgba: Vec::new(), bytes, since: Instant::now() });
         } else {
+            // A chunk of a result dropped at its head (or never begun) is dropped with it.
             let p = partial.get_mut(&lease)?;
             let chunk = fields.remove("chunk")?;
             if p.rgba.len() + chunk.len() > p.bytes {
-                tracing::error!("result {lease} from Redis has more bytes than its head announces; dropped");
+                self.drop_result(&lease, "it has more bytes than its head announces");
                 partial.remove(&lease);
                 return None;
             }
@@ -511,7 +654,7 @@ impl RedisQueue {
                 Ok(Image { width, height, rgba, reflectance })
             }
             Ok((width, height)) => {
-                tracing::error!("result {lease} from Redis: {} bytes for a {width}x{height} image; dropped", rgba.len());
+                self.drop_result(&lease, &format!("{} bytes for a {width}x{height} image", rgba.len()));
                 return None;
             }
             Err(e) => Err(e),
@@ -621,8 +764,16 @@ impl JobQueue for RedisQueue {
         debug_assert!(jobs.iter().all(|j| j.key.session == session), "one session per batch");
         {
             let mut out = self.outstanding.lock().unwrap();
+            let mut issued = self.issued.lock().unwrap();
             for j in &jobs {
                 out.insert(j.key, j.clone());
+                let gens = issued.entry(j.key).or_default();
+                if let Err(at) = gens.binary_search(&j.generation) {
+                    gens.insert(at, j.generation);
+                    if gens.len() > ISSUED_PER_KEY {
+                        gens.remove(0);
+                    }
+                }
             }
         }
         if let Err(e) = self.send(session, &jobs.iter().collect::<Vec<_>>()) {
@@ -632,9 +783,23 @@ impl JobQueue for RedisQueue {
     }
 
     fn cancel(&self, key: &JobKey) -> bool {
-        self.outstanding.lock().unwrap().remove(key);
+        let job = self.outstanding.lock().unwrap().remove(key);
         self.unsent.lock().unwrap().remove(key);
-        lua_ok(self.with(|c| self.scripts.cancel.arg(&self.prefix).arg(key.session).arg(key.object).invoke::<i64>(c)), "cancel") == Some(1)
+        let dropped =
+            lua_ok(self.with(|c| self.scripts.cancel.arg(&self.prefix).arg(key.session).arg(key.object).invoke::<i64>(c)), "cancel")
+                == Some(1);
+        // The queued job (the newest) will not be rendered; an older one in
+        // a worker's hands may still arrive.
+        if let (true, Some(job)) = (dropped, job) {
+            let mut issued = self.issued.lock().unwrap();
+            if let Some(gens) = issued.get_mut(key) {
+                gens.retain(|g| *g != job.generation);
+                if gens.is_empty() {
+                    issued.remove(key);
+                }
+            }
+        }
+        dropped
     }
 
     fn reprioritize(&self, key: &JobKey, priority: f64) -> bool {
@@ -649,6 +814,12 @@ impl JobQueue for RedisQueue {
         self.outstanding.lock().unwrap().retain(|k, _| k.session != session);
         self.unsent.lock().unwrap().retain(|k| k.session != session);
         self.delivered.lock().unwrap().retain(|k, _| k.session != session);
+        self.issued.lock().unwrap().retain(|k, _| k.session != session);
+        {
+            let mut closed = self.closed_sessions.lock().unwrap();
+            closed.retain(|_, t| t.elapsed() < STREAM_LIFETIME);
+            closed.insert(session, Instant::now());
+        }
         let n = self.with(|c| self.scripts.cancel_session.arg(&self.prefix).arg(session).invoke::<usize>(c));
         lua_ok(n, "cancel_session").unwrap_or(0)
     }
@@ -693,7 +864,14 @@ impl JobQueue for RedisQueue {
         let s: Option<Vec<u64>> = lua_ok(self.with(|c| self.scripts.stats.arg(&self.prefix).invoke(c)), "stats");
         let s = s.unwrap_or_default();
         let at = |i: usize| s.get(i).copied().unwrap_or(0);
-        QueueStats { queued: at(0) as usize, submitted: at(1), superseded: at(2), cancelled: at(3), requeued: at(4) }
+        QueueStats {
+            queued: at(0) as usize,
+            submitted: at(1),
+            superseded: at(2),
+            cancelled: at(3),
+            requeued: at(4),
+            dropped_results: self.dropped_results(),
+        }
     }
 }
 

@@ -322,19 +322,97 @@ fn results_whose_size_does_not_add_up_are_dropped() {
         }
         cmd.query::<String>(c).unwrap();
     };
-    // Larger than any job; 2x2 in a chunk of more bytes than that; 2x2 in
-    // two chunks where the size needs one; 2x2 with 12 bytes of 16.
-    add(&mut c, &[("lease", b"forged:1".to_vec()), ("chunks", b"1".to_vec()), ("head", head(1 << 20, 1 << 20))]);
-    add(&mut c, &[("lease", b"forged:2".to_vec()), ("chunks", b"1".to_vec()), ("head", head(2, 2))]);
-    add(&mut c, &[("lease", b"forged:2".to_vec()), ("chunk", vec![7; 20])]);
-    add(&mut c, &[("lease", b"forged:3".to_vec()), ("chunks", b"2".to_vec()), ("head", head(2, 2))]);
-    add(&mut c, &[("lease", b"forged:4".to_vec()), ("chunks", b"1".to_vec()), ("head", head(2, 2))]);
-    add(&mut c, &[("lease", b"forged:4".to_vec()), ("chunk", vec![7; 12])]);
+    // For a job the gateway did issue (object 1, generation 1), so that
+    // only the sizes are wrong: larger than any job; 2x2 in a chunk of more
+    // bytes than that; 2x2 in two chunks where the size needs one; 2x2
+    // with 12 bytes of 16.
+    gateway.submit(job(s, 1, 1, 1.0));
+    let lease = |n: u32| format!("{s}:1:{n}").into_bytes();
+    add(&mut c, &[("lease", lease(1)), ("chunks", b"1".to_vec()), ("head", head(1 << 20, 1 << 20))]);
+    add(&mut c, &[("lease", lease(2)), ("chunks", b"1".to_vec()), ("head", head(2, 2))]);
+    add(&mut c, &[("lease", lease(2)), ("chunk", vec![7; 20])]);
+    add(&mut c, &[("lease", lease(3)), ("chunks", b"2".to_vec()), ("head", head(2, 2))]);
+    add(&mut c, &[("lease", lease(4)), ("chunks", b"1".to_vec()), ("head", head(2, 2))]);
+    add(&mut c, &[("lease", lease(4)), ("chunk", vec![7; 12])]);
+    assert_eq!(worker.pop(Duration::from_secs(30)).map(|j| j.key.object), Some(1));
     gateway.submit(job(s, 2, 1, 1.0));
     let j = worker.pop(Duration::from_secs(30)).unwrap();
     worker.deliver(result(&j, 2, 2));
     let got = rx.recv_timeout(Duration::from_secs(30)).unwrap();
     assert_eq!(got.key.object, 2, "the forged results are not delivered");
+    // Read before the genuine one, on the same stream: all counted by now.
+    assert_eq!(gateway.stats().dropped_results, 4);
     assert!(rx.recv_timeout(Duration::from_millis(500)).is_err());
+    gateway.close();
+}
+
+/// Redis is not trusted to hand back only what the gateway asked for:
+/// results XADDed straight into its stream for a session it never had, for
+/// a generation it never issued (2^64-1), under a lease that is not the
+/// job's, with no lease, or after the job was received, are dropped and
+/// counted; the genuine result behind them is delivered.
+#[test]
+fn a_gateway_takes_results_only_for_jobs_it_issued() {
+    let server = RedisServer::start().unwrap();
+    let (gateway, worker) = (queue(&server), queue(&server));
+    let (s, rx, _reader) = reading(&gateway);
+    gateway.submit(job(s, 1, 1, 1.0));
+    let genuine = worker.pop(Duration::from_secs(30)).unwrap();
+    let mut c = gateway.open().unwrap();
+    let stream = gateway.stream_for(s);
+    let forge = |c: &mut Connection, lease: &str, session: u64, object: u32, generation: u64| {
+        let head = ResultHead {
+            key: JobKey { session, object },
+            generation,
+            target: genuine.target,
+            viewpoint_seq: 1,
+            render_ms: 1.0,
+            reused: false,
+            image: Ok((2, 2)),
+            glass: false,
+        };
+        let head = serde_json::to_vec(&head).unwrap();
+        redis::cmd("XADD")
+            .arg(&stream)
+            .arg("*")
+            .arg("lease")
+            .arg(lease)
+            .arg("chunks")
+            .arg(1)
+            .arg("head")
+            .arg(head)
+            .query::<String>(c)
+            .unwrap();
+        redis::cmd("XADD").arg(&stream).arg("*").arg("lease").arg(lease).arg("chunk").arg(vec![9u8; 16]).query::<String>(c).unwrap();
+    };
+    // A session of this gateway it never opened; the right job at a
+    // generation never issued; the right job under another job's lease and
+    // under one that is no lease at all; an entry with no lease.
+    forge(&mut c, &format!("{}:1:1", s + 7), s + 7, 1, 1);
+    forge(&mut c, &format!("{s}:1:1"), s, 1, u64::MAX);
+    forge(&mut c, &format!("{s}:2:1"), s, 1, 1);
+    forge(&mut c, "forged", s, 1, 1);
+    redis::cmd("XADD").arg(&stream).arg("*").arg("head").arg("{}").query::<String>(&mut c).unwrap();
+    worker.deliver(result(&genuine, 2, 2));
+    let got = rx.recv_timeout(Duration::from_secs(30)).unwrap();
+    assert_eq!((got.key, got.generation), (genuine.key, 1), "the genuine result arrives");
+    assert_eq!(got.image.unwrap().rgba, result(&genuine, 2, 2).image.unwrap().rgba, "with its own image, not a forged one");
+    // The forged entries came first on the same stream, so all are counted.
+    assert_eq!(gateway.stats().dropped_results, 5);
+    // Once the job is received, a result for a next generation it never
+    // issued is for nothing outstanding.
+    forge(&mut c, &format!("{s}:1:2"), s, 1, 2);
+    let t0 = Instant::now();
+    while gateway.stats().dropped_results < 6 {
+        assert!(t0.elapsed() < Duration::from_secs(60), "the forged result after the genuine one is dropped");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // The cluster's counter in Redis has them too.
+    let t0 = Instant::now();
+    while redis::cmd("HGET").arg(format!("{}stats", gateway.prefix)).arg("dropped").query::<Option<u64>>(&mut c).unwrap() != Some(6) {
+        assert!(t0.elapsed() < Duration::from_secs(60), "the dropped results are counted in Redis");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(rx.try_recv().is_err(), "nothing forged is delivered");
     gateway.close();
 }
