@@ -16,6 +16,10 @@ pub struct QueueStats {
     /// waits for (forged, or not adding up). This process's count; the
     /// cluster's is the `dropped` field of the queue's Redis stats.
     pub dropped_results: u64,
+    /// Jobs given up after [`MAX_ATTEMPTS`](crate::redis_queue::MAX_ATTEMPTS)
+    /// failed attempts (renders that panicked, workers that died on them)
+    /// and put on the dead-letter list.
+    pub dead_lettered: u64,
 }
 
 pub trait JobQueue: Send + Sync {
@@ -35,6 +39,13 @@ pub trait JobQueue: Send + Sync {
     /// The highest-priority job, waiting up to `timeout` for one. `None` on
     /// timeout or once the queue is closed.
     fn pop(&self, timeout: Duration) -> Option<Job>;
+    /// A job whose render panicked, handed back by the worker that popped
+    /// it: the queue retries it, or after too many attempts gives it up
+    /// and tells whoever asked that it failed. False where the queue does
+    /// not retry: the worker then delivers the failure itself.
+    fn retry(&self, _job: &Job, _why: &str) -> bool {
+        false
+    }
     /// Wakes every waiting worker and refuses further work.
     fn close(&self);
     fn stats(&self) -> QueueStats;

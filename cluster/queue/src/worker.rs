@@ -10,16 +10,38 @@ use std::time::{Duration, Instant};
 use trompe_core::target::RenderTarget;
 use trompe_render::{Image, Renderer};
 
-/// Renders one job; a render that panics fails this job only (its error
-/// goes back to the session, the lease is released with it), and the
-/// thread goes on to the next job.
-fn render(renderer: &Renderer, object: u32, target: &RenderTarget) -> Result<(Image, bool), String> {
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| renderer.render_target_reusing(object, target))).unwrap_or_else(|panic| {
-        let why =
-            panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned()).unwrap_or_default();
-        tracing::error!(object, "rendering object {object} panicked: {why}");
-        Err(format!("rendering object {object} failed: {why}"))
-    })
+/// Why a job has no image.
+enum Failure {
+    /// The renderer refused it (an object the scene lacks, a size beyond
+    /// any job): rendering it again fails again.
+    Refused(String),
+    /// The render panicked: the queue may retry it, elsewhere or later.
+    Panicked(String),
+}
+
+/// Test-only: a job of this viewpoint sequence panics in its render, as a
+/// bug in the renderer would.
+#[cfg(test)]
+pub(crate) const PANICKING_VIEWPOINT: u64 = u64::MAX - 1;
+
+/// Renders one job; a render that panics fails this job only (the queue
+/// retries it or gives it up, see [`JobQueue::retry`]), and the thread
+/// goes on to the next job.
+fn render(renderer: &Renderer, object: u32, target: &RenderTarget, _viewpoint_seq: u64) -> Result<(Image, bool), Failure> {
+    let run = || {
+        #[cfg(test)]
+        assert!(_viewpoint_seq != PANICKING_VIEWPOINT, "a render that panics (test)");
+        renderer.render_target_reusing(object, target)
+    };
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)) {
+        Ok(r) => r.map_err(Failure::Refused),
+        Err(panic) => {
+            let why =
+                panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned()).unwrap_or_default();
+            tracing::error!(object, "rendering object {object} panicked: {why}");
+            Err(Failure::Panicked(format!("rendering object {object} failed: {why}")))
+        }
+    }
 }
 
 pub struct WorkerPool {
@@ -41,9 +63,10 @@ impl WorkerPool {
                             let Some(job) = queue.pop(Duration::from_millis(200)) else { continue };
                             let t0 = Instant::now();
                             let object = job.key.object;
-                            let (image, reused) = match render(&renderer, object, &job.target) {
+                            let (image, reused) = match render(&renderer, object, &job.target, job.viewpoint_seq) {
                                 Ok((image, reused)) => (Ok(image), reused),
-                                Err(e) => (Err(e), false),
+                                Err(Failure::Panicked(why)) if queue.retry(&job, &why) => continue,
+                                Err(Failure::Refused(why) | Failure::Panicked(why)) => (Err(why), false),
                             };
                             sink.deliver(JobResult {
                                 key: job.key,

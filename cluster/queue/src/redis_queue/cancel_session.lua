@@ -6,6 +6,7 @@ local objects = redis.call('ZRANGE', q, 0, -1)
 for _, o in ipairs(objects) do
   redis.call('HDEL', P .. 'job', s .. ':' .. o)
   redis.call('HDEL', P .. 'jobgen', s .. ':' .. o)
+  redis.call('HDEL', P .. 'attempts', s .. ':' .. o)
 end
 redis.call('DEL', q)
 redis.call('SREM', P .. 'live', s)

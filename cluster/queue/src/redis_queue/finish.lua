@@ -10,6 +10,8 @@ redis.call('HDEL', P .. 'holder', lease)
 redis.call('HDEL', P .. 'leasedgen', lease)
 local id = string.match(lease, '^(%d+:%d+):')
 if redis.call('HGET', P .. 'leased', id) == lease then redis.call('HDEL', P .. 'leased', id) end
+redis.call('HDEL', P .. 'attempts', id)
+redis.call('HDEL', P .. 'failed', lease)
 redis.call('XADD', stream, '*', 'lease', lease, 'chunks', #ARGV - 5, 'head', ARGV[5])
 for i = 6, #ARGV do
   redis.call('XADD', stream, '*', 'lease', lease, 'chunk', ARGV[i])

@@ -15,6 +15,14 @@
 //! back. A worker delivers through `finish.lua`, which publishes only while
 //! the lease is still its own, so a requeued job is never delivered twice.
 //!
+//! A job can be poison: its render panics (the worker hands it back through
+//! `release.lua`), or its worker dies on it (the lease lapses), or no
+//! worker can read it. Every lapsed or handed-back lease is an attempt;
+//! after [`MAX_ATTEMPTS`] (an unreadable job: the first) the reaper puts
+//! the job on the dead-letter list `trompe:{namespace}:dead`, counts it
+//! (`dead` in the stats) and tells its gateway, whose session then has the
+//! failure instead of waiting for the image forever.
+//!
 //! Results go to a Redis stream per gateway, the image cut into chunks of
 //! [`CHUNK_BYTES`]. The gateway keeps the jobs it has submitted and not yet
 //! received; when Redis comes back empty after a restart (a new `run_id`)
@@ -49,6 +57,12 @@ pub const CHUNK_BYTES: usize = 256 * 1024;
 pub const LEASE: Duration = Duration::from_millis(1000);
 /// How often workers extend their leases and anyone reaps expired ones.
 pub const HEARTBEAT: Duration = Duration::from_millis(200);
+/// Attempts at one job (renders that panicked, workers that died holding
+/// it) before it is given up: put on the dead-letter list
+/// ([`dead_letters`](RedisQueue::dead_letters)) and failed to its session.
+pub const MAX_ATTEMPTS: u32 = 3;
+/// Dead-lettered jobs kept for inspection, newest first.
+pub const DEAD_LETTERS_KEPT: usize = 1000;
 /// A gateway not heard from for this long has gone; its sessions' jobs are dropped.
 const GATEWAY_LEASE: Duration = Duration::from_millis(5000);
 /// An undelivered result stream lives this long after its last entry.
@@ -113,6 +127,7 @@ struct Scripts {
     pop: Script,
     finish: Script,
     reap: Script,
+    release: Script,
     cancel: Script,
     reprioritize: Script,
     cancel_session: Script,
@@ -127,6 +142,7 @@ impl Scripts {
             pop: Script::new(include_str!("pop.lua")),
             finish: Script::new(include_str!("finish.lua")),
             reap: Script::new(include_str!("reap.lua")),
+            release: Script::new(include_str!("release.lua")),
             cancel: Script::new(include_str!("cancel.lua")),
             reprioritize: Script::new(include_str!("reprioritize.lua")),
             cancel_session: Script::new(include_str!("cancel_session.lua")),
@@ -404,9 +420,28 @@ impl RedisQueue {
         Ok(raw.into_iter().filter_map(|(k, v)| Some((k, serde_json::from_str(&v).ok()?))).collect())
     }
 
-    /// Requeues jobs whose lease ran out; returns how many.
-    pub fn reap(&self) -> RedisResult<u64> {
-        self.with(|c| self.scripts.reap.arg(&self.prefix).invoke(c))
+    /// Requeues jobs whose lease ran out, or dead-letters those out of
+    /// attempts; returns how many of each.
+    pub fn reap(&self) -> RedisResult<(u64, u64)> {
+        self.with(|c| self.scripts.reap.arg(&self.prefix).arg(MAX_ATTEMPTS).arg(STREAM_LIFETIME.as_millis() as u64).invoke(c))
+    }
+
+    /// Worker side: hands back the job of `lease`, which failed, for the
+    /// reaper to retry or (at once where `last`) dead-letter.
+    fn release(&self, lease: &str, last: bool, why: &str) {
+        let r =
+            self.with(|c| self.scripts.release.arg(&self.prefix).arg(lease).arg(if last { "1" } else { "0" }).arg(why).invoke::<i64>(c));
+        match r.and_then(|_| self.reap()) {
+            Ok((_, dead)) if dead > 0 => tracing::warn!(lease, "{dead} jobs out of attempts are dead-lettered in Redis at {}", self.url),
+            Ok(_) => {}
+            Err(e) => tracing::warn!(lease, "handing a failed job back to Redis at {}: {e}; its lease will lapse", self.url),
+        }
+    }
+
+    /// The jobs given up, newest first (JSON: lease, generation, attempts,
+    /// why, and the job as submitted).
+    pub fn dead_letters(&self) -> RedisResult<Vec<String>> {
+        self.with(|c| redis::cmd("LRANGE").arg(format!("{}dead", self.prefix)).arg(0).arg(-1).query(c))
     }
 
     /// Sends `jobs` (all of one session) in one round trip.
@@ -596,6 +631,9 @@ impl RedisQueue {
             self.drop_result("", "an entry with no lease");
             return None;
         };
+        if let Some(why) = fields.remove("failed") {
+            return self.take_failure(&lease, &fields, String::from_utf8_lossy(&why).into_owned());
+        }
         if let Some(head) = fields.remove("head") {
             let Some(chunks_left) = fields.get("chunks").and_then(|c| std::str::from_utf8(c).ok()?.parse().ok()) else {
                 self.drop_result(&lease, "a head with no chunk count");
@@ -670,6 +708,45 @@ impl RedisQueue {
         })
     }
 
+    /// A job given up (dead-lettered by a reaper): its failure, for the
+    /// session that waits for it.
+    fn take_failure(&self, lease: &str, fields: &HashMap<String, Vec<u8>>, why: String) -> Option<JobResult> {
+        let (Some((session, object)), Some(generation)) =
+            (lease_job(lease), fields.get("generation").and_then(|g| std::str::from_utf8(g).ok()?.parse::<u64>().ok()))
+        else {
+            self.drop_result(lease, "a failure with no job lease or generation");
+            return None;
+        };
+        let key = JobKey { session, object };
+        match self.provenance(lease, key, generation) {
+            Provenance::Issued => {}
+            Provenance::Late => return None,
+            Provenance::Forged(why) => {
+                self.drop_result(lease, &why);
+                return None;
+            }
+        }
+        let job = self.outstanding.lock().unwrap().get(&key).filter(|j| j.generation == generation).cloned();
+        let Some(job) = job else {
+            // A superseded (or cancelled) generation: the session waits for a newer one, or for none.
+            let mut issued = self.issued.lock().unwrap();
+            if let Some(gens) = issued.get_mut(&key) {
+                gens.retain(|g| *g != generation);
+            }
+            return None;
+        };
+        tracing::warn!(session, object, generation, "job {session}:{object} failed: {why}");
+        Some(JobResult {
+            key,
+            generation,
+            target: job.target,
+            viewpoint_seq: job.viewpoint_seq,
+            image: Err(why),
+            render_ms: 0.0,
+            reused: false,
+        })
+    }
+
     /// Worker side: extends this process's leases and reports it alive
     /// until the queue closes, reaping expired leases on the way.
     pub fn heartbeat(self: &Arc<Self>, threads: usize) -> JoinHandle<()> {
@@ -707,14 +784,9 @@ impl RedisQueue {
                 Ok(Some(job))
             }
             Err(e) => {
-                // Nothing can render it: drop the lease so the reaper does not requeue it.
-                tracing::error!("job {lease} from Redis is not readable ({e}); dropped");
-                let mut p = redis::pipe();
-                p.zrem(format!("{}inflight", self.prefix), &lease);
-                for h in ["held", "heldprio", "holder"] {
-                    p.hdel(format!("{}{h}", self.prefix), &lease);
-                }
-                let _ = self.with(|c| p.query::<()>(c));
+                // Nothing can render it: given up at once, and its session told.
+                tracing::error!("job {lease} from Redis is not readable ({e}); dead-lettered");
+                self.release(&lease, true, &format!("the job in Redis is not readable: {e}"));
                 Ok(None)
             }
         }
@@ -856,6 +928,14 @@ impl JobQueue for RedisQueue {
         }
     }
 
+    fn retry(&self, job: &Job, why: &str) -> bool {
+        // Without the lease (it lapsed), the job is someone else's now.
+        if let Some(lease) = self.held.lock().unwrap().remove(&(job.key, job.generation)) {
+            self.release(&lease, false, why);
+        }
+        true
+    }
+
     fn close(&self) {
         self.closed.store(true, Ordering::Relaxed);
     }
@@ -870,6 +950,7 @@ impl JobQueue for RedisQueue {
             superseded: at(2),
             cancelled: at(3),
             requeued: at(4),
+            dead_lettered: at(6),
             dropped_results: self.dropped_results(),
         }
     }

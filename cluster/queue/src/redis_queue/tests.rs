@@ -416,3 +416,114 @@ fn a_gateway_takes_results_only_for_jobs_it_issued() {
     assert!(rx.try_recv().is_err(), "nothing forged is delivered");
     gateway.close();
 }
+
+/// A render that panics hands its job back: it is retried (another worker,
+/// or the same one later, may get past it), and after [`MAX_ATTEMPTS`] it
+/// goes to the dead-letter list and its session gets the failure instead of
+/// waiting for it forever. The jobs around it render.
+#[test]
+fn a_job_whose_render_panics_is_retried_then_dead_lettered() {
+    use crate::worker::{WorkerPool, PANICKING_VIEWPOINT};
+    use trompe_core::camera::Camera;
+    use trompe_core::impostor::{ImpostorPlane, Resolution};
+    use trompe_core::scene::synthetic;
+    use trompe_render::{Quality, Renderer};
+    let server = RedisServer::start().unwrap();
+    let (gateway, worker) = (queue(&server), queue(&server));
+    let (s, rx, _reader) = reading(&gateway);
+    let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 2, ..Default::default() }));
+    let renderer = Arc::new(Renderer::new(scene.clone(), Quality::uniform(1)).unwrap());
+    let cam = Camera::from_pose(&"0,-400,80,90,-20".parse().unwrap(), 60.0, 64, 48).unwrap();
+    let jobs: Vec<Job> = scene
+        .cut
+        .iter()
+        .filter_map(|id| {
+            let plane = ImpostorPlane::plan(&scene.objects[*id as usize].bounds, &cam, &Resolution::default())?;
+            Some(Job {
+                key: JobKey { session: s, object: *id },
+                generation: 1,
+                target: RenderTarget::Impostor(plane),
+                priority: 1.0,
+                viewpoint_seq: 1,
+            })
+        })
+        .take(4)
+        .collect();
+    assert!(jobs.len() >= 2, "the scene has objects in view");
+    let mut poison = jobs[0].clone();
+    poison.viewpoint_seq = PANICKING_VIEWPOINT;
+    poison.priority = 10.0;
+    let _beat = worker.heartbeat(1);
+    let pool = WorkerPool::start(1, worker.clone(), renderer, worker.clone());
+    gateway.submit_all(std::iter::once(poison.clone()).chain(jobs[1..].iter().cloned()).collect());
+    let mut good = Vec::new();
+    let mut failed = None;
+    let t0 = Instant::now();
+    while good.len() + failed.iter().count() < jobs.len() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "every job is rendered or given up within 120 s: {good:?} {failed:?}");
+        let Ok(r) = rx.recv_timeout(Duration::from_millis(200)) else { continue };
+        match r.image {
+            Ok(_) => good.push(r.key.object),
+            Err(why) => {
+                assert_eq!((r.key, r.generation, r.viewpoint_seq), (poison.key, 1, PANICKING_VIEWPOINT), "the poison job fails, no other");
+                assert!(failed.replace(why).is_none(), "it fails once");
+            }
+        }
+    }
+    let why = failed.unwrap();
+    assert!(why.contains(&format!("given up after {MAX_ATTEMPTS} attempts")) && why.contains("panics"), "{why}");
+    good.sort();
+    assert_eq!(good, jobs[1..].iter().map(|j| j.key.object).collect::<Vec<_>>(), "the other jobs render");
+    let st = gateway.stats();
+    assert_eq!(st.dead_lettered, 1);
+    assert!(st.requeued >= u64::from(MAX_ATTEMPTS) - 1, "retried before it was given up: {st:?}");
+    let dead = gateway.dead_letters().unwrap();
+    assert_eq!(dead.len(), 1, "{dead:?}");
+    let entry: serde_json::Value = serde_json::from_str(&dead[0]).unwrap();
+    assert_eq!(entry["attempts"], MAX_ATTEMPTS);
+    assert!(entry["lease"].as_str().unwrap().starts_with(&format!("{s}:{}:", poison.key.object)), "{entry}");
+    let job: Job = serde_json::from_str(entry["job"].as_str().unwrap()).unwrap();
+    assert_eq!(job, poison, "the dead letter holds the job as submitted");
+    drop(pool);
+    gateway.close();
+}
+
+/// A job whose worker dies on it every time (here: takes it and never
+/// heartbeats) is given up after [`MAX_ATTEMPTS`] leases, and its session
+/// told.
+#[test]
+fn a_job_that_its_workers_die_on_is_dead_lettered() {
+    let server = RedisServer::start().unwrap();
+    let (gateway, worker) = (queue(&server), queue(&server));
+    let (s, rx, _reader) = reading(&gateway);
+    gateway.submit(job(s, 4, 1, 1.0));
+    for attempt in 1..=MAX_ATTEMPTS {
+        let j = worker.pop(LEASE * 60).unwrap_or_else(|| panic!("attempt {attempt} gets the job"));
+        assert_eq!(j.key.object, 4);
+    }
+    let r = rx.recv_timeout(Duration::from_secs(60)).expect("the session is told");
+    let why = r.image.unwrap_err();
+    assert!(why.contains(&format!("given up after {MAX_ATTEMPTS} attempts: its worker stopped")), "{why}");
+    assert!(worker.pop(Duration::ZERO).is_none(), "not queued again");
+    assert_eq!(gateway.stats().dead_lettered, 1);
+    gateway.close();
+}
+
+/// A job in Redis that no worker can read is a real invalid input: it is
+/// dead-lettered at once, not retried, and its session gets the failure.
+#[test]
+fn an_unreadable_job_is_dead_lettered_and_its_session_told() {
+    let server = RedisServer::start().unwrap();
+    let (gateway, worker) = (queue(&server), queue(&server));
+    let (s, rx, _reader) = reading(&gateway);
+    gateway.submit(job(s, 6, 1, 1.0));
+    let mut c = gateway.open().unwrap();
+    redis::cmd("HSET").arg(format!("{}job", gateway.prefix)).arg(format!("{s}:6")).arg("{not a job").query::<i64>(&mut c).unwrap();
+    assert!(worker.pop(Duration::from_secs(5)).is_none(), "nothing to render");
+    let r = rx.recv_timeout(Duration::from_secs(60)).expect("the session is told");
+    let why = r.image.unwrap_err();
+    assert!(why.contains("given up after 1 attempt:") && why.contains("not readable"), "{why}");
+    assert_eq!((gateway.stats().dead_lettered, gateway.stats().requeued), (1, 0));
+    assert_eq!(gateway.dead_letters().unwrap().len(), 1);
+    gateway.close();
+}
