@@ -4,17 +4,37 @@
 #   docker compose up --build                  then open http://127.0.0.1:8080/?token=$TROMPE_TOKEN
 #   docker compose up --build --scale worker=4 more workers; they join and leave at any time
 # The gateway is published on 127.0.0.1 only; TROMPE_BIND=0.0.0.0 serves other machines too.
+# Redis is reached on the compose network only (no published port), with
+# the default user off and one user per role, each with its own password
+# (required, like the token) and only the commands and keys it needs:
+#   export TROMPE_REDIS_GATEWAY_PASSWORD=$(openssl rand -hex 16) TROMPE_REDIS_WORKER_PASSWORD=$(openssl rand -hex 16)
+# The rules are GATEWAY_ACL and WORKER_ACL of cluster/queue/src/redis_queue/mod.rs
+# (its tests check that this file has them).
 # Without a registry (podman, offline): scripts/compose-e2e.sh builds the
 # images from the local build and sets TROMPE_IMAGE and TROMPE_REDIS_IMAGE.
 services:
   redis:
     image: ${TROMPE_REDIS_IMAGE:-redis:7-bookworm}
-    command: ["redis-server", "--save", "", "--appendonly", "no", "--protected-mode", "no"]
+    command: [
+      "redis-server", "--save", "", "--appendonly", "no",
+      "--user", "default", "off", "resetpass", "-@all",
+      "--user", "gateway", "on", ">${TROMPE_REDIS_GATEWAY_PASSWORD:?set TROMPE_REDIS_GATEWAY_PASSWORD (openssl rand -hex 16)}",
+      "~trompe:*", "resetchannels", "-@all", "+info", "+ping", "+evalsha", "+script|load", "+set", "+hset",
+      "+hget", "+hdel", "+hgetall", "+hmget", "+hincrby", "+sadd", "+srem", "+sismember", "+smembers",
+      "+zadd", "+zrem", "+zscore", "+zrange", "+zrangebyscore", "+zcard", "+rpush", "+lpush", "+ltrim",
+      "+lrem", "+lrange", "+del", "+exists", "+time", "+xadd", "+xread", "+xdel", "+pexpire",
+      "--user", "worker", "on", ">${TROMPE_REDIS_WORKER_PASSWORD:?set TROMPE_REDIS_WORKER_PASSWORD (openssl rand -hex 16)}",
+      "~trompe:*", "resetchannels", "-@all", "+info", "+ping", "+evalsha", "+script|load", "+hgetall",
+      "+scan", "+blpop", "+hget", "+hset", "+hdel", "+hincrby", "+incr", "+sadd", "+srem", "+sismember",
+      "+smembers", "+zadd", "+zrem", "+zscore", "+zrange", "+zrangebyscore", "+zcard", "+zpopmax", "+llen",
+      "+lmove", "+lpush", "+rpush", "+ltrim", "+lrem", "+del", "+exists", "+time", "+xadd", "+pexpire"
+    ]
   gateway:
     build: .
     image: ${TROMPE_IMAGE:-trompe:latest}
-    command: ["serve", "--redis", "redis://redis:6379", "--host", "0.0.0.0", "--port", "8080", "--web-dir", "/srv/trompe/web"]
+    command: ["serve", "--redis", "redis://gateway@redis:6379", "--host", "0.0.0.0", "--port", "8080", "--web-dir", "/srv/trompe/web"]
     environment:
+      TROMPE_REDIS_PASSWORD: "${TROMPE_REDIS_GATEWAY_PASSWORD:?set TROMPE_REDIS_GATEWAY_PASSWORD (openssl rand -hex 16)}"
       TROMPE_TOKEN: "${TROMPE_TOKEN:?set TROMPE_TOKEN to a secret of 16 characters or more (openssl rand -hex 16)}"
       RUST_LOG: info
     ports:
@@ -23,8 +43,9 @@ services:
       - redis
   worker:
     image: ${TROMPE_IMAGE:-trompe:latest}
-    command: ["worker", "--redis", "redis://redis:6379"]
+    command: ["worker", "--redis", "redis://worker@redis:6379"]
     environment:
+      TROMPE_REDIS_PASSWORD: "${TROMPE_REDIS_WORKER_PASSWORD:?set TROMPE_REDIS_WORKER_PASSWORD (openssl rand -hex 16)}"
       RUST_LOG: info
     deploy:
       replicas: 2

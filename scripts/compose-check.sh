@@ -16,10 +16,14 @@ if [ ! -x "$plugin" ]; then
   (cd "$dir" && go build -o "$plugin.partial" ./cmd) && mv "$plugin.partial" "$plugin"
 fi
 # The plugin binary also runs on its own, so no docker client is needed.
-# The gateway listens on all addresses: no token, no cluster.
-if TROMPE_TOKEN= "$plugin" -f docker-compose.yml config --quiet 2>/dev/null; then
-  echo "error: docker-compose.yml is valid without TROMPE_TOKEN" >&2
-  exit 1
-fi
-TROMPE_TOKEN=compose-check-0123456789 "$plugin" -f docker-compose.yml config --quiet
-echo "docker-compose.yml is valid, and refused without TROMPE_TOKEN"
+# The gateway listens on all addresses: no token, no cluster; nor without
+# the Redis users' passwords.
+export TROMPE_TOKEN=compose-check-0123456789 TROMPE_REDIS_GATEWAY_PASSWORD=compose-check-gw TROMPE_REDIS_WORKER_PASSWORD=compose-check-wk
+for secret in TROMPE_TOKEN TROMPE_REDIS_GATEWAY_PASSWORD TROMPE_REDIS_WORKER_PASSWORD; do
+  if env "$secret=" "$plugin" -f docker-compose.yml config --quiet 2>/dev/null; then
+    echo "error: docker-compose.yml is valid without $secret" >&2
+    exit 1
+  fi
+done
+"$plugin" -f docker-compose.yml config --quiet
+echo "docker-compose.yml is valid, and refused without TROMPE_TOKEN or a Redis password"

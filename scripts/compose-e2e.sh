@@ -48,7 +48,8 @@ podman system service --time=0 "unix://$sock" &
 service=$!
 for _ in $(seq 50); do [ -S "$sock" ] && break; sleep 0.1; done
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
-export DOCKER_HOST="unix://$sock" DOCKER_BUILDKIT=0 TROMPE_IMAGE=localhost/trompe:local TROMPE_REDIS_IMAGE=localhost/trompe-redis:local TROMPE_PORT=$port TROMPE_TOKEN=open-sesame-0123456789
+export DOCKER_HOST="unix://$sock" DOCKER_BUILDKIT=0 TROMPE_IMAGE=localhost/trompe:local TROMPE_REDIS_IMAGE=localhost/trompe-redis:local TROMPE_PORT=$port TROMPE_TOKEN=open-sesame-0123456789 \
+  TROMPE_REDIS_GATEWAY_PASSWORD=$(openssl rand -hex 16) TROMPE_REDIS_WORKER_PASSWORD=$(openssl rand -hex 16)
 project=trompe-e2e
 down() {
   "$compose" -p $project -f docker-compose.yml logs --no-color >"$work/compose.log" 2>&1 || true

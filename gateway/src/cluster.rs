@@ -40,10 +40,10 @@ pub fn gateway(
     let queue = RedisQueue::connect(url, &namespace)?;
     let id = queue.claim_gateway()?;
     let spec_json = spec.to_json();
-    queue.publish_scene(&namespace, &spec_json).map_err(|source| BrokerError::Redis { url: url.to_owned(), source })?;
+    queue.publish_scene(&namespace, &spec_json).map_err(|source| redis_queue::broker_error(url, source))?;
     let hub = Arc::new(ResultHub::default());
     let reader = queue.serve_results(id, (namespace.clone(), spec_json), hub.clone());
-    tracing::info!(gateway = id, namespace, "gateway joined the cluster at {url}");
+    tracing::info!(gateway = id, namespace, "gateway joined the cluster at {}", queue.url());
     let mut shared =
         Shared::new(scene, queue.clone() as Arc<dyn JobQueue>, hub, token, settings).sessions_after(RedisQueue::session_base(id));
     shared.codec = codec;
@@ -51,12 +51,18 @@ pub fn gateway(
 }
 
 /// Waits (with backoff) until Redis answers and a gateway has published
-/// its scene; `namespace` picks one where several are served.
+/// its scene; `namespace` picks one where several are served. A Redis that
+/// refuses the password (or has none given) is an error at once: waiting
+/// would not change it.
 pub fn wait_for_scene(url: &str, namespace: Option<&str>) -> Result<(String, SceneSpec), SpecError> {
     let mut backoff = Duration::from_millis(100);
+    let shown = redis_queue::redacted(url);
     loop {
         match redis_queue::live_scenes(url) {
-            Err(e) => tracing::info!("waiting for Redis at {url}: {e}"),
+            Err(e) => match redis_queue::broker_error(url, e) {
+                BrokerError::Redis { source, .. } => tracing::info!("waiting for Redis at {shown}: {source}"),
+                refused => return Err(SpecError::Broker(Box::new(refused))),
+            },
             Ok(scenes) => {
                 let pick = match namespace {
                     Some(n) => scenes.get_key_value(n),
@@ -71,7 +77,7 @@ pub fn wait_for_scene(url: &str, namespace: Option<&str>) -> Result<(String, Sce
                     return Ok((n.clone(), SceneSpec::from_json(n, spec)?));
                 }
                 tracing::info!(
-                    "waiting for a gateway to publish {} at {url}",
+                    "waiting for a gateway to publish {} at {shown}",
                     namespace.map_or("a scene".into(), |n| format!("scene {n}"))
                 );
             }

@@ -60,6 +60,8 @@ pub enum SpecError {
     Turbidity(f64),
     #[error("--strata must be 1 to 8, not {0}")]
     Strata(u32),
+    #[error(transparent)]
+    Broker(Box<trompe_queue::redis_queue::BrokerError>),
 }
 
 fn file_sha1(path: &Path) -> Result<String, SpecError> {

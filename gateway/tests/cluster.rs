@@ -31,9 +31,16 @@ struct Proc {
 impl Proc {
     /// Starts `trompe args...` and waits for a stdout line containing `ready`.
     fn start(args: &[&str], ready: &str) -> Proc {
+        Proc::start_with(args, &[], ready)
+    }
+
+    /// [`Proc::start`] with more environment variables.
+    fn start_with(args: &[&str], env: &[(&str, &str)], ready: &str) -> Proc {
         let mut child = Command::new(env!("CARGO_BIN_EXE_trompe"))
             .args(args)
             .env("RUST_LOG", "warn")
+            .env_remove("TROMPE_REDIS_PASSWORD")
+            .envs(env.iter().copied())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
@@ -322,6 +329,42 @@ async fn a_client_resynchronises_with_a_restarted_gateway() {
     c.settle(1, Duration::from_secs(90)).await;
     assert_eq!(c.shown, shown, "the same impostors as before the restart");
     assert_eq!(c.applied_twice(), []);
+}
+
+/// A Redis that wants a password: `trompe worker` without it, or with a
+/// wrong one, stops at once and says which (never showing a password);
+/// with it in TROMPE_REDIS_PASSWORD, or in a gateway's URL, both join.
+#[test]
+fn without_the_redis_password_a_worker_stops_and_says_why_and_with_it_joins() {
+    let _one = ONE_AT_A_TIME.blocking_lock();
+    let redis = RedisServer::start_with(&["--requirepass", "cluster-pw-0123"]).expect("redis-server runs");
+    let stops = |password: Option<&str>| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_trompe"));
+        cmd.args(["worker", "--redis", &redis.url()]).env("RUST_LOG", "warn").env_remove("TROMPE_REDIS_PASSWORD");
+        if let Some(p) = password {
+            cmd.env("TROMPE_REDIS_PASSWORD", p);
+        }
+        let out = cmd.output().expect("trompe runs");
+        assert!(!out.status.success(), "the worker stops");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let err = stops(None);
+    assert!(err.contains("asks for a password and none was given") && err.contains("TROMPE_REDIS_PASSWORD"), "{err}");
+    let err = stops(Some("not-it-0123"));
+    assert!(err.contains("refused the user name or password") && !err.contains("not-it-0123"), "{err}");
+    let web = tempfile::tempdir().unwrap();
+    std::fs::write(web.path().join("index.html"), "<!doctype html><title>Trompe</title>").unwrap();
+    let url = format!("redis://:cluster-pw-0123@127.0.0.1:{}", redis.port);
+    let web = web.path().to_str().unwrap().to_owned();
+    let gateway =
+        Proc::start(&["serve", "--redis", &url, "--port", "0", "--token", TOKEN, "--web-dir", &web, "--strata", "1"], "Open http://");
+    assert!(gateway.lines.iter().all(|l| !l.contains("cluster-pw")), "the gateway does not print the password: {:?}", gateway.lines);
+    let worker = Proc::start_with(
+        &["worker", "--redis", &redis.url(), "--threads", "1"],
+        &[("TROMPE_REDIS_PASSWORD", "cluster-pw-0123")],
+        "Trompe worker",
+    );
+    assert!(worker.lines.last().unwrap().contains(&redis.url()), "{:?}", worker.lines);
 }
 
 /// Run by scripts/compose-e2e.sh once `docker compose up` has started

@@ -40,7 +40,7 @@
 
 use crate::{Job, JobKey, JobQueue, QueueStats};
 use crate::{JobResult, ResultSink};
-use redis::{Connection, RedisResult, Script, Value};
+use redis::{Connection, ConnectionInfo, IntoConnectionInfo, RedisError, RedisResult, Script, Value};
 use std::collections::{HashMap, HashSet};
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -86,9 +86,78 @@ pub fn key_prefix(namespace: &str) -> String {
     format!("trompe:{namespace}:")
 }
 
+/// The Redis ACL rules of a gateway's user (docker-compose.yml has them,
+/// each its own argument of `redis-server --user gateway on >PASSWORD`):
+/// the keys of the queue only, no channels, and only the commands a
+/// gateway sends and its scripts (submit, cancel, reprioritize,
+/// cancel_session, reap, stats) run; no administration, no key listing.
+pub const GATEWAY_ACL: &str = "~trompe:* resetchannels -@all \
+    +info +ping +evalsha +script|load \
+    +set +hset +hget +hdel +hgetall +hmget +hincrby +sadd +srem +sismember +smembers \
+    +zadd +zrem +zscore +zrange +zrangebyscore +zcard +rpush +lpush +ltrim +lrem +lrange \
+    +del +exists +time +xadd +xread +xdel +pexpire";
+/// The Redis ACL rules of a worker's user: the commands a worker sends and
+/// its scripts (pop, finish, heartbeat, release, reap) run. It cannot read
+/// result streams or claim a gateway's id.
+pub const WORKER_ACL: &str = "~trompe:* resetchannels -@all \
+    +info +ping +evalsha +script|load +hgetall +scan +blpop \
+    +hget +hset +hdel +hincrby +incr +sadd +srem +sismember +smembers \
+    +zadd +zrem +zscore +zrange +zrangebyscore +zcard +zpopmax +llen +lmove +lpush +rpush +ltrim +lrem \
+    +del +exists +time +xadd +pexpire";
+
+/// Where a Redis password may be given instead of in the URL (where a
+/// command line would show it to every user of the machine).
+pub const PASSWORD_ENV: &str = "TROMPE_REDIS_PASSWORD";
+
+/// How to reach Redis at `url` (`redis://[user:password@]host:port`,
+/// `unix:///path`), the password taken from [`PASSWORD_ENV`] where the URL
+/// has none.
+pub fn connection_info(url: &str) -> RedisResult<ConnectionInfo> {
+    with_password(url, std::env::var(PASSWORD_ENV).ok().filter(|p| !p.is_empty()))
+}
+
+/// [`connection_info`] with the password that the environment gives, if any.
+fn with_password(url: &str, password: Option<String>) -> RedisResult<ConnectionInfo> {
+    let info = url.into_connection_info()?;
+    match password {
+        Some(password) if info.redis_settings().password().is_none() => {
+            let settings = info.redis_settings().clone().set_password(password);
+            Ok(info.set_redis_settings(settings))
+        }
+        _ => Ok(info),
+    }
+}
+
+/// `url` with its password blanked out, for logs and messages.
+pub fn redacted(url: &str) -> String {
+    let Some(mut u) = redis::parse_redis_url(url) else { return url.to_owned() };
+    if u.password().is_some() {
+        let _ = u.set_password(Some("***"));
+    }
+    if u.query_pairs().any(|(k, _)| k == "pass") {
+        let pairs: Vec<(String, String)> =
+            u.query_pairs().map(|(k, v)| (k.to_string(), if k == "pass" { "***".into() } else { v.to_string() })).collect();
+        u.query_pairs_mut().clear().extend_pairs(pairs);
+    }
+    u.to_string()
+}
+
+/// What went wrong talking to Redis at `url`, naming a refused password or
+/// a command the Redis user may not run as such.
+pub fn broker_error(url: &str, source: RedisError) -> BrokerError {
+    let url = redacted(url);
+    match source.code() {
+        _ if source.kind() == redis::ErrorKind::AuthenticationFailed => BrokerError::WrongPassword { url, source },
+        Some("WRONGPASS") => BrokerError::WrongPassword { url, source },
+        Some("NOAUTH") => BrokerError::NoPassword { url, source },
+        Some("NOPERM") => BrokerError::NoPermission { url, source },
+        _ => BrokerError::Redis { url, source },
+    }
+}
+
 /// The scenes with a live gateway, by namespace: each one's published spec.
 pub fn live_scenes(url: &str) -> redis::RedisResult<HashMap<String, String>> {
-    let mut c = redis::Client::open(url)?.get_connection_with_timeout(Duration::from_secs(1))?;
+    let mut c = redis::Client::open(connection_info(url)?)?.get_connection_with_timeout(Duration::from_secs(1))?;
     let all: HashMap<String, String> = redis::cmd("HGETALL").arg(SCENES_KEY).query(&mut c)?;
     let mut live = HashMap::new();
     for (namespace, spec) in all {
@@ -118,6 +187,15 @@ pub fn live_scenes(url: &str) -> redis::RedisResult<HashMap<String, String>> {
 pub enum BrokerError {
     #[error("Redis at {url}: {source}")]
     Redis { url: String, source: redis::RedisError },
+    #[error(
+        "Redis at {url} asks for a password and none was given ({source}): put it in the URL, \
+         redis://:PASSWORD@host:port (redis://USER:PASSWORD@host:port for an ACL user), or in {PASSWORD_ENV}"
+    )]
+    NoPassword { url: String, source: redis::RedisError },
+    #[error("Redis at {url} refused the user name or password given ({source}): check the URL's user and {PASSWORD_ENV}")]
+    WrongPassword { url: String, source: redis::RedisError },
+    #[error("Redis at {url} does not let this user run a command or reach a key it needs ({source}): check the user's ACL")]
+    NoPermission { url: String, source: redis::RedisError },
     #[error("no free gateway id in Redis at {0} after 64 tries")]
     NoGatewayId(String),
 }
@@ -289,14 +367,15 @@ fn lua_ok<T>(r: RedisResult<T>, what: &str) -> Option<T> {
 }
 
 impl RedisQueue {
-    /// Connects to Redis at `url` (`redis://host:port`, `unix:///path`) for
-    /// the jobs of scene `namespace`; fails if Redis does not answer.
+    /// Connects to Redis at `url` (`redis://[user:password@]host:port`,
+    /// `unix:///path`; see [`connection_info`]) for the jobs of scene
+    /// `namespace`; fails if Redis does not answer, or refuses the password.
     pub fn connect(url: &str, namespace: &str) -> Result<Arc<Self>, BrokerError> {
-        let err = |source| BrokerError::Redis { url: url.to_owned(), source };
-        let client = redis::Client::open(url).map_err(err)?;
+        let err = |source| broker_error(url, source);
+        let client = connection_info(url).and_then(redis::Client::open).map_err(err)?;
         let holder = format!("{}-{}-{:08x}", hostname(), std::process::id(), rand::random::<u32>());
         let q = RedisQueue {
-            url: url.to_owned(),
+            url: redacted(url),
             client,
             prefix: key_prefix(namespace),
             holder,
@@ -321,6 +400,7 @@ impl RedisQueue {
         Ok(Arc::new(q))
     }
 
+    /// The URL, its password blanked out.
     pub fn url(&self) -> &str {
         &self.url
     }
@@ -378,7 +458,7 @@ impl RedisQueue {
 
     /// Claims an id for a new gateway; its sessions are `id << 32 | n`.
     pub fn claim_gateway(&self) -> Result<u32, BrokerError> {
-        let err = |source| BrokerError::Redis { url: self.url.clone(), source };
+        let err = |source| broker_error(&self.url, source);
         for _ in 0..64 {
             let id = rand::random::<u32>() % (GATEWAY_IDS - 1) + 1;
             let claimed: Option<String> = self

@@ -1,7 +1,8 @@
 //! A `redis-server` child process on a fresh loopback port, for tests and
 //! `trompe bench cluster`: no persistence, stopped when dropped.
 
-use std::net::TcpListener;
+use std::io::{BufRead, BufReader, Write};
+use std::net::{TcpListener, TcpStream};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -9,6 +10,9 @@ use std::time::{Duration, Instant};
 pub struct RedisServer {
     pub port: u16,
     child: Child,
+    /// Configuration beyond the defaults (`--requirepass`, `--user`), kept
+    /// across restarts.
+    config: Vec<String>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -29,20 +33,28 @@ fn free_port() -> u16 {
 
 impl RedisServer {
     pub fn start() -> Result<Self, ServerError> {
-        Self::on_port(free_port())
+        Self::on_port(free_port(), Vec::new())
     }
 
-    fn on_port(port: u16) -> Result<Self, ServerError> {
+    /// A server with more configuration, as on its command line:
+    /// `["--requirepass", "secret"]`, `["--user", "gateway on >pw ~trompe:* +get"]`.
+    pub fn start_with(config: &[&str]) -> Result<Self, ServerError> {
+        Self::on_port(free_port(), config.iter().map(|s| s.to_string()).collect())
+    }
+
+    fn on_port(port: u16, config: Vec<String>) -> Result<Self, ServerError> {
         let bin = binary();
         let child = Command::new(&bin)
             .args(["--port", &port.to_string(), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"])
+            .args(&config)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .map_err(|source| ServerError::Spawn { bin, source })?;
-        let server = RedisServer { port, child };
+        let server = RedisServer { port, child, config };
         let t0 = Instant::now();
-        while redis::Client::open(server.url()).and_then(|c| c.get_connection_with_timeout(Duration::from_millis(200))).is_err() {
+        // Any reply to a PING will do: one that asks for a password is an answer too.
+        while !answers(port) {
             if t0.elapsed() > Duration::from_secs(5) {
                 return Err(ServerError::NoAnswer(port));
             }
@@ -60,7 +72,7 @@ impl RedisServer {
     pub fn restart(&mut self, down: Duration) -> Result<(), ServerError> {
         self.stop();
         std::thread::sleep(down);
-        let fresh = Self::on_port(self.port)?;
+        let fresh = Self::on_port(self.port, std::mem::take(&mut self.config))?;
         *self = fresh;
         Ok(())
     }
@@ -69,6 +81,19 @@ impl RedisServer {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+}
+
+/// Whether a Redis server on `port` replies to a PING.
+fn answers(port: u16) -> bool {
+    let reply = || -> std::io::Result<String> {
+        let mut s = TcpStream::connect_timeout(&([127, 0, 0, 1], port).into(), Duration::from_millis(200))?;
+        s.set_read_timeout(Some(Duration::from_millis(500)))?;
+        s.write_all(b"PING\r\n")?;
+        let mut line = String::new();
+        BufReader::new(s).read_line(&mut line)?;
+        Ok(line)
+    };
+    reply().is_ok_and(|l| l.starts_with('+') || l.starts_with('-'))
 }
 
 impl Drop for RedisServer {

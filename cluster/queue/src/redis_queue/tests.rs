@@ -527,3 +527,152 @@ fn an_unreadable_job_is_dead_lettered_and_its_session_told() {
     assert_eq!(gateway.dead_letters().unwrap().len(), 1);
     gateway.close();
 }
+
+/// A Redis started with `--requirepass` refuses a client that gives no
+/// password, or a wrong one, saying which and where the password goes
+/// (without showing it); with the password in the URL, or in the
+/// environment, the client works.
+#[test]
+fn a_redis_with_a_password_refuses_a_client_without_it() {
+    let server = RedisServer::start_with(&["--requirepass", "s3cret-pw"]).unwrap();
+    let err = RedisQueue::connect(&server.url(), "test").err().expect("refused without the password");
+    let msg = err.to_string();
+    assert!(matches!(err, BrokerError::NoPassword { .. }), "{msg}");
+    assert!(msg.contains("asks for a password and none was given") && msg.contains(PASSWORD_ENV), "{msg}");
+    let err = RedisQueue::connect(&format!("redis://:not-it@127.0.0.1:{}", server.port), "test").err().expect("refused a wrong password");
+    let msg = err.to_string();
+    assert!(matches!(err, BrokerError::WrongPassword { .. }), "{msg}");
+    assert!(msg.contains("refused the user name or password") && !msg.contains("not-it"), "the password is not shown: {msg}");
+    let url = format!("redis://:s3cret-pw@127.0.0.1:{}", server.port);
+    let (gateway, worker) = (RedisQueue::connect(&url, "test").unwrap(), RedisQueue::connect(&url, "test").unwrap());
+    assert!(!gateway.url().contains("s3cret") && gateway.url().contains("127.0.0.1"), "{}", gateway.url());
+    let s = session(&gateway, 1);
+    gateway.submit(job(s, 1, 1, 1.0));
+    assert_eq!(worker.pop(Duration::from_secs(30)).map(|j| j.key.object), Some(1), "works with the password");
+    // The password from the environment, where the URL has none.
+    let info = with_password(&server.url(), Some("s3cret-pw".into())).unwrap();
+    let mut c = redis::Client::open(info).unwrap().get_connection_with_timeout(Duration::from_secs(5)).unwrap();
+    assert_eq!(redis::cmd("PING").query::<String>(&mut c).unwrap(), "PONG");
+    let info = with_password(&format!("redis://:s3cret-pw@127.0.0.1:{}", server.port), Some("other".into())).unwrap();
+    assert_eq!(info.redis_settings().password(), Some("s3cret-pw"), "the URL's password wins");
+}
+
+/// The users docker-compose.yml gives Redis: the default user is off, and
+/// a gateway and a worker, each under its own user with [`GATEWAY_ACL`] or
+/// [`WORKER_ACL`], do all their work (submit, re-rank, cancel, pop, hand a
+/// job back, heartbeat, deliver, read results, counters) but nothing else.
+#[test]
+fn gateway_and_worker_do_their_work_under_their_own_acl_users_and_no_more() {
+    let mut config = vec!["--user", "default", "off", "resetpass", "-@all", "--user", "gateway", "on", ">gw-pw"];
+    config.extend(GATEWAY_ACL.split_whitespace());
+    config.extend(["--user", "worker", "on", ">wk-pw"]);
+    config.extend(WORKER_ACL.split_whitespace());
+    // The test's own user, to read what Redis refused.
+    config.extend(["--user", "admin", "on", ">ad-pw", "~*", "&*", "+@all"]);
+    let server = RedisServer::start_with(&config).unwrap();
+    let url = |user: &str, pw: &str| format!("redis://{user}:{pw}@127.0.0.1:{}", server.port);
+    let err = RedisQueue::connect(&server.url(), "test").err().expect("no user, no entry");
+    assert!(matches!(err, BrokerError::NoPassword { .. }), "{err}");
+    let err = RedisQueue::connect(&url("worker", "gw-pw"), "test").err().expect("another user's password");
+    assert!(matches!(err, BrokerError::WrongPassword { .. }), "{err}");
+    let mut admin = redis::Client::open(url("admin", "ad-pw")).unwrap().get_connection_with_timeout(Duration::from_secs(5)).unwrap();
+    redis::cmd("ACL").arg("LOG").arg("RESET").query::<()>(&mut admin).unwrap();
+    let gateway = RedisQueue::connect(&url("gateway", "gw-pw"), "test").unwrap();
+    let worker = RedisQueue::connect(&url("worker", "wk-pw"), "test").unwrap();
+    let g = gateway.claim_gateway().unwrap();
+    gateway.publish_scene("test", "{}").unwrap();
+    let (tx, rx) = mpsc::channel();
+    let _reader = gateway.serve_results(g, ("test".into(), "{}".into()), Arc::new(Channel(Mutex::new(tx))));
+    assert!(live_scenes(&url("worker", "wk-pw")).unwrap().contains_key("test"), "a worker finds the scene");
+    let _beat = worker.heartbeat(1);
+    let s = RedisQueue::session_base(g) + 1;
+    gateway.submit_all(vec![job(s, 1, 1, 1.0), job(s, 2, 1, 2.0), job(s, 3, 1, 3.0)]);
+    assert!(gateway.reprioritize(&JobKey { session: s, object: 1 }, 9.0));
+    assert!(gateway.cancel(&JobKey { session: s, object: 3 }));
+    let first = worker.pop(Duration::from_secs(30)).unwrap();
+    assert_eq!(first.key.object, 1);
+    worker.deliver(result(&first, 2, 2));
+    assert_eq!(rx.recv_timeout(Duration::from_secs(30)).unwrap().key.object, 1);
+    let second = worker.pop(Duration::from_secs(30)).unwrap();
+    assert!(worker.retry(&second, "a render that panicked"));
+    let again = worker.pop(Duration::from_secs(30)).expect("handed back and retried");
+    assert_eq!(again.key, second.key);
+    worker.deliver(result(&again, 2, 2));
+    assert_eq!(rx.recv_timeout(Duration::from_secs(30)).unwrap().key.object, 2);
+    let t0 = Instant::now();
+    while !gateway.workers().unwrap().contains_key(worker.holder()) {
+        assert!(t0.elapsed() < Duration::from_secs(60), "the worker's heartbeat reaches the gateway");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let st = gateway.stats();
+    assert_eq!((st.submitted, st.cancelled, st.requeued, st.dead_lettered), (3, 1, 1, 0), "{st:?}");
+    assert!(gateway.dead_letters().unwrap().is_empty());
+    assert_eq!(gateway.cancel_session(s), 0);
+    let denied: Vec<Value> = redis::cmd("ACL").arg("LOG").query(&mut admin).unwrap();
+    assert!(denied.is_empty(), "nothing either role does is refused: {denied:?}");
+    // And no more: administration, keys outside the queue's, and the other role's commands.
+    let refused = |user: &str, pw: &str, args: &[&str]| {
+        let mut c = redis::Client::open(url(user, pw)).unwrap().get_connection_with_timeout(Duration::from_secs(5)).unwrap();
+        let mut cmd = redis::cmd(args[0]);
+        for a in &args[1..] {
+            cmd.arg(*a);
+        }
+        let e = cmd.query::<Value>(&mut c).expect_err(&format!("{user} may not {args:?}"));
+        assert_eq!(e.code(), Some("NOPERM"), "{user} {args:?}: {e}");
+        let msg = broker_error(&url(user, pw), e).to_string();
+        assert!(msg.contains("does not let this user run") && !msg.contains(pw), "{msg}");
+    };
+    for (user, pw) in [("gateway", "gw-pw"), ("worker", "wk-pw")] {
+        refused(user, pw, &["FLUSHALL"]);
+        refused(user, pw, &["CONFIG", "GET", "*"]);
+        refused(user, pw, &["KEYS", "*"]);
+        refused(user, pw, &["HSET", "elsewhere", "k", "v"]);
+    }
+    refused("worker", "wk-pw", &["XREAD", "STREAMS", &format!("{}results:{g}", gateway.prefix), "0-0"]);
+    refused("worker", "wk-pw", &["SET", &format!("{}gateway:{g}", gateway.prefix), "1"]);
+    refused("gateway", "gw-pw", &["BLPOP", &format!("{}wake", gateway.prefix), "1"]);
+    worker.close();
+    gateway.close();
+}
+
+/// The lines of service `name` of a compose file, up to the next service.
+fn compose_service<'a>(compose: &'a str, name: &str) -> &'a str {
+    let start = compose.find(&format!("\n  {name}:\n")).unwrap_or_else(|| panic!("a {name} service")) + 1;
+    let body = &compose[start..];
+    let next = body.lines().skip(1).position(|l| l.starts_with("  ") && !l.starts_with("   "));
+    let end = next.map_or(body.len(), |k| body.lines().take(k + 1).map(|l| l.len() + 1).sum());
+    &body[..end]
+}
+
+/// docker-compose.yml runs Redis with these very users, the default one
+/// off, no `--protected-mode no` and no published port; the gateway and
+/// the workers log in as theirs with the password in the environment.
+#[test]
+fn the_compose_file_gives_redis_these_users() {
+    let compose = include_str!("../../../../docker-compose.yml");
+    let redis = compose_service(compose, "redis");
+    let command = &redis[redis.find("command: [").expect("redis's command, a list")..];
+    let command = &command[..command.find(']').unwrap()];
+    // Every argument is quoted.
+    let args: Vec<&str> = command.split('"').skip(1).step_by(2).collect();
+    let user = |name: &str| -> Vec<&str> {
+        let at = args.windows(2).position(|w| w == ["--user", name]).unwrap_or_else(|| panic!("a user {name}: {args:?}"));
+        args[at + 1..].iter().take_while(|a| **a != "--user").copied().collect()
+    };
+    assert_eq!(user("default"), ["default", "off", "resetpass", "-@all"], "the default user is off");
+    for (name, acl) in [("gateway", GATEWAY_ACL), ("worker", WORKER_ACL)] {
+        let rules = user(name);
+        assert_eq!(rules[1], "on");
+        let password = format!(">${{TROMPE_REDIS_{}_PASSWORD:?", name.to_uppercase());
+        assert!(rules[2].starts_with(&password), "{name}'s password comes from the environment: {}", rules[2]);
+        assert_eq!(rules[3..], acl.split_whitespace().collect::<Vec<_>>(), "{name}'s rules are the ones tested here");
+    }
+    assert!(!compose.contains("protected-mode"), "protected mode stays on");
+    assert!(!redis.contains("ports:"), "Redis is on the compose network only:\n{redis}");
+    for name in ["gateway", "worker"] {
+        let service = compose_service(compose, name);
+        assert!(service.contains(&format!("redis://{name}@redis:6379")), "{name} logs in as {name}:\n{service}");
+        let password = format!("{PASSWORD_ENV}: \"${{TROMPE_REDIS_{}_PASSWORD:?", name.to_uppercase());
+        assert!(service.contains(&password), "{name} has its password in {PASSWORD_ENV}:\n{service}");
+    }
+}

@@ -15,6 +15,7 @@ use trompe_gateway::limits::Limits;
 use trompe_gateway::origin::AllowedOrigins;
 use trompe_gateway::server::Edge;
 use trompe_gateway::{cluster, server};
+use trompe_queue::redis_queue;
 
 #[derive(Args)]
 pub struct ServeArgs {
@@ -30,7 +31,9 @@ pub struct ServeArgs {
     #[arg(long, conflicts_with = "redis")]
     workers: Option<usize>,
     /// Leave rendering to `trompe worker` processes sharing this Redis
-    /// (redis://host:port, unix:///path) instead of in-process threads.
+    /// (redis://[user[:password]@]host:port, unix:///path) instead of
+    /// in-process threads. The password may come in TROMPE_REDIS_PASSWORD
+    /// instead, kept off the command line.
     #[arg(long)]
     redis: Option<String>,
     /// Access token (default: a random one, printed in the URL). Off
@@ -213,7 +216,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             let spec = a.scene.spec()?;
             let scene = Arc::new(spec.scene()?);
             let (shared, _queue, reader) = cluster::gateway(scene, url, &spec, token.clone(), settings, codec)?;
-            (shared, Box::new(reader), format!("through Redis at {url} (scene key {})", spec.namespace()))
+            (shared, Box::new(reader), format!("through Redis at {} (scene key {})", redis_queue::redacted(url), spec.namespace()))
         }
     };
     let scene = shared.scene.clone();

@@ -11,7 +11,9 @@ use trompe_queue::worker::WorkerPool;
 
 #[derive(Args)]
 pub struct WorkerArgs {
-    /// The cluster's Redis (redis://host:port, unix:///path).
+    /// The cluster's Redis (redis://[user[:password]@]host:port,
+    /// unix:///path). The password may come in TROMPE_REDIS_PASSWORD
+    /// instead, kept off the command line.
     #[arg(long)]
     redis: String,
     /// Render threads (default: one per core).
@@ -38,7 +40,7 @@ pub fn worker(a: WorkerArgs) -> Result<()> {
         "Trompe worker {} renders \"{}\" (scene key {namespace}) for {} (render threads: {threads}).",
         queue.holder(),
         renderer.scene().name,
-        a.redis
+        queue.url()
     )?;
     out.flush()?;
     drop(out);
