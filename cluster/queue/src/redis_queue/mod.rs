@@ -15,18 +15,34 @@
 //! back. A worker delivers through `finish.lua`, which publishes only while
 //! the lease is still its own, so a requeued job is never delivered twice.
 //!
+//! A job can be poison: its render panics (the worker hands it back through
+//! `release.lua`), or its worker dies on it (the lease lapses), or no
+//! worker can read it. Every lapsed or handed-back lease is an attempt;
+//! after [`MAX_ATTEMPTS`] (an unreadable job: the first) the reaper puts
+//! the job on the dead-letter list `trompe:{namespace}:dead`, counts it
+//! (`dead` in the stats) and tells its gateway, whose session then has the
+//! failure instead of waiting for the image forever.
+//!
 //! Results go to a Redis stream per gateway, the image cut into chunks of
 //! [`CHUNK_BYTES`]. The gateway keeps the jobs it has submitted and not yet
 //! received; when Redis comes back empty after a restart (a new `run_id`)
 //! it submits them again.
+//!
+//! Redis is a trust boundary: whatever can write to it can write a result.
+//! A gateway takes a result only for a job it issued and still waits for
+//! (its key, a generation it submitted, a lease of that job); anything else
+//! is dropped at its head, before its image is buffered, counted (the
+//! `dropped` field of the stats, [`QueueStats::dropped_results`]) and
+//! warned about at most every ten seconds.
 //!
 //! Every script runs atomically on the server; all keys start with
 //! `trompe:{namespace}:`, the namespace naming the scene the jobs are for.
 
 use crate::{Job, JobKey, JobQueue, QueueStats};
 use crate::{JobResult, ResultSink};
-use redis::{Connection, RedisResult, Script, Value};
+use redis::{Connection, ConnectionInfo, IntoConnectionInfo, RedisError, RedisResult, Script, Value};
 use std::collections::{HashMap, HashSet};
+use std::fmt::Write as _;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -41,6 +57,12 @@ pub const CHUNK_BYTES: usize = 256 * 1024;
 pub const LEASE: Duration = Duration::from_millis(1000);
 /// How often workers extend their leases and anyone reaps expired ones.
 pub const HEARTBEAT: Duration = Duration::from_millis(200);
+/// Attempts at one job (renders that panicked, workers that died holding
+/// it) before it is given up: put on the dead-letter list
+/// ([`dead_letters`](RedisQueue::dead_letters)) and failed to its session.
+pub const MAX_ATTEMPTS: u32 = 3;
+/// Dead-lettered jobs kept for inspection, newest first.
+pub const DEAD_LETTERS_KEPT: usize = 1000;
 /// A gateway not heard from for this long has gone; its sessions' jobs are dropped.
 const GATEWAY_LEASE: Duration = Duration::from_millis(5000);
 /// An undelivered result stream lives this long after its last entry.
@@ -50,6 +72,11 @@ const GATEWAY_SHIFT: u32 = 32;
 /// Gateway ids stay below 2^20, so session ids stay exact as Lua numbers (< 2^53).
 const GATEWAY_IDS: u32 = 1 << 20;
 const MAX_BACKOFF: Duration = Duration::from_secs(2);
+/// Generations of one job key a gateway remembers having issued and not
+/// yet received; older ones are forgotten (their results are then dropped).
+const ISSUED_PER_KEY: usize = 64;
+/// At most one warning about dropped results this often.
+const DROP_WARNING_EVERY: Duration = Duration::from_secs(10);
 /// Where gateways publish the scene each namespace is for.
 pub const SCENES_KEY: &str = "trompe:scenes";
 
@@ -59,9 +86,78 @@ pub fn key_prefix(namespace: &str) -> String {
     format!("trompe:{namespace}:")
 }
 
+/// The Redis ACL rules of a gateway's user (docker-compose.yml has them,
+/// each its own argument of `redis-server --user gateway on >PASSWORD`):
+/// the keys of the queue only, no channels, and only the commands a
+/// gateway sends and its scripts (submit, cancel, reprioritize,
+/// cancel_session, reap, stats) run; no administration, no key listing.
+pub const GATEWAY_ACL: &str = "~trompe:* resetchannels -@all \
+    +info +ping +evalsha +script|load \
+    +set +hset +hget +hdel +hgetall +hmget +hincrby +sadd +srem +sismember +smembers \
+    +zadd +zrem +zscore +zrange +zrangebyscore +zcard +rpush +lpush +ltrim +lrem +lrange \
+    +del +exists +time +xadd +xread +xdel +pexpire";
+/// The Redis ACL rules of a worker's user: the commands a worker sends and
+/// its scripts (pop, finish, heartbeat, release, reap) run. It cannot read
+/// result streams or claim a gateway's id.
+pub const WORKER_ACL: &str = "~trompe:* resetchannels -@all \
+    +info +ping +evalsha +script|load +hgetall +scan +blpop \
+    +hget +hset +hdel +hincrby +incr +sadd +srem +sismember +smembers \
+    +zadd +zrem +zscore +zrange +zrangebyscore +zcard +zpopmax +llen +lmove +lpush +rpush +ltrim +lrem \
+    +del +exists +time +xadd +pexpire";
+
+/// Where a Redis password may be given instead of in the URL (where a
+/// command line would show it to every user of the machine).
+pub const PASSWORD_ENV: &str = "TROMPE_REDIS_PASSWORD";
+
+/// How to reach Redis at `url` (`redis://[user:password@]host:port`,
+/// `unix:///path`), the password taken from [`PASSWORD_ENV`] where the URL
+/// has none.
+pub fn connection_info(url: &str) -> RedisResult<ConnectionInfo> {
+    with_password(url, std::env::var(PASSWORD_ENV).ok().filter(|p| !p.is_empty()))
+}
+
+/// [`connection_info`] with the password that the environment gives, if any.
+fn with_password(url: &str, password: Option<String>) -> RedisResult<ConnectionInfo> {
+    let info = url.into_connection_info()?;
+    match password {
+        Some(password) if info.redis_settings().password().is_none() => {
+            let settings = info.redis_settings().clone().set_password(password);
+            Ok(info.set_redis_settings(settings))
+        }
+        _ => Ok(info),
+    }
+}
+
+/// `url` with its password blanked out, for logs and messages.
+pub fn redacted(url: &str) -> String {
+    let Some(mut u) = redis::parse_redis_url(url) else { return url.to_owned() };
+    if u.password().is_some() {
+        let _ = u.set_password(Some("***"));
+    }
+    if u.query_pairs().any(|(k, _)| k == "pass") {
+        let pairs: Vec<(String, String)> =
+            u.query_pairs().map(|(k, v)| (k.to_string(), if k == "pass" { "***".into() } else { v.to_string() })).collect();
+        u.query_pairs_mut().clear().extend_pairs(pairs);
+    }
+    u.to_string()
+}
+
+/// What went wrong talking to Redis at `url`, naming a refused password or
+/// a command the Redis user may not run as such.
+pub fn broker_error(url: &str, source: RedisError) -> BrokerError {
+    let url = redacted(url);
+    match source.code() {
+        _ if source.kind() == redis::ErrorKind::AuthenticationFailed => BrokerError::WrongPassword { url, source },
+        Some("WRONGPASS") => BrokerError::WrongPassword { url, source },
+        Some("NOAUTH") => BrokerError::NoPassword { url, source },
+        Some("NOPERM") => BrokerError::NoPermission { url, source },
+        _ => BrokerError::Redis { url, source },
+    }
+}
+
 /// The scenes with a live gateway, by namespace: each one's published spec.
 pub fn live_scenes(url: &str) -> redis::RedisResult<HashMap<String, String>> {
-    let mut c = redis::Client::open(url)?.get_connection_with_timeout(Duration::from_secs(1))?;
+    let mut c = redis::Client::open(connection_info(url)?)?.get_connection_with_timeout(Duration::from_secs(1))?;
     let all: HashMap<String, String> = redis::cmd("HGETALL").arg(SCENES_KEY).query(&mut c)?;
     let mut live = HashMap::new();
     for (namespace, spec) in all {
@@ -91,6 +187,15 @@ pub fn live_scenes(url: &str) -> redis::RedisResult<HashMap<String, String>> {
 pub enum BrokerError {
     #[error("Redis at {url}: {source}")]
     Redis { url: String, source: redis::RedisError },
+    #[error(
+        "Redis at {url} asks for a password and none was given ({source}): put it in the URL, \
+         redis://:PASSWORD@host:port (redis://USER:PASSWORD@host:port for an ACL user), or in {PASSWORD_ENV}"
+    )]
+    NoPassword { url: String, source: redis::RedisError },
+    #[error("Redis at {url} refused the user name or password given ({source}): check the URL's user and {PASSWORD_ENV}")]
+    WrongPassword { url: String, source: redis::RedisError },
+    #[error("Redis at {url} does not let this user run a command or reach a key it needs ({source}): check the user's ACL")]
+    NoPermission { url: String, source: redis::RedisError },
     #[error("no free gateway id in Redis at {0} after 64 tries")]
     NoGatewayId(String),
 }
@@ -100,6 +205,7 @@ struct Scripts {
     pop: Script,
     finish: Script,
     reap: Script,
+    release: Script,
     cancel: Script,
     reprioritize: Script,
     cancel_session: Script,
@@ -114,6 +220,7 @@ impl Scripts {
             pop: Script::new(include_str!("pop.lua")),
             finish: Script::new(include_str!("finish.lua")),
             reap: Script::new(include_str!("reap.lua")),
+            release: Script::new(include_str!("release.lua")),
             cancel: Script::new(include_str!("cancel.lua")),
             reprioritize: Script::new(include_str!("reprioritize.lua")),
             cancel_session: Script::new(include_str!("cancel_session.lua")),
@@ -198,6 +305,61 @@ pub struct RedisQueue {
     /// still delivered once.
     delivered: Mutex<HashMap<JobKey, u64>>,
     unsent: Mutex<HashSet<JobKey>>,
+    /// Gateway side: per job key, the generations submitted and not yet
+    /// received (ascending). A result from Redis is taken only for one of
+    /// these: Redis is not trusted to hand back only what was asked.
+    issued: Mutex<HashMap<JobKey, Vec<u64>>>,
+    /// Gateway side: sessions closed lately, whose in-flight results are
+    /// expected and dropped quietly.
+    closed_sessions: Mutex<HashMap<u64, Instant>>,
+    /// Gateway side: results dropped because no worker can have made them
+    /// for this gateway (forged, unreadable, or not adding up).
+    dropped: AtomicU64,
+    drop_warning: Throttle,
+}
+
+/// A warning that is logged at most once per [`DROP_WARNING_EVERY`], with
+/// the count of those held back since.
+#[derive(Default)]
+struct Throttle {
+    last: Mutex<Option<Instant>>,
+    held_back: AtomicU64,
+}
+
+impl Throttle {
+    fn warn(&self, message: impl FnOnce() -> String) {
+        let mut last = self.last.lock().unwrap();
+        if last.is_some_and(|t| t.elapsed() < DROP_WARNING_EVERY) {
+            self.held_back.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        *last = Some(Instant::now());
+        let mut m = message();
+        let n = self.held_back.swap(0, Ordering::Relaxed);
+        if n > 0 {
+            let _ = write!(m, " ({n} more like it in the last {} s)", DROP_WARNING_EVERY.as_secs());
+        }
+        tracing::warn!("{m}");
+    }
+}
+
+/// What a gateway makes of a result read from its stream.
+#[derive(Debug, PartialEq)]
+enum Provenance {
+    /// For a job it issued and has not received.
+    Issued,
+    /// For a job it issued but no longer waits for (a closed session, a
+    /// generation already received): expected now and then, dropped quietly.
+    Late,
+    /// For nothing it issued: dropped and counted.
+    Forged(String),
+}
+
+/// The (session, object) a lease (`session:object:n`) is for.
+fn lease_job(lease: &str) -> Option<(u64, u32)> {
+    let mut parts = lease.split(':');
+    let (s, o, n) = (parts.next()?.parse().ok()?, parts.next()?.parse().ok()?, parts.next()?);
+    (parts.next().is_none() && n.parse::<u64>().is_ok()).then_some((s, o))
 }
 
 fn lua_ok<T>(r: RedisResult<T>, what: &str) -> Option<T> {
@@ -205,14 +367,15 @@ fn lua_ok<T>(r: RedisResult<T>, what: &str) -> Option<T> {
 }
 
 impl RedisQueue {
-    /// Connects to Redis at `url` (`redis://host:port`, `unix:///path`) for
-    /// the jobs of scene `namespace`; fails if Redis does not answer.
+    /// Connects to Redis at `url` (`redis://[user:password@]host:port`,
+    /// `unix:///path`; see [`connection_info`]) for the jobs of scene
+    /// `namespace`; fails if Redis does not answer, or refuses the password.
     pub fn connect(url: &str, namespace: &str) -> Result<Arc<Self>, BrokerError> {
-        let err = |source| BrokerError::Redis { url: url.to_owned(), source };
-        let client = redis::Client::open(url).map_err(err)?;
+        let err = |source| broker_error(url, source);
+        let client = connection_info(url).and_then(redis::Client::open).map_err(err)?;
         let holder = format!("{}-{}-{:08x}", hostname(), std::process::id(), rand::random::<u32>());
         let q = RedisQueue {
-            url: url.to_owned(),
+            url: redacted(url),
             client,
             prefix: key_prefix(namespace),
             holder,
@@ -227,12 +390,17 @@ impl RedisQueue {
             outstanding: Mutex::new(HashMap::new()),
             delivered: Mutex::new(HashMap::new()),
             unsent: Mutex::new(HashSet::new()),
+            issued: Mutex::new(HashMap::new()),
+            closed_sessions: Mutex::new(HashMap::new()),
+            dropped: AtomicU64::new(0),
+            drop_warning: Throttle::default(),
         };
         let c = q.open().map_err(err)?;
         q.idle.lock().unwrap().push(c);
         Ok(Arc::new(q))
     }
 
+    /// The URL, its password blanked out.
     pub fn url(&self) -> &str {
         &self.url
     }
@@ -290,7 +458,7 @@ impl RedisQueue {
 
     /// Claims an id for a new gateway; its sessions are `id << 32 | n`.
     pub fn claim_gateway(&self) -> Result<u32, BrokerError> {
-        let err = |source| BrokerError::Redis { url: self.url.clone(), source };
+        let err = |source| broker_error(&self.url, source);
         for _ in 0..64 {
             let id = rand::random::<u32>() % (GATEWAY_IDS - 1) + 1;
             let claimed: Option<String> = self
@@ -332,9 +500,28 @@ impl RedisQueue {
         Ok(raw.into_iter().filter_map(|(k, v)| Some((k, serde_json::from_str(&v).ok()?))).collect())
     }
 
-    /// Requeues jobs whose lease ran out; returns how many.
-    pub fn reap(&self) -> RedisResult<u64> {
-        self.with(|c| self.scripts.reap.arg(&self.prefix).invoke(c))
+    /// Requeues jobs whose lease ran out, or dead-letters those out of
+    /// attempts; returns how many of each.
+    pub fn reap(&self) -> RedisResult<(u64, u64)> {
+        self.with(|c| self.scripts.reap.arg(&self.prefix).arg(MAX_ATTEMPTS).arg(STREAM_LIFETIME.as_millis() as u64).invoke(c))
+    }
+
+    /// Worker side: hands back the job of `lease`, which failed, for the
+    /// reaper to retry or (at once where `last`) dead-letter.
+    fn release(&self, lease: &str, last: bool, why: &str) {
+        let r =
+            self.with(|c| self.scripts.release.arg(&self.prefix).arg(lease).arg(if last { "1" } else { "0" }).arg(why).invoke::<i64>(c));
+        match r.and_then(|_| self.reap()) {
+            Ok((_, dead)) if dead > 0 => tracing::warn!(lease, "{dead} jobs out of attempts are dead-lettered in Redis at {}", self.url),
+            Ok(_) => {}
+            Err(e) => tracing::warn!(lease, "handing a failed job back to Redis at {}: {e}; its lease will lapse", self.url),
+        }
+    }
+
+    /// The jobs given up, newest first (JSON: lease, generation, attempts,
+    /// why, and the job as submitted).
+    pub fn dead_letters(&self) -> RedisResult<Vec<String>> {
+        self.with(|c| redis::cmd("LRANGE").arg(format!("{}dead", self.prefix)).arg(0).arg(-1).query(c))
     }
 
     /// Sends `jobs` (all of one session) in one round trip.
@@ -378,6 +565,48 @@ impl RedisQueue {
         let out = self.outstanding.lock().unwrap();
         unsent.retain(|k| out.contains_key(k));
         tracing::info!("resubmitted {} jobs, {} still unsent", jobs.len(), unsent.len());
+    }
+
+    /// Whether a result with `lease`, `key` and `generation` is for a job
+    /// this gateway issued and still waits for.
+    fn provenance(&self, lease: &str, key: JobKey, generation: u64) -> Provenance {
+        if lease_job(lease) != Some((key.session, key.object)) {
+            return Provenance::Forged(format!("its lease {lease:?} is not one for job {}:{}", key.session, key.object));
+        }
+        if self.issued.lock().unwrap().get(&key).is_some_and(|gens| gens.contains(&generation)) {
+            return Provenance::Issued;
+        }
+        let closed = self.closed_sessions.lock().unwrap().contains_key(&key.session);
+        let received = self.delivered.lock().unwrap().get(&key).is_some_and(|g| *g >= generation);
+        let newer = self.issued.lock().unwrap().get(&key).is_some_and(|gens| gens.first().is_some_and(|g| *g > generation));
+        if closed || received || newer {
+            return Provenance::Late;
+        }
+        Provenance::Forged(format!("this gateway has no job {}:{} of generation {generation} outstanding", key.session, key.object))
+    }
+
+    /// Drops a result that no worker can have made for this gateway:
+    /// counted, and warned about now and then.
+    fn drop_result(&self, lease: &str, why: &str) {
+        self.dropped.fetch_add(1, Ordering::Relaxed);
+        self.drop_warning.warn(|| format!("a result in Redis at {} is dropped: {why} (lease {lease:?})", self.url));
+    }
+
+    /// A result for `key` of `generation` arrived: it and older generations
+    /// are no longer waited for.
+    fn received(&self, key: JobKey, generation: u64) {
+        let mut issued = self.issued.lock().unwrap();
+        if let Some(gens) = issued.get_mut(&key) {
+            gens.retain(|g| *g > generation);
+            if gens.is_empty() {
+                issued.remove(&key);
+            }
+        }
+    }
+
+    /// Results dropped so far by this gateway's reader.
+    pub fn dropped_results(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
     }
 
     /// Gateway side: reads this gateway's result stream until the queue
@@ -443,57 +672,89 @@ impl RedisQueue {
             let ids: Vec<&str> = entries.iter().map(|(id, _)| id.as_str()).collect();
             let _ = self.with(|c| redis::cmd("XDEL").arg(&stream).arg(&ids).query::<i64>(c));
             last_id = entries.last().unwrap().0.clone();
+            let dropped_before = self.dropped.load(Ordering::Relaxed);
+            let mut results = Vec::new();
             for (_, fields) in entries {
-                if let Some(result) = self.take_entry(fields, &mut partial) {
-                    let mut out = self.outstanding.lock().unwrap();
-                    if out.get(&result.key).is_some_and(|j| j.generation == result.generation) {
-                        out.remove(&result.key);
-                    }
-                    drop(out);
-                    if self.delivered.lock().unwrap().insert(result.key, result.generation) == Some(result.generation) {
-                        tracing::debug!(
-                            session = result.key.session,
-                            object = result.key.object,
-                            generation = result.generation,
-                            "a second render of a delivered job is dropped"
-                        );
-                        continue;
-                    }
-                    sink.deliver(result);
+                results.extend(self.take_entry(fields, &mut partial));
+            }
+            let dropped = self.dropped.load(Ordering::Relaxed) - dropped_before;
+            if dropped > 0 {
+                let _ =
+                    self.with(|c| redis::cmd("HINCRBY").arg(format!("{}stats", self.prefix)).arg("dropped").arg(dropped).query::<i64>(c));
+            }
+            for result in results {
+                self.received(result.key, result.generation);
+                let mut out = self.outstanding.lock().unwrap();
+                if out.get(&result.key).is_some_and(|j| j.generation == result.generation) {
+                    out.remove(&result.key);
                 }
+                drop(out);
+                if self.delivered.lock().unwrap().insert(result.key, result.generation) == Some(result.generation) {
+                    tracing::debug!(
+                        session = result.key.session,
+                        object = result.key.object,
+                        generation = result.generation,
+                        "a second render of a delivered job is dropped"
+                    );
+                    continue;
+                }
+                sink.deliver(result);
             }
         }
     }
 
-    /// Adds one stream entry to the result it belongs to; a whole result comes out.
+    /// Adds one stream entry to the result it belongs to; a whole result
+    /// comes out. A result is dropped at its head, before any of its image
+    /// is buffered, unless it is for a job this gateway issued and waits for.
     fn take_entry(&self, mut fields: HashMap<String, Vec<u8>>, partial: &mut HashMap<String, Partial>) -> Option<JobResult> {
-        let lease = String::from_utf8(fields.remove("lease")?).ok()?;
+        let Some(lease) = fields.remove("lease").and_then(|l| String::from_utf8(l).ok()) else {
+            self.drop_result("", "an entry with no lease");
+            return None;
+        };
+        if let Some(why) = fields.remove("failed") {
+            return self.take_failure(&lease, &fields, String::from_utf8_lossy(&why).into_owned());
+        }
         if let Some(head) = fields.remove("head") {
-            let chunks_left = std::str::from_utf8(fields.get("chunks")?).ok()?.parse().ok()?;
+            let Some(chunks_left) = fields.get("chunks").and_then(|c| std::str::from_utf8(c).ok()?.parse().ok()) else {
+                self.drop_result(&lease, "a head with no chunk count");
+                return None;
+            };
             let head: ResultHead = match serde_json::from_slice(&head) {
                 Ok(h) => h,
                 Err(e) => {
-                    tracing::error!("result {lease} from Redis is not readable: {e}");
+                    self.drop_result(&lease, &format!("its head is not readable: {e}"));
                     return None;
                 }
             };
+            match self.provenance(&lease, head.key, head.generation) {
+                Provenance::Issued => {}
+                Provenance::Late => {
+                    tracing::debug!(lease, generation = head.generation, "a result no longer waited for is dropped");
+                    return None;
+                }
+                Provenance::Forged(why) => {
+                    self.drop_result(&lease, &why);
+                    return None;
+                }
+            }
             let bytes = match result_bytes(&head) {
                 Ok(n) if chunks_left == n.div_ceil(CHUNK_BYTES) => n,
                 Ok(n) => {
-                    tracing::error!("result {lease} from Redis announces {chunks_left} chunks for {n} bytes; dropped");
+                    self.drop_result(&lease, &format!("it announces {chunks_left} chunks for {n} bytes"));
                     return None;
                 }
                 Err(e) => {
-                    tracing::error!("result {lease} from Redis: {e}; dropped");
+                    self.drop_result(&lease, &e);
                     return None;
                 }
             };
             partial.insert(lease.clone(), Partial { head, chunks_left, rgba: Vec::new(), bytes, since: Instant::now() });
         } else {
+            // A chunk of a result dropped at its head (or never begun) is dropped with it.
             let p = partial.get_mut(&lease)?;
             let chunk = fields.remove("chunk")?;
             if p.rgba.len() + chunk.len() > p.bytes {
-                tracing::error!("result {lease} from Redis has more bytes than its head announces; dropped");
+                self.drop_result(&lease, "it has more bytes than its head announces");
                 partial.remove(&lease);
                 return None;
             }
@@ -511,7 +772,7 @@ impl RedisQueue {
                 Ok(Image { width, height, rgba, reflectance })
             }
             Ok((width, height)) => {
-                tracing::error!("result {lease} from Redis: {} bytes for a {width}x{height} image; dropped", rgba.len());
+                self.drop_result(&lease, &format!("{} bytes for a {width}x{height} image", rgba.len()));
                 return None;
             }
             Err(e) => Err(e),
@@ -524,6 +785,45 @@ impl RedisQueue {
             image,
             render_ms: head.render_ms,
             reused: head.reused,
+        })
+    }
+
+    /// A job given up (dead-lettered by a reaper): its failure, for the
+    /// session that waits for it.
+    fn take_failure(&self, lease: &str, fields: &HashMap<String, Vec<u8>>, why: String) -> Option<JobResult> {
+        let (Some((session, object)), Some(generation)) =
+            (lease_job(lease), fields.get("generation").and_then(|g| std::str::from_utf8(g).ok()?.parse::<u64>().ok()))
+        else {
+            self.drop_result(lease, "a failure with no job lease or generation");
+            return None;
+        };
+        let key = JobKey { session, object };
+        match self.provenance(lease, key, generation) {
+            Provenance::Issued => {}
+            Provenance::Late => return None,
+            Provenance::Forged(why) => {
+                self.drop_result(lease, &why);
+                return None;
+            }
+        }
+        let job = self.outstanding.lock().unwrap().get(&key).filter(|j| j.generation == generation).cloned();
+        let Some(job) = job else {
+            // A superseded (or cancelled) generation: the session waits for a newer one, or for none.
+            let mut issued = self.issued.lock().unwrap();
+            if let Some(gens) = issued.get_mut(&key) {
+                gens.retain(|g| *g != generation);
+            }
+            return None;
+        };
+        tracing::warn!(session, object, generation, "job {session}:{object} failed: {why}");
+        Some(JobResult {
+            key,
+            generation,
+            target: job.target,
+            viewpoint_seq: job.viewpoint_seq,
+            image: Err(why),
+            render_ms: 0.0,
+            reused: false,
         })
     }
 
@@ -564,14 +864,9 @@ impl RedisQueue {
                 Ok(Some(job))
             }
             Err(e) => {
-                // Nothing can render it: drop the lease so the reaper does not requeue it.
-                tracing::error!("job {lease} from Redis is not readable ({e}); dropped");
-                let mut p = redis::pipe();
-                p.zrem(format!("{}inflight", self.prefix), &lease);
-                for h in ["held", "heldprio", "holder"] {
-                    p.hdel(format!("{}{h}", self.prefix), &lease);
-                }
-                let _ = self.with(|c| p.query::<()>(c));
+                // Nothing can render it: given up at once, and its session told.
+                tracing::error!("job {lease} from Redis is not readable ({e}); dead-lettered");
+                self.release(&lease, true, &format!("the job in Redis is not readable: {e}"));
                 Ok(None)
             }
         }
@@ -621,8 +916,16 @@ impl JobQueue for RedisQueue {
         debug_assert!(jobs.iter().all(|j| j.key.session == session), "one session per batch");
         {
             let mut out = self.outstanding.lock().unwrap();
+            let mut issued = self.issued.lock().unwrap();
             for j in &jobs {
                 out.insert(j.key, j.clone());
+                let gens = issued.entry(j.key).or_default();
+                if let Err(at) = gens.binary_search(&j.generation) {
+                    gens.insert(at, j.generation);
+                    if gens.len() > ISSUED_PER_KEY {
+                        gens.remove(0);
+                    }
+                }
             }
         }
         if let Err(e) = self.send(session, &jobs.iter().collect::<Vec<_>>()) {
@@ -632,9 +935,23 @@ impl JobQueue for RedisQueue {
     }
 
     fn cancel(&self, key: &JobKey) -> bool {
-        self.outstanding.lock().unwrap().remove(key);
+        let job = self.outstanding.lock().unwrap().remove(key);
         self.unsent.lock().unwrap().remove(key);
-        lua_ok(self.with(|c| self.scripts.cancel.arg(&self.prefix).arg(key.session).arg(key.object).invoke::<i64>(c)), "cancel") == Some(1)
+        let dropped =
+            lua_ok(self.with(|c| self.scripts.cancel.arg(&self.prefix).arg(key.session).arg(key.object).invoke::<i64>(c)), "cancel")
+                == Some(1);
+        // The queued job (the newest) will not be rendered; an older one in
+        // a worker's hands may still arrive.
+        if let (true, Some(job)) = (dropped, job) {
+            let mut issued = self.issued.lock().unwrap();
+            if let Some(gens) = issued.get_mut(key) {
+                gens.retain(|g| *g != job.generation);
+                if gens.is_empty() {
+                    issued.remove(key);
+                }
+            }
+        }
+        dropped
     }
 
     fn reprioritize(&self, key: &JobKey, priority: f64) -> bool {
@@ -649,6 +966,12 @@ impl JobQueue for RedisQueue {
         self.outstanding.lock().unwrap().retain(|k, _| k.session != session);
         self.unsent.lock().unwrap().retain(|k| k.session != session);
         self.delivered.lock().unwrap().retain(|k, _| k.session != session);
+        self.issued.lock().unwrap().retain(|k, _| k.session != session);
+        {
+            let mut closed = self.closed_sessions.lock().unwrap();
+            closed.retain(|_, t| t.elapsed() < STREAM_LIFETIME);
+            closed.insert(session, Instant::now());
+        }
         let n = self.with(|c| self.scripts.cancel_session.arg(&self.prefix).arg(session).invoke::<usize>(c));
         lua_ok(n, "cancel_session").unwrap_or(0)
     }
@@ -685,6 +1008,14 @@ impl JobQueue for RedisQueue {
         }
     }
 
+    fn retry(&self, job: &Job, why: &str) -> bool {
+        // Without the lease (it lapsed), the job is someone else's now.
+        if let Some(lease) = self.held.lock().unwrap().remove(&(job.key, job.generation)) {
+            self.release(&lease, false, why);
+        }
+        true
+    }
+
     fn close(&self) {
         self.closed.store(true, Ordering::Relaxed);
     }
@@ -693,7 +1024,15 @@ impl JobQueue for RedisQueue {
         let s: Option<Vec<u64>> = lua_ok(self.with(|c| self.scripts.stats.arg(&self.prefix).invoke(c)), "stats");
         let s = s.unwrap_or_default();
         let at = |i: usize| s.get(i).copied().unwrap_or(0);
-        QueueStats { queued: at(0) as usize, submitted: at(1), superseded: at(2), cancelled: at(3), requeued: at(4) }
+        QueueStats {
+            queued: at(0) as usize,
+            submitted: at(1),
+            superseded: at(2),
+            cancelled: at(3),
+            requeued: at(4),
+            dead_lettered: at(6),
+            dropped_results: self.dropped_results(),
+        }
     }
 }
 
