@@ -16,6 +16,10 @@ RUN apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --
       libembree3-3 libproj25 proj-data && rm -rf /var/lib/apt/lists/*
 COPY --from=build /src/target/release/trompe /usr/local/bin/trompe
 COPY --from=build /src/web/dist /srv/trompe/web
+# Runs unprivileged (docker-compose.yml also makes the root filesystem read-only
+# and drops every capability): trompe writes nothing at run time but its output.
+RUN useradd --system --uid 10001 --no-create-home --shell /usr/sbin/nologin trompe
+USER 10001:10001
 EXPOSE 8080
 ENTRYPOINT ["trompe"]
 CMD ["serve", "--host", "0.0.0.0", "--port", "8080", "--web-dir", "/srv/trompe/web"]

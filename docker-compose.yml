@@ -12,9 +12,18 @@
 # (its tests check that this file has them).
 # Without a registry (podman, offline): scripts/compose-e2e.sh builds the
 # images from the local build and sets TROMPE_IMAGE and TROMPE_REDIS_IMAGE.
+# Every container runs as an unprivileged user, with a read-only root
+# filesystem, no Linux capabilities and no way to gain privileges.
+x-hardened: &hardened
+  read_only: true
+  cap_drop: [ALL]
+  security_opt: ["no-new-privileges:true"]
 services:
   redis:
     image: ${TROMPE_REDIS_IMAGE:-redis:7-bookworm}
+    <<: *hardened
+    # The image's redis user; saving is off, so nothing is written.
+    user: "999:999"
     command: [
       "redis-server", "--save", "", "--appendonly", "no",
       "--user", "default", "off", "resetpass", "-@all",
@@ -32,6 +41,8 @@ services:
   gateway:
     build: .
     image: ${TROMPE_IMAGE:-trompe:latest}
+    <<: *hardened
+    user: "10001:10001"
     command: ["serve", "--redis", "redis://gateway@redis:6379", "--host", "0.0.0.0", "--port", "8080", "--web-dir", "/srv/trompe/web"]
     environment:
       TROMPE_REDIS_PASSWORD: "${TROMPE_REDIS_GATEWAY_PASSWORD:?set TROMPE_REDIS_GATEWAY_PASSWORD (openssl rand -hex 16)}"
@@ -43,6 +54,8 @@ services:
       - redis
   worker:
     image: ${TROMPE_IMAGE:-trompe:latest}
+    <<: *hardened
+    user: "10001:10001"
     command: ["worker", "--redis", "redis://worker@redis:6379"]
     environment:
       TROMPE_REDIS_PASSWORD: "${TROMPE_REDIS_WORKER_PASSWORD:?set TROMPE_REDIS_WORKER_PASSWORD (openssl rand -hex 16)}"

@@ -127,7 +127,11 @@ pub async fn serve(listener: TcpListener, web_dir: PathBuf, shared: Arc<Shared>,
     }
     let key = shared.token.key();
     let gate = Arc::new(Gate { shared, key, edge, connections: Arc::default(), failed_logins: FailedLogins::default() });
-    let app = Router::new().route("/ws", get(upgrade)).fallback_service(ServeDir::new(web_dir)).with_state(gate.clone());
+    let files = Router::new()
+        .fallback_service(ServeDir::new(&web_dir))
+        .layer(axum::middleware::from_fn_with_state(Arc::new(web_dir), only_plain_files))
+        .layer(axum::middleware::map_response(page_headers));
+    let app = Router::new().route("/ws", get(upgrade)).merge(files).with_state(gate.clone());
     loop {
         let (tcp, peer) = match listener.accept().await {
             Ok(accepted) => accepted,
@@ -190,6 +194,54 @@ async fn handshake(
             None
         }
     }
+}
+
+/// The web client's policy for the browser: its own scripts, workers,
+/// styles and images (blob: for decoded textures) and WebSockets to its
+/// own origin (CSP 3's 'self' covers ws: and wss: there); no framing.
+pub const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; script-src 'self'; worker-src 'self' blob:; connect-src 'self'; \
+     img-src 'self' blob: data:; style-src 'self' 'unsafe-inline'; object-src 'none'; base-uri 'none'; frame-ancestors 'none'";
+
+/// The headers every static response carries.
+async fn page_headers(mut r: Response) -> Response {
+    use axum::http::header::{self, HeaderValue};
+    let h = r.headers_mut();
+    h.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
+    h.insert(header::REFERRER_POLICY, HeaderValue::from_static("no-referrer"));
+    h.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(CONTENT_SECURITY_POLICY));
+    h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    r
+}
+
+/// Static files are served only where no part of the path is hidden (a
+/// name starting with '.') or a symbolic link inside the web folder:
+/// anything else is answered 404, as a missing file is.
+async fn only_plain_files(State(root): State<Arc<PathBuf>>, req: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    if plain_path(&root, req.uri().path()) {
+        next.run(req).await
+    } else {
+        StatusCode::NOT_FOUND.into_response()
+    }
+}
+
+/// Whether `path` (a request's, percent-encoded) names no hidden part and
+/// no symbolic link under `root`.
+pub fn plain_path(root: &std::path::Path, path: &str) -> bool {
+    let mut at = root.to_path_buf();
+    for part in path.split('/').filter(|p| !p.is_empty()) {
+        let Ok(part) = percent_encoding::percent_decode_str(part).decode_utf8() else { return false };
+        if part.starts_with('.') || part.contains('/') || part.contains('\\') {
+            return false;
+        }
+        at.push(&*part);
+        match std::fs::symlink_metadata(&at) {
+            Ok(m) if m.file_type().is_symlink() => return false,
+            Ok(_) => {}
+            // What does not exist is ServeDir's to answer (404).
+            Err(_) => return true,
+        }
+    }
+    true
 }
 
 /// One accepted connection's HTTP, its slot held by every request (and
@@ -458,7 +510,8 @@ async fn ping(tx: &mut Tx, heard: Instant, idle: Duration) -> Ended {
 
 /// A viewpoint gets the session's work done and its stats sent.
 async fn on_viewpoint(vp: pb::Viewpoint, id: u64, session: &mut Session, tx: &mut Tx, shared: &Shared) -> Ended {
-    match session.viewpoint(&vp) {
+    // The director's decision is CPU work: off the async threads' duty.
+    match tokio::task::block_in_place(|| session.viewpoint(&vp)) {
         Ok(work) => {
             if !dispatch(work, shared.queue.as_ref(), tx).await {
                 return Ended::Closed;

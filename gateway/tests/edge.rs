@@ -218,3 +218,42 @@ async fn a_flood_of_viewpoints_is_decided_once_an_interval_ending_with_the_newes
     assert!(decided.len() <= most, "{} viewpoints decided in {:?}: {decided:?}", decided.len(), t0.elapsed());
     assert!(decided.windows(2).all(|w| w[0] < w[1]), "{decided:?}");
 }
+
+/// Static files come with the page's security headers; hidden names and
+/// symbolic links in the web folder are not served, however the path is
+/// spelled, and files beside them still are.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn static_files_carry_security_headers_and_hidden_files_and_links_are_not_served() {
+    let r = start().await;
+    let outside = tempfile::tempdir().unwrap();
+    std::fs::write(outside.path().join("secret.txt"), "outside the web folder").unwrap();
+    let web = r.web_dir();
+    std::fs::write(web.join(".env"), "TROMPE_TOKEN=hidden").unwrap();
+    std::fs::create_dir(web.join(".git")).unwrap();
+    std::fs::write(web.join(".git").join("config"), "hidden").unwrap();
+    std::fs::create_dir(web.join("assets")).unwrap();
+    std::fs::write(web.join("assets").join("app.js"), "console.log(1)").unwrap();
+    std::os::unix::fs::symlink(outside.path().join("secret.txt"), web.join("assets").join("linked.js")).unwrap();
+    std::os::unix::fs::symlink(outside.path(), web.join("elsewhere")).unwrap();
+    let get = |path: &str| format!("GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n");
+
+    let (_, head) = raw_request("127.0.0.1", r.port, &get("/")).await;
+    assert!(head.starts_with("HTTP/1.1 200"), "{head}");
+    let lower = head.to_ascii_lowercase();
+    for h in [
+        "x-content-type-options: nosniff",
+        "referrer-policy: no-referrer",
+        "x-frame-options: deny",
+        "content-security-policy: default-src 'self'",
+    ] {
+        assert!(lower.contains(h), "no {h:?} in {head}");
+    }
+    let (_, head) = raw_request("127.0.0.1", r.port, &get("/assets/app.js")).await;
+    assert!(head.starts_with("HTTP/1.1 200"), "{head}");
+    for path in ["/.env", "/%2eenv", "/.git/config", "/assets/linked.js", "/elsewhere/secret.txt", "/assets/%2e%2e/.env"] {
+        let (_, head) = raw_request("127.0.0.1", r.port, &get(path)).await;
+        assert!(head.starts_with("HTTP/1.1 404"), "{path}: {head}");
+    }
+    let (_, head) = raw_request("127.0.0.1", r.port, &get("/")).await;
+    assert!(head.starts_with("HTTP/1.1 200"), "still serving: {head}");
+}

@@ -49,7 +49,7 @@ impl Tls {
     }
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_page_and_a_session_are_served_over_tls() {
     let t = start_tls().await;
     let mut https = t.connect().await;
@@ -68,7 +68,7 @@ async fn the_page_and_a_session_are_served_over_tls() {
     }
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_plain_client_on_the_tls_port_is_served_nothing_and_others_still_are() {
     let t = start_tls().await;
     let mut plain = tcp_from("127.0.0.1", t.server.port).await;

@@ -30,6 +30,13 @@ pub struct Running {
     _dir: tempfile::TempDir,
 }
 
+impl Running {
+    /// The folder the server serves its web client from.
+    pub fn web_dir(&self) -> &std::path::Path {
+        self._dir.path()
+    }
+}
+
 /// A server with the default origins and limits.
 pub async fn start() -> Running {
     start_with(Edge::default()).await
