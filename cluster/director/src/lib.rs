@@ -50,6 +50,9 @@ pub(crate) fn priority(area_px: f64, shown: Option<f64>, importance: f64, cost_m
 }
 /// An impostor waiting this long has its priority doubled.
 const AGE_DOUBLING_S: f64 = 0.5;
+/// Waits are counted up to this, so that a client clock that jumps (or
+/// lies) cannot make a priority infinite.
+const MAX_WAIT_S: f64 = 60.0;
 /// Frames of expected reuse (eq. 4 at the display's 60 Hz) below which a
 /// render ranks proportionally lower: an image stale before it arrives
 /// should not starve ones that will last.
@@ -617,7 +620,7 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
             continue;
         }
         let lifetime = expected_lifetime_s(cam, &o.bounds, view.velocity, settings.threshold_px);
-        let age = cache.due_since.get(&o.id).map_or(0.0, |t| (view.time_s - t).max(0.0));
+        let age = cache.due_since.get(&o.id).map_or(0.0, |t| (view.time_s - t).clamp(0.0, MAX_WAIT_S));
         let boost = (1.0 + age / AGE_DOUBLING_S) * reuse_weight(lifetime);
         let patch_shown = cache.current(o.id).is_some_and(|c| c.target.is_ground());
         if settings.near_field && nearfield::is_near(o, view, settings, patch_shown) {

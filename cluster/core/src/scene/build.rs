@@ -45,6 +45,8 @@ pub enum BuildError {
     HeightCount { got: usize, want: usize, nx: usize, ny: usize },
     #[error("elevation spacing {0} m is not a positive number")]
     Spacing(f64),
+    #[error("elevation grid from ({x}, {y}) spanning {span} m reaches beyond {MAX_EXTENT_M} m of the scene origin")]
+    Extent { x: f64, y: f64, span: f64 },
     #[error("elevation sample {index} is {value}, not a finite height")]
     Height { index: usize, value: f32 },
     #[error("building \"{name}\": {reason}")]
@@ -52,6 +54,11 @@ pub enum BuildError {
     #[error("the sun: {0}")]
     Sun(#[from] SunError),
 }
+
+/// How far from the scene origin terrain may reach, metres (1000 km:
+/// scenes are relative to an origin in their own projected system, and a
+/// projection is good over a few hundred kilometres at most).
+pub const MAX_EXTENT_M: f64 = 1e6;
 
 /// Builds the scene. Buildings that lie outside the terrain are an error
 /// naming the building; the input is never modified.
@@ -65,6 +72,10 @@ pub fn from_source(src: &SceneSource, params: &BuildParams) -> Result<Scene, Bui
     }
     if !(e.spacing > 0.0 && e.spacing.is_finite()) {
         return Err(BuildError::Spacing(e.spacing));
+    }
+    let span = e.spacing * (e.nx.max(e.ny) - 1) as f64;
+    if !(e.min.x.abs() <= MAX_EXTENT_M && e.min.y.abs() <= MAX_EXTENT_M && span <= MAX_EXTENT_M) {
+        return Err(BuildError::Extent { x: e.min.x, y: e.min.y, span });
     }
     if let Some((index, &value)) = e.heights.iter().enumerate().find(|(_, h)| !h.is_finite()) {
         return Err(BuildError::Height { index, value });

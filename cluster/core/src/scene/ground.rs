@@ -11,6 +11,11 @@ use glam::DVec2;
 /// Side of a bucket, in metres.
 const BUCKET: f64 = 16.0;
 
+/// Buckets along each side at most: a larger scene gets larger buckets, so
+/// that the map's memory is bounded whatever the extent (1024 x 1024
+/// buckets, 16 km across at 16 m).
+const MAX_BUCKETS_PER_SIDE: usize = 1024;
+
 #[derive(Clone, Debug)]
 enum Shape {
     /// An outer ring less its holes.
@@ -29,6 +34,9 @@ struct Feature {
 pub struct GroundMap {
     features: Vec<Feature>,
     min: DVec2,
+    /// The side of a bucket, metres: [`BUCKET`], or more for a scene over
+    /// [`MAX_BUCKETS_PER_SIDE`] of them across.
+    bucket: f64,
     nx: usize,
     ny: usize,
     /// Feature indices per bucket, in painting order.
@@ -72,8 +80,11 @@ impl GroundMap {
             features.push(Feature { class: GroundClass::Footprint, shape: Shape::Polygon(b.footprint.clone(), b.holes.clone()) });
         }
         let min = DVec2::new(bounds.min.x, bounds.min.y);
-        let nx = (((bounds.max.x - bounds.min.x) / BUCKET).ceil() as usize).max(1);
-        let ny = (((bounds.max.y - bounds.min.y) / BUCKET).ceil() as usize).max(1);
+        let size = DVec2::new(bounds.max.x - bounds.min.x, bounds.max.y - bounds.min.y);
+        // Bounds that are not finite get one bucket for everything.
+        let bucket = if size.is_finite() { BUCKET.max(size.max_element() / MAX_BUCKETS_PER_SIDE as f64) } else { f64::INFINITY };
+        let side = |s: f64| if bucket.is_finite() { ((s / bucket).ceil() as usize).clamp(1, MAX_BUCKETS_PER_SIDE) } else { 1 };
+        let (nx, ny) = (side(size.x), side(size.y));
         let mut buckets = vec![Vec::new(); nx * ny];
         for (k, f) in features.iter().enumerate() {
             let (pts, pad) = match &f.shape {
@@ -88,14 +99,14 @@ impl GroundMap {
             if pts.is_empty() {
                 continue;
             }
-            let cell = |v: f64, m: f64, n: usize| (((v - m) / BUCKET).floor().max(0.0) as usize).min(n - 1);
+            let cell = |v: f64, m: f64, n: usize| (((v - m) / bucket).floor().max(0.0) as usize).min(n - 1);
             for j in cell(lo.y, min.y, ny)..=cell(hi.y, min.y, ny) {
                 for i in cell(lo.x, min.x, nx)..=cell(hi.x, min.x, nx) {
                     buckets[j * nx + i].push(k as u32);
                 }
             }
         }
-        GroundMap { features, min, nx, ny, buckets }
+        GroundMap { features, min, bucket, nx, ny, buckets }
     }
 
     /// The ground class at (x, y); grass where nothing else is.
@@ -103,8 +114,8 @@ impl GroundMap {
         if self.buckets.is_empty() {
             return GroundClass::Grass;
         }
-        let i = ((x - self.min.x) / BUCKET).floor();
-        let j = ((y - self.min.y) / BUCKET).floor();
+        let i = ((x - self.min.x) / self.bucket).floor();
+        let j = ((y - self.min.y) / self.bucket).floor();
         if i < 0.0 || j < 0.0 || i >= self.nx as f64 || j >= self.ny as f64 {
             return GroundClass::Grass;
         }
