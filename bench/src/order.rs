@@ -152,6 +152,42 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        /// Painter's order against a ray cast: from any eye (inside the
+        /// grid, outside it, on tile boundaries and centres), along any ray
+        /// over the ground, the tiles the ray crosses come in the order
+        /// from last crossed to first, so what is nearer is drawn later.
+        #[test]
+        fn along_any_ray_from_any_eye_the_farther_tile_comes_first(
+            nx in 1u32..10,
+            ny in 1u32..10,
+            eye in (-4.0..14.0f64, -4.0..14.0f64),
+            snap in proptest::bool::ANY,
+            angle in 0.0..std::f64::consts::TAU,
+            steps in proptest::collection::vec(0.0..30.0f64, 2..6),
+        ) {
+            let grid = TileGrid { min_x: -3.0, min_y: 2.0, tile_size: 2.5, nx, ny };
+            // Snapped, the eye sits on a tile corner, edge midpoint or centre.
+            let snap_to = |v: f64, m: f64| if snap { m + ((v - m) / 1.25).round() * 1.25 } else { v };
+            let e = (snap_to(grid.min_x + eye.0 * 2.5 * nx as f64 / 10.0, grid.min_x), snap_to(grid.min_y + eye.1 * 2.5 * ny as f64 / 10.0, grid.min_y));
+            let order = tile_order(e, &grid);
+            let mut rank = vec![usize::MAX; (nx * ny) as usize];
+            for (k, t) in order.iter().enumerate() {
+                rank[*t as usize] = k;
+            }
+            proptest::prop_assert!(rank.iter().all(|r| *r != usize::MAX), "every tile once: {:?}", order);
+            let mut steps = steps;
+            steps.sort_by(f64::total_cmp);
+            let (dx, dy) = (angle.cos(), angle.sin());
+            let crossed: Vec<u32> = steps.iter().filter_map(|s| grid.tile_at(e.0 + s * dx, e.1 + s * dy)).collect();
+            for w in crossed.windows(2) {
+                if w[0] != w[1] {
+                    proptest::prop_assert!(rank[w[1] as usize] < rank[w[0] as usize], "eye {:?}, ray {angle}: tile {} (nearer) drawn before tile {}", e, w[0], w[1]);
+                }
+            }
+        }
+    }
+
     /// A block's tiles follow one another in every eye's order, so its one
     /// impostor, drawn where the last of them is, takes exactly their place;
     /// and the scene's block nodes are those rectangles.
