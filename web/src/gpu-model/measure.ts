@@ -158,11 +158,17 @@ export class Bench {
     return { key: "webgl2", device: "webgl2 (browser)", api: `WebGL2, ${this.renderer()}`, target_px: TARGET, triangles, pixels, uploads };
   }
 
+  /**
+   * The fixed cost of a timed run (the finish and readback with nothing
+   * drawn): the fastest of several, since a busy machine only ever adds
+   * time. A median taken while the machine was busy could exceed a later
+   * draw's whole run and give it negative seconds.
+   */
   private async baseline(runs: number): Promise<number> {
     this.timed(() => {});
     const times = [];
     for (let k = 0; k < 2 * runs; k++) times.push(this.timed(() => {}));
-    return median(times);
+    return Math.min(...times);
   }
 
   /** Right triangles of `side` in `mode`, grown to about `p.drawS` of work. */
