@@ -5,11 +5,12 @@
 //! impostors on their way out.
 //!
 //! The socket loop in [`server`] only moves bytes; admission ([`auth`]),
-//! page origins ([`origin`]), connection [`limits`], sessions and
-//! compression ([`codec`]) are plain types tested alone; [`tls`] reads a
+//! page origins ([`origin`]), connection [`limits`], each session's bounded
+//! [`outbox`], sessions and compression ([`codec`]) are plain types tested alone; [`tls`] reads a
 //! certificate for `https://` and `wss://`.
 //! [`cluster`] puts the gateway and separate worker processes on one Redis,
-//! which load the scene the gateway's [`spec::SceneSpec`] names.
+//! which load the scene the gateway's [`spec::SceneSpec`] names. [`load`]
+//! drives a gateway over loopback with many clients (`trompe bench load`).
 
 pub mod auth;
 pub mod cli;
@@ -17,7 +18,9 @@ pub mod cluster;
 pub mod codec;
 pub mod hub;
 pub mod limits;
+pub mod load;
 pub mod origin;
+pub mod outbox;
 pub mod server;
 pub mod spec;
 pub mod tls;

@@ -32,6 +32,17 @@ pub struct Limits {
     /// A session's viewpoints are decided at most this often; between
     /// decisions only the newest waits (the page sends at most 20 a second).
     pub viewpoint_interval: Duration,
+    /// Messages read from one session's socket per second at most, after a
+    /// burst of [`READ_BURST`]: past it the server stops reading until the
+    /// rate allows, so a client that floods waits on its own TCP window
+    /// and costs the server no parsing (the page sends at most 20 a second).
+    pub max_messages_per_s: f64,
+    /// Jobs of one session submitted and not finished at once; its other
+    /// requests wait in the session, the best first.
+    pub max_jobs_per_session: usize,
+    /// Bytes queued for one session's client at most, past which its
+    /// lowest-priority impostors are dropped ([`crate::outbox`]).
+    pub max_output_per_session: usize,
 }
 
 impl Default for Limits {
@@ -46,7 +57,38 @@ impl Default for Limits {
             failed_login_burst: 8,
             failed_logins_per_s: 2.0,
             viewpoint_interval: Duration::from_millis(20),
+            max_messages_per_s: 300.0,
+            max_jobs_per_session: 64,
+            max_output_per_session: crate::outbox::DEFAULT_CAP,
         }
+    }
+}
+
+/// Messages a session may send at once before [`Limits::max_messages_per_s`] holds it back.
+pub const READ_BURST: f64 = 64.0;
+
+/// The earliest a session's socket is read again: a generic cell rate
+/// (token bucket) of `rate` messages a second with a burst of
+/// [`READ_BURST`], kept as the theoretical arrival time of the next one.
+#[derive(Clone, Copy, Debug)]
+pub struct ReadPace {
+    interval: Duration,
+    tat: tokio::time::Instant,
+}
+
+impl ReadPace {
+    pub fn new(rate: f64) -> Self {
+        ReadPace { interval: Duration::from_secs_f64(1.0 / rate), tat: tokio::time::Instant::now() }
+    }
+
+    /// Counts one message read at `now`.
+    pub fn read(&mut self, now: tokio::time::Instant) {
+        self.tat = self.tat.max(now) + self.interval;
+    }
+
+    /// When the next message may be read.
+    pub fn next(&self) -> tokio::time::Instant {
+        self.tat.checked_sub(self.interval.mul_f64(READ_BURST)).unwrap_or(self.tat)
     }
 }
 
@@ -157,6 +199,30 @@ impl FailedLogins {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reads_are_paced_to_the_rate_after_a_burst() {
+        let mut pace = ReadPace::new(100.0);
+        let start = tokio::time::Instant::now();
+        // A client that always has another message waiting, for 2 s: each
+        // is read as soon as the pace allows.
+        let (mut now, mut read) = (start, 0);
+        while now < start + Duration::from_secs(2) {
+            now = now.max(pace.next());
+            pace.read(now);
+            read += 1;
+        }
+        // The burst at once, then 100 a second.
+        assert!((READ_BURST as usize + 199..=READ_BURST as usize + 202).contains(&read), "{read} read in 2 s");
+        // An idle client earns its burst back, and no more.
+        let later = now + Duration::from_secs(10);
+        let mut at_once = 0;
+        while pace.next() <= later {
+            pace.read(later);
+            at_once += 1;
+        }
+        assert_eq!(at_once, READ_BURST as usize + 1);
+    }
 
     fn ip(s: &str) -> IpAddr {
         s.parse().unwrap()

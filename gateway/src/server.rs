@@ -11,6 +11,7 @@ use crate::codec;
 use crate::hub::ResultHub;
 use crate::limits::{Connections, FailedLogins, Limits, Slot};
 use crate::origin::AllowedOrigins;
+use crate::outbox::{Kind, Outbox};
 use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{ConnectInfo, State};
 use axum::http::{HeaderMap, StatusCode};
@@ -23,11 +24,12 @@ use hyper_util::rt::{TokioIo, TokioTimer};
 use prost::Message as _;
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::Notify;
 use tower::ServiceExt as _;
 use tower_http::services::ServeDir;
 use trompe_core::camera::Camera;
@@ -54,12 +56,23 @@ pub struct Shared {
     pub token: Token,
     pub settings: Settings,
     pub codec: codec::Policy,
+    /// The most bytes any one session has had queued for its client.
+    pub outgoing_peak: AtomicUsize,
     next_session: AtomicU64,
 }
 
 impl Shared {
     pub fn new(scene: Arc<Scene>, queue: Arc<dyn JobQueue>, hub: Arc<ResultHub>, token: Token, settings: Settings) -> Self {
-        Shared { scene, queue, hub, token, settings, codec: codec::Policy::Zlib, next_session: AtomicU64::new(1) }
+        Shared {
+            scene,
+            queue,
+            hub,
+            token,
+            settings,
+            codec: codec::Policy::Zlib,
+            outgoing_peak: AtomicUsize::new(0),
+            next_session: AtomicU64::new(1),
+        }
     }
 
     /// Session ids start after `base`: gateways sharing one cluster queue
@@ -354,9 +367,8 @@ fn decode(msg: Option<Result<Message, axum::Error>>) -> Result<Option<ClientMess
     }
 }
 
-/// Hands a session's work to the queue and its swap to the client; false
-/// when the client has gone.
-async fn dispatch(work: Work, queue: &dyn JobQueue, tx: &mut Tx) -> bool {
+/// Hands a session's work to the queue and its swap to the client.
+fn dispatch(work: Work, queue: &dyn JobQueue, out: &Out, session: &mut Session) {
     // A cluster queue answers over the network: let the runtime's other tasks run meanwhile.
     tokio::task::block_in_place(|| {
         for key in &work.cancel {
@@ -367,9 +379,59 @@ async fn dispatch(work: Work, queue: &dyn JobQueue, tx: &mut Tx) -> bool {
         }
         queue.submit_all(work.submit);
     });
-    match work.swap {
-        Some(swap) => tx.send(server_message(server_message::Body::Swap(swap))).await.is_ok(),
-        None => true,
+    if let Some(swap) = work.swap {
+        out.push(Kind::Other, server_message::Body::Swap(swap), session);
+    }
+}
+
+/// A session's side of its [`Outbox`]: what it queues, the writer task
+/// sends; what the outbox drops over its cap, the session asks for again.
+struct Out {
+    outbox: Mutex<Outbox>,
+    ready: Notify,
+    shared: Arc<Shared>,
+}
+
+impl Out {
+    fn push(&self, kind: Kind, body: server_message::Body, session: &mut Session) {
+        let lost = self.push_message(kind, server_message(body));
+        for (object, generation) in lost {
+            session.undelivered(object, generation);
+        }
+    }
+
+    fn push_message(&self, kind: Kind, message: Message) -> Vec<crate::outbox::Lost> {
+        let mut outbox = self.outbox.lock().expect("the outbox is never left poisoned");
+        let lost = outbox.push(kind, message);
+        self.shared.outgoing_peak.fetch_max(outbox.bytes(), Ordering::Relaxed);
+        drop(outbox);
+        if !lost.is_empty() {
+            tracing::debug!(count = lost.len(), "dropped impostor updates for a client that reads slowly");
+        }
+        self.ready.notify_one();
+        lost
+    }
+
+    fn stats(&self, session: &mut Session) {
+        let stats = session.stats();
+        self.push(Kind::Stats, server_message::Body::Stats(stats), session);
+    }
+
+    /// Sends what is queued until a send fails (the client has gone) or
+    /// a close has gone out.
+    async fn write(self: Arc<Self>, mut tx: Tx) {
+        loop {
+            let next = self.outbox.lock().expect("the outbox is never left poisoned").pop();
+            match next {
+                Some(m) => {
+                    let closing = matches!(m, Message::Close(_));
+                    if tx.send(m).await.is_err() || closing {
+                        return;
+                    }
+                }
+                None => self.ready.notified().await,
+            }
+        }
     }
 }
 
@@ -417,40 +479,47 @@ async fn login(tx: &mut Tx, rx: &mut Rx, address: IpAddr, gate: &Gate) -> Result
 }
 
 /// An admitted client's session until either side ends it: viewpoints in,
-/// impostors out, a ping every `ping_interval`, closed when nothing has
-/// been heard for `idle_timeout`.
-async fn session(mut tx: Tx, mut rx: Rx, hello: Hello, gate: &Gate) {
+/// impostors out (through its bounded [`Outbox`], sent by a task of its
+/// own so that a client that reads slowly holds up nothing else), a ping
+/// every `ping_interval`, closed when nothing has been heard for
+/// `idle_timeout`.
+async fn session(tx: Tx, mut rx: Rx, hello: Hello, gate: &Gate) {
     let shared = &gate.shared;
     let limits = &gate.edge.limits;
     let id = shared.next_session.fetch_add(1, Ordering::Relaxed);
     tracing::info!(session = id, client = hello.client_name, "session opened");
+    let mut session = Session::new(id, shared.scene.clone(), shared.settings).with_max_jobs_in_flight(limits.max_jobs_per_session);
+    let out =
+        Arc::new(Out { outbox: Mutex::new(Outbox::new(limits.max_output_per_session)), ready: Notify::new(), shared: shared.clone() });
     let start = Camera::from_pose(&shared.scene.start, 60.0, 1024, 768).expect("the scene's start pose is valid");
     let info = shared.scene.info(&start, shared.settings.threshold_px);
-    if tx.send(server_message(server_message::Body::SceneInfo(info))).await.is_err() {
-        return;
-    }
+    out.push(Kind::Other, server_message::Body::SceneInfo(info), &mut session);
+    let mut writer = tokio::spawn(out.clone().write(tx));
     let (results_tx, mut results) = tokio::sync::mpsc::unbounded_channel();
     shared.hub.register(id, results_tx);
-    let mut session = Session::new(id, shared.scene.clone(), shared.settings);
     let mut pings = tokio::time::interval_at(tokio::time::Instant::now() + limits.ping_interval, limits.ping_interval);
     let mut heard = Instant::now();
     // Viewpoints are decided at most once per `viewpoint_interval`; one
     // that comes sooner waits, replaced by any newer one, until then.
     let mut pending: Option<pb::Viewpoint> = None;
     let mut next_decision = tokio::time::Instant::now();
+    let mut pace = crate::limits::ReadPace::new(limits.max_messages_per_s);
     let outcome: Result<(), Refusal> = loop {
         let step = tokio::select! {
-            msg = rx.next() => {
+            // Both the sleep and the read are cancel-safe: a step taken by
+            // another branch loses no message.
+            msg = async { tokio::time::sleep_until(pace.next()).await; rx.next().await } => {
+                pace.read(tokio::time::Instant::now());
                 heard = Instant::now();
                 match decode(msg) {
                     Ok(Some(ClientMessage { body: Some(client_message::Body::Viewpoint(vp)) })) => {
                         if tokio::time::Instant::now() < next_decision {
                             pending = Some(vp);
-                            Ended::Not
                         } else {
                             next_decision = tokio::time::Instant::now() + limits.viewpoint_interval;
-                            on_viewpoint(vp, id, &mut session, &mut tx, shared).await
+                            on_viewpoint(vp, id, &mut session, &out);
                         }
+                        Ended::Not
                     }
                     // Anything else after the Hello is ignored.
                     Ok(Some(_)) => Ended::Not,
@@ -460,10 +529,16 @@ async fn session(mut tx: Tx, mut rx: Rx, hello: Hello, gate: &Gate) {
             }
             _ = tokio::time::sleep_until(next_decision), if pending.is_some() => {
                 next_decision = tokio::time::Instant::now() + limits.viewpoint_interval;
-                on_viewpoint(pending.take().expect("a pending viewpoint"), id, &mut session, &mut tx, shared).await
+                on_viewpoint(pending.take().expect("a pending viewpoint"), id, &mut session, &out);
+                Ended::Not
             }
-            _ = pings.tick() => ping(&mut tx, heard, limits.idle_timeout).await,
-            Some(result) = results.recv() => on_result(result, id, &mut session, &mut tx, shared).await,
+            _ = pings.tick() => ping(&out, heard, limits.idle_timeout),
+            Some(result) = results.recv() => {
+                on_result(result, id, &mut session, &out, shared).await;
+                Ended::Not
+            }
+            // The writer ends only when a send failed: the client has gone.
+            _ = &mut writer => Ended::Closed,
         };
         match step {
             Ended::Not => {}
@@ -471,13 +546,23 @@ async fn session(mut tx: Tx, mut rx: Rx, hello: Hello, gate: &Gate) {
             Ended::Refused(refusal) => break Err(refusal),
         }
     };
-    if let Err(refusal) = &outcome {
-        tracing::warn!(session = id, "closing: {}", refusal.reason);
-        let _ = tx.send(close(refusal)).await;
-    }
     shared.hub.remove(id);
     let dropped = tokio::task::block_in_place(|| shared.queue.cancel_session(id));
-    tracing::info!(session = id, dropped, "session closed");
+    if let Err(refusal) = &outcome {
+        tracing::warn!(session = id, "closing: {}", refusal.reason);
+        // What was queued is of no use now: only the close goes out, and
+        // a client that does not take it within a second is let go.
+        {
+            let mut outbox = out.outbox.lock().expect("the outbox is never left poisoned");
+            outbox.clear();
+            outbox.push(Kind::Other, close(refusal));
+        }
+        out.ready.notify_one();
+        let _ = tokio::time::timeout(Duration::from_secs(1), &mut writer).await;
+    }
+    writer.abort();
+    let (lost, superseded) = out.outbox.lock().expect("the outbox is never left poisoned").dropped();
+    tracing::info!(session = id, dropped, lost, superseded, "session closed");
 }
 
 /// Whether a session goes on after one step.
@@ -488,51 +573,43 @@ enum Ended {
     Refused(Refusal),
 }
 
-impl Ended {
-    /// Not when a send went through, Closed when the client has gone.
-    fn unless_gone(sent: bool) -> Ended {
-        if sent {
-            Ended::Not
-        } else {
-            Ended::Closed
-        }
-    }
-}
-
 /// A ping, or the idle timeout's refusal when nothing has been heard
 /// since `heard` for `idle`.
-async fn ping(tx: &mut Tx, heard: Instant, idle: Duration) -> Ended {
+fn ping(out: &Out, heard: Instant, idle: Duration) -> Ended {
     if heard.elapsed() >= idle {
         return Ended::Refused(Refusal::new(CloseCode::Timeout, format!("nothing heard for {} s, not even a pong", idle.as_secs_f64())));
     }
-    Ended::unless_gone(tx.send(Message::Ping(Default::default())).await.is_ok())
+    out.push_message(Kind::Other, Message::Ping(Default::default()));
+    Ended::Not
 }
 
 /// A viewpoint gets the session's work done and its stats sent.
-async fn on_viewpoint(vp: pb::Viewpoint, id: u64, session: &mut Session, tx: &mut Tx, shared: &Shared) -> Ended {
+fn on_viewpoint(vp: pb::Viewpoint, id: u64, session: &mut Session, out: &Out) {
     // The director's decision is CPU work: off the async threads' duty.
     match tokio::task::block_in_place(|| session.viewpoint(&vp)) {
-        Ok(work) => {
-            if !dispatch(work, shared.queue.as_ref(), tx).await {
-                return Ended::Closed;
-            }
-        }
+        Ok(work) => dispatch(work, out.shared.queue.as_ref(), out, session),
         // A bad viewpoint is reported and skipped; the session keeps what it has.
         Err(e) => tracing::warn!(session = id, "{e}"),
     }
-    Ended::unless_gone(tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_ok())
+    out.stats(session);
 }
 
 /// A finished render: nothing, a swap that needed no image, or an
-/// impostor compressed off the async threads and sent; then the stats.
-async fn on_result(result: JobResult, id: u64, session: &mut Session, tx: &mut Tx, shared: &Shared) -> Ended {
-    let ready = match session.finished(result) {
-        None => return Ended::Not,
+/// impostor compressed off the async threads and queued; then the stats.
+async fn on_result(result: JobResult, id: u64, session: &mut Session, out: &Out, shared: &Shared) {
+    let outcome = session.finished(result);
+    // Its place in the queue goes to the best request waiting in the session.
+    let released = session.release();
+    if !released.is_empty() {
+        tokio::task::block_in_place(|| shared.queue.submit_all(released));
+    }
+    let ready = match outcome {
+        None => return,
         Some(Outcome::Impostor(ready)) => ready,
         Some(Outcome::Nothing(swap)) => {
-            let sent = tx.send(server_message(server_message::Body::Swap(swap))).await.is_ok()
-                && tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_ok();
-            return Ended::unless_gone(sent);
+            out.push(Kind::Other, server_message::Body::Swap(swap), session);
+            out.stats(session);
+            return;
         }
     };
     tracing::debug!(
@@ -545,22 +622,35 @@ async fn on_result(result: JobResult, id: u64, session: &mut Session, tx: &mut T
         "rendered"
     );
     let policy = shared.codec;
-    let (ready, payload, reflectance) = tokio::task::spawn_blocking(move || {
+    let compressed = tokio::task::spawn_blocking(move || {
         let p = codec::choose(&ready.image.rgba, ready.image.width, ready.image.height, policy);
         tracing::debug!(codec = ?p.codec, bytes = p.payload.len(), rms = p.rms, webp = ?p.webp, "compressed");
         let lossless = policy.lossless();
         let r = ready.image.reflectance.as_deref().map(|r| codec::encode(r, lossless)).unwrap_or_default();
         (ready, Payload::new(p.codec, p.payload), Payload::new(lossless, r))
     })
-    .await
-    .expect("compression does not panic");
+    .await;
+    let (ready, payload, reflectance) = match compressed {
+        Ok(done) => done,
+        Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
+        // Cancelled: the runtime is shutting down.
+        Err(_) => return,
+    };
     let update = session.update(&ready, payload, reflectance);
     // A held update may complete its swap now; a near tile's patch asks for its detail.
     let again = update.held || ready.refines;
-    let sent = tx.send(server_message(server_message::Body::Impostor(update))).await.is_ok()
-        && (!again || dispatch(session.redecide(), shared.queue.as_ref(), tx).await)
-        && tx.send(server_message(server_message::Body::Stats(session.stats()))).await.is_ok();
-    Ended::unless_gone(sent)
+    let kind = Kind::Impostor {
+        object: ready.object,
+        generation: ready.generation,
+        priority: ready.priority,
+        held: update.held,
+        ground: ready.drape.is_some(),
+    };
+    out.push(kind, server_message::Body::Impostor(update), session);
+    if again {
+        dispatch(session.redecide(), shared.queue.as_ref(), out, session);
+    }
+    out.stats(session);
 }
 
 #[cfg(test)]

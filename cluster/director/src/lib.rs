@@ -14,6 +14,7 @@
 //! camera meets a fresh image rather than leaving one behind.
 
 pub mod cull;
+pub mod in_flight;
 pub mod nearfield;
 pub mod session;
 
@@ -226,12 +227,19 @@ pub struct Cached {
     /// replaced like any impostor, so it is not asked for again while it
     /// holds.
     pub empty: bool,
+    /// Sent, but dropped on the way for a client that read too slowly: the
+    /// client shows an older image of the object, if any. Judged as wrong
+    /// by any measure, so that it is asked for again.
+    pub lost: bool,
 }
 
 impl Cached {
     /// The key-point error it shows to `cam`, in pixels; none for a ground
-    /// patch, which has no parallax.
+    /// patch, which has no parallax; unbounded for one that was lost.
     pub fn error_px(&self, bounds: &trompe_core::geometry::Aabb, cam: &Camera) -> f64 {
+        if self.lost {
+            return f64::INFINITY;
+        }
         self.target.error_px(bounds, cam)
     }
 }
@@ -276,7 +284,14 @@ impl ImpostorCache {
         self.due_since.entry(r.object).or_insert(now_s);
         self.pending.insert(
             r.object,
-            Cached { target: r.target, generation, requested_s: now_s, expected_lifetime_s: r.expected_lifetime_s, empty: false },
+            Cached {
+                target: r.target,
+                generation,
+                requested_s: now_s,
+                expected_lifetime_s: r.expected_lifetime_s,
+                empty: false,
+                lost: false,
+            },
         );
         generation
     }
@@ -296,7 +311,10 @@ impl ImpostorCache {
             }
             _ if self.shown.get(&object).is_none_or(|s| s.generation < generation) => {
                 let requested_s = self.pending.get(&object).map_or(0.0, |p| p.requested_s);
-                self.shown.insert(object, Cached { target, generation, requested_s, expected_lifetime_s: f64::INFINITY, empty: false });
+                self.shown.insert(
+                    object,
+                    Cached { target, generation, requested_s, expected_lifetime_s: f64::INFINITY, empty: false, lost: false },
+                );
                 Delivery::Interim
             }
             _ => Delivery::Stale,
@@ -307,6 +325,18 @@ impl ImpostorCache {
     pub fn mark_empty(&mut self, object: u32) {
         if let Some(c) = self.shown.get_mut(&object) {
             c.empty = true;
+        }
+    }
+
+    /// Marks the impostor of `generation` shown for `object` as lost on its
+    /// way (see [`Cached::lost`]); false when a newer one is shown.
+    pub fn lose(&mut self, object: u32, generation: u64) -> bool {
+        match self.shown.get_mut(&object) {
+            Some(c) if c.generation == generation => {
+                c.lost = true;
+                true
+            }
+            _ => false,
         }
     }
 

@@ -7,6 +7,7 @@
 //! it undrawn), and the director's retirement of the other side goes out as
 //! an [`pb::ImpostorSwap`] that reveals the held side in the same frame.
 
+use crate::in_flight::InFlight;
 use crate::{decide, CostModel, ImpostorCache, Settings, View, LOOK_BAND_LEAD_S, LOOK_MEMORY_S, MAX_LOOK_BAND, MIN_TURN_RATE};
 use std::collections::HashSet;
 use std::sync::Arc;
@@ -57,6 +58,9 @@ pub struct Ready {
     pub drape: Option<pb::HeightGrid>,
     pub viewpoint_seq: u64,
     pub render_ms: f64,
+    /// The priority its job was last ranked at: what an outgoing queue
+    /// over its cap drops first is the lowest.
+    pub priority: f64,
     /// A near tile's patch, coarse: its detail blocks near the eye follow,
     /// so the session is to decide again once this one is sent (a still
     /// client sends no new viewpoint to ask for them).
@@ -96,6 +100,9 @@ pub struct Session {
     predicted: u64,
     sent: u64,
     bytes: u64,
+    /// Its jobs in the queue, and those waiting for a place there.
+    flight: InFlight,
+    undelivered: u64,
 }
 
 /// What one viewpoint asks of the job queue.
@@ -131,7 +138,28 @@ impl Session {
             predicted: 0,
             sent: 0,
             bytes: 0,
+            flight: InFlight::new(usize::MAX),
+            undelivered: 0,
         }
+    }
+
+    /// This session with at most `cap` jobs in the queue at once (at least
+    /// one); its other requests wait, the best first, and go out from
+    /// [`Session::release`] as jobs finish. Without it, none wait.
+    pub fn with_max_jobs_in_flight(mut self, cap: usize) -> Self {
+        self.flight = InFlight::new(cap);
+        self
+    }
+
+    /// The jobs that have a place in the queue now that others finished:
+    /// to submit after [`Session::finished`].
+    pub fn release(&mut self) -> Vec<Job> {
+        self.flight.release()
+    }
+
+    /// Jobs submitted and not finished, and requests waiting to be.
+    pub fn jobs_in_flight(&self) -> (usize, usize) {
+        (self.flight.in_flight(), self.flight.waiting())
     }
 
     /// This session with the render cost model `cost` to start from
@@ -196,15 +224,19 @@ impl Session {
         for object in d.cancelled {
             if self.cache.abandon(object).is_some() {
                 self.cancelled += 1;
-                work.cancel.push(key(object));
+                if self.flight.cancel(object) {
+                    work.cancel.push(key(object));
+                }
             }
         }
         work.swap = self.retire(&d.retired);
-        work.reprioritize = d.reprioritized.into_iter().map(|(o, p)| (key(o), p)).collect();
+        let flight = &mut self.flight;
+        work.reprioritize = d.reprioritized.into_iter().filter(|(o, p)| flight.reprioritize(*o, *p)).map(|(o, p)| (key(o), p)).collect();
         self.requested += d.requests.len() as u64;
         self.predicted += d.requests.iter().filter(|r| r.predicted).count() as u64;
+        let mut wanted = Vec::with_capacity(d.requests.len());
         for r in d.requests {
-            work.submit.push(Job {
+            wanted.push(Job {
                 key: key(r.object),
                 generation: self.cache.request(&r, view.time_s),
                 target: r.target,
@@ -212,6 +244,7 @@ impl Session {
                 viewpoint_seq: self.last_seq,
             });
         }
+        work.submit = self.flight.admit(wanted);
         work
     }
 
@@ -219,6 +252,7 @@ impl Session {
     /// object; superseded ones and failures give `None`.
     pub fn finished(&mut self, r: JobResult) -> Option<Outcome> {
         let object = r.key.object;
+        let priority = self.flight.finished(object, r.generation);
         if let (Ok(img), false) = (&r.image, r.reused) {
             self.cache.cost.observe((img.width * img.height) as f64, r.render_ms);
         }
@@ -243,6 +277,7 @@ impl Session {
                     image,
                     viewpoint_seq: r.viewpoint_seq,
                     render_ms: r.render_ms,
+                    priority,
                     refines: matches!(r.target, RenderTarget::Ground(p) if p.level > 0),
                 }))
             }
@@ -258,6 +293,21 @@ impl Session {
                 None
             }
         }
+    }
+
+    /// An update sent for `object` was dropped before it reached the client
+    /// (its outgoing queue was over its cap): the session asks for the
+    /// object again when it next decides, as if its image were wrong. The
+    /// client keeps what it showed; a newer image since is not touched.
+    pub fn undelivered(&mut self, object: u32, generation: u64) {
+        if self.cache.lose(object, generation) {
+            self.undelivered += 1;
+        }
+    }
+
+    /// Updates dropped before they reached the client.
+    pub fn undelivered_count(&self) -> u64 {
+        self.undelivered
     }
 
     /// Drops `objects` from what the client has: the swap that retires
@@ -488,6 +538,47 @@ mod tests {
         assert_eq!((st.viewpoint_seq, st.jobs_pending), (1, 0));
         assert_eq!(st.impostors_sent as usize, jobs.len());
         assert_eq!(st.bytes_sent as usize, 5 * jobs.len());
+    }
+
+    /// With a cap, a viewpoint's requests beyond it wait in the session;
+    /// each finished job lets the best waiting one out, until every
+    /// request has been rendered and sent, never more than the cap at once.
+    #[test]
+    fn jobs_beyond_the_cap_wait_and_go_out_as_others_finish() {
+        let mut s = session().with_max_jobs_in_flight(3);
+        let mut queued = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
+        let wanted = s.stats().jobs_pending as usize;
+        assert!(wanted > 3, "the first view wants more than the cap: {wanted}");
+        assert_eq!((queued.len(), s.jobs_in_flight()), (3, (3, wanted - 3)));
+        let mut sent = HashSet::new();
+        while let Some(j) = queued.pop() {
+            assert!(s.jobs_in_flight().0 <= 3);
+            if let Some(Outcome::Impostor(ready)) = s.finished(result(&j)) {
+                assert!(sent.insert(ready.object), "{} sent twice", ready.object);
+            }
+            let next = s.release();
+            assert!(next.len() <= 1, "one finished, one released: {next:?}");
+            queued.extend(next);
+        }
+        assert_eq!(sent.len(), wanted, "every request is rendered in the end");
+        assert_eq!((s.stats().jobs_pending, s.jobs_in_flight()), (0, (0, 0)));
+    }
+
+    /// An update dropped on its way is asked for again at the same view;
+    /// one superseded since (a newer generation shown) is not.
+    #[test]
+    fn an_undelivered_update_is_asked_for_again() {
+        let mut s = session();
+        let jobs = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
+        let sent = deliver_all(&mut s, &jobs);
+        let lost = sent.iter().find(|u| u.drape.is_none() && !u.held).expect("an impostor was sent");
+        assert!(s.viewpoint(&vp(2, 0.0)).unwrap().submit.iter().all(|j| j.key.object != lost.object_id), "settled");
+        s.undelivered(lost.object_id, lost.generation - 1);
+        assert_eq!(s.undelivered_count(), 0, "an older generation than the one shown changes nothing");
+        s.undelivered(lost.object_id, lost.generation);
+        assert_eq!(s.undelivered_count(), 1);
+        let again = s.viewpoint(&vp(3, 0.0)).unwrap().submit;
+        assert!(again.iter().any(|j| j.key.object == lost.object_id), "the lost update is asked for again: {again:?}");
     }
 
     #[test]

@@ -26,6 +26,7 @@ pub const TOKEN: &str = "sesame";
 pub struct Running {
     pub port: u16,
     pub scene: Arc<trompe_core::scene::Scene>,
+    pub shared: Arc<server::Shared>,
     _pool: trompe_queue::worker::WorkerPool,
     _dir: tempfile::TempDir,
 }
@@ -53,8 +54,9 @@ pub async fn start_with(edge: Edge) -> Running {
     let listener = server::bind("127.0.0.1", 0).await.unwrap();
     let port = listener.local_addr().unwrap().port();
     let web = dir.path().to_owned();
-    tokio::spawn(async move { server::serve(listener, web, shared, edge).await.unwrap() });
-    Running { port, scene, _pool: pool, _dir: dir }
+    let serving = shared.clone();
+    tokio::spawn(async move { server::serve(listener, web, serving, edge).await.unwrap() });
+    Running { port, scene, shared, _pool: pool, _dir: dir }
 }
 
 pub fn client(body: client_message::Body) -> Message {

@@ -10,6 +10,7 @@
 //!   trompe bench terrain              tile impostors: simplified terrain against the full grid
 //!   trompe bench gpu                  eq. 1's GPU model fitted (appendix A)
 //!   trompe bench cluster              the same through Redis and worker processes
+//!   trompe bench load                 many clients, a slow reader and a flood against a loopback gateway
 //!   trompe bench composite            a browser frame composited natively
 //!   trompe bench numerics             degenerate cases and magnitudes, the error estimate calibrated
 
@@ -17,6 +18,7 @@ mod cluster;
 mod composite;
 mod gpu;
 mod light;
+mod load;
 mod numerics;
 mod path;
 mod suite;
@@ -202,6 +204,10 @@ enum BenchCommand {
         #[arg(long, default_value = "target/bench/numerics")]
         out: PathBuf,
     },
+    /// Logged-in clients walking against a gateway on loopback, with a slow
+    /// reader and a flood client: errors, viewpoint-to-impostor latency,
+    /// the flood's decided rate and resident memory each second.
+    Load(load::LoadArgs),
     /// Impostors/s and finished Mpix/s for 1..N worker threads, and bytes per impostor.
     Throughput {
         /// Largest worker count to measure.
@@ -235,6 +241,7 @@ fn main() -> Result<()> {
             cluster::bench(&renderer, &jobs, workers.max(1), &spec.namespace(), &spec.to_json())
         }
         Some(BenchCommand::Numerics { out }) => numerics::bench_numerics(&out),
+        Some(BenchCommand::Load(a)) => load::bench_load(a),
         None => suite::bench_suite(b),
     }
 }

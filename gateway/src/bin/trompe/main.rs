@@ -34,7 +34,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Serve the campus to browsers: web client and WebSocket on one port.
-    Serve(serve::ServeArgs),
+    Serve(Box<serve::ServeArgs>),
     /// Render jobs from a cluster's Redis queue for the gateways that share it.
     Worker(worker::WorkerArgs),
     /// Render one full reference frame of the scene from a camera.
@@ -73,7 +73,7 @@ fn main() -> Result<()> {
     }
     trompe_gateway::cli::init_logging();
     match cli.command {
-        Command::Serve(a) => serve::serve(a),
+        Command::Serve(a) => serve::serve(*a),
         Command::Worker(a) => worker::worker(a),
         Command::Render(a) => render::render(a),
         Command::Sun(a) => sun::sun(a),

@@ -101,6 +101,19 @@ struct EdgeArgs {
     /// decisions only the newest waits.
     #[arg(long, default_value_t = 1.0 / Limits::default().viewpoint_interval.as_secs_f64())]
     max_viewpoints_per_second: f64,
+    /// Messages read from one session's socket per second at most (after
+    /// a burst of 64); a client sending faster waits on its own socket.
+    #[arg(long, default_value_t = Limits::default().max_messages_per_s)]
+    max_messages_per_second: f64,
+    /// Jobs one session has in the render queue at once; its other
+    /// requests wait in the session, the best first, until some finish.
+    #[arg(long, default_value_t = Limits::default().max_jobs_per_session)]
+    max_jobs_per_session: usize,
+    /// Bytes queued for one session's client at most (a client that reads
+    /// slowly): past them, impostors superseded by a newer image are
+    /// dropped, then the lowest-priority ones, to be asked for again.
+    #[arg(long, value_name = "BYTES", default_value_t = Limits::default().max_output_per_session)]
+    max_output_per_session: usize,
     /// Serve https:// and wss:// with this PEM certificate chain (leaf
     /// first); needs --tls-key.
     #[arg(long, value_name = "PEM", requires = "tls_key")]
@@ -118,6 +131,17 @@ impl EdgeArgs {
         };
         anyhow::ensure!(self.max_connections > 0 && self.max_connections_per_address > 0, "the connection caps must be at least 1");
         anyhow::ensure!(self.failed_login_burst > 0, "--failed-login-burst must be at least 1");
+        anyhow::ensure!(self.max_jobs_per_session > 0, "--max-jobs-per-session must be at least 1");
+        anyhow::ensure!(
+            self.max_messages_per_second >= 1.0 && self.max_messages_per_second.is_finite(),
+            "--max-messages-per-second must be a number of at least 1, not {}",
+            self.max_messages_per_second
+        );
+        anyhow::ensure!(
+            self.max_output_per_session >= 64 * 1024,
+            "--max-output-per-session must be at least 65536 bytes (one impostor), not {}",
+            self.max_output_per_session
+        );
         anyhow::ensure!(
             self.failed_logins_per_second > 0.0 && self.failed_logins_per_second.is_finite(),
             "--failed-logins-per-second must be a positive number"
@@ -133,6 +157,9 @@ impl EdgeArgs {
             failed_login_burst: self.failed_login_burst,
             failed_logins_per_s: self.failed_logins_per_second,
             viewpoint_interval: seconds("max-viewpoints-per-second (its inverse)", 1.0 / self.max_viewpoints_per_second)?,
+            max_messages_per_s: self.max_messages_per_second,
+            max_jobs_per_session: self.max_jobs_per_session,
+            max_output_per_session: self.max_output_per_session,
         };
         let tls = match (&self.tls_cert, &self.tls_key) {
             (Some(cert), Some(key)) => Some(trompe_gateway::tls::server_config(cert, key)?),
