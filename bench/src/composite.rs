@@ -523,14 +523,21 @@ impl Compositor {
     }
 }
 
-/// The detail octaves as a WGSL constant, from the table the renderer uses.
+/// The detail octaves and the water texels' alpha as WGSL constants, from
+/// the table and value the renderer uses.
 fn detail_octaves_wgsl() -> String {
     let rows: Vec<String> = OCTAVES
         .iter()
         .flatten()
         .map(|o| format!("vec4<f32>({:?}, {:?}, {}.0, {}.0)", o.wavelength as f32, o.amplitude, o.seed, cells_per_period(o)))
         .collect();
-    format!("var<private> DETAIL_OCTAVES: array<vec4<f32>, {}> = array<vec4<f32>, {}>({});\n", rows.len(), rows.len(), rows.join(", "))
+    format!(
+        "var<private> DETAIL_OCTAVES: array<vec4<f32>, {}> = array<vec4<f32>, {}>({});\nconst WATER_ALPHA: f32 = {}.0;\n",
+        rows.len(),
+        rows.len(),
+        rows.join(", "),
+        trompe_core::ground_detail::WATER_ALPHA
+    )
 }
 
 /// A ground patch's triangles as `web/src/nearfield.ts` makeDrapeGeometry
@@ -818,6 +825,44 @@ mod tests {
 
         let plain = c.draw(&cam, &quad(None)).unwrap();
         assert!(plain.rgba.chunks(4).all(|p| p[..3] == [0, 0, 0]), "no reflectance, no reflection");
+    }
+
+    /// A black ground patch of water (alpha WATER_ALPHA) seen from 2 m up:
+    /// every pixel on it is the reference renderer's reflection about the
+    /// vertical along its ray, as `trompe render` adds to water; the same
+    /// patch marked grass has no reflection.
+    #[test]
+    fn water_in_a_ground_patch_mirrors_the_sky_as_the_reference_renderer_does() {
+        use trompe_core::ground_detail::{DetailKind, WATER_ALPHA};
+        let scene = synthetic::generate(&synthetic::Params { size: 320.0, tiles: 2, buildings: 0, trees: 0, ..Default::default() });
+        let (w, h) = (64, 48);
+        let mut c = Compositor::new(w, h, &scene.sky, scene.tiles).unwrap();
+        let cam = Camera::look(DVec3::new(0.0, -20.0, 2.0), DVec3::new(0.0, 1.0, -0.3), DVec3::Z, 60.0, w, h).unwrap();
+        let corners =
+            [DVec3::new(-60.0, 60.0, 0.0), DVec3::new(60.0, 60.0, 0.0), DVec3::new(60.0, -60.0, 0.0), DVec3::new(-60.0, -60.0, 0.0)];
+        let grid = HeightGrid { min_x: -60.0, min_y: -60.0, spacing: 30.0, nx: 5, ny: 5, heights: vec![0.0; 25] };
+        let lake = |alpha: u8| Image { width: 16, height: 16, rgba: [0, 0, 0, alpha].repeat(16 * 16), reflectance: None };
+        let img = c.draw(&cam, &patch(corners, lake(WATER_ALPHA), Some(grid.clone()))).unwrap();
+        let (mut worst, mut on): (f32, usize) = (0.0, 0);
+        for y in 0..h {
+            for x in 0..w {
+                let d = cam.ray_dir(x as f64 + 0.5, y as f64 + 0.5).normalize();
+                let p = cam.eye + d * (-cam.eye.z / d.z);
+                if d.z >= -0.05 || p.truncate().abs().max_element() > 55.0 {
+                    continue;
+                }
+                on += 1;
+                let want = reflection(&scene, d, glam::Vec3::Z);
+                for k in 0..3 {
+                    worst = worst.max((img.rgba[((y * w + x) * 4) as usize + k] as f32 - 255.0 * want[k]).abs());
+                }
+            }
+        }
+        assert!(on > (w * h / 3) as usize, "the lake covers {on} pixels");
+        assert!(worst <= 1.5, "off by {worst} of 255 from the reference's reflection");
+        let grass = c.draw(&cam, &patch(corners, lake(DetailKind::Grass.alpha()), Some(grid))).unwrap();
+        let lit = grass.rgba.chunks(4).zip(img.rgba.chunks(4)).filter(|(g, w)| g[..3] == [0, 0, 0] && w[..3] != [0, 0, 0]).count();
+        assert!(lit > on / 2, "black grass stays black where black water mirrors the sky: {lit} pixels");
     }
 
     fn patch(corners: [DVec3; 4], image: Image, drape: Option<HeightGrid>) -> Vec<Quad> {

@@ -4,10 +4,11 @@
 // at every sample, origins far from zero included.
 import { readFileSync } from "node:fs";
 import { describe, expect, it } from "vitest";
-import { DETAIL_OCTAVES, detailFromOrigin, kindOfAlpha, lattice, lowbias32, PERIOD_M } from "./ground-detail";
+import { DETAIL_OCTAVES, detailFromOrigin, kindOfAlpha, lattice, lowbias32, PERIOD_M, WATER_ALPHA } from "./ground-detail";
 
 interface Golden {
   period: number;
+  water_alpha: number;
   octaves: { wavelength: number; amplitude: number; seed: number }[][];
   lattice: [number, number, number, number][];
   samples: { kind: number; cell: [number, number]; local: [number, number]; footprint: number; detail: number }[];
@@ -47,5 +48,7 @@ describe("ground detail", () => {
 
   it("reads the kind from a patch's alpha", () => {
     expect([255, 254, 253, 252, 251, 0].map(kindOfAlpha)).toEqual([0, 1, 2, 3, 0, 0]);
+    expect(WATER_ALPHA).toBe(golden.water_alpha);
+    expect(kindOfAlpha(WATER_ALPHA)).toBe(0);
   });
 });

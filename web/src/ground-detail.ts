@@ -1,7 +1,7 @@
 // The ground's detail texture (grass blades, asphalt grain, paving grit), added
 // per pixel to draped ground patches: the server leaves it out of them, as it
 // is finer than any texel it sends, and names each texel's kind in the
-// patch's alpha (255 - kind; 255 none). The model is
+// patch's alpha (255 - kind; 255 none; WATER_ALPHA water). The model is
 // cluster/core/src/ground_detail.rs; GROUND_DETAIL_GLSL is its
 // detail_from_origin, and detailFromOrigin below the same in TypeScript, both
 // pinned by proto/golden/ground-detail.json (ground-detail.test.ts, and the
@@ -39,7 +39,13 @@ export const DETAIL_OCTAVES: readonly (readonly Octave[])[] = [
 /** The period (metres) on which every octave's lattice lines up. */
 export const PERIOD_M = 0.6;
 
-/** The detail kind a ground patch's alpha byte names (0: none). */
+/**
+ * A ground patch's alpha byte on water (WATER_ALPHA in ground_detail.rs):
+ * no detail kind, so no grain.
+ */
+export const WATER_ALPHA = 128;
+
+/** The detail kind a ground patch's alpha byte names (0: none, as on water). */
 export function kindOfAlpha(a: number): number {
   const k = 255 - a;
   return k >= 1 && k <= DETAIL_OCTAVES.length ? k : 0;

@@ -177,14 +177,24 @@ fn srgb_encode(l0: vec3<f32>) -> vec3<f32> {
 // A draped ground patch: opaque, its alpha naming each texel's detail
 // texture (255 - kind), which multiplies the texel's albedo, hence its
 // linear radiance, at the pixel's footprint on the ground (distance over
-// the focal length in pixels, as the renderer's).
+// the focal length in pixels, as the renderer's). Water texels (alpha
+// WATER_ALPHA, prepended) add the sky along the mirror direction about the
+// vertical as glass does (web/src/shaders/ground.frag.glsl).
 @fragment
 fn ground_fs(v: QuadOut) -> @location(0) vec4<f32> {
   let c = textureSample(image, linear, v.uv);
   let size = vec2<i32>(textureDimensions(image));
   let at = clamp(vec2<i32>(floor(v.uv * vec2<f32>(size))), vec2<i32>(0), size - 1);
-  let kind = u32(round((1.0 - textureLoad(image, at, 0).a) * 255.0));
+  let alpha = round(textureLoad(image, at, 0).a * 255.0);
+  let kind = u32(255.0 - alpha);
   let footprint = length(v.from_eye) * 2.0 * sky.view.z / sky.view.y;
   let d = ground_detail(kind, v.cell, v.ground, footprint);
-  return vec4<f32>(srgb_encode(srgb_decode(c.rgb) * d), 1.0) * v.opacity;
+  var rgb = srgb_encode(srgb_decode(c.rgb) * d);
+  let f0 = sky.glass.x;
+  if (alpha == WATER_ALPHA && f0 > 0.0) {
+    let e = normalize(v.from_eye);
+    let f = f0 + (1.0 - f0) * pow(1.0 - clamp(-e.z, 0.0, 1.0), 5.0);
+    rgb = rgb + f * sky_lookup(vec3<f32>(e.xy, -e.z));
+  }
+  return vec4<f32>(rgb, 1.0) * v.opacity;
 }

@@ -48,6 +48,11 @@ pub const OCTAVES: [[Octave; 2]; 3] = [
     [octave(0.01, 0.1, 15), octave(0.05, 0.06, 16)],
 ];
 
+/// The alpha byte of a ground patch's water texels: no detail kind (so no
+/// grain), and the mark by which a client that mirrors the sky in window
+/// glass may mirror it in water too (level, by the same Fresnel term).
+pub const WATER_ALPHA: u8 = 128;
+
 /// Footprint (metres) from which every octave has faded out: a third of the
 /// longest wavelength. A sample this coarse has detail exactly 1.
 pub const FINEST_SHIPPED_M: f64 = 0.05 / 3.0;
@@ -55,12 +60,24 @@ pub const FINEST_SHIPPED_M: f64 = 0.05 / 3.0;
 impl DetailKind {
     pub const ALL: [DetailKind; 3] = [DetailKind::Grass, DetailKind::Asphalt, DetailKind::Paving];
 
-    /// The detail texture of ground class `class`.
-    pub fn of(class: GroundClass) -> Self {
+    /// The detail texture of ground class `class`, if it has one: water
+    /// has no grain (its texels carry [`WATER_ALPHA`]).
+    pub fn of(class: GroundClass) -> Option<Self> {
         match class {
-            GroundClass::Grass | GroundClass::Footprint => DetailKind::Grass,
-            GroundClass::Road | GroundClass::Parking => DetailKind::Asphalt,
-            GroundClass::Sidewalk => DetailKind::Paving,
+            GroundClass::Grass | GroundClass::Footprint => Some(DetailKind::Grass),
+            GroundClass::Road | GroundClass::Parking => Some(DetailKind::Asphalt),
+            GroundClass::Sidewalk => Some(DetailKind::Paving),
+            GroundClass::Water => None,
+        }
+    }
+
+    /// The alpha byte of a ground patch's texel of ground class `class`:
+    /// its detail kind's, or [`WATER_ALPHA`] for water.
+    pub fn alpha_of_class(class: GroundClass) -> u8 {
+        match (class, DetailKind::of(class)) {
+            (GroundClass::Water, _) => WATER_ALPHA,
+            (_, Some(kind)) => kind.alpha(),
+            (_, None) => 255,
         }
     }
 
@@ -263,6 +280,9 @@ mod tests {
             assert_eq!(DetailKind::from_alpha(kind.alpha()), Some(kind));
         }
         assert_eq!(DetailKind::from_alpha(255), None);
+        assert_eq!(DetailKind::from_alpha(WATER_ALPHA), None, "water has no grain");
+        assert_eq!(DetailKind::alpha_of_class(GroundClass::Water), WATER_ALPHA);
+        assert_eq!(DetailKind::alpha_of_class(GroundClass::Road), DetailKind::Asphalt.alpha());
     }
 
     /// The golden vectors every implementation is checked against: the
@@ -303,8 +323,9 @@ mod tests {
             }
         }
         let golden = json!({
-            "about": "The ground detail texture (cluster/core/src/ground_detail.rs): golden values for its GLSL and WGSL ports. kind: 1 grass, 2 asphalt, 3 paving; octaves[kind - 1]; lattice: [i, j, seed, value]; detail at cell * period + local (metres) with a pixel footprint (metres).",
+            "about": "The ground detail texture (cluster/core/src/ground_detail.rs): golden values for its GLSL and WGSL ports. kind: 1 grass, 2 asphalt, 3 paving (a patch texel's alpha is 255 - kind, 255 none, water_alpha water: no grain); octaves[kind - 1]; lattice: [i, j, seed, value]; detail at cell * period + local (metres) with a pixel footprint (metres).",
             "period": PERIOD_M,
+            "water_alpha": WATER_ALPHA,
             "octaves": octaves,
             "lattice": lattice_values,
             "samples": samples,

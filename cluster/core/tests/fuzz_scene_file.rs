@@ -45,7 +45,8 @@ fn class() -> impl Strategy<Value = GroundClass> {
         Just(GroundClass::Sidewalk),
         Just(GroundClass::Road),
         Just(GroundClass::Parking),
-        Just(GroundClass::Footprint)
+        Just(GroundClass::Footprint),
+        Just(GroundClass::Water)
     ]
 }
 
@@ -63,10 +64,16 @@ fn elevation() -> impl Strategy<Value = Elevation> {
 }
 
 fn source() -> impl Strategy<Value = SceneSource> {
-    let building =
-        (polygon(), prop::collection::vec(polygon(), 0..2), number(), any::<bool>()).prop_map(|(footprint, holes, height, hipped)| {
-            Building { name: "b".into(), footprint, holes, height, roof: if hipped { RoofShape::Hipped } else { RoofShape::Flat } }
-        });
+    let building = (polygon(), prop::collection::vec(polygon(), 0..2), number(), number(), any::<bool>()).prop_map(
+        |(footprint, holes, height, min_height, hipped)| Building {
+            name: "b".into(),
+            footprint,
+            holes,
+            height,
+            min_height,
+            roof: if hipped { RoofShape::Hipped } else { RoofShape::Flat },
+        },
+    );
     let tree = (point(), number(), any::<u64>(), 0..3u8).prop_map(|(position, height, seed, s)| Tree {
         position,
         species: [Species::Broadleaf, Species::Conifer, Species::Columnar][s as usize],
@@ -78,7 +85,13 @@ fn source() -> impl Strategy<Value = SceneSource> {
         polygon,
         holes,
     });
-    let way = (class(), prop::collection::vec(point(), 0..5), number()).prop_map(|(class, points, width)| Way { class, points, width });
+    let end = |k: u8| [WayEnd::Round, WayEnd::Flat, WayEnd::Square][k as usize];
+    let way = (class(), prop::collection::vec(point(), 0..5), number(), 0..3u8, 0..3u8).prop_map(move |(class, points, width, a, b)| Way {
+        class,
+        points,
+        width,
+        ends: [end(a), end(b)],
+    });
     let photo =
         (number(), number(), number(), 0usize..4, 0usize..4, any::<bool>()).prop_map(|(min_x, max_y, pixel_size, width, height, exact)| {
             let n = if exact { width * height * 3 } else { width * height * 3 + 1 };
@@ -128,6 +141,7 @@ fn valid() -> SceneSource {
             footprint: vec![DVec2::new(0.0, 0.0), DVec2::new(10.0, 0.0), DVec2::new(10.0, 6.0), DVec2::new(0.0, 6.0)],
             holes: vec![],
             height: 12.0,
+            min_height: 0.0,
             roof: RoofShape::Hipped,
         }],
         trees: vec![Tree { position: DVec2::new(-20.0, 15.0), species: Species::Broadleaf, height: 9.0, seed: 5 }],
@@ -136,7 +150,12 @@ fn valid() -> SceneSource {
             polygon: vec![DVec2::new(-30.0, -30.0), DVec2::new(-20.0, -30.0), DVec2::new(-20.0, -20.0)],
             holes: vec![],
         }],
-        ways: vec![Way { class: GroundClass::Road, points: vec![DVec2::new(-35.0, 0.0), DVec2::new(35.0, 0.0)], width: 6.0 }],
+        ways: vec![Way {
+            class: GroundClass::Road,
+            points: vec![DVec2::new(-35.0, 0.0), DVec2::new(35.0, 0.0)],
+            width: 6.0,
+            ends: Default::default(),
+        }],
         orthophoto: None,
     }
 }

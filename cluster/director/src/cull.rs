@@ -148,7 +148,8 @@ impl Occlusion {
 /// lowest wall top (its eaves): walls and roof close it, and below it lies
 /// the ground.
 /// Buildings the eye stands in or over are left out: a line from inside
-/// need not cross their walls.
+/// need not cross their walls; so are parts floating over the ground
+/// (min_height), which lines of sight may pass under.
 fn building_columns(scene: &Scene, eye: DVec3) -> Vec<Column> {
     let mut out = Vec::new();
     for g in scene.objects.iter().filter(|o| o.kind == NodeKind::Building) {
@@ -173,6 +174,13 @@ fn building_columns(scene: &Scene, eye: DVec3) -> Vec<Column> {
             continue;
         }
         let centre = walls.iter().map(|w| w[0]).sum::<DVec2>() / walls.len() as f64;
+        // A standing building's walls reach below the lowest ground under
+        // it, into their foundation; a floating part's start above it.
+        let foot = g.children.iter().map(|c| &scene.objects[*c as usize]).filter(|w| w.kind == NodeKind::Wall).map(|w| w.bounds.min.z);
+        let ground = walls.iter().map(|w| w[0]).chain([centre]).map(|p| scene.terrain.sample(p.x, p.y)).fold(f64::INFINITY, f64::min);
+        if foot.fold(f64::NEG_INFINITY, f64::max) > ground {
+            continue;
+        }
         // Inside: an odd number of edges cross the ray to +x.
         let crossings = walls
             .iter()
@@ -212,6 +220,11 @@ mod tests {
 
     /// A 60 m cone 150 m in radius in a 640 m square plane.
     fn hill() -> Scene {
+        hill_with(0.0)
+    }
+
+    /// [`hill`], its hall's walls starting `min_height` over the ground.
+    fn hill_with(min_height: f64) -> Scene {
         let h = cone_in_plane(129, 5.0, 60.0, 150.0);
         let src = SceneSource {
             name: "Hill".into(),
@@ -225,6 +238,7 @@ mod tests {
                 footprint: vec![DVec2::new(-250.0, 200.0), DVec2::new(-200.0, 200.0), DVec2::new(-200.0, 240.0), DVec2::new(-250.0, 240.0)],
                 holes: vec![],
                 height: 20.0,
+                min_height,
                 roof: RoofShape::Flat,
             }],
             trees: vec![],
@@ -267,6 +281,15 @@ mod tests {
         // The hall itself is not hidden by its own square.
         let hall = s.objects.iter().find(|o| o.kind == NodeKind::Building).unwrap();
         assert!(!o.hides(&hall.bounds));
+    }
+
+    #[test]
+    fn a_part_floating_over_the_ground_hides_nothing() {
+        let behind = boxed((-228.0, 300.0, 0.0), (-222.0, 305.0, 5.0));
+        let eye = DVec3::new(-225.0, 100.0, 2.0);
+        assert!(Occlusion::new(&hill_with(0.0), eye).unwrap().hides(&behind), "the hall on the ground hides it");
+        // The same hall from 6 m up: lines of sight pass under it.
+        assert!(!Occlusion::new(&hill_with(6.0), eye).unwrap().hides(&behind), "seen under the floating part");
     }
 
     /// Conservative: from random eyes over the campus, no object the

@@ -1,18 +1,20 @@
 //! From OpenStreetMap tags to scene features: buildings (ways and
 //! multipolygon relations with `building=*`), `natural=tree` nodes,
-//! `highway=*` ways, and grass, park, parking and paved pedestrian areas
-//! (squares), each projected into the scene's UTM frame relative to its
-//! origin.
+//! `highway=*` ways (polygons of their width, flat-ended where they end
+//! free), building parts (Simple 3D Buildings), and grass, park, parking,
+//! water and paved pedestrian areas (squares), each projected into the
+//! scene's UTM frame relative to its origin.
 //!
 //! Tag meanings follow the OSM wiki (Key:height, Key:building:levels,
-//! Key:highway, Key:width).
+//! Key:highway, Key:width, Simple 3D Buildings, Key:water).
 
 use super::osm::{tag, MemberKind, OsmData, Tags};
 use super::{ImportError, Skipped};
 use glam::DVec2;
+use std::collections::HashMap;
 use std::path::Path;
 use trompe_core::scene::build::check_building;
-use trompe_core::scene::source::{Building, GroundArea, GroundClass, Polygon, RoofShape, Species, Tree, Way};
+use trompe_core::scene::source::{Building, GroundArea, GroundClass, Polygon, RoofShape, Species, Tree, Way, WayEnd};
 
 /// Storey height for `building:levels` (the OSM wiki's rule of thumb).
 pub const LEVEL_HEIGHT_M: f64 = 3.0;
@@ -82,6 +84,39 @@ fn highway_class(v: &str) -> Option<(GroundClass, f64)> {
         // bus_guideway...: nothing to paint on the ground.
         _ => return None,
     })
+}
+
+/// A way painted on the ground: `highway=*` of a known class, not an area.
+fn is_painted_way(tags: &Tags) -> bool {
+    let area = tag(tags, "area") == Some("yes") || area_class(tags).is_some();
+    !area && tag(tags, "highway").and_then(highway_class).is_some()
+}
+
+/// How many painted ways pass through or end at each node.
+fn way_joins(data: &OsmData) -> HashMap<i64, u32> {
+    let mut joins = HashMap::new();
+    for w in data.ways.values().filter(|w| is_painted_way(&w.tags)) {
+        let mut nodes = w.refs.clone();
+        nodes.sort_unstable();
+        nodes.dedup();
+        for n in nodes {
+            *joins.entry(n).or_insert(0) += 1;
+        }
+    }
+    joins
+}
+
+/// A way's ends: round where it meets another painted way (so that the
+/// two cover their corner) or closes on itself, flat where it ends free,
+/// so that a short, wide way (steps 64 m wide) is a strip of its length.
+fn way_ends(refs: &[i64], joins: &HashMap<i64, u32>) -> [WayEnd; 2] {
+    let closed = refs.len() > 2 && refs.first() == refs.last();
+    let end = |n: Option<&i64>| match n {
+        _ if closed => WayEnd::Round,
+        Some(n) if joins.get(n).copied().unwrap_or(0) > 1 => WayEnd::Round,
+        _ => WayEnd::Flat,
+    };
+    [end(refs.first()), end(refs.last())]
 }
 
 /// A length tag: metres, with an optional "m", or feet with "ft" or "'".
@@ -196,12 +231,14 @@ fn is_paved_area(tags: &Tags) -> bool {
 }
 
 /// The areas a feature may be, from its tags: parking, paving (drawn as
-/// pavement, like sidewalks), grass.
+/// pavement, like sidewalks), water, grass.
 fn area_class(tags: &Tags) -> Option<GroundClass> {
     if tag(tags, "amenity") == Some("parking") {
         Some(GroundClass::Parking)
     } else if is_paved_area(tags) {
         Some(GroundClass::Sidewalk)
+    } else if is_water(tags) {
+        Some(GroundClass::Water)
     } else if tag(tags, "landuse") == Some("grass") || tag(tags, "leisure") == Some("park") {
         Some(GroundClass::Grass)
     } else {
@@ -211,6 +248,79 @@ fn area_class(tags: &Tags) -> Option<GroundClass> {
 
 fn is_building(tags: &Tags) -> bool {
     tag(tags, "building").is_some_and(|v| v != "no")
+}
+
+/// A part of a building (OSM Simple 3D Buildings): a volume with its own
+/// heights, which replaces the outline it lies in.
+fn is_part(tags: &Tags) -> bool {
+    tag(tags, "building:part").is_some_and(|v| v != "no")
+}
+
+/// Open water: lakes and ponds, rivers' areas, bays, reservoirs and basins.
+fn is_water(tags: &Tags) -> bool {
+    tag(tags, "natural").is_some_and(|v| v == "water" || v == "bay")
+        || tag(tags, "waterway") == Some("riverbank")
+        || tag(tags, "water").is_some()
+        || tag(tags, "landuse").is_some_and(|v| v == "reservoir" || v == "basin")
+}
+
+/// The buildings drawn, by the Simple 3D Buildings rule: every part, and
+/// every outline with no part inside it (an outline with parts is drawn
+/// by its parts alone; its footprint stays on the ground).
+fn drawn_buildings(candidates: Vec<(Building, bool)>) -> Vec<Building> {
+    let parts: Vec<DVec2> = candidates
+        .iter()
+        .filter(|(_, part)| *part)
+        .map(|(b, _)| b.footprint.iter().copied().sum::<DVec2>() / b.footprint.len() as f64)
+        .collect();
+    let has_parts = |b: &Building| {
+        parts.iter().any(|&c| {
+            trompe_core::scene::ground::inside(&b.footprint, c) && !b.holes.iter().any(|h| trompe_core::scene::ground::inside(h, c))
+        })
+    };
+    candidates.into_iter().filter(|(b, part)| *part || !has_parts(b)).map(|(b, _)| b).collect()
+}
+
+/// A count of levels (`building:levels`, `building:min_level`): a bad one
+/// is an error in strict mode, else skipped and `None`.
+fn levels(cx: &mut Ctx, id: Id, tags: &Tags, key: &str) -> Result<Option<f64>, ImportError> {
+    let Some(v) = tag(tags, key) else { return Ok(None) };
+    match v.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 => Ok(Some(x)),
+        _ if !cx.strict => {
+            cx.skipped.add(reason::BAD_TAGS, format!("{id}: {key}={v:?} is not a number; ignored"));
+            Ok(None)
+        }
+        _ => Err(ImportError::BadTag { path: cx.path.to_owned(), element: id.to_string(), key: key.into(), value: v.into() }),
+    }
+}
+
+/// A building's or part's wall top and foot above the ground, and its
+/// roof, from `height` (to the top of the roof), `min_height`,
+/// `building:levels` and `building:min_level` (counted from the ground,
+/// [`LEVEL_HEIGHT_M`] each, as Simple 3D Buildings counts them) and
+/// `roof:shape`/`roof:height`.
+fn building_heights(cx: &mut Ctx, id: Id, tags: &Tags) -> Result<(f64, f64, RoofShape), ImportError> {
+    let roof = match tag(tags, "roof:shape") {
+        Some("hipped") => RoofShape::Hipped,
+        _ => RoofShape::Flat,
+    };
+    let height = cx.length(id, tags, "height")?;
+    let top_levels = levels(cx, id, tags, "building:levels")?.map(|l| l * LEVEL_HEIGHT_M);
+    let min_height = match (cx.length(id, tags, "min_height")?, levels(cx, id, tags, "building:min_level")?) {
+        (Some(h), _) => h,
+        (None, Some(l)) => l * LEVEL_HEIGHT_M,
+        _ => 0.0,
+    };
+    // `height` is to the top of the roof; a hipped roof's own height
+    // comes off it to leave the walls.
+    let roof_height = if roof == RoofShape::Hipped { cx.length(id, tags, "roof:height")?.unwrap_or(0.0) } else { 0.0 };
+    let height = match (height, top_levels) {
+        (Some(h), _) => (h - roof_height).max(min_height + 1.0).max(1.0),
+        (None, Some(l)) if l > min_height => l,
+        _ => DEFAULT_BUILDING_HEIGHT_M.max(min_height + LEVEL_HEIGHT_M),
+    };
+    Ok((height, min_height, roof))
 }
 
 /// A closed ring with the tags that say what it is, and the inner rings
@@ -223,7 +333,7 @@ fn relation_rings<'a>(cx: &mut Ctx<'a>) -> Result<Vec<Ring<'a>>, ImportError> {
     let data = cx.data;
     let mut rings = Vec::new();
     for r in &data.relations {
-        if tag(&r.tags, "type") != Some("multipolygon") || !(is_building(&r.tags) || area_class(&r.tags).is_some()) {
+        if tag(&r.tags, "type") != Some("multipolygon") || !(is_building(&r.tags) || is_part(&r.tags) || area_class(&r.tags).is_some()) {
             continue;
         }
         let (mut segments, mut inner) = (Vec::new(), Vec::new());
@@ -292,9 +402,10 @@ pub fn extract(
     let mut rings: Vec<Ring> = Vec::new();
     let mut way_ids: Vec<i64> = data.ways.keys().copied().collect();
     way_ids.sort_unstable();
+    let joins = way_joins(data);
     for &id in &way_ids {
         let w = &data.ways[&id];
-        let wanted = is_building(&w.tags) || area_class(&w.tags).is_some() || tag(&w.tags, "highway").is_some();
+        let wanted = is_building(&w.tags) || is_part(&w.tags) || area_class(&w.tags).is_some() || tag(&w.tags, "highway").is_some();
         if !wanted {
             continue;
         }
@@ -317,7 +428,7 @@ pub fn extract(
                 cx.skipped.add(reason::OFF_THE_ELEVATION, format!("way {id}: off the elevation model"));
                 continue;
             }
-            f.ways.push(Way { class, points, width });
+            f.ways.push(Way { class, points, width, ends: way_ends(&w.refs, &joins) });
             continue;
         }
         let closed = w.refs.len() >= 4 && w.refs.first() == w.refs.last();
@@ -330,6 +441,8 @@ pub fn extract(
     rings.extend(relation_rings(&mut cx)?);
 
     let mut footprints = Vec::new();
+    // Buildings and building parts, each marked whether it is a part.
+    let mut candidates: Vec<(Building, bool)> = Vec::new();
     for (id, tags, pts, inner) in rings {
         let Some(poly) = proj(&pts).and_then(|p| polygon(&p)) else {
             cx.skipped.add(reason::DEGENERATE, format!("{id}: a degenerate ring; skipped"));
@@ -346,40 +459,10 @@ pub fn extract(
             cx.skipped.add(reason::OFF_THE_ELEVATION, format!("{id}: off the elevation model"));
             continue;
         }
-        if is_building(tags) {
-            let roof = match tag(tags, "roof:shape") {
-                Some("hipped") => RoofShape::Hipped,
-                _ => RoofShape::Flat,
-            };
-            let height = cx.length(id, tags, "height")?;
-            let levels = match tag(tags, "building:levels") {
-                None => None,
-                Some(v) => match v.trim().parse::<f64>() {
-                    Ok(x) if x.is_finite() && x >= 0.0 => Some(x * LEVEL_HEIGHT_M),
-                    _ if !strict => {
-                        cx.skipped.add(reason::BAD_TAGS, format!("{id}: building:levels={v:?} is not a number; ignored"));
-                        None
-                    }
-                    _ => {
-                        return Err(ImportError::BadTag {
-                            path: path.to_owned(),
-                            element: id.to_string(),
-                            key: "building:levels".into(),
-                            value: v.into(),
-                        })
-                    }
-                },
-            };
-            // `height` is to the top of the roof; a hipped roof's own height
-            // comes off it to leave the walls.
-            let roof_height = if roof == RoofShape::Hipped { cx.length(id, tags, "roof:height")?.unwrap_or(0.0) } else { 0.0 };
-            let height = match (height, levels) {
-                (Some(h), _) => (h - roof_height).max(1.0),
-                (None, Some(l)) if l > 0.0 => l,
-                _ => DEFAULT_BUILDING_HEIGHT_M,
-            };
+        if is_building(tags) || is_part(tags) {
+            let (height, min_height, roof) = building_heights(&mut cx, id, tags)?;
             let name = tag(tags, "name").map(str::to_owned).unwrap_or_else(|| id.to_string());
-            let building = Building { name, footprint: poly, holes, height, roof };
+            let building = Building { name, footprint: poly, holes, height, min_height, roof };
             if !building.footprint.iter().all(|&p| well_inside(p)) {
                 cx.skipped.add(reason::ACROSS_THE_EDGE, format!("{id} ({}): crosses the elevation model's edge", building.name));
                 continue;
@@ -393,13 +476,19 @@ pub fn extract(
                 polygon: building.footprint.clone(),
                 holes: building.holes.clone(),
             });
-            f.buildings.push(building);
+            candidates.push((building, is_part(tags)));
         } else if let Some(class) = area_class(tags) {
             f.ground.push(GroundArea { class, polygon: poly, holes });
         }
     }
-    // Parking is painted over parks and grass, footprints over everything.
-    f.ground.sort_by_key(|g| g.class != GroundClass::Grass);
+    f.buildings = drawn_buildings(candidates);
+    // Water is painted over parks and grass, parking and paving over
+    // both, footprints over everything.
+    f.ground.sort_by_key(|g| match g.class {
+        GroundClass::Grass => 0,
+        GroundClass::Water => 1,
+        _ => 2,
+    });
     f.ground.extend(footprints);
 
     for (id, tags) in &data.tagged_nodes {
@@ -451,6 +540,34 @@ mod tests {
         let mut inner: Vec<i64> = r[..r.len() - 1].to_vec();
         inner.sort();
         assert_eq!(inner, vec![1, 2, 3, 4]);
+    }
+
+    fn tags(kv: &[(&str, &str)]) -> Tags {
+        kv.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect()
+    }
+
+    #[test]
+    fn water_areas_by_every_tagging() {
+        for kv in [
+            ("natural", "water"),
+            ("natural", "bay"),
+            ("waterway", "riverbank"),
+            ("water", "pond"),
+            ("landuse", "reservoir"),
+            ("landuse", "basin"),
+        ] {
+            assert_eq!(area_class(&tags(&[kv])), Some(GroundClass::Water), "{kv:?}");
+        }
+        assert_eq!(area_class(&tags(&[("natural", "wood")])), None);
+        assert_eq!(area_class(&tags(&[("landuse", "grass")])), Some(GroundClass::Grass));
+    }
+
+    #[test]
+    fn ways_end_round_at_joins_and_flat_where_free() {
+        let joins: HashMap<i64, u32> = [(1, 1), (2, 2), (3, 1)].into();
+        assert_eq!(way_ends(&[1, 2], &joins), [WayEnd::Flat, WayEnd::Round]);
+        assert_eq!(way_ends(&[1, 3], &joins), [WayEnd::Flat; 2]);
+        assert_eq!(way_ends(&[1, 3, 1], &joins), [WayEnd::Round; 2], "a closed way");
     }
 
     #[test]

@@ -7,11 +7,17 @@
 
 use glam::DVec2;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use tiff::encoder::{colortype, TiffEncoder};
 use tiff::tags::Tag;
+use trompe_core::camera::Camera;
+use trompe_core::ground_detail::{DetailKind, WATER_ALPHA};
 use trompe_core::scene::build::{from_source, BuildParams};
-use trompe_core::scene::source::{GroundClass, SceneSource};
+use trompe_core::scene::source::{GroundClass, SceneSource, WayEnd};
+use trompe_core::scene::{NodeKind, Scene};
+use trompe_core::target::GroundPatch;
 use trompe_import::{features::reason, import, import_to_file, projection::Utm, Inputs, NoProgress};
+use trompe_render::{Quality, Renderer};
 
 /// The elevation model: N x N samples of SPACING metres in UTM zone 16N,
 /// its north-west corner at (WEST, NORTH).
@@ -243,4 +249,195 @@ fn squares_and_pedestrian_areas_are_paved() {
     assert_eq!(im.source.ways.len(), 1);
     assert_eq!((im.source.ways[0].class, im.source.ways[0].width), (GroundClass::Sidewalk, 5.0));
     assert_eq!(im.skipped.total(), 0, "{:?}", im.skipped);
+}
+
+/// A lake (a multipolygon with an island), steps 64 m wide and 10 m long,
+/// and a building drawn by its two parts (one on the ground, one floating
+/// from 4 m to 12 m), as OSM maps them.
+fn lake_steps_and_parts(path: &Path) {
+    let mut osm = Osm::new();
+    // The lake: x 20..100 m, y 30..90 m from the south-west corner, with a
+    // 10 m island; the outer ring is split over two ways.
+    let s = NORTH - 210.0;
+    for (k, (x, y)) in [(20.0, 30.0), (100.0, 30.0), (100.0, 90.0), (20.0, 90.0)].into_iter().enumerate() {
+        osm.node(11 + k as i64, WEST + x, s + y);
+    }
+    osm.way(1, &[11, 12, 13], &[]);
+    osm.way(2, &[13, 14, 11], &[]);
+    osm.rect(3, (WEST + 55.0, s + 55.0), (WEST + 65.0, s + 65.0), &[]);
+    osm.body += "  <relation id=\"9\">\n    <member type=\"way\" ref=\"1\" role=\"outer\"/>\n    \
+                 <member type=\"way\" ref=\"2\" role=\"outer\"/>\n    <member type=\"way\" ref=\"3\" role=\"inner\"/>\n    \
+                 <tag k=\"type\" v=\"multipolygon\"/>\n    <tag k=\"natural\" v=\"water\"/>\n  </relation>\n";
+    // Steps: 10 m long west to east at y = 60, 64 m wide.
+    osm.node(41, WEST + 125.0, s + 60.0);
+    osm.node(42, WEST + 135.0, s + 60.0);
+    osm.way(4, &[41, 42], &[("highway", "steps"), ("width", "64")]);
+    // The building's outline and its parts, side by side.
+    osm.rect(5, (WEST + 150.0, s + 140.0), (WEST + 190.0, s + 170.0), &[("building", "yes"), ("name", "Outline")]);
+    osm.rect(
+        6,
+        (WEST + 150.0, s + 140.0),
+        (WEST + 170.0, s + 170.0),
+        &[("building:part", "yes"), ("building:levels", "3"), ("name", "Low")],
+    );
+    osm.rect(
+        7,
+        (WEST + 170.0, s + 140.0),
+        (WEST + 190.0, s + 170.0),
+        &[("building:part", "yes"), ("min_height", "4"), ("height", "12"), ("name", "Floating")],
+    );
+    osm.write(path);
+}
+
+/// The mean display colour of the `n` x `n` pixels at the middle of a
+/// frame.
+fn middle(img: &trompe_core::image::Image, n: u32) -> [f64; 3] {
+    let (x0, y0) = ((img.width - n) / 2, (img.height - n) / 2);
+    let mut sum = [0.0; 3];
+    for j in y0..y0 + n {
+        for i in x0..x0 + n {
+            let k = ((j * img.width + i) * 4) as usize;
+            for c in 0..3 {
+                sum[c] += img.rgba[k + c] as f64 / 255.0;
+            }
+        }
+    }
+    sum.map(|v| v / (n * n) as f64)
+}
+
+struct Loaded {
+    source: SceneSource,
+    scene: Arc<Scene>,
+    renderer: Renderer,
+}
+
+impl Loaded {
+    /// Scene coordinates of a point `(x, y)` metres from the elevation
+    /// model's south-west corner, `up` metres over the ground there.
+    fn at(&self, x: f64, y: f64, up: f64) -> glam::DVec3 {
+        let utm = DVec2::new(WEST + x, NORTH - 210.0 + y);
+        let z = common::height_at(&self.source, utm) - self.source.origin.z;
+        (utm - self.source.origin.truncate()).extend(z + up)
+    }
+
+    fn frame(&self, eye: glam::DVec3, forward: glam::DVec3) -> trompe_core::image::Image {
+        let cam = Camera::look(eye, forward, glam::DVec3::Z, 20.0, 64, 48).unwrap();
+        self.renderer.render_frame(&cam)
+    }
+}
+
+mod common;
+
+fn import_lake_steps_and_parts() -> Loaded {
+    let place = Place::new();
+    lake_steps_and_parts(&place.path("town.osm"));
+    let im = place.import_to_file(&place.inputs(Some("town.osm"))).unwrap();
+    assert_eq!(im.skipped.total(), 0, "{:?}", im.skipped);
+    // What `trompe render --scene` loads: the file read back.
+    let source = SceneSource::read(&place.path("out.trompe")).unwrap();
+    assert_eq!(source, im.source, "the scene file holds what was imported");
+    let scene = Arc::new(from_source(&source, &BuildParams::default()).unwrap());
+    let renderer = Renderer::new(scene.clone(), Quality::uniform(2)).unwrap();
+    Loaded { source, scene, renderer }
+}
+
+#[test]
+fn a_lake_is_water_level_dark_and_mirrors_the_sky_more_at_grazing_angles() {
+    let l = import_lake_steps_and_parts();
+    let lake = l.source.ground.iter().find(|g| g.class == GroundClass::Water).expect("a water area");
+    assert_eq!(lake.holes.len(), 1, "the island");
+    let class = |x, y| {
+        let p = l.at(x, y, 0.0);
+        l.scene.ground.class_at(p.x, p.y)
+    };
+    assert_eq!(class(40.0, 40.0), GroundClass::Water);
+    assert_eq!(class(60.0, 60.0), GroundClass::Grass, "the island is dry");
+    assert_eq!(DetailKind::of(GroundClass::Water), None, "water has no grain");
+    // Its ground patch's texels are marked as water for the client (no
+    // detail kind), the island's as grass.
+    let tile = l.scene.objects.iter().find(|o| o.kind == NodeKind::Tile && o.bounds.contains(l.at(40.0, 40.0, 0.0))).unwrap();
+    let patch = GroundPatch::at_level(&l.scene, tile.id, 3).unwrap();
+    let img = l.renderer.render_ground(&patch);
+    let alpha_at = |x: f64, y: f64| {
+        let p = l.at(x, y, 0.0);
+        let (i, j) = (((p.x - patch.min_x) / patch.texel_x) as u32, ((patch.max_y - p.y) / patch.texel_y) as u32);
+        img.rgba[((j * patch.width + i) * 4 + 3) as usize]
+    };
+    assert_eq!((alpha_at(40.3, 40.3), alpha_at(60.3, 60.3)), (WATER_ALPHA, DetailKind::Grass.alpha()));
+
+    // Looking down at the lake from 30 m, and across it from 1.5 m at 3
+    // degrees down (the middle rays meet it 22 m to 40 m on, 7 m to 25 m
+    // past its shore).
+    let steep = l.frame(l.at(40.0, 35.0, 30.0), glam::DVec3::new(0.0, 0.17, -1.0));
+    let grazing = l.frame(l.at(40.0, 15.0, 1.5), glam::DVec3::new(0.0, 1.0, -0.0524));
+    let (s, g) = (middle(&steep, 4), middle(&grazing, 4));
+    for (what, c) in [("from above", s), ("at a grazing angle", g)] {
+        assert!(c[2] > c[0] && c[1] > c[0], "water {what} is blue-green: {c:?}");
+    }
+    let level = |c: [f64; 3]| c.iter().sum::<f64>();
+    assert!(level(s) < 0.9, "water from above is dark: {s:?}");
+    assert!(level(g) > 1.5 * level(s), "water at a grazing angle mirrors more of the sky: {g:?} vs {s:?} from above");
+    // What it mirrors there is the sky just over the horizon, which is
+    // brighter than the water seen from above.
+    let sky = middle(&l.frame(l.at(40.0, 15.0, 1.5), glam::DVec3::new(0.0, 1.0, 0.0524)), 4);
+    assert!(level(sky) > 1.5 * level(s), "the sky over the horizon {sky:?} vs the water from above {s:?}");
+}
+
+#[test]
+fn wide_steps_are_a_strip_of_their_width_with_flat_ends() {
+    let l = import_lake_steps_and_parts();
+    let steps = &l.source.ways[0];
+    assert_eq!((steps.class, steps.width, steps.ends), (GroundClass::Sidewalk, 64.0, [WayEnd::Flat; 2]));
+    // The tile's ground patch at 1 m texels, as the client gets it.
+    let tile = l.scene.objects.iter().find(|o| o.kind == NodeKind::Tile && o.bounds.contains(l.at(130.0, 60.0, 0.0))).unwrap();
+    let patch = GroundPatch::at_level(&l.scene, tile.id, 3).unwrap();
+    let img = l.renderer.render_ground(&patch);
+    let texel = patch.texel_x.max(patch.texel_y);
+    let (mut inside, mut outside) = (0, 0);
+    for j in 0..patch.height {
+        for i in 0..patch.width {
+            let (x, y) = patch.sample(i, j, 0.5, 0.5);
+            let c = l.at(130.0, 60.0, 0.0);
+            // Distances past the strip's long and short edges.
+            let (dx, dy) = ((x - c.x).abs() - 5.0, (y - c.y).abs() - 32.0);
+            let k = ((j * patch.width + i) * 4) as usize;
+            let (rgb, kind) = (&img.rgba[k..k + 3], DetailKind::from_alpha(img.rgba[k + 3]));
+            let paved = kind == Some(DetailKind::Paving) && rgb[0] as i32 >= rgb[1] as i32 - 4;
+            if dx < -texel && dy < -texel {
+                inside += 1;
+                assert!(paved, "texel at ({x:.1}, {y:.1}), inside the steps, is {rgb:?} {kind:?}");
+            } else if dx.max(dy) > texel && dx.max(dy) < 20.0 && l.scene.ground.class_at(x, y) != GroundClass::Water {
+                outside += 1;
+                assert!(!paved && kind == Some(DetailKind::Grass), "texel at ({x:.1}, {y:.1}), off the steps, is {rgb:?} {kind:?}");
+            }
+        }
+    }
+    // (10 - 2) x (64 - 2) texels at least a texel inside the strip.
+    assert!(inside >= 496 && outside > 1000, "{inside} texels inside, {outside} around");
+}
+
+#[test]
+fn a_building_with_parts_is_drawn_by_its_parts_each_from_min_height_to_height() {
+    let l = import_lake_steps_and_parts();
+    let mut b: Vec<(&str, f64, f64)> = l.source.buildings.iter().map(|b| (b.name.as_str(), b.min_height, b.height)).collect();
+    b.sort_by(|a, b| a.0.cmp(b.0));
+    assert_eq!(b, [("Floating", 4.0, 12.0), ("Low", 0.0, 9.0)], "the outline gives way to its parts");
+    assert!(l.source.ground.iter().any(|g| g.class == GroundClass::Footprint && g.polygon.len() == 4), "its footprint stays");
+    // The floating part's walls in the loaded scene: from 4 m over the
+    // lowest ground under it to 12 m.
+    let part = l.scene.objects.iter().find(|o| o.kind == NodeKind::Building && o.name == "Floating").unwrap();
+    let ground = [l.at(170.0, 140.0, 0.0), l.at(190.0, 140.0, 0.0), l.at(170.0, 170.0, 0.0), l.at(190.0, 170.0, 0.0)]
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::INFINITY, f64::min);
+    for w in part.children.iter().map(|c| &l.scene.objects[*c as usize]).filter(|o| o.kind == NodeKind::Wall) {
+        assert!((w.bounds.min.z - (ground + 4.0)).abs() < 0.05, "{}: foot at {} over ground {ground}", w.name, w.bounds.min.z);
+        assert!((w.bounds.max.z - (ground + 12.0)).abs() < 0.05, "{}: top at {} over ground {ground}", w.name, w.bounds.max.z);
+    }
+    // A ray 2 m over the ground passes under it; one at 8 m meets it.
+    let under = l.frame(l.at(180.0, 120.0, 2.0), glam::DVec3::Y);
+    let into = l.frame(l.at(180.0, 120.0, 8.0), glam::DVec3::Y);
+    let (u, i) = (middle(&under, 4), middle(&into, 4));
+    assert!(u[2] > u[0], "under the part: the sky beyond, {u:?}");
+    assert!(i[0] > i[2], "at 8 m: its brick wall, {i:?}");
 }

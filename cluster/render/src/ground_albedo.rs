@@ -21,6 +21,9 @@ const DRY: Vec3 = Vec3::new(0.09, 0.025, 0.03);
 const ROCK: Vec3 = Vec3::new(0.26, 0.24, 0.21);
 const ROAD: Vec3 = Vec3::new(0.07, 0.07, 0.075);
 const PARKING: Vec3 = Vec3::new(0.11, 0.11, 0.115);
+/// Open water's own colour, without the sky it mirrors: a deep, slightly
+/// green blue (what a lake scatters back from below its surface).
+const WATER: Vec3 = Vec3::new(0.015, 0.035, 0.045);
 const SLAB: Vec3 = Vec3::new(0.31, 0.30, 0.28);
 const JOINT: Vec3 = Vec3::new(0.16, 0.155, 0.145);
 /// Paving slabs: 0.6 m square, in 8 mm joints.
@@ -41,6 +44,8 @@ pub fn albedo(class: GroundClass, p: DVec2, n: Vec3, footprint: f64) -> Vec3 {
         GroundClass::Road => ROAD * asphalt(&o),
         GroundClass::Parking => PARKING * asphalt(&o),
         GroundClass::Sidewalk => paving(p, footprint) * (1.0 + 0.06 * o.noise(20.0, 4)),
+        // Level and even: what varies on water is the sky it mirrors.
+        GroundClass::Water => WATER,
     };
     stationary * detail(class, p, footprint)
 }
@@ -49,7 +54,7 @@ pub fn albedo(class: GroundClass, p: DVec2, n: Vec3, footprint: f64) -> Vec3 {
 /// few): what an orthophoto, whose texels are larger, is multiplied by. The
 /// client adds it to ground patches itself ([`trompe_core::ground_detail`]).
 pub fn detail(class: GroundClass, p: DVec2, footprint: f64) -> f32 {
-    ground_detail::detail(DetailKind::of(class), p, footprint)
+    DetailKind::of(class).map_or(1.0, |kind| ground_detail::detail(kind, p, footprint))
 }
 
 /// Asphalt: slow wear, and patches of newer or older surface with sharp
@@ -149,7 +154,20 @@ mod tests {
             }
             GroundClass::Road => ROAD,
             GroundClass::Parking => PARKING,
+            GroundClass::Water => WATER,
         }
+    }
+
+    #[test]
+    fn water_is_one_dark_blue_green_at_every_point_and_footprint() {
+        for footprint in [0.0005, 0.01, 0.1, 2.0, 50.0] {
+            for p in grid(20, 0.37) {
+                assert_eq!(albedo(GroundClass::Water, p, UP, footprint), WATER, "at {p}, {footprint} m");
+                assert_eq!(detail(GroundClass::Water, p, footprint), 1.0, "no grain at {p}, {footprint} m");
+            }
+        }
+        let w = albedo(GroundClass::Water, DVec2::new(3.0, 4.0), UP, 0.1);
+        assert!(w.z > w.y && w.y > w.x && w.z < 0.1, "{w}: dark, blue over green over red");
     }
 
     /// Luminance-like brightness: the channel sum.

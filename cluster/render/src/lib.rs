@@ -486,8 +486,8 @@ impl Renderer {
                 // Opaque: the alpha byte names the detail texture the
                 // client adds to this texel's ground.
                 let (x, y) = patch.sample(i, j as u32, 0.5, 0.5);
-                let kind = DetailKind::of(self.scene.ground.class_at(x, y));
-                row[(i * 4) as usize..][..4].copy_from_slice(&[texel[0], texel[1], texel[2], kind.alpha()]);
+                let alpha = DetailKind::alpha_of_class(self.scene.ground.class_at(x, y));
+                row[(i * 4) as usize..][..4].copy_from_slice(&[texel[0], texel[1], texel[2], alpha]);
             }
         });
         Image { width: w, height: patch.height, rgba, reflectance: None }
@@ -583,12 +583,8 @@ impl Renderer {
     /// `shading_eye`.
     fn sample(&self, (hit, id): (SceneHit, u32), d: DVec3, shading_eye: DVec3, pixel_angle: f64) -> Option<Sample> {
         let surface = self.surface(&hit, id, pixel_angle);
-        let normal = shade::facing(hit.ng, d);
-        Some(Sample {
-            color: shade::shade(&self.scene, self, shading_eye, d, hit.t, hit.ng, surface),
-            glass: shade::glass(shading_eye, d, hit.t, normal, surface),
-            normal,
-        })
+        let (glass, normal) = shade::glass(&self.scene, shading_eye, d, hit.t, shade::facing(hit.ng, d), surface);
+        Some(Sample { color: shade::shade(&self.scene, self, shading_eye, d, hit.t, hit.ng, surface), glass, normal })
     }
 
     /// The xy rectangle a tile's or block's terrain is kept within: its
@@ -988,7 +984,7 @@ mod tests {
         // Each texel's alpha names the detail texture of the ground at its centre.
         for (k, px) in img.rgba.chunks_exact(4).enumerate() {
             let (x, y) = patch.sample(k as u32 % patch.width, k as u32 / patch.width, 0.5, 0.5);
-            assert_eq!(DetailKind::from_alpha(px[3]), Some(DetailKind::of(scene.ground.class_at(x, y))), "texel {k}");
+            assert_eq!(DetailKind::from_alpha(px[3]), DetailKind::of(scene.ground.class_at(x, y)), "texel {k}");
         }
         // A frame from 40 m straight above the tile's centre, 1 px = 1 texel.
         let c = tile.bounds.center();

@@ -310,6 +310,7 @@ mod tests {
                 name: "block".into(),
                 footprint: rect(-10.0, -6.0, 10.0, 6.0),
                 height: 15.0,
+                min_height: 0.0,
                 roof: RoofShape::Flat,
                 holes: Vec::new(),
             }],

@@ -11,6 +11,7 @@ use glam::{DVec3, Vec3};
 use std::f32::consts::PI;
 use trompe_core::geometry::Material;
 use trompe_core::scene::build::FOUNDATION_DEPTH;
+use trompe_core::scene::source::GroundClass;
 use trompe_core::scene::Scene;
 use trompe_core::sky::{srgb_decode, srgb_encode};
 
@@ -153,12 +154,17 @@ pub fn facing(ng: Vec3, d: DVec3) -> Vec3 {
 
 pub use trompe_core::scene::GLASS_F0;
 
-/// The glass fraction of the surface hit at distance `t` along `d` from
-/// `eye` (facing normal `n`): windows are in brick walls only.
-pub fn glass(eye: DVec3, d: DVec3, t: f32, n: Vec3, surface: Surface) -> f32 {
+/// How much of the surface hit at distance `t` along `d` from `eye`
+/// (facing normal `n`) mirrors the sky as glass does, and the normal it
+/// mirrors it about: the windows of brick walls, about the wall's normal,
+/// and the whole of open water, about the vertical (water lies level
+/// whatever the elevation model's slope under it).
+pub fn glass(scene: &Scene, eye: DVec3, d: DVec3, t: f32, n: Vec3, surface: Surface) -> (f32, Vec3) {
+    let p = eye + d * t as f64;
     match (surface.albedo, surface.material) {
-        (None, Material::Brick) => window(eye + d * t as f64, n, surface.wall_z, t as f64 * surface.pixel_angle),
-        _ => 0.0,
+        (None, Material::Brick) => (window(p, n, surface.wall_z, t as f64 * surface.pixel_angle), n),
+        (None, Material::Terrain) if scene.ground.class_at(p.x, p.y) == GroundClass::Water => (1.0, Vec3::Z),
+        _ => (0.0, n),
     }
 }
 
@@ -166,6 +172,9 @@ pub fn glass(eye: DVec3, d: DVec3, t: f32, n: Vec3, surface: Surface) -> f32 {
 /// looking along unit `d`, display-encoded: the sky map (no sun disk) along
 /// the mirror direction, by Schlick's Fresnel term (SceneInfo.glass_f0 in
 /// proto/trompe.proto; the browser adds the same, web/src/compositor.ts).
+/// Water takes the same term: its own normal-incidence reflectance (0.02)
+/// is glass's halved, a difference that shows only looking straight down,
+/// where both reflect little.
 pub fn reflection(scene: &Scene, d: DVec3, n: Vec3) -> [f32; 3] {
     let n = n.as_dvec3();
     let cos = (-d.dot(n)).clamp(0.0, 1.0) as f32;

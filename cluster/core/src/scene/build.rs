@@ -323,6 +323,9 @@ fn outline(b: &Building) -> Result<(Vec<DVec2>, Vec<Vec<DVec2>>), BuildError> {
     if !(b.height > 0.0 && b.height.is_finite()) {
         return Err(err(format!("height {} m is not a positive number", b.height)));
     }
+    if !(b.min_height >= 0.0 && b.min_height < b.height) {
+        return Err(err(format!("min_height {} m is not between 0 and its height {} m", b.min_height, b.height)));
+    }
     let area = signed_area(&fp);
     if area.abs() < 1.0 {
         return Err(err(format!("footprint area {:.2} m² is too small", area.abs())));
@@ -380,7 +383,11 @@ fn add_building(
     }
     let centroid = fp.iter().copied().sum::<DVec2>() / fp.len() as f64;
     let tile = tiles.tile_at(centroid.x, centroid.y).unwrap_or(touched[0]);
-    let (base, top) = (lo - foundation, lo + b.height.max(hi - lo + 2.0));
+    // A part floating over the ground (min_height) has its walls' foot
+    // there and a floor under it; one standing on the ground goes down
+    // into its foundation.
+    let floating = b.min_height > 0.0;
+    let (base, top) = (if floating { lo + b.min_height } else { lo - foundation }, lo + b.height.max(hi - lo + 2.0));
     let group = objects.len() as u32;
     objects.push(SceneObject::group(group, b.name.clone(), NodeKind::Building, tile, 1));
     objects[group as usize].tiles = touched.clone();
@@ -397,7 +404,15 @@ fn add_building(
         objects.push(wall);
         children.push(id);
     }
-    let roof = roof_mesh(&fp, &holes, top, b.roof).map_err(err)?;
+    let mut roof = roof_mesh(&fp, &holes, top, b.roof).map_err(err)?;
+    if floating {
+        let floor = roof_mesh(&fp, &holes, base, RoofShape::Flat).map_err(err)?;
+        let at = roof.vertices.len() as u32;
+        roof.vertices.extend(floor.vertices);
+        for (t, m) in floor.triangles.iter().zip(floor.materials) {
+            roof.push_triangle(t.map(|i| i + at), m);
+        }
+    }
     let id = objects.len() as u32;
     let mut r = SceneObject::leaf(id, format!("{} roof", b.name), NodeKind::Roof, tile, 1, roof);
     r.parent = Some(group);
@@ -491,6 +506,7 @@ mod tests {
             footprint: vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x1, y1), DVec2::new(x0, y1)],
             holes: vec![],
             height: 12.0,
+            min_height: 0.0,
             roof,
         }
     }
@@ -597,6 +613,23 @@ mod tests {
     }
 
     #[test]
+    fn a_part_floats_from_its_min_height_to_its_height_with_a_floor() {
+        let mut part = rect("Bridge", 20.0, 20.0, 40.0, 30.0, RoofShape::Flat);
+        (part.min_height, part.height) = (6.0, 15.0);
+        let s = from_source(&flat_source(vec![part.clone()]), &BuildParams::default()).unwrap();
+        let named = |suffix: &'static str| s.objects.iter().filter(move |o| o.name.starts_with("Bridge") && o.name.contains(suffix));
+        // The ground is 1 m above the origin everywhere.
+        for w in named("wall") {
+            assert_eq!((w.bounds.min.z, w.bounds.max.z), (7.0, 16.0), "{}: from min_height to height", w.name);
+        }
+        let roof = named("roof").next().unwrap();
+        assert_eq!((roof.bounds.min.z, roof.bounds.max.z), (7.0, 16.0), "the roof and the floor under the part");
+        part.min_height = 15.0;
+        let e = from_source(&flat_source(vec![part]), &BuildParams::default()).unwrap_err().to_string();
+        assert!(e.contains("\"Bridge\"") && e.contains("min_height 15"), "{e}");
+    }
+
+    #[test]
     fn bad_elevation_is_refused_with_the_reason() {
         let mut src = flat_source(vec![]);
         src.elevation.heights[7] = f32::NAN;
@@ -647,6 +680,7 @@ mod tests {
                 .collect(),
             holes: vec![],
             height: 9.0,
+            min_height: 0.0,
             roof: RoofShape::Hipped,
         };
         let s = from_source(&flat_source(vec![l]), &BuildParams::default()).unwrap();

@@ -7,7 +7,7 @@
 //! zlib-compressed. The schema lives in the proto file alone; this module
 //! only maps it to and from the Rust types.
 
-use super::source::{Building, Elevation, GroundArea, GroundClass, Orthophoto, RoofShape, SceneSource, Species, Tree, Way};
+use super::source::{Building, Elevation, GroundArea, GroundClass, Orthophoto, RoofShape, SceneSource, Species, Tree, Way, WayEnd};
 use flate2::{read::ZlibDecoder, write::ZlibEncoder, Compression};
 use glam::{DVec2, DVec3};
 use prost::Message;
@@ -149,6 +149,7 @@ fn to_proto(s: &SceneSource) -> pb::SceneSource {
                 footprint: Some(polyline(&b.footprint)),
                 holes: b.holes.iter().map(|h| polyline(h)).collect(),
                 height: b.height,
+                min_height: b.min_height,
                 roof: match b.roof {
                     RoofShape::Flat => pb::RoofShape::Flat,
                     RoofShape::Hipped => pb::RoofShape::Hipped,
@@ -182,7 +183,13 @@ fn to_proto(s: &SceneSource) -> pb::SceneSource {
         ways: s
             .ways
             .iter()
-            .map(|w| pb::Way { class: class_to_proto(w.class) as i32, points: Some(polyline(&w.points)), width: w.width })
+            .map(|w| pb::Way {
+                class: class_to_proto(w.class) as i32,
+                points: Some(polyline(&w.points)),
+                width: w.width,
+                start: end_to_proto(w.ends[0]) as i32,
+                end: end_to_proto(w.ends[1]) as i32,
+            })
             .collect(),
         orthophoto: s.orthophoto.as_ref().map(|o| pb::Orthophoto {
             min_x: o.min_x,
@@ -202,7 +209,25 @@ fn class_to_proto(c: GroundClass) -> pb::GroundClass {
         GroundClass::Road => pb::GroundClass::Road,
         GroundClass::Parking => pb::GroundClass::Parking,
         GroundClass::Footprint => pb::GroundClass::Footprint,
+        GroundClass::Water => pb::GroundClass::Water,
     }
+}
+
+fn end_to_proto(e: WayEnd) -> pb::WayEnd {
+    match e {
+        WayEnd::Round => pb::WayEnd::Round,
+        WayEnd::Flat => pb::WayEnd::Flat,
+        WayEnd::Square => pb::WayEnd::Square,
+    }
+}
+
+fn end_from_proto(v: i32, field: String) -> Result<WayEnd, DecodeError> {
+    Ok(match pb::WayEnd::try_from(v) {
+        Ok(pb::WayEnd::Unspecified | pb::WayEnd::Round) => WayEnd::Round,
+        Ok(pb::WayEnd::Flat) => WayEnd::Flat,
+        Ok(pb::WayEnd::Square) => WayEnd::Square,
+        Err(_) => return Err(invalid(field, v, "is not a known way end")),
+    })
 }
 
 fn invalid(field: String, value: impl std::fmt::Display, why: &'static str) -> DecodeError {
@@ -228,6 +253,7 @@ fn class_from_proto(v: i32, field: String) -> Result<GroundClass, DecodeError> {
         Ok(pb::GroundClass::Road) => GroundClass::Road,
         Ok(pb::GroundClass::Parking) => GroundClass::Parking,
         Ok(pb::GroundClass::Footprint) => GroundClass::Footprint,
+        Ok(pb::GroundClass::Water) => GroundClass::Water,
         _ => return Err(invalid(field, v, "is not a known ground class")),
     })
 }
@@ -251,7 +277,7 @@ fn from_proto(m: pb::SceneSource) -> Result<SceneSource, DecodeError> {
         };
         let footprint = points(b.footprint, format!("buildings[{i}].footprint"))?;
         let holes = rings(b.holes, &format!("buildings[{i}].holes"))?;
-        buildings.push(Building { name: b.name, footprint, holes, height: b.height, roof });
+        buildings.push(Building { name: b.name, footprint, holes, height: b.height, min_height: b.min_height, roof });
     }
     let mut trees = Vec::with_capacity(m.trees.len());
     for (i, t) in m.trees.into_iter().enumerate() {
@@ -277,6 +303,7 @@ fn from_proto(m: pb::SceneSource) -> Result<SceneSource, DecodeError> {
             class: class_from_proto(w.class, format!("ways[{i}].class"))?,
             points: points(w.points, format!("ways[{i}].points"))?,
             width: w.width,
+            ends: [end_from_proto(w.start, format!("ways[{i}].start"))?, end_from_proto(w.end, format!("ways[{i}].end"))?],
         });
     }
     let orthophoto = match m.orthophoto {
@@ -327,11 +354,20 @@ mod tests {
                 footprint: vec![DVec2::new(0.0, 0.0), DVec2::new(10.0, 0.0), DVec2::new(10.0, 5.0)],
                 holes: vec![vec![DVec2::new(6.0, 1.0), DVec2::new(8.0, 1.0), DVec2::new(8.0, 2.0)]],
                 height: 12.5,
+                min_height: 4.5,
                 roof: RoofShape::Hipped,
             }],
             trees: vec![Tree { position: DVec2::new(3.0, -4.0), species: Species::Conifer, height: 9.0, seed: 77 }],
-            ground: vec![GroundArea { class: GroundClass::Parking, polygon: vec![DVec2::ZERO, DVec2::X, DVec2::Y], holes: vec![] }],
-            ways: vec![Way { class: GroundClass::Sidewalk, points: vec![DVec2::ZERO, DVec2::new(5.0, 5.0)], width: 2.0 }],
+            ground: vec![
+                GroundArea { class: GroundClass::Parking, polygon: vec![DVec2::ZERO, DVec2::X, DVec2::Y], holes: vec![] },
+                GroundArea { class: GroundClass::Water, polygon: vec![DVec2::ZERO, DVec2::NEG_X, DVec2::NEG_Y], holes: vec![] },
+            ],
+            ways: vec![Way {
+                class: GroundClass::Sidewalk,
+                points: vec![DVec2::ZERO, DVec2::new(5.0, 5.0)],
+                width: 2.0,
+                ends: [WayEnd::Flat, WayEnd::Square],
+            }],
             orthophoto: Some(Orthophoto { min_x: -10.0, max_y: 10.0, pixel_size: 0.5, width: 2, height: 1, rgb: vec![1, 2, 3, 4, 5, 6] }),
         }
     }
@@ -345,6 +381,16 @@ mod tests {
         assert_eq!(SceneSource::read(&path).unwrap(), s);
         // Only the file itself is left behind: no temporary.
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn ways_written_before_their_ends_were_recorded_read_as_round() {
+        let mut m = to_proto(&sample());
+        (m.ways[0].start, m.ways[0].end) = (0, 0);
+        assert_eq!(from_proto(m.clone()).unwrap().ways[0].ends, [WayEnd::Round; 2]);
+        m.ways[0].end = 9;
+        let e = from_proto(m).unwrap_err();
+        assert!(matches!(&e, DecodeError::Invalid { field, .. } if field == "ways[0].end"), "{e:?}");
     }
 
     #[test]

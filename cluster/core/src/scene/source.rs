@@ -41,6 +41,10 @@ pub struct Building {
     pub holes: Vec<Polygon>,
     /// Wall height above the footprint's lowest ground, in metres.
     pub height: f64,
+    /// Height of the walls' foot above that ground (OSM `min_height`): 0
+    /// for a building standing on the ground (its walls then reach into a
+    /// foundation), more for a part floating over others or over a passage.
+    pub min_height: f64,
     pub roof: RoofShape,
 }
 
@@ -73,6 +77,9 @@ pub enum GroundClass {
     Parking,
     /// Under a building.
     Footprint,
+    /// Open water (lakes, rivers, bays, reservoirs): level, dark, and
+    /// reflecting the sky as window glass does.
+    Water,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -83,13 +90,36 @@ pub struct GroundArea {
     pub holes: Vec<Polygon>,
 }
 
+/// How a way's ground ends at one of its end points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum WayEnd {
+    /// A half disc of the way's width: where it joins another way, so that
+    /// the two cover their corner.
+    #[default]
+    Round,
+    /// Cut square across the centreline at the end point.
+    Flat,
+    /// Cut square half the width past the end point.
+    Square,
+}
+
 /// A linear feature (street, path) of a given width, painted onto the
-/// ground as `class`.
+/// ground as `class`: the polygon of its width along the centreline
+/// (rounded at its inner corners), ended as `ends` say at its first and
+/// last points.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Way {
     pub class: GroundClass,
     pub points: Vec<DVec2>,
     pub width: f64,
+    pub ends: [WayEnd; 2],
+}
+
+impl Way {
+    /// A way of `width` along `points`, round at both ends.
+    pub fn new(class: GroundClass, points: Vec<DVec2>, width: f64) -> Way {
+        Way { class, points, width, ends: [WayEnd::Round; 2] }
+    }
 }
 
 /// An RGB image draped over the ground (an orthophoto), display-encoded

@@ -74,15 +74,15 @@ fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<DVec2> {
 /// diagonal paths and a path around it, trees along the diagonals.
 fn quad(q: f64, ground: &mut Vec<GroundArea>, ways: &mut Vec<Way>, trees: &mut Vec<(DVec2, Species)>) {
     ground.push(GroundArea { class: GroundClass::Grass, polygon: rect(-q, -q, q, q), holes: vec![] });
-    let path = |a: DVec2, b: DVec2| Way { class: GroundClass::Sidewalk, points: vec![a, b], width: 4.0 };
+    let path = |a: DVec2, b: DVec2| Way::new(GroundClass::Sidewalk, vec![a, b], 4.0);
     let c = q - 8.0;
     ways.push(path(DVec2::new(-c, -c), DVec2::new(c, c)));
     ways.push(path(DVec2::new(-c, c), DVec2::new(c, -c)));
-    ways.push(Way {
-        class: GroundClass::Sidewalk,
-        points: vec![DVec2::new(-c, -c), DVec2::new(c, -c), DVec2::new(c, c), DVec2::new(-c, c), DVec2::new(-c, -c)],
-        width: 4.0,
-    });
+    ways.push(Way::new(
+        GroundClass::Sidewalk,
+        vec![DVec2::new(-c, -c), DVec2::new(c, -c), DVec2::new(c, c), DVec2::new(-c, c), DVec2::new(-c, -c)],
+        4.0,
+    ));
     // Trees along the diagonals and the lawn's edge.
     for k in 1..24 {
         let t = k as f64 / 24.0;
@@ -193,11 +193,11 @@ pub fn layout(p: &Params) -> SceneSource {
     let town = 5.0 * tile;
     let lines: Vec<f64> = (-5..=5).map(|k| k as f64 * tile).filter(|v| v.abs() >= ring).collect();
     for &v in &lines {
-        ways.push(Way { class: GroundClass::Road, points: vec![DVec2::new(v, -town), DVec2::new(v, town)], width: 12.0 });
-        ways.push(Way { class: GroundClass::Road, points: vec![DVec2::new(-town, v), DVec2::new(town, v)], width: 12.0 });
+        ways.push(Way::new(GroundClass::Road, vec![DVec2::new(v, -town), DVec2::new(v, town)], 12.0));
+        ways.push(Way::new(GroundClass::Road, vec![DVec2::new(-town, v), DVec2::new(town, v)], 12.0));
         for s in [-8.5, 8.5] {
-            ways.push(Way { class: GroundClass::Sidewalk, points: vec![DVec2::new(v + s, -town), DVec2::new(v + s, town)], width: 3.0 });
-            ways.push(Way { class: GroundClass::Sidewalk, points: vec![DVec2::new(-town, v + s), DVec2::new(town, v + s)], width: 3.0 });
+            ways.push(Way::new(GroundClass::Sidewalk, vec![DVec2::new(v + s, -town), DVec2::new(v + s, town)], 3.0));
+            ways.push(Way::new(GroundClass::Sidewalk, vec![DVec2::new(-town, v + s), DVec2::new(town, v + s)], 3.0));
         }
         // Street trees on both sides, every 16 m.
         let mut t = -town + 8.0;
@@ -221,7 +221,8 @@ pub fn layout(p: &Params) -> SceneSource {
             continue;
         }
         let roof = if fp.len() == 4 && rng.gen_bool(0.5) { RoofShape::Hipped } else { RoofShape::Flat };
-        buildings.push(Building { name: format!("Hall {}", k + 1), footprint: fp, holes: vec![], height: rng.gen_range(9.0..24.0), roof });
+        let (name, height) = (format!("Hall {}", k + 1), rng.gen_range(9.0..24.0));
+        buildings.push(Building { name, footprint: fp, holes: vec![], height, min_height: 0.0, roof });
     }
 
     // Woods beyond the town and groves inside it: rejection-sample places
