@@ -17,7 +17,7 @@ import type { ImpostorEntry, LayerKind } from "./impostor-cache";
 import { cameraAxes, interpolatePose, motionLength, screenMotion } from "./motion";
 import { backToFront, type TileGridLike } from "./order";
 import { normalize, posesEqual, type Pose } from "./pose";
-import { GROUND_DETAIL_GLSL } from "./ground-detail";
+import { GROUND_DETAIL_GLSL, WATER_ALPHA } from "./ground-detail";
 import SKY_VERTEX from "./shaders/fullscreen.vert.glsl?raw";
 import GROUND_BODY from "./shaders/ground.frag.glsl?raw";
 import GROUND_VERTEX from "./shaders/ground.vert.glsl?raw";
@@ -69,7 +69,9 @@ const SKY_FRAGMENT = SKY_MAP + SKY_BODY;
 // term (SceneInfo.glass_f0): uReflectance holds the glass fraction g and
 // g (n * 0.5 + 0.5) for its normal n.
 const REFLECTING_FRAGMENT = SKY_MAP + REFLECTING_BODY;
-const GROUND_FRAGMENT = "precision highp float;\nprecision highp int;\n" + GROUND_DETAIL_GLSL + GROUND_BODY;
+// A ground patch (shaders/ground.frag.glsl): the texel times its detail
+// texture, and on water the sky's reflection as on glass.
+const GROUND_FRAGMENT = SKY_MAP + GROUND_DETAIL_GLSL + `const float WATER_ALPHA = ${WATER_ALPHA}.0;\n` + GROUND_BODY;
 
 export interface FrameResult {
   /** Impostors drawn (inside the view frustum). */
@@ -116,11 +118,10 @@ export class Compositor {
   private readonly impostors = new THREE.Group();
   private readonly sky: THREE.Mesh;
   private readonly skyMaterial: THREE.RawShaderMaterial;
-  /** Uniforms every reflecting impostor shares with the sky: the map, the eye, f0 (0: no reflections). */
+  /** Uniforms every reflecting impostor shares with the sky: the map and f0 (0: no reflections). */
   private readonly shared = {
     uSkyMap: { value: null as THREE.Texture | null },
     uMapSize: { value: new THREE.Vector2(1, 1) },
-    uEye: { value: new THREE.Vector3() },
     uGlassF0: { value: 0 },
   };
   /** Radians per pixel of the view (2 tan(fov_y / 2) / height), for ground patches' detail footprint. */
@@ -217,6 +218,8 @@ export class Compositor {
               // Cells wrap to 32 bits, as the shader's arithmetic does.
               uDetailCell: { value: Int32Array.of(detailCell[0], detailCell[1]) },
               uPixelAngle: this.pixelAngle,
+              // Water mirrors the sky as glass does.
+              ...this.shared,
             }
           : reflectance
             ? { map: { value: texture }, uOpacity: { value: 1 }, uReflectance: { value: reflectance }, ...this.shared }
@@ -318,7 +321,6 @@ export class Compositor {
     u.uTanHalfY.value = Math.tan((pose.fovYDeg * Math.PI) / 360);
     this.pixelAngle.value = (2 * u.uTanHalfY.value) / this.height;
     u.uAspect.value = this.width / this.height;
-    this.shared.uEye.value.set(pose.position.x, pose.position.y, pose.position.z);
     this.shared.uGlassF0.value = this.reflectionsEnabled && this.sky.visible ? this.glassF0 : 0;
   }
 

@@ -6,6 +6,7 @@ import fc from "fast-check";
 import { describe, expect, it, vi } from "vitest";
 import { MAX_PIECE_M } from "./nearfield";
 import { DEFAULT_FADE_MS, fadeWeights, ImpostorCache, makeQuadGeometry, type ImpostorUpdateLike } from "./impostor-cache";
+import { backToFront } from "./order";
 
 const corners = [
   { x: 0, y: 0, z: 2 },
@@ -461,6 +462,13 @@ describe("ImpostorCache held updates and swaps", () => {
     expect(e.bounds.max.z).toBe(4);
     cache.put(update(6, 1n), pixels());
     expect(kinds).toEqual(["ground", "quad"]);
+    // A finer patch over the same ground (a detail block) shares the first
+    // patch's origin, so both give the same depth for the same point and
+    // the depth test decides between them by order alone.
+    const block = patchCorners.map((c) => ({ x: c.x / 2 + 2.5, y: c.y / 2 + 2.5, z: 0 }));
+    cache.put({ objectId: 7, generation: 1n, corners: block, width: 2, height: 1, drape: grid }, pixels());
+    expect(cache.get(7)!.quad.position.toArray()).toEqual(e.quad.position.toArray());
+    expect(cache.get(6)!.quad.position.toArray()).toEqual([corners[0].x, corners[0].y, corners[0].z]);
   });
 });
 
@@ -488,6 +496,152 @@ describe("a long session's clock (fast-check)", () => {
         expect(Math.abs(o - o0)).toBeLessThan(1e-6);
       }),
       { numRuns: 200, seed: 18 },
+    );
+  });
+});
+
+describe("quads far from the scene's origin", () => {
+  /**
+   * The worst pixel error of `mesh`'s corners as WebGL draws them from
+   * `camera`: three.js forms the model-view matrix in double and uploads it
+   * as float32; the shader multiplies float32 positions by it in float32.
+   */
+  function worstCornerPx(mesh: THREE.Mesh, camera: THREE.PerspectiveCamera, exact: THREE.Vector3[]): number {
+    mesh.updateMatrixWorld();
+    const mv = new THREE.Matrix4().multiplyMatrices(camera.matrixWorldInverse, mesh.matrixWorld);
+    const m = Float32Array.from(mv.elements);
+    const f = Math.fround;
+    const pos = mesh.geometry.getAttribute("position");
+    const focal = 384 / Math.tan((camera.fov * Math.PI) / 360);
+    let worst = 0;
+    for (let k = 0; k < 4; k++) {
+      const p = [pos.getX(k), pos.getY(k), pos.getZ(k)];
+      const q = [0, 1, 2].map((r) => f(f(f(f(m[r] * p[0]) + f(m[4 + r] * p[1])) + f(m[8 + r] * p[2])) + m[12 + r]));
+      const e = exact[k].clone().applyMatrix4(camera.matrixWorldInverse);
+      const dx = focal * (q[0] / -q[2] - e.x / -e.z);
+      const dy = focal * (q[1] / -q[2] - e.y / -e.z);
+      worst = Math.max(worst, Math.hypot(dx, dy));
+    }
+    return worst;
+  }
+
+  it("stay within a hundredth of a pixel at arm's length 50 km out, where scene coordinates in float32 would not", () => {
+    const eye = new THREE.Vector3(35355.33906, 35355.33906, 101.7);
+    const camera = new THREE.PerspectiveCamera(60, 1024 / 768, 0.05, 1e5);
+    camera.position.copy(eye);
+    camera.lookAt(eye.x + 1, eye.y + 0.3, eye.z - 0.2);
+    camera.updateMatrixWorld();
+    const near = [
+      { x: eye.x + 2.0, y: eye.y - 0.40037, z: eye.z + 0.5 },
+      { x: eye.x + 2.0, y: eye.y + 0.60011, z: eye.z + 0.5 },
+      { x: eye.x + 2.0, y: eye.y + 0.60011, z: eye.z - 0.5 },
+      { x: eye.x + 2.0, y: eye.y - 0.40037, z: eye.z - 0.5 },
+    ];
+    const exact = near.map((c) => new THREE.Vector3(c.x, c.y, c.z));
+    const cache = new ImpostorCache((map) => new THREE.MeshBasicMaterial({ map }), { fadeMs: 0 });
+    cache.put({ ...update(1, 1n), corners: near }, pixels());
+    const entry = cache.get(1)!;
+    expect(worstCornerPx(entry.quad, camera, exact)).toBeLessThan(0.01);
+    // Its bounds are in scene coordinates, for culling and draw order.
+    expect(entry.bounds.min.x).toBeCloseTo(eye.x + 2.0, 6);
+    expect(entry.bounds.max.y).toBeCloseTo(eye.y + 0.60011, 6);
+    // The same quad in scene coordinates is off by about a pixel.
+    const absolute = new THREE.Mesh(makeQuadGeometry(near), new THREE.MeshBasicMaterial());
+    expect(worstCornerPx(absolute, camera, exact)).toBeGreaterThan(0.3);
+  });
+});
+
+describe("malformed updates from the server (fast-check)", () => {
+  type Op = { update: ImpostorUpdateLike; bytes: number; good: boolean };
+  const coordinate = fc.double({ min: -1000, max: 1000, noNaN: true });
+  const point = fc.record({ x: coordinate, y: coordinate, z: coordinate });
+  const good: fc.Arbitrary<Op> = fc
+    .record({
+      objectId: fc.integer({ min: 1, max: 12 }),
+      generation: fc.bigInt({ min: 1n, max: 40n }),
+      at: point,
+      width: fc.integer({ min: 1, max: 3 }),
+      height: fc.integer({ min: 1, max: 3 }),
+      tile: fc.integer({ min: 0, max: 8 }),
+      layer: fc.integer({ min: 0, max: 2 }),
+      anchor: point,
+    })
+    .map(({ objectId, generation, at, width, height, tile, layer, anchor }) => ({
+      update: {
+        objectId,
+        generation,
+        corners: [at, { ...at, x: at.x + 1 }, { ...at, x: at.x + 1, z: at.z - 1 }, { ...at, z: at.z - 1 }],
+        width,
+        height,
+        order: { tile, layer, anchor },
+      },
+      bytes: width * height * 4,
+      good: true,
+    }));
+  const bad = fc.double();
+  // A good update spoilt in one field, as a corrupt or hostile server might.
+  const spoilt: fc.Arbitrary<Op> = fc
+    .tuple(good, fc.integer({ min: 0, max: 7 }), fc.oneof(fc.constantFrom(NaN, Infinity, -Infinity, 1e300, -1e300), bad))
+    .map(([op, how, v]) => {
+      const u = structuredClone(op.update);
+      let bytes = op.bytes;
+      // Not a number, infinite, or past any scene.
+      const wild = Number.isFinite(v) && Math.abs(v) <= 1e7 ? NaN : v;
+      switch (how) {
+        case 0:
+          u.corners = u.corners.slice(0, 3);
+          break;
+        case 1:
+          u.corners[2] = { ...u.corners[2], y: wild };
+          break;
+        case 2:
+          u.width = 0;
+          break;
+        case 3:
+          u.height = 1.5;
+          break;
+        case 4:
+          bytes += 4;
+          break;
+        case 5:
+          u.order = { ...u.order!, anchor: { ...u.order!.anchor!, x: wild } };
+          break;
+        case 6:
+          u.order = { ...u.order!, layer: NaN };
+          break;
+        default:
+          u.corners.push(u.corners[0]);
+      }
+      return { update: u, bytes, good: false };
+    });
+
+  it("are refused by name and leave what was good as it was, drawn in the same order", () => {
+    fc.assert(
+      fc.property(fc.array(fc.oneof(good, spoilt), { maxLength: 40 }), point, (ops, eye) => {
+        const material = (map: THREE.Texture) => new THREE.MeshBasicMaterial({ map });
+        const withBad = new ImpostorCache(material, { fadeMs: 0 });
+        const goodOnly = new ImpostorCache(material, { fadeMs: 0 });
+        for (const op of ops) {
+          const pixels = new ArrayBuffer(op.bytes);
+          if (op.good) {
+            withBad.put(op.update, pixels);
+            goodOnly.put(op.update, pixels);
+          } else {
+            expect(() => withBad.put(op.update, pixels)).toThrow(new RegExp(`^impostor ${op.update.objectId} \\(generation`));
+          }
+        }
+        const drawn = (c: ImpostorCache) =>
+          backToFront(
+            [...c.entries()],
+            (e) => e.order,
+            (e) => e.objectId,
+            eye,
+            { x: 0.6, y: 0.8, z: 0 },
+            undefined,
+          ).map((e) => `${e.objectId}:${e.generation}`);
+        expect(drawn(withBad)).toEqual(drawn(goodOnly));
+      }),
+      { numRuns: 300 },
     );
   });
 });

@@ -36,7 +36,7 @@ export interface ImpostorLayer {
   readonly texture: THREE.DataTexture;
   /** Glass fraction and normal per texel, where the image shows window glass. */
   readonly reflectance?: THREE.DataTexture;
-  /** The textured quad, in scene coordinates. */
+  /** The textured quad: its mesh placed at an origin near it, its vertices relative to that (makeEntry). */
   readonly quad: THREE.Mesh;
   readonly bounds: THREE.Box3;
   /** A ground patch's height grid and the corners its texture spans, where the image is draped. */
@@ -107,14 +107,19 @@ export function makeImpostorTexture(pixels: ArrayBuffer, width: number, height: 
   return tex;
 }
 
-/** Two triangles over TL, TR, BR, BL with uv (0,0), (1,0), (1,1), (0,1): t = 0 is the top row. */
-export function makeQuadGeometry(corners: V3[]): THREE.BufferGeometry {
+const ORIGIN: V3 = { x: 0, y: 0, z: 0 };
+
+/**
+ * Two triangles over TL, TR, BR, BL with uv (0,0), (1,0), (1,1), (0,1): t = 0 is the top row.
+ * Positions are relative to `origin`, taken off in double before they become float32.
+ */
+export function makeQuadGeometry(corners: V3[], origin: V3 = ORIGIN): THREE.BufferGeometry {
   if (corners.length !== 4) throw new Error(`an impostor quad needs 4 corners, got ${corners.length}`);
   const g = new THREE.BufferGeometry();
   g.setAttribute(
     "position",
     new THREE.Float32BufferAttribute(
-      corners.flatMap((c) => [c.x, c.y, c.z]),
+      corners.flatMap((c) => [c.x - origin.x, c.y - origin.y, c.z - origin.z]),
       3,
     ),
   );
@@ -123,6 +128,36 @@ export function makeQuadGeometry(corners: V3[]): THREE.BufferGeometry {
   g.computeBoundingBox();
   g.computeBoundingSphere();
   return g;
+}
+
+/** Coordinates past this (metres from the scene's origin) are no scene's: the server refuses grids wider than 1,000 km. */
+const MAX_COORDINATE_M = 1e7;
+
+/**
+ * Throws, naming the object and the field, where an update cannot be drawn
+ * as it says: corners that are not four finite points, a size its texels
+ * do not fill, a draw order that is not numbers. Checked before anything
+ * changes, so a bad update leaves the cache as it was.
+ */
+export function checkUpdate(u: ImpostorUpdateLike, pixels: ArrayBuffer, reflectance?: ArrayBuffer): void {
+  const fail = (what: string) => {
+    throw new Error(`impostor ${u.objectId} (generation ${u.generation}): ${what}`);
+  };
+  const finite = (p: V3 | undefined) =>
+    !!p && [p.x, p.y, p.z].every((c) => typeof c === "number" && Number.isFinite(c) && Math.abs(c) <= MAX_COORDINATE_M);
+  if (u.corners.length !== 4) fail(`an impostor quad needs 4 corners, got ${u.corners.length}`);
+  if (!u.corners.every(finite)) fail(`a corner is not a point within ${MAX_COORDINATE_M} m of the origin`);
+  if (!(Number.isInteger(u.width) && Number.isInteger(u.height) && u.width > 0 && u.height > 0)) {
+    fail(`its size ${u.width}x${u.height} is not two positive whole numbers`);
+  }
+  const bytes = u.width * u.height * 4;
+  if (pixels.byteLength !== bytes) fail(`${pixels.byteLength} bytes of texels for ${u.width}x${u.height} (${bytes})`);
+  if (reflectance && reflectance.byteLength !== bytes) fail(`${reflectance.byteLength} bytes of reflectance for ${u.width}x${u.height}`);
+  const o = u.order;
+  if (o) {
+    if (![o.tile, o.layer, ...(o.tiles ?? [])].every(Number.isFinite)) fail("its draw order's tile or layer is not a number");
+    if (o.anchor && !finite(o.anchor)) fail(`its draw order's anchor is not a point within ${MAX_COORDINATE_M} m of the origin`);
+  }
 }
 
 export interface CacheOptions {
@@ -141,6 +176,8 @@ export class ImpostorCache {
   /** Entries a swap retired, drawn fading out under what replaced them. */
   private departing: Array<{ entry: ImpostorEntry; startMs: number }> = [];
   private changeCount = 0;
+  /** Where every ground patch's vertices are measured from (see makeEntry). */
+  private groundOrigin?: V3;
   fadeMs: number;
 
   constructor(
@@ -191,6 +228,7 @@ export class ImpostorCache {
    * flight is rare and would only stack more layers).
    */
   put(update: ImpostorUpdateLike, pixels: ArrayBuffer, nowMs = 0, reflectancePixels?: ArrayBuffer): PutResult {
+    checkUpdate(update, pixels, reflectancePixels);
     const shown = this.byId.get(update.objectId);
     const waiting = this.heldById.get(update.objectId);
     if ((shown && shown.generation >= update.generation) || (waiting && waiting.generation >= update.generation)) return "dropped";
@@ -265,12 +303,24 @@ export class ImpostorCache {
   private makeEntry(update: ImpostorUpdateLike, pixels: ArrayBuffer, reflectancePixels?: ArrayBuffer): ImpostorEntry {
     const texture = makeImpostorTexture(pixels, update.width, update.height);
     const reflectance = reflectancePixels ? makeImpostorTexture(reflectancePixels, update.width, update.height) : undefined;
-    const geometry = update.drape ? makeDrapeGeometry(update.drape, update.corners) : makeQuadGeometry(update.corners);
+    // Vertices are kept relative to an origin near them and the mesh placed
+    // there: three.js forms the model-view matrix in double, so a quad
+    // 50 km from the scene's origin is as steady at arm's length as one at
+    // the origin (float32 scene coordinates there are 4 mm apart). A quad's
+    // is its first corner. Ground patches share one, the first patch's:
+    // a tile's patch and the detail blocks over it are the same surface,
+    // drawn with a depth test that lets the later one win only where both
+    // give the very same depth, which takes the same transform.
+    const first = update.corners[0] ?? ORIGIN;
+    const origin = update.drape ? (this.groundOrigin ??= { x: first.x, y: first.y, z: 0 }) : first;
+    const geometry = update.drape ? makeDrapeGeometry(update.drape, update.corners, origin) : makeQuadGeometry(update.corners, origin);
     const material = update.drape
       ? this.makeMaterial(texture, "ground", reflectance, detailOrigin(update.corners))
       : this.makeMaterial(texture, "quad", reflectance);
     const quad = new THREE.Mesh(geometry, material);
     quad.frustumCulled = false;
+    quad.position.set(origin.x, origin.y, origin.z);
+    quad.updateMatrix();
     quad.matrixAutoUpdate = false;
     quad.name = `${update.drape ? "ground patch" : "impostor"} ${update.objectId}`;
     const o = update.order;
@@ -280,7 +330,7 @@ export class ImpostorCache {
       texture,
       reflectance,
       quad,
-      bounds: geometry.boundingBox!.clone(),
+      bounds: geometry.boundingBox!.clone().translate(quad.position),
       drape: update.drape ? { grid: update.drape, corners: update.corners } : undefined,
       order: {
         tile: o?.tile ?? 0,

@@ -30,7 +30,7 @@ export const MAX_PIECE_M = 1.25;
  * MAX_PIECE_M in its own plane; and each point's offset from the patch's
  * detail origin (ground-detail.ts) as attribute `ground`.
  */
-export function makeDrapeGeometry(grid: HeightGridLike, corners: V3[]): THREE.BufferGeometry {
+export function makeDrapeGeometry(grid: HeightGridLike, corners: V3[], origin: V3 = { x: 0, y: 0, z: 0 }): THREE.BufferGeometry {
   const { nx, ny, spacing } = grid;
   if (corners.length !== 4) throw new Error(`a ground patch needs 4 corners, got ${corners.length}`);
   if (nx < 2 || ny < 2 || !(spacing > 0) || grid.heights.length !== nx * ny) {
@@ -49,7 +49,7 @@ export function makeDrapeGeometry(grid: HeightGridLike, corners: V3[]): THREE.Bu
   const ground: number[] = [];
   const [cx, cy] = detailOrigin(corners);
   const vertex = (x: number, y: number, z: number) => {
-    position.push(x, y, z);
+    position.push(x - origin.x, y - origin.y, z - origin.z);
     uv.push((x - tl.x) / sx, (y - tl.y) / ty);
     ground.push(x - cx * PERIOD_M, y - cy * PERIOD_M);
   };

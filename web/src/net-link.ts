@@ -171,7 +171,15 @@ export class NetLink {
       client.decodeMsOther += m.decodeMs;
     }
     const now = performance.now();
-    const r = this.cache.put(m.update, m.pixels, now, m.reflectance);
+    let r;
+    try {
+      r = this.cache.put(m.update, m.pixels, now, m.reflectance);
+    } catch (e) {
+      // One malformed update is lost; everything already drawn stays.
+      client.decodeErrors++;
+      client.lastError = e instanceof Error ? e.message : String(e);
+      return;
+    }
     if (r === "dropped") client.impostorsDropped++;
     else this.lastTextureFrame = client.framesDrawn;
     const seq = Number(m.update.viewpointSeq);

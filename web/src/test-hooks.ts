@@ -114,12 +114,13 @@ const xyz = (p: { x: number; y: number; z: number }) => [p.x, p.y, p.z];
 
 function exportQuad(e: ImpostorEntry): ExportedQuad {
   const pos = e.quad.geometry.getAttribute("position");
+  const at = e.quad.position;
   const img = e.texture.image as { data: Uint8Array; width: number; height: number };
   const glass = e.reflectance?.image as { data: Uint8Array } | undefined;
   const g = e.drape?.grid;
   return {
     objectId: e.objectId,
-    corners: e.drape ? e.drape.corners.map(xyz) : [0, 1, 2, 3].map((k) => [pos.getX(k), pos.getY(k), pos.getZ(k)]),
+    corners: e.drape ? e.drape.corners.map(xyz) : [0, 1, 2, 3].map((k) => [pos.getX(k) + at.x, pos.getY(k) + at.y, pos.getZ(k) + at.z]),
     width: img.width,
     height: img.height,
     order: {

@@ -6,8 +6,9 @@
 //! from it the ground's texture changes (it is a function of position),
 //! so there the composite is held to its own reference, no worse than at
 //! the origin. Quad corners stay on the render camera's pixel lattice, and
-//! the browser's float32 transform of them (three.js: the view matrix in
-//! double, uploaded as float32, positions float32) within 0.1 px.
+//! the browser's float32 transform of them (three.js: the model-view
+//! matrix in double, uploaded as float32, positions float32 relative to
+//! each quad's own corner) within 0.1 px.
 
 use super::frames::frame;
 use super::scenes::{self, Content, Placement};
@@ -60,6 +61,7 @@ pub fn cases() -> anyhow::Result<Vec<Case>> {
             1e-6,
         ),
         browser_corners(2e3, 2.0),
+        browser_corners(50e3, 2.0),
         browser_corners(50e3, 50.0),
     ])
 }
@@ -125,11 +127,13 @@ fn apply_f32(m: &[f32; 16], p: [f32; 3]) -> [f32; 4] {
 }
 
 /// The browser's projection of points `distance` metres from the eye,
-/// with the scene's content `offset` metres from its origin: three.js
-/// computes the view matrix in double and uploads it as float32, positions
-/// are float32, and the vertex shader multiplies in float32. The worst
-/// displacement against the exact projection, in pixels of a 1024x768
-/// view at 60 degrees.
+/// with the scene's content `offset` metres from its origin, as
+/// web/src/impostor-cache.ts places a quad: its vertices float32 relative
+/// to its first corner (here a few metres from the point), the mesh at that
+/// corner, and three.js forming the model-view matrix in double before it
+/// is uploaded as float32 and applied in float32 by the vertex shader. The
+/// worst displacement against the exact projection, in pixels of a
+/// 1024x768 view at 60 degrees.
 fn browser_corners(offset: f64, distance: f64) -> Case {
     let jitter = browser_jitter(offset, distance);
     Case::at_most(
@@ -152,15 +156,30 @@ pub fn browser_jitter(offset: f64, distance: f64) -> f64 {
         let cam = Camera::from_pose(&trompe_core::camera::Pose { eye, yaw_deg: 37.0 * a, pitch_deg: -10.0 }, 60.0, 1024, 768)
             .expect("a valid camera");
         let p = cam.eye + cam.ray_dir(300.0 + 5.0 * k as f64, 200.0 + 3.0 * k as f64).normalize() * distance;
-        // World to camera (x right, y up, z back), column-major as WebGL takes it.
+        // The quad's first corner, where its mesh is placed.
+        let origin = p + DVec3::new(1.3 * a.cos(), -2.1 * a.sin(), 0.7);
+        // World to camera (x right, y up, z back) times the mesh's
+        // translation, in double; column-major as WebGL takes it.
         let (r, u, f) = (cam.right, cam.up, cam.forward);
-        let t = [-r.dot(cam.eye), -u.dot(cam.eye), f.dot(cam.eye)];
-        let view = [r.x, u.x, -f.x, 0.0, r.y, u.y, -f.y, 0.0, r.z, u.z, -f.z, 0.0, t[0], t[1], t[2], 1.0].map(|v| v as f32);
-        let q = apply_f32(&view, [p.x as f32, p.y as f32, p.z as f32]);
+        let t = [r.dot(origin - cam.eye), u.dot(origin - cam.eye), -f.dot(origin - cam.eye)];
+        let model_view = [r.x, u.x, -f.x, 0.0, r.y, u.y, -f.y, 0.0, r.z, u.z, -f.z, 0.0, t[0], t[1], t[2], 1.0].map(|v| v as f32);
+        let local = p - origin;
+        let q = apply_f32(&model_view, [local.x as f32, local.y as f32, local.z as f32]);
         let k_px = cam.focal_px() as f32;
         let (x, y) = (512.0 + k_px * q[0] / -q[2], 384.0 - k_px * q[1] / -q[2]);
         let exact = cam.project(p, 1e-9).expect("a point in front");
         errors.push((x as f64 - exact.0).hypot(y as f64 - exact.1));
     }
     worst(errors)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_quad_at_arms_length_50_km_out_stays_within_a_tenth_of_a_pixel() {
+        assert!(browser_jitter(50e3, 2.0) < CORNER_JITTER_PX);
+        assert!(browser_jitter(2e3, 0.5) < CORNER_JITTER_PX);
+    }
 }

@@ -62,7 +62,8 @@ pub fn source(at: &Placement, content: Content) -> SceneSource {
         .collect();
     let c = at.centre;
     let rect = |x0: f64, y0: f64, x1: f64, y1: f64| [(x0, y0), (x1, y0), (x1, y1), (x0, y1)].map(|(x, y)| c + DVec2::new(x, y)).to_vec();
-    let building = |name: &str, footprint, height, roof| Building { name: name.into(), footprint, height, roof, holes: Vec::new() };
+    let building =
+        |name: &str, footprint, height, roof| Building { name: name.into(), footprint, height, min_height: 0.0, roof, holes: Vec::new() };
     let tree = |x: f64, y: f64, species, height, seed| Tree { position: c + DVec2::new(x, y), species, height, seed };
     let campus = content == Content::Campus;
     SceneSource {
@@ -115,7 +116,7 @@ pub fn renderer(at: &Placement, content: Content, sun: Option<DVec3>) -> anyhow:
 /// A flat-roofed box standing on `[x0, x1] x [y0, y1]`, `height` tall.
 pub fn block(name: &str, x0: f64, y0: f64, x1: f64, y1: f64, height: f64) -> Building {
     let footprint = vec![DVec2::new(x0, y0), DVec2::new(x1, y0), DVec2::new(x1, y1), DVec2::new(x0, y1)];
-    Building { name: name.into(), footprint, height, roof: RoofShape::Flat, holes: Vec::new() }
+    Building { name: name.into(), footprint, height, min_height: 0.0, roof: RoofShape::Flat, holes: Vec::new() }
 }
 
 /// A camera at `eye` (relative to the patch's centre and mean ground).
