@@ -4,8 +4,13 @@
 #   scripts/setup.sh --test   also what the tests need (Chromium; redis-server for the cluster tests; podman, runc, netavark,
 #                             aardvark-dns and iptables for the compose cluster test; the Python oracles, pyproj, pvlib and scipy,
 #                             and the fixture tools in .venv)
+#   scripts/setup.sh --test --no-build
+#                             all that, but no Rust build: scripts/test.sh's `cargo test --release` builds the binaries
+#                             with the tests' features, so that the workspace is compiled once, not twice
 set -euo pipefail
 cd "$(dirname "$0")/.."
+build=1
+[ "${2:-}" = "--no-build" ] && build=0
 
 # mesa-vulkan-drivers and libvulkan1: lavapipe, the Vulkan device `trompe bench` composites with where there is no GPU.
 # libproj-dev and proj-data: PROJ and its database for the importer's coordinate systems (Debian bookworm's PROJ 9.1;
@@ -47,5 +52,7 @@ fi
 
 echo "==> building the web client"
 npm run build:web --silent
-echo "==> building trompe and trompe-bench (release)"
-cargo build --release --locked -p trompe-gateway -p trompe-bench
+if [ $build = 1 ]; then
+  echo "==> building trompe and trompe-bench (release)"
+  cargo build --release --locked -p trompe-gateway -p trompe-bench
+fi

@@ -6,13 +6,14 @@
 # through podman with a headless client.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh --test
+scripts/setup.sh --test --no-build
 echo "==> formatting and lints: rustfmt, clippy, eslint and prettier, function length"
 cargo fmt --all --check
-cargo clippy --locked --workspace --all-targets -- -D warnings
+# In the release profile, so that the build scripts and proc macros it compiles are the test build's.
+cargo clippy --release --locked --workspace --all-targets -- -D warnings
 npm run lint --silent
 python3 scripts/long-functions.py
-echo "==> Rust tests"
+echo "==> Rust tests (and the release binaries the later steps run)"
 cargo test --release --locked --workspace
 echo "==> the sun against pvlib (NREL SPA)"
 .venv/bin/python cluster/tests/oracles/sun_pvlib.py --bin "$PWD/target/release/trompe"
