@@ -157,6 +157,9 @@ pub struct Run {
     pub render_s: f64,
     pub bytes: u64,
     pub renders: usize,
+    /// Of the renders, upgrades of good-enough impostors to more samples
+    /// (`trompe_director::Settings::upgrade_strata`).
+    pub upgrades: usize,
     pub mtexels: f64,
     /// Frames of reuse per render: impostors on screen summed over frames, per render.
     pub reuse_frames: f64,
@@ -341,6 +344,7 @@ impl<'a> Bench<'a> {
                 render_s: totals.render_s,
                 bytes: totals.bytes,
                 renders: totals.renders,
+                upgrades: totals.upgrades,
                 mtexels: totals.texels as f64 * 1e-6,
                 reuse_frames: on_screen as f64 / totals.renders.max(1) as f64,
                 mean_lifetime_s: if r.replaced > 0 { r.achieved_s / r.replaced as f64 } else { 0.0 },
@@ -464,7 +468,8 @@ impl<'a> Bench<'a> {
             let t = f as f64 / DISPLAY_HZ;
             let cam = path.camera_at(t);
             let view = View { time_s: t, ..View::still(turned(&cam, turn_px)) };
-            let jobs: Vec<Job> = settled(&scene, &view, &settings).into_iter().map(|(object, target)| Job { object, target }).collect();
+            let jobs: Vec<Job> =
+                settled(&scene, &view, &settings).into_iter().map(|(object, target)| Job { object, target, strata: None }).collect();
             let rendered = self.render(&jobs);
             let client: HashMap<u32, ClientEntry> = jobs
                 .iter()
@@ -484,6 +489,59 @@ impl<'a> Bench<'a> {
     /// server time, and the least error any method rendering at the
     /// renderer's quality can show (its sampling noise against the
     /// converged reference).
+    /// Full re-render at `strata` per pixel side instead of the renderer's
+    /// own (its refinement as the renderer's): what screen shipping costs
+    /// when it spends more samples to reach a lower error, the curve's end
+    /// past plain full re-render. Costed per sample as the impostors'
+    /// upgrades are (the cost model's time times the samples over the
+    /// renderer's).
+    pub fn full_rerender_at(&mut self, path: &CameraPath, server: Server, strata: u32) -> Run {
+        let base = self.renderer.quality();
+        let quality = Quality { strata, ..base };
+        let factor = (strata as f64 / base.strata as f64).powi(2);
+        let texels = (path.width * path.height) as f64;
+        let frames = path.frames();
+        let cost = server.cost().estimate_ms(texels * factor) * 1e-3;
+        let mut frame_bytes = 0;
+        let rows = self
+            .samples(path)
+            .into_iter()
+            .map(|f| {
+                let frame = self.renderer.render_frame_at(&path.camera_at(f as f64 / DISPLAY_HZ), quality);
+                if f == 0 {
+                    frame_bytes = wire_bytes(&frame);
+                }
+                let e = rms(&frame, &self.reference(path, f));
+                FrameRow {
+                    frame: f,
+                    t_s: f as f64 / DISPLAY_HZ,
+                    rms: e,
+                    psnr_db: psnr(e),
+                    missing: 0.0,
+                    shown: 1,
+                    render_s: (f + 1) as f64 * cost,
+                    bytes: (f + 1) as u64 * frame_bytes,
+                }
+            })
+            .collect();
+        finish(
+            Run {
+                method: format!("full-rerender-{}spp", strata * strata),
+                path: path.name.clone(),
+                workers: server.workers,
+                frames,
+                render_s: frames as f64 * cost,
+                bytes: frames as u64 * frame_bytes,
+                renders: frames,
+                mtexels: frames as f64 * texels * 1e-6,
+                reuse_frames: 1.0,
+                depth_complexity: 1.0,
+                ..Run::empty()
+            },
+            rows,
+        )
+    }
+
     pub fn full_rerender(&mut self, path: &CameraPath, server: Server) -> Run {
         let texels = (path.width * path.height) as f64;
         let frames = path.frames();
@@ -546,6 +604,7 @@ impl Run {
             render_s: 0.0,
             bytes: 0,
             renders: 0,
+            upgrades: 0,
             mtexels: 0.0,
             reuse_frames: 0.0,
             mean_lifetime_s: 0.0,
@@ -561,7 +620,7 @@ impl Run {
 /// Renders one job as the worker does, and its size on the wire (the
 /// glass reflectance travels with the texels where there is glass).
 fn render_one(renderer: &Renderer, j: &Job) -> Rendered {
-    let img = renderer.render_target(j.object, &j.target).expect("a target the director planned renders");
+    let (img, _) = renderer.render_target_reusing(j.object, &j.target, j.strata).expect("a target the director planned renders");
     let bytes = wire_bytes(&img);
     Rendered { bytes, image: Some(Arc::new(img)) }
 }
@@ -675,7 +734,10 @@ mod tests {
             assert!(row.rms < 6.0, "settled RMS {}", row.rms);
             assert!(row.missing < 0.002, "settled holes {}", row.missing);
         }
-        assert_eq!(run.renders, 0, "a still camera needs nothing more once settled");
+        // Once settled, a still camera asks only for the upgrades of what it
+        // shows, each once.
+        assert_eq!(run.renders, run.upgrades, "a still camera needs nothing more than upgrades once settled");
+        assert!(run.upgrades <= run.rows[0].shown, "{} upgrades of {} impostors", run.upgrades, run.rows[0].shown);
     }
 
     /// A client with nothing shows the sky wherever the reference has the

@@ -89,6 +89,8 @@ pub struct Job {
     pub object: u32,
     /// A quad facing the viewpoint, or a near-field ground patch.
     pub target: RenderTarget,
+    /// Strata per texel side (none: the renderer's own): an upgrade's.
+    pub strata: Option<u32>,
 }
 
 /// What rendering a job gave: the image (when pixels are rendered) and
@@ -144,6 +146,9 @@ pub struct Totals {
     /// Of the renders, near-field ground patches.
     pub patches: usize,
     pub texels: u64,
+    /// Of the renders, upgrades of good-enough impostors to more samples
+    /// ([`Settings::upgrade_strata`]).
+    pub upgrades: usize,
     /// Server render time, worker-seconds (the cost model's).
     pub render_s: f64,
     /// Impostor bytes sent to the client (superseded and empty renders
@@ -177,7 +182,16 @@ struct Rendering {
 /// A message on its way to the client.
 #[allow(clippy::large_enum_variant)] // Updates are most messages: boxing them buys nothing.
 enum Message {
-    Update { object: u32, generation: u64, held: bool, target: RenderTarget, image: Option<Arc<Image>>, viewpoint_seq: u64 },
+    Update {
+        object: u32,
+        generation: u64,
+        held: bool,
+        target: RenderTarget,
+        image: Option<Arc<Image>>,
+        viewpoint_seq: u64,
+        /// The render was an upgrade: settling does not wait for it.
+        upgrade: bool,
+    },
     Swap(pb::ImpostorSwap),
 }
 
@@ -203,6 +217,7 @@ pub struct Simulation<'a> {
     server: Server,
     network: Network,
     priority: Priority,
+    settings: Settings,
     session: Session,
     queue: Vec<Queued>,
     seq: u64,
@@ -245,6 +260,7 @@ impl<'a> Simulation<'a> {
             server,
             network,
             priority,
+            settings,
             session: Session::new(1, scene.clone(), settings).with_cost_model(server.cost()),
             queue: Vec::new(),
             seq: 0,
@@ -284,7 +300,7 @@ impl<'a> Simulation<'a> {
         while f < 0 {
             self.step(f, render);
             f += 1;
-            if f.rem_euclid(VIEWPOINT_EVERY as i64) == 0 && self.queue.is_empty() && self.rendering.is_empty() && self.link.is_empty() {
+            if f.rem_euclid(VIEWPOINT_EVERY as i64) == 0 && self.only_upgrades_left() {
                 complete = true;
                 break;
             }
@@ -293,6 +309,15 @@ impl<'a> Simulation<'a> {
         self.totals = Totals::default();
         self.session.reset_reuse();
         Settled { seconds: (f - first) as f64 / DISPLAY_HZ, bytes: t.bytes, renders: t.renders, texels: t.texels, complete }
+    }
+
+    /// Whether all that is queued, rendering or on its way is upgrades:
+    /// the first settled frame is the one with every impostor it asked
+    /// for, and the upgrades that follow it are the path's to pay for.
+    fn only_upgrades_left(&self) -> bool {
+        self.queue.iter().all(|q| q.job.strata.is_some())
+            && self.rendering.iter().all(|r| r.job.strata.is_some())
+            && self.link.iter().all(|(_, m)| matches!(m, Message::Update { upgrade: true, .. }))
     }
 
     /// Advances to frame `f` (in turn; negative while settling) and returns its camera.
@@ -324,7 +349,7 @@ impl<'a> Simulation<'a> {
                 target: r.job.target,
                 viewpoint_seq: r.job.viewpoint_seq,
                 image: Ok(image),
-                render_ms: self.server.cost().estimate_ms(r.job.target.texels() as f64),
+                render_ms: self.server.cost().estimate_ms(r.job.target.texels() as f64 * self.settings.samples_factor(r.job.strata)),
                 reused: false,
             };
             match self.session.finished(result) {
@@ -337,6 +362,7 @@ impl<'a> Simulation<'a> {
                         target: r.job.target,
                         image: r.image.clone(),
                         viewpoint_seq: r.job.viewpoint_seq,
+                        upgrade: r.job.strata.is_some(),
                     };
                     self.send(r.done_s, r.bytes, m);
                     if update.held || ready.refines {
@@ -370,7 +396,7 @@ impl<'a> Simulation<'a> {
         while self.link.front().is_some_and(|(arrive, _)| *arrive <= t) {
             let (arrived_s, m) = self.link.pop_front().unwrap();
             match m {
-                Message::Update { object, generation, held, target, image, viewpoint_seq } => {
+                Message::Update { object, generation, held, target, image, viewpoint_seq, .. } => {
                     let newer = |s: &Shown| s.generation >= generation;
                     if self.client.get(&object).is_some_and(|e| newer(&e.current)) || self.held.get(&object).is_some_and(newer) {
                         continue;
@@ -434,7 +460,8 @@ impl<'a> Simulation<'a> {
                 let q = self.queue.remove(0);
                 let texels = q.job.target.texels() as f64;
                 self.totals.patches += q.job.target.is_ground() as usize;
-                let busy = cost.estimate_ms(texels) * 1e-3;
+                self.totals.upgrades += q.job.strata.is_some() as usize;
+                let busy = cost.estimate_ms(texels * self.settings.samples_factor(q.job.strata)) * 1e-3;
                 let done = self.worker_free[w].max(t) + busy;
                 self.worker_free[w] = done;
                 self.totals.renders += 1;
@@ -446,7 +473,7 @@ impl<'a> Simulation<'a> {
         if started.is_empty() {
             return;
         }
-        let jobs: Vec<Job> = started.iter().map(|(j, _)| Job { object: j.key.object, target: j.target }).collect();
+        let jobs: Vec<Job> = started.iter().map(|(j, _)| Job { object: j.key.object, target: j.target, strata: j.strata }).collect();
         let rendered = render(&jobs);
         for ((job, done_s), r) in started.into_iter().zip(rendered) {
             self.rendering.push(Rendering { done_s, job, image: r.image, bytes: r.bytes });

@@ -75,6 +75,11 @@ pub struct Profile {
     /// renderer's refinement): converged where it shows, at a fraction of
     /// the cost of taking them everywhere.
     pub reference_refine: bool,
+    /// The walk is also fully re-rendered at each of these strata per
+    /// pixel side (more samples than the renderer's own), so screen
+    /// shipping's error-against-cost curve reaches below plain full
+    /// re-render's sampling noise, where impostors with upgrades are.
+    pub finer_full_rerender: Vec<u32>,
     /// Whether the side runs are made: the walk without prediction and
     /// with FIFO priority, every other path without prediction (the
     /// look-around's run without turn prediction is always made).
@@ -99,6 +104,7 @@ impl Profile {
             calibration_jobs: 12,
             reference_strata: 8,
             reference_refine: false,
+            finer_full_rerender: vec![3, 4],
             side_runs: true,
         }
     }
@@ -119,6 +125,7 @@ impl Profile {
             calibration_jobs: 4,
             reference_strata: 4,
             reference_refine: false,
+            finer_full_rerender: vec![3],
             side_runs: true,
         }
     }
@@ -144,6 +151,7 @@ impl Profile {
             calibration_jobs: 16,
             reference_strata: 4,
             reference_refine: true,
+            finer_full_rerender: vec![3, 4],
             side_runs: false,
         }
     }
@@ -163,6 +171,7 @@ impl Profile {
             calibration_jobs: 32,
             reference_strata: 8,
             reference_refine: false,
+            finer_full_rerender: vec![3, 4],
             side_runs: true,
         }
     }
@@ -647,9 +656,9 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let p0 = opts.workers;
 
     let plan = plan(&profile, &paths, &server, p0, net);
-    let reference = Quality { strata: profile.reference_strata, refine: profile.reference_refine };
+    let reference = Quality { strata: profile.reference_strata, refine: profile.reference_refine, stream: 0 }.independent();
     let mut bench = Bench::new(renderer, profile.width, profile.height, profile.sample_every, reference)?;
-    let bar = progress_bar(plan.len() + profile.shipping_workers.len() + 2 * paths.len());
+    let bar = progress_bar(plan.len() + profile.shipping_workers.len() + 2 * paths.len() + profile.finer_full_rerender.len());
     // Off a terminal the bar hides itself; say each step on a line instead.
     let step = |msg: String| {
         if bar.is_hidden() {
@@ -675,6 +684,11 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
         }
         bar.inc(1);
         runs.push(bench.full_rerender(p, server(p0)));
+        bar.inc(1);
+    }
+    for &strata in &profile.finer_full_rerender {
+        step(format!("full re-render walk at {} samples per pixel", strata * strata));
+        runs.push(bench.full_rerender_at(walk, server(p0), strata));
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -826,6 +840,14 @@ fn shipping_curve(runs: &[Run], full_walk: &Run) -> Vec<(f64, f64, f64)> {
         .collect();
     curve.sort_by(|a, b| a.0.total_cmp(&b.0));
     curve.push((full_walk.render_s, full_walk.bytes as f64, full_walk.mean_rms));
+    // Past it, full re-render at more samples (costlier, less noise).
+    let mut finer: Vec<(f64, f64, f64)> = runs
+        .iter()
+        .filter(|r| r.method.starts_with("full-rerender-") && r.path == "walk")
+        .map(|r| (r.render_s, r.bytes as f64, r.mean_rms))
+        .collect();
+    finer.sort_by(|a, b| a.0.total_cmp(&b.0));
+    curve.extend(finer);
     curve
 }
 

@@ -139,7 +139,7 @@ impl SceneSpec {
     }
 
     pub fn quality(&self) -> Quality {
-        Quality { strata: self.strata, refine: self.refine }
+        Quality { strata: self.strata, refine: self.refine, stream: 0 }
     }
 
     /// The scene file's scene, or the synthetic campus, with its sky.

@@ -167,7 +167,7 @@ mod tests {
         let cam = Camera::from_pose(&"0,0,0,0,0".parse().unwrap(), 60.0, 64, 48).unwrap();
         let b = Aabb::new(glam::DVec3::new(10.0, -1.0, -1.0), glam::DVec3::new(12.0, 1.0, 1.0));
         let target = RenderTarget::Impostor(ImpostorPlane::plan(&b, &cam, &Resolution::default()).unwrap());
-        Job { key: JobKey { session, object }, generation, target, priority, viewpoint_seq: 1 }
+        Job { key: JobKey { session, object }, generation, target, priority, viewpoint_seq: 1, strata: None }
     }
 
     /// Ten thousand wanted impostors through the in-process queue, its

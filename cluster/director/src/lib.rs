@@ -81,7 +81,35 @@ pub struct Settings {
     /// While the camera turns, also ask (ranked below everything in view)
     /// for what the turn will bring into view within [`TURN_LEAD_S`].
     pub predict_turns: bool,
+    /// Stratified samples per texel side the renderer takes for a job that
+    /// asks for none (its own quality)...
+    pub base_strata: u32,
+    /// ...and what an impostor that will be shown long gets: once it is
+    /// good enough and eq. 4 gives it at least [`UPGRADE_MIN_LIFETIME_S`],
+    /// it is rendered again with this many while few of the session's
+    /// renders are on their way, ranked below everything else (reuse spent
+    /// on quality: sec. 4.4.4's antialiasing that impostors make
+    /// affordable). None: never.
+    pub upgrade_strata: Option<u32>,
 }
+
+impl Settings {
+    /// How many times a job at `strata` costs one at the renderer's own.
+    pub fn samples_factor(&self, strata: Option<u32>) -> f64 {
+        strata.map_or(1.0, |s| (s as f64 / self.base_strata.max(1) as f64).powi(2))
+    }
+}
+
+/// An impostor eq. 4 says will last this long (120 frames at 60 Hz) is
+/// worth [`Settings::upgrade_strata`]: its render at 4 times the samples
+/// costs at most a thirtieth of one render per frame it is shown.
+pub const UPGRADE_MIN_LIFETIME_S: f64 = 2.0;
+/// Upgrades are asked for only while fewer of the session's renders than
+/// this are on their way: they fill workers that would be idle.
+pub const UPGRADES_IN_FLIGHT: usize = 8;
+/// An upgrade ranks as an impostor this many pixels off would: below any
+/// past the threshold, a turn's and the look band's.
+pub const UPGRADE_ERROR_PX: f64 = 0.01;
 
 /// How far ahead a turn is predicted, seconds: at a visitor's 90 degrees
 /// per second, 36 degrees, two fifths of the field of view.
@@ -113,6 +141,8 @@ impl Default for Settings {
             near_field: true,
             occlusion_culling: true,
             predict_turns: true,
+            base_strata: 2,
+            upgrade_strata: Some(4),
         }
     }
 }
@@ -231,6 +261,8 @@ pub struct Cached {
     /// client shows an older image of the object, if any. Judged as wrong
     /// by any measure, so that it is asked for again.
     pub lost: bool,
+    /// The strata per side it was asked with (none: the renderer's own).
+    pub strata: Option<u32>,
 }
 
 impl Cached {
@@ -291,6 +323,7 @@ impl ImpostorCache {
                 expected_lifetime_s: r.expected_lifetime_s,
                 empty: false,
                 lost: false,
+                strata: r.strata,
             },
         );
         generation
@@ -313,7 +346,7 @@ impl ImpostorCache {
                 let requested_s = self.pending.get(&object).map_or(0.0, |p| p.requested_s);
                 self.shown.insert(
                     object,
-                    Cached { target, generation, requested_s, expected_lifetime_s: f64::INFINITY, empty: false, lost: false },
+                    Cached { target, generation, requested_s, expected_lifetime_s: f64::INFINITY, empty: false, lost: false, strata: None },
                 );
                 Delivery::Interim
             }
@@ -353,6 +386,12 @@ impl ImpostorCache {
 
     pub fn pending(&self) -> usize {
         self.pending.len()
+    }
+
+    /// The strata a pending request of `generation` asked for (none: the
+    /// renderer's own, or no such request).
+    pub fn pending_strata(&self, object: u32, generation: u64) -> Option<u32> {
+        self.pending.get(&object).filter(|p| p.generation == generation).and_then(|p| p.strata)
     }
 
     pub fn pending_generation(&self, object: u32) -> Option<u64> {
@@ -402,6 +441,9 @@ pub struct Request {
     pub expected_lifetime_s: f64,
     /// Planned from the predicted camera.
     pub predicted: bool,
+    /// Strata per texel side (none: the renderer's own); set for upgrades
+    /// ([`Settings::upgrade_strata`]).
+    pub strata: Option<u32>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -432,6 +474,9 @@ pub struct Decision {
     pub turn_ahead: usize,
     /// Out of view and not ahead, in the band kept ready beside it ([`View::look_band`]).
     pub look_band: usize,
+    /// Good enough and long-lived, worth an upgrade ([`Settings::upgrade_strata`]);
+    /// of them, at most [`UPGRADES_IN_FLIGHT`] less what is on its way are asked for.
+    pub upgradable: usize,
 }
 
 /// Eq. 3's terms for `bounds` seen from `cam`: the distance `z` to its
@@ -626,6 +671,7 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
     let band =
         if settings.predict_turns && view.look_band > 0.0 { [1.0, -1.0].map(|s| view.yawed(s * view.look_band)) } else { [None, None] };
     let mut near = Vec::new();
+    let mut upgrades = Vec::new();
     for o in nodes.into_iter().map(|id| &scene.objects[id as usize]) {
         let in_view = cam.may_see(&o.bounds, 1.0);
         let hidden = occlusion.as_ref().is_some_and(|h| h.hides(&o.bounds));
@@ -664,16 +710,29 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
         // A tile that has left the near field goes back to an impostor.
         let current = cache.current(o.id).filter(|_| !patch_shown).map(|c| c.error_px(&o.bounds, cam));
         let error_px = current.unwrap_or(f64::INFINITY);
+        // Turning, the quad also holds what the turn brings; still after
+        // looking around, what the band on the object's side sees.
+        let side = if cam.right.dot(o.bounds.center() - cam.eye) < 0.0 { &band[0] } else { &band[1] };
+        let also = ahead.as_ref().or(side.as_ref());
         if error_px <= settings.threshold_px {
             d.visible += 1;
             d.valid += 1;
             // On its way and still good: re-rank it for this view by the
-            // error of what the client shows meanwhile.
-            // (A pending ground patch is judged by the near field above.)
-            if let Some(plane) = cache.pending.get(&o.id).and_then(|p| p.target.plane()) {
-                let shown = cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam));
-                let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64);
-                d.reprioritized.push((o.id, priority(screen_area(plane, cam), shown, boost, cost)));
+            // error of what the client shows meanwhile (an upgrade stays
+            // an upgrade). (A pending ground patch is judged by the near
+            // field above.)
+            if let Some(p) = cache.pending.get(&o.id) {
+                if let Some(plane) = p.target.plane() {
+                    let shown = match p.strata {
+                        Some(_) => Some(UPGRADE_ERROR_PX),
+                        None => cache.shown.get(&o.id).map(|c| c.error_px(&o.bounds, cam)),
+                    };
+                    let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64 * settings.samples_factor(p.strata));
+                    d.reprioritized.push((o.id, priority(screen_area(plane, cam), shown, boost, cost)));
+                }
+            } else if let Some(u) = upgrade(o, view, cache, settings, lifetime, boost, also) {
+                d.upgradable += 1;
+                upgrades.push(u);
             }
             continue;
         }
@@ -691,10 +750,6 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
                 continue;
             }
         }
-        // Turning, the quad also holds what the turn brings; still after
-        // looking around, what the band on the object's side sees.
-        let side = if cam.right.dot(o.bounds.center() - cam.eye) < 0.0 { &band[0] } else { &band[1] };
-        let also = ahead.as_ref().or(side.as_ref());
         let Some((plane, predicted)) = plan_ahead(&o.bounds, view, lifetime, settings, also) else {
             d.culled += 1;
             if cache.pending.contains_key(&o.id) {
@@ -713,18 +768,60 @@ pub fn decide(scene: &Scene, view: &View, cache: &ImpostorCache, settings: &Sett
             error_px,
             expected_lifetime_s: lifetime,
             predicted,
+            strata: None,
         });
     }
     nearfield::decide_detail(scene, view, cache, settings, &near, ahead.as_ref(), &mut d);
-    d.requests.sort_by(|a, b| b.priority.total_cmp(&a.priority).then(a.object.cmp(&b.object)));
+    let by_priority = |a: &Request, b: &Request| b.priority.total_cmp(&a.priority).then(a.object.cmp(&b.object));
+    upgrades.sort_by(by_priority);
+    upgrades.truncate(UPGRADES_IN_FLIGHT.saturating_sub(cache.pending() + d.requests.len()));
+    d.requests.extend(upgrades);
+    d.requests.sort_by(by_priority);
     d
+}
+
+/// The upgrade of a good-enough impostor that will be shown long
+/// ([`Settings::upgrade_strata`]): a fresh plan at the upgrade's strata,
+/// ranked as an impostor [`UPGRADE_ERROR_PX`] off. None when the client
+/// has no plain impostor of it, it has those strata already, or eq. 4
+/// gives it less than [`UPGRADE_MIN_LIFETIME_S`].
+fn upgrade(
+    o: &SceneObject,
+    view: &View,
+    cache: &ImpostorCache,
+    settings: &Settings,
+    lifetime: f64,
+    boost: f64,
+    also: Option<&Camera>,
+) -> Option<Request> {
+    let strata = settings.upgrade_strata.filter(|&s| s > settings.base_strata)?;
+    let shown = cache.shown.get(&o.id)?;
+    if shown.empty || shown.lost || shown.target.is_ground() || shown.strata.unwrap_or(settings.base_strata) >= strata {
+        return None;
+    }
+    if !(lifetime >= UPGRADE_MIN_LIFETIME_S) {
+        return None;
+    }
+    let (plane, predicted) = plan_ahead(&o.bounds, view, lifetime, settings, also)?;
+    let cost = cache.cost.estimate_ms((plane.width * plane.height) as f64 * settings.samples_factor(Some(strata)));
+    Some(Request {
+        object: o.id,
+        target: RenderTarget::Impostor(plane),
+        priority: priority(screen_area(&plane, &view.camera), Some(UPGRADE_ERROR_PX), boost, cost),
+        error_px: shown.error_px(&o.bounds, &view.camera),
+        expected_lifetime_s: lifetime,
+        predicted,
+        strata: Some(strata),
+    })
 }
 
 /// What a client settled at `view` has: every render the director asks
 /// for delivered at once, and asked again, until it asks for nothing more
 /// (a near tile's patch comes before its detail, a group's parts after
-/// its split); each object's target, by id.
+/// its split); each object's target, by id. Upgrades are left out: the
+/// targets are those of the renderer's own samples.
 pub fn settled(scene: &Scene, view: &View, settings: &Settings) -> Vec<(u32, RenderTarget)> {
+    let settings = &Settings { upgrade_strata: None, ..*settings };
     let mut cache = ImpostorCache::default();
     for _ in 0..8 {
         let d = decide(scene, view, &cache, settings);
@@ -774,6 +871,7 @@ fn out_of_view(o: &SceneObject, view: &View, ahead: &Camera, weight: f64, cache:
         error_px: f64::INFINITY,
         expected_lifetime_s: lifetime,
         predicted: true,
+        strata: None,
     });
 }
 
@@ -923,10 +1021,49 @@ mod tests {
         let s = scene();
         let c = cam(&s, 0.0, -300.0, 90.0);
         let mut cache = ImpostorCache::default();
-        settle(&s, &still(&c), &mut cache, &Settings::default());
-        let again = decide(&s, &still(&c), &cache, &Settings::default());
+        let plain = Settings { upgrade_strata: None, ..Settings::default() };
+        settle(&s, &still(&c), &mut cache, &plain);
+        let again = decide(&s, &still(&c), &cache, &plain);
         assert!(again.requests.is_empty(), "{:?}", again.requests.iter().map(|r| (r.object, r.error_px)).collect::<Vec<_>>());
         assert_eq!(again.valid, again.visible);
+        // With upgrades, only they are asked for, a few at a time and each
+        // once, ranked as an impostor a hundredth of a pixel off would be.
+        let settings = Settings::default();
+        let mut upgraded = std::collections::HashSet::new();
+        let mut d = decide(&s, &still(&c), &cache, &settings);
+        while !d.requests.is_empty() {
+            assert!(d.requests.len() <= UPGRADES_IN_FLIGHT);
+            for r in &d.requests {
+                assert_eq!(r.strata, settings.upgrade_strata);
+                assert!(r.error_px <= settings.threshold_px, "an upgrade of a good impostor");
+                assert!(upgraded.insert(r.object), "object {} upgraded twice", r.object);
+            }
+            apply(&mut cache, &d);
+            d = decide(&s, &still(&c), &cache, &settings);
+        }
+        assert!(upgraded.len() > UPGRADES_IN_FLIGHT);
+        assert_eq!(d.valid, d.visible);
+    }
+
+    /// A walker's impostors that eq. 4 gives less than
+    /// [`UPGRADE_MIN_LIFETIME_S`] are not upgraded; those far enough are.
+    #[test]
+    fn only_impostors_that_will_last_are_upgraded() {
+        let s = scene();
+        let c = cam(&s, 0.0, -300.0, 90.0);
+        let plain = Settings { upgrade_strata: None, ..Settings::default() };
+        let mut cache = ImpostorCache::default();
+        settle(&s, &still(&c), &mut cache, &plain);
+        let walking = View { velocity: DVec3::new(1.4, 0.0, 0.0), ..still(&c) };
+        let d = decide(&s, &walking, &cache, &Settings::default());
+        let upgrades: Vec<&Request> = d.requests.iter().filter(|r| r.strata.is_some()).collect();
+        assert!(!upgrades.is_empty() && d.upgradable > upgrades.len(), "{} of {} upgradable", upgrades.len(), d.upgradable);
+        for r in upgrades {
+            assert!(r.expected_lifetime_s >= UPGRADE_MIN_LIFETIME_S, "object {} lasts {} s", r.object, r.expected_lifetime_s);
+        }
+        let lasting = |o: &SceneObject| expected_lifetime_s(&c, &o.bounds, walking.velocity, 1.0) >= UPGRADE_MIN_LIFETIME_S;
+        let cut = view_cut(&s, &still(&c), &plain);
+        assert!(cut.iter().any(|id| !lasting(&s.objects[*id as usize])), "some impostors are too near to last");
     }
 
     #[test]
@@ -934,9 +1071,10 @@ mod tests {
         let s = scene();
         let mut cache = ImpostorCache::default();
         let c0 = cam(&s, 0.0, -300.0, 90.0);
-        let first = settle(&s, &still(&c0), &mut cache, &Settings::default());
+        let plain = Settings { upgrade_strata: None, ..Settings::default() };
+        let first = settle(&s, &still(&c0), &mut cache, &plain);
         let c1 = cam(&s, 0.5, -299.0, 90.0);
-        let d = decide(&s, &still(&c1), &cache, &Settings::default());
+        let d = decide(&s, &still(&c1), &cache, &plain);
         assert!(!d.requests.is_empty(), "nearby impostors go stale");
         assert!(d.requests.len() * 3 < first.requests.len(), "{} of {} re-rendered", d.requests.len(), first.requests.len());
         // What is renewed is over the threshold; what is kept is under it.

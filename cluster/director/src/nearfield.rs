@@ -119,6 +119,7 @@ pub(crate) fn decide_patch(
             priority,
             error_px: current.map_or(f64::INFINITY, |c| c.error_px(&o.bounds, cam)),
             expected_lifetime_s: f64::INFINITY,
+            strata: None,
             predicted: false,
         });
     }
@@ -213,6 +214,7 @@ pub(crate) fn decide_detail(
                 priority: screen_area(&plane, eye) * blur * scale / cost,
                 error_px: blur,
                 expected_lifetime_s: f64::INFINITY,
+                strata: None,
                 predicted: scale < 1.0,
             });
         }
@@ -413,7 +415,15 @@ mod tests {
         // patches show.
         let mut cache = ImpostorCache::default();
         for (id, target) in shown.iter().filter(|(id, _)| blocks.tile_of(*id).is_none()) {
-            let r = Request { object: *id, target: *target, priority: 1.0, error_px: 0.0, expected_lifetime_s: 1.0, predicted: false };
+            let r = Request {
+                object: *id,
+                target: *target,
+                priority: 1.0,
+                error_px: 0.0,
+                expected_lifetime_s: 1.0,
+                predicted: false,
+                strata: None,
+            };
             let g = cache.request(&r, 0.0);
             cache.deliver(*id, g, *target);
         }

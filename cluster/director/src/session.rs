@@ -242,6 +242,7 @@ impl Session {
                 target: r.target,
                 priority: r.priority,
                 viewpoint_seq: self.last_seq,
+                strata: r.strata,
             });
         }
         work.submit = self.flight.admit(wanted);
@@ -254,7 +255,10 @@ impl Session {
         let object = r.key.object;
         let priority = self.flight.finished(object, r.generation);
         if let (Ok(img), false) = (&r.image, r.reused) {
-            self.cache.cost.observe((img.width * img.height) as f64, r.render_ms);
+            // Measured in texels at the renderer's own samples: an upgrade's
+            // count as many more as it takes samples.
+            let strata = self.cache.pending_strata(object, r.generation);
+            self.cache.cost.observe((img.width * img.height) as f64 * self.settings.samples_factor(strata), r.render_ms);
         }
         match r.image {
             Ok(image) if self.cache.deliver(object, r.generation, r.target).show() => {
@@ -457,9 +461,46 @@ mod tests {
     use trompe_core::scene::synthetic;
     use trompe_core::scene::NodeKind;
 
-    fn session() -> Session {
+    fn session_with(settings: Settings) -> Session {
         let scene = Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 4, ..Default::default() }));
-        Session::new(7, scene, Settings::default())
+        Session::new(7, scene, settings)
+    }
+
+    /// A session that never asks for upgrades: once settled, it asks for
+    /// nothing more.
+    fn session() -> Session {
+        session_with(Settings { upgrade_strata: None, ..Settings::default() })
+    }
+
+    /// Once a still view has settled, the session asks for upgrades of
+    /// what it shows: each impostor once, at the upgrade's strata, a few at
+    /// a time (never more than [`UPGRADES_IN_FLIGHT`] renders on their
+    /// way), until all are upgraded and it asks for nothing more. Ground
+    /// patches are never upgraded.
+    #[test]
+    fn a_settled_still_view_upgrades_each_impostor_once_a_few_at_a_time() {
+        let settings = Settings::default();
+        let mut s = session_with(settings);
+        let mut jobs = s.viewpoint(&vp(1, 0.0)).unwrap().submit;
+        let mut upgraded = HashSet::new();
+        for _ in 0..200 {
+            if jobs.is_empty() {
+                break;
+            }
+            let upgrades: Vec<&Job> = jobs.iter().filter(|j| j.strata.is_some()).collect();
+            if !upgrades.is_empty() {
+                assert!(s.stats().jobs_pending as usize <= crate::UPGRADES_IN_FLIGHT, "{} on their way", s.stats().jobs_pending);
+            }
+            for j in upgrades {
+                assert_eq!(j.strata, settings.upgrade_strata);
+                assert!(!j.target.is_ground(), "a ground patch upgraded");
+                assert!(upgraded.insert(j.key.object), "object {} upgraded twice", j.key.object);
+            }
+            deliver_all(&mut s, &jobs);
+            jobs = s.redecide().submit;
+        }
+        assert!(jobs.is_empty(), "still asking after 200 rounds: {jobs:?}");
+        assert!(upgraded.len() > crate::UPGRADES_IN_FLIGHT, "{} upgrades", upgraded.len());
     }
 
     #[test]

@@ -205,7 +205,14 @@ pub(crate) mod tests {
     }
 
     fn job(session: u64, object: u32, generation: u64, priority: f64) -> Job {
-        Job { key: JobKey { session, object }, generation, target: RenderTarget::Impostor(plane()), priority, viewpoint_seq: 0 }
+        Job {
+            key: JobKey { session, object },
+            generation,
+            target: RenderTarget::Impostor(plane()),
+            priority,
+            viewpoint_seq: 0,
+            strata: None,
+        }
     }
 
     #[test]

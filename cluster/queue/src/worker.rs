@@ -27,11 +27,17 @@ pub(crate) const PANICKING_VIEWPOINT: u64 = u64::MAX - 1;
 /// Renders one job; a render that panics fails this job only (the queue
 /// retries it or gives it up, see [`JobQueue::retry`]), and the thread
 /// goes on to the next job.
-fn render(renderer: &Renderer, object: u32, target: &RenderTarget, _viewpoint_seq: u64) -> Result<(Image, bool), Failure> {
+fn render(
+    renderer: &Renderer,
+    object: u32,
+    target: &RenderTarget,
+    strata: Option<u32>,
+    _viewpoint_seq: u64,
+) -> Result<(Image, bool), Failure> {
     let run = || {
         #[cfg(test)]
         assert!(_viewpoint_seq != PANICKING_VIEWPOINT, "a render that panics (test)");
-        renderer.render_target_reusing(object, target)
+        renderer.render_target_reusing(object, target, strata)
     };
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)) {
         Ok(r) => r.map_err(Failure::Refused),
@@ -63,7 +69,7 @@ impl WorkerPool {
                             let Some(job) = queue.pop(Duration::from_millis(200)) else { continue };
                             let t0 = Instant::now();
                             let object = job.key.object;
-                            let (image, reused) = match render(&renderer, object, &job.target, job.viewpoint_seq) {
+                            let (image, reused) = match render(&renderer, object, &job.target, job.strata, job.viewpoint_seq) {
                                 Ok((image, reused)) => (Ok(image), reused),
                                 Err(Failure::Panicked(why)) if queue.retry(&job, &why) => continue,
                                 Err(Failure::Refused(why) | Failure::Panicked(why)) => (Err(why), false),
@@ -136,6 +142,7 @@ mod tests {
                     target: RenderTarget::Impostor(plane),
                     priority: 1.0,
                     viewpoint_seq: 3,
+                    strata: None,
                 });
                 expected.push(o.id);
             }
@@ -170,7 +177,7 @@ mod tests {
             let target = RenderTarget::Impostor(plane);
             // One session each: a newer job for the same key would replace the older.
             let key = JobKey { session: k as u64, object };
-            queue.submit(Job { key, generation: 1, target, priority: 3.0 - k as f64, viewpoint_seq: 1 });
+            queue.submit(Job { key, generation: 1, target, priority: 3.0 - k as f64, viewpoint_seq: 1, strata: None });
         }
         let results: Vec<JobResult> = (0..3).map(|_| rx.recv_timeout(Duration::from_secs(30)).expect("a result")).collect();
         let err = |k: usize| results[k].image.as_ref().err().cloned().unwrap_or_default();

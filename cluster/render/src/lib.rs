@@ -84,17 +84,28 @@ pub struct Quality {
     /// taken and all are averaged: the noise goes where it shows, and flat
     /// pixels cost no more.
     pub refine: bool,
+    /// Which stream of sample positions: 0, the one impostors and frames
+    /// share (a fresh impostor's texel takes a full frame's samples for
+    /// its pixel); a reference takes [`Quality::independent`]'s, so that
+    /// what is compared with it shares none of its noise.
+    pub stream: u64,
 }
 
 impl Quality {
     /// `strata * strata` samples per pixel, refined where they disagree.
     pub fn new(strata: u32) -> Self {
-        Quality { strata, refine: true }
+        Quality { strata, refine: true, stream: 0 }
     }
 
     /// Exactly `strata * strata` samples per pixel.
     pub fn uniform(strata: u32) -> Self {
-        Quality { strata, refine: false }
+        Quality { strata, refine: false, stream: 0 }
+    }
+
+    /// The same samples per pixel at positions independent of every other
+    /// stream's: a reference's.
+    pub fn independent(self) -> Self {
+        Quality { stream: 0x9e37_79b9_7f4a_7c15, ..self }
     }
 }
 
@@ -115,6 +126,7 @@ fn pixel_mean<const K: usize>(q: Quality, seed: u64, judged: usize, mut sample: 
     let mut acc = [0f32; K];
     let (mut lo, mut hi) = ([f32::INFINITY; K], [f32::NEG_INFINITY; K]);
     let mut count = 0u32;
+    let seed = seed ^ q.stream;
     for (sx, sy) in stratified(q.strata, seed) {
         let v = sample(sx, sy);
         for k in 0..K {
@@ -177,8 +189,12 @@ pub struct Renderer {
     /// Impostors rendered, by object and exact plane: the same plane is
     /// the same image, which happens where sessions see the same view, as
     /// every visitor's first view at a common window size is.
-    impostor_memo: std::sync::Mutex<Memo<(u32, String)>>,
+    impostor_memo: std::sync::Mutex<Memo<(u32, String, u32)>>,
 }
+
+/// The most strata a job may ask for: 64 samples per texel, 320 where
+/// they disagree, the bench's reference quality.
+pub const MAX_JOB_STRATA: u32 = 8;
 
 /// Bytes of ground patches a renderer keeps: some 160 whole-tile patches
 /// at 50 cm, or a thousand detail blocks.
@@ -351,7 +367,17 @@ impl Renderer {
     /// (for a terrain tile) its ground patch, which must be the one the
     /// scene gives that tile.
     pub fn render_target(&self, id: u32, target: &RenderTarget) -> Result<Image, String> {
-        self.render_target_reusing(id, target).map(|(image, _)| image)
+        self.render_target_reusing(id, target, None).map(|(image, _)| image)
+    }
+
+    /// The renderer's quality with `strata` per side instead of its own
+    /// (none: its own), as a job asks; refused outside 1..=[`MAX_JOB_STRATA`].
+    pub fn quality_with(&self, strata: Option<u32>) -> Result<Quality, String> {
+        match strata {
+            None => Ok(self.quality),
+            Some(s) if (1..=MAX_JOB_STRATA).contains(&s) => Ok(Quality { strata: s, ..self.quality }),
+            Some(s) => Err(format!("a job asking for {s} strata is outside 1..={MAX_JOB_STRATA}")),
+        }
     }
 
     /// [`Renderer::render_target`], and whether the image is one made
@@ -360,7 +386,10 @@ impl Renderer {
     /// A job from elsewhere (a Redis queue) is checked first: an impostor
     /// of an object this scene has, no larger than [`MAX_JOB_TEXELS`], with
     /// finite corners; a ground patch the scene gives that object.
-    pub fn render_target_reusing(&self, id: u32, target: &RenderTarget) -> Result<(Image, bool), String> {
+    /// An impostor takes `strata` per side (none: the renderer's quality),
+    /// a ground patch always the renderer's: it is shared by every session.
+    pub fn render_target_reusing(&self, id: u32, target: &RenderTarget, strata: Option<u32>) -> Result<(Image, bool), String> {
+        let quality = self.quality_with(strata)?;
         match target {
             RenderTarget::Impostor(plane) => {
                 if id as usize >= self.scene.objects.len() {
@@ -374,7 +403,8 @@ impl Renderer {
                     return Err(format!("the impostor plane of object {id} has corners that are not finite"));
                 }
                 // Debug prints every float to the bit (shortest round trip).
-                memoized(&self.impostor_memo, (id, format!("{plane:?}")), || self.render_impostor(id, plane)).map_err(|e| e.to_string())
+                memoized(&self.impostor_memo, (id, format!("{plane:?}"), quality.strata), || self.render_impostor_at(id, plane, quality))
+                    .map_err(|e| e.to_string())
             }
             RenderTarget::Ground(patch) => match GroundPatch::for_object(&self.scene, id, patch.level) {
                 Some(p) if p == *patch => memoized(&self.ground_memo, (p.object, p.level), || Ok::<_, String>(self.render_ground(&p))),
@@ -390,6 +420,11 @@ impl Renderer {
     /// The impostor image of object `id` on `plane`: premultiplied RGBA,
     /// transparent where the object is not.
     pub fn render_impostor(&self, id: u32, plane: &ImpostorPlane) -> Result<Image, SceneError> {
+        self.render_impostor_at(id, plane, self.quality)
+    }
+
+    /// [`Renderer::render_impostor`] at `quality`.
+    pub fn render_impostor_at(&self, id: u32, plane: &ImpostorPlane, quality: Quality) -> Result<Image, SceneError> {
         let object = &self.scene.objects[id as usize];
         let primary = if matches!(object.kind, NodeKind::Tile | NodeKind::Block) {
             let (lo, hi) = self.ground_rect(object);
@@ -416,7 +451,7 @@ impl Renderer {
                 // Seeded by the screen pixel, so a fresh impostor's texel
                 // takes the very samples a full frame takes for that pixel.
                 let (px, py) = plane.pixel(i, j);
-                let (texel, glass) = self.texel(primary, seed(u32::MAX, px as u32, py as u32), pixel_angle, |sx, sy| {
+                let (texel, glass) = self.texel(primary, quality, seed(u32::MAX, px as u32, py as u32), pixel_angle, |sx, sy| {
                     (eye, plane.sample_with(&rays, i, j, sx, sy))
                 });
                 let k = ((j * w + i) * 4) as usize;
@@ -434,9 +469,16 @@ impl Renderer {
     /// `ray(sx, sy)` giving each one's origin and direction; transparent
     /// where rays miss. With it, where any sample shows window glass, the
     /// texel's reflectance (ImpostorUpdate.reflectance's layout).
-    fn texel(&self, primary: Primary, seed: u64, pixel_angle: f64, ray: impl Fn(f64, f64) -> (DVec3, DVec3)) -> ([u8; 4], Option<[u8; 4]>) {
+    fn texel(
+        &self,
+        primary: Primary,
+        quality: Quality,
+        seed: u64,
+        pixel_angle: f64,
+        ray: impl Fn(f64, f64) -> (DVec3, DVec3),
+    ) -> ([u8; 4], Option<[u8; 4]>) {
         // Premultiplied colour and coverage, then glass and glass times its normal.
-        let m = pixel_mean(self.quality, seed, 4, |sx, sy| {
+        let m = pixel_mean(quality, seed, 4, |sx, sy| {
             let (from, dir) = ray(sx, sy);
             match self.trace(primary, from, dir, pixel_angle) {
                 Some(s) => {
@@ -479,7 +521,7 @@ impl Renderer {
         let mut rgba = vec![0u8; (w * patch.height * 4) as usize];
         rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
             for i in 0..w {
-                let (texel, _) = self.texel(primary, seed(patch.object, i, j as u32), pixel_angle, |sx, sy| {
+                let (texel, _) = self.texel(primary, self.quality, seed(patch.object, i, j as u32), pixel_angle, |sx, sy| {
                     let (x, y) = patch.sample(i, j as u32, sx, sy);
                     (DVec3::new(x, y, above), DVec3::NEG_Z)
                 });
@@ -927,7 +969,7 @@ mod tests {
         let id = blocks.ids(tile.id).nth(5).unwrap();
         let block = blocks.patch(&scene, id).unwrap();
         let fine = GroundPatch::of(&scene, tile.id).unwrap();
-        let (a, reused) = r.render_target_reusing(id, &RenderTarget::Ground(block)).unwrap();
+        let (a, reused) = r.render_target_reusing(id, &RenderTarget::Ground(block), None).unwrap();
         assert!(!reused);
         let whole = r.render_ground(&fine);
         // The block's texel (i, j) is the whole tile's (i + di, j + dj).
@@ -946,7 +988,7 @@ mod tests {
         };
         let e = rms(&a, &crop);
         assert!(e < 3.0, "block against its tile's patch: RMS {e}");
-        let (b, reused) = r.render_target_reusing(id, &RenderTarget::Ground(block)).unwrap();
+        let (b, reused) = r.render_target_reusing(id, &RenderTarget::Ground(block), None).unwrap();
         assert!(reused && a == b, "asked again, the same image, not rendered");
         let other = blocks.patch(&scene, blocks.ids(tile.id).nth(6).unwrap()).unwrap();
         assert!(r.render_target(id, &RenderTarget::Ground(other)).is_err(), "another block's patch under this id");
@@ -958,13 +1000,22 @@ mod tests {
         // another plane it is rendered.
         let cam = Camera::from_pose(&"0,-200,40,90,-20".parse().unwrap(), 60.0, 160, 120).unwrap();
         let plane = trompe_core::impostor::ImpostorPlane::plan(&tile.bounds, &cam, &Default::default()).unwrap();
-        let (first, reused) = r.render_target_reusing(tile.id, &RenderTarget::Impostor(plane)).unwrap();
+        let (first, reused) = r.render_target_reusing(tile.id, &RenderTarget::Impostor(plane), None).unwrap();
         assert!(!reused);
-        let (again, reused) = r.render_target_reusing(tile.id, &RenderTarget::Impostor(plane)).unwrap();
+        let (again, reused) = r.render_target_reusing(tile.id, &RenderTarget::Impostor(plane), None).unwrap();
         assert!(reused && again == first);
         let moved = Camera::from_pose(&"0.5,-200,40,90,-20".parse().unwrap(), 60.0, 160, 120).unwrap();
         let other = trompe_core::impostor::ImpostorPlane::plan(&tile.bounds, &moved, &Default::default()).unwrap();
-        assert!(!r.render_target_reusing(tile.id, &RenderTarget::Impostor(other)).unwrap().1);
+        assert!(!r.render_target_reusing(tile.id, &RenderTarget::Impostor(other), None).unwrap().1);
+        // The same plane at more samples is another image, rendered anew;
+        // strata no job may ask for are refused by name.
+        let (finer, reused) = r.render_target_reusing(tile.id, &RenderTarget::Impostor(plane), Some(4)).unwrap();
+        assert!(!reused && finer != first);
+        assert_eq!(r.render_target_reusing(tile.id, &RenderTarget::Impostor(plane), Some(r.quality().strata)).unwrap().0, first);
+        for bad in [0, MAX_JOB_STRATA + 1] {
+            let e = r.render_target_reusing(tile.id, &RenderTarget::Impostor(plane), Some(bad)).unwrap_err();
+            assert!(e.contains(&format!("{bad} strata")), "{e}");
+        }
     }
 
     /// The patch is the reference frame's ground: looking straight down at

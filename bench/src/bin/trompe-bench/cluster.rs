@@ -47,6 +47,7 @@ fn keyed(jobs: &[(u32, ImpostorPlane)], base: u64) -> Vec<Job> {
                 target: RenderTarget::Impostor(*plane),
                 priority: -(i as f64),
                 viewpoint_seq: 1,
+                strata: None,
             }
         })
         .collect()
@@ -132,6 +133,7 @@ fn queue_cost(
             target: RenderTarget::Impostor(plane),
             priority: 1.0,
             viewpoint_seq: 1,
+            strata: None,
         })
         .collect();
     let t0 = Instant::now();

@@ -7,7 +7,14 @@ use std::sync::mpsc;
 use trompe_core::target::RenderTarget;
 
 fn job(session: u64, object: u32, generation: u64, priority: f64) -> Job {
-    Job { key: JobKey { session, object }, generation, target: RenderTarget::Impostor(plane()), priority, viewpoint_seq: generation }
+    Job {
+        key: JobKey { session, object },
+        generation,
+        target: RenderTarget::Impostor(plane()),
+        priority,
+        viewpoint_seq: generation,
+        strata: None,
+    }
 }
 
 fn queue(server: &RedisServer) -> Arc<RedisQueue> {
@@ -445,6 +452,7 @@ fn a_job_whose_render_panics_is_retried_then_dead_lettered() {
                 target: RenderTarget::Impostor(plane),
                 priority: 1.0,
                 viewpoint_seq: 1,
+                strata: None,
             })
         })
         .take(4)

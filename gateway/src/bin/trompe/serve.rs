@@ -56,6 +56,13 @@ pub struct ServeArgs {
     /// patches (what `trompe bench` composites natively).
     #[arg(long)]
     no_near_field: bool,
+    /// Strata per texel side (upgrade-strata^2 samples, 5 times that where
+    /// they disagree) of the re-render an impostor gets once it is good
+    /// enough and eq. 4 says it will be shown at least 2 s, while the
+    /// server has little else to do; 0 (or no more than the scene's
+    /// --strata) turns upgrades off.
+    #[arg(long, default_value_t = 4)]
+    upgrade_strata: u32,
     /// Before listening, render what a browser window of this size
     /// (WIDTHxHEIGHT, e.g. 1024x768) is first sent at the scene's start
     /// view: the first visitor then finds the ground patches made (they are
@@ -233,7 +240,19 @@ pub fn serve(a: ServeArgs) -> Result<()> {
     anyhow::ensure!(a.threshold > 0.0 && a.threshold.is_finite(), "--threshold must be a positive number of pixels, not {}", a.threshold);
     let token = token_for(&a.host, a.token)?;
     let edge = a.edge.edge()?;
-    let settings = Settings { threshold_px: a.threshold, near_field: !a.no_near_field, ..Settings::default() };
+    anyhow::ensure!(
+        a.upgrade_strata <= trompe_render::MAX_JOB_STRATA,
+        "--upgrade-strata must be 0 to {}, not {}",
+        trompe_render::MAX_JOB_STRATA,
+        a.upgrade_strata
+    );
+    let settings = Settings {
+        threshold_px: a.threshold,
+        near_field: !a.no_near_field,
+        base_strata: a.scene.spec()?.strata,
+        upgrade_strata: Some(a.upgrade_strata).filter(|&s| s > 0),
+        ..Settings::default()
+    };
     anyhow::ensure!(
         a.max_rms >= 0.0 && a.max_rms.is_finite(),
         "--max-rms must be a non-negative RMS on the 0..255 scale, not {}",
