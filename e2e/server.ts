@@ -14,6 +14,15 @@ import path from "node:path";
 import { promisify } from "node:util";
 import { REPO_ROOT, TROMPE_BIN, WEB_DIST } from "./paths";
 
+/**
+ * Upgrades (`trompe serve --upgrade-strata`, on by default) are off unless
+ * a test asks for them: the frame tests compare what the renderer's own
+ * samples composite to with `trompe render` at those samples, and a still
+ * view would otherwise settle only once every impostor had been rendered
+ * again at 4 times the samples. upgrade.spec.ts turns them on.
+ */
+const DEFAULT_SERVE_ARGS = ["--upgrade-strata", "0"];
+
 /** How long the server may take to print its URL (it builds the scene first). */
 const START_TIMEOUT_MS = 120_000;
 /** The printed URL: `http://<listening address>:<port>/?token=<token>`. */
@@ -105,7 +114,8 @@ export async function startServer(
   const logPath = path.join(logDir, `trompe-serve-${process.pid}${clusterWorkers > 0 ? `-cluster${clusterWorkers}` : ""}.log`);
   const log = createWriteStream(logPath);
   const cluster = clusterWorkers > 0 ? await startCluster(log, clusterWorkers) : undefined;
-  const args = ["serve", "--port", "0", "--web-dir", WEB_DIST, ...(cluster ? ["--redis", cluster.url] : []), ...extraArgs];
+  const defaults = extraArgs.includes(DEFAULT_SERVE_ARGS[0]) ? [] : DEFAULT_SERVE_ARGS;
+  const args = ["serve", "--port", "0", "--web-dir", WEB_DIST, ...(cluster ? ["--redis", cluster.url] : []), ...defaults, ...extraArgs];
   const child: ChildProcess = spawn(TROMPE_BIN, args, {
     cwd: REPO_ROOT,
     stdio: ["ignore", "pipe", "pipe"],
@@ -193,12 +203,17 @@ async function waitForWorkers(server: Server, n: number): Promise<void> {
   }
 }
 
-/** Renders the reference image for a camera with `trompe render`. */
-export async function renderReference(camera: string, out: string, opts: { width: number; height: number; fovDeg: number }): Promise<void> {
+/** Renders the reference image for a camera with `trompe render` (at `opts.strata` per pixel side: the server's own by default). */
+export async function renderReference(
+  camera: string,
+  out: string,
+  opts: { width: number; height: number; fovDeg: number; strata?: number },
+): Promise<void> {
   await promisify(execFile)(
     TROMPE_BIN,
     [
       "render",
+      ...(opts.strata ? ["--strata", String(opts.strata)] : []),
       "--camera",
       camera,
       "--width",

@@ -367,7 +367,8 @@ impl<'a> Simulation<'a> {
                     self.send(r.done_s, r.bytes, m);
                     if update.held || ready.refines {
                         // A held update can complete its swap at once; a
-                        // coarse patch asks for its finest.
+                        // coarse patch asks for its finest; few renders
+                        // left on their way, upgrades may follow.
                         let work = self.session.redecide();
                         self.apply(r.done_s, work);
                     }

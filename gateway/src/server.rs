@@ -637,7 +637,8 @@ async fn on_result(result: JobResult, id: u64, session: &mut Session, out: &Out,
         Err(_) => return,
     };
     let update = session.update(&ready, payload, reflectance);
-    // A held update may complete its swap now; a near tile's patch asks for its detail.
+    // A held update may complete its swap now; a near tile's patch asks for
+    // its detail; a render that leaves few on their way makes room for upgrades.
     let again = update.held || ready.refines;
     let kind = Kind::Impostor {
         object: ready.object,

@@ -61,9 +61,11 @@ pub struct Ready {
     /// The priority its job was last ranked at: what an outgoing queue
     /// over its cap drops first is the lowest.
     pub priority: f64,
-    /// A near tile's patch, coarse: its detail blocks near the eye follow,
-    /// so the session is to decide again once this one is sent (a still
-    /// client sends no new viewpoint to ask for them).
+    /// The session is to decide again once this one is sent (a still
+    /// client sends no new viewpoint to ask for what follows): a near
+    /// tile's coarse patch, whose detail blocks near the eye follow, or any
+    /// render that leaves fewer than [`crate::UPGRADES_IN_FLIGHT`] of the
+    /// session's on their way, where upgrades may follow.
     pub refines: bool,
 }
 
@@ -282,7 +284,8 @@ impl Session {
                     viewpoint_seq: r.viewpoint_seq,
                     render_ms: r.render_ms,
                     priority,
-                    refines: matches!(r.target, RenderTarget::Ground(p) if p.level > 0),
+                    refines: matches!(r.target, RenderTarget::Ground(p) if p.level > 0)
+                        || (self.settings.upgrade_strata.is_some() && self.cache.pending() < crate::UPGRADES_IN_FLIGHT),
                 }))
             }
             Ok(_) => {
