@@ -142,7 +142,8 @@ mod tests {
             keys: vec![(0.0, [0.0, -140.0, z, 90.0, 0.0]), (3.0, [0.0, -140.0, z, 90.0, 0.0])],
         };
         let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
-        let s = run(&scene, &still, &Settings::default(), &server, 0.03);
+        // Without upgrades: a still camera then has nothing to render once settled.
+        let s = run(&scene, &still, &Settings { upgrade_strata: None, ..Settings::default() }, &server, 0.03);
         let cam = Camera::from_pose(&still.pose_at(0.0), 60.0, 320, 240).unwrap();
         let first = decide(&scene, &View::still(cam), &ImpostorCache::default(), &Settings::default());
         let patches = first.requests.iter().filter(|r| r.target.is_ground()).count();
