@@ -496,62 +496,32 @@ impl<'a> Bench<'a> {
     /// upgrades are (the cost model's time times the samples over the
     /// renderer's).
     pub fn full_rerender_at(&mut self, path: &CameraPath, server: Server, strata: u32) -> Run {
-        let base = self.renderer.quality();
-        let quality = Quality { strata, ..base };
-        let factor = (strata as f64 / base.strata as f64).powi(2);
-        let texels = (path.width * path.height) as f64;
-        let frames = path.frames();
-        let cost = server.cost().estimate_ms(texels * factor) * 1e-3;
-        let mut frame_bytes = 0;
-        let rows = self
-            .samples(path)
-            .into_iter()
-            .map(|f| {
-                let frame = self.renderer.render_frame_at(&path.camera_at(f as f64 / DISPLAY_HZ), quality);
-                if f == 0 {
-                    frame_bytes = wire_bytes(&frame);
-                }
-                let e = rms(&frame, &self.reference(path, f));
-                FrameRow {
-                    frame: f,
-                    t_s: f as f64 / DISPLAY_HZ,
-                    rms: e,
-                    psnr_db: psnr(e),
-                    missing: 0.0,
-                    shown: 1,
-                    render_s: (f + 1) as f64 * cost,
-                    bytes: (f + 1) as u64 * frame_bytes,
-                }
-            })
-            .collect();
-        finish(
-            Run {
-                method: format!("full-rerender-{}spp", strata * strata),
-                path: path.name.clone(),
-                workers: server.workers,
-                frames,
-                render_s: frames as f64 * cost,
-                bytes: frames as u64 * frame_bytes,
-                renders: frames,
-                mtexels: frames as f64 * texels * 1e-6,
-                reuse_frames: 1.0,
-                depth_complexity: 1.0,
-                ..Run::empty()
-            },
-            rows,
-        )
+        self.full_rerender_with(path, server, Some(strata))
     }
 
     pub fn full_rerender(&mut self, path: &CameraPath, server: Server) -> Run {
+        self.full_rerender_with(path, server, None)
+    }
+
+    /// Every frame of `path` rendered whole at `strata` (none: the
+    /// renderer's own, the frames screen shipping sends).
+    fn full_rerender_with(&mut self, path: &CameraPath, server: Server, strata: Option<u32>) -> Run {
+        let base = self.renderer.quality();
+        let quality = Quality { strata: strata.unwrap_or(base.strata), ..base };
+        let factor = (quality.strata as f64 / base.strata as f64).powi(2);
+        let frame = |bench: &mut Self, f: usize| match strata {
+            None => bench.frame_at(path, f as f64 / DISPLAY_HZ),
+            Some(_) => Arc::new(bench.renderer.render_frame_at(&path.camera_at(f as f64 / DISPLAY_HZ), quality)),
+        };
         let texels = (path.width * path.height) as f64;
         let frames = path.frames();
-        let frame_bytes = wire_bytes(&self.frame_at(path, 0.0));
-        let cost = server.cost().estimate_ms(texels) * 1e-3;
+        let frame_bytes = wire_bytes(&frame(self, 0));
+        let cost = server.cost().estimate_ms(texels * factor) * 1e-3;
         let rows = self
             .samples(path)
             .into_iter()
             .map(|f| {
-                let e = rms(&self.frame_at(path, f as f64 / DISPLAY_HZ), &self.reference(path, f));
+                let e = rms(&frame(self, f), &self.reference(path, f));
                 FrameRow {
                     frame: f,
                     t_s: f as f64 / DISPLAY_HZ,
@@ -566,7 +536,7 @@ impl<'a> Bench<'a> {
             .collect();
         finish(
             Run {
-                method: "full-rerender".into(),
+                method: strata.map_or("full-rerender".into(), |s| format!("full-rerender-{}spp", s * s)),
                 path: path.name.clone(),
                 workers: server.workers,
                 frames,
