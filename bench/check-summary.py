@@ -114,6 +114,13 @@ def main():
     check(not missing, f"{out}/summary.json lacks {missing}")
     profile = args.profile or s.get("profile", {}).get("name")
 
+    # Renders are charged their Embree queries at a measured time per query
+    # for their kind (a run given --cost with two numbers charges texels).
+    rays = s.get("cost_model", {}).get("ns_per_ray")
+    if rays is not None:
+        kinds = ["impostor_ns", "ground_ns", "frame_ns"]
+        check(all(finite(rays.get(k)) and rays[k] > 0 for k in kinds), f"cost_model.ns_per_ray: {rays}")
+
     # Eq. 3 and 4 against the paper's tables, digit for digit.
     check(s["tables_1_2_match"] is True, f"eq. 3 and 4 against Tables 1 and 2: {s.get('tables_1_2_mismatches')}")
 

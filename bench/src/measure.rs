@@ -21,6 +21,7 @@ use trompe_core::camera::Camera;
 use trompe_core::scene::Scene;
 use trompe_core::target::RenderTarget;
 use trompe_director::{settled, Settings, View};
+use trompe_render::embree::census;
 use trompe_render::{Image, Quality, Renderer};
 
 /// The longest a run waits at its first pose for everything to arrive.
@@ -77,8 +78,9 @@ pub struct Bench<'a> {
     /// renderer's own, which impostors and shipped frames get).
     pub reference_quality: Quality,
     references: HashMap<(String, usize), Arc<Image>>,
-    /// Frames rendered from a camera at an instant (screen shipping).
-    shipped: HashMap<(String, u64), Arc<Image>>,
+    /// Frames rendered from a camera at an instant (screen shipping), with
+    /// the Embree queries each took.
+    shipped: HashMap<(String, u64), (Arc<Image>, u64)>,
     impostors: Mutex<HashMap<PlaneKey, Rendered>>,
     /// Real seconds spent rendering, for the log.
     pub real_render_s: f64,
@@ -96,6 +98,7 @@ enum PlaneKey {
         object: u32,
         corners: [u64; 12],
         size: (u32, u32),
+        strata: Option<u32>,
     },
     /// A tile's patch at a level.
     Ground(u32, u32),
@@ -113,7 +116,7 @@ impl PlaneKey {
             corners[3 * k + 1] = c.y.to_bits();
             corners[3 * k + 2] = c.z.to_bits();
         }
-        PlaneKey::Impostor { object: j.object, corners, size: (plane.width, plane.height) }
+        PlaneKey::Impostor { object: j.object, corners, size: (plane.width, plane.height), strata: j.strata }
     }
 }
 
@@ -217,15 +220,29 @@ impl<'a> Bench<'a> {
     /// The full render of `path`'s camera at time `t`, at the renderer's
     /// quality (a shipped frame).
     fn frame_at(&mut self, path: &CameraPath, t: f64) -> Arc<Image> {
+        self.traced_frame_at(path, t).0
+    }
+
+    /// [`Bench::frame_at`] and the Embree queries it took.
+    fn traced_frame_at(&mut self, path: &CameraPath, t: f64) -> (Arc<Image>, u64) {
         let key = (path.name.clone(), t.to_bits());
         if let Some(r) = self.shipped.get(&key) {
             return r.clone();
         }
         let t0 = std::time::Instant::now();
-        let img = Arc::new(self.renderer.render_frame(&path.camera_at(t)));
+        let (img, rays) = census::counted(|| self.renderer.render_frame(&path.camera_at(t)));
         self.real_render_s += t0.elapsed().as_secs_f64();
-        self.shipped.insert(key, img.clone());
-        img
+        let made = (Arc::new(img), rays.total());
+        self.shipped.insert(key, made.clone());
+        made
+    }
+
+    /// The mean Embree queries of a whole frame of `path` at the
+    /// renderer's quality, over its sampled frames: what every frame of
+    /// screen shipping and full re-render is charged.
+    fn frame_rays(&mut self, path: &CameraPath) -> f64 {
+        let rays: Vec<u64> = self.samples(path).into_iter().map(|f| self.traced_frame_at(path, f as f64 / DISPLAY_HZ).1).collect();
+        rays.iter().sum::<u64>() as f64 / rays.len().max(1) as f64
     }
 
     /// The first `n` display frames of `path` (at most its length),
@@ -366,7 +383,7 @@ impl<'a> Bench<'a> {
     /// pose, which a settled client has (as the impostor runs settle).
     pub fn screen_shipping(&mut self, path: &CameraPath, server: Server, network: Network) -> Result<Run> {
         let texels = (path.width * path.height) as f64;
-        let frame_cost_s = server.cost().estimate_ms(texels) * 1e-3;
+        let frame_cost_s = server.frame_s(texels, 1.0, Some(self.frame_rays(path)));
         let wall = frame_cost_s / server.workers.max(1) as f64;
         let duration = path.duration();
         // Bytes of a frame: the compressed size of the frames this run shows.
@@ -510,28 +527,36 @@ impl<'a> Bench<'a> {
         let quality = Quality { strata: strata.unwrap_or(base.strata), ..base };
         let factor = (quality.strata as f64 / base.strata as f64).powi(2);
         let frame = |bench: &mut Self, f: usize| match strata {
-            None => bench.frame_at(path, f as f64 / DISPLAY_HZ),
-            Some(_) => Arc::new(bench.renderer.render_frame_at(&path.camera_at(f as f64 / DISPLAY_HZ), quality)),
+            None => bench.traced_frame_at(path, f as f64 / DISPLAY_HZ),
+            Some(_) => {
+                let (img, rays) = census::counted(|| bench.renderer.render_frame_at(&path.camera_at(f as f64 / DISPLAY_HZ), quality));
+                (Arc::new(img), rays.total())
+            }
         };
         let texels = (path.width * path.height) as f64;
         let frames = path.frames();
-        let frame_bytes = wire_bytes(&frame(self, 0));
-        let cost = server.cost().estimate_ms(texels * factor) * 1e-3;
-        let rows = self
+        let frame_bytes = wire_bytes(&frame(self, 0).0);
+        let errors: Vec<(usize, f64, u64)> = self
             .samples(path)
             .into_iter()
             .map(|f| {
-                let e = rms(&frame(self, f), &self.reference(path, f));
-                FrameRow {
-                    frame: f,
-                    t_s: f as f64 / DISPLAY_HZ,
-                    rms: e,
-                    psnr_db: psnr(e),
-                    missing: 0.0,
-                    shown: 1,
-                    render_s: (f + 1) as f64 * cost,
-                    bytes: (f + 1) as u64 * frame_bytes,
-                }
+                let (img, rays) = frame(self, f);
+                (f, rms(&img, &self.reference(path, f)), rays)
+            })
+            .collect();
+        let mean_rays = errors.iter().map(|e| e.2).sum::<u64>() as f64 / errors.len().max(1) as f64;
+        let cost = server.frame_s(texels, factor, Some(mean_rays));
+        let rows = errors
+            .into_iter()
+            .map(|(f, e, _)| FrameRow {
+                frame: f,
+                t_s: f as f64 / DISPLAY_HZ,
+                rms: e,
+                psnr_db: psnr(e),
+                missing: 0.0,
+                shown: 1,
+                render_s: (f + 1) as f64 * cost,
+                bytes: (f + 1) as u64 * frame_bytes,
             })
             .collect();
         finish(
@@ -590,9 +615,9 @@ impl Run {
 /// Renders one job as the worker does, and its size on the wire (the
 /// glass reflectance travels with the texels where there is glass).
 fn render_one(renderer: &Renderer, j: &Job) -> Rendered {
-    let (img, _) = renderer.render_target_reusing(j.object, &j.target, j.strata).expect("a target the director planned renders");
-    let bytes = wire_bytes(&img);
-    Rendered { bytes, image: Some(Arc::new(img)) }
+    let t = renderer.render_target_traced(j.object, &j.target, j.strata).expect("a target the director planned renders");
+    let bytes = wire_bytes(&t.image);
+    Rendered { bytes, image: Some(Arc::new(t.image)), rays: Some(t.rays.total()) }
 }
 
 /// `cam` turned `px` pixels (at the image centre) to the left about its
@@ -670,7 +695,11 @@ fn finish(mut run: Run, rows: Vec<FrameRow>) -> Run {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::RayCost;
     use trompe_core::scene::synthetic;
+
+    /// Rates of the order measured here.
+    const RAY_COST: RayCost = RayCost { impostor_ns: 250.0, ground_ns: 600.0, frame_ns: 700.0 };
 
     fn small() -> Renderer {
         let scene = synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 6, trees: 40, ..Default::default() });
@@ -696,18 +725,27 @@ mod tests {
         let r = small();
         let mut bench = Bench::new(&r, 160, 120, 30, r.quality()).unwrap();
         let path = still_path(&r, 2.0);
-        let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
-        let run = bench.impostors(&path, Settings::default(), server, Network::default(), Priority::Director).unwrap();
+        let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0, per_ray: Some(RAY_COST) };
+        let plain = Settings { upgrade_strata: None, ..Settings::default() };
+        let run = bench.impostors(&path, plain, server, Network::default(), Priority::Director).unwrap();
         assert!(run.settle_s > 0.0, "the first view takes time to arrive");
         for row in &run.rows {
             assert!(row.shown > 0);
             assert!(row.rms < 6.0, "settled RMS {}", row.rms);
             assert!(row.missing < 0.002, "settled holes {}", row.missing);
         }
-        // Once settled, a still camera asks only for the upgrades of what it
-        // shows, each once.
-        assert_eq!(run.renders, run.upgrades, "a still camera needs nothing more than upgrades once settled");
-        assert!(run.upgrades <= run.rows[0].shown, "{} upgrades of {} impostors", run.upgrades, run.rows[0].shown);
+        assert_eq!(run.renders, 0, "a still camera needs nothing more once settled");
+        // With upgrades, it asks only for the upgrades of what it shows,
+        // each once (at more samples than the reference's, which is the
+        // renderer's own: so no longer that frame).
+        let upgraded = bench.impostors(&path, Settings::default(), server, Network::default(), Priority::Director).unwrap();
+        assert_eq!(upgraded.renders, upgraded.upgrades, "a still camera needs nothing more than upgrades once settled");
+        assert!(
+            upgraded.upgrades > 0 && upgraded.upgrades <= upgraded.rows[0].shown,
+            "{} upgrades of {} impostors",
+            upgraded.upgrades,
+            upgraded.rows[0].shown
+        );
     }
 
     /// A client with nothing shows the sky wherever the reference has the
@@ -732,12 +770,22 @@ mod tests {
         let r = small();
         let mut bench = Bench::new(&r, 160, 120, 30, r.quality()).unwrap();
         let path = still_path(&r, 2.0);
-        let server = Server { workers: 4, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
+        let server = Server { workers: 4, fixed_ms: 0.2, ms_per_mtexel: 700.0, per_ray: Some(RAY_COST) };
         let run = bench.screen_shipping(&path, server, Network::default()).unwrap();
         assert!(run.rows.iter().all(|r| r.rms == 0.0));
         let full = bench.full_rerender(&path, server);
         assert!(full.render_s >= run.render_s, "{} vs {}", full.render_s, run.render_s);
         assert_eq!(full.mean_rms, 0.0);
+        // Each frame is charged its Embree queries: a still view's are the
+        // same in every frame, and at least a ray a sample.
+        let rays = bench.frame_rays(&path);
+        let (_, one) = census::counted(|| r.render_frame(&path.camera_at(0.0)));
+        assert_eq!(rays, one.total() as f64);
+        assert!(rays >= (160 * 120 * r.quality().strata.pow(2)) as f64, "{rays} queries");
+        let per_frame = full.render_s / full.frames as f64;
+        assert!((per_frame - rays * RAY_COST.frame_ns * 1e-9).abs() < 1e-12, "{per_frame} s a frame for {rays} queries");
+        let finer = bench.full_rerender_at(&path, server, 2 * r.quality().strata);
+        assert!(finer.render_s > 3.0 * full.render_s, "four times the samples: {} against {}", finer.render_s, full.render_s);
     }
 
     /// Against a converged reference, a full render of every frame shows
@@ -747,7 +795,7 @@ mod tests {
         let r = small();
         let mut bench = Bench::new(&r, 160, 120, 30, Quality::uniform(6)).unwrap();
         let path = still_path(&r, 1.0);
-        let server = Server { workers: 4, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
+        let server = Server { workers: 4, fixed_ms: 0.2, ms_per_mtexel: 700.0, per_ray: None };
         let full = bench.full_rerender(&path, server);
         assert!(full.mean_rms > 0.1, "one sample per pixel against 36: RMS {}", full.mean_rms);
         let shipped = bench.screen_shipping(&path, server, Network::default()).unwrap();

@@ -66,7 +66,7 @@ pub fn run(scene: &Arc<Scene>, path: &CameraPath, settings: &Settings, server: &
         ..Default::default()
     };
     let (mut err_area, mut area, mut stale_area, mut stale_tiles, mut missing, mut visible) = (0.0, 0.0, 0.0, 0.0, 0usize, 0usize);
-    let mut no_pixels = |jobs: &[Job]| jobs.iter().map(|_| Rendered { image: None, bytes: 0 }).collect();
+    let mut no_pixels = |jobs: &[Job]| jobs.iter().map(|_| Rendered { image: None, bytes: 0, rays: None }).collect();
     for f in 0..frames {
         let cam = sim.step(f as i64, &mut no_pixels);
         // What the display shows this frame, and how wrong it is; what
@@ -141,7 +141,7 @@ mod tests {
             height: 240,
             keys: vec![(0.0, [0.0, -140.0, z, 90.0, 0.0]), (3.0, [0.0, -140.0, z, 90.0, 0.0])],
         };
-        let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0 };
+        let server = Server { workers: 2, fixed_ms: 0.2, ms_per_mtexel: 700.0, per_ray: None };
         // Without upgrades: a still camera then has nothing to render once settled.
         let s = run(&scene, &still, &Settings { upgrade_strata: None, ..Settings::default() }, &server, 0.03);
         let cam = Camera::from_pose(&still.pose_at(0.0), 60.0, 320, 240).unwrap();

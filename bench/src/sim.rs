@@ -39,14 +39,48 @@ pub const FADE_S: f64 = 0.150;
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct Server {
     pub workers: usize,
-    /// Per-job render time, measured on this machine for one worker.
+    /// Per-job render time by texels, measured on this machine for one
+    /// worker: the director's own model, and the charge for a render
+    /// whose Embree queries are not known (a replay without pixels).
     pub fixed_ms: f64,
     pub ms_per_mtexel: f64,
+    /// What one Embree query of a render costs one worker here, by what is
+    /// rendered: the charge for every render whose queries are counted.
+    pub per_ray: Option<RayCost>,
+}
+
+/// One worker's time per Embree query, in nanoseconds, with the shading,
+/// sampling and packing that go with it, measured per kind of render: an
+/// impostor's rays meet its own object's BVH, a ground patch's the
+/// terrain's, a whole frame's the scene's, and each costs what it costs.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct RayCost {
+    pub impostor_ns: f64,
+    pub ground_ns: f64,
+    pub frame_ns: f64,
 }
 
 impl Server {
     pub fn cost(&self) -> CostModel {
         CostModel { fixed_ms: self.fixed_ms, ms_per_mtexel: self.ms_per_mtexel }
+    }
+
+    /// One worker's seconds for a render of `target` at `strata` (none:
+    /// the renderer's own) that took `rays` Embree queries, if counted.
+    pub fn render_s(&self, settings: &Settings, target: &RenderTarget, strata: Option<u32>, rays: Option<u64>) -> f64 {
+        match (self.per_ray, rays) {
+            (Some(c), Some(n)) => n as f64 * if target.is_ground() { c.ground_ns } else { c.impostor_ns } * 1e-9,
+            _ => self.cost().estimate_ms(target.texels() as f64 * settings.samples_factor(strata)) * 1e-3,
+        }
+    }
+
+    /// One worker's seconds for a whole frame of `texels` at `samples`
+    /// times the renderer's samples that took `rays` queries, if counted.
+    pub fn frame_s(&self, texels: f64, samples: f64, rays: Option<f64>) -> f64 {
+        match (self.per_ray, rays) {
+            (Some(c), Some(n)) => n * c.frame_ns * 1e-9,
+            _ => self.cost().estimate_ms(texels * samples) * 1e-3,
+        }
     }
 }
 
@@ -99,6 +133,8 @@ pub struct Job {
 pub struct Rendered {
     pub image: Option<Arc<Image>>,
     pub bytes: u64,
+    /// The Embree queries it took, where they were counted.
+    pub rays: Option<u64>,
 }
 
 /// Renders the jobs started in one frame (all at once, so a caller can
@@ -174,6 +210,8 @@ struct Queued {
 /// A render a worker is busy with until `done_s`.
 struct Rendering {
     done_s: f64,
+    /// What it cost its worker.
+    busy_s: f64,
     job: SessionJob,
     image: Option<Arc<Image>>,
     bytes: u64,
@@ -349,7 +387,7 @@ impl<'a> Simulation<'a> {
                 target: r.job.target,
                 viewpoint_seq: r.job.viewpoint_seq,
                 image: Ok(image),
-                render_ms: self.server.cost().estimate_ms(r.job.target.texels() as f64 * self.settings.samples_factor(r.job.strata)),
+                render_ms: r.busy_s * 1e3,
                 reused: false,
             };
             match self.session.finished(result) {
@@ -452,32 +490,30 @@ impl<'a> Simulation<'a> {
         }
     }
 
-    /// Free workers take the best queued jobs.
+    /// Free workers take the best queued jobs: one each at a time, so that
+    /// what a render cost (its queries, known once it is rendered) says
+    /// when its worker is free for the next.
     fn start_renders(&mut self, t: f64, frame_dt: f64, render: &mut Render) {
-        let mut started: Vec<(SessionJob, f64)> = Vec::new();
-        let cost = self.server.cost();
-        for w in 0..self.worker_free.len() {
-            while self.worker_free[w] <= t + frame_dt && !self.queue.is_empty() {
-                let q = self.queue.remove(0);
-                let texels = q.job.target.texels() as f64;
-                self.totals.patches += q.job.target.is_ground() as usize;
-                self.totals.upgrades += q.job.strata.is_some() as usize;
-                let busy = cost.estimate_ms(texels * self.settings.samples_factor(q.job.strata)) * 1e-3;
-                let done = self.worker_free[w].max(t) + busy;
-                self.worker_free[w] = done;
-                self.totals.renders += 1;
-                self.totals.texels += texels as u64;
-                self.totals.render_s += busy;
-                started.push((q.job, done));
+        loop {
+            let free: Vec<usize> = (0..self.worker_free.len()).filter(|w| self.worker_free[*w] <= t + frame_dt).collect();
+            let taken: Vec<(usize, SessionJob)> =
+                free.into_iter().zip(std::iter::from_fn(|| (!self.queue.is_empty()).then(|| self.queue.remove(0).job))).collect();
+            if taken.is_empty() {
+                return;
             }
-        }
-        if started.is_empty() {
-            return;
-        }
-        let jobs: Vec<Job> = started.iter().map(|(j, _)| Job { object: j.key.object, target: j.target, strata: j.strata }).collect();
-        let rendered = render(&jobs);
-        for ((job, done_s), r) in started.into_iter().zip(rendered) {
-            self.rendering.push(Rendering { done_s, job, image: r.image, bytes: r.bytes });
+            let jobs: Vec<Job> = taken.iter().map(|(_, j)| Job { object: j.key.object, target: j.target, strata: j.strata }).collect();
+            let rendered = render(&jobs);
+            for ((w, job), r) in taken.into_iter().zip(rendered) {
+                let busy_s = self.server.render_s(&self.settings, &job.target, job.strata, r.rays);
+                let done_s = self.worker_free[w].max(t) + busy_s;
+                self.worker_free[w] = done_s;
+                self.totals.patches += job.target.is_ground() as usize;
+                self.totals.upgrades += job.strata.is_some() as usize;
+                self.totals.renders += 1;
+                self.totals.texels += job.target.texels() as u64;
+                self.totals.render_s += busy_s;
+                self.rendering.push(Rendering { done_s, busy_s, job, image: r.image, bytes: r.bytes });
+            }
         }
     }
 
@@ -530,5 +566,41 @@ impl<'a> Simulation<'a> {
     /// Queued and in-flight work, for the end of a run.
     pub fn backlog(&self) -> (usize, usize) {
         (self.queue.len(), self.rendering.len() + self.link.len())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trompe_core::scene::synthetic;
+    use trompe_core::target::GroundPatch;
+
+    /// A render whose queries are counted is charged them at its kind's
+    /// rate; one whose are not, the texel model's time.
+    #[test]
+    fn a_render_is_charged_its_queries_at_its_kinds_rate() {
+        let scene = synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 6, trees: 40, ..Default::default() });
+        let cam = Camera::from_pose(&scene.start, 60.0, 320, 240).unwrap();
+        let tile = scene.objects.iter().position(|o| o.kind == trompe_core::scene::NodeKind::Tile).unwrap() as u32;
+        let patch = (0..8).find_map(|level| GroundPatch::for_object(&scene, tile, level)).expect("a tile has a ground patch");
+        let plane =
+            scene.objects.iter().find_map(|o| ImpostorPlane::plan(&o.bounds, &cam, &Resolution::default())).expect("something in view");
+        let (impostor, ground) = (RenderTarget::Impostor(plane), RenderTarget::Ground(patch));
+        let rates = RayCost { impostor_ns: 200.0, ground_ns: 500.0, frame_ns: 800.0 };
+        let server = Server { workers: 1, fixed_ms: 1.0, ms_per_mtexel: 1000.0, per_ray: Some(rates) };
+        let settings = Settings::default();
+        let near = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
+        assert!(near(server.render_s(&settings, &impostor, None, Some(1_000_000)), 0.2));
+        assert!(near(server.render_s(&settings, &ground, None, Some(1_000_000)), 0.5));
+        assert!(near(server.frame_s(1e6, 1.0, Some(1e6)), 0.8));
+        // Unknown queries, or no rates: the texel model, samples and all.
+        let texels = plane.width as f64 * plane.height as f64;
+        assert!(near(server.render_s(&settings, &impostor, None, None), 1e-3 + texels * 1e-6));
+        let by_texels = Server { per_ray: None, ..server };
+        assert!(near(
+            by_texels.render_s(&settings, &impostor, Some(4), Some(1_000_000)),
+            1e-3 + texels * 1e-6 * settings.samples_factor(Some(4))
+        ));
+        assert!(near(by_texels.frame_s(1e6, 4.0, Some(1.0)), 1e-3 + 4.0));
     }
 }

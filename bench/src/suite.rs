@@ -11,13 +11,16 @@ use crate::measure::{Bench, Run};
 use crate::model::{tables_1_2, Pipeline};
 use crate::path::CameraPath;
 use crate::plot::{chart, Series};
-use crate::sim::{Network, Priority, Server, DISPLAY_HZ};
+use crate::sim::{Network, Priority, RayCost, Server, DISPLAY_HZ};
 use crate::video::{video_shipping, VideoShipping};
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use trompe_director::Settings;
+use trompe_core::camera::Camera;
+use trompe_core::target::{GroundPatch, RenderTarget};
+use trompe_director::{decide, ImpostorCache, Settings, View};
+use trompe_render::embree::census;
 use trompe_render::{Image, Quality, Renderer};
 
 pub struct Options {
@@ -29,10 +32,11 @@ pub struct Options {
     pub workers: usize,
     /// WebGL2 measurements for the GPU model (`npm run bench:gpu-web`), fitted beside the native ones.
     pub gpu_browser: Option<PathBuf>,
-    /// The render cost model (fixed ms, ms per Mtexel) instead of one
-    /// measured here: the simulated schedule follows it, so two builds
-    /// compare exactly on a busy machine.
-    pub cost: Option<(f64, f64)>,
+    /// The render cost model (fixed ms, ms per Mtexel, and ns per Embree
+    /// query by kind where given) instead of one measured here: the
+    /// simulated schedule follows it, so two builds compare exactly on a
+    /// busy machine.
+    pub cost: Option<(f64, f64, Option<RayCost>)>,
     /// What the browser measured (`bench/web/latency.mjs --json`), or why nothing was.
     pub browser: std::result::Result<BrowserMeasure, String>,
 }
@@ -179,33 +183,80 @@ impl Profile {
 
 pub const PATHS: [&str; 5] = ["walk", "drive", "fly", "pan", "lookaround"];
 
-/// Measures one worker's impostor render time on this machine: real jobs
-/// from the default bench poses, each rendered once to build its BVH and
-/// then timed (best of three), fitted as `fixed + rate x texels` by least squares.
+/// Measures one worker's render time on this machine, each render once
+/// to build what it needs and then timed (best of three) on a pool of one
+/// thread, its Embree queries counted: real impostor jobs from the default
+/// bench poses, fitted as `fixed + rate x texels` by least squares (the
+/// director's model); and per kind, impostors, ground patches and whole
+/// frames (at half the size: the rate per query does not depend on it),
+/// the time per query, their total time over their total queries.
 pub fn calibrate(renderer: &Renderer, width: u32, height: u32, jobs: usize) -> Server {
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a pool of one thread");
+    let timed = |f: &(dyn Fn() + Sync)| -> (f64, u64) {
+        one.install(|| {
+            f();
+            // The best of three: other work on the machine only ever adds time.
+            (0..3).fold((f64::INFINITY, 0), |(best, _), _| {
+                let t0 = Instant::now();
+                let ((), rays) = census::counted(f);
+                (best.min(t0.elapsed().as_secs_f64() * 1e3), rays.total())
+            })
+        })
+    };
     let picked = calibration_jobs(renderer, width, height, jobs);
-    let samples: Vec<(f64, f64)> = picked
+    let impostors: Vec<(f64, f64, u64)> = picked
         .iter()
         .map(|(id, plane)| {
-            renderer.render_impostor(*id, plane).expect("a bench job renders");
-            // The best of three: other work on the machine only ever adds time.
-            let ms = (0..3)
-                .map(|_| {
-                    let t0 = Instant::now();
-                    renderer.render_impostor(*id, plane).expect("a bench job renders");
-                    t0.elapsed().as_secs_f64() * 1e3
-                })
-                .fold(f64::INFINITY, f64::min);
-            ((plane.width * plane.height) as f64 * 1e-6, ms)
+            let (ms, rays) = timed(&|| drop(renderer.render_impostor(*id, plane).expect("a bench job renders")));
+            ((plane.width * plane.height) as f64 * 1e-6, ms, rays)
         })
         .collect();
+    let samples: Vec<(f64, f64)> = impostors.iter().map(|s| (s.0, s.1)).collect();
     let n = samples.len() as f64;
     let (mx, my) = (samples.iter().map(|s| s.0).sum::<f64>() / n, samples.iter().map(|s| s.1).sum::<f64>() / n);
     let sxx: f64 = samples.iter().map(|s| (s.0 - mx).powi(2)).sum();
     let sxy: f64 = samples.iter().map(|s| (s.0 - mx) * (s.1 - my)).sum();
     let rate = if sxx > 0.0 { sxy / sxx } else { my / mx.max(1e-9) };
     let fixed = (my - rate * mx).max(0.0);
-    Server { workers: 1, fixed_ms: fixed, ms_per_mtexel: rate.max(1e-3) }
+
+    let grounds: Vec<(f64, u64)> =
+        calibration_patches(renderer, width, height, 3).iter().map(|p| timed(&|| drop(renderer.render_ground(p)))).collect();
+    let (fw, fh) = ((width / 2).max(16), (height / 2).max(12));
+    let frames: Vec<(f64, u64)> = crate::default_poses(renderer)
+        .iter()
+        .map(|pose| {
+            let cam = Camera::from_pose(pose, 60.0, fw, fh).expect("bench poses are valid");
+            timed(&|| drop(renderer.render_frame(&cam)))
+        })
+        .collect();
+    let ns_per_ray = |v: &[(f64, u64)]| v.iter().map(|x| x.0).sum::<f64>() * 1e6 / v.iter().map(|x| x.1).sum::<u64>().max(1) as f64;
+    let per_ray = RayCost {
+        impostor_ns: ns_per_ray(&impostors.iter().map(|s| (s.1, s.2)).collect::<Vec<_>>()),
+        ground_ns: ns_per_ray(&grounds),
+        frame_ns: ns_per_ray(&frames),
+    };
+    Server { workers: 1, fixed_ms: fixed, ms_per_mtexel: rate.max(1e-3), per_ray: Some(per_ray) }
+}
+
+/// Up to `n` of the ground patches the director asks for at the default
+/// bench poses, the smallest first.
+fn calibration_patches(renderer: &Renderer, width: u32, height: u32, n: usize) -> Vec<GroundPatch> {
+    let scene = renderer.scene();
+    let mut patches: Vec<GroundPatch> = Vec::new();
+    for pose in crate::default_poses(renderer) {
+        let cam = Camera::from_pose(&pose, 60.0, width, height).expect("bench poses are valid");
+        let d = decide(scene, &View::still(cam), &ImpostorCache::default(), &Settings::default());
+        for r in d.requests {
+            if let RenderTarget::Ground(p) = r.target {
+                if !patches.contains(&p) {
+                    patches.push(p);
+                }
+            }
+        }
+    }
+    patches.sort_by_key(|p| p.width * p.height);
+    patches.truncate(n);
+    patches
 }
 
 /// `jobs` real impostor jobs from the default bench poses, spread evenly
@@ -458,11 +509,14 @@ pub struct Startup {
     pub source: &'static str,
 }
 
-/// The render cost model the simulated server used (measured here).
+/// The render cost model the simulated server used (measured here): the
+/// texel model the director plans with, and the time per Embree query by
+/// kind of render that every rendered job and frame is charged.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct CostModelUsed {
     pub fixed_ms: f64,
     pub ms_per_mtexel: f64,
+    pub ns_per_ray: Option<RayCost>,
 }
 
 /// The headline run: the walk at 1 px.
@@ -611,7 +665,7 @@ fn error_budgets(
 fn cost_model(renderer: &Renderer, opts: &Options) -> Server {
     let p = &opts.profile;
     match opts.cost {
-        Some((fixed_ms, ms_per_mtexel)) => Server { workers: 1, fixed_ms, ms_per_mtexel },
+        Some((fixed_ms, ms_per_mtexel, per_ray)) => Server { workers: 1, fixed_ms, ms_per_mtexel, per_ray },
         None => {
             eprintln!("measuring the render cost ({} jobs)...", p.calibration_jobs);
             calibrate(renderer, p.width, p.height, p.calibration_jobs)
@@ -626,12 +680,13 @@ fn embree_bound(renderer: &Renderer, p: &Profile) -> crate::EmbreeBound {
 }
 
 /// Eq. 5's terms on the headline run.
-fn eq5(bench: &Bench, headline: &Run, cost: Server, net: Network, p0: usize, profile: &Profile) -> Pipeline {
+fn eq5(bench: &Bench, headline: &Run, net: Network, p0: usize, profile: &Profile) -> Pipeline {
     let stats = bench.compositor.stats;
     let texel_bytes = headline.bytes as f64 / (headline.mtexels * 1e6).max(1.0);
     let viewport = (profile.width * profile.height) as f64;
     Pipeline::new(
-        1e9 / cost.ms_per_mtexel,
+        // A worker's texels a second, as the run was charged.
+        headline.mtexels * 1e6 / headline.render_s.max(1e-12),
         p0,
         headline.reuse_frames,
         net.mbit_s * 1e6 / 8.0 / texel_bytes.max(1e-9),
@@ -713,7 +768,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let time_ratio = ship_s / headline.render_s.max(1e-12);
     let bytes_ratio = ship_bytes / (headline.bytes as f64).max(1.0);
 
-    let pipeline = eq5(&bench, &headline, cost, net, p0, &profile);
+    let pipeline = eq5(&bench, &headline, net, p0, &profile);
     let tables = tables_1_2();
     let reuse = reuse_rows(runs.iter().filter(|r| is(r, &r.path, 1.0)));
     let lookaround = runs.iter().find(|r| is(r, "lookaround", 1.0)).context("the look-around run")?;
@@ -733,7 +788,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
         profile,
         workers: p0,
         network: net,
-        cost_model: CostModelUsed { fixed_ms: cost.fixed_ms, ms_per_mtexel: cost.ms_per_mtexel },
+        cost_model: CostModelUsed { fixed_ms: cost.fixed_ms, ms_per_mtexel: cost.ms_per_mtexel, ns_per_ray: cost.per_ray },
         compositor_adapter: bench.compositor.adapter().to_string(),
         samples_per_pixel: renderer.quality().strata.pow(2),
         full_rerender_walk_rms: full_walk_rms,
@@ -1062,7 +1117,11 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
     if !s.equal_error_on_screen_shipping_curve {
         let _ = writeln!(m, "The impostors' mean RMS lies outside screen shipping's measured curve (closed by full re-render, whose error is the sampling noise of one render per frame: RMS {:.3}), so the ratios compare with the curve's nearest end and are bounds, not equal-error figures.\n", s.full_rerender_walk_rms);
     }
-    let _ = writeln!(m, "Render cost measured here: {:.3} ms + {:.1} ms per Mtexel per worker (renderer behind `trompe render`, {} samples per pixel); screen shipping frames cost the same per texel. Every frame is compared with a reference rendered at {} samples per pixel{}, so the errors include each method's sampling noise. Bytes are the gateway's default codec for impostors and frames alike (per image the smallest of zlib and WebP within {} RMS added, `trompe serve --codec auto`; the composites use the exact texels). Composited with wgpu on `{}`.\n", s.cost_model.fixed_ms, s.cost_model.ms_per_mtexel, s.samples_per_pixel, s.reference_samples_per_pixel, if p.reference_refine { format!(" ({} where they disagree)", s.reference_samples_per_pixel * 5) } else { String::new() }, trompe_gateway::codec::DEFAULT_MAX_RMS, s.compositor_adapter);
+    let charged = match s.cost_model.ns_per_ray {
+        Some(c) => format!("every render and frame is charged its Embree queries at the time per query measured here for its kind, {:.0} ns for an impostor, {:.0} for a ground patch and {:.0} for a whole frame (whose rays meet the whole scene); the director plans with {:.3} ms + {:.1} ms per Mtexel", c.impostor_ns, c.ground_ns, c.frame_ns, s.cost_model.fixed_ms, s.cost_model.ms_per_mtexel),
+        None => format!("{:.3} ms + {:.1} ms per Mtexel per worker; screen shipping frames cost the same per texel", s.cost_model.fixed_ms, s.cost_model.ms_per_mtexel),
+    };
+    let _ = writeln!(m, "Render cost, one worker of this machine, with the renderer behind `trompe render` at {} samples per pixel: {charged}. Every frame is compared with a reference rendered at {} samples per pixel{}, so the errors include each method's sampling noise. Bytes are the gateway's default codec for impostors and frames alike (per image the smallest of zlib and WebP within {} RMS added, `trompe serve --codec auto`; the composites use the exact texels). Composited with wgpu on `{}`.\n", s.samples_per_pixel, s.reference_samples_per_pixel, if p.reference_refine { format!(" ({} where they disagree)", s.reference_samples_per_pixel * 5) } else { String::new() }, trompe_gateway::codec::DEFAULT_MAX_RMS, s.compositor_adapter);
     codecs_markdown(&mut m, s);
     let _ = writeln!(m, "## The paper's model\n");
     let _ =

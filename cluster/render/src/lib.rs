@@ -36,6 +36,7 @@ pub mod terrain_lod;
 
 pub use shade::{reflection, GLASS_F0};
 
+use embree::census::{self, RayCount};
 use embree::{BuildQuality, Bvh, Device, SceneBuilder, SceneError, SceneHit};
 use glam::DVec3;
 pub use light::{Lighting, SUN_DIAMETER_DEG};
@@ -205,7 +206,7 @@ const IMPOSTOR_MEMO_BYTES: usize = 32 << 20;
 /// Images a renderer has made, the least recently used dropped past a
 /// budget of bytes.
 struct Memo<K: std::hash::Hash + Eq> {
-    images: lru::LruCache<K, Arc<Image>>,
+    images: lru::LruCache<K, Arc<(Image, RayCount)>>,
     bytes: usize,
     budget: usize,
 }
@@ -215,12 +216,12 @@ impl<K: std::hash::Hash + Eq> Memo<K> {
         Memo { images: lru::LruCache::unbounded(), bytes: 0, budget }
     }
 
-    fn get(&mut self, key: &K) -> Option<Arc<Image>> {
+    fn get(&mut self, key: &K) -> Option<Arc<(Image, RayCount)>> {
         self.images.get(key).cloned()
     }
 
-    fn put(&mut self, key: K, image: Arc<Image>) {
-        let size = |i: &Image| i.rgba.len() + i.reflectance.as_ref().map_or(0, |r| r.len());
+    fn put(&mut self, key: K, image: Arc<(Image, RayCount)>) {
+        let size = |(i, _): &(Image, RayCount)| i.rgba.len() + i.reflectance.as_ref().map_or(0, |r| r.len());
         self.bytes += size(&image);
         if let Some(old) = self.images.put(key, image) {
             self.bytes -= size(&old);
@@ -232,20 +233,31 @@ impl<K: std::hash::Hash + Eq> Memo<K> {
     }
 }
 
-/// `make()`, or the image `memo` has under `key` (then true); what is made
-/// is kept there.
+/// A render as the renderer answered it.
+#[derive(Clone, Debug)]
+pub struct Traced {
+    pub image: Image,
+    /// It is one made before, kept by the renderer.
+    pub reused: bool,
+    /// The Embree queries making it took (when it was made, for one reused).
+    pub rays: RayCount,
+}
+
+/// `make()`, or the image `memo` has under `key` (then reused); what is
+/// made is kept there with the queries it took, wherever rayon ran them.
 fn memoized<K: std::hash::Hash + Eq, E>(
     memo: &std::sync::Mutex<Memo<K>>,
     key: K,
     make: impl FnOnce() -> Result<Image, E>,
-) -> Result<(Image, bool), E> {
+) -> Result<Traced, E> {
     let lock = || memo.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some(image) = lock().get(&key) {
-        return Ok(((*image).clone(), true));
+    if let Some(made) = lock().get(&key) {
+        return Ok(Traced { image: made.0.clone(), reused: true, rays: made.1 });
     }
-    let image = make()?;
-    lock().put(key, Arc::new(image.clone()));
-    Ok((image, false))
+    let (image, rays) = census::counted(make);
+    let image = image?;
+    lock().put(key, Arc::new((image.clone(), rays)));
+    Ok(Traced { image, reused: false, rays })
 }
 
 /// A BVH of the given nodes' own geometry: meshes as they are, trees as
@@ -389,6 +401,12 @@ impl Renderer {
     /// An impostor takes `strata` per side (none: the renderer's quality),
     /// a ground patch always the renderer's: it is shared by every session.
     pub fn render_target_reusing(&self, id: u32, target: &RenderTarget, strata: Option<u32>) -> Result<(Image, bool), String> {
+        self.render_target_traced(id, target, strata).map(|t| (t.image, t.reused))
+    }
+
+    /// [`Renderer::render_target_reusing`], with the Embree queries the
+    /// image took: what a bench charges it.
+    pub fn render_target_traced(&self, id: u32, target: &RenderTarget, strata: Option<u32>) -> Result<Traced, String> {
         let quality = self.quality_with(strata)?;
         match target {
             RenderTarget::Impostor(plane) => {
@@ -519,20 +537,27 @@ impl Renderer {
         let pixel_angle = patch.texel_x.max(patch.texel_y).max(FINEST_SHIPPED_M) / (above - b.min.z);
         let w = patch.width;
         let mut rgba = vec![0u8; (w * patch.height * 4) as usize];
-        rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
-            for i in 0..w {
-                let (texel, _) = self.texel(primary, self.quality, seed(patch.object, i, j as u32), pixel_angle, |sx, sy| {
-                    let (x, y) = patch.sample(i, j as u32, sx, sy);
-                    (DVec3::new(x, y, above), DVec3::NEG_Z)
-                });
-                // Opaque: the alpha byte names the detail texture the
-                // client adds to this texel's ground.
-                let (x, y) = patch.sample(i, j as u32, 0.5, 0.5);
-                let alpha = DetailKind::alpha_of_class(self.scene.ground.class_at(x, y));
-                row[(i * 4) as usize..][..4].copy_from_slice(&[texel[0], texel[1], texel[2], alpha]);
-            }
-        });
+        let tally = census::Tally::default();
+        rgba.par_chunks_mut((w * 4) as usize)
+            .enumerate()
+            .for_each(|(j, row)| tally.count(|| self.ground_row(primary, patch, pixel_angle, above, j as u32, row)));
+        census::add(tally.total());
         Image { width: w, height: patch.height, rgba, reflectance: None }
+    }
+
+    /// Row `j` of a ground patch ([`Renderer::render_ground`]).
+    fn ground_row(&self, primary: Primary, patch: &GroundPatch, pixel_angle: f64, above: f64, j: u32, row: &mut [u8]) {
+        for i in 0..patch.width {
+            let (texel, _) = self.texel(primary, self.quality, seed(patch.object, i, j), pixel_angle, |sx, sy| {
+                let (x, y) = patch.sample(i, j, sx, sy);
+                (DVec3::new(x, y, above), DVec3::NEG_Z)
+            });
+            // Opaque: the alpha byte names the detail texture the
+            // client adds to this texel's ground.
+            let (x, y) = patch.sample(i, j, 0.5, 0.5);
+            let alpha = DetailKind::alpha_of_class(self.scene.ground.class_at(x, y));
+            row[(i * 4) as usize..][..4].copy_from_slice(&[texel[0], texel[1], texel[2], alpha]);
+        }
     }
 
     /// A full frame of the whole scene from `cam` at the renderer's
@@ -546,28 +571,35 @@ impl Renderer {
     /// comparison counts the sampling noise of what is shown.
     pub fn render_frame_at(&self, cam: &Camera, quality: Quality) -> Image {
         let (w, h) = (cam.width, cam.height);
-        let sky = &self.scene.sky;
         let (rays, pixel_angle) = (cam.rays(), 1.0 / cam.focal_px());
         let mut rgba = vec![0u8; (w * h * 4) as usize];
-        rgba.par_chunks_mut((w * 4) as usize).enumerate().for_each(|(j, row)| {
-            for i in 0..w {
-                let c = pixel_mean(quality, seed(u32::MAX, i, j as u32), 3, |sx, sy| {
-                    let dir = rays.dir(i as f64 + sx, j as f64 + sy);
-                    match self.trace(Primary::World, cam.eye, dir, pixel_angle) {
-                        Some(s) if s.glass > 0.0 => {
-                            let r = shade::reflection(&self.scene, dir.normalize(), s.normal);
-                            [0, 1, 2].map(|k| s.color[k] + s.glass * r[k])
-                        }
-                        Some(s) => s.color,
-                        None => sky.color(dir.normalize()),
-                    }
-                });
-                let px = &mut row[(i * 4) as usize..][..4];
-                px[..3].copy_from_slice(&c.map(to_u8));
-                px[3] = 255;
-            }
-        });
+        let tally = census::Tally::default();
+        rgba.par_chunks_mut((w * 4) as usize)
+            .enumerate()
+            .for_each(|(j, row)| tally.count(|| self.frame_row(quality, &rays, pixel_angle, cam.eye, j as u32, row)));
+        census::add(tally.total());
         Image { width: w, height: h, rgba, reflectance: None }
+    }
+
+    /// Row `j` of a full frame ([`Renderer::render_frame_at`]).
+    fn frame_row(&self, quality: Quality, rays: &trompe_core::camera::Rays, pixel_angle: f64, eye: DVec3, j: u32, row: &mut [u8]) {
+        let sky = &self.scene.sky;
+        for i in 0..(row.len() / 4) as u32 {
+            let c = pixel_mean(quality, seed(u32::MAX, i, j), 3, |sx, sy| {
+                let dir = rays.dir(i as f64 + sx, j as f64 + sy);
+                match self.trace(Primary::World, eye, dir, pixel_angle) {
+                    Some(s) if s.glass > 0.0 => {
+                        let r = shade::reflection(&self.scene, dir.normalize(), s.normal);
+                        [0, 1, 2].map(|k| s.color[k] + s.glass * r[k])
+                    }
+                    Some(s) => s.color,
+                    None => sky.color(dir.normalize()),
+                }
+            });
+            let px = &mut row[(i * 4) as usize..][..4];
+            px[..3].copy_from_slice(&c.map(to_u8));
+            px[3] = 255;
+        }
     }
 
     /// The first surface along the ray, if any: its display-encoded colour, glass and facing normal.

@@ -9,6 +9,7 @@ use super::embree::SceneHit;
 use super::penumbra::{LightFrame, PenumbraLimitMap, Window};
 use super::skylight::{ColumnHit, GridSpec, SkyLightGrid, Voxels, LAYER};
 use super::Renderer;
+use crate::embree::census;
 use glam::{DVec3, Vec3};
 use std::sync::OnceLock;
 use trompe_core::geometry::{Aabb, Material};
@@ -159,7 +160,8 @@ impl Renderer {
             // bottom along the light.
             let reach = (region.max.z - region.min.z) / frame.sun.z.max(0.05);
             let t0 = std::time::Instant::now();
-            let map = PenumbraLimitMap::build(&self.world, frame, Window::covering(lo, hi, texel), reach);
+            // Built once for every render after, so charged to none.
+            let (map, _) = census::counted(|| PenumbraLimitMap::build(&self.world, frame, Window::covering(lo, hi, texel), reach));
             tracing::debug!(
                 "penumbra limit map: tile {tile} level {level}, {}x{} texels, {:.1} ms",
                 map.window.nu,
@@ -192,7 +194,8 @@ impl Renderer {
         let tile = tile_of(&self.scene, p);
         // Sky light varies slowly: voxels up to eight times the footprint.
         let level = level(4.0 * footprint, FINEST_CELL, SKY_LEVELS);
-        let grid = self.light.grids[tile * SKY_LEVELS + level].get_or_init(|| self.sky_grid(tile, FINEST_CELL * (1u32 << level) as f64));
+        let grid = self.light.grids[tile * SKY_LEVELS + level]
+            .get_or_init(|| census::counted(|| self.sky_grid(tile, FINEST_CELL * (1u32 << level) as f64)).0);
         match grid {
             Some(g) => g.ratio(p + n.as_dvec3() * g.cell),
             None => Vec3::ONE,

@@ -28,6 +28,7 @@ mod throughput;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
+use trompe_bench::sim::RayCost;
 use trompe_gateway::cli::SceneArgs;
 
 #[derive(Parser)]
@@ -69,23 +70,30 @@ struct BenchArgs {
     /// WebGL2 measurements (`npm run bench:gpu-web`) to fit in the GPU model beside the native device.
     #[arg(long)]
     pub gpu_browser: Option<PathBuf>,
-    /// The render cost model as FIXED_MS,MS_PER_MTEXEL (a summary's
-    /// cost_model) instead of measuring it: the simulated schedule follows
-    /// it, so runs of two builds compare exactly on a busy machine.
+    /// The render cost model as FIXED_MS,MS_PER_MTEXEL[,IMPOSTOR_NS,GROUND_NS,FRAME_NS]
+    /// (a summary's cost_model: the director's texel model, and the time
+    /// per Embree query that each kind of render is charged; without them,
+    /// renders are charged by texels) instead of measuring it: the
+    /// simulated schedule follows it, so runs of two builds compare
+    /// exactly on a busy machine.
     #[arg(long, value_parser = parse_cost)]
-    pub cost: Option<(f64, f64)>,
+    pub cost: Option<(f64, f64, Option<RayCost>)>,
     #[command(flatten)]
     pub scene: SceneArgs,
 }
 
-fn parse_cost(s: &str) -> Result<(f64, f64), String> {
-    let bad = || format!("expected FIXED_MS,MS_PER_MTEXEL (two non-negative numbers), got {s:?}");
-    let (a, b) = s.split_once(',').ok_or_else(bad)?;
-    let (a, b): (f64, f64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
-    if a.is_finite() && b.is_finite() && a >= 0.0 && b > 0.0 {
-        Ok((a, b))
-    } else {
-        Err(bad())
+fn parse_cost(s: &str) -> Result<(f64, f64, Option<RayCost>), String> {
+    let bad = || {
+        format!("expected FIXED_MS,MS_PER_MTEXEL or FIXED_MS,MS_PER_MTEXEL,IMPOSTOR_NS,GROUND_NS,FRAME_NS (non-negative numbers, the rates above 0), got {s:?}")
+    };
+    let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>().map_err(|_| bad())).collect::<Result<_, _>>()?;
+    if !v.iter().all(|x| x.is_finite() && *x >= 0.0) || v[1..].iter().any(|x| *x <= 0.0) {
+        return Err(bad());
+    }
+    match v[..] {
+        [fixed, rate] => Ok((fixed, rate, None)),
+        [fixed, rate, impostor_ns, ground_ns, frame_ns] => Ok((fixed, rate, Some(RayCost { impostor_ns, ground_ns, frame_ns }))),
+        _ => Err(bad()),
     }
 }
 

@@ -33,7 +33,7 @@ pub fn bench_path(
     }
     let paths = CameraPath::read_dir(paths_dir, &names)?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let server = Server { workers, fixed_ms: 0.2, ms_per_mtexel };
+    let server = Server { workers, fixed_ms: 0.2, ms_per_mtexel, per_ray: None };
     let mut csv = String::from("path,near_field,predict,threshold_px,frames,renders,patches,renders_per_frame,mpix_rendered,mean_error_px,stale_fraction,stale_tile_fraction,missing_fraction,cancelled,culled_per_frame,occluded_per_frame,mean_lifetime_s,mean_expected_lifetime_s\n");
     println!(
         "{:<6} {:>5} {:>7} {:>8} {:>7} {:>9} {:>8} {:>10} {:>7} {:>7} {:>8} {:>9} {:>10} {:>10} {:>8} {:>8}",

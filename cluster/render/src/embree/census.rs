@@ -104,6 +104,48 @@ pub fn take() -> RayCount {
     COUNT.with(|c| c.take())
 }
 
+/// `f()` and the queries it made on this thread, kept apart from this
+/// thread's count (which goes on as before): nests, so work that rayon
+/// runs on this thread inside `f` counts as its own where it counts
+/// itself this way.
+pub fn counted<R>(f: impl FnOnce() -> R) -> (R, RayCount) {
+    let before = take();
+    let r = f();
+    let made = take();
+    COUNT.with(|c| c.set(before));
+    (r, made)
+}
+
+/// Adds `n` to this thread's count: the queries a parallel render made on
+/// other threads, folded back into the thread that asked for it.
+pub fn add(n: RayCount) {
+    COUNT.with(|c| c.set(c.get() + n));
+}
+
+/// Counts kept across threads: each thread's share of a parallel render
+/// is added here, and the sum [`add`]ed to the asking thread at the end.
+#[derive(Default)]
+pub struct Tally {
+    closest: std::sync::atomic::AtomicU64,
+    any: std::sync::atomic::AtomicU64,
+}
+
+impl Tally {
+    /// `f()`, its queries on this thread added to the tally.
+    pub fn count<R>(&self, f: impl FnOnce() -> R) -> R {
+        use std::sync::atomic::Ordering::Relaxed;
+        let (r, n) = counted(f);
+        self.closest.fetch_add(n.closest, Relaxed);
+        self.any.fetch_add(n.any, Relaxed);
+        r
+    }
+
+    pub fn total(&self) -> RayCount {
+        use std::sync::atomic::Ordering::Relaxed;
+        RayCount { closest: self.closest.load(Relaxed), any: self.any.load(Relaxed) }
+    }
+}
+
 /// Starts recording this thread's queries: one run of [`RUN`] consecutive
 /// queries in every `every`, at most `cap` queries (the first ones kept);
 /// a log already being recorded is dropped.
@@ -309,6 +351,37 @@ mod tests {
         assert_eq!(r.rays, 28);
         assert!(r.single_s > 0.0 && r.packet8_s > 0.0);
         assert_eq!(take(), RayCount::default(), "a replay is not counted as this thread's rays");
+    }
+
+    #[test]
+    fn counted_work_is_kept_apart_from_the_threads_count_and_nests() {
+        let dev = Device::new().unwrap();
+        let mut m = Mesh::default();
+        m.push_box(Aabb::new(DVec3::splat(-1.0), DVec3::splat(1.0)), Material::Brick, Material::Roof);
+        let bvh = dev.build([&m], BuildQuality::High).unwrap();
+        take();
+        let ray = || bvh.trace(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY);
+        ray();
+        let ((_, inner), outer) = counted(|| {
+            ray();
+            let r = counted(|| {
+                ray();
+                ray();
+            });
+            bvh.occluded(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, 0.0, 4.5);
+            r
+        });
+        assert_eq!(inner, RayCount { closest: 2, any: 0 });
+        assert_eq!(outer, RayCount { closest: 1, any: 1 }, "the nested work is its own");
+        let tally = Tally::default();
+        std::thread::scope(|s| {
+            for _ in 0..3 {
+                s.spawn(|| tally.count(ray));
+            }
+        });
+        assert_eq!(tally.total(), RayCount { closest: 3, any: 0 });
+        add(tally.total());
+        assert_eq!(take(), RayCount { closest: 4, any: 0 }, "the thread's own ray and the tally's");
     }
 
     #[test]
