@@ -161,8 +161,12 @@ pub struct Run {
     pub bytes: u64,
     pub renders: usize,
     /// Of the renders, upgrades of good-enough impostors to more samples
-    /// (`trompe_director::Settings::upgrade_strata`).
+    /// (`trompe_director::Settings::upgrade_strata`), and ground patches.
     pub upgrades: usize,
+    pub patches: usize,
+    /// Of the render time, upgrades' and ground patches'.
+    pub upgrade_render_s: f64,
+    pub patch_render_s: f64,
     pub mtexels: f64,
     /// Frames of reuse per render: impostors on screen summed over frames, per render.
     pub reuse_frames: f64,
@@ -362,6 +366,9 @@ impl<'a> Bench<'a> {
                 bytes: totals.bytes,
                 renders: totals.renders,
                 upgrades: totals.upgrades,
+                patches: totals.patches,
+                upgrade_render_s: totals.upgrade_render_s,
+                patch_render_s: totals.patch_render_s,
                 mtexels: totals.texels as f64 * 1e-6,
                 reuse_frames: on_screen as f64 / totals.renders.max(1) as f64,
                 mean_lifetime_s: if r.replaced > 0 { r.achieved_s / r.replaced as f64 } else { 0.0 },
@@ -600,6 +607,9 @@ impl Run {
             bytes: 0,
             renders: 0,
             upgrades: 0,
+            patches: 0,
+            upgrade_render_s: 0.0,
+            patch_render_s: 0.0,
             mtexels: 0.0,
             reuse_frames: 0.0,
             mean_lifetime_s: 0.0,

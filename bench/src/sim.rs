@@ -187,6 +187,9 @@ pub struct Totals {
     pub upgrades: usize,
     /// Server render time, worker-seconds (the cost model's).
     pub render_s: f64,
+    /// Of it, ground patches' and upgrades'.
+    pub patch_render_s: f64,
+    pub upgrade_render_s: f64,
     /// Impostor bytes sent to the client (superseded and empty renders
     /// are not sent).
     pub bytes: u64,
@@ -512,6 +515,12 @@ impl<'a> Simulation<'a> {
                 self.totals.renders += 1;
                 self.totals.texels += job.target.texels() as u64;
                 self.totals.render_s += busy_s;
+                if job.target.is_ground() {
+                    self.totals.patch_render_s += busy_s;
+                }
+                if job.strata.is_some() {
+                    self.totals.upgrade_render_s += busy_s;
+                }
                 self.rendering.push(Rendering { done_s, busy_s, job, image: r.image, bytes: r.bytes });
             }
         }

@@ -309,12 +309,12 @@ fn label(r: &Run) -> String {
 fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
     let per_run = dir.join("runs");
     std::fs::create_dir_all(&per_run).with_context(|| format!("creating {}", per_run.display()))?;
-    let mut all = String::from("label,method,path,threshold_px,predict,predict_turns,priority,workers,mbit_s,latency_s,frames,sampled,mean_rms,max_rms,mean_psnr_db,missing_area,render_s,bytes,renders,mtexels,reuse_frames,mean_lifetime_s,mean_expected_lifetime_s,depth_complexity,viewpoint_to_screen_ms_median\n");
+    let mut all = String::from("label,method,path,threshold_px,predict,predict_turns,priority,workers,mbit_s,latency_s,frames,sampled,mean_rms,max_rms,mean_psnr_db,missing_area,render_s,bytes,renders,mtexels,reuse_frames,mean_lifetime_s,mean_expected_lifetime_s,depth_complexity,viewpoint_to_screen_ms_median,upgrades,upgrade_render_s,patches,patch_render_s\n");
     for r in runs {
         let l = label(r);
         writeln!(
             all,
-            "{l},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.3},{:.5},{:.4},{},{},{:.4},{:.2},{:.4},{:.4},{:.3},{:.1}",
+            "{l},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.3},{:.5},{:.4},{},{},{:.4},{:.2},{:.4},{:.4},{:.3},{:.1},{},{:.4},{},{:.4}",
             r.method,
             r.path,
             r.threshold_px,
@@ -338,7 +338,11 @@ fn write_csvs(dir: &Path, runs: &[Run]) -> Result<()> {
             r.mean_lifetime_s,
             r.mean_expected_lifetime_s,
             r.depth_complexity,
-            r.viewpoint_to_screen_ms_median
+            r.viewpoint_to_screen_ms_median,
+            r.upgrades,
+            r.upgrade_render_s,
+            r.patches,
+            r.patch_render_s
         )?;
         let mut csv = String::from("frame,t_s,rms,psnr_db,missing,shown,render_s,bytes\n");
         for f in &r.rows {
