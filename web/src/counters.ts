@@ -90,6 +90,8 @@ export interface ServerStatsSnapshot {
   jobsRequested: number;
   jobsPredicted: number;
   impostorsEmpty: number;
+  /** Updates dropped for a client that read too slowly, and asked for again. */
+  updatesUndelivered: number;
   meanLifetimeS: number;
   meanExpectedLifetimeS: number;
 }
@@ -117,6 +119,7 @@ export function statsSnapshot(stats: Stats | undefined, client: ClientCounters):
           jobsRequested: Number(stats.jobsRequested),
           jobsPredicted: Number(stats.jobsPredicted),
           impostorsEmpty: Number(stats.impostorsEmpty),
+          updatesUndelivered: Number(stats.updatesUndelivered),
           meanLifetimeS: stats.meanLifetimeS,
           meanExpectedLifetimeS: stats.meanExpectedLifetimeS,
         }

@@ -53,13 +53,14 @@ describe("hudLines", () => {
         jobsPredicted: 44n,
         impostorsEmpty: 17n,
         objectsOccluded: 96n,
+        updatesUndelivered: 2n,
       },
       error: "ignored fov",
     });
     expect(lines.slice(4)).toEqual([
       "reuse 141/150 valid  life 4.24 s (eq.4 12.5 s)",
       "skipped 812 culled  9 cancelled  5 superseded  17 empty",
-      "renders 640 asked  44 predicted",
+      "renders 640 asked  44 predicted  2 undelivered",
       "occluded 96 in view behind terrain or buildings",
       "open",
       "ignored fov",

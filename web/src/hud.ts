@@ -20,6 +20,8 @@ export interface ServerStatsLike {
   impostorsEmpty: bigint;
   /** Of objectsCulled, those in view but hidden by terrain or buildings. */
   objectsOccluded: bigint;
+  /** Updates dropped for a client that read too slowly, and asked for again. */
+  updatesUndelivered: bigint;
 }
 
 export interface HudState {
@@ -77,7 +79,7 @@ export function hudLines(s: HudState): string[] {
       `reuse ${v.impostorsValid}/${v.objectsVisible} valid  life ${formatSeconds(v.meanLifetimeS)}` +
         ` (eq.4 ${formatSeconds(v.meanExpectedLifetimeS)})`,
       `skipped ${v.objectsCulled} culled  ${v.jobsCancelled} cancelled  ${v.jobsSuperseded} superseded  ${v.impostorsEmpty} empty`,
-      `renders ${v.jobsRequested} asked  ${v.jobsPredicted} predicted`,
+      `renders ${v.jobsRequested} asked  ${v.jobsPredicted} predicted  ${v.updatesUndelivered} undelivered`,
       `occluded ${v.objectsOccluded} in view behind terrain or buildings`,
     );
   }

@@ -403,6 +403,7 @@ impl Session {
             jobs_superseded: self.superseded,
             objects_culled: self.culled_total,
             objects_occluded: self.occluded_total,
+            updates_undelivered: self.undelivered,
             jobs_cancelled: self.cancelled,
             jobs_requested: self.requested,
             mean_lifetime_s: if reuse.replaced > 0 { reuse.achieved_s / reuse.replaced as f64 } else { 0.0 },
@@ -621,6 +622,7 @@ mod tests {
         assert_eq!(s.undelivered_count(), 0, "an older generation than the one shown changes nothing");
         s.undelivered(lost.object_id, lost.generation);
         assert_eq!(s.undelivered_count(), 1);
+        assert_eq!(s.stats().updates_undelivered, 1, "the client's Stats say so");
         let again = s.viewpoint(&vp(3, 0.0)).unwrap().submit;
         assert!(again.iter().any(|j| j.key.object == lost.object_id), "the lost update is asked for again: {again:?}");
     }
