@@ -550,6 +550,13 @@ fn plan_ahead(
 const MIN_MERGE_REUSE_S: f64 = 4.0;
 /// The speed a still camera is assumed to start moving at, m/s.
 pub const REFERENCE_SPEED: f64 = 1.5;
+/// A grove or block that eq. 3 lets merge still shows as its parts while
+/// its one impostor would take more texels than its parts' together (a
+/// sparse group's rectangle is mostly empty: its rays find nothing, and
+/// cost as much as those that find leaves), by this factor for a group the
+/// client shows merged now, so that the cut does not flip between the two
+/// as the camera moves.
+const MERGE_TEXELS_KEEP: f64 = 1.25;
 
 /// Eq. 3 for an object with `bounds` seen from `cam`, moving in any
 /// direction: its content reaches half the box's extent along the line of
@@ -598,6 +605,20 @@ impl Descent<'_> {
         !self.view.camera.may_see(b, 1.0) || self.hidden.is_some_and(|h| h.hides(b))
     }
 
+    /// Whether group `o`'s one impostor takes no more texels than its
+    /// parts' impostors together ([`MERGE_TEXELS_KEEP`] times as many, if
+    /// the client shows it merged); a group of which nothing is in view
+    /// merges, as there is nothing to draw.
+    fn merge_pays(&self, o: &SceneObject) -> bool {
+        let texels = |b: &trompe_core::geometry::Aabb| {
+            ImpostorPlane::plan(b, &self.view.camera, &self.settings.resolution).map_or(0.0, |p| p.width as f64 * p.height as f64)
+        };
+        let merged = texels(&o.bounds);
+        let parts: f64 = o.children.iter().map(|c| texels(&self.scene.objects[*c as usize].bounds)).sum();
+        let slack = if self.shown(o.id) { MERGE_TEXELS_KEEP } else { 1.0 };
+        merged <= slack * parts || parts == 0.0
+    }
+
     /// Adds the cut under `id` to `nodes`: a group that merges is one
     /// node, else its parts' cuts. The other side of a change stays on the
     /// client until its replacement shows (so no hole opens), then is
@@ -608,7 +629,7 @@ impl Descent<'_> {
             nodes.push(id);
             return;
         }
-        if merges(o, self.view, self.settings.threshold_px) {
+        if merges(o, self.view, self.settings.threshold_px) && self.merge_pays(o) {
             nodes.push(id);
             for n in self.scene.descendants(id) {
                 if self.cache.pending.contains_key(&n) {
@@ -1370,6 +1391,11 @@ mod tests {
         Camera::from_pose(&Pose { eye: glam::DVec3::new(0.0, -1100.0, 300.0), yaw_deg: 90.0, pitch_deg: -15.0 }, 60.0, 1024, 768).unwrap()
     }
 
+    /// Far, and just over the trees.
+    fn far_low() -> Camera {
+        Camera::from_pose(&Pose { eye: glam::DVec3::new(0.0, -1100.0, 60.0), yaw_deg: 90.0, pitch_deg: -3.0 }, 60.0, 1024, 768).unwrap()
+    }
+
     /// The other side of a merge is dropped only once its replacement
     /// shows: trees once their grove does, tiles and what stands on them
     /// once their block does.
@@ -1379,8 +1405,9 @@ mod tests {
         let near = cam(&s, 0.0, -140.0, 90.0);
         let mut cache = ImpostorCache::default();
         settle(&s, &still(&near), &mut cache, &Settings::default());
-        // Fly far away: groves and blocks merge.
-        let far = far();
+        // Go far away, low: groves (whose trees overlap, seen from the
+        // side) and blocks merge.
+        let far = far_low();
         let d1 = decide(&s, &still(&far), &cache, &Settings::default());
         let detail = trompe_core::target::DetailBlocks::of(&s);
         assert!(d1.retired.iter().all(|n| detail.tile_of(*n).is_some()), "only far ground detail retires before the groups are rendered");
@@ -1427,6 +1454,37 @@ mod tests {
             blocks.iter().max_by(|a, b| nearest(a).total_cmp(&nearest(b))).unwrap(),
         );
         assert!(n.tiles.len() < f.tiles.len(), "{} nearest, {} farthest", n.name, f.name);
+    }
+
+    /// A group shows merged only where its one impostor takes no more
+    /// texels than its parts': from above, where trees stand apart, groves
+    /// show as their trees; from the side, far off, where they overlap,
+    /// they merge.
+    #[test]
+    fn a_group_merges_only_where_its_impostor_costs_no_more_than_its_parts() {
+        let s = scene();
+        let settings = Settings::default();
+        let texels = |b: &trompe_core::geometry::Aabb, c: &Camera| {
+            ImpostorPlane::plan(b, c, &settings.resolution).map_or(0.0, |p| p.width as f64 * p.height as f64)
+        };
+        let mut merged_groves = 0;
+        for c in [far(), far_low(), cam(&s, 700.0, 500.0, 200.0)] {
+            for n in view_cut(&s, &still(&c), &settings) {
+                let o = &s.objects[n as usize];
+                if !matches!(o.kind, NodeKind::Grove | NodeKind::Block) {
+                    continue;
+                }
+                merged_groves += (o.kind == NodeKind::Grove) as usize;
+                let parts: f64 = o.children.iter().map(|k| texels(&s.objects[*k as usize].bounds, &c)).sum();
+                assert!(
+                    texels(&o.bounds, &c) <= parts || parts == 0.0,
+                    "{} merged at {} texels over its parts' {parts}",
+                    o.name,
+                    texels(&o.bounds, &c)
+                );
+            }
+        }
+        assert!(merged_groves > 0, "far groves seen from the side merge");
     }
 
     /// Renders queued for the parts of a group that merges are cancelled,
