@@ -185,7 +185,7 @@ pub const PATHS: [&str; 5] = ["walk", "drive", "fly", "pan", "lookaround"];
 
 /// Measures one worker's render time on this machine, each render once
 /// to build what it needs and then timed (best of three) on a pool of one
-/// thread, its Embree queries counted: real impostor jobs from the default
+/// thread, its Embree queries counted, the kinds interleaved: real impostor jobs from the default
 /// bench poses, fitted as `fixed + rate x texels` by least squares (the
 /// director's model); and per kind, impostors, ground patches and whole
 /// frames (at half the size: the rate per query does not depend on it),
@@ -203,38 +203,40 @@ pub fn calibrate(renderer: &Renderer, width: u32, height: u32, jobs: usize) -> S
             })
         })
     };
+    // Every kind's renders spread evenly through one sequence, so that a
+    // change in the machine's load falls on every kind alike and their
+    // rates keep their ratios.
     let picked = calibration_jobs(renderer, width, height, jobs);
-    let impostors: Vec<(f64, f64, u64)> = picked
-        .iter()
-        .map(|(id, plane)| {
-            let (ms, rays) = timed(&|| drop(renderer.render_impostor(*id, plane).expect("a bench job renders")));
-            ((plane.width * plane.height) as f64 * 1e-6, ms, rays)
-        })
-        .collect();
-    let samples: Vec<(f64, f64)> = impostors.iter().map(|s| (s.0, s.1)).collect();
+    let patches = calibration_patches(renderer, width, height, 3);
+    let (fw, fh) = ((width / 2).max(16), (height / 2).max(12));
+    let cams: Vec<Camera> =
+        crate::default_poses(renderer).iter().map(|pose| Camera::from_pose(pose, 60.0, fw, fh).expect("bench poses are valid")).collect();
+    let mut order: Vec<(f64, usize, usize)> = Vec::new();
+    for (kind, n) in [picked.len(), patches.len(), cams.len()].into_iter().enumerate() {
+        order.extend((0..n).map(|i| ((i as f64 + 0.5) / n as f64, kind, i)));
+    }
+    order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut timings: [Vec<(f64, u64)>; 3] = Default::default();
+    for (_, kind, i) in order {
+        timings[kind].push(match kind {
+            0 => timed(&|| drop(renderer.render_impostor(picked[i].0, &picked[i].1).expect("a bench job renders"))),
+            1 => timed(&|| drop(renderer.render_ground(&patches[i]))),
+            _ => timed(&|| drop(renderer.render_frame(&cams[i]))),
+        });
+    }
+    let [impostors, grounds, frames] = timings;
+    // The texel model, in the impostors' order.
+    let mut by_job = impostors.iter();
+    let samples: Vec<(f64, f64)> =
+        picked.iter().map(|(_, plane)| ((plane.width * plane.height) as f64 * 1e-6, by_job.next().unwrap().0)).collect();
     let n = samples.len() as f64;
     let (mx, my) = (samples.iter().map(|s| s.0).sum::<f64>() / n, samples.iter().map(|s| s.1).sum::<f64>() / n);
     let sxx: f64 = samples.iter().map(|s| (s.0 - mx).powi(2)).sum();
     let sxy: f64 = samples.iter().map(|s| (s.0 - mx) * (s.1 - my)).sum();
     let rate = if sxx > 0.0 { sxy / sxx } else { my / mx.max(1e-9) };
     let fixed = (my - rate * mx).max(0.0);
-
-    let grounds: Vec<(f64, u64)> =
-        calibration_patches(renderer, width, height, 3).iter().map(|p| timed(&|| drop(renderer.render_ground(p)))).collect();
-    let (fw, fh) = ((width / 2).max(16), (height / 2).max(12));
-    let frames: Vec<(f64, u64)> = crate::default_poses(renderer)
-        .iter()
-        .map(|pose| {
-            let cam = Camera::from_pose(pose, 60.0, fw, fh).expect("bench poses are valid");
-            timed(&|| drop(renderer.render_frame(&cam)))
-        })
-        .collect();
     let ns_per_ray = |v: &[(f64, u64)]| v.iter().map(|x| x.0).sum::<f64>() * 1e6 / v.iter().map(|x| x.1).sum::<u64>().max(1) as f64;
-    let per_ray = RayCost {
-        impostor_ns: ns_per_ray(&impostors.iter().map(|s| (s.1, s.2)).collect::<Vec<_>>()),
-        ground_ns: ns_per_ray(&grounds),
-        frame_ns: ns_per_ray(&frames),
-    };
+    let per_ray = RayCost { impostor_ns: ns_per_ray(&impostors), ground_ns: ns_per_ray(&grounds), frame_ns: ns_per_ray(&frames) };
     Server { workers: 1, fixed_ms: fixed, ms_per_mtexel: rate.max(1e-3), per_ray: Some(per_ray) }
 }
 
