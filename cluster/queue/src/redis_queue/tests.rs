@@ -684,3 +684,29 @@ fn the_compose_file_gives_redis_these_users() {
         assert!(service.contains(&password), "{name} has its password in {PASSWORD_ENV}:\n{service}");
     }
 }
+
+/// A result head's image size is checked in 64 bits: sizes whose texels
+/// or bytes overflow u32 (65536 x 65536 texels is 2^32, four bytes each
+/// 2^34) are refused by name, never wrapped to a small buffer.
+#[test]
+fn a_result_size_past_u32_is_refused_not_wrapped() {
+    let head = |width: u32, height: u32, glass: bool| ResultHead {
+        key: JobKey { session: 1, object: 2 },
+        generation: 3,
+        target: RenderTarget::Impostor(plane()),
+        viewpoint_seq: 4,
+        render_ms: 1.0,
+        reused: false,
+        image: Ok((width, height)),
+        glass,
+    };
+    for (w, h) in [(65536, 65536), (u32::MAX, 2), (u32::MAX, u32::MAX), (1 << 20, 1 << 12)] {
+        let e = result_bytes(&head(w, h, true)).unwrap_err();
+        assert!(e.contains(&format!("{w}x{h}")), "{e}");
+    }
+    assert_eq!(result_bytes(&head(640, 480, false)).unwrap(), 640 * 480 * 4);
+    assert_eq!(result_bytes(&head(640, 480, true)).unwrap(), 2 * 640 * 480 * 4);
+    let mut none = head(0, 0, true);
+    none.image = Err("nothing".into());
+    assert_eq!(result_bytes(&none).unwrap(), 0, "an error carries no image");
+}
