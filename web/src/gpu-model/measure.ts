@@ -188,10 +188,21 @@ export class Bench {
       instances = Math.min(MAX_INSTANCES, Math.floor(instances * Math.min(grow, 64)));
       await yieldToPage();
     }
-    const seconds = [];
-    for (let k = 0; k < p.runs; k++) {
-      seconds.push(run(instances));
-      await yieldToPage();
+    const measure = async () => {
+      const seconds = [];
+      for (let k = 0; k < p.runs; k++) {
+        seconds.push(run(instances));
+        await yieldToPage();
+      }
+      return seconds;
+    };
+    let seconds = await measure();
+    // A growth cut short by a busy spell leaves runs so short that the
+    // baseline's noise outweighs them (their median can even fall below
+    // zero): grow them until the median is a good part of the target.
+    for (let tries = 0; median(seconds) < p.drawS / 4 && instances < MAX_INSTANCES && tries < 4; tries++) {
+      instances = Math.min(MAX_INSTANCES, 4 * instances);
+      seconds = await measure();
     }
     this.dispose(mesh);
     return { side_px: side, triangles: mesh.triangles * instances, seconds };
