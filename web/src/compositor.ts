@@ -19,6 +19,7 @@ import { backToFront, type TileGridLike } from "./order";
 import { normalize, posesEqual, type Pose } from "./pose";
 import { GROUND_DETAIL_GLSL, WATER_ALPHA } from "./ground-detail";
 import SKY_VERTEX from "./shaders/fullscreen.vert.glsl?raw";
+import FOOTPRINT from "./shaders/footprint.glsl?raw";
 import GROUND_BODY from "./shaders/ground.frag.glsl?raw";
 import GROUND_VERTEX from "./shaders/ground.vert.glsl?raw";
 import QUAD_FRAGMENT from "./shaders/quad.frag.glsl?raw";
@@ -69,9 +70,10 @@ const SKY_FRAGMENT = SKY_MAP + SKY_BODY;
 // term (SceneInfo.glass_f0): uReflectance holds the glass fraction g and
 // g (n * 0.5 + 0.5) for its normal n.
 const REFLECTING_FRAGMENT = SKY_MAP + REFLECTING_BODY;
-// A ground patch (shaders/ground.frag.glsl): the texel times its detail
-// texture, and on water the sky's reflection as on glass.
-const GROUND_FRAGMENT = SKY_MAP + GROUND_DETAIL_GLSL + `const float WATER_ALPHA = ${WATER_ALPHA}.0;\n` + GROUND_BODY;
+// A ground patch (shaders/ground.frag.glsl): the texel averaged over the
+// pixel's footprint (shaders/footprint.glsl) times its detail texture, and
+// on water the sky's reflection as on glass.
+const GROUND_FRAGMENT = SKY_MAP + GROUND_DETAIL_GLSL + FOOTPRINT + `const float WATER_ALPHA = ${WATER_ALPHA}.0;\n` + GROUND_BODY;
 
 export interface FrameResult {
   /** Impostors drawn (inside the view frustum). */

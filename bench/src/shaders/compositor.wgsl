@@ -174,6 +174,38 @@ fn srgb_encode(l0: vec3<f32>) -> vec3<f32> {
   return select(1.055 * pow(l, vec3<f32>(1.0 / 2.4)) - 0.055, 12.92 * l, l <= vec3<f32>(0.0031308));
 }
 
+// Taps of [`footprint_sample`] along a footprint.
+const FOOTPRINT_TAPS: i32 = 8;
+
+// The texture `t` averaged over a pixel's footprint at `uv`: seen at a
+// grazing angle a pixel spans many texels along the view and a fraction of
+// one across it, and the mip level of the longer side (a trilinear tap's)
+// would blur the ground across the view as much as along it. Instead
+// FOOTPRINT_TAPS trilinear taps spread evenly along the longer side, over
+// its excess over the shorter, each at the level of the shorter side or of
+// one tap's share of the spread, whichever is coarser: anisotropic
+// filtering, by hand so that every GPU computes the same, and continuous in
+// the footprint (a square one gives the trilinear tap). The browser's is
+// web/src/shaders/footprint.glsl.
+fn footprint_sample(t: texture_2d<f32>, uv: vec2<f32>) -> vec4<f32> {
+  let size = vec2<f32>(textureDimensions(t, 0));
+  let dx = dpdx(uv);
+  let dy = dpdy(uv);
+  let lx = length(dx * size);
+  let ly = length(dy * size);
+  let long_side = max(lx, ly);
+  let short_side = min(lx, ly);
+  // The spread along the longer side, in uv.
+  let major = select(dy, dx, lx >= ly) * ((long_side - short_side) / max(long_side, 1e-12));
+  let lod = max(log2(max(short_side, (long_side - short_side) / f32(FOOTPRINT_TAPS))), 0.0);
+  var sum = vec4<f32>(0.0);
+  for (var k = 0; k < FOOTPRINT_TAPS; k = k + 1) {
+    let s = (f32(k) + 0.5) / f32(FOOTPRINT_TAPS) - 0.5;
+    sum += textureSampleLevel(t, linear, uv + major * s, lod);
+  }
+  return sum / f32(FOOTPRINT_TAPS);
+}
+
 // A draped ground patch: opaque, its alpha naming each texel's detail
 // texture (255 - kind), which multiplies the texel's albedo, hence its
 // linear radiance, at the pixel's footprint on the ground (distance over
@@ -182,7 +214,7 @@ fn srgb_encode(l0: vec3<f32>) -> vec3<f32> {
 // vertical as glass does (web/src/shaders/ground.frag.glsl).
 @fragment
 fn ground_fs(v: QuadOut) -> @location(0) vec4<f32> {
-  let c = textureSample(image, linear, v.uv);
+  let c = footprint_sample(image, v.uv);
   let size = vec2<i32>(textureDimensions(image));
   let at = clamp(vec2<i32>(floor(v.uv * vec2<f32>(size))), vec2<i32>(0), size - 1);
   let alpha = round(textureLoad(image, at, 0).a * 255.0);

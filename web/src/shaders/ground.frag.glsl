@@ -2,8 +2,9 @@
 // texel's detail texture (255 - kind), which multiplies the texel's albedo,
 // hence its linear radiance, at the pixel's footprint on the ground: the
 // distance over the focal length in pixels, as the renderer's. The detail
-// functions (GROUND_DETAIL_GLSL, ground-detail.ts) and the sky map
-// (sky-map.glsl) are prepended, and WATER_ALPHA defined.
+// functions (GROUND_DETAIL_GLSL, ground-detail.ts), the sky map
+// (sky-map.glsl) and the footprint filter (footprint.glsl) are prepended,
+// and WATER_ALPHA defined.
 //
 // Water texels (alpha WATER_ALPHA) have no detail, and mirror the sky about
 // the vertical as window glass does (reflecting.frag.glsl: Schlick's term of
@@ -21,7 +22,7 @@ in vec3 vView;
 in vec3 vFromEye;
 out vec4 fragColor;
 void main() {
-  vec4 c = texture(map, vUv);
+  vec4 c = footprintSample(map, vUv);
   ivec2 size = textureSize(map, 0);
   ivec2 at = clamp(ivec2(floor(vUv * vec2(size))), ivec2(0), size - 1);
   float alpha = round(texelFetch(map, at, 0).a * 255.0);
