@@ -17,13 +17,15 @@ if [ ! -x "$plugin" ]; then
 fi
 # The plugin binary also runs on its own, so no docker client is needed.
 # The gateway listens on all addresses: no token, no cluster; nor without
-# the Redis users' passwords.
+# the Redis users' passwords and their hashes.
 export TROMPE_TOKEN=compose-check-0123456789 TROMPE_REDIS_GATEWAY_PASSWORD=compose-check-gw TROMPE_REDIS_WORKER_PASSWORD=compose-check-wk
-for secret in TROMPE_TOKEN TROMPE_REDIS_GATEWAY_PASSWORD TROMPE_REDIS_WORKER_PASSWORD; do
+export TROMPE_REDIS_GATEWAY_PASSWORD_SHA256=$(printf %s "$TROMPE_REDIS_GATEWAY_PASSWORD" | sha256sum | cut -d' ' -f1)
+export TROMPE_REDIS_WORKER_PASSWORD_SHA256=$(printf %s "$TROMPE_REDIS_WORKER_PASSWORD" | sha256sum | cut -d' ' -f1)
+for secret in TROMPE_TOKEN TROMPE_REDIS_GATEWAY_PASSWORD TROMPE_REDIS_WORKER_PASSWORD TROMPE_REDIS_GATEWAY_PASSWORD_SHA256 TROMPE_REDIS_WORKER_PASSWORD_SHA256; do
   if env "$secret=" "$plugin" -f docker-compose.yml config --quiet 2>/dev/null; then
     echo "error: docker-compose.yml is valid without $secret" >&2
     exit 1
   fi
 done
 "$plugin" -f docker-compose.yml config --quiet
-echo "docker-compose.yml is valid, and refused without TROMPE_TOKEN or a Redis password"
+echo "docker-compose.yml is valid, and refused without TROMPE_TOKEN or a Redis password or its hash"

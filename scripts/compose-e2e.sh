@@ -50,6 +50,9 @@ for _ in $(seq 50); do [ -S "$sock" ] && break; sleep 0.1; done
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
 export DOCKER_HOST="unix://$sock" DOCKER_BUILDKIT=0 TROMPE_IMAGE=localhost/trompe:local TROMPE_REDIS_IMAGE=localhost/trompe-redis:local TROMPE_PORT=$port TROMPE_TOKEN=open-sesame-0123456789 \
   TROMPE_REDIS_GATEWAY_PASSWORD=$(openssl rand -hex 16) TROMPE_REDIS_WORKER_PASSWORD=$(openssl rand -hex 16)
+export TROMPE_REDIS_GATEWAY_PASSWORD_SHA256=$(printf %s "$TROMPE_REDIS_GATEWAY_PASSWORD" | sha256sum | cut -d' ' -f1) \
+  TROMPE_REDIS_WORKER_PASSWORD_SHA256=$(printf %s "$TROMPE_REDIS_WORKER_PASSWORD" | sha256sum | cut -d' ' -f1)
+# Redis's command line shows the hashes only.
 project=trompe-e2e
 down() {
   "$compose" -p $project -f docker-compose.yml logs --no-color >"$work/compose.log" 2>&1 || true
@@ -66,5 +69,13 @@ for _ in $(seq 120); do
   sleep 1
 done
 "$compose" -p $project -f docker-compose.yml ps
+redis_args=$(podman inspect --format '{{.Args}}' "$("$compose" -p $project -f docker-compose.yml ps -q redis)")
+for pw in "$TROMPE_REDIS_GATEWAY_PASSWORD" "$TROMPE_REDIS_WORKER_PASSWORD"; do
+  if grep -qF -- "$pw" <<<"$redis_args"; then
+    echo "error: a Redis password is on redis-server's command line" >&2
+    exit 1
+  fi
+done
+grep -qF -- "#$TROMPE_REDIS_GATEWAY_PASSWORD_SHA256" <<<"$redis_args" || { echo "error: redis-server was not given the gateway's password hash" >&2; exit 1; }
 echo "==> a headless client against the containers"
 TROMPE_GATEWAY_PORT=$port cargo test --release --locked -p trompe-gateway --test cluster -- --ignored --nocapture a_compose_cluster_serves_impostors

@@ -571,7 +571,10 @@ fn a_redis_with_a_password_refuses_a_client_without_it() {
 /// job back, heartbeat, deliver, read results, counters) but nothing else.
 #[test]
 fn gateway_and_worker_do_their_work_under_their_own_acl_users_and_no_more() {
-    let mut config = vec!["--user", "default", "off", "resetpass", "-@all", "--user", "gateway", "on", ">gw-pw"];
+    // The gateway's password given as docker-compose.yml gives it, by its
+    // SHA-256 (of "gw-pw"), so that no command line shows it.
+    let gw_hash = "#f66ca60fb685aab7b98dde844df846d39dd635f7df14f5dc508e22f3bb8a47fd";
+    let mut config = vec!["--user", "default", "off", "resetpass", "-@all", "--user", "gateway", "on", gw_hash];
     config.extend(GATEWAY_ACL.split_whitespace());
     config.extend(["--user", "worker", "on", ">wk-pw"]);
     config.extend(WORKER_ACL.split_whitespace());
@@ -653,8 +656,9 @@ fn compose_service<'a>(compose: &'a str, name: &str) -> &'a str {
 }
 
 /// docker-compose.yml runs Redis with these very users, the default one
-/// off, no `--protected-mode no` and no published port; the gateway and
-/// the workers log in as theirs with the password in the environment.
+/// off, their passwords given by hash only (no command line shows a
+/// password), no `--protected-mode no` and no published port; the gateway
+/// and the workers log in as theirs with the password in the environment.
 #[test]
 fn the_compose_file_gives_redis_these_users() {
     let compose = include_str!("../../../../docker-compose.yml");
@@ -671,8 +675,8 @@ fn the_compose_file_gives_redis_these_users() {
     for (name, acl) in [("gateway", GATEWAY_ACL), ("worker", WORKER_ACL)] {
         let rules = user(name);
         assert_eq!(rules[1], "on");
-        let password = format!(">${{TROMPE_REDIS_{}_PASSWORD:?", name.to_uppercase());
-        assert!(rules[2].starts_with(&password), "{name}'s password comes from the environment: {}", rules[2]);
+        let hash = format!("#${{TROMPE_REDIS_{}_PASSWORD_SHA256:?", name.to_uppercase());
+        assert!(rules[2].starts_with(&hash), "{name}'s password's hash comes from the environment: {}", rules[2]);
         assert_eq!(rules[3..], acl.split_whitespace().collect::<Vec<_>>(), "{name}'s rules are the ones tested here");
     }
     assert!(!compose.contains("protected-mode"), "protected mode stays on");
