@@ -89,7 +89,9 @@ pub struct Session {
     cache: ImpostorCache,
     /// Sent held: the client has them but does not draw them yet.
     held: HashSet<u32>,
-    last_seq: u64,
+    /// The newest viewpoint's sequence number (none before the first: a
+    /// first viewpoint of 0 is as good as any, a second 0 a repeat).
+    last_seq: Option<u64>,
     last_view: Option<View>,
     visible: usize,
     valid: usize,
@@ -127,7 +129,7 @@ impl Session {
             settings,
             cache: ImpostorCache::default(),
             held: HashSet::new(),
-            last_seq: 0,
+            last_seq: None,
             last_view: None,
             visible: 0,
             valid: 0,
@@ -184,7 +186,7 @@ impl Session {
     /// The work a new viewpoint needs. Viewpoints older than one already
     /// seen are ignored (they arrived out of order).
     pub fn viewpoint(&mut self, vp: &pb::Viewpoint) -> Result<Work, SessionError> {
-        if vp.seq <= self.last_seq && self.last_seq != 0 {
+        if self.last_seq.is_some_and(|last| vp.seq <= last) {
             return Ok(Work::default());
         }
         let camera = Camera::from_viewpoint(vp).map_err(|source| SessionError::BadViewpoint { seq: vp.seq, source })?;
@@ -200,7 +202,7 @@ impl Session {
         let turn_rate = self.last_view.map_or(0.0, |last| turn_rate(&last, &camera, time_s));
         let look_band = look_band(self.last_view.as_ref(), turn_rate, time_s);
         let view = View { camera, velocity, turn_rate, look_band, time_s };
-        self.last_seq = vp.seq;
+        self.last_seq = Some(vp.seq);
         self.last_view = Some(view);
         Ok(self.work_for(&view))
     }
@@ -220,7 +222,7 @@ impl Session {
         self.valid = d.valid;
         self.culled_total += d.culled as u64;
         self.occluded_total += d.occluded as u64;
-        let session = self.id;
+        let (session, vp_seq) = (self.id, self.last_seq.unwrap_or(0));
         let key = |object| JobKey { session, object };
         let mut work = Work::default();
         for object in d.cancelled {
@@ -243,7 +245,7 @@ impl Session {
                 generation: self.cache.request(&r, view.time_s),
                 target: r.target,
                 priority: r.priority,
-                viewpoint_seq: self.last_seq,
+                viewpoint_seq: vp_seq,
                 strata: r.strata,
             });
         }
@@ -394,7 +396,7 @@ impl Session {
     pub fn stats(&self) -> pb::Stats {
         let reuse = self.cache.reuse;
         pb::Stats {
-            viewpoint_seq: self.last_seq,
+            viewpoint_seq: self.last_seq.unwrap_or(0),
             jobs_pending: self.cache.pending() as u32,
             objects_visible: self.visible as u32,
             impostors_valid: self.valid as u32,
@@ -539,6 +541,24 @@ mod tests {
         let mut fast = vp(4, 10.0);
         fast.velocity = Some(vec3(glam::DVec3::new(1e308, 0.0, 0.0)));
         assert!(s.viewpoint(&fast).is_ok(), "a too-fast velocity is bounded, not refused");
+    }
+
+    /// Sequence numbers at their ends: a first viewpoint of 0 is served and
+    /// a second 0 is a repeat; one of u64::MAX is served, and everything
+    /// after it is older (a client that sends it has used up its numbers,
+    /// and must log in again), never wrapped to the start.
+    #[test]
+    fn sequence_numbers_at_zero_and_at_u64_max_neither_wrap_nor_repeat() {
+        let mut s = session();
+        assert!(!s.viewpoint(&vp(0, 0.0)).unwrap().submit.is_empty(), "a first viewpoint of 0 is served");
+        assert!(s.viewpoint(&vp(0, 50.0)).unwrap().submit.is_empty(), "a second 0 is a repeat");
+        assert_eq!(s.stats().viewpoint_seq, 0);
+        let work = s.viewpoint(&vp(u64::MAX, 100.0)).unwrap();
+        assert!(!work.submit.is_empty() && work.submit.iter().all(|j| j.viewpoint_seq == u64::MAX), "u64::MAX is served");
+        for seq in [u64::MAX, 0, 1, u64::MAX - 1] {
+            assert!(s.viewpoint(&vp(seq, 150.0)).unwrap().submit.is_empty(), "{seq} is older than u64::MAX");
+        }
+        assert_eq!(s.stats().viewpoint_seq, u64::MAX);
     }
 
     fn vp(seq: u64, x: f64) -> pb::Viewpoint {
