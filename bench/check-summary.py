@@ -148,7 +148,9 @@ def main():
     # headline's, and the parts adding up (in quadrature) to the shown RMS
     # wherever each stage is worse than the one before.
     budgets = {b["path"]: b for b in s["error_budget"]}
-    check({"walk", "drive", "fly", "pan", "lookaround"} <= set(budgets), f"error_budget covers {sorted(budgets)}")
+    paths = set(s["profile"].get("paths", ["walk", "drive", "fly", "pan", "lookaround"]))
+    check({"walk", "lookaround"} <= paths, f"the profile runs {sorted(paths)}, without the walk or the look-around")
+    check(paths <= set(budgets), f"error_budget covers {sorted(budgets)}, not all of {sorted(paths)}")
     for name, b in budgets.items():
         parts = ["full_render_rms", "fresh_impostors_rms", "shown_rms", "sampling", "approximation", "reuse"]
         check(all(finite(b[k]) and b[k] >= 0 for k in parts), f"error budget of {name}: {b}")
@@ -174,6 +176,12 @@ def main():
     check(math.isclose(look["mean_rms"], s["mean_rms_lookaround_1px"], rel_tol=1e-9), "look-around RMS disagrees with its row")
     m = s["missing_area_lookaround"]
     check(finite(m) and 0 <= m <= 1 and math.isclose(look["missing_area"], m, rel_tol=1e-9), f"look-around missing area {m}")
+    # Without turn prediction: figures where the profile runs it, none where not.
+    without = [s["mean_rms_lookaround_1px_no_turn_prediction"], s["missing_area_lookaround_no_turn_prediction"]]
+    if s["profile"].get("lookaround_without_turns", True):
+        check(all(finite(x) and x >= 0 for x in without), f"look-around without turn prediction: {without}")
+    else:
+        check(without == [None, None], f"look-around without turn prediction, which the profile does not run: {without}")
 
     # The renderer against Embree alone on the same rays: every texel asks
     # at least one closest hit; the replay's rate over those queries bounds

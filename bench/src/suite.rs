@@ -88,6 +88,10 @@ pub struct Profile {
     /// with FIFO priority, every other path without prediction (the
     /// look-around's run without turn prediction is always made).
     pub side_runs: bool,
+    /// The stored paths it runs, the walk first ([`PATHS`] has them all).
+    pub paths: Vec<&'static str>,
+    /// Whether the look-around is also run without turn prediction.
+    pub lookaround_without_turns: bool,
 }
 
 impl Profile {
@@ -110,6 +114,8 @@ impl Profile {
             reference_refine: false,
             finer_full_rerender: vec![3, 4],
             side_runs: true,
+            paths: PATHS.to_vec(),
+            lookaround_without_turns: true,
         }
     }
 
@@ -131,16 +137,20 @@ impl Profile {
             reference_refine: false,
             finer_full_rerender: vec![3],
             side_runs: true,
+            paths: PATHS.to_vec(),
+            lookaround_without_turns: true,
         }
     }
 
     /// Standard, the headline: the paper's 1024x768 and field of view,
-    /// the whole minute-long paths at 1 px, P = 2 and 8, references every
-    /// 6 s at 16 samples per pixel and 80 where those disagree (about 9 s
-    /// a frame on 2 cores; 64 everywhere would cost 12 s). Every impostor
-    /// job is rendered for real, and a minute of the walk at P = 8 keeps
-    /// about 350 worker-seconds busy, so the sweeps and side runs are left
-    /// to `--quick` for the profile to finish within 30 minutes on 2 cores.
+    /// the four minute-long paths (walk, drive, fly-over, look-around) at
+    /// 1 px, P = 2 and 8, references every 6 s at 16 samples per pixel and
+    /// 80 where those disagree (about 9 s a frame on 2 cores; 64 everywhere
+    /// would cost 12 s). Every impostor job is rendered for real, and a
+    /// minute of the walk at P = 8 keeps hundreds of worker-seconds busy,
+    /// so the sweeps and side runs (the look-around without turn
+    /// prediction among them) are left to `--quick`, and so is the 4 s pan,
+    /// of which this profile would sample only the settled first frame.
     pub fn standard() -> Self {
         Profile {
             name: "standard",
@@ -157,6 +167,8 @@ impl Profile {
             reference_refine: true,
             finer_full_rerender: vec![3, 4],
             side_runs: false,
+            paths: vec!["walk", "drive", "fly", "lookaround"],
+            lookaround_without_turns: false,
         }
     }
 
@@ -177,6 +189,8 @@ impl Profile {
             reference_refine: false,
             finer_full_rerender: vec![3, 4],
             side_runs: true,
+            paths: PATHS.to_vec(),
+            lookaround_without_turns: true,
         }
     }
 }
@@ -387,9 +401,10 @@ pub struct Summary {
     /// the frame showing holes (the sky where the reference has something).
     pub mean_rms_lookaround_1px: f64,
     pub missing_area_lookaround: f64,
-    /// The same without asking ahead for what turns bring into view.
-    pub mean_rms_lookaround_1px_no_turn_prediction: f64,
-    pub missing_area_lookaround_no_turn_prediction: f64,
+    /// The same without asking ahead for what turns bring into view
+    /// (none where the profile does not run it).
+    pub mean_rms_lookaround_1px_no_turn_prediction: Option<f64>,
+    pub missing_area_lookaround_no_turn_prediction: Option<f64>,
     /// Time and bytes to the first settled frame at 1024x768 from the
     /// scene's start pose: the browser's where it was measured, else the
     /// simulation's on this machine's cores (`startup` has both).
@@ -609,7 +624,7 @@ fn plan(profile: &Profile, paths: &[CameraPath], server: &dyn Fn(usize) -> Serve
         if profile.side_runs {
             plan.push((k, Settings { predict: false, ..base }, server(p0), net, Priority::Director));
         }
-        if path.name == "lookaround" {
+        if path.name == "lookaround" && profile.lookaround_without_turns {
             plan.push((k, Settings { predict_turns: false, ..base }, server(p0), net, Priority::Director));
         }
     }
@@ -619,7 +634,13 @@ fn plan(profile: &Profile, paths: &[CameraPath], server: &dyn Fn(usize) -> Serve
 /// The stored paths, cut to the profile's length and viewport.
 fn profile_paths(opts: &Options) -> Result<Vec<CameraPath>> {
     let profile = &opts.profile;
-    let stored = CameraPath::read_dir(&opts.paths_dir, &PATHS)?;
+    anyhow::ensure!(
+        profile.paths.first() == Some(&"walk") && profile.paths.contains(&"lookaround"),
+        "profile {} must run the walk first and the look-around: {:?}",
+        profile.name,
+        profile.paths
+    );
+    let stored = CameraPath::read_dir(&opts.paths_dir, &profile.paths)?;
     Ok(stored
         .iter()
         .map(|p| match profile.seconds {
@@ -778,10 +799,7 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
     let tables = tables_1_2();
     let reuse = reuse_rows(runs.iter().filter(|r| is(r, &r.path, 1.0)));
     let lookaround = runs.iter().find(|r| is(r, "lookaround", 1.0)).context("the look-around run")?;
-    let no_turns = runs
-        .iter()
-        .find(|r| r.method == "impostors" && r.path == "lookaround" && !r.predict_turns)
-        .context("the look-around run without turn prediction")?;
+    let no_turns = runs.iter().find(|r| r.method == "impostors" && r.path == "lookaround" && !r.predict_turns);
     let browser = opts.browser.as_ref().ok().cloned();
     let (startup, startup_s, startup_bytes) = startup(renderer, cost, net, browser.as_ref());
     let vts = browser.as_ref().map_or(headline.viewpoint_to_screen_ms_median, |b| b.viewpoint_to_screen_ms_median);
@@ -805,8 +823,8 @@ pub fn run(renderer: &Renderer, opts: &Options) -> Result<Summary> {
         mean_rms_walk_1px: headline.mean_rms,
         mean_rms_lookaround_1px: lookaround.mean_rms,
         missing_area_lookaround: lookaround.missing_area,
-        mean_rms_lookaround_1px_no_turn_prediction: no_turns.mean_rms,
-        missing_area_lookaround_no_turn_prediction: no_turns.missing_area,
+        mean_rms_lookaround_1px_no_turn_prediction: no_turns.map(|r| r.mean_rms),
+        missing_area_lookaround_no_turn_prediction: no_turns.map(|r| r.missing_area),
         startup_s,
         startup_bytes,
         startup,
@@ -1072,12 +1090,9 @@ fn markdown(s: &Summary, runs: &[Run], headline: &Run) -> String {
         s.mean_rms_lookaround_1px,
         100.0 * s.missing_area_lookaround
     );
-    let _ = writeln!(
-        m,
-        "| the same without turn prediction | {:.3}, {:.2}% of the frame | |",
-        s.mean_rms_lookaround_1px_no_turn_prediction,
-        100.0 * s.missing_area_lookaround_no_turn_prediction
-    );
+    if let (Some(rms), Some(holes)) = (s.mean_rms_lookaround_1px_no_turn_prediction, s.missing_area_lookaround_no_turn_prediction) {
+        let _ = writeln!(m, "| the same without turn prediction | {rms:.3}, {:.2}% of the frame | |", 100.0 * holes);
+    }
     let _ = writeln!(
         m,
         "| start-up to the first settled frame at 1024x768 ({}) | {:.2} s, {} bytes | under 5 s |",

@@ -40,7 +40,7 @@ struct BenchArgs {
     #[command(subcommand)]
     pub command: Option<BenchCommand>,
     /// The headline profile: the paper's 1024x768, the minute-long paths,
-    /// references every 3 s; under 30 minutes on 2 cores.
+    /// references every 6 s (walk, drive, fly-over, look-around).
     #[arg(long, group = "profile")]
     pub standard: bool,
     /// The quick profile: minutes on 2 cores (384x288, 3 s of each path).
