@@ -469,9 +469,10 @@ impl Renderer {
                 // Seeded by the screen pixel, so a fresh impostor's texel
                 // takes the very samples a full frame takes for that pixel.
                 let (px, py) = plane.pixel(i, j);
-                let (texel, glass) = self.texel(primary, quality, seed(u32::MAX, px as u32, py as u32), pixel_angle, |sx, sy| {
-                    (eye, plane.sample_with(&rays, i, j, sx, sy))
-                });
+                let (texel, glass) =
+                    self.texel(primary, quality, seed(u32::MAX, px as u32, py as u32), PixelAngle::of(pixel_angle), |sx, sy| {
+                        (eye, plane.sample_with(&rays, i, j, sx, sy))
+                    });
                 let k = ((j * w + i) * 4) as usize;
                 rgba[k..k + 4].copy_from_slice(&texel);
                 if let Some(g) = glass {
@@ -492,13 +493,13 @@ impl Renderer {
         primary: Primary,
         quality: Quality,
         seed: u64,
-        pixel_angle: f64,
+        angle: PixelAngle,
         ray: impl Fn(f64, f64) -> (DVec3, DVec3),
     ) -> ([u8; 4], Option<[u8; 4]>) {
         // Premultiplied colour and coverage, then glass and glass times its normal.
         let m = pixel_mean(quality, seed, 4, |sx, sy| {
             let (from, dir) = ray(sx, sy);
-            match self.trace(primary, from, dir, pixel_angle) {
+            match self.trace(primary, from, dir, angle) {
                 Some(s) => {
                     [s.color[0], s.color[1], s.color[2], 1.0, s.glass, s.glass * s.normal.x, s.glass * s.normal.y, s.glass * s.normal.z]
                 }
@@ -535,20 +536,25 @@ impl Renderer {
         // Shaded at the texel's footprint, and never finer than the detail
         // texture's: the client adds that, so a patch must leave it out.
         let pixel_angle = patch.texel_x.max(patch.texel_y).max(FINEST_SHIPPED_M) / (above - b.min.z);
+        // Its light, though, at each sample's own share of the texel: a
+        // shadow's edge then falls where it is within the texel, and the
+        // texel averages its samples, where a lookup at the whole texel's
+        // footprint would blur the edge across texels.
+        let angle = PixelAngle { surface: pixel_angle, light: pixel_angle / self.quality.strata.max(1) as f64 };
         let w = patch.width;
         let mut rgba = vec![0u8; (w * patch.height * 4) as usize];
         let tally = census::Tally::default();
         rgba.par_chunks_mut((w * 4) as usize)
             .enumerate()
-            .for_each(|(j, row)| tally.count(|| self.ground_row(primary, patch, pixel_angle, above, j as u32, row)));
+            .for_each(|(j, row)| tally.count(|| self.ground_row(primary, patch, angle, above, j as u32, row)));
         census::add(tally.total());
         Image { width: w, height: patch.height, rgba, reflectance: None }
     }
 
     /// Row `j` of a ground patch ([`Renderer::render_ground`]).
-    fn ground_row(&self, primary: Primary, patch: &GroundPatch, pixel_angle: f64, above: f64, j: u32, row: &mut [u8]) {
+    fn ground_row(&self, primary: Primary, patch: &GroundPatch, angle: PixelAngle, above: f64, j: u32, row: &mut [u8]) {
         for i in 0..patch.width {
-            let (texel, _) = self.texel(primary, self.quality, seed(patch.object, i, j), pixel_angle, |sx, sy| {
+            let (texel, _) = self.texel(primary, self.quality, seed(patch.object, i, j), angle, |sx, sy| {
                 let (x, y) = patch.sample(i, j, sx, sy);
                 (DVec3::new(x, y, above), DVec3::NEG_Z)
             });
@@ -587,7 +593,7 @@ impl Renderer {
         for i in 0..(row.len() / 4) as u32 {
             let c = pixel_mean(quality, seed(u32::MAX, i, j), 3, |sx, sy| {
                 let dir = rays.dir(i as f64 + sx, j as f64 + sy);
-                match self.trace(Primary::World, eye, dir, pixel_angle) {
+                match self.trace(Primary::World, eye, dir, PixelAngle::of(pixel_angle)) {
                     Some(s) if s.glass > 0.0 => {
                         let r = shade::reflection(&self.scene, dir.normalize(), s.normal);
                         [0, 1, 2].map(|k| s.color[k] + s.glass * r[k])
@@ -603,7 +609,7 @@ impl Renderer {
     }
 
     /// The first surface along the ray, if any: its display-encoded colour, glass and facing normal.
-    fn trace(&self, primary: Primary, eye: DVec3, dir: DVec3, pixel_angle: f64) -> Option<Sample> {
+    fn trace(&self, primary: Primary, eye: DVec3, dir: DVec3, angle: PixelAngle) -> Option<Sample> {
         let d = dir.normalize();
         let (o, dv) = (eye.as_vec3(), d.as_vec3());
         // The top-level geometry a hit belongs to: its instance, if any.
@@ -629,7 +635,7 @@ impl Renderer {
                 // above it would swallow the trees of a grazing view.
                 let over = standing.and_then(|(bvh, ids)| bvh.trace(o, dv, 0.0, f32::INFINITY).map(|h| (h, ids[top(&h)])));
                 if let Some(hit) = over.filter(|(h, _)| !self.terrain.occluded(o, dv, 0.0, h.t * 0.9999)) {
-                    return self.sample(hit, d, eye, pixel_angle);
+                    return self.sample(hit, d, eye, angle);
                 }
                 let mut hit = terrain.trace(o, dv, 0.0, f32::INFINITY)?;
                 let mut p = eye + d * hit.t as f64;
@@ -650,13 +656,13 @@ impl Renderer {
                 (hit, owner)
             }
         };
-        self.sample((hit, id), d, shading_eye, pixel_angle)
+        self.sample((hit, id), d, shading_eye, angle)
     }
 
     /// The shaded sample of a hit on node `id`, seen along `d` from
     /// `shading_eye`.
-    fn sample(&self, (hit, id): (SceneHit, u32), d: DVec3, shading_eye: DVec3, pixel_angle: f64) -> Option<Sample> {
-        let surface = self.surface(&hit, id, pixel_angle);
+    fn sample(&self, (hit, id): (SceneHit, u32), d: DVec3, shading_eye: DVec3, angle: PixelAngle) -> Option<Sample> {
+        let surface = self.surface(&hit, id, angle);
         let (glass, normal) = shade::glass(&self.scene, shading_eye, d, hit.t, shade::facing(hit.ng, d), surface);
         Some(Sample { color: shade::shade(&self.scene, self, shading_eye, d, hit.t, hit.ng, surface), glass, normal })
     }
@@ -678,7 +684,8 @@ impl Renderer {
     }
 
     /// What a hit on node `id` is made of.
-    fn surface(&self, hit: &SceneHit, id: u32, pixel_angle: f64) -> shade::Surface {
+    fn surface(&self, hit: &SceneHit, id: u32, angle: PixelAngle) -> shade::Surface {
+        let PixelAngle { surface: pixel_angle, light: light_angle } = angle;
         let node = &self.scene.objects[id as usize];
         let wall_z = (node.bounds.min.z, node.bounds.max.z);
         match &node.instance {
@@ -689,10 +696,26 @@ impl Renderer {
                     albedo: Some(m.albedo[hit.prim as usize]),
                     wall_z,
                     pixel_angle,
+                    light_angle,
                 }
             }
-            None => shade::Surface { material: node.mesh.materials[hit.prim as usize], albedo: None, wall_z, pixel_angle },
+            None => shade::Surface { material: node.mesh.materials[hit.prim as usize], albedo: None, wall_z, pixel_angle, light_angle },
         }
+    }
+}
+
+/// Radians per pixel a sample stands for: for its surface (how much of
+/// the albedo's detail it averages) and for the light it receives.
+#[derive(Clone, Copy, Debug)]
+struct PixelAngle {
+    surface: f64,
+    light: f64,
+}
+
+impl PixelAngle {
+    /// The same angle for both.
+    fn of(angle: f64) -> Self {
+        PixelAngle { surface: angle, light: angle }
     }
 }
 
@@ -1092,6 +1115,79 @@ mod tests {
         }
         let rms = (sum / n as f64).sqrt();
         assert!(rms < 6.0, "patch against frame: RMS {rms}");
+    }
+
+    /// A patch's light is looked up at each sample's share of its texel,
+    /// so where a building's shadow falls on the tile, the patch's texels
+    /// are the finer frame's pixels averaged over each texel: a frame from
+    /// straight above at a quarter of a texel per pixel, box-filtered 4x4.
+    /// (Looked up at the whole texel's footprint, the shadow's edges blur
+    /// across texels.)
+    #[test]
+    fn a_ground_patch_has_the_shadows_of_a_finer_frame_averaged_over_its_texels() {
+        let scene =
+            Arc::new(synthetic::generate(&synthetic::Params { size: 640.0, tiles: 4, buildings: 40, trees: 0, ..Default::default() }));
+        let r = Renderer::new(scene.clone(), Quality::default()).unwrap();
+        // Looking at where a building's shadow ends on the tile: a dark
+        // texel a few texels from a lit one.
+        let tile = scene.objects.iter().find(|o| o.kind == trompe_core::scene::NodeKind::Tile && o.tile == 5).unwrap();
+        let patch = GroundPatch::of(&scene, tile.id).unwrap();
+        let img = r.render_ground(&patch);
+        let green = |i: u32, j: u32| img.rgba[((j * patch.width + i) * 4 + 1) as usize];
+        let (ei, ej) = (30..patch.height - 30)
+            .flat_map(|j| (30..patch.width - 30).map(move |i| (i, j)))
+            .find(|&(i, j)| green(i, j) < 90 && green(i + 4, j) > 140 && green(i - 4, j) < 90)
+            .expect("a shadow's edge on the tile");
+        let (x, y) = patch.sample(ei, ej, 0.5, 0.5);
+        let c = DVec3::new(x, y, 0.0);
+        let h = scene.terrain.sample(c.x, c.y);
+        let (side, sub) = (48u32, 4u32);
+        let w = side * sub;
+        let fov = 2.0 * (0.5 * side as f64 * patch.texel_x / 200.0f64).atan().to_degrees();
+        let cam = Camera::look(DVec3::new(c.x, c.y, h + 200.0), DVec3::new(0.0, 0.0001, -1.0), DVec3::Y, fov, w, w).unwrap();
+        let frame = r.render_frame(&cam);
+        let (mut sum, mut n, mut shadowed) = (0.0, 0, 0);
+        for j in 0..side {
+            for i in 0..side {
+                // The frame's block of sub x sub pixels over one texel,
+                // where all of them see the ground (not the building).
+                let ground_t = |i: u32, j: u32| {
+                    let d = cam.ray_dir(i as f64 + 0.5, j as f64 + 0.5).normalize();
+                    let hit = r.world.trace(cam.eye.as_vec3(), d.as_vec3(), 0.0, f32::INFINITY);
+                    hit.is_some_and(|hit| {
+                        (cam.eye.z + d.z * hit.t as f64
+                            - scene.terrain.sample(cam.eye.x + d.x * hit.t as f64, cam.eye.y + d.y * hit.t as f64))
+                        .abs()
+                            < 0.05
+                    })
+                };
+                if !(0..sub).all(|dj| (0..sub).all(|di| ground_t(i * sub + di, j * sub + dj))) {
+                    continue;
+                }
+                let mut mean = [0.0f64; 3];
+                for (dj, di) in (0..sub).flat_map(|dj| (0..sub).map(move |di| (dj, di))) {
+                    let px = &frame.rgba[(((j * sub + dj) * w + i * sub + di) * 4) as usize..][..3];
+                    for k in 0..3 {
+                        mean[k] += px[k] as f64 / (sub * sub) as f64;
+                    }
+                }
+                let d = cam.ray_dir((i * sub) as f64 + 0.5 * sub as f64, (j * sub) as f64 + 0.5 * sub as f64).normalize();
+                let p = cam.eye + d * ((h + 200.0 - scene.terrain.sample(c.x, c.y)) / -d.z);
+                let (ti, tj) = (((p.x - patch.min_x) / patch.texel_x) as u32, ((patch.max_y - p.y) / patch.texel_y) as u32);
+                let b = &img.rgba[((tj.min(patch.height - 1) * patch.width + ti.min(patch.width - 1)) * 4) as usize..][..3];
+                shadowed += (b[1] < 100) as usize;
+                for k in 0..3 {
+                    sum += (mean[k] - b[k] as f64).powi(2);
+                    n += 1;
+                }
+            }
+        }
+        let rms = (sum / n as f64).sqrt();
+        assert!(shadowed > 20, "the view holds a shadow: {shadowed} dark texels");
+        // 6.7 here (sampling noise at the shadow's soft edges and the
+        // frame's own light lookups); looked up at the texel's footprint,
+        // 9.3.
+        assert!(rms < 8.0, "patch against the finer frame: RMS {rms}, {shadowed} dark texels");
     }
 
     #[test]

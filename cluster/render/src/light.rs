@@ -266,7 +266,7 @@ impl Renderer {
     /// The sunlight a surface hit reflects downwards per unit of
     /// horizontal area (its first bounce).
     fn bounce(&self, hit: &SceneHit, id: u32, p: DVec3) -> Vec3 {
-        let surface = self.surface(hit, id, 0.0);
+        let surface = self.surface(hit, id, crate::PixelAngle::of(0.0));
         let mut n = hit.ng.normalize_or_zero();
         let Some(frame) = &self.light.frame else { return Vec3::ZERO };
         let sun = frame.sun.as_vec3();

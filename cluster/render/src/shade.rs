@@ -54,6 +54,10 @@ pub struct Surface {
     /// Size of a pixel per metre of distance (radians per pixel): how much
     /// detail one sample stands for.
     pub pixel_angle: f64,
+    /// The same for the light it receives (the sun's and the sky's
+    /// visibility): finer where a texel's samples stand for less than the
+    /// texel, as a ground patch's do.
+    pub light_angle: f64,
 }
 
 /// Running-bond brick (sec. 6.6): 215 x 65 mm bricks in 10 mm mortar, each
@@ -136,8 +140,9 @@ pub fn shade(scene: &Scene, light: &super::Renderer, eye: DVec3, d: DVec3, t: f3
     let sun = scene.sun.as_vec3();
     let cos = n.dot(sun);
     // No shadow work where the sun is down or behind the surface.
-    let direct = if scene.sun.z > 0.0 && cos > 0.0 { scene.sky.sunlight * cos * light.sun_visible(p, n, footprint) } else { Vec3::ZERO };
-    let lin = a / PI * (direct + scene.sky.irradiance(n) * light.sky_visible(p, n, footprint));
+    let lit = t as f64 * surface.light_angle;
+    let direct = if scene.sun.z > 0.0 && cos > 0.0 { scene.sky.sunlight * cos * light.sun_visible(p, n, lit) } else { Vec3::ZERO };
+    let lin = a / PI * (direct + scene.sky.irradiance(n) * light.sky_visible(p, n, lit));
     [srgb_encode(lin.x), srgb_encode(lin.y), srgb_encode(lin.z)]
 }
 
